@@ -1,0 +1,34 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>calib_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Calibration of heavy-duty hydraulic arms (the boom-and-mast arm of a coal-mine roof bolter)
+    from laser-tracker measurements: Appendix-A kinematics, a digital twin, ELGA geometric
+    identification and RELM residual compensation, as a ROS-free numerical core with ROS 2 nodes.
+  </description>
+  <maintainer email="maintainers@calib-ros.invalid">calib_ros maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <test_depend>ament_copyright</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pandas</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
