@@ -1,0 +1,308 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Forward kinematics of the roof bolter's boom-and-mast arm (Appendix A of the ELGA-RELM paper).
+
+The chain is ``T_T^B = T_1^B T_2^1 T_3^2 T_4^3 T_5^4 T_6^5 T_T^6``. Every link has the form
+``Trans(t) @ R_fixed @ Rz(theta)`` (revolute) or ``Trans(t + d * axis) @ R_fixed`` (the prismatic
+boom extension), and every translation ``t`` is linear in the eleven geometric parameters
+``a..h, x6, y6, z6``. The mast-end position is therefore *exactly* affine in the parameters,
+
+    p(q; params) = A(q) @ params + b(q),
+
+which the identification uses: :meth:`RoofBolterKinematics.position_model` returns ``A`` and ``b``,
+so evaluating thousands of candidate parameter vectors is a matrix product.
+
+Units are SI throughout: metres and radians.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.core.errors import ShapeError
+import numpy as np
+
+JOINT_NAMES = (
+    'boom_swing', 'boom_lift', 'boom_extension', 'mast_pitch', 'mast_swing', 'mast_roll',
+)
+JOINT_TYPES = ('revolute', 'revolute', 'prismatic', 'revolute', 'revolute', 'revolute')
+PARAMETER_NAMES = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'x6', 'y6', 'z6')
+
+#: Design values of the eleven geometric parameters, metres (paper, section 3.1).
+DESIGN_PARAMETERS = np.array(
+    [0.230, 0.139, 2.180, 0.0, 0.220, -0.191, 0.643, -0.220, -1.385, -0.131, 0.435])
+
+#: Joint limits of the default machine, (lower, upper) in rad or m, in :data:`JOINT_NAMES` order.
+JOINT_LIMITS = np.array([
+    [-0.60, 0.60],
+    [-0.60, 0.30],
+    [0.00, 1.00],
+    [-0.80, 0.80],
+    [-0.80, 0.80],
+    [-0.40, 0.40],
+])
+
+_I3 = np.eye(3)
+
+
+@dataclass(frozen=True)
+class _Link:
+    """One factor ``Trans(t) @ fixed_rotation @ motion`` of the chain."""
+
+    fixed_rotation: np.ndarray
+    # Parameter index feeding each translation component (x, y, z), or -1 for a zero component.
+    translation_params: tuple
+    # Index into the joint vector of the joint this link moves with, or -1 for a fixed link.
+    joint: int = -1
+    # For a prismatic joint: the translation direction in the parent frame.
+    slide_axis: tuple = ()
+
+
+def _rot(rows):
+    return np.array(rows, dtype=float)
+
+
+_LINKS = (
+    _Link(_I3, (-1, -1, -1), joint=0),
+    _Link(_rot([[1, 0, 0], [0, 0, 1], [0, -1, 0]]), (0, -1, 1), joint=1),
+    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (2, 3, -1), joint=2, slide_axis=(1., 0., 0.)),
+    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (-1, -1, -1), joint=3),
+    _Link(_rot([[1, 0, 0], [0, 0, -1], [0, 1, 0]]), (4, 5, -1), joint=4),
+    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (6, -1, 7), joint=5),
+    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (8, 9, 10)),
+)
+
+
+def check_joints(joints, n_joints: int = len(JOINT_NAMES)) -> np.ndarray:
+    """Return ``joints`` as a float (N, n_joints) array; raise :class:`ShapeError` if not."""
+    array = np.asarray(joints, dtype=float)
+    if array.ndim == 1:
+        array = array[np.newaxis, :]
+    if array.ndim != 2 or array.shape[1] != n_joints:
+        raise ShapeError(f'joints: expected shape (N, {n_joints}), got {np.shape(joints)}')
+    return array
+
+
+def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray:
+    """Return ``params`` as a float array of shape (n_params,) or (M, n_params)."""
+    array = np.asarray(params, dtype=float)
+    if array.ndim not in (1, 2) or array.shape[-1] != n_params:
+        raise ShapeError(
+            f'params: expected shape ({n_params},) or (M, {n_params}), got {np.shape(params)}')
+    return array
+
+
+def rot_z(theta) -> np.ndarray:
+    """Rotations about z by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
+    theta = np.asarray(theta, dtype=float)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (3, 3))
+    out[..., 0, 0] = c
+    out[..., 0, 1] = -s
+    out[..., 1, 0] = s
+    out[..., 1, 1] = c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
+    """Return S (3, n_params) with ``t = S @ params``, the link's parameter translation."""
+    selector = np.zeros((3, n_params))
+    for axis, index in enumerate(link.translation_params):
+        if index >= 0:
+            selector[axis, index] = 1.0
+    return selector
+
+
+@dataclass(frozen=True)
+class Frames:
+    """
+    Per-link frames of the chain for N poses, before the parameters are applied.
+
+    ``parent_rotations[k]`` (N, 3, 3) is the base-frame rotation of the frame that link ``k``'s
+    translation is expressed in; ``rotations[k]`` is the rotation after link ``k``. Rotations do
+    not depend on the geometric parameters.
+    """
+
+    parent_rotations: tuple
+    rotations: tuple
+
+
+class RoofBolterKinematics:
+    """
+    Appendix-A kinematics of the roof bolter, vectorized over poses and parameter vectors.
+
+    Parameters
+    ----------
+    design_parameters : array_like, shape (11,), optional
+        The parameters used when a method is called without ``params``; defaults to
+        :data:`DESIGN_PARAMETERS`.
+
+    """
+
+    joint_names = JOINT_NAMES
+    joint_types = JOINT_TYPES
+    parameter_names = PARAMETER_NAMES
+    name = 'roof_bolter'
+
+    def __init__(self, design_parameters=None):
+        if design_parameters is None:
+            design_parameters = DESIGN_PARAMETERS
+        self.design_parameters = check_parameters(design_parameters).copy()
+        if self.design_parameters.ndim != 1:
+            raise ShapeError('design_parameters: expected shape (11,)')
+        self.joint_limits = JOINT_LIMITS.copy()
+        n_params = len(PARAMETER_NAMES)
+        self._selectors = tuple(_translation_matrix(link, n_params) for link in _LINKS)
+
+    @property
+    def n_joints(self) -> int:
+        """Return the number of joints (6)."""
+        return len(JOINT_NAMES)
+
+    def frames(self, joints) -> Frames:
+        """Compose the joint-dependent rotations of every link for (N, 6) joint readings."""
+        q = check_joints(joints)
+        n = q.shape[0]
+        rotation = np.broadcast_to(_I3, (n, 3, 3))
+        parents, after = [], []
+        for link in _LINKS:
+            parents.append(rotation)
+            local = np.broadcast_to(link.fixed_rotation, (n, 3, 3))
+            if link.joint >= 0 and not link.slide_axis:
+                local = link.fixed_rotation @ rot_z(q[:, link.joint])
+            rotation = rotation @ local
+            after.append(rotation)
+        return Frames(tuple(parents), tuple(after))
+
+    def position_model(self, joints):
+        """
+        Return ``(A, b)`` with ``position = A @ params + b``.
+
+        Returns
+        -------
+        A : ndarray, shape (N, 3, 11)
+            The exact derivative of the mast-end position with respect to the parameters.
+        b : ndarray, shape (N, 3)
+            The part of the position that does not depend on the parameters (boom extension).
+
+        """
+        q = check_joints(joints)
+        frames = self.frames(q)
+        design = np.zeros((q.shape[0], 3, len(PARAMETER_NAMES)))
+        offset = np.zeros((q.shape[0], 3))
+        for k, link in enumerate(_LINKS):
+            parent = frames.parent_rotations[k]
+            design += parent @ self._selectors[k]
+            if link.slide_axis:
+                offset += (parent @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
+        return design, offset
+
+    def position(self, joints, params=None) -> np.ndarray:
+        """
+        Compute mast-end positions in the base frame, metres.
+
+        ``params`` of shape (11,) gives an (N, 3) result; (M, 11) gives (M, N, 3).
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        design, offset = self.position_model(joints)
+        if params.ndim == 1:
+            return design @ params + offset
+        return np.einsum('nij,mj->mni', design, params) + offset
+
+    def rotation(self, joints) -> np.ndarray:
+        """Return the mast-end orientation (N, 3, 3) in the base frame (parameter-free)."""
+        return self.frames(joints).rotations[-1]
+
+    def transform(self, joints, params=None) -> np.ndarray:
+        """Return the base-to-tool transforms ``T_T^B`` of Eq. 1, shape (N, 4, 4)."""
+        params = self.design_parameters if params is None else check_parameters(params)
+        if params.ndim != 1:
+            raise ShapeError('transform: params must have shape (11,)')
+        q = check_joints(joints)
+        out = np.zeros((q.shape[0], 4, 4))
+        out[:, :3, :3] = self.rotation(q)
+        out[:, :3, 3] = self.position(q, params)
+        out[:, 3, 3] = 1.0
+        return out
+
+    def link_transforms(self, joints, params=None) -> np.ndarray:
+        """
+        Return each link's local transform ``T_i^{i-1}``, shape (7, N, 4, 4).
+
+        Models that insert extra transforms between links (the twin's deflections) use them.
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        q = check_joints(joints)
+        n = q.shape[0]
+        out = np.zeros((len(_LINKS), n, 4, 4))
+        out[:, :, 3, 3] = 1.0
+        for k, link in enumerate(_LINKS):
+            translation = np.broadcast_to(self._selectors[k] @ params, (n, 3)).copy()
+            if link.slide_axis:
+                translation += np.asarray(link.slide_axis) * q[:, link.joint, np.newaxis]
+                out[k, :, :3, :3] = link.fixed_rotation
+            elif link.joint >= 0:
+                out[k, :, :3, :3] = link.fixed_rotation @ rot_z(q[:, link.joint])
+            else:
+                out[k, :, :3, :3] = link.fixed_rotation
+            out[k, :, :3, 3] = translation
+        return out
+
+    def parameter_jacobian(self, joints) -> np.ndarray:
+        """Return d position / d params, shape (N, 3, 11); exact because the model is affine."""
+        return self.position_model(joints)[0]
+
+    def joint_jacobian(self, joints, params=None) -> np.ndarray:
+        """
+        Return the geometric Jacobian (N, 6, 6): rows vx..wz, columns the joints.
+
+        Linear rows are d position / d q (m/rad, or m/m for the boom extension); angular rows
+        the base-frame angular velocity per unit joint rate.
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        q = check_joints(joints)
+        frames = self.frames(q)
+        # Origins of every frame: cumulative sum of the rotated translations.
+        origins = np.zeros((q.shape[0], 3))
+        origin_after = []
+        for k, link in enumerate(_LINKS):
+            parent = frames.parent_rotations[k]
+            step = parent @ (self._selectors[k] @ params)
+            if link.slide_axis:
+                step = step + (parent @ np.asarray(link.slide_axis)) * q[:, link.joint, None]
+            origins = origins + step
+            origin_after.append(origins)
+        tip = origin_after[-1]
+        jac = np.zeros((q.shape[0], 6, len(JOINT_NAMES)))
+        for k, link in enumerate(_LINKS):
+            if link.joint < 0:
+                continue
+            if link.slide_axis:
+                jac[:, :3, link.joint] = frames.parent_rotations[k] @ np.asarray(link.slide_axis)
+            else:
+                # Rz(theta) turns about the z axis of the frame after the link, at its origin.
+                axis = frames.rotations[k][:, :, 2]
+                jac[:, :3, link.joint] = np.cross(axis, tip - origin_after[k])
+                jac[:, 3:, link.joint] = axis
+        return jac
+
+
+def cumulative_transforms(links) -> np.ndarray:
+    """Return the base-frame transform of every frame from the local ones, (K, N, 4, 4)."""
+    frames = np.empty_like(links)
+    frames[0] = links[0]
+    for k in range(1, len(links)):
+        frames[k] = frames[k - 1] @ links[k]
+    return frames

@@ -1,0 +1,136 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Kinematics of Appendix A, checked against an independent 4x4 product and finite differences."""
+
+from calib_ros.core.errors import ShapeError
+from calib_ros.core.kinematics import (
+    DESIGN_PARAMETERS, JOINT_LIMITS, JOINT_NAMES, PARAMETER_NAMES, RoofBolterKinematics)
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+
+def appendix_a(params, q):
+    """T_T^B written out matrix by matrix from the paper's Appendix A."""
+    a, b, c, d, e, f, g, h, x6, y6, z6 = params
+    t1, t2, d3, t4, t5, t6 = q
+    c1, s1, c2, s2 = np.cos(t1), np.sin(t1), np.cos(t2), np.sin(t2)
+    c4, s4, c5, s5, c6, s6 = np.cos(t4), np.sin(t4), np.cos(t5), np.sin(t5), np.cos(t6), np.sin(t6)
+    matrices = [
+        [[c1, -s1, 0, 0], [s1, c1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+        [[c2, -s2, 0, a], [0, 0, 1, 0], [-s2, -c2, 0, b], [0, 0, 0, 1]],
+        [[0, 0, 1, d3 + c], [0, 1, 0, d], [-1, 0, 0, 0], [0, 0, 0, 1]],
+        [[0, 0, -1, 0], [s4, c4, 0, 0], [c4, -s4, 0, 0], [0, 0, 0, 1]],
+        [[c5, -s5, 0, e], [0, 0, -1, f], [s5, c5, 0, 0], [0, 0, 0, 1]],
+        [[0, 0, 1, g], [s6, c6, 0, 0], [-c6, s6, 0, h], [0, 0, 0, 1]],
+        [[0, 0, -1, x6], [0, 1, 0, y6], [1, 0, 0, z6], [0, 0, 0, 1]],
+    ]
+    out = np.eye(4)
+    for matrix in matrices:
+        out = out @ np.array(matrix, dtype=float)
+    return out
+
+
+@pytest.fixture
+def poses():
+    rng = np.random.default_rng(7)
+    return rng.uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], size=(25, 6))
+
+
+def test_names_and_design_values():
+    assert JOINT_NAMES == ('boom_swing', 'boom_lift', 'boom_extension', 'mast_pitch',
+                           'mast_swing', 'mast_roll')
+    assert PARAMETER_NAMES == ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'x6', 'y6', 'z6')
+    assert_allclose(DESIGN_PARAMETERS * 1000,
+                    [230, 139, 2180, 0, 220, -191, 643, -220, -1385, -131, 435])
+
+
+def test_full_pose_matches_appendix_a(poses):
+    kinematics = RoofBolterKinematics()
+    rng = np.random.default_rng(1)
+    params = DESIGN_PARAMETERS + rng.normal(0, 0.05, 11)
+    transforms = kinematics.transform(poses, params)
+    for q, transform in zip(poses, transforms):
+        assert_allclose(transform, appendix_a(params, q), atol=1e-12)
+
+
+def test_zero_pose_geometry():
+    # At zero joints the boom lies along x and the mast stands vertical (tool z up).
+    transform = RoofBolterKinematics().transform(np.zeros(6))[0]
+    assert_allclose(transform[:3, 2], [0, 0, 1], atol=1e-12)
+    assert_allclose(transform[:3, 3], [3.708, -0.131, 1.495], atol=1e-12)
+
+
+def test_vectorized_over_parameter_vectors(poses):
+    kinematics = RoofBolterKinematics()
+    params = DESIGN_PARAMETERS + np.random.default_rng(2).normal(0, 0.05, (4, 11))
+    stacked = kinematics.position(poses, params)
+    assert stacked.shape == (4, len(poses), 3)
+    for m in range(4):
+        assert_allclose(stacked[m], kinematics.position(poses, params[m]), atol=1e-13)
+
+
+def test_position_is_affine_in_the_parameters(poses):
+    kinematics = RoofBolterKinematics()
+    design, offset = kinematics.position_model(poses)
+    params = DESIGN_PARAMETERS + np.random.default_rng(3).normal(0, 0.1, 11)
+    assert_allclose(design @ params + offset,
+                    [appendix_a(params, q)[:3, 3] for q in poses], atol=1e-12)
+
+
+def test_parameter_jacobian_matches_finite_differences(poses):
+    kinematics = RoofBolterKinematics()
+    jacobian = kinematics.parameter_jacobian(poses)
+    step = 1e-6
+    for j in range(11):
+        delta = np.zeros(11)
+        delta[j] = step
+        numeric = (kinematics.position(poses, DESIGN_PARAMETERS + delta)
+                   - kinematics.position(poses, DESIGN_PARAMETERS - delta)) / (2 * step)
+        assert_allclose(jacobian[:, :, j], numeric, atol=1e-8)
+
+
+def _rotation_vector(rotation):
+    """Axis-angle vector of a small rotation matrix."""
+    skew = 0.5 * (rotation - rotation.T)
+    return np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
+
+
+def test_joint_jacobian_matches_finite_differences(poses):
+    kinematics = RoofBolterKinematics()
+    params = DESIGN_PARAMETERS + np.random.default_rng(4).normal(0, 0.05, 11)
+    jacobian = kinematics.joint_jacobian(poses, params)
+    step = 1e-6
+    for j in range(6):
+        delta = np.zeros(6)
+        delta[j] = step
+        plus, minus = kinematics.transform(poses + delta, params), kinematics.transform(
+            poses - delta, params)
+        linear = (plus[:, :3, 3] - minus[:, :3, 3]) / (2 * step)
+        angular = np.array([_rotation_vector(p[:3, :3] @ m[:3, :3].T)
+                            for p, m in zip(plus, minus)]) / (2 * step)
+        assert_allclose(jacobian[:, :3, j], linear, atol=1e-7)
+        assert_allclose(jacobian[:, 3:, j], angular, atol=1e-7)
+    # The boom extension translates along the boom and does not rotate the mast end.
+    assert_allclose(jacobian[:, 3:, 2], 0.0)
+    assert_allclose(np.linalg.norm(jacobian[:, :3, 2], axis=1), 1.0)
+
+
+def test_bad_shapes_raise_with_expected_and_got():
+    kinematics = RoofBolterKinematics()
+    with pytest.raises(ShapeError, match=r'expected shape \(N, 6\), got \(4, 5\)'):
+        kinematics.position(np.zeros((4, 5)))
+    with pytest.raises(ShapeError, match=r'expected shape \(11,\) or \(M, 11\)'):
+        kinematics.position(np.zeros((1, 6)), np.zeros(8))
