@@ -1,0 +1,81 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The dataset CSV contract: round trip, and every bad file refused by line and column."""
+
+from calib_ros.core.dataset import Dataset, read_csv
+from calib_ros.core.errors import DatasetError
+import numpy as np
+from numpy.testing import assert_array_equal
+import pytest
+
+HEADER = 'stamp,boom_swing,boom_lift,boom_extension,mast_pitch,mast_swing,mast_roll,x,y,z'
+GOOD_ROW = '12.0,0.1,-0.2,0.5,0.1,0.0,0.05,3.7,-0.1,1.5'
+
+
+def _write(tmp_path, *lines):
+    path = tmp_path / 'data.csv'
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return path
+
+
+def test_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(0)
+    dataset = Dataset(np.arange(5) * 0.1, rng.normal(0, 0.3, (5, 6)), rng.normal(2, 1, (5, 3)))
+    dataset.to_csv(tmp_path / 'd.csv')
+    assert (tmp_path / 'd.csv').read_text(encoding='utf-8').splitlines()[0] == HEADER
+    again = read_csv(tmp_path / 'd.csv')
+    for name in ('stamps', 'joints', 'positions'):
+        assert_array_equal(getattr(again, name), getattr(dataset, name))
+    assert again.fingerprint() == dataset.fingerprint()
+
+
+def test_repeated_poses_and_blank_lines_are_fine(tmp_path):
+    dataset = read_csv(_write(tmp_path, HEADER, GOOD_ROW, '', GOOD_ROW))
+    assert len(dataset) == 2
+
+
+@pytest.mark.parametrize('lines, message', [
+    ([], 'empty file'),
+    ([HEADER], 'no samples after the header'),
+    ([HEADER.replace(',z', '')], r"bad header \(missing \['z'\]\)"),
+    ([HEADER + ',w'], r"bad header \(unexpected \['w'\]\)"),
+    ([HEADER.replace('x,y,z', 'y,x,z')], 'columns out of order'),
+    ([HEADER, GOOD_ROW + ',1.0'], r'data.csv:2: expected 10 columns, got 11'),
+    ([HEADER, GOOD_ROW, GOOD_ROW.replace('0.5', 'nan')],
+     r'data.csv:3, column boom_extension: value nan is not finite'),
+    ([HEADER, GOOD_ROW.replace('3.7', '3700.0')],
+     r'data.csv:2, column x: value 3700.0 looks like millimetres'),
+    ([HEADER, GOOD_ROW.replace('0.5', '500.0')],
+     r'data.csv:2, column boom_extension: value 500.0 looks like millimetres'),
+    ([HEADER, GOOD_ROW.replace('-0.2', '-20.0')],
+     r'data.csv:2, column boom_lift: value -20.0 looks like degrees'),
+    ([HEADER, GOOD_ROW.replace('12.0', 'noon')], r"data.csv:2, column stamp: 'noon' is not"),
+    ([HEADER, GOOD_ROW.replace('12.0', 'inf')], r'data.csv:2, column stamp: value inf'),
+])
+def test_bad_files_are_refused_by_line_and_column(tmp_path, lines, message):
+    path = tmp_path / 'data.csv'
+    path.write_text('\n'.join(lines), encoding='utf-8')
+    with pytest.raises(DatasetError, match=message):
+        read_csv(path)
+
+
+def test_missing_file_is_a_dataset_error(tmp_path):
+    with pytest.raises(DatasetError, match='cannot read'):
+        read_csv(tmp_path / 'absent.csv')
+
+
+def test_shapes_are_checked():
+    with pytest.raises(DatasetError, match=r'joints: expected shape \(3, 6\), got \(3, 5\)'):
+        Dataset(np.zeros(3), np.zeros((3, 5)), np.zeros((3, 3)))

@@ -1,0 +1,120 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The digital twin: its errors are in the paper's range and its floor is what it claims."""
+
+import dataclasses
+from pathlib import Path
+
+from calib_ros.core.errors import ConfigError
+from calib_ros.core.kinematics import RoofBolterKinematics
+from calib_ros.core.metrics import error_metrics
+from calib_ros.core.twin import (
+    error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin, TwinConfig)
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+DEFAULT_YAML = Path(__file__).resolve().parents[1] / 'calib_ros' / 'data' / 'twin_default.yaml'
+
+
+def test_default_yaml_documents_the_defaults():
+    assert TwinConfig.from_yaml(DEFAULT_YAML) == TwinConfig()
+
+
+def test_protocol_counts_and_sample_split():
+    experiment = RoofBolterTwin().experiment()
+    samples = experiment.all_samples
+    assert len(samples.stamps) == 480
+    assert sorted(np.bincount(samples.pose_index)) == [6] * 80
+    assert len(experiment.train.stamps) == 300 and len(experiment.test.stamps) == 60
+    assert experiment.split == 'sample'
+    # Stamps are unique, so train and test samples are disjoint.
+    assert not set(experiment.train.stamps) & set(experiment.test.stamps)
+
+
+def test_pose_split_holds_out_whole_poses():
+    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+    train_poses, test_poses = set(experiment.train.pose_index), set(experiment.test.pose_index)
+    assert len(train_poses) == 50 and len(test_poses) == 10
+    assert not train_poses & test_poses
+
+
+def test_errors_before_calibration_are_in_the_papers_range():
+    twin = RoofBolterTwin()
+    samples = twin.acquire()
+    nominal = RoofBolterKinematics().position(samples.readings)
+    metrics = error_metrics((samples.measured - nominal) * 1000)
+    # Paper, Table 4: RMSE 74 / 32 / 65 mm, MAXE 115 / 49 / 101 mm.
+    assert all(10 <= rmse <= 100 for rmse in metrics['rmse']), metrics
+    assert 80 <= max(metrics['maxe']) <= 150, metrics
+
+
+def test_floor_is_backlash_and_noise_only():
+    config = TwinConfig()
+    samples = RoofBolterTwin(config).acquire()
+    floor = error_metrics(error_floor(samples) * 1000)
+    assert all(0.5 < rmse < 5.0 for rmse in floor['rmse']), floor
+    quiet = dataclasses.replace(config, backlash=(0.0,) * 6, tracker_noise_std=0.0)
+    assert_allclose(error_floor(RoofBolterTwin(quiet).acquire()), 0.0, atol=1e-12)
+
+
+def test_tracker_noise_has_the_configured_spread():
+    config = dataclasses.replace(TwinConfig(), backlash=(0.0,) * 6, tracker_noise_std=1e-4)
+    floor = error_floor(RoofBolterTwin(config).acquire())
+    assert_allclose(floor.std(axis=0), 1e-4, rtol=0.15)
+
+
+def test_gravity_sag_grows_with_the_boom_extension():
+    twin = RoofBolterTwin()
+    weightless = RoofBolterTwin(TwinConfig(mast_mass=1e-9, boom_mass=1e-9))
+    poses = np.zeros((2, 6))
+    poses[:, 2] = [0.1, 0.9]
+    sag = twin.mast_end(poses)[:, 2] - weightless.mast_end(poses)[:, 2]
+    assert sag[0] < 0 and sag[1] < sag[0], sag
+
+
+def test_geometry_defaults_to_table1_and_random_is_seeded():
+    assert_allclose(RoofBolterTwin().true_parameters, PAPER_TABLE1_PARAMETERS)
+    first = RoofBolterTwin(TwinConfig(geometry='random', seed=3)).true_parameters
+    again = RoofBolterTwin(TwinConfig(geometry='random', seed=3)).true_parameters
+    other = RoofBolterTwin(TwinConfig(geometry='random', seed=4)).true_parameters
+    assert_allclose(first, again)
+    assert not np.allclose(first, other)
+
+
+def test_same_seed_same_campaign():
+    first, second = RoofBolterTwin().acquire(), RoofBolterTwin().acquire()
+    assert np.array_equal(first.measured, second.measured)
+    assert np.array_equal(first.readings, second.readings)
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'split': 'random'}, "split: expected 'sample' or 'pose'"),
+    ({'sensor_scale': (1.0, 1.0)}, 'sensor_scale: expected 6 finite values'),
+    ({'n_train': 400, 'n_test': 100}, 'exceeds the 480 samples'),
+    ({'mast_mass': -1.0}, 'mast_mass: expected a positive number'),
+    ({'workspace': ((-2.0, 2.0),) * 6}, 'within the joint limits'),
+    ({'split': 'pose', 'n_train': 301}, 'multiples of repeats'),
+])
+def test_invalid_config_is_refused_by_name(change, message):
+    with pytest.raises(ConfigError, match=message):
+        dataclasses.replace(TwinConfig(), **change)
+
+
+def test_yaml_with_unknown_key_is_refused(tmp_path):
+    path = tmp_path / 'twin.yaml'
+    path.write_text('seed: 1\nmast_weight: 2000\n', encoding='utf-8')
+    with pytest.raises(ConfigError, match=r"unknown keys \['mast_weight'\]"):
+        TwinConfig.from_yaml(path)
