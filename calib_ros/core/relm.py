@@ -1,0 +1,149 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Regularized extreme learning machine (RELM, section 4 of the ELGA-RELM paper).
+
+A single hidden layer with random, fixed input weights and biases; only the output weights
+``beta`` are learned, in closed form (Eq. 9-11):
+
+* ``L <= N``: ``beta = (H^T H + alpha I)^-1 H^T T``  (Eq. 10)
+* ``L > N``:  ``beta = H^T (H H^T + alpha I)^-1 T``   (Eq. 11)
+
+``alpha`` is the paper's λ; ``alpha = 0`` gives the plain ELM (Moore-Penrose solution). Inputs
+are standardized with the training statistics: raw positions in metres or millimetres would
+saturate the sigmoid.
+"""
+
+import numbers
+
+import numpy as np
+import scipy.linalg
+from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.utils import check_random_state
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+ACTIVATIONS = ('sigmoid', 'tanh', 'gaussian', 'rbf')
+
+
+def hidden_activation(name, z, gaussian_mean=0.0):
+    """Apply activation ``name`` to the hidden pre-activations ``z``."""
+    if name == 'sigmoid':
+        # exp of a negative argument never overflows; this form is exact for both signs.
+        return 0.5 * (1.0 + np.tanh(0.5 * z))
+    if name == 'tanh':
+        return np.tanh(z)
+    if name == 'gaussian':
+        return np.exp(-0.5 * (z - gaussian_mean) ** 2)
+    raise ValueError(f'activation: expected one of {ACTIVATIONS}, got {name!r}')
+
+
+class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
+    """
+    Regularized extreme learning machine regressor.
+
+    Parameters
+    ----------
+    n_hidden : int, default=140
+        Number of hidden nodes L.
+    alpha : float, default=1.0
+        Regularization strength λ of Eq. 9; 0 gives the plain ELM.
+    activation : {'sigmoid', 'tanh', 'gaussian', 'rbf'}, default='sigmoid'
+        Hidden-node function. 'gaussian' is ``exp(-(z - gaussian_mean)**2 / 2)`` of the
+        projection ``z = w.x + b`` (the paper's Gaussian(mean, 1)); 'rbf' is
+        ``exp(-gamma_j * ||x - c_j||**2)`` around random centres.
+    gaussian_mean : float, default=0.0
+        Mean of the 'gaussian' activation; ignored by the others.
+    random_state : int, RandomState instance or None, default=None
+        Draws the input weights and biases (uniform in [-1, 1] and [0, 1]).
+
+    Attributes
+    ----------
+    input_mean_, input_scale_ : ndarray of shape (n_features,)
+        Standardization of the inputs, from the training data.
+    input_weights_ : ndarray of shape (n_features, n_hidden)
+        Random input weights (for 'rbf': the centres, one column per node).
+    biases_ : ndarray of shape (n_hidden,)
+        Random biases (for 'rbf': the widths gamma).
+    beta_ : ndarray of shape (n_hidden, n_outputs) or (n_hidden,)
+        Output weights.
+    n_features_in_ : int
+        Number of input features.
+
+    """
+
+    def __init__(self, n_hidden=140, alpha=1.0, activation='sigmoid', gaussian_mean=0.0,
+                 random_state=None):
+        self.n_hidden = n_hidden
+        self.alpha = alpha
+        self.activation = activation
+        self.gaussian_mean = gaussian_mean
+        self.random_state = random_state
+
+    def _check_params(self):
+        if (not isinstance(self.n_hidden, numbers.Integral) or isinstance(self.n_hidden, bool)
+                or self.n_hidden < 1):
+            raise ValueError(f'n_hidden: expected a positive integer, got {self.n_hidden!r}')
+        if not isinstance(self.alpha, numbers.Real) or not self.alpha >= 0:
+            raise ValueError(f'alpha: expected a number >= 0, got {self.alpha!r}')
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f'activation: expected one of {ACTIVATIONS}, '
+                             f'got {self.activation!r}')
+
+    def _hidden(self, X):
+        Z = (X - self.input_mean_) / self.input_scale_
+        if self.activation == 'rbf':
+            distance2 = (np.einsum('ij,ij->i', Z, Z)[:, None]
+                         - 2.0 * Z @ self.input_weights_
+                         + np.einsum('ij,ij->j', self.input_weights_, self.input_weights_))
+            return np.exp(-self.biases_ * np.maximum(distance2, 0.0))
+        return hidden_activation(self.activation, Z @ self.input_weights_ + self.biases_,
+                                 self.gaussian_mean)
+
+    def fit(self, X, y):
+        """Draw the hidden layer and solve for the output weights; return ``self``."""
+        self._check_params()
+        X, y = validate_data(self, X, y, multi_output=True, y_numeric=True,
+                             dtype=np.float64)
+        rng = check_random_state(self.random_state)
+        self.input_mean_ = X.mean(axis=0)
+        scale = X.std(axis=0)
+        self.input_scale_ = np.where(scale > 0, scale, 1.0)
+        n_features = X.shape[1]
+        self.input_weights_ = rng.uniform(-1.0, 1.0, size=(n_features, self.n_hidden))
+        self.biases_ = rng.uniform(0.0, 1.0, size=self.n_hidden)
+        H = self._hidden(X)
+        n_samples = H.shape[0]
+        if self.alpha == 0:
+            self.beta_ = scipy.linalg.lstsq(H, y)[0]
+        elif self.n_hidden <= n_samples:
+            gram = H.T @ H
+            gram[np.diag_indices_from(gram)] += self.alpha
+            self.beta_ = scipy.linalg.solve(gram, H.T @ y, assume_a='pos')
+        else:
+            gram = H @ H.T
+            gram[np.diag_indices_from(gram)] += self.alpha
+            self.beta_ = H.T @ scipy.linalg.solve(gram, y, assume_a='pos')
+        return self
+
+    def predict(self, X):
+        """Predict the targets for ``X``."""
+        check_is_fitted(self, 'beta_')
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        return self._hidden(X) @ self.beta_
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
