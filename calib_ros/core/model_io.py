@@ -1,0 +1,120 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The model file: versioned JSON, never pickle, written atomically.
+
+Top-level keys: ``format`` ("calib_ros-model"), ``version``, ``method``, ``robot``,
+``joint_names``, ``units``, ``created`` (ISO 8601 UTC; ``SOURCE_DATE_EPOCH`` fixes it so the
+same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 fingerprint of
+the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
+method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
+"""
+
+import datetime
+import json
+import os
+from pathlib import Path
+
+from calib_ros.core.dataset import atomic_write_text
+from calib_ros.core.errors import ModelFileError
+from calib_ros.core.kinematics import RoofBolterKinematics
+from calib_ros.core.methods import METHOD_CLASSES
+
+FORMAT = 'calib_ros-model'
+VERSION = 1
+SUPPORTED_VERSIONS = (1,)
+UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
+
+
+def creation_time() -> str:
+    """Now in UTC, or ``SOURCE_DATE_EPOCH`` when set (reproducible builds convention)."""
+    epoch = os.environ.get('SOURCE_DATE_EPOCH')
+    if epoch is not None:
+        stamp = datetime.datetime.fromtimestamp(int(epoch), tz=datetime.timezone.utc)
+    else:
+        stamp = datetime.datetime.now(tz=datetime.timezone.utc).replace(microsecond=0)
+    return stamp.isoformat().replace('+00:00', 'Z')
+
+
+def model_document(model, dataset, training_metrics: dict) -> dict:
+    """Return the whole model file content for a fitted ``model`` trained on ``dataset``."""
+    return {
+        'format': FORMAT,
+        'version': VERSION,
+        'method': model.method,
+        'robot': model.kinematics.name,
+        'joint_names': list(model.kinematics.joint_names),
+        'units': UNITS,
+        'created': creation_time(),
+        'data': {'n': len(dataset), 'sha256': dataset.fingerprint()},
+        'training': training_metrics,
+        'model': model.to_dict(),
+    }
+
+
+def dumps(document: dict) -> str:
+    """Serialize deterministically: sorted keys, shortest round-trip floats."""
+    return json.dumps(document, sort_keys=True, indent=1, allow_nan=False) + '\n'
+
+
+def save_model(document: dict, path) -> None:
+    """Write the model file atomically (temporary file, fsync, rename)."""
+    atomic_write_text(path, dumps(document))
+
+
+def read_document(path) -> dict:
+    """Read and check the envelope of a model file; ModelFileError says what is wrong."""
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text(encoding='utf-8'))
+    except OSError as err:
+        raise ModelFileError(f'{path}: cannot read the model file: {err}') from err
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ModelFileError(f'{path}: not a JSON model file: {err}') from err
+    if not isinstance(document, dict) or document.get('format') != FORMAT:
+        raise ModelFileError(f'{path}: not a calib_ros model file (expected "format": '
+                             f'"{FORMAT}")')
+    version = document.get('version')
+    if version not in SUPPORTED_VERSIONS:
+        raise ModelFileError(f'{path}: model file version {version!r} is not supported; this '
+                             f'calib_ros reads versions {list(SUPPORTED_VERSIONS)}')
+    for key in ('method', 'robot', 'joint_names', 'model'):
+        if key not in document:
+            raise ModelFileError(f'{path}: malformed model file: missing "{key}"')
+    return document
+
+
+def load_model(path, kinematics=None):
+    """
+    Load a fitted calibration method from a model file.
+
+    Raises ModelFileError for an unknown version or method, a malformed file, or a model of
+    another robot than ``kinematics`` (default: the roof bolter).
+    """
+    kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+    document = read_document(path)
+    method = document['method']
+    if method not in METHOD_CLASSES:
+        raise ModelFileError(f'{path}: unknown method {method!r}; known: '
+                             f'{sorted(METHOD_CLASSES)}')
+    if document['robot'] != kinematics.name or \
+            list(document['joint_names']) != list(kinematics.joint_names):
+        raise ModelFileError(f'{path}: the model is for robot {document["robot"]!r} with joints '
+                             f'{document["joint_names"]}, expected {kinematics.name!r} with '
+                             f'{list(kinematics.joint_names)}')
+    try:
+        return METHOD_CLASSES[method].from_dict(document['model'], method, kinematics)
+    except ModelFileError as err:
+        raise ModelFileError(f'{path}: {err}') from err
