@@ -1,0 +1,304 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Command-line interface: ``python -m calib_ros <command>``.
+
+Commands: ``simulate`` (twin -> train.csv, test.csv), ``calibrate`` (CSV -> model file),
+``evaluate`` (model + CSV -> errors before and after), ``experiment`` (the paper's tables on
+the twin). Interfaces are SI; printed reports are in millimetres. Errors of the user's making
+(bad files, bad settings) print one line naming the problem and exit with status 2.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+
+from calib_ros.core import experiments
+from calib_ros.core.dataset import read_csv
+from calib_ros.core.errors import CalibRosError
+from calib_ros.core.methods import make_method, METHODS
+from calib_ros.core.metrics import AXES, error_metrics, evaluation, MM
+from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
+import numpy as np
+
+TABLES = ('4', '5', '3', '7', '2', 'fig5')
+
+
+def _twin_config(args) -> TwinConfig:
+    config = TwinConfig.from_yaml(args.config) if args.config else TwinConfig()
+    overrides = {}
+    if args.seed is not None:
+        overrides['seed'] = args.seed
+    if getattr(args, 'split', None):
+        overrides['split'] = args.split
+    return TwinConfig.from_mapping({**vars(config), **overrides}) if overrides else config
+
+
+def format_table(headers, rows) -> str:
+    """Format a plain-text table: one header line, a rule, the rows; numbers to 2 decimals."""
+    cells = [[f'{value:.2f}' if isinstance(value, float) else str(value) for value in row]
+             for row in rows]
+    widths = [max(len(str(h)), *(len(row[i]) for row in cells)) for i, h in enumerate(headers)]
+    lines = ['  '.join(str(h).rjust(w) if i else str(h).ljust(w)
+                       for i, (h, w) in enumerate(zip(headers, widths)))]
+    lines.append('  '.join('-' * w for w in widths))
+    for row in cells:
+        lines.append('  '.join(c.rjust(w) if i else c.ljust(w)
+                               for i, (c, w) in enumerate(zip(row, widths))))
+    return '\n'.join(lines)
+
+
+def _metric_headers():
+    return ['', *(f'{m} {a}' for m in ('RMSE', 'MAE', 'MAXE') for a in AXES), 'RMSE total']
+
+
+def _metric_row(label, metrics):
+    return [label, *metrics['rmse'], *metrics['mae'], *metrics['maxe'], metrics['rmse_total']]
+
+
+def cmd_simulate(args) -> int:
+    config = _twin_config(args)
+    twin = RoofBolterTwin(config)
+    experiment = twin.experiment()
+    out = Path(args.out)
+    experiment.train.to_dataset().to_csv(out / 'train.csv')
+    experiment.test.to_dataset().to_csv(out / 'test.csv')
+    summary = {'split': experiment.split, 'seed': config.seed, 'units': 'mm',
+               'n_train': len(experiment.train.stamps), 'n_test': len(experiment.test.stamps)}
+    for name, part in (('train', experiment.train), ('test', experiment.test)):
+        nominal = twin.kinematics.position(part.readings)
+        summary[name] = {'before': error_metrics((part.measured - nominal) * MM),
+                         'floor': error_metrics(error_floor(part) * MM)}
+    (out / 'simulation.json').write_text(json.dumps(summary, indent=1) + '\n', encoding='utf-8')
+    print(f'wrote {out / "train.csv"} ({summary["n_train"]} samples) and {out / "test.csv"} '
+          f'({summary["n_test"]} samples), split by {experiment.split}; seed {config.seed}')
+    print(format_table(_metric_headers(), [
+        _metric_row('test, design model (mm)', summary['test']['before']),
+        _metric_row('test, irreducible floor (mm)', summary['test']['floor'])]))
+    return 0
+
+
+def _method_settings(args) -> dict:
+    settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
+                'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}
+    if args.method == 'elga-relm':
+        settings.update(n_hidden=args.hidden_nodes, alpha=args.reg_lambda,
+                        activation=args.activation, relm_inputs=args.relm_inputs)
+    return settings
+
+
+def cmd_calibrate(args) -> int:
+    dataset = read_csv(args.data)
+    model = make_method(args.method, **_method_settings(args))
+    model.fit(dataset.joints, dataset.positions)
+    nominal = model.kinematics.position(dataset.joints)
+    training = evaluation(dataset.positions - nominal,
+                          dataset.positions - model.predict(dataset.joints))
+    save_model(model_document(model, dataset, training), args.out)
+    names = model.kinematics.parameter_names
+    delta = (model.params_ - model.kinematics.design_parameters) * MM
+    print(f'{args.method}: {len(dataset)} training samples, seed {model.seed}, '
+          f'ELGA training RMSE {model.elga_result_.fun * MM:.2f} mm -> {args.out}')
+    print('identified corrections (mm): ' + ', '.join(
+        f'Δ{name} {value:+.0f}' for name, value in zip(names, delta) if name in model.identified))
+    print(format_table(_metric_headers(), [
+        _metric_row('training, before (mm)', training['before']),
+        _metric_row('training, after (mm)', training['after'])]))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    model = load_model(args.model)
+    dataset = read_csv(args.data)
+    nominal = model.kinematics.position(dataset.joints)
+    report = evaluation(dataset.positions - nominal,
+                        dataset.positions - model.predict(dataset.joints))
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(f'{model.method} model {args.model} on {args.data} ({report["n"]} samples)')
+    print(format_table(_metric_headers(), [
+        _metric_row('before (design model, mm)', report['before']),
+        _metric_row('after (calibrated, mm)', report['after']),
+        ['reduction (%)', *report['reduction_pct']['rmse'], *report['reduction_pct']['mae'],
+         *report['reduction_pct']['maxe'], '']]))
+    return 0
+
+
+def _print_table4(result):
+    rows = result['rows']
+    print(f'Table 4 - test-set errors, split by {result["split"]} '
+          f'({result["n_train"]} train / {result["n_test"]} test samples, seed {result["seed"]})')
+    print(format_table(_metric_headers(), [
+        _metric_row('Before calibration (mm)', rows['before']),
+        _metric_row('After ELGA (mm)', rows['elga']),
+        _metric_row('After ELGA-RELM (mm)', rows['elga-relm']),
+        ['After ELGA-RELM (%)', *result['reduction_pct']['rmse'], *result['reduction_pct']['mae'],
+         *result['reduction_pct']['maxe'], ''],
+        _metric_row('Twin floor (mm)', rows['floor'])]))
+    ratio = np.asarray(rows['elga-relm']['rmse']) / np.asarray(rows['floor']['rmse'])
+    print('ELGA-RELM test RMSE / irreducible floor per axis: '
+          + ', '.join(f'{a} {r:.2f}x' for a, r in zip(AXES, ratio)))
+    print('identified corrections (mm): ' + ', '.join(
+        f'Δ{n} {v:+.0f}' for n, v in zip('abcdefgh', result['identified_mm'])))
+
+
+def _print_table5(result):
+    print(f'Table 5 - BP (MLPRegressor) vs ELM vs RELM on the ELGA residuals '
+          f'(mean of {result["repeats"]} runs; times in ms, RMSE total in mm)')
+    headers = ['nodes', *(f'{k} {n}' for k in ('fit ms', 'predict ms', 'train RMSE', 'test RMSE')
+                          for n in ('BP', 'ELM', 'RELM'))]
+    rows = []
+    for row in result['rows']:
+        rows.append([row['nodes'],
+                     *(row[n]['fit_s'] * 1e3 for n in ('BP', 'ELM', 'RELM')),
+                     *(row[n]['predict_s'] * 1e3 for n in ('BP', 'ELM', 'RELM')),
+                     *(row[n]['train_rmse'] for n in ('BP', 'ELM', 'RELM')),
+                     *(row[n]['test_rmse'] for n in ('BP', 'ELM', 'RELM'))])
+    print(format_table(headers, rows))
+
+
+def _print_table3(result):
+    print(f'Table 3 - overfitting counts out of {result["repeats"]} runs (a run overfits when '
+          f'its test RMSE exceeds the ELGA model alone, {result["baseline_test_rmse"]:.2f} mm)')
+    rows = [['No regularization', *(f'{r["no_regularization"]}/{result["repeats"]}'
+                                    for r in result['rows'])],
+            ['Regularization', *(f'{r["regularization"]}/{result["repeats"]}'
+                                 for r in result['rows'])]]
+    print(format_table(['hidden nodes', *(r['nodes'] for r in result['rows'])], rows))
+
+
+def _print_figure7(result):
+    print(f'Fig. 7 - hidden nodes vs RMS_MAXE (Eq. 13, test set) and fit time '
+          f'(mean of {result["repeats"]} runs)')
+    print(format_table(['nodes', 'RMS_MAXE mm', 'fit ms'],
+                       [[r['nodes'], r['rms_maxe'], r['fit_s'] * 1e3] for r in result['rows']]))
+
+
+def _print_table2(result):
+    print(f'Table 2 - activation functions, 140 nodes (mean of {result["repeats"]} runs)')
+    print(format_table(['activation', 'fit ms', 'train RMSE', 'RMSE x', 'RMSE y', 'RMSE z',
+                        'test RMSE'],
+                       [[r['activation'], r['fit_s'] * 1e3, r['train_rmse'],
+                         *r['train_rmse_axes'], r['test_rmse']] for r in result['rows']]))
+
+
+def _print_figure5(result):
+    print(f'Fig. 5 - GA variants, 50 generations ({result["repeats"]} runs each; fitness '
+          f'J = 100 mm - RMSE)')
+    rows = []
+    for r in result['rows']:
+        curve = r['median_run']['optimal']
+        marks = [curve[i] for i in (0, 9, 24, len(curve) - 1)]
+        rows.append([r['variant'], r['pop_size'], r['final_fitness_mean'],
+                     r['final_fitness_best'], r['final_fitness_worst'], r['time_s'] * 1e3,
+                     *marks])
+    print(format_table(['variant', 'pop', 'final J mean', 'best', 'worst', 'ms/run',
+                        'J gen 1', 'J gen 10', 'J gen 25', 'J gen 50'], rows))
+
+
+def cmd_experiment(args) -> int:
+    config = _twin_config(args)
+    wanted = TABLES if args.tables == 'all' else tuple(t.strip() for t in args.tables.split(','))
+    unknown = [t for t in wanted if t not in TABLES]
+    if unknown:
+        raise CalibRosError(f'--tables: unknown {unknown}; choose from {",".join(TABLES)} or all')
+    runners = {
+        '4': (experiments.table4, _print_table4, {}),
+        '5': (experiments.table5, _print_table5, {'repeats': args.repeats or 5}),
+        '3': (experiments.table3, _print_table3, {'repeats': args.repeats or 30}),
+        '7': (experiments.figure7, _print_figure7, {'repeats': args.repeats or 20}),
+        '2': (experiments.table2, _print_table2, {'repeats': args.repeats or 20}),
+        'fig5': (experiments.figure5, _print_figure5, {'repeats': args.repeats or 30}),
+    }
+    results = {}
+    for table in wanted:
+        run, show, kwargs = runners[table]
+        results[table] = run(config, **kwargs)
+        if not args.json:
+            show(results[table])
+            print()
+    if args.json:
+        print(json.dumps(results))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='python -m calib_ros',
+        description='Calibrate heavy-duty arms from laser-tracker measurements (SI units in, '
+                    'millimetres in reports).')
+    commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    def twin_options(command):
+        command.add_argument('--seed', type=int, default=None, help='twin seed (default 0)')
+        command.add_argument('--config',
+                             help='twin YAML file (see calib_ros/data/twin_default.yaml)')
+        command.add_argument('--split', choices=('sample', 'pose'),
+                             help='test samples drawn at random, or whole poses held out')
+
+    simulate = commands.add_parser('simulate', help='run the protocol on the digital twin')
+    simulate.add_argument('--out', required=True, help='directory for train.csv and test.csv')
+    twin_options(simulate)
+    simulate.set_defaults(run=cmd_simulate)
+
+    calibrate = commands.add_parser('calibrate', help='fit a calibration model')
+    calibrate.add_argument('--data', required=True, help='training CSV')
+    calibrate.add_argument('--out', required=True, help='model file to write (JSON)')
+    calibrate.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
+    calibrate.add_argument('--seed', type=int, default=None,
+                           help='seed of every random stage (default: drawn and recorded)')
+    calibrate.add_argument('--pop-size', type=int, default=30, help='ELGA population')
+    calibrate.add_argument('--generations', type=int, default=50, help='ELGA iterations')
+    calibrate.add_argument('--error-limit', type=float, default=100.0,
+                           help='ELGA error limit, mm (fitness = limit - RMSE)')
+    calibrate.add_argument('--resolution', type=float, default=1.0,
+                           help='ELGA coding resolution, mm')
+    calibrate.add_argument('--hidden-nodes', type=int, default=140, help='RELM hidden nodes')
+    calibrate.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
+                           help='RELM regularization λ (0 = plain ELM)')
+    calibrate.add_argument('--activation', default='sigmoid',
+                           choices=('sigmoid', 'tanh', 'gaussian', 'rbf'))
+    calibrate.add_argument('--relm-inputs', default='position',
+                           choices=('position', 'position+joints'))
+    calibrate.set_defaults(run=cmd_calibrate)
+
+    evaluate = commands.add_parser('evaluate', help='errors of a model on a dataset')
+    evaluate.add_argument('--model', required=True)
+    evaluate.add_argument('--data', required=True)
+    evaluate.add_argument('--json', action='store_true', help='print one JSON object')
+    evaluate.set_defaults(run=cmd_evaluate)
+
+    experiment = commands.add_parser('experiment', help="the paper's experiments on the twin")
+    twin_options(experiment)
+    experiment.add_argument('--tables', default='4',
+                            help=f'comma-separated from {",".join(TABLES)}, or all (default 4)')
+    experiment.add_argument('--repeats', type=int, default=None,
+                            help='runs per configuration (default: as the paper, 5 for Table 5)')
+    experiment.add_argument('--json', action='store_true', help='print one JSON object')
+    experiment.set_defaults(run=cmd_experiment)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the CLI; return the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except CalibRosError as err:
+        print(f'calib_ros {args.command}: error: {err}', file=sys.stderr)
+        return 2

@@ -1,0 +1,48 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The numerical core and the CLI import no ROS: they run where rclpy is absent."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PROBE = r"""
+import importlib, pkgutil, sys
+
+class NoRos:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in {'rclpy', 'rosidl_runtime_py', 'std_msgs', 'sensor_msgs',
+                                  'geometry_msgs', 'std_srvs', 'diagnostic_msgs'}:
+            raise ImportError(f'{name} is blocked: the core must not import ROS')
+        return None
+
+sys.meta_path.insert(0, NoRos())
+import calib_ros.core
+for module in pkgutil.walk_packages(calib_ros.core.__path__, 'calib_ros.core.'):
+    importlib.import_module(module.name)
+import calib_ros.cli
+assert 'rclpy' not in sys.modules
+print('ok', len(list(pkgutil.walk_packages(calib_ros.core.__path__))))
+"""
+
+
+def test_core_imports_without_ros():
+    result = subprocess.run([sys.executable, '-c', PROBE], cwd=ROOT, capture_output=True,
+                            text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith('ok ')
+    assert int(result.stdout.split()[1]) >= 9

@@ -1,0 +1,69 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The paper's experiments on the twin reproduce its qualitative findings (few repeats)."""
+
+from calib_ros.core import experiments
+import numpy as np
+import pytest
+
+
+def test_table4_reports_every_row_and_reads_against_the_floor():
+    result = experiments.table4()
+    rows = result['rows']
+    assert set(rows) == {'before', 'elga', 'elga-relm', 'floor'}
+    totals = [rows[k]['rmse_total'] for k in ('before', 'elga', 'elga-relm', 'floor')]
+    assert totals == sorted(totals, reverse=True), totals
+    assert min(result['reduction_pct']['rmse']) >= 78.0
+
+
+def test_table3_regularization_prevents_overfitting():
+    result = experiments.table3(repeats=5, nodes=(50, 300))
+    by_nodes = {row['nodes']: row for row in result['rows']}
+    assert by_nodes[300]['no_regularization'] >= 4
+    assert all(row['regularization'] == 0 for row in result['rows'])
+
+
+def test_table5_relm_generalizes_better_than_elm_and_fits_faster_than_bp():
+    result = experiments.table5(repeats=1, nodes=(180,))
+    row = result['rows'][0]
+    assert row['RELM']['test_rmse'] < row['ELM']['test_rmse']
+    assert row['RELM']['fit_s'] < row['BP']['fit_s']
+
+
+def test_figure7_and_table2_shapes():
+    figure = experiments.figure7(repeats=2, nodes=(10, 140))
+    assert [row['nodes'] for row in figure['rows']] == [10, 140]
+    assert all(np.isfinite(row['rms_maxe']) and row['rms_maxe'] > 0 for row in figure['rows'])
+    table = experiments.table2(repeats=2)
+    labels = [row['activation'] for row in table['rows']]
+    assert labels == ['Gaussian (0,1)', 'Gaussian (2,1)', 'Radial basis', 'Tanh', 'Sigmoid']
+    assert all(len(row['train_rmse_axes']) == 3 for row in table['rows'])
+
+
+def test_figure5_elitism_and_elga_improve_on_the_plain_ga():
+    result = experiments.figure5(repeats=6)
+    rows = {(row['variant'], row['pop_size']): row for row in result['rows']}
+    plain = rows[('GA, no elitism', 30)]
+    elga = rows[('ELGA', 30)]
+    assert elga['final_fitness_mean'] > plain['final_fitness_mean']
+    assert rows[('ELGA', 1000)]['final_fitness_mean'] >= elga['final_fitness_mean']
+    curve = elga['median_run']['optimal']
+    assert curve == sorted(curve)
+    assert len(curve) == 50
+
+
+@pytest.mark.parametrize('split', ['sample', 'pose'])
+def test_experiments_name_their_split(split):
+    assert experiments.table4(split=split)['split'] == split
