@@ -1,0 +1,51 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Shared helpers of the benchmarks: the paper's problem on the twin and a timer."""
+
+import statistics
+import time
+
+from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+
+
+def paper_problem(seed=0):
+    """Return the twin, its 300/60 experiment and the ELGA objective on the training set."""
+    twin = RoofBolterTwin(TwinConfig(seed=seed))
+    experiment = twin.experiment()
+    train = experiment.train
+    objective = GeometricObjective(twin.kinematics, train.readings, train.measured)
+    return twin, experiment, objective
+
+
+def residual_problem(seed=0):
+    """Return ELGA-calibrated positions and residuals (train and test) for the RELM benches."""
+    _, experiment, _ = paper_problem(seed)
+    train, test = experiment.train, experiment.test
+    elga = ElgaRelmCalibration(use_relm=False, seed=seed).fit(train.readings, train.measured)
+    p_train, p_test = elga.predict_geometric(train.readings), elga.predict_geometric(
+        test.readings)
+    return p_train, train.measured - p_train, p_test, test.measured - p_test
+
+
+def median_seconds(function, repeats):
+    """Run ``function`` once to warm up, then ``repeats`` times; return the median time."""
+    function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)

@@ -1,0 +1,36 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The benchmark scripts run and print their verdicts (their timings are not asserted)."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / 'bench'
+
+
+@pytest.mark.parametrize('script, arguments, expected', [
+    ('bench_elga.py', ['--repeats', '1'], ['ELGA 30 x 50 (ours)', 'DEAP / ours', 'target >= 5x']),
+    ('bench_relm.py', ['--repeats', '2', '--twins', '1'],
+     ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
+])
+def test_bench_script_runs(script, arguments, expected):
+    result = subprocess.run([sys.executable, str(BENCH / script), *arguments], cwd=BENCH,
+                            capture_output=True, text=True, check=False, timeout=300)
+    assert result.returncode == 0, result.stderr
+    for text in expected:
+        assert text in result.stdout
