@@ -34,6 +34,7 @@ from calib_ros.core.metrics import AXES, error_metrics, evaluation, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 TABLES = ('4', '5', '3', '7', '2', 'fig5')
 
@@ -153,8 +154,12 @@ def _print_table4(result):
     ratio = np.asarray(rows['elga-relm']['rmse']) / np.asarray(rows['floor']['rmse'])
     print('ELGA-RELM test RMSE / irreducible floor per axis: '
           + ', '.join(f'{a} {r:.2f}x' for a, r in zip(AXES, ratio)))
-    print('identified corrections (mm): ' + ', '.join(
-        f'Δ{n} {v:+.0f}' for n, v in zip('abcdefgh', result['identified_mm'])))
+    for label, key in (('identified corrections', 'identified_mm'),
+                       ("the twin's true offsets", 'true_mm')):
+        print(f'{label + " (mm):":30s}' + ', '.join(
+            f'Δ{n} {v:+4.0f}' for n, v in zip('abcdefgh', result[key])))
+    print('(f and h act along one axis: only Δf - Δh is identifiable; ELGA also absorbs part '
+          'of the gravity sag and sensor offsets into the geometry)')
 
 
 def _print_table5(result):
@@ -298,7 +303,10 @@ def main(argv=None) -> int:
     """Run the CLI; return the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return args.run(args)
+        # The matrices here are small (a 140 x 140 solve): on a few cores BLAS threads cost
+        # more than they give (a RELM fit takes 8 ms with two threads, 1 ms with one).
+        with threadpool_limits(limits=1, user_api='blas'):
+            return args.run(args)
     except CalibRosError as err:
         print(f'calib_ros {args.command}: error: {err}', file=sys.stderr)
         return 2

@@ -9,7 +9,9 @@ find_python() {
     for candidate in "${PYTHON:-}" python3.12 python3.11 python3.10 python3; do
         [ -n "$candidate" ] || continue
         command -v "$candidate" >/dev/null 2>&1 || continue
-        if "$candidate" -c 'import sys; sys.exit(not (3, 10) <= sys.version_info[:2] <= (3, 12))'
+        # A pyenv shim may exist for a version that is not installed: it fails here, quietly.
+        if "$candidate" -c 'import sys; sys.exit(not (3, 10) <= sys.version_info[:2] <= (3, 12))' \
+            2>/dev/null
         then
             echo "$candidate"
             return 0
@@ -38,7 +40,7 @@ stamp="$venv/.calib_ros-installed"
 if [ ! -f "$stamp" ] || [ "$repo_root/setup.py" -nt "$stamp" ]; then
     echo "installing calib_ros and its dependencies into $venv ..." >&2
     "$venv/bin/python" -m pip install --quiet --upgrade pip
-    "$venv/bin/python" -m pip install --quiet -e "$repo_root[ros,test,bench]"
+    "$venv/bin/python" -m pip install --quiet -e "$repo_root[ros,test]"
     touch "$stamp"
 fi
 export PATH="$venv/bin:$PATH"

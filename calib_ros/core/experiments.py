@@ -58,6 +58,8 @@ def table4(config: TwinConfig = None, split=None, **method_settings) -> dict:
             'rows': rows, 'reduction_pct': reduction, 'seed': config.seed,
             'identified_mm': ((model.params_ - twin.kinematics.design_parameters)[:8]
                               * MM).tolist(),
+            'true_mm': ((twin.true_parameters - twin.kinematics.design_parameters)[:8]
+                        * MM).tolist(),
             'elga_training_rmse_mm': model.elga_result_.fun * MM}
 
 
