@@ -45,6 +45,7 @@ setup(
         'scikit-learn>=1.6',
         'PyYAML>=6.0',
         'threadpoolctl>=3.1',
+        'python-can>=4.2',
     ],
     extras_require={
         'ros': [
@@ -77,6 +78,10 @@ setup(
     description='Laser-tracker calibration of heavy-duty hydraulic arms (ELGA-RELM), ROS 2 Jazzy.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'calibrator = calib_ros.ros.calibrator_node:main',
+            'joint_state_node = calib_ros.ros.joint_state_node:main',
+            'tracker_bridge = calib_ros.ros.tracker_bridge:main',
+        ],
     },
 )

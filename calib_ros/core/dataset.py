@@ -185,6 +185,56 @@ def read_csv(path, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES) -> Dataset:
     return Dataset(stamps, joints, positions, tuple(joint_names), tuple(joint_types))
 
 
+def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
+                 scale=1.0) -> tuple:
+    """
+    Read some columns of a CSV: (stamps or None, values (N, len(columns)) * scale).
+
+    The header must hold ``stamp`` (when ``stamped``) and every name in ``columns``; other
+    columns (``x,y,z`` of a dataset, say) are ignored. ``kinds`` ('revolute', 'prismatic',
+    'position') say how each column is checked, as in :func:`read_csv`, after ``scale``.
+    Joint columns of a dataset, a pose plan (no stamps) and tracker points are read so.
+    """
+    path = Path(path)
+    try:
+        rows = list(csv.reader(io.StringIO(path.read_text(encoding='utf-8'))))
+    except (OSError, UnicodeDecodeError) as err:
+        raise DatasetError(f'{path}: cannot read: {err}') from err
+    needed = (['stamp'] if stamped else []) + list(columns)
+    header = [name.strip() for name in rows[0]] if rows else []
+    missing = [name for name in needed if name not in header]
+    if missing:
+        raise DatasetError(f'{path}:1: bad header: missing {missing}; needs {",".join(needed)}')
+    columns = [header.index(name) for name in needed]
+    values, lines = [], []
+    for line_number, row in enumerate(rows[1:], start=2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != len(header):
+            raise DatasetError(f'{path}:{line_number}: expected {len(header)} columns, '
+                               f'got {len(row)}')
+        parsed = []
+        for name, column in zip(needed, columns):
+            try:
+                parsed.append(float(row[column]))
+            except ValueError:
+                raise DatasetError(f'{path}:{line_number}, column {name}: '
+                                   f'{row[column]!r} is not a number') from None
+        values.append(parsed)
+        lines.append(line_number)
+    if not values:
+        raise DatasetError(f'{path}: no rows after the header')
+    table = np.array(values)
+    data = (table[:, 1:] if stamped else table) * scale
+    stamps = table[:, 0] if stamped else None
+    if stamped and not np.all(np.isfinite(stamps)):
+        row = int(np.flatnonzero(~np.isfinite(stamps))[0])
+        raise DatasetError(f'{path}:{lines[row]}, column stamp: value is not finite')
+    check_sample_values(data, np.zeros((len(data), 3)), columns, kinds,
+                        lambda row, column: f'{path}:{lines[row]}, column {column}')
+    return stamps, data
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` so that a reader sees the old file or the whole new one."""
     path = Path(path)

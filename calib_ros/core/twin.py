@@ -236,8 +236,9 @@ class RoofBolterTwin:
         """
         Return the true mast-end position (N, 3) for actuator positions ``actual`` (N, 6).
 
-        ``approach`` (N, 6) in {-1, 0, +1} is the direction each joint last moved; 0 (the
-        default) means the link sits in the middle of its clearance.
+        ``approach`` (N, 6) in [-1, +1] is where each link sits in its clearance, as a
+        fraction of half of it: +1 after a move in the positive direction, 0 (the default)
+        in the middle.
         """
         return self.mast_end_transform(actual, approach)[:, :3, 3]
 

@@ -1,0 +1,111 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A calibration campaign's recalibration: group samples by pose, hold out poses, fit, report.
+
+This is what the calibrator node's ``recalibrate`` service and the headless bag replay run on
+the stored samples; it imports no ROS.
+"""
+
+from dataclasses import dataclass
+import hashlib
+
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.errors import CalibrationError
+from calib_ros.core.methods import make_method
+from calib_ros.core.metrics import evaluation
+from calib_ros.core.model_io import dumps, model_document
+import numpy as np
+
+
+def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
+    """
+    Label samples by pose: readings within ``tolerance`` (rad or m, every joint) of a pose.
+
+    Repeated visits of one commanded pose differ by the arm's positioning repeatability
+    (mrad); distinct poses differ by far more. Labels are in order of first appearance.
+    """
+    joints = np.asarray(joints, dtype=float)
+    labels = np.full(len(joints), -1)
+    representatives = []
+    for row, reading in enumerate(joints):
+        for label, representative in enumerate(representatives):
+            if np.max(np.abs(reading - representative)) <= tolerance:
+                labels[row] = label
+                break
+        else:
+            labels[row] = len(representatives)
+            representatives.append(reading)
+    return labels
+
+
+def split_by_pose(labels, test_fraction: float, seed) -> tuple:
+    """Return (train_rows, test_rows): whole poses held out, at least one each side."""
+    poses = np.unique(labels)
+    if len(poses) < 2:
+        raise CalibrationError(f'all samples are at {len(poses)} pose; a test split by pose '
+                               'needs at least 2 distinct poses')
+    n_test = int(np.clip(round(test_fraction * len(poses)), 1, len(poses) - 1))
+    test_poses = np.random.default_rng(seed).permutation(poses)[:n_test]
+    test = np.isin(labels, test_poses)
+    return np.flatnonzero(~test), np.flatnonzero(test)
+
+
+@dataclass
+class Recalibration:
+    """A fitted model, its model-file document and the held-out report."""
+
+    model: object
+    document: dict
+    report: dict
+    model_id: str
+
+
+def model_id_of(document: dict) -> str:
+    """Return a short id of a model document: method and the hash of its content."""
+    digest = hashlib.sha256(dumps(document).encode('utf-8')).hexdigest()[:12]
+    return f'{document["method"]}-{digest}'
+
+
+def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = None,
+                test_fraction: float = 0.2, seed: int = 0, min_samples: int = 30,
+                pose_tolerance: float = 0.02) -> Recalibration:
+    """
+    Fit ``method`` on the training poses of ``dataset`` and report on the held-out poses.
+
+    Raises CalibrationError (with the reason) for too few samples or poses.
+    """
+    if len(dataset) < min_samples:
+        raise CalibrationError(f'{len(dataset)} samples stored; recalibration needs at least '
+                               f'{min_samples}')
+    labels = group_poses(dataset.joints, pose_tolerance)
+    train_rows, test_rows = split_by_pose(labels, test_fraction, seed)
+    train, test = dataset.subset(train_rows), dataset.subset(test_rows)
+    model = make_method(method, seed=seed, **(settings or {}))
+    model.fit(train.joints, train.positions)
+
+    def errors(part):
+        nominal = model.kinematics.position(part.joints)
+        return part.positions - nominal, part.positions - model.predict(part.joints)
+
+    training = evaluation(*errors(train))
+    held_out = evaluation(*errors(test))
+    document = model_document(model, train, {**training, 'split': 'pose'})
+    model_id = model_id_of(document)
+    report = {**held_out, 'split': 'pose', 'method': method, 'model_id': model_id,
+              'n_samples': len(dataset), 'n_train': len(train), 'n_test': len(test),
+              'n_poses': int(len(np.unique(labels))),
+              'n_test_poses': int(len(np.unique(labels[test_rows])))}
+    return Recalibration(model, document, report, model_id)

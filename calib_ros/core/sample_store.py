@@ -1,0 +1,111 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The sample store: every paired sample, durable once :meth:`SampleStore.append` returns.
+
+SQLite in WAL mode with ``synchronous=FULL``: a sample whose append returned survives a crash
+or a SIGKILL of the process. The store keeps the raw window stamps, the counts and the source
+of each sample and exports to the dataset CSV contract.
+"""
+
+from pathlib import Path
+import sqlite3
+import threading
+
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.errors import DatasetError
+from calib_ros.core.kinematics import JOINT_NAMES, JOINT_TYPES
+from calib_ros.core.pairing import Sample
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+
+class SampleStore:
+    """Append-only store of samples for one robot's joints, in ``path`` (SQLite)."""
+
+    def __init__(self, path, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES):
+        self.path = Path(path).resolve()
+        self.joint_names = tuple(joint_names)
+        self.joint_types = tuple(joint_types)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        # The calibrator appends from its sensor callbacks and reads from its recalibration
+        # thread: one connection, used under a lock.
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
+        self._db.execute('PRAGMA journal_mode=WAL')
+        self._db.execute('PRAGMA synchronous=FULL')
+        self._db.execute('CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)')
+        self._db.execute(
+            'CREATE TABLE IF NOT EXISTS samples ('
+            ' id INTEGER PRIMARY KEY AUTOINCREMENT, stamp_start_ns INTEGER NOT NULL,'
+            ' stamp_end_ns INTEGER NOT NULL, joints TEXT NOT NULL, x REAL NOT NULL,'
+            ' y REAL NOT NULL, z REAL NOT NULL, n_joint_states INTEGER NOT NULL,'
+            ' n_points INTEGER NOT NULL, source TEXT NOT NULL, point_spread REAL NOT NULL)')
+        self._check_meta()
+
+    def _check_meta(self):
+        meta = dict(self._db.execute('SELECT key, value FROM meta'))
+        expected = {'schema_version': str(SCHEMA_VERSION),
+                    'joint_names': ','.join(self.joint_names)}
+        if not meta:
+            with self._db:
+                self._db.executemany('INSERT INTO meta VALUES (?, ?)', expected.items())
+            return
+        for key, value in expected.items():
+            if meta.get(key) != value:
+                raise DatasetError(f'{self.path}: sample store has {key} {meta.get(key)!r}, '
+                                   f'expected {value!r}')
+
+    def append(self, sample: Sample) -> int:
+        """Store one sample durably; return its id."""
+        joints = ','.join(repr(float(v)) for v in sample.joints)
+        x, y, z = (float(v) for v in sample.position)
+        with self._lock:
+            cursor = self._db.execute(
+                'INSERT INTO samples (stamp_start_ns, stamp_end_ns, joints, x, y, z,'
+                ' n_joint_states, n_points, source, point_spread) VALUES (?,?,?,?,?,?,?,?,?,?)',
+                (int(sample.stamp_start_ns), int(sample.stamp_end_ns), joints, x, y, z,
+                 int(sample.n_joint_states), int(sample.n_points), sample.source,
+                 float(sample.point_spread)))
+            return int(cursor.lastrowid)
+
+    def __len__(self) -> int:
+        with self._lock:
+            return int(self._db.execute('SELECT COUNT(*) FROM samples').fetchone()[0])
+
+    def dataset(self) -> Dataset:
+        """Return every stored sample as a :class:`Dataset` (stamp: middle of the window)."""
+        with self._lock:
+            rows = self._db.execute(
+                'SELECT stamp_start_ns, stamp_end_ns, joints, x, y, z FROM samples ORDER BY id'
+            ).fetchall()
+        n = len(rows)
+        stamps = np.array([0.5 * (r[0] + r[1]) * 1e-9 for r in rows]) if n else np.zeros(0)
+        joints = np.array([[float(v) for v in r[2].split(',')] for r in rows]) if n else \
+            np.zeros((0, len(self.joint_names)))
+        positions = np.array([r[3:6] for r in rows], dtype=float) if n else np.zeros((0, 3))
+        return Dataset(stamps, joints, positions, self.joint_names, self.joint_types)
+
+    def export_csv(self, path) -> int:
+        """Write the samples in the dataset CSV contract; return how many."""
+        dataset = self.dataset()
+        dataset.to_csv(path)
+        return len(dataset)
+
+    def close(self) -> None:
+        """Close the database."""
+        with self._lock:
+            self._db.close()

@@ -1,0 +1,280 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The calibrator node: pairs joint states and tracker points, stores samples, recalibrates.
+
+Subscribes ``joint_states`` (sensor_msgs/JointState) and ``tracker/points``
+(geometry_msgs/PointStamped); publishes ``calibrator/corrected_pose`` and
+``calibrator/nominal_pose`` (geometry_msgs/PoseStamped) for every joint state,
+``calibrator/report`` (std_msgs/String, JSON, transient local) after each recalibration and
+``diagnostics``; serves ``calibrator/capture`` and ``calibrator/recalibrate``
+(std_srvs/Trigger). See msg_docs/ for every interface.
+
+The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
+``recalibrate`` service belongs to a companion node, ``calibrator_solver``, spun by its own
+single-threaded executor. rclpy's MultiThreadedExecutor was measured here delivering 384 of
+900 joint states sent at 300 Hz (214 with four threads); two single-threaded executors deliver
+all of them.
+"""
+
+from collections import Counter
+import json
+import os
+from pathlib import Path
+import time
+
+from calib_ros.core.campaign import model_id_of, recalibrate
+from calib_ros.core.errors import CalibRosError, ModelFileError
+from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
+from calib_ros.core.methods import METHODS
+from calib_ros.core.model_io import load_model, read_document, save_model
+from calib_ros.core.pairing import CaptureError, PairingConfig, SamplePairer
+from calib_ros.core.sample_store import SampleStore
+from calib_ros.ros import qos
+from calib_ros.ros.conversions import (
+    joint_state_to_array, MessageRejected, point_to_array, pose_stamped)
+from calib_ros.ros.executable import run_node
+from calib_ros.ros.params import ParameterDeclarations
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+from threadpoolctl import threadpool_limits
+
+PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points')
+
+
+def default_data_dir() -> str:
+    """Return ``$ROS_HOME/calib_ros`` (``~/.ros/calib_ros`` when ROS_HOME is unset)."""
+    return str(Path(os.environ.get('ROS_HOME', Path.home() / '.ros')) / 'calib_ros')
+
+
+class CalibratorNode(Node):
+    """Pairs, stores, recalibrates, and publishes corrected poses."""
+
+    def __init__(self, **kwargs):
+        super().__init__('calibrator', **kwargs)
+        self._params = ParameterDeclarations(self)
+        declare = self._params.declare
+        self._frame_id = declare('frame_id', 'base_link', 'Frame of the tracker points and '
+                                 'of the published poses (the machine base).', read_only=True)
+        declare('dwell_s', 1.0, 'Seconds the joints must be static to form a sample.',
+                low=0.01, high=3600.0)
+        declare('joint_tolerance', 2e-4, 'Largest joint change (rad or m) still static.',
+                low=1e-9, high=1.0)
+        declare('point_tolerance', 5e-4, 'Largest tracker point spread (m) of a sample.',
+                low=1e-9, high=1.0)
+        declare('min_points', 5, 'Fewest tracker points in the dwell window of a sample.',
+                low=1, high=100000)
+        declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
+        data_dir = Path(declare('data_dir', default_data_dir(), 'Directory of the sample '
+                                'store and the model.', read_only=True)).expanduser().resolve()
+        model_path = declare('model_path', '', 'Model file to load at start and to write '
+                             '(empty: data_dir/model.json).', read_only=True)
+        self._model_path = Path(model_path).expanduser().resolve() if model_path else \
+            data_dir / 'model.json'
+        declare('method', 'elga-relm', 'Calibration method.', choices=sorted(METHODS))
+        declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
+        declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
+        declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
+        declare('relm_hidden_nodes', 140, 'RELM hidden nodes.', low=1, high=100000)
+        declare('relm_lambda', 1.0, 'RELM regularization (0: plain ELM).', low=0.0)
+        declare('relm_activation', 'sigmoid', 'RELM activation.',
+                choices=['sigmoid', 'tanh', 'gaussian', 'rbf'])
+        declare('relm_inputs', 'position', 'RELM inputs.',
+                choices=['position', 'position+joints'])
+        declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
+                low=0.01, high=0.9)
+        declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
+        declare('pose_tolerance', 0.02, 'Readings within this (rad or m) are one pose.',
+                low=1e-6, high=1.0)
+        self.add_on_set_parameters_callback(self._params.validate)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._kinematics = RoofBolterKinematics()
+        self._rejected = Counter()
+        self._store = SampleStore(data_dir / 'samples.sqlite3', JOINT_NAMES)
+        self._pairer = SamplePairer(len(JOINT_NAMES), self._pairing_config())
+        self._model, self._model_id, self._model_loaded_at = None, '', None
+        self._load_model()
+        self.get_logger().info(f'data_dir {data_dir}: {len(self._store)} samples stored; '
+                               f'model_path {self._model_path}')
+
+        self._corrected_pub = self.create_publisher(PoseStamped, 'calibrator/corrected_pose',
+                                                    qos.POSE_OUTPUT)
+        self._nominal_pub = self.create_publisher(PoseStamped, 'calibrator/nominal_pose',
+                                                  qos.POSE_OUTPUT)
+        self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
+                                                      qos.DIAGNOSTICS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                 qos.SENSOR_INPUT)
+        self.create_subscription(PointStamped, 'tracker/points', self._on_point,
+                                 qos.SENSOR_INPUT)
+        self.create_service(Trigger, 'calibrator/capture', self._on_capture)
+        self.create_timer(1.0, self._publish_diagnostics)
+        # Same namespace and remappings as this node: 'calibrator/recalibrate' resolves alike.
+        self.solver_node = Node('calibrator_solver', namespace=self.get_namespace(),
+                                context=self.context)
+        self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
+        self.companion_nodes = (self.solver_node,)
+
+    # -- parameters ------------------------------------------------------------------------------
+    def _pairing_config(self) -> PairingConfig:
+        values = {name: self.get_parameter(name).value for name in PAIRING_PARAMETERS}
+        return PairingConfig(**values)
+
+    def _apply_parameters(self, parameters):
+        if any(p.name in PAIRING_PARAMETERS for p in parameters):
+            self._pairer.config = self._pairing_config()
+
+    def _method_settings(self) -> dict:
+        get = self.get_parameter
+        return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
+                'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
+                'activation': get('relm_activation').value,
+                'relm_inputs': get('relm_inputs').value}
+
+    # -- model -----------------------------------------------------------------------------------
+    def _load_model(self):
+        if not self._model_path.exists():
+            return
+        try:
+            model = load_model(self._model_path, self._kinematics)
+            model_id = model_id_of(read_document(self._model_path))
+        except ModelFileError as err:
+            self._rejected['model_file_invalid'] += 1
+            self.get_logger().error(f'not using the model file: {err}')
+            return
+        self._model, self._model_id, self._model_loaded_at = model, model_id, time.monotonic()
+        self.get_logger().info(f'loaded model {model_id} from {self._model_path}')
+
+    # -- inputs ----------------------------------------------------------------------------------
+    def _reject(self, topic, err: MessageRejected):
+        self._rejected[f'{topic}:{err.reason}'] += 1
+        self.get_logger().warning(f'dropped a message on {topic}: {err}',
+                                  throttle_duration_sec=5.0)
+
+    def _on_joint_state(self, msg):
+        try:
+            stamp_ns, joints = joint_state_to_array(msg, JOINT_NAMES)
+        except MessageRejected as err:
+            self._reject('joint_states', err)
+            return
+        sample = self._pairer.add_joint_state(stamp_ns, joints)
+        if sample is not None and self.get_parameter('auto_capture').value:
+            self._store_sample(sample)
+        self._publish_poses(stamp_ns, joints)
+
+    def _on_point(self, msg):
+        try:
+            stamp_ns, point = point_to_array(msg, self._frame_id)
+        except MessageRejected as err:
+            self._reject('tracker/points', err)
+            return
+        self._pairer.add_point(stamp_ns, point)
+
+    def _store_sample(self, sample) -> int:
+        sample_id = self._store.append(sample)
+        self.get_logger().info(
+            f'sample {sample_id} stored ({sample.source}): {sample.n_joint_states} joint '
+            f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
+        return sample_id
+
+    def _publish_poses(self, stamp_ns, joints):
+        rotation = self._kinematics.rotation(joints)[0]
+        nominal = self._kinematics.position(joints)[0]
+        self._nominal_pub.publish(pose_stamped(stamp_ns, nominal, rotation, self._frame_id))
+        model = self._model
+        if model is not None:
+            corrected = model.predict(joints[None])[0]
+            self._corrected_pub.publish(pose_stamped(stamp_ns, corrected, rotation,
+                                                     self._frame_id))
+
+    # -- services --------------------------------------------------------------------------------
+    def _on_capture(self, request, response):
+        try:
+            sample = self._pairer.capture()
+        except CaptureError as err:
+            response.success, response.message = False, f'cannot capture: {err}'
+            return response
+        sample_id = self._store_sample(sample)
+        response.success = True
+        response.message = (f'sample {sample_id} stored: {sample.n_joint_states} joint states, '
+                            f'{sample.n_points} points')
+        return response
+
+    def _on_recalibrate(self, request, response):
+        get = self.get_parameter
+        dataset = self._store.dataset()
+        started = time.monotonic()
+        try:
+            # Small matrices: BLAS threads would only contend with the sensor callbacks.
+            with threadpool_limits(limits=1, user_api='blas'):
+                result = recalibrate(dataset, get('method').value, self._method_settings(),
+                                     get('test_fraction').value, get('seed').value,
+                                     get('min_samples').value, get('pose_tolerance').value)
+            save_model(result.document, self._model_path)
+        except (CalibRosError, OSError) as err:
+            response.success = False
+            response.message = f'recalibration failed: {err}'
+            self.get_logger().error(response.message)
+            return response
+        self._model, self._model_id = result.model, result.model_id
+        self._model_loaded_at = time.monotonic()
+        report = {**result.report, 'solve_s': time.monotonic() - started}
+        text = json.dumps(report)
+        self._report_pub.publish(String(data=text))
+        after = report['after']['rmse']
+        self.get_logger().info(
+            f'recalibrated: model {result.model_id} on {report["n_train"]} samples; held-out '
+            f'RMSE x {after[0]:.2f} y {after[1]:.2f} z {after[2]:.2f} mm')
+        response.success, response.message = True, text
+        return response
+
+    # -- diagnostics -----------------------------------------------------------------------------
+    def _publish_diagnostics(self):
+        status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
+        status.level = DiagnosticStatus.OK if self._model is not None else DiagnosticStatus.WARN
+        status.message = 'model active' if self._model is not None else 'no model yet'
+        age = '' if self._model_loaded_at is None else \
+            f'{time.monotonic() - self._model_loaded_at:.1f}'
+        values = {'samples_stored': str(len(self._store)), 'model_id': self._model_id,
+                  'model_age_s': age, 'dwelling_s': f'{self._pairer.dwelling_s:.2f}'}
+        values.update({f'rejected/{reason}': str(n)
+                       for reason, n in sorted(self._rejected.items())})
+        values.update({f'pairing/{event}': str(n)
+                       for event, n in sorted(self._pairer.counts.items())})
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+    def destroy_node(self):
+        """Destroy the solver node and close the sample store with the node."""
+        self.solver_node.destroy_node()
+        self._store.close()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the calibrator node (``ros2 run calib_ros calibrator``)."""
+    run_node(CalibratorNode, args)
+
+
+if __name__ == '__main__':
+    main()

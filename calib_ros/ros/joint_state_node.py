@@ -1,0 +1,253 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The joint-state node: publishes the boom and mast sensor readings on ``joint_states``.
+
+Sources (parameter ``source``):
+
+* ``twin`` (default): drives the digital twin through a pose plan, move, settle, dwell, next
+  (the paper's 80 poses x 6 passes, or ``plan_file``), sampled at ``rate_hz`` of simulated
+  time and run ``real_time_factor`` times faster than real time. ``after_plan`` says what
+  follows: stop publishing, hold the last pose, or visit fresh poses for ever.
+* ``csv``: the joint columns of a CSV with a ``stamp`` column, at their recorded spacing.
+* ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...).
+
+``joint_state_node/progress`` (std_msgs/String, JSON, transient local) tells where the plan is.
+"""
+
+import json
+from pathlib import Path
+import threading
+import time
+
+from calib_ros.core.can_map import load_can_map
+from calib_ros.core.dataset import read_columns
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.protocol import MotionConfig, PlanRunner
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.ros import qos
+from calib_ros.ros.conversions import array_to_joint_state
+from calib_ros.ros.executable import run_node
+from calib_ros.ros.params import ParameterDeclarations
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+NS = 1_000_000_000
+
+
+def load_twin(config_path: str, seed: int) -> RoofBolterTwin:
+    """Return the twin of ``config_path`` (empty: the default) with ``seed``."""
+    config = TwinConfig.from_yaml(config_path) if config_path else TwinConfig()
+    return RoofBolterTwin(TwinConfig.from_mapping({**vars(config), 'seed': seed}))
+
+
+class JointStateNode(Node):
+    """Publishes ``sensor_msgs/JointState`` from the twin, a CSV file or a CAN bus."""
+
+    def __init__(self, **kwargs):
+        super().__init__('joint_state_node', **kwargs)
+        params = ParameterDeclarations(self)
+        declare = params.declare
+        source = declare('source', 'twin', 'Where the readings come from.',
+                         choices=['twin', 'csv', 'can'], read_only=True)
+        self._rate_hz = declare('rate_hz', 50.0, 'Readings per second of (simulated) time.',
+                                low=0.1, high=10000.0, read_only=True)
+        self._speed = declare('real_time_factor', 1.0, 'How much faster than real time the '
+                              'twin and csv sources run.', low=0.01, high=1000.0, read_only=True)
+        declare('seed', 0, 'Seed of the twin (machine and plan).', low=0, read_only=True)
+        declare('twin_config', '', 'Twin YAML file (empty: the default twin).', read_only=True)
+        declare('n_poses', 80, 'Poses of the generated plan.', low=1, read_only=True)
+        declare('repeats', 6, 'Passes over the plan, each in a new order.', low=1,
+                read_only=True)
+        declare('plan_file', '', 'CSV of poses (header: the joint names) instead of a '
+                'generated plan.', read_only=True)
+        declare('move_s', 2.0, 'Seconds of one move.', low=0.01, read_only=True)
+        declare('settle_s', 0.5, 'Seconds of settling after a move.', low=0.0, read_only=True)
+        declare('dwell_s', 1.5, 'Seconds of dwell at each pose.', low=0.01, read_only=True)
+        declare('wait_for_subscribers', 0, 'Twin: start the plan once joint_states has this '
+                'many subscribers (so late-discovered nodes miss nothing).', low=0,
+                read_only=True)
+        declare('start_delay_s', 0.0, 'Twin: seconds to wait after the subscribers matched '
+                'before the plan starts (as ros2 bag play --delay: the subscribers need a '
+                'moment to match back).', low=0.0, read_only=True)
+        declare('after_plan', 'stop', 'After the plan: stop, hold the last pose, or visit '
+                'fresh poses.', choices=['stop', 'hold', 'fresh'], read_only=True)
+        declare('csv_path', '', 'CSV with stamp and joint columns (source csv).',
+                read_only=True)
+        declare('can_interface', 'socketcan', 'python-can interface (source can).',
+                read_only=True)
+        declare('can_channel', 'can0', 'python-can channel (source can).', read_only=True)
+        declare('can_map', '', 'YAML map from CAN frames to joints (source can).',
+                read_only=True)
+        declare('stale_s', 0.5, 'A CAN joint older than this stops publishing.', low=0.001,
+                read_only=True)
+        self.add_on_set_parameters_callback(params.validate)
+
+        self._publisher = self.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+        self._progress_pub = self.create_publisher(String, 'joint_state_node/progress',
+                                                   qos.LATCHED)
+        self._start_ns = self.get_clock().now().nanoseconds
+        self._published = 0
+        {'twin': self._start_twin, 'csv': self._start_csv, 'can': self._start_can}[source]()
+
+    def _get(self, name):
+        return self.get_parameter(name).value
+
+    def _publish(self, stamp_ns, positions):
+        self._publisher.publish(array_to_joint_state(stamp_ns, positions, JOINT_NAMES))
+        self._published += 1
+
+    def _progress(self, **fields):
+        self._progress_pub.publish(String(data=json.dumps(fields)))
+
+    # -- twin ------------------------------------------------------------------------------------
+    def _start_twin(self):
+        self._twin = load_twin(self._get('twin_config'), self._get('seed'))
+        self._motion = MotionConfig(self._get('move_s'), self._get('settle_s'),
+                                    self._get('dwell_s'))
+        self._plan_rng = np.random.default_rng(self._get('seed'))
+        plan_file = self._get('plan_file')
+        if plan_file:
+            _, poses = read_columns(plan_file, JOINT_NAMES, stamped=False)
+            self.get_logger().info(f'plan: {len(poses)} poses from {Path(plan_file).resolve()}')
+        else:
+            poses = self._twin.plan_poses(self._get('n_poses'), self._plan_rng)
+        self._runner = PlanRunner(self._twin, poses, self._get('repeats'), self._motion,
+                                  self._plan_rng)
+        self._plan_done = False
+        self._sim_s = 0.0
+        self._last_visit = -1
+        self.get_logger().info(
+            f'twin source: {self._runner.n_visits} visits, {self._runner.duration_s:.0f} s '
+            f'of machine time at {self._rate_hz:g} Hz, {self._speed:g}x real time')
+        self._progress(visit=0, n_visits=self._runner.n_visits, phase='move', done=False)
+        self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
+        self._matched_ns = None
+        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+
+    def _tick_twin(self):
+        if self._waiting:
+            wanted = self._get('wait_for_subscribers')
+            now_ns = self.get_clock().now().nanoseconds
+            if self._matched_ns is None:
+                if self._publisher.get_subscription_count() < wanted:
+                    return
+                self._matched_ns = now_ns
+                self.get_logger().info(f'{wanted} subscribers matched')
+            if now_ns - self._matched_ns < self._get('start_delay_s') * NS:
+                return
+            self._waiting = False
+            self._start_ns = now_ns
+            self.get_logger().info('starting the plan')
+        actual, phase, visit = self._runner.state_at(self._sim_s)
+        if phase == 'done':
+            after = self._get('after_plan')
+            if not self._plan_done:
+                self._plan_done = True
+                self._progress(visit=self._runner.n_visits, n_visits=self._runner.n_visits,
+                               phase='done', done=True, after_plan=after)
+                self.get_logger().info(f'plan done after {self._published} joint states; '
+                                       f'after_plan: {after}')
+            if after == 'stop':
+                return
+            if after == 'fresh':
+                # New poses, never in the plan, from where the arm stands.
+                poses = self._twin.plan_poses(10, self._plan_rng)
+                self._runner = PlanRunner(self._twin, poses, 1, self._motion, self._plan_rng,
+                                          home=actual, start_s=self._sim_s)
+                actual, phase, visit = self._runner.state_at(self._sim_s)
+        elif visit != self._last_visit and not self._plan_done:
+            self._last_visit = visit
+            self._progress(visit=visit, n_visits=self._runner.n_visits, phase=phase,
+                           done=False)
+        stamp_ns = self._start_ns + int(round(self._sim_s * NS))
+        self._publish(stamp_ns, self._twin.read_sensors(actual))
+        self._sim_s += 1.0 / self._rate_hz
+
+    # -- csv -------------------------------------------------------------------------------------
+    def _start_csv(self):
+        path = Path(self._get('csv_path')).expanduser().resolve()
+        stamps, joints = read_columns(path, JOINT_NAMES)
+        self._rows = (stamps - stamps[0], joints)
+        self._row = 0
+        self._csv_start = time.monotonic()
+        self.get_logger().info(f'csv source: {len(stamps)} rows from {path}')
+        self.create_timer(0.5 / self._rate_hz, self._tick_csv)
+
+    def _tick_csv(self):
+        offsets, joints = self._rows
+        elapsed = (time.monotonic() - self._csv_start) * self._speed
+        while self._row < len(offsets) and offsets[self._row] <= elapsed:
+            self._publish(self._start_ns + int(round(offsets[self._row] * NS)),
+                          joints[self._row])
+            self._row += 1
+
+    # -- can -------------------------------------------------------------------------------------
+    def _start_can(self):
+        import can
+        self._can_map = load_can_map(self._get('can_map'), JOINT_NAMES)
+        self._can_values = {}
+        self._can_lock = threading.Lock()
+        self._bus = can.Bus(interface=self._get('can_interface'), channel=self._get('can_channel'))
+        self._notifier = can.Notifier(self._bus, [self._on_can_frame])
+        self.get_logger().info(f'can source: {self._get("can_interface")} '
+                               f'{self._get("can_channel")}, frames '
+                               f'{[hex(i) for i in self._can_map]}')
+        self.create_timer(1.0 / self._rate_hz, self._tick_can)
+
+    def _on_can_frame(self, frame):
+        signals = self._can_map.get(frame.arbitration_id)
+        if not signals:
+            return
+        now = time.monotonic()
+        try:
+            decoded = {signal.joint: signal.decode(bytes(frame.data)) for signal in signals}
+        except ValueError as err:
+            self.get_logger().warning(f'bad CAN frame: {err}', throttle_duration_sec=5.0)
+            return
+        with self._can_lock:
+            for joint, value in decoded.items():
+                self._can_values[joint] = (value, now)
+
+    def _tick_can(self):
+        with self._can_lock:
+            values = dict(self._can_values)
+        now = time.monotonic()
+        stale = [name for name in JOINT_NAMES
+                 if name not in values or now - values[name][1] > self._get('stale_s')]
+        if stale:
+            self.get_logger().warning(f'no fresh CAN reading of {stale}',
+                                      throttle_duration_sec=5.0)
+            return
+        self._publish(self.get_clock().now().nanoseconds,
+                      [values[name][0] for name in JOINT_NAMES])
+
+    def destroy_node(self):
+        """Stop the CAN notifier and bus, if any, with the node."""
+        if hasattr(self, '_notifier'):
+            self._notifier.stop()
+            self._bus.shutdown()
+        return super().destroy_node()
+
+
+def main(args=None):
+    """Run the joint-state node (``ros2 run calib_ros joint_state_node``)."""
+    run_node(JointStateNode, args)
+
+
+if __name__ == '__main__':
+    main()
