@@ -27,11 +27,12 @@ from pathlib import Path
 import sys
 
 from calib_ros.core import experiments
-from calib_ros.core.dataset import read_csv
+from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.methods import make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, evaluation, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.registration import fit_rigid_transform
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -242,6 +243,32 @@ def cmd_experiment(args) -> int:
     return 0
 
 
+def cmd_register(args) -> int:
+    scale = {'m': 1.0, 'mm': 1e-3}[args.units]
+    columns, kinds = POSITION_COLUMNS, ('position',) * 3
+    _, tracker = read_columns(args.tracker, columns, kinds, stamped=False, scale=scale)
+    _, base = read_columns(args.base, columns, kinds, stamped=False, scale=scale)
+    transform, rms = fit_rigid_transform(tracker, base)
+    translation = [float(v) for v in transform.translation]
+    rotation = [float(v) for v in transform.quaternion()]
+    text = (f'# python -m calib_ros register: {len(tracker)} reference points, RMS residual '
+            f'{rms * MM:.3f} mm\n'
+            f'# p_base = R(tracker_to_base_rotation) p_tracker + tracker_to_base_translation (m)\n'
+            'tracker_bridge:\n  ros__parameters:\n'
+            f'    tracker_to_base_translation: {translation!r}\n'
+            f'    tracker_to_base_rotation: {rotation!r}\n')
+    atomic_write_text(args.out, text)
+    print(f'registered {len(tracker)} reference points: RMS residual {rms * MM:.3f} mm; '
+          f'parameters written to {args.out}')
+    return 0
+
+
+def cmd_demo(args) -> int:
+    # Imported here: every other command runs without ROS installed.
+    from calib_ros.ros.demo import run_demo
+    return run_demo(args.real_time_factor, args.poses, args.repeats, args.fresh, args.out)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='python -m calib_ros',
@@ -296,6 +323,24 @@ def build_parser() -> argparse.ArgumentParser:
                             help='runs per configuration (default: as the paper, 5 for Table 5)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.set_defaults(run=cmd_experiment)
+    register = commands.add_parser(
+        'register', help='fit the tracker-to-base transform (Eq. 12) from reference points')
+    register.add_argument('--tracker', required=True,
+                          help='CSV x,y,z: the reference points measured by the tracker')
+    register.add_argument('--base', required=True,
+                          help='CSV x,y,z: the same points, same order, in the base frame')
+    register.add_argument('--units', choices=('m', 'mm'), default='m')
+    register.add_argument('--out', required=True, help='ROS parameter file to write (YAML)')
+    register.set_defaults(run=cmd_register)
+
+    demo = commands.add_parser('demo', help='the three ROS 2 nodes live on the twin')
+    demo.add_argument('--real-time-factor', type=float, default=30.0,
+                      help='how much faster than real time the twin runs (default 30)')
+    demo.add_argument('--poses', type=int, default=80, help='poses of the campaign')
+    demo.add_argument('--repeats', type=int, default=6, help='passes over the poses')
+    demo.add_argument('--fresh', type=int, default=5, help='fresh poses shown at the end')
+    demo.add_argument('--out', help='directory for the node logs and data (default: temp)')
+    demo.set_defaults(run=cmd_demo)
     return parser
 
 

@@ -15,7 +15,13 @@
 """Test configuration shared by the whole suite."""
 
 import os
+import random
 
 # scikit-learn's estimator checks include an array-API check that needs SciPy's array API
 # mode, which must be switched on before SciPy is first imported.
 os.environ.setdefault('SCIPY_ARRAY_API', '1')
+
+# ROS tests talk over Fast DDS on this machine only, in a domain of their own, so that two
+# suites (or a demo) running at once do not hear each other. Child processes inherit both.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))

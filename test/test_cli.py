@@ -92,3 +92,42 @@ def test_module_entry_point():
     assert result.returncode == 0
     for command in ('simulate', 'calibrate', 'evaluate', 'experiment'):
         assert command in result.stdout
+
+
+def test_register_writes_tracker_bridge_parameters(tmp_path, capsys):
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+    import yaml
+    rng = np.random.default_rng(3)
+    rotation = Rotation.from_euler('xyz', [0.02, -0.01, 1.2])
+    tracker = rng.uniform(-2000, 2000, (4, 3))
+    base = rotation.apply(tracker) + [8000.0, -1500.0, 300.0]
+    for name, points in (('tracker', tracker), ('base', base)):
+        rows = ['x,y,z'] + [','.join(repr(float(v)) for v in row) for row in points]
+        (tmp_path / f'{name}.csv').write_text('\n'.join(rows) + '\n', encoding='utf-8')
+    out = tmp_path / 'bridge.yaml'
+    assert main(['register', '--tracker', str(tmp_path / 'tracker.csv'), '--base',
+                 str(tmp_path / 'base.csv'), '--units', 'mm', '--out', str(out)]) == 0
+    assert 'RMS residual 0.000 mm' in capsys.readouterr().out
+    parameters = yaml.safe_load(out.read_text(encoding='utf-8'))['tracker_bridge'][
+        'ros__parameters']
+    np.testing.assert_allclose(parameters['tracker_to_base_translation'], [8.0, -1.5, 0.3],
+                               atol=1e-9)
+    quaternion = parameters['tracker_to_base_rotation']
+    assert Rotation.from_quat(quaternion).approx_equal(rotation, atol=1e-9)
+
+
+def test_demo_runs_the_live_graph(tmp_path):
+    result = subprocess.run(
+        [sys.executable, '-m', 'calib_ros', 'demo', '--poses', '20', '--repeats', '3',
+         '--fresh', '2', '--out', str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+        timeout=180, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    out = result.stdout
+    assert 'campaign over: 60 dwells' in out and 'recalibrated: model elga-relm-' in out
+    assert 'mean distance error: nominal' in out
+    nominal, corrected = (float(v.split()[0]) for v in
+                          out.split('mean distance error: nominal ')[1].split(' -> corrected '))
+    assert corrected < 0.2 * nominal
+    for name in ('calibrator', 'tracker_bridge', 'joint_state_node'):
+        assert (tmp_path / f'{name}.log').exists()

@@ -205,7 +205,7 @@ def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
     missing = [name for name in needed if name not in header]
     if missing:
         raise DatasetError(f'{path}:1: bad header: missing {missing}; needs {",".join(needed)}')
-    columns = [header.index(name) for name in needed]
+    indices = [header.index(name) for name in needed]
     values, lines = [], []
     for line_number, row in enumerate(rows[1:], start=2):
         if not row or all(not cell.strip() for cell in row):
@@ -214,12 +214,12 @@ def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
             raise DatasetError(f'{path}:{line_number}: expected {len(header)} columns, '
                                f'got {len(row)}')
         parsed = []
-        for name, column in zip(needed, columns):
+        for name, index in zip(needed, indices):
             try:
-                parsed.append(float(row[column]))
+                parsed.append(float(row[index]))
             except ValueError:
                 raise DatasetError(f'{path}:{line_number}, column {name}: '
-                                   f'{row[column]!r} is not a number') from None
+                                   f'{row[index]!r} is not a number') from None
         values.append(parsed)
         lines.append(line_number)
     if not values:

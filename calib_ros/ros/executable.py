@@ -47,6 +47,11 @@ def run_node(node_class, args=None) -> None:
         executors[0].spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # A SIGINT that shuts the context down while a message is being taken surfaces as a
+        # RuntimeError from rclpy; that is a shutdown too. Anything else is a real error.
+        if node.context.ok():
+            raise
     finally:
         for executor in executors:
             executor.shutdown()
@@ -66,3 +71,6 @@ def _spin(executor):
         executor.spin()
     except ExternalShutdownException:
         pass
+    except RuntimeError:
+        if all(node.context.ok() for node in executor.get_nodes()):
+            raise

@@ -22,8 +22,9 @@ get (the calibration report) are transient local with depth 1.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Subscriptions to joint states and tracker points: never refuses a publisher.
-SENSOR_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+#: Subscriptions to joint states and tracker points: never refuses a publisher. 1000 messages
+#: (3 s at 300 Hz) ride out a stall of the process: with 100, the graph test lost dwells.
+SENSOR_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                           reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
 

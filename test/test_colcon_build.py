@@ -1,0 +1,64 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``colcon build`` installs what ``ros2 run`` and ``ros2 launch`` need."""
+
+import os
+from pathlib import Path
+import shutil
+import subprocess
+import sys
+
+ROOT = Path(__file__).resolve().parents[1]
+EXECUTABLES = ('calibrator', 'joint_state_node', 'tracker_bridge')
+
+
+def _tracked_files():
+    listed = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard'],
+                            cwd=ROOT, capture_output=True, text=True, check=True)
+    return [name for name in listed.stdout.split() if (ROOT / name).is_file()]
+
+
+def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
+    colcon = Path(sys.executable).parent / 'colcon'
+    assert colcon.exists(), 'colcon-common-extensions is a test dependency'
+    source = tmp_path / 'src' / 'calib_ros'
+    for name in _tracked_files():
+        (source / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / name, source / name)
+    env = {**os.environ, 'PATH': f'{colcon.parent}{os.pathsep}{os.environ["PATH"]}'}
+    result = subprocess.run(
+        [str(colcon), 'build', '--base-paths', str(tmp_path / 'src'),
+         '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install')],
+        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    prefix = tmp_path / 'install' / 'calib_ros'
+    assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' /
+            'calib_ros').is_file()
+    assert (prefix / 'share' / 'calib_ros' / 'package.xml').is_file()
+    assert (prefix / 'share' / 'calib_ros' / 'launch' / 'calibration.launch.py').is_file()
+    assert (prefix / 'share' / 'calib_ros' / 'config' / 'calibration.yaml').is_file()
+    for name in EXECUTABLES:
+        executable = prefix / 'lib' / 'calib_ros' / name
+        assert executable.is_file() and os.access(executable, os.X_OK), executable
+        assert executable.read_text(encoding='utf-8').startswith('#!')
+        assert not (prefix / 'bin' / name).exists()
+    # The installed package runs from the install space (as ros2 run would start it).
+    site = next(prefix.glob('lib/python3*/site-packages'))
+    probe = subprocess.run(
+        [sys.executable, '-c', 'import calib_ros.ros.calibrator_node as m; print(m.__file__)'],
+        cwd=tmp_path, capture_output=True, text=True, check=False,
+        env={**os.environ, 'PYTHONPATH': str(site)})
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.strip().startswith(str(site))

@@ -1,0 +1,143 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Pairing joint readings and tracker points into samples, on the twin and on crafted streams."""
+
+from calib_ros.core.pairing import CaptureError, NS, PairingConfig, SamplePairer
+from calib_ros.core.protocol import PlanRunner, TwinTracker
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+
+def _run_plan(twin, runner, rate_hz=10.0, config=None, point_lag=0):
+    """Feed the plan to a pairer at ``rate_hz``; points arrive ``point_lag`` readings late."""
+    tracker = TwinTracker(twin)
+    pairer = SamplePairer(6, config)
+    samples, pending = [], []
+    steps = int((runner.duration_s + 1.0) * rate_hz)
+    for step in range(steps):
+        t = step / rate_hz
+        actual, _, _ = runner.state_at(t)
+        readings = twin.read_sensors(actual)
+        stamp = int(round(t * NS))
+        pending.append((stamp, tracker.measure(readings)))
+        if len(pending) > point_lag:
+            pairer.add_point(*pending.pop(0))
+        sample = pairer.add_joint_state(stamp, readings)
+        if sample is not None:
+            samples.append(sample)
+    return pairer, samples
+
+
+@pytest.fixture(scope='module')
+def twin():
+    return RoofBolterTwin(TwinConfig(n_poses=12, repeats=2, n_train=12, n_test=6))
+
+
+def test_one_sample_per_dwell_at_the_right_place(twin):
+    runner = PlanRunner(twin, twin.plan_poses(12), 2)
+    pairer, samples = _run_plan(twin, runner)
+    assert len(samples) == runner.n_visits == 24
+    assert not pairer.counts
+    for sample, target in zip(samples, runner.targets):
+        assert_allclose(sample.joints, twin.read_sensors(target), atol=2e-4)
+        truth = twin.mast_end(target[None])[0]
+        assert np.linalg.norm(sample.position - truth) < 5e-3   # backlash and noise only
+        assert sample.n_points >= 5 and sample.source == 'auto'
+        assert sample.stamp_end_ns - sample.stamp_start_ns == pytest.approx(NS, abs=1)
+
+
+def test_late_points_still_pair_at_the_end_of_the_dwell(twin):
+    runner = PlanRunner(twin, twin.plan_poses(12), 1)
+    config = PairingConfig(dwell_s=1.0, min_points=11)
+    _, samples = _run_plan(twin, runner, config=config, point_lag=1)
+    # While the arm dwells, the last point of the window is always still in flight (10 of 11);
+    # it has arrived when the next move begins, and the dwell is taken then. The last dwell
+    # of the stream never ends, so it is never taken.
+    assert len(samples) == runner.n_visits - 1
+    assert all(sample.n_points == 11 for sample in samples)
+
+
+def _static_stream(pairer, seconds, rate_hz=20.0, start_s=0.0, joints=None, point=None,
+                   spike_at=None):
+    joints = np.zeros(6) if joints is None else joints
+    point = np.array([3.0, 0.0, 1.5]) if point is None else point
+    taken = []
+    for step in range(int(seconds * rate_hz)):
+        stamp = int(round((start_s + step / rate_hz) * NS))
+        offset = np.array([0.01, 0, 0]) if spike_at is not None and step == spike_at else 0.0
+        pairer.add_point(stamp, point + offset)
+        sample = pairer.add_joint_state(stamp, joints)
+        if sample is not None:
+            taken.append(sample)
+    return taken
+
+
+def test_an_outlier_spike_delays_the_sample_until_it_leaves_the_window():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=1.0))
+    taken = _static_stream(pairer, 3.0, spike_at=5)
+    assert len(taken) == 1
+    # The spike at 0.25 s is out of the trailing 1 s window from 1.3 s on.
+    assert taken[0].stamp_start_ns > 0.25 * NS
+    assert taken[0].point_spread < 5e-4
+
+
+def test_capture_says_why_it_cannot():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=1.0, min_points=5, max_gap_s=2.0))
+    with pytest.raises(CaptureError, match='no joint states received yet'):
+        pairer.capture()
+    pairer.add_joint_state(0, np.zeros(6))
+    pairer.add_joint_state(int(0.4 * NS), np.zeros(6))
+    with pytest.raises(CaptureError, match='static for 0.40 s; dwell_s is 1.00 s'):
+        pairer.capture()
+    pairer.add_joint_state(int(1.2 * NS), np.zeros(6))
+    with pytest.raises(CaptureError, match='0 tracker points in the last 1.00 s'):
+        pairer.capture()
+
+
+def test_capture_takes_a_sample_from_the_static_window():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=1.0))
+    auto = _static_stream(pairer, 2.0)
+    sample = pairer.capture()
+    assert len(auto) == 1 and sample.source == 'capture'
+    assert_allclose(sample.position, [3.0, 0.0, 1.5])
+
+
+def test_motion_ends_the_dwell_and_bad_stamps_are_counted():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=1.0, max_gap_s=0.5))
+    _static_stream(pairer, 0.5)
+    assert pairer.dwelling_s == pytest.approx(0.45)
+    pairer.add_joint_state(int(0.5 * NS), np.full(6, 0.01))   # moved
+    assert pairer.dwelling_s == 0.0
+    pairer.add_joint_state(int(0.5 * NS), np.full(6, 0.01))   # same stamp again
+    pairer.add_joint_state(int(2.0 * NS), np.full(6, 0.01))   # a 1.5 s gap
+    pairer.add_point(int(0.1 * NS), np.zeros(3))              # behind the last point
+    assert pairer.counts == {'joint_stamp_not_increasing': 1, 'joint_stream_gap': 1,
+                             'point_stamp_backwards': 1}
+
+
+def test_a_dwell_without_points_is_counted_missed():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=0.5))
+    for step in range(20):
+        pairer.add_joint_state(int(step * 0.1 * NS), np.zeros(6))
+    pairer.add_joint_state(int(2.1 * NS), np.ones(6))
+    assert pairer.counts['dwell_missed_too_few_points'] == 1
+
+
+def test_invalid_config_is_refused():
+    from calib_ros.core.errors import ConfigError
+    with pytest.raises(ConfigError, match='dwell_s: expected a positive value'):
+        PairingConfig(dwell_s=0.0)

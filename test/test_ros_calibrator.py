@@ -1,0 +1,221 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The calibrator node in-process: pairing, storage, services, diagnostics, parameters."""
+
+import json
+
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.pairing import Sample
+from calib_ros.core.sample_store import SampleStore
+from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.ros import qos
+from calib_ros.ros.calibrator_node import CalibratorNode
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point, stamp_to_ns
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from ros_harness import Graph
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+NS = 10**9
+
+
+@pytest.fixture
+def graph():
+    rclpy.init()
+    graph = Graph()
+    yield graph
+    graph.close()
+    rclpy.shutdown()
+
+
+def _calibrator(graph, tmp_path, **overrides):
+    parameters = [Parameter('data_dir', value=str(tmp_path / 'data')),
+                  *(Parameter(name, value=value) for name, value in overrides.items())]
+    return graph.add(CalibratorNode(parameter_overrides=parameters))
+
+
+class _Io:
+    """Publishers into the calibrator and recorders of what it publishes."""
+
+    def __init__(self, graph):
+        helper = graph.helper
+        self.joints = helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+        self.points = helper.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
+        self.received = {'corrected': [], 'nominal': [], 'diagnostics': [], 'report': []}
+        for kind in ('corrected', 'nominal'):
+            helper.create_subscription(
+                PoseStamped, f'calibrator/{kind}_pose',
+                lambda msg, kind=kind: self.received[kind].append(msg), qos.SENSOR_INPUT)
+        helper.create_subscription(DiagnosticArray, 'diagnostics',
+                                   self.received['diagnostics'].append, qos.DIAGNOSTICS)
+        helper.create_subscription(String, 'calibrator/report', self.received['report'].append,
+                                   qos.LATCHED)
+        self.capture = helper.create_client(Trigger, 'calibrator/capture')
+        self.recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
+        self.graph = graph
+
+    def matched(self):
+        return self.graph.spin_until(lambda: self.joints.get_subscription_count() > 0 and
+                                     self.points.get_subscription_count() > 0)
+
+    def dwell(self, joints, point, start_s, seconds=1.5, rate_hz=20.0):
+        for step in range(int(seconds * rate_hz)):
+            stamp = int(round((start_s + step / rate_hz) * NS))
+            self.points.publish(array_to_point(stamp, point, 'base_link'))
+            self.joints.publish(array_to_joint_state(stamp, joints, JOINT_NAMES))
+            self.graph.executor.spin_once(timeout_sec=0.0)
+
+    def diagnostics(self):
+        if not self.received['diagnostics']:
+            return {}
+        status = self.received['diagnostics'][-1].status[0]
+        return {kv.key: kv.value for kv in status.values}
+
+
+def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path):
+    node = _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    assert io.matched()
+    io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
+    io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
+    assert graph.spin_until(lambda: io.diagnostics().get('samples_stored') == '2')
+    dataset = node._store.dataset()
+    np.testing.assert_allclose(dataset.positions, [[3.7, -0.1, 1.5], [3.6, -0.2, 1.6]])
+    # A nominal pose for every joint state, with its stamp; no corrected pose without a model.
+    assert graph.spin_until(lambda: len(io.received['nominal']) == 60)
+    assert stamp_to_ns(io.received['nominal'][0].header.stamp) == NS
+    assert io.received['corrected'] == []
+    assert io.diagnostics()['model_id'] == ''
+
+
+def test_capture_answers_why_or_stores(graph, tmp_path):
+    _calibrator(graph, tmp_path, auto_capture=False)
+    io = _Io(graph)
+    assert io.matched()
+    answer = graph.call(io.capture, Trigger.Request())
+    assert not answer.success and 'no joint states received yet' in answer.message
+    io.dwell(np.zeros(6), [3.0, 0.0, 1.5], start_s=1.0, seconds=0.5)
+    graph.spin_until(lambda: False, 0.3)
+    answer = graph.call(io.capture, Trigger.Request())
+    assert not answer.success and 'dwell_s is 1.00 s' in answer.message
+    io.dwell(np.zeros(6), [3.0, 0.0, 1.5], start_s=1.5, seconds=1.0)
+    graph.spin_until(lambda: False, 0.3)
+    answer = graph.call(io.capture, Trigger.Request())
+    assert answer.success and answer.message.startswith('sample 1 stored')
+
+
+def test_bad_messages_are_counted_and_dropped(graph, tmp_path):
+    _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    assert io.matched()
+    good = array_to_joint_state(NS, np.zeros(6), JOINT_NAMES)
+    unknown = array_to_joint_state(NS, np.zeros(7), (*JOINT_NAMES, 'drill_feed'))
+    missing = array_to_joint_state(NS, np.zeros(5), JOINT_NAMES[:5])
+    nan = array_to_joint_state(NS, [np.nan] + [0.0] * 5, JOINT_NAMES)
+    shuffled = array_to_joint_state(2 * NS, np.arange(6) * 0.01, JOINT_NAMES[::-1])
+    for msg in (good, unknown, missing, nan, shuffled):
+        io.joints.publish(msg)
+    io.points.publish(array_to_point(NS, [3.0, 0, 1.5], 'tracker'))
+    io.points.publish(array_to_point(NS, [np.inf, 0, 1.5], 'base_link'))
+    expected = {'rejected/joint_states:unknown_joint': '1',
+                'rejected/joint_states:missing_joint': '1',
+                'rejected/joint_states:not_finite': '1',
+                'rejected/tracker/points:wrong_frame': '1',
+                'rejected/tracker/points:not_finite': '1'}
+    assert graph.spin_until(
+        lambda: all(io.diagnostics().get(k) == v for k, v in expected.items()), 5.0), \
+        io.diagnostics()
+    # The good and the reordered joint states still produce nominal poses.
+    assert graph.spin_until(lambda: len(io.received['nominal']) == 2)
+
+
+def test_invalid_parameters_are_refused_and_the_old_value_kept(graph, tmp_path):
+    node = _calibrator(graph, tmp_path)
+    result = node.set_parameters([Parameter('method', value='neural-net')])[0]
+    assert not result.successful and "'neural-net' is not one of" in result.reason
+    assert node.get_parameter('method').value == 'elga-relm'
+    result = node.set_parameters([Parameter('dwell_s', value=-1.0)])[0]
+    assert not result.successful and node.get_parameter('dwell_s').value == 1.0
+    result = node.set_parameters([Parameter('data_dir', value='/elsewhere')])[0]
+    assert not result.successful
+    assert node.set_parameters([Parameter('dwell_s', value=0.5)])[0].successful
+    assert node._pairer.config.dwell_s == 0.5
+
+
+def test_recalibrate_with_too_few_samples_says_so(graph, tmp_path):
+    _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert not answer.success
+    assert answer.message == ('recalibration failed: 0 samples stored; recalibration needs at '
+                              'least 30')
+
+
+def _preload(data_dir, count=480):
+    twin = RoofBolterTwin()
+    samples = twin.acquire()
+    store = SampleStore(data_dir / 'samples.sqlite3')
+    for i in range(count):
+        store.append(Sample(i * NS, i * NS + NS, samples.readings[i], samples.measured[i], 11,
+                            10, 'auto', 1e-4))
+    store.close()
+    return twin
+
+
+def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
+    twin = _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert answer.success, answer.message
+    report = json.loads(answer.message)
+    assert {'n', 'units', 'before', 'after', 'reduction_pct'} <= set(report)
+    assert report['n_samples'] == 480 and report['split'] == 'pose'
+    assert report['n_train'] + report['n_test'] == 480
+    assert min(report['reduction_pct']['rmse']) >= 78.0
+    assert (tmp_path / 'data' / 'model.json').exists()
+    assert graph.spin_until(lambda: io.received['report'])
+    assert json.loads(io.received['report'][-1].data)['model_id'] == report['model_id']
+    # Corrected poses flow now, closer to the twin's truth than the nominal ones.
+    assert io.matched()
+    readings = twin.acquire().readings[:20]
+    for i, reading in enumerate(readings):
+        io.joints.publish(array_to_joint_state((1000 + i) * NS, reading, JOINT_NAMES))
+    assert graph.spin_until(lambda: len(io.received['corrected']) == 20)
+    truth = dict(zip(range(1000, 1020), twin.expected_from_readings(readings)))
+
+    def errors(kind):
+        return {stamp_to_ns(m.header.stamp) // NS: np.linalg.norm(
+            [m.pose.position.x - truth[stamp_to_ns(m.header.stamp) // NS][0],
+             m.pose.position.y - truth[stamp_to_ns(m.header.stamp) // NS][1],
+             m.pose.position.z - truth[stamp_to_ns(m.header.stamp) // NS][2]])
+            for m in io.received[kind] if stamp_to_ns(m.header.stamp) // NS in truth}
+    corrected, nominal = errors('corrected'), errors('nominal')
+    assert sorted(corrected) == list(range(1000, 1020))
+    assert all(corrected[stamp] < nominal[stamp] for stamp in corrected if stamp in nominal)
+    assert np.mean(list(corrected.values())) < 0.015
+    model_id = report['model_id']
+    graph.nodes.remove(node)
+    for each in (node, node.solver_node):
+        graph.executor.remove_node(each)
+    node.destroy_node()
+    restarted = _calibrator(graph, tmp_path)
+    assert restarted._model_id == model_id and len(restarted._store) == 480

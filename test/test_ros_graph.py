@@ -1,0 +1,144 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The whole graph over Fast DDS: the real executables as separate processes on the twin.
+
+joint_state_node drives the twin through 40 poses x 3 passes at 30x real time and then holds
+the last pose, tracker_bridge measures it, the calibrator pairs and stores; a client in this
+process calls both services and checks the samples, the held-out metrics, and the corrected
+poses against the twin's truth.
+"""
+
+import json
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.ros import qos
+from calib_ros.ros.conversions import joint_state_to_array, stamp_to_ns
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+import pytest
+import rclpy
+from ros_harness import Graph
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+BIN = Path(sys.executable).parent
+POSES, REPEATS = 40, 3
+
+
+def _executable(name):
+    path = BIN / name
+    assert path.exists(), f'{path}: the console script is not installed (pip install -e .)'
+    return str(path)
+
+
+@pytest.fixture
+def processes(tmp_path):
+    started = []
+
+    def start(name, **parameters):
+        command = [_executable(name), '--ros-args']
+        for key, value in parameters.items():
+            command += ['-p', f'{key}:={value}']
+        log = open(tmp_path / f'{name}.log', 'w', encoding='utf-8')
+        started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), log))
+        return started[-1][0]
+
+    yield start
+    for process, _ in started:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    for process, log in started:
+        try:
+            assert process.wait(timeout=10) == 0, f'exit status {process.returncode}'
+        finally:
+            log.close()
+
+
+def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
+    rclpy.init()
+    graph = Graph()
+    try:
+        helper = graph.helper
+        joints, diagnostics, progress = [], [], []
+        poses = {'corrected': [], 'nominal': []}
+        helper.create_subscription(JointState, 'joint_states', joints.append, qos.SENSOR_INPUT)
+        helper.create_subscription(DiagnosticArray, 'diagnostics', diagnostics.append,
+                                   qos.DIAGNOSTICS)
+        helper.create_subscription(String, 'joint_state_node/progress', progress.append,
+                                   qos.LATCHED)
+        for kind in poses:
+            helper.create_subscription(PoseStamped, f'calibrator/{kind}_pose',
+                                       poses[kind].append, qos.SENSOR_INPUT)
+        capture = helper.create_client(Trigger, 'calibrator/capture')
+        recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
+
+        calibrator = processes('calibrator', data_dir=tmp_path / 'data')
+        processes('tracker_bridge', wait_for_subscribers=1)
+        # Before any joint state: capture answers why it cannot.
+        answer = graph.call(capture, Trigger.Request())
+        assert not answer.success and 'no joint states received yet' in answer.message
+        processes('joint_state_node', n_poses=POSES, repeats=REPEATS, real_time_factor=30.0,
+                  rate_hz=10.0, wait_for_subscribers=3, start_delay_s=0.5, after_plan='hold')
+
+        def stored():
+            if not diagnostics:
+                return 0
+            values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+            return int(values['samples_stored'])
+
+        n_visits = POSES * REPEATS
+        assert graph.spin_until(lambda: progress and json.loads(progress[-1].data)['done'],
+                                60.0), 'the plan did not finish'
+        assert graph.spin_until(lambda: stored() >= n_visits, 10.0), \
+            [(kv.key, kv.value) for kv in diagnostics[-1].status[0].values]
+        answer = graph.call(recalibrate, Trigger.Request(), timeout_s=60.0)
+        assert answer.success, answer.message
+        report = json.loads(answer.message)
+        # One sample per dwell, the held last pose included once.
+        assert report['n_samples'] == n_visits
+        assert report['n_poses'] == POSES
+        assert min(report['reduction_pct']['rmse']) >= 78.0, report
+        assert max(report['after']['maxe']) < 30.0, report
+        # After the swap: a corrected pose for every joint state (the arm holds its last
+        # pose), closer to the truth than the nominal one.
+        first = len(joints)
+        graph.spin_until(lambda: len(joints) >= first + 200, 20.0)
+        window = joints[first + 20:first + 180]
+        graph.spin_until(lambda: False, 0.5)
+        corrected = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['corrected']}
+        nominal = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['nominal']}
+        twin = RoofBolterTwin()
+        stamps = [stamp_to_ns(m.header.stamp) for m in window]
+        missing = [stamp for stamp in stamps if stamp not in corrected]
+        assert not missing, f'{len(missing)} of {len(stamps)} joint states had no corrected pose'
+        readings = np.array([joint_state_to_array(m, JOINT_NAMES)[1] for m in window])
+        truth = twin.expected_from_readings(readings)
+
+        def error(found):
+            return np.array([np.linalg.norm(np.array([found[s].x, found[s].y, found[s].z]) - t)
+                             for s, t in zip(stamps, truth)])
+        assert np.mean(error(corrected)) < 0.25 * np.mean(error(nominal))
+        assert calibrator.poll() is None
+    finally:
+        graph.close()
+        rclpy.shutdown()
