@@ -219,3 +219,23 @@ def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
     node.destroy_node()
     restarted = _calibrator(graph, tmp_path)
     assert restarted._model_id == model_id and len(restarted._store) == 480
+
+
+def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):
+    node = graph.add(CalibratorNode(
+        parameter_overrides=[Parameter('data_dir', value=str(tmp_path))],
+        cli_args=['--ros-args', '-r', '__node:=roof_cal', '-r',
+                  'calibrator/recalibrate:=roof_cal/recalibrate']))
+    assert node.get_name() == 'roof_cal' and node.solver_node.get_name() == 'roof_cal_solver'
+    client = graph.helper.create_client(Trigger, 'roof_cal/recalibrate')
+    answer = graph.call(client, Trigger.Request())
+    assert not answer.success and '0 samples stored' in answer.message
+
+
+def test_companion_arguments_drop_only_renames():
+    from calib_ros.ros.calibrator_node import companion_arguments
+    argv = ['calibrator', '--ros-args', '-r', '__node:=a', '-r', '__ns:=/robot', '-p', 'x:=1',
+            '--remap', 'joint_states:=js', '-r', 'calibrator:__node:=b', '--', '-r', 'y:=z']
+    assert companion_arguments(argv) == ['--ros-args', '-r', '__ns:=/robot', '-r',
+                                         'joint_states:=js']
+    assert companion_arguments(['calibrator']) == []

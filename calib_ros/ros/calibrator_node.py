@@ -23,7 +23,7 @@ Subscribes ``joint_states`` (sensor_msgs/JointState) and ``tracker/points``
 (std_srvs/Trigger). See msg_docs/ for every interface.
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
-``recalibrate`` service belongs to a companion node, ``calibrator_solver``, spun by its own
+``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
 single-threaded executor. rclpy's MultiThreadedExecutor was measured here delivering 384 of
 900 joint states sent at 300 Hz (214 with four threads); two single-threaded executors deliver
 all of them.
@@ -33,6 +33,7 @@ from collections import Counter
 import json
 import os
 from pathlib import Path
+import sys
 import time
 
 from calib_ros.core.campaign import model_id_of, recalibrate
@@ -56,6 +57,22 @@ from std_srvs.srv import Trigger
 from threadpoolctl import threadpool_limits
 
 PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points')
+
+
+def companion_arguments(argv) -> list:
+    """Return the ROS remapping rules in ``argv`` that a companion node shares: all but names."""
+    rules, in_ros_args = [], False
+    arguments = iter(argv)
+    for argument in arguments:
+        if argument == '--ros-args':
+            in_ros_args = True
+        elif argument == '--':
+            in_ros_args = False
+        elif in_ros_args and argument in ('-r', '--remap'):
+            rule = next(arguments, '')
+            if rule.split(':=')[0].split(':')[-1] not in ('__node', '__name'):
+                rules += ['-r', rule]
+    return ['--ros-args', *rules] if rules else []
 
 
 def default_data_dir() -> str:
@@ -127,9 +144,12 @@ class CalibratorNode(Node):
                                  qos.SENSOR_INPUT)
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_timer(1.0, self._publish_diagnostics)
-        # Same namespace and remappings as this node: 'calibrator/recalibrate' resolves alike.
-        self.solver_node = Node('calibrator_solver', namespace=self.get_namespace(),
-                                context=self.context)
+        # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
+        # resolves alike, but not a rename of the node (launch renames every node of a process).
+        self.solver_node = Node(
+            f'{self.get_name()}_solver', namespace=self.get_namespace(), context=self.context,
+            cli_args=companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())]),
+            use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
         self.companion_nodes = (self.solver_node,)
 
