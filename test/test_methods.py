@@ -65,7 +65,8 @@ def test_geometric_objective_equals_direct_rmse():
 
 def test_elga_identifies_the_true_geometry_without_non_geometric_errors():
     config = TwinConfig(mast_mass=1e-9, boom_mass=1e-9, sensor_offset=(0.0,) * 6,
-                        sensor_scale=(1.0,) * 6, backlash=(0.0,) * 6)
+                        sensor_scale=(1.0,) * 6, sensor_resolution=(0.0,) * 6,
+                        backlash=(0.0,) * 6)
     twin = RoofBolterTwin(config)
     samples = twin.acquire()
     model = ElgaRelmCalibration(use_relm=False, pop_size=200, maxiter=200, seed=1)

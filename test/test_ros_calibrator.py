@@ -97,7 +97,7 @@ def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path):
     io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
     io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
     assert graph.spin_until(lambda: io.diagnostics().get('samples_stored') == '2')
-    dataset = node._store.dataset()
+    dataset = node._session.store.dataset()
     np.testing.assert_allclose(dataset.positions, [[3.7, -0.1, 1.5], [3.6, -0.2, 1.6]])
     # A nominal pose for every joint state, with its stamp; no corrected pose without a model.
     assert graph.spin_until(lambda: len(io.received['nominal']) == 60)
@@ -157,7 +157,7 @@ def test_invalid_parameters_are_refused_and_the_old_value_kept(graph, tmp_path):
     result = node.set_parameters([Parameter('data_dir', value='/elsewhere')])[0]
     assert not result.successful
     assert node.set_parameters([Parameter('dwell_s', value=0.5)])[0].successful
-    assert node._pairer.config.dwell_s == 0.5
+    assert node._session.pairer.config.dwell_s == 0.5
 
 
 def test_recalibrate_with_too_few_samples_says_so(graph, tmp_path):
@@ -218,7 +218,7 @@ def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
         graph.executor.remove_node(each)
     node.destroy_node()
     restarted = _calibrator(graph, tmp_path)
-    assert restarted._model_id == model_id and len(restarted._store) == 480
+    assert restarted._model_id == model_id and len(restarted._session.store) == 480
 
 
 def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):

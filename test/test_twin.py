@@ -61,17 +61,27 @@ def test_errors_before_calibration_are_in_the_papers_range():
     assert 80 <= max(metrics['maxe']) <= 150, metrics
 
 
-def test_floor_is_backlash_and_noise_only():
+def test_floor_is_backlash_quantization_and_noise_only():
     config = TwinConfig()
     samples = RoofBolterTwin(config).acquire()
     floor = error_metrics(error_floor(samples) * 1000)
     assert all(0.5 < rmse < 5.0 for rmse in floor['rmse']), floor
-    quiet = dataclasses.replace(config, backlash=(0.0,) * 6, tracker_noise_std=0.0)
+    quiet = dataclasses.replace(config, backlash=(0.0,) * 6, tracker_noise_std=0.0,
+                                sensor_resolution=(0.0,) * 6)
     assert_allclose(error_floor(RoofBolterTwin(quiet).acquire()), 0.0, atol=1e-12)
+    quantized = dataclasses.replace(quiet, sensor_resolution=(1e-4,) * 6)
+    # A 1e-4 rad step at a 3-4 m lever: a fraction of a millimetre.
+    assert 0.02e-3 < np.max(np.abs(error_floor(RoofBolterTwin(quantized).acquire()))) < 1e-3
+
+
+def test_readings_are_quantized_to_the_sensor_resolution():
+    readings = RoofBolterTwin().acquire().readings
+    assert_allclose(readings / 1e-4, np.round(readings / 1e-4), atol=1e-6)
 
 
 def test_tracker_noise_has_the_configured_spread():
-    config = dataclasses.replace(TwinConfig(), backlash=(0.0,) * 6, tracker_noise_std=1e-4)
+    config = dataclasses.replace(TwinConfig(), backlash=(0.0,) * 6, tracker_noise_std=1e-4,
+                                 sensor_resolution=(0.0,) * 6)
     floor = error_floor(RoofBolterTwin(config).acquire())
     assert_allclose(floor.std(axis=0), 1e-4, rtol=0.15)
 

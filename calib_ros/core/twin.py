@@ -24,12 +24,12 @@ differs from the design model by
   as a cantilever (tip droop and tip rotation growing with the extended length);
 * approach-direction backlash of every revolute joint: the link lags the actuator by half the
   clearance in the direction the joint last moved;
-* joint-sensor offset and scale errors;
+* joint-sensor offset and scale errors, and their resolution (1e-4 rad, 0.1 mm);
 * laser-tracker noise (isotropic Gaussian, 0.05 mm per axis by default).
 
-Backlash and tracker noise cannot be predicted from the joint readings: they set the
-*irreducible floor* that :func:`error_floor` reports, so every calibration result can be read
-against the physical limit.
+Backlash, sensor quantization and tracker noise cannot be predicted from the joint readings:
+they set the *irreducible floor* that :func:`error_floor` reports, so every calibration result
+can be read against the physical limit.
 """
 
 import dataclasses
@@ -81,9 +81,10 @@ class TwinConfig:
     pitch_stiffness: float = 5.0e6
     roll_stiffness: float = 5.0e6
     boom_bending_stiffness: float = 2.5e7
-    # Joint sensors: reading = scale * actual + offset.
+    # Joint sensors: reading = scale * actual + offset, quantized to the resolution.
     sensor_offset: tuple = (-0.004, 0.006, -0.008, -0.005, 0.003, -0.003)
     sensor_scale: tuple = (1.0, 1.005, 1.012, 0.996, 1.0, 1.0)
+    sensor_resolution: tuple = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
     # Full clearance of each joint (rad; the prismatic entry is ignored).
     backlash: tuple = (0.0015, 0.0010, 0.0, 0.0015, 0.0015, 0.0010)
     tracker_noise_std: float = 5.0e-5
@@ -110,8 +111,11 @@ class TwinConfig:
         if self.true_parameters and np.shape(self.true_parameters) != (len(PARAMETER_NAMES),):
             raise ConfigError(f'true_parameters: expected {len(PARAMETER_NAMES)} values '
                               f'({", ".join(PARAMETER_NAMES)}), got {self.true_parameters!r}')
-        for name in ('sensor_offset', 'sensor_scale', 'backlash', 'positioning_std'):
+        for name in ('sensor_offset', 'sensor_scale', 'sensor_resolution', 'backlash',
+                     'positioning_std'):
             _joint_vector(getattr(self, name), name)
+        if np.any(np.asarray(self.sensor_resolution) < 0):
+            raise ConfigError('sensor_resolution: expected values >= 0 (0: not quantized)')
         for name in ('mast_mass', 'boom_mass', 'lift_stiffness', 'pitch_stiffness',
                      'roll_stiffness', 'boom_bending_stiffness', 'seconds_per_pose'):
             if not getattr(self, name) > 0:
@@ -220,12 +224,15 @@ class RoofBolterTwin:
         self.true_parameters = true
         self._offset = np.asarray(self.config.sensor_offset, dtype=float)
         self._scale = np.asarray(self.config.sensor_scale, dtype=float)
+        self._resolution = np.asarray(self.config.sensor_resolution, dtype=float)
         self._half_backlash = 0.5 * np.asarray(self.config.backlash, dtype=float) * _REVOLUTE
 
     # -- sensors -------------------------------------------------------------------------------
     def read_sensors(self, actual) -> np.ndarray:
-        """Joint sensor readings for the actuators' actual positions."""
-        return self._scale * np.asarray(actual, dtype=float) + self._offset
+        """Joint sensor readings for the actuators' actual positions (quantized)."""
+        reading = self._scale * np.asarray(actual, dtype=float) + self._offset
+        quantized = np.round(reading / np.where(self._resolution > 0, self._resolution, 1.0))
+        return np.where(self._resolution > 0, quantized * self._resolution, reading)
 
     def actual_from_readings(self, readings) -> np.ndarray:
         """Invert :meth:`read_sensors`."""

@@ -18,12 +18,13 @@ pitch_stiffness: 5.0e+6  # N m/rad, mast-pitch cylinder
 roll_stiffness: 5.0e+6   # N m/rad, mast-roll actuator
 boom_bending_stiffness: 2.5e+7   # N m^2, EI of the boom as a cantilever of its extended length
 
-# --- joint sensors: reading = scale * actual + offset ----------------------------------------
+# --- joint sensors: reading = scale * actual + offset, rounded to the resolution ------------
 # order: boom_swing, boom_lift, boom_extension, mast_pitch, mast_swing, mast_roll
 sensor_offset: [-0.004, 0.006, -0.008, -0.005, 0.003, -0.003]   # rad, m
 sensor_scale: [1.0, 1.005, 1.012, 0.996, 1.0, 1.0]
+sensor_resolution: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]  # rad, m; 0: not quantized
 
-# --- unpredictable from the readings: the irreducible floor ----------------------------------
+# --- unpredictable from the readings: the irreducible floor (with the quantization) ----------
 backlash: [0.0015, 0.0010, 0.0, 0.0015, 0.0015, 0.0010]  # rad, full clearance (extension ignored)
 tracker_noise_std: 5.0e-5    # m per axis (a +-0.1 mm class laser tracker)
 

@@ -29,20 +29,19 @@ single-threaded executor. rclpy's MultiThreadedExecutor was measured here delive
 all of them.
 """
 
-from collections import Counter
 import json
 import os
 from pathlib import Path
 import sys
 import time
 
-from calib_ros.core.campaign import model_id_of, recalibrate
+from calib_ros.core.campaign import model_id_of
 from calib_ros.core.errors import CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
 from calib_ros.core.methods import METHODS
 from calib_ros.core.model_io import load_model, read_document, save_model
-from calib_ros.core.pairing import CaptureError, PairingConfig, SamplePairer
-from calib_ros.core.sample_store import SampleStore
+from calib_ros.core.pairing import CaptureError, PairingConfig
+from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, pose_stamped)
@@ -123,13 +122,12 @@ class CalibratorNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
 
         self._kinematics = RoofBolterKinematics()
-        self._rejected = Counter()
-        self._store = SampleStore(data_dir / 'samples.sqlite3', JOINT_NAMES)
-        self._pairer = SamplePairer(len(JOINT_NAMES), self._pairing_config())
+        self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
+                                           self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._load_model()
-        self.get_logger().info(f'data_dir {data_dir}: {len(self._store)} samples stored; '
-                               f'model_path {self._model_path}')
+        self.get_logger().info(f'data_dir {data_dir}: {len(self._session.store)} samples '
+                               f'stored; model_path {self._model_path}')
 
         self._corrected_pub = self.create_publisher(PoseStamped, 'calibrator/corrected_pose',
                                                     qos.POSE_OUTPUT)
@@ -160,7 +158,8 @@ class CalibratorNode(Node):
 
     def _apply_parameters(self, parameters):
         if any(p.name in PAIRING_PARAMETERS for p in parameters):
-            self._pairer.config = self._pairing_config()
+            self._session.pairer.config = self._pairing_config()
+        self._session.auto_capture = self.get_parameter('auto_capture').value
 
     def _method_settings(self) -> dict:
         get = self.get_parameter
@@ -177,7 +176,7 @@ class CalibratorNode(Node):
             model = load_model(self._model_path, self._kinematics)
             model_id = model_id_of(read_document(self._model_path))
         except ModelFileError as err:
-            self._rejected['model_file_invalid'] += 1
+            self._session.rejected['model_file_invalid'] += 1
             self.get_logger().error(f'not using the model file: {err}')
             return
         self._model, self._model_id, self._model_loaded_at = model, model_id, time.monotonic()
@@ -185,7 +184,7 @@ class CalibratorNode(Node):
 
     # -- inputs ----------------------------------------------------------------------------------
     def _reject(self, topic, err: MessageRejected):
-        self._rejected[f'{topic}:{err.reason}'] += 1
+        self._session.reject(topic, err.reason)
         self.get_logger().warning(f'dropped a message on {topic}: {err}',
                                   throttle_duration_sec=5.0)
 
@@ -195,9 +194,9 @@ class CalibratorNode(Node):
         except MessageRejected as err:
             self._reject('joint_states', err)
             return
-        sample = self._pairer.add_joint_state(stamp_ns, joints)
-        if sample is not None and self.get_parameter('auto_capture').value:
-            self._store_sample(sample)
+        stored = self._session.joint_state(stamp_ns, joints)
+        if stored is not None:
+            self._log_sample(*stored)
         self._publish_poses(stamp_ns, joints)
 
     def _on_point(self, msg):
@@ -206,14 +205,12 @@ class CalibratorNode(Node):
         except MessageRejected as err:
             self._reject('tracker/points', err)
             return
-        self._pairer.add_point(stamp_ns, point)
+        self._session.point(stamp_ns, point)
 
-    def _store_sample(self, sample) -> int:
-        sample_id = self._store.append(sample)
+    def _log_sample(self, sample_id, sample):
         self.get_logger().info(
             f'sample {sample_id} stored ({sample.source}): {sample.n_joint_states} joint '
             f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
-        return sample_id
 
     def _publish_poses(self, stamp_ns, joints):
         rotation = self._kinematics.rotation(joints)[0]
@@ -228,11 +225,11 @@ class CalibratorNode(Node):
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
         try:
-            sample = self._pairer.capture()
+            sample_id, sample = self._session.capture()
         except CaptureError as err:
             response.success, response.message = False, f'cannot capture: {err}'
             return response
-        sample_id = self._store_sample(sample)
+        self._log_sample(sample_id, sample)
         response.success = True
         response.message = (f'sample {sample_id} stored: {sample.n_joint_states} joint states, '
                             f'{sample.n_points} points')
@@ -240,14 +237,15 @@ class CalibratorNode(Node):
 
     def _on_recalibrate(self, request, response):
         get = self.get_parameter
-        dataset = self._store.dataset()
         started = time.monotonic()
         try:
             # Small matrices: BLAS threads would only contend with the sensor callbacks.
             with threadpool_limits(limits=1, user_api='blas'):
-                result = recalibrate(dataset, get('method').value, self._method_settings(),
-                                     get('test_fraction').value, get('seed').value,
-                                     get('min_samples').value, get('pose_tolerance').value)
+                result = self._session.recalibrate(
+                    method=get('method').value, settings=self._method_settings(),
+                    test_fraction=get('test_fraction').value, seed=get('seed').value,
+                    min_samples=get('min_samples').value,
+                    pose_tolerance=get('pose_tolerance').value)
             save_model(result.document, self._model_path)
         except (CalibRosError, OSError) as err:
             response.success = False
@@ -273,12 +271,13 @@ class CalibratorNode(Node):
         status.message = 'model active' if self._model is not None else 'no model yet'
         age = '' if self._model_loaded_at is None else \
             f'{time.monotonic() - self._model_loaded_at:.1f}'
-        values = {'samples_stored': str(len(self._store)), 'model_id': self._model_id,
-                  'model_age_s': age, 'dwelling_s': f'{self._pairer.dwelling_s:.2f}'}
+        session = self._session
+        values = {'samples_stored': str(len(session.store)), 'model_id': self._model_id,
+                  'model_age_s': age, 'dwelling_s': f'{session.pairer.dwelling_s:.2f}'}
         values.update({f'rejected/{reason}': str(n)
-                       for reason, n in sorted(self._rejected.items())})
+                       for reason, n in sorted(session.rejected.items())})
         values.update({f'pairing/{event}': str(n)
-                       for event, n in sorted(self._pairer.counts.items())})
+                       for event, n in sorted(session.pairer.counts.items())})
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
@@ -287,7 +286,7 @@ class CalibratorNode(Node):
     def destroy_node(self):
         """Destroy the solver node and close the sample store with the node."""
         self.solver_node.destroy_node()
-        self._store.close()
+        self._session.close()
         return super().destroy_node()
 
 

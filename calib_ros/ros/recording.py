@@ -1,0 +1,114 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Recording calibration sessions of the digital twin to rosbag2 MCAP, as the nodes publish them.
+
+:func:`record_twin` samples the same plan runner and twin tracker as ``joint_state_node`` and
+``tracker_bridge``, builds the same messages with the same conversions, serializes them with
+rclpy and writes them with their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at
+20 Hz while the arm dwells. ``faults`` injects what real sessions contain (:data:`FAULTS`).
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.bag_io import BagWriter
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+import numpy as np
+from rclpy.serialization import serialize_message
+
+NS = 1_000_000_000
+#: Stamps of recorded sessions start here (2026-01-01T00:00:00Z), so a bag is reproducible.
+SESSION_START_NS = 1_767_225_600 * NS
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults injected into a recorded session, each at one visit (None: not injected)."""
+
+    tracker_dropout_visit: int = None    # no tracker point during this dwell
+    nan_burst_visit: int = None          # 10 joint states with a NaN, mid-dwell
+    outlier_visit: int = None            # one tracker point 50 mm off, early in the dwell
+    restart_visit: int = None            # the controller restarts: 3 s silence, +1 h stamps
+    unknown_joint_visit: int = None      # 5 joint states with an extra joint, mid-move
+
+
+#: Visit timing of recorded sessions: 1 s moves keep the bags small (50% of a visit dwells).
+BAG_MOTION = MotionConfig(move_s=1.0, settle_s=0.5, dwell_s=1.5)
+
+#: The faults of ``bags/faulty``.
+FAULTS = Faults(tracker_dropout_visit=3, nan_burst_visit=5, outlier_visit=7, restart_visit=9,
+                unknown_joint_visit=11)
+
+
+def _offered_qos():
+    """Return what calib_ros's sources offer (SENSOR_OUTPUT: reliable, volatile, keep last 100)."""
+    from rosbags.interfaces import (
+        Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+    infinite = QosTime(9223372036, 854775807)
+    return [Qos(QosHistory.KEEP_LAST, 100, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                infinite, infinite, QosLiveliness.AUTOMATIC, infinite, False)]
+
+
+def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_rate_hz=20.0,
+                motion=None, faults=Faults(), twin_config=None) -> dict:
+    """Write a session of the twin to the rosbag2 directory ``out``; return its counts."""
+    config = twin_config or TwinConfig()
+    twin = RoofBolterTwin(TwinConfig.from_mapping({**vars(config), 'seed': seed}))
+    rng = np.random.default_rng(seed)
+    runner = PlanRunner(twin, twin.plan_poses(n_poses, rng), repeats, motion or BAG_MOTION, rng)
+    tracker = TwinTracker(twin)
+    counts = {'joint_states': 0, 'tracker/points': 0, 'visits': runner.n_visits}
+    joint_step = 1.0 / joint_rate_hz
+    point_every = int(round(joint_rate_hz / tracker_rate_hz))
+    shift_ns = 0
+    with BagWriter(out) as bag:
+        bag.add_topic('joint_states', 'sensor_msgs/msg/JointState', _offered_qos())
+        bag.add_topic('tracker/points', 'geometry_msgs/msg/PointStamped', _offered_qos())
+        steps = int(np.ceil(runner.duration_s / joint_step)) + 1
+        since_dwell = {}
+        for step in range(steps):
+            t = step * joint_step
+            actual, phase, visit = runner.state_at(t)
+            readings = twin.read_sensors(actual)
+            measured = tracker.measure(readings)
+            local = since_dwell.setdefault((visit, phase), step)
+            offset = step - local          # steps since this phase of this visit began
+            if faults.restart_visit == visit and phase == 'move' and offset < 3 * joint_rate_hz:
+                if offset == 0:
+                    shift_ns += 3600 * NS
+                continue                   # the controller is down: nothing is published
+            stamp = SESSION_START_NS + int(round(t * NS)) + shift_ns
+            names, positions = list(JOINT_NAMES), list(readings)
+            if faults.nan_burst_visit == visit and phase == 'dwell' and 5 <= offset < 15:
+                positions[1] = float('nan')
+            if faults.unknown_joint_visit == visit and phase == 'move' and 20 <= offset < 25:
+                names.append('drill_feed')
+                positions.append(0.0)
+            bag.write('joint_states', stamp, serialize_message(
+                array_to_joint_state(stamp, positions, names)))
+            counts['joint_states'] += 1
+            if phase != 'dwell' or offset % point_every:
+                continue
+            if faults.tracker_dropout_visit == visit:
+                continue
+            if faults.outlier_visit == visit and offset == 2 * point_every:
+                measured = measured + np.array([0.0, 0.0, 0.05])
+            bag.write('tracker/points', stamp, serialize_message(
+                array_to_point(stamp, measured, 'base_link')))
+            counts['tracker/points'] += 1
+    return counts
