@@ -48,6 +48,9 @@ setup(
         'PyYAML>=6.0',
         'threadpoolctl>=3.1',
         'python-can>=4.2',
+        'rosbags>=0.10',
+        'mcap>=1.1',
+        'zstandard',
     ],
     extras_require={
         'ros': [
@@ -83,6 +86,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'bag_replay = calib_ros.ros.bag_replay:main',
             'calibrator = calib_ros.ros.calibrator_node:main',
             'joint_state_node = calib_ros.ros.joint_state_node:main',
             'tracker_bridge = calib_ros.ros.tracker_bridge:main',

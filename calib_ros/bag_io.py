@@ -26,6 +26,7 @@ MCAP storage, zstd chunks, Jazzy type hashes.
 """
 
 from dataclasses import dataclass
+import importlib
 from pathlib import Path
 import sqlite3
 
@@ -157,8 +158,19 @@ def typestore():
     return _TYPESTORE
 
 
+def message_class(msgtype: str):
+    """Return the rclpy message class of ``pkg/msg/Type`` (ImportError if not installed)."""
+    package, kind, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
 def deserialize(message: RawMessage):
-    """Return the message as a rosbags dataclass (fields as in rclpy messages)."""
+    """
+    Return the message as a rosbags dataclass (fields as in rclpy messages).
+
+    Bytes that the strict rosbags decoder refuses (rclpy's own serializer leaves trailing
+    bytes, for one) are decoded by rclpy when the type is installed.
+    """
     store = typestore()
     msgtype = message.topic.msgtype
     if msgtype not in store.fielddefs and message.topic.message_definition:
@@ -166,9 +178,37 @@ def deserialize(message: RawMessage):
         store.register(get_types_from_msg(message.topic.message_definition, msgtype))
     try:
         return store.deserialize_cdr(message.data, msgtype)
-    except Exception as err:  # noqa: B902 - the CDR decoder raises many kinds on bad bytes
+    except Exception as strict:  # noqa: B902 - the CDR decoder raises many kinds on bad bytes
+        try:
+            from rclpy.serialization import deserialize_message
+            return deserialize_message(message.data, message_class(msgtype))
+        except Exception:  # noqa: B902 - as strict: report the first failure below
+            pass
         raise BagError(f'{message.topic.name} at {message.log_time_ns}: cannot decode as '
-                       f'{msgtype}: {err!r}') from err
+                       f'{msgtype}: {strict!r}') from strict
+
+
+def serialize(message, msgtype: str) -> bytes:
+    """Return the exact CDR bytes of an rclpy message (what the middleware would send)."""
+    store = typestore()
+    return bytes(store.serialize_cdr(_to_rosbags(message, msgtype, store), msgtype))
+
+
+def _to_rosbags(message, msgtype, store):
+    """Copy an rclpy message into the rosbags dataclass of ``msgtype``, field by field."""
+    import numpy as np
+    cls = store.types[msgtype]
+    fields = {}
+    for name, kind in message.get_fields_and_field_types().items():
+        value = getattr(message, name)
+        if '/' in kind and not kind.startswith(('sequence<', 'string')):
+            fields[name] = _to_rosbags(value, kind.replace('/', '/msg/', 1)
+                                       if kind.count('/') == 1 else kind, store)
+        elif kind.startswith('sequence<double') or kind.startswith('double['):
+            fields[name] = np.asarray(value, dtype=np.float64)
+        else:
+            fields[name] = list(value) if kind.startswith('sequence<string') else value
+    return cls(**fields)
 
 
 class BagWriter:

@@ -263,6 +263,41 @@ def cmd_register(args) -> int:
     return 0
 
 
+def cmd_record_twin(args) -> int:
+    from calib_ros.ros.recording import FAULTS, Faults, record_twin
+    counts = record_twin(args.out, seed=args.seed, n_poses=args.poses, repeats=args.repeats,
+                         joint_rate_hz=args.joint_rate, tracker_rate_hz=args.tracker_rate,
+                         faults=FAULTS if args.faulty else Faults())
+    print(f'wrote {args.out}: {counts["visits"]} visits, {counts["joint_states"]} joint states, '
+          f'{counts["tracker/points"]} tracker points' + (' (with faults)' if args.faulty else ''))
+    return 0
+
+
+def cmd_replay(args) -> int:
+    if not args.headless:
+        raise CalibRosError('replay without --headless is the live player: '
+                            'ros2 run calib_ros bag_replay --ros-args -p bag:=BAG')
+    from calib_ros.replay import replay_headless
+    settings = _method_settings(args)
+    settings.pop('seed')
+    report = replay_headless(args.bag, args.method, settings, args.data_dir, seed=args.seed or 0)
+    if args.json:
+        print(json.dumps(report))
+        return 0 if 'error' not in report else 1
+    print(f'replayed {report["messages"]} messages of {report["bag"]} in '
+          f'{report["replay_s"]:.2f} s: {report["samples_stored"]} samples; rejected {report["rejected"] or "none"}; '
+          f'pairing events {report["pairing"] or "none"}')
+    if 'error' in report:
+        print(f'no calibration: {report["error"]}')
+        return 1
+    print(f'{report["method"]}: {report["n_train"]} training samples, {report["n_test"]} '
+          f'held-out samples at {report["n_test_poses"]} poses (split by pose)')
+    print(format_table(_metric_headers(), [
+        _metric_row('before (design model, mm)', report['before']),
+        _metric_row('after (calibrated, mm)', report['after'])]))
+    return 0
+
+
 def cmd_demo(args) -> int:
     # Imported here: every other command runs without ROS installed.
     from calib_ros.ros.demo import run_demo
@@ -332,6 +367,34 @@ def build_parser() -> argparse.ArgumentParser:
     register.add_argument('--units', choices=('m', 'mm'), default='m')
     register.add_argument('--out', required=True, help='ROS parameter file to write (YAML)')
     register.set_defaults(run=cmd_register)
+
+    record_twin = commands.add_parser('record-twin', help='record a twin session to a bag')
+    record_twin.add_argument('--out', required=True, help='rosbag2 directory to create')
+    record_twin.add_argument('--seed', type=int, default=0)
+    record_twin.add_argument('--poses', type=int, default=80)
+    record_twin.add_argument('--repeats', type=int, default=6)
+    record_twin.add_argument('--joint-rate', type=float, default=50.0, help='Hz')
+    record_twin.add_argument('--tracker-rate', type=float, default=20.0, help='Hz, in dwells')
+    record_twin.add_argument('--faulty', action='store_true',
+                             help='inject the faults of bags/faulty (see bags/README.md)')
+    record_twin.set_defaults(run=cmd_record_twin)
+
+    replay = commands.add_parser('replay', help='replay a bag through the calibration')
+    replay.add_argument('bag', help='rosbag2 directory, .mcap or .db3 file')
+    replay.add_argument('--headless', action='store_true',
+                        help='in-process, without DDS, faster than real time')
+    replay.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
+    replay.add_argument('--seed', type=int, default=0)
+    replay.add_argument('--data-dir', help='keep the sample store here (default: temporary)')
+    replay.add_argument('--json', action='store_true', help='print one JSON object')
+    for option, default in (('--pop-size', 30), ('--generations', 50), ('--hidden-nodes', 140)):
+        replay.add_argument(option, type=int, default=default)
+    replay.add_argument('--error-limit', type=float, default=100.0)
+    replay.add_argument('--resolution', type=float, default=1.0)
+    replay.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0)
+    replay.add_argument('--activation', default='sigmoid')
+    replay.add_argument('--relm-inputs', default='position')
+    replay.set_defaults(run=cmd_replay)
 
     demo = commands.add_parser('demo', help='the three ROS 2 nodes live on the twin')
     demo.add_argument('--real-time-factor', type=float, default=30.0,

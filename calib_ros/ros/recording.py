@@ -16,20 +16,20 @@
 Recording calibration sessions of the digital twin to rosbag2 MCAP, as the nodes publish them.
 
 :func:`record_twin` samples the same plan runner and twin tracker as ``joint_state_node`` and
-``tracker_bridge``, builds the same messages with the same conversions, serializes them with
-rclpy and writes them with their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at
-20 Hz while the arm dwells. ``faults`` injects what real sessions contain (:data:`FAULTS`).
+``tracker_bridge``, builds the same messages with the same conversions and writes them with
+their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at 20 Hz while the arm dwells. The bytes are the exact CDR the middleware would send (rclpy's own
+``serialize_message`` leaves trailing bytes). ``faults`` injects what real sessions contain
+(:data:`FAULTS`).
 """
 
 from dataclasses import dataclass
 
-from calib_ros.bag_io import BagWriter
+from calib_ros.bag_io import BagWriter, serialize
 from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
 from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
 import numpy as np
-from rclpy.serialization import serialize_message
 
 NS = 1_000_000_000
 #: Stamps of recorded sessions start here (2026-01-01T00:00:00Z), so a bag is reproducible.
@@ -99,8 +99,8 @@ def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_
             if faults.unknown_joint_visit == visit and phase == 'move' and 20 <= offset < 25:
                 names.append('drill_feed')
                 positions.append(0.0)
-            bag.write('joint_states', stamp, serialize_message(
-                array_to_joint_state(stamp, positions, names)))
+            bag.write('joint_states', stamp, serialize(
+                array_to_joint_state(stamp, positions, names), 'sensor_msgs/msg/JointState'))
             counts['joint_states'] += 1
             if phase != 'dwell' or offset % point_every:
                 continue
@@ -108,7 +108,7 @@ def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_
                 continue
             if faults.outlier_visit == visit and offset == 2 * point_every:
                 measured = measured + np.array([0.0, 0.0, 0.05])
-            bag.write('tracker/points', stamp, serialize_message(
-                array_to_point(stamp, measured, 'base_link')))
+            bag.write('tracker/points', stamp, serialize(
+                array_to_point(stamp, measured, 'base_link'), 'geometry_msgs/msg/PointStamped'))
             counts['tracker/points'] += 1
     return counts

@@ -1,0 +1,81 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Headless replay: a recorded session through the calibrator's pairing, storage and calibration.
+
+No DDS: the bag's ``joint_states`` and ``tracker/points`` are decoded, checked by the same
+conversions as the nodes, fed to a :class:`~calib_ros.core.session.CalibrationSession` in
+stamp order, and the stored samples are recalibrated. The report is the ``evaluate --json``
+schema of the held-out poses plus the pairing statistics.
+"""
+
+from pathlib import Path
+import tempfile
+import time
+
+from calib_ros.bag_io import BagReader, deserialize
+from calib_ros.core.errors import CalibRosError
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.pairing import PairingConfig
+from calib_ros.core.session import CalibrationSession
+from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, point_to_array
+
+JOINT_TOPIC, POINT_TOPIC = 'joint_states', 'tracker/points'
+
+
+def feed_bag(session: CalibrationSession, bag, frame_id='base_link') -> int:
+    """Feed every joint state and tracker point of ``bag`` to ``session``; return the count."""
+    count = 0
+    for raw in BagReader(bag).messages({JOINT_TOPIC, POINT_TOPIC}):
+        count += 1
+        message = deserialize(raw)
+        try:
+            if raw.topic.name == JOINT_TOPIC:
+                session.joint_state(*joint_state_to_array(message, JOINT_NAMES))
+            else:
+                session.point(*point_to_array(message, frame_id))
+        except MessageRejected as err:
+            session.reject(raw.topic.name, err.reason)
+    return count
+
+
+def replay_headless(bag, method='elga-relm', settings=None, data_dir=None, pairing=None,
+                    frame_id='base_link', seed=0, test_fraction=0.2, min_samples=30) -> dict:
+    """
+    Replay ``bag`` without DDS and recalibrate; return the report with pairing statistics.
+
+    Samples go to ``data_dir`` (a temporary directory when None). A recalibration that cannot
+    be done (too few samples) gives a report with ``error`` instead of metrics.
+    """
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix='calib_ros_replay_') as scratch:
+        session = CalibrationSession(Path(data_dir) if data_dir else Path(scratch),
+                                     pairing=pairing or PairingConfig())
+        try:
+            messages = feed_bag(session, bag, frame_id)
+            fed_s = time.monotonic() - started
+            try:
+                result = session.recalibrate(method=method, settings=settings,
+                                             test_fraction=test_fraction, seed=seed,
+                                             min_samples=min_samples)
+                report = dict(result.report)
+            except CalibRosError as err:
+                report = {'error': str(err)}
+            report.update(bag=str(Path(bag).resolve()), messages=messages,
+                          replay_s=fed_s, total_s=time.monotonic() - started,
+                          **session.statistics())
+        finally:
+            session.close()
+    return report

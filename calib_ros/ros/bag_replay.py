@@ -1,0 +1,163 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+bag_replay: publishes every message of a bag on its topic, with its recorded timing.
+
+``ros2 run calib_ros bag_replay --ros-args -p bag:=bags/short``. Any bag of installed message
+types: rosbag2 directories (MCAP or sqlite3, Jazzy and older), bare ``.mcap`` and ``.db3``
+files. Messages go out as recorded bytes, with the QoS the bag says they were offered with.
+Parameters: ``rate`` (timing scale), ``loop``, ``delay`` (seconds to wait after the publishers
+exist, as ``ros2 bag play --delay``), ``topics`` (only these), ``remap`` (``from:=to``),
+``start_offset`` (seconds into the bag), ``clock`` (publish ``/clock`` for ``use_sim_time``).
+The node exits when the bag is done (unless ``loop``).
+"""
+
+import threading
+import time
+
+from builtin_interfaces.msg import Time
+from calib_ros.bag_io import BagReader, message_class
+from calib_ros.core.errors import ConfigError
+from calib_ros.ros.executable import run_node
+from calib_ros.ros.params import ParameterDeclarations
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+import yaml
+
+NS = 1_000_000_000
+
+
+def offered_qos(profiles_yaml: str) -> QoSProfile:
+    """Return the QoS a bag recorded for a topic (its first offered profile), else reliable."""
+    try:
+        profiles = yaml.safe_load(profiles_yaml) if profiles_yaml else None
+    except yaml.YAMLError:
+        profiles = None
+    if not profiles or not isinstance(profiles, list) or not isinstance(profiles[0], dict):
+        return QoSProfile(depth=100)
+    first = profiles[0]
+    reliability = {1: ReliabilityPolicy.RELIABLE, 2: ReliabilityPolicy.BEST_EFFORT}.get(
+        first.get('reliability'), ReliabilityPolicy.RELIABLE)
+    durability = {1: DurabilityPolicy.TRANSIENT_LOCAL, 2: DurabilityPolicy.VOLATILE}.get(
+        first.get('durability'), DurabilityPolicy.VOLATILE)
+    depth = first.get('depth') or 100
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(depth), 1),
+                      reliability=reliability, durability=durability)
+
+
+def parse_remaps(rules) -> dict:
+    """Return {from: to} of ``from:=to`` rules; ConfigError for a malformed one."""
+    remaps = {}
+    for rule in rules:
+        source, separator, target = rule.partition(':=')
+        if not separator or not source or not target:
+            raise ConfigError(f'remap: expected from:=to, got {rule!r}')
+        remaps[source.lstrip('/')] = target
+    return remaps
+
+
+class BagReplay(Node):
+    """Publishes a bag's messages with their recorded spacing scaled by ``rate``."""
+
+    def __init__(self, **kwargs):
+        super().__init__('bag_replay', **kwargs)
+        params = ParameterDeclarations(self)
+        declare = params.declare
+        bag = declare('bag', '', 'The bag: a rosbag2 directory, a .mcap or a .db3 file.',
+                      read_only=True, check=lambda v: None if v else 'bag: a path is required')
+        self._rate = declare('rate', 1.0, 'Playback speed (2: twice as fast).', low=0.001,
+                             high=1000.0, read_only=True)
+        self._loop = declare('loop', False, 'Start over at the end.', read_only=True)
+        self._delay = declare('delay', 0.0, 'Seconds to wait after creating the publishers.',
+                              low=0.0, read_only=True)
+        wanted = declare('topics', [''], 'Topics to play (empty: all).', read_only=True)
+        remaps = parse_remaps([r for r in declare(
+            'remap', [''], 'Topic remappings, from:=to.', read_only=True) if r])
+        self._offset_ns = int(declare('start_offset', 0.0, 'Seconds into the bag to start.',
+                                      low=0.0, read_only=True) * NS)
+        self._publish_clock = declare('clock', False, 'Publish /clock from the recorded '
+                                      'times.', read_only=True)
+        self.add_on_set_parameters_callback(params.validate)
+
+        self._reader = BagReader(bag)
+        names = [t for t in wanted if t] or list(self._reader.topics)
+        unknown = [t for t in names if t.lstrip('/') not in {n.lstrip('/')
+                                                             for n in self._reader.topics}]
+        if unknown:
+            raise ConfigError(f'topics: {unknown} are not in {self._reader.path}; it has '
+                              f'{sorted(self._reader.topics)}')
+        self._topic_publishers = {}
+        for name in names:
+            topic = self._reader.topics[name]
+            target = remaps.get(name.lstrip('/'), name)
+            try:
+                cls = message_class(topic.msgtype)
+            except (ImportError, AttributeError, ValueError):
+                self.get_logger().warning(f'{name}: type {topic.msgtype!r} is not installed; '
+                                          'skipped')
+                continue
+            self._topic_publishers[name] = self.create_publisher(
+                cls, target, offered_qos(topic.offered_qos_profiles))
+        self._clock_publisher = self.create_publisher(Clock, '/clock', 10) \
+            if self._publish_clock else None
+        self.published = 0
+        self.failure = None
+        self.get_logger().info(f'{self._reader.path}: playing {sorted(self._topic_publishers)} at '
+                               f'{self._rate:g}x after {self._delay:g} s')
+        self._thread = threading.Thread(target=self._play, name='bag_replay', daemon=True)
+        self._thread.start()
+
+    def _play(self):
+        try:
+            self._play_bag()
+        except Exception as err:  # noqa: B902 - whatever stops playback must be reported
+            self.failure = err
+            self.get_logger().fatal(f'playback failed: {err!r}')
+        # Like ros2 bag play, the player exits at the end of the bag.
+        self.context.try_shutdown()
+
+    def _play_bag(self):
+        time.sleep(self._delay)
+        while self.context.ok():
+            first_ns, wall_start = None, time.monotonic()
+            for message in self._reader.messages(set(self._topic_publishers)):
+                if first_ns is None:
+                    first_ns = message.log_time_ns + self._offset_ns
+                if message.log_time_ns < first_ns:
+                    continue
+                due = wall_start + (message.log_time_ns - first_ns) / NS / self._rate
+                pause = due - time.monotonic()
+                if pause > 0:
+                    time.sleep(pause)
+                if not self.context.ok():
+                    return
+                if self._clock_publisher is not None:
+                    stamp = Time(sec=message.log_time_ns // NS, nanosec=message.log_time_ns % NS)
+                    self._clock_publisher.publish(Clock(clock=stamp))
+                self._topic_publishers[message.topic.name].publish(message.data)
+                self.published += 1
+            if not self._loop:
+                break
+        self.get_logger().info(f'done: {self.published} messages published')
+
+
+def main(args=None):
+    """Run the bag player (``ros2 run calib_ros bag_replay --ros-args -p bag:=...``)."""
+    run_node(BagReplay, args)
+
+
+if __name__ == '__main__':
+    main()
