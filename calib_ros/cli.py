@@ -285,8 +285,8 @@ def cmd_replay(args) -> int:
         print(json.dumps(report))
         return 0 if 'error' not in report else 1
     print(f'replayed {report["messages"]} messages of {report["bag"]} in '
-          f'{report["replay_s"]:.2f} s: {report["samples_stored"]} samples; rejected {report["rejected"] or "none"}; '
-          f'pairing events {report["pairing"] or "none"}')
+          f'{report["replay_s"]:.2f} s: {report["samples_stored"]} samples; rejected '
+          f'{report["rejected"] or "none"}; pairing events {report["pairing"] or "none"}')
     if 'error' in report:
         print(f'no calibration: {report["error"]}')
         return 1

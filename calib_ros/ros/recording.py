@@ -17,9 +17,9 @@ Recording calibration sessions of the digital twin to rosbag2 MCAP, as the nodes
 
 :func:`record_twin` samples the same plan runner and twin tracker as ``joint_state_node`` and
 ``tracker_bridge``, builds the same messages with the same conversions and writes them with
-their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at 20 Hz while the arm dwells. The bytes are the exact CDR the middleware would send (rclpy's own
-``serialize_message`` leaves trailing bytes). ``faults`` injects what real sessions contain
-(:data:`FAULTS`).
+their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at 20 Hz while the arm dwells.
+The bytes are the exact CDR the middleware would send (rclpy's own ``serialize_message``
+leaves trailing bytes). ``faults`` injects what real sessions contain (:data:`FAULTS`).
 """
 
 from dataclasses import dataclass
