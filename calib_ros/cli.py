@@ -273,6 +273,13 @@ def cmd_record_twin(args) -> int:
     return 0
 
 
+def cmd_record(args) -> int:
+    from calib_ros.ros.recorder import record
+    counts = record(args.out, args.topics, args.duration, stream=sys.stdout)
+    print(f'wrote {args.out}: ' + ', '.join(f'{topic} {n}' for topic, n in counts.items()))
+    return 0
+
+
 def cmd_replay(args) -> int:
     if not args.headless:
         raise CalibRosError('replay without --headless is the live player: '
@@ -378,6 +385,12 @@ def build_parser() -> argparse.ArgumentParser:
     record_twin.add_argument('--faulty', action='store_true',
                              help='inject the faults of bags/faulty (see bags/README.md)')
     record_twin.set_defaults(run=cmd_record_twin)
+
+    record = commands.add_parser('record', help='record live topics to a bag (no rosbag2)')
+    record.add_argument('--out', required=True, help='rosbag2 directory to create')
+    record.add_argument('--topics', nargs='+', required=True)
+    record.add_argument('--duration', type=float, help='seconds (default: until Ctrl-C)')
+    record.set_defaults(run=cmd_record)
 
     replay = commands.add_parser('replay', help='replay a bag through the calibration')
     replay.add_argument('bag', help='rosbag2 directory, .mcap or .db3 file')

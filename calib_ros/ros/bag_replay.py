@@ -18,9 +18,10 @@ bag_replay: publishes every message of a bag on its topic, with its recorded tim
 ``ros2 run calib_ros bag_replay --ros-args -p bag:=bags/short``. Any bag of installed message
 types: rosbag2 directories (MCAP or sqlite3, Jazzy and older), bare ``.mcap`` and ``.db3``
 files. Messages go out as recorded bytes, with the QoS the bag says they were offered with.
-Parameters: ``rate`` (timing scale), ``loop``, ``delay`` (seconds to wait after the publishers
-exist, as ``ros2 bag play --delay``), ``topics`` (only these), ``remap`` (``from:=to``),
-``start_offset`` (seconds into the bag), ``clock`` (publish ``/clock`` for ``use_sim_time``).
+Parameters: ``rate`` (timing scale), ``loop``, ``wait_for_subscribers`` (start once every topic
+has that many), ``delay`` (seconds to wait then, as ``ros2 bag play --delay``), ``topics``
+(only these), ``remap`` (``from:=to``), ``start_offset`` (seconds into the bag), ``clock``
+(publish ``/clock`` for ``use_sim_time``).
 The node exits when the bag is done (unless ``loop``).
 """
 
@@ -81,8 +82,10 @@ class BagReplay(Node):
         self._rate = declare('rate', 1.0, 'Playback speed (2: twice as fast).', low=0.001,
                              high=1000.0, read_only=True)
         self._loop = declare('loop', False, 'Start over at the end.', read_only=True)
-        self._delay = declare('delay', 0.0, 'Seconds to wait after creating the publishers.',
-                              low=0.0, read_only=True)
+        self._delay = declare('delay', 0.0, 'Seconds to wait after creating the publishers '
+                              '(after wait_for_subscribers).', low=0.0, read_only=True)
+        self._wait_for = declare('wait_for_subscribers', 0, 'Start once every topic has this '
+                                 'many subscribers.', low=0, read_only=True)
         wanted = declare('topics', [''], 'Topics to play (empty: all).', read_only=True)
         remaps = parse_remaps([r for r in declare(
             'remap', [''], 'Topic remappings, from:=to.', read_only=True) if r])
@@ -130,6 +133,9 @@ class BagReplay(Node):
         self.context.try_shutdown()
 
     def _play_bag(self):
+        while self.context.ok() and any(publisher.get_subscription_count() < self._wait_for
+                                        for publisher in self._topic_publishers.values()):
+            time.sleep(0.02)
         time.sleep(self._delay)
         while self.context.ok():
             first_ns, wall_start = None, time.monotonic()

@@ -1,0 +1,73 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``python -m calib_ros record``: records live topics to a rosbag2 MCAP bag, without rosbag2.
+
+For machines without ``ros2 bag``: subscribes to each topic as raw bytes (its type from the
+graph), writes every message as received with its receive time, and stops on Ctrl-C or after
+``--duration`` seconds. The bag reads back in ``ros2 bag`` and in ``bag_replay``.
+"""
+
+import time
+
+from calib_ros.bag_io import BagWriter, message_class
+from calib_ros.core.errors import CalibRosError
+from calib_ros.ros import qos
+import rclpy
+
+
+def record(out, topics, duration_s=None, discovery_timeout_s=10.0, stream=None) -> dict:
+    """Record ``topics`` to ``out`` until Ctrl-C or ``duration_s``; return the counts."""
+    rclpy.init()
+    node = rclpy.create_node('calib_ros_recorder')
+    counts = dict.fromkeys(topics, 0)
+    try:
+        types = {}
+        deadline = time.monotonic() + discovery_timeout_s
+        while len(types) < len(topics):
+            found = dict(node.get_topic_names_and_types())
+            for topic in topics:
+                resolved = node.resolve_topic_name(topic)
+                if resolved in found:
+                    types[topic] = found[resolved][0]
+            if time.monotonic() > deadline:
+                missing = sorted(set(topics) - set(types))
+                raise CalibRosError(f'record: no publisher of {missing} within '
+                                    f'{discovery_timeout_s:g} s')
+            rclpy.spin_once(node, timeout_sec=0.1)
+        bag = BagWriter(out)
+        for topic, msgtype in types.items():
+            bag.add_topic(topic, msgtype)
+
+            def write(data, topic=topic):
+                bag.write(topic, node.get_clock().now().nanoseconds, data)
+                counts[topic] += 1
+            node.create_subscription(message_class(msgtype), topic, write, qos.SENSOR_INPUT,
+                                     raw=True)
+        if stream:
+            print(f'recording {sorted(types)} to {out}' + (
+                f' for {duration_s:g} s' if duration_s else ' until Ctrl-C'), file=stream)
+        end = None if duration_s is None else time.monotonic() + duration_s
+        try:
+            while end is None or time.monotonic() < end:
+                rclpy.spin_once(node, timeout_sec=0.05)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            bag.close()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return counts

@@ -1,0 +1,184 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The bags in bags/, the bag reader's robustness, live replay and the round trip of record."""
+
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+
+from calib_ros.bag_io import BagError, BagReader, deserialize
+from calib_ros.replay import replay_headless
+from calib_ros.ros.recording import Faults, record_twin
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / 'bags'
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope='module')
+def reports():
+    return {name: replay_headless(BAGS / name) for name in ('default', 'short', 'faulty')}
+
+
+def test_every_bag_is_documented():
+    bags = sorted(p.name for p in BAGS.iterdir() if p.is_dir())
+    assert bags == ['default', 'faulty', 'short']
+    readme = (BAGS / 'README.md').read_text(encoding='utf-8')
+    assert all(f'`{name}`' in readme for name in bags)
+
+
+def test_default_bag_calibrates_to_the_papers_standard(reports):
+    report = reports['default']
+    assert report['samples_stored'] == 480 and report['n_poses'] == 80
+    assert report['rejected'] == {} and report['pairing'] == {}
+    assert min(report['reduction_pct']['rmse']) >= 78.0
+    assert max(report['after']['maxe']) < 30.0
+    # A 24-minute session replays in a few seconds.
+    assert report['received'] == {'joint_states': 72001, 'tracker/points': 18240}
+
+
+def test_short_bag_pairs_every_dwell(reports):
+    report = reports['short']
+    assert report['samples_stored'] == 60 and report['rejected'] == {}
+    assert report['after']['rmse_total'] < 0.2 * report['before']['rmse_total']
+
+
+def test_faulty_bag_counts_the_bad_parts_and_pairs_every_good_dwell(reports):
+    report = reports['faulty']
+    # 40 dwells; the one without tracker points is the only one lost.
+    assert report['samples_stored'] == 39
+    assert report['rejected'] == {'joint_states:not_finite': 10,
+                                  'joint_states:unknown_joint': 5}
+    assert report['pairing'] == {'joint_stream_gap': 1, 'dwell_missed_too_few_points': 1}
+
+
+def test_bare_mcap_and_reordered_metadata_read_the_same(tmp_path):
+    source = BAGS / 'short'
+    expected = sum(1 for _ in BagReader(source).messages())
+    mcap = next(source.glob('*.mcap'))
+    assert sum(1 for _ in BagReader(mcap).messages()) == expected
+    copy = tmp_path / 'reordered'
+    shutil.copytree(source, copy)
+    metadata = yaml.safe_load((copy / 'metadata.yaml').read_text(encoding='utf-8'))
+    info = metadata['rosbag2_bagfile_information']
+    info['topics_with_message_count'].reverse()
+    (copy / 'metadata.yaml').write_text(yaml.safe_dump(metadata), encoding='utf-8')
+    assert sum(1 for _ in BagReader(copy).messages()) == expected
+
+
+def test_sqlite3_bags_read(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from calib_ros.bag_io import serialize, typestore
+    from calib_ros.core.kinematics import JOINT_NAMES
+    from calib_ros.ros.conversions import array_to_joint_state
+    path = tmp_path / 'old_bag'
+    with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection('joint_states', 'sensor_msgs/msg/JointState',
+                                           typestore=typestore())
+        for i in range(5):
+            writer.write(connection, i * 10**8, serialize(array_to_joint_state(
+                i * 10**8, [0.01 * i] * 6, JOINT_NAMES), 'sensor_msgs/msg/JointState'))
+    db3 = next(path.glob('*.db3'))
+    for bag in (path, db3):
+        messages = list(BagReader(bag).messages())
+        assert [m.log_time_ns for m in messages] == [i * 10**8 for i in range(5)]
+        assert list(deserialize(messages[3]).position) == [0.03] * 6
+
+
+def test_truncated_and_corrupt_bags_give_a_bag_error(tmp_path):
+    mcap = next((BAGS / 'short').glob('*.mcap'))
+    data = mcap.read_bytes()
+    truncated = tmp_path / 'truncated.mcap'
+    truncated.write_bytes(data[:len(data) // 2])
+    with pytest.raises(BagError):
+        list(BagReader(truncated).messages())
+    corrupt = tmp_path / 'corrupt.mcap'
+    corrupt.write_bytes(data[:4096] + bytes(range(256)) * 64 + data[4096 + 256 * 64:])
+    with pytest.raises(BagError):
+        list(BagReader(corrupt).messages())
+    with pytest.raises(BagError, match='no such bag'):
+        BagReader(tmp_path / 'absent')
+    with pytest.raises(BagError, match='expected a .mcap or .db3 file'):
+        BagReader(Path(__file__))
+
+
+def _spawn(tmp_path, name, *arguments):
+    log = open(tmp_path / f'{name}.log', 'w', encoding='utf-8')
+    return subprocess.Popen([str(BIN / name), *arguments], stdout=log,
+                            stderr=subprocess.STDOUT), log
+
+
+def test_bag_replay_feeds_the_live_calibrator(tmp_path, reports):
+    import json
+    import rclpy
+    from ros_harness import Graph
+    from std_srvs.srv import Trigger
+    calibrator, log = _spawn(tmp_path, 'calibrator', '--ros-args', '-p',
+                             f'data_dir:={tmp_path / "data"}')
+    rclpy.init()
+    graph = Graph()
+    try:
+        client = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
+        assert client.wait_for_service(timeout_sec=20.0)
+        player = subprocess.run(
+            [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={BAGS / "short"}', '-p',
+             'rate:=10.0', '-p', 'wait_for_subscribers:=1', '-p', 'delay:=0.5'],
+            capture_output=True, text=True, timeout=120)
+        assert player.returncode == 0, player.stdout + player.stderr
+        assert 'done: 11281 messages published' in player.stdout + player.stderr
+        graph.spin_until(lambda: False, 1.0)
+        answer = graph.call(client, Trigger.Request(), timeout_s=60.0)
+        assert answer.success, answer.message
+        live = json.loads(answer.message)
+        headless = reports['short']
+        assert live['n_samples'] == headless['samples_stored'] == 60
+        for axis in range(3):
+            assert abs(live['after']['rmse'][axis] - headless['after']['rmse'][axis]) < 0.5
+    finally:
+        graph.close()
+        rclpy.shutdown()
+        calibrator.send_signal(signal.SIGINT)
+        calibrator.wait(timeout=10)
+        log.close()
+
+
+def test_record_round_trip_replays_identical_messages(tmp_path):
+    source = tmp_path / 'source'
+    record_twin(source, seed=3, n_poses=2, repeats=1, faults=Faults())
+    recorded = tmp_path / 'recorded'
+    recorder = subprocess.Popen(
+        [sys.executable, '-m', 'calib_ros', 'record', '--out', str(recorded), '--topics',
+         'joint_states', 'tracker/points', '--duration', '12'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    player = subprocess.run(
+        [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={source}', '-p', 'rate:=2.0',
+         '-p', 'delay:=3.0'], capture_output=True, text=True, timeout=60)
+    assert player.returncode == 0, player.stdout + player.stderr
+    out, _ = recorder.communicate(timeout=60)
+    assert recorder.returncode == 0, out
+
+    def by_topic(bag):
+        topics = {}
+        for message in BagReader(bag).messages():
+            topics.setdefault(message.topic.name, []).append(message.data)
+        return topics
+    original, again = by_topic(source), by_topic(recorded)
+    assert set(again) == {'joint_states', 'tracker/points'}
+    for topic, messages in original.items():
+        assert again[topic] == messages, topic
