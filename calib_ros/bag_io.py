@@ -109,10 +109,17 @@ def _file_topics(file):
                 for channel in summary.channels.values()]
     try:
         with sqlite3.connect(f'file:{file}?mode=ro', uri=True) as db:
-            return [Topic(name, msgtype, qos or '') for name, msgtype, qos in
-                    db.execute('SELECT name, type, offered_qos_profiles FROM topics')]
+            return list(_db3_topics(db).values())
     except sqlite3.Error as err:
         raise BagError(f'{file}: not a readable rosbag2 sqlite3 file: {err}') from err
+
+
+def _db3_topics(db):
+    """Return {topic id: Topic}; bags before Foxy have no offered_qos_profiles column."""
+    columns = {row[1] for row in db.execute('PRAGMA table_info(topics)')}
+    qos = 'offered_qos_profiles' if 'offered_qos_profiles' in columns else "''"
+    return {row[0]: Topic(row[1], row[2], row[3] or '') for row in db.execute(
+        f'SELECT id, name, type, {qos} FROM topics')}
 
 
 def _mcap_topic(channel, schema):
@@ -135,8 +142,7 @@ def _read_mcap(file):
 def _read_db3(file):
     try:
         db = sqlite3.connect(f'file:{file}?mode=ro', uri=True)
-        topics = {row[0]: Topic(row[1], row[2], row[3] or '') for row in db.execute(
-            'SELECT id, name, type, offered_qos_profiles FROM topics')}
+        topics = _db3_topics(db)
         rows = db.execute('SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp')
         for topic_id, stamp, data in rows:
             yield RawMessage(topics[topic_id], int(stamp), bytes(data))

@@ -17,6 +17,8 @@
 import os
 import random
 
+import pytest
+
 # scikit-learn's estimator checks include an array-API check that needs SciPy's array API
 # mode, which must be switched on before SciPy is first imported.
 os.environ.setdefault('SCIPY_ARRAY_API', '1')
@@ -25,3 +27,15 @@ os.environ.setdefault('SCIPY_ARRAY_API', '1')
 # suites (or a demo) running at once do not hear each other. Child processes inherit both.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+
+
+@pytest.fixture
+def graph():
+    """Return an rclpy context's :class:`ros_harness.Graph`, shut down after the test."""
+    import rclpy
+    from ros_harness import Graph
+    rclpy.init()
+    graph = Graph()
+    yield graph
+    graph.close()
+    rclpy.shutdown()

@@ -182,3 +182,51 @@ def test_record_round_trip_replays_identical_messages(tmp_path):
     assert set(again) == {'joint_states', 'tracker/points'}
     for topic, messages in original.items():
         assert again[topic] == messages, topic
+
+
+@pytest.mark.parametrize('profiles, reliability, durability', [
+    ('- {reliability: best_effort, durability: transient_local, history: keep_last, depth: 5}',
+     'BEST_EFFORT', 'TRANSIENT_LOCAL'),
+    ('- {reliability: 2, durability: 1, history: 1, depth: 5}', 'BEST_EFFORT',
+     'TRANSIENT_LOCAL'),
+    ('', 'RELIABLE', 'VOLATILE'),
+])
+def test_offered_qos_of_jazzy_and_older_bags(profiles, reliability, durability):
+    from calib_ros.ros.bag_replay import offered_qos
+    profile = offered_qos(profiles)
+    assert profile.reliability.name == reliability and profile.durability.name == durability
+    assert profile.depth == (5 if profiles else 100)
+
+
+def test_bag_replay_filters_remaps_offsets_and_publishes_clock(tmp_path):
+    import rclpy
+    from geometry_msgs.msg import PointStamped
+    from rosgraph_msgs.msg import Clock
+    from ros_harness import Graph
+    from sensor_msgs.msg import JointState
+    rclpy.init()
+    graph = Graph()
+    try:
+        received = {'points': [], 'clock': [], 'joints': []}
+        graph.helper.create_subscription(PointStamped, 'pts', received['points'].append, 100)
+        graph.helper.create_subscription(Clock, '/clock', received['clock'].append, 100)
+        graph.helper.create_subscription(JointState, 'joint_states', received['joints'].append,
+                                         100)
+        player = subprocess.Popen(
+            [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={BAGS / "short"}', '-p',
+             'rate:=20.0', '-p', 'topics:=[tracker/points]', '-r', 'tracker/points:=pts',
+             '-p', 'clock:=true', '-p', 'start_offset:=90.0', '-p', 'wait_for_subscribers:=1'],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True)
+        graph.spin_until(lambda: player.poll() is not None, 60.0)
+        graph.spin_until(lambda: False, 0.5)
+        assert player.returncode == 0, player.stdout.read()
+        points = received['points']
+        # 90 s into the 180 s bag: about half of the 2280 points, and no joint state at all.
+        assert 1000 < len(points) < 1300 and received['joints'] == []
+        first = points[0].header.stamp.sec + points[0].header.stamp.nanosec * 1e-9
+        assert first >= 1_767_225_600 + 90.0
+        assert len(received['clock']) == len(points)
+    finally:
+        graph.close()
+        rclpy.shutdown()

@@ -26,24 +26,12 @@ from calib_ros.ros.conversions import array_to_joint_state, array_to_point, stam
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
-import pytest
-import rclpy
 from rclpy.parameter import Parameter
-from ros_harness import Graph
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 NS = 10**9
-
-
-@pytest.fixture
-def graph():
-    rclpy.init()
-    graph = Graph()
-    yield graph
-    graph.close()
-    rclpy.shutdown()
 
 
 def _calibrator(graph, tmp_path, **overrides):

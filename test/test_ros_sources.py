@@ -33,9 +33,7 @@ from geometry_msgs.msg import PointStamped
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
-from ros_harness import Graph
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -43,15 +41,6 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = 10**9
-
-
-@pytest.fixture
-def graph():
-    rclpy.init()
-    graph = Graph()
-    yield graph
-    graph.close()
-    rclpy.shutdown()
 
 
 def _params(**values):

@@ -151,26 +151,7 @@ def read_csv(path, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES) -> Dataset:
             detail.append('columns out of order')
         raise DatasetError(f'{path}:1: bad header ({"; ".join(detail)}); expected '
                            f'{",".join(expected)}, got {",".join(header)}')
-    values = []
-    lines = []
-    for line_number, row in enumerate(rows[1:], start=2):
-        if not row or all(not cell.strip() for cell in row):
-            continue
-        if len(row) != len(expected):
-            raise DatasetError(f'{path}:{line_number}: expected {len(expected)} columns, '
-                               f'got {len(row)}')
-        parsed = []
-        for column, cell in zip(expected, row):
-            try:
-                parsed.append(float(cell))
-            except ValueError:
-                raise DatasetError(f'{path}:{line_number}, column {column}: '
-                                   f'{cell!r} is not a number') from None
-        values.append(parsed)
-        lines.append(line_number)
-    if not values:
-        raise DatasetError(f'{path}: no samples after the header')
-    table = np.array(values)
+    table, lines = _parse_rows(path, rows, len(expected), expected, range(len(expected)))
     n_joints = len(joint_names)
 
     def where(row, column):
@@ -205,26 +186,8 @@ def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
     missing = [name for name in needed if name not in header]
     if missing:
         raise DatasetError(f'{path}:1: bad header: missing {missing}; needs {",".join(needed)}')
-    indices = [header.index(name) for name in needed]
-    values, lines = [], []
-    for line_number, row in enumerate(rows[1:], start=2):
-        if not row or all(not cell.strip() for cell in row):
-            continue
-        if len(row) != len(header):
-            raise DatasetError(f'{path}:{line_number}: expected {len(header)} columns, '
-                               f'got {len(row)}')
-        parsed = []
-        for name, index in zip(needed, indices):
-            try:
-                parsed.append(float(row[index]))
-            except ValueError:
-                raise DatasetError(f'{path}:{line_number}, column {name}: '
-                                   f'{row[index]!r} is not a number') from None
-        values.append(parsed)
-        lines.append(line_number)
-    if not values:
-        raise DatasetError(f'{path}: no rows after the header')
-    table = np.array(values)
+    table, lines = _parse_rows(path, rows, len(header), needed,
+                               [header.index(name) for name in needed])
     data = (table[:, 1:] if stamped else table) * scale
     stamps = table[:, 0] if stamped else None
     if stamped and not np.all(np.isfinite(stamps)):
@@ -233,6 +196,29 @@ def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
     check_sample_values(data, np.zeros((len(data), 3)), columns, kinds,
                         lambda row, column: f'{path}:{lines[row]}, column {column}')
     return stamps, data
+
+
+def _parse_rows(path, rows, n_columns, names, indices):
+    """Parse the data rows (after the header) into floats: (table, line numbers)."""
+    values, lines = [], []
+    for line_number, row in enumerate(rows[1:], start=2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        if len(row) != n_columns:
+            raise DatasetError(f'{path}:{line_number}: expected {n_columns} columns, '
+                               f'got {len(row)}')
+        parsed = []
+        for name, index in zip(names, indices):
+            try:
+                parsed.append(float(row[index]))
+            except ValueError:
+                raise DatasetError(f'{path}:{line_number}, column {name}: '
+                                   f'{row[index]!r} is not a number') from None
+        values.append(parsed)
+        lines.append(line_number)
+    if not values:
+        raise DatasetError(f'{path}: no samples after the header')
+    return np.array(values), lines
 
 
 def atomic_write_text(path, text: str) -> None:

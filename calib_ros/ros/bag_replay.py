@@ -20,8 +20,8 @@ types: rosbag2 directories (MCAP or sqlite3, Jazzy and older), bare ``.mcap`` an
 files. Messages go out as recorded bytes, with the QoS the bag says they were offered with.
 Parameters: ``rate`` (timing scale), ``loop``, ``wait_for_subscribers`` (start once every topic
 has that many), ``delay`` (seconds to wait then, as ``ros2 bag play --delay``), ``topics``
-(only these), ``remap`` (``from:=to``), ``start_offset`` (seconds into the bag), ``clock``
-(publish ``/clock`` for ``use_sim_time``).
+(only these), ``start_offset`` (seconds into the bag), ``clock`` (publish ``/clock`` for
+``use_sim_time``). Topics are remapped the ROS way: ``--ros-args -r tracker/points:=points``.
 The node exits when the bag is done (unless ``loop``).
 """
 
@@ -50,24 +50,20 @@ def offered_qos(profiles_yaml: str) -> QoSProfile:
     if not profiles or not isinstance(profiles, list) or not isinstance(profiles[0], dict):
         return QoSProfile(depth=100)
     first = profiles[0]
-    reliability = {1: ReliabilityPolicy.RELIABLE, 2: ReliabilityPolicy.BEST_EFFORT}.get(
+    # Jazzy writes the policies as names, older rosbag2 as the enum numbers.
+    reliability = {1: ReliabilityPolicy.RELIABLE, 'reliable': ReliabilityPolicy.RELIABLE,
+                   2: ReliabilityPolicy.BEST_EFFORT,
+                   'best_effort': ReliabilityPolicy.BEST_EFFORT}.get(
         first.get('reliability'), ReliabilityPolicy.RELIABLE)
-    durability = {1: DurabilityPolicy.TRANSIENT_LOCAL, 2: DurabilityPolicy.VOLATILE}.get(
+    durability = {1: DurabilityPolicy.TRANSIENT_LOCAL,
+                  'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
+                  2: DurabilityPolicy.VOLATILE, 'volatile': DurabilityPolicy.VOLATILE}.get(
         first.get('durability'), DurabilityPolicy.VOLATILE)
+    history = {2: HistoryPolicy.KEEP_ALL, 'keep_all': HistoryPolicy.KEEP_ALL}.get(
+        first.get('history'), HistoryPolicy.KEEP_LAST)
     depth = first.get('depth') or 100
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(depth), 1),
-                      reliability=reliability, durability=durability)
-
-
-def parse_remaps(rules) -> dict:
-    """Return {from: to} of ``from:=to`` rules; ConfigError for a malformed one."""
-    remaps = {}
-    for rule in rules:
-        source, separator, target = rule.partition(':=')
-        if not separator or not source or not target:
-            raise ConfigError(f'remap: expected from:=to, got {rule!r}')
-        remaps[source.lstrip('/')] = target
-    return remaps
+    return QoSProfile(history=history, depth=max(int(depth), 1), reliability=reliability,
+                      durability=durability)
 
 
 class BagReplay(Node):
@@ -87,8 +83,6 @@ class BagReplay(Node):
         self._wait_for = declare('wait_for_subscribers', 0, 'Start once every topic has this '
                                  'many subscribers.', low=0, read_only=True)
         wanted = declare('topics', [''], 'Topics to play (empty: all).', read_only=True)
-        remaps = parse_remaps([r for r in declare(
-            'remap', [''], 'Topic remappings, from:=to.', read_only=True) if r])
         self._offset_ns = int(declare('start_offset', 0.0, 'Seconds into the bag to start.',
                                       low=0.0, read_only=True) * NS)
         self._publish_clock = declare('clock', False, 'Publish /clock from the recorded '
@@ -105,15 +99,15 @@ class BagReplay(Node):
         self._topic_publishers = {}
         for name in names:
             topic = self._reader.topics[name]
-            target = remaps.get(name.lstrip('/'), name)
             try:
                 cls = message_class(topic.msgtype)
             except (ImportError, AttributeError, ValueError):
                 self.get_logger().warning(f'{name}: type {topic.msgtype!r} is not installed; '
                                           'skipped')
                 continue
+            # A relative name, so ROS remapping (--ros-args -r from:=to) applies to it.
             self._topic_publishers[name] = self.create_publisher(
-                cls, target, offered_qos(topic.offered_qos_profiles))
+                cls, name.lstrip('/'), offered_qos(topic.offered_qos_profiles))
         self._clock_publisher = self.create_publisher(Clock, '/clock', 10) \
             if self._publish_clock else None
         self.published = 0
