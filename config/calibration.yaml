@@ -43,6 +43,7 @@ calibrator:
     joint_tolerance: 0.0002
     point_tolerance: 0.0005
     min_points: 5
+    max_point_lag_s: 0.5
     auto_capture: true
     method: elga-relm             # elga-relm | elga
     seed: 0

@@ -230,3 +230,17 @@ def test_bag_replay_filters_remaps_offsets_and_publishes_clock(tmp_path):
     finally:
         graph.close()
         rclpy.shutdown()
+
+
+def test_bags_carry_the_jazzy_type_hashes(graph):
+    from calib_ros.bag_io import message_class
+    for name in ('default', 'short', 'faulty'):
+        metadata = yaml.safe_load((BAGS / name / 'metadata.yaml').read_text(encoding='utf-8'))
+        for entry in metadata['rosbag2_bagfile_information']['topics_with_message_count']:
+            topic = entry['topic_metadata']
+            probe = f'hash_{name}_{topic["name"].replace("/", "_")}'
+            graph.helper.create_publisher(message_class(topic['type']), probe, 1)
+            info = graph.helper.get_publishers_info_by_topic(probe)
+            installed = {str(i.topic_type_hash) for i in info
+                         if i.topic_type == topic['type']}
+            assert installed == {topic['type_description_hash']}, (name, topic['name'])

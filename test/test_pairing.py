@@ -35,7 +35,9 @@ def _run_plan(twin, runner, rate_hz=10.0, config=None, point_lag=0):
         stamp = int(round(t * NS))
         pending.append((stamp, tracker.measure(readings)))
         if len(pending) > point_lag:
-            pairer.add_point(*pending.pop(0))
+            late = pairer.add_point(*pending.pop(0))
+            if late is not None:
+                samples.append(late)
         sample = pairer.add_joint_state(stamp, readings)
         if sample is not None:
             samples.append(sample)
@@ -69,6 +71,22 @@ def test_late_points_still_pair_at_the_end_of_the_dwell(twin):
     # of the stream never ends, so it is never taken.
     assert len(samples) == runner.n_visits - 1
     assert all(sample.n_points == 11 for sample in samples)
+
+
+def test_points_half_a_second_late_still_pair(twin):
+    runner = PlanRunner(twin, twin.plan_poses(12), 1)
+    config = PairingConfig(dwell_s=1.0, min_points=11, max_point_lag_s=0.5)
+    pairer, samples = _run_plan(twin, runner, config=config, point_lag=4)
+    # Each dwell ends waiting for its last four points; they complete it when they arrive.
+    assert len(samples) == runner.n_visits - 1
+    assert all(sample.n_points == 11 for sample in samples) and not pairer.counts
+
+
+def test_points_later_than_the_allowed_lag_miss_the_dwell(twin):
+    runner = PlanRunner(twin, twin.plan_poses(12), 1)
+    config = PairingConfig(dwell_s=1.0, min_points=11, max_point_lag_s=0.2)
+    pairer, samples = _run_plan(twin, runner, config=config, point_lag=4)
+    assert samples == [] and pairer.counts['dwell_missed_too_few_points'] == 11
 
 
 def _static_stream(pairer, seconds, rate_hz=20.0, start_s=0.0, joints=None, point=None,
@@ -134,6 +152,8 @@ def test_a_dwell_without_points_is_counted_missed():
     for step in range(20):
         pairer.add_joint_state(int(step * 0.1 * NS), np.zeros(6))
     pairer.add_joint_state(int(2.1 * NS), np.ones(6))
+    assert pairer.counts == {}       # pending: its points may still come
+    pairer.add_joint_state(int(2.7 * NS), np.ones(6))
     assert pairer.counts['dwell_missed_too_few_points'] == 1
 
 

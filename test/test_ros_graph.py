@@ -109,8 +109,9 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
         n_visits = POSES * REPEATS
         assert graph.spin_until(lambda: progress and json.loads(progress[-1].data)['done'],
                                 60.0), 'the plan did not finish'
-        assert graph.spin_until(lambda: stored() >= n_visits, 10.0), \
-            [(kv.key, kv.value) for kv in diagnostics[-1].status[0].values]
+        assert graph.spin_until(lambda: stored() >= n_visits, 10.0), (
+            [(kv.key, kv.value) for kv in diagnostics[-1].status[0].values],
+            (tmp_path / 'calibrator.log').read_text(encoding='utf-8')[:3000])
         answer = graph.call(recalibrate, Trigger.Request(), timeout_s=60.0)
         assert answer.success, answer.message
         report = json.loads(answer.message)

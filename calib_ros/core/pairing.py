@@ -47,12 +47,15 @@ class PairingConfig:
     min_points: int = 5
     # A gap in the joint readings longer than this ends the dwell (a dropout or a restart).
     max_gap_s: float = 0.5
+    # How late (in stamps) tracker points may arrive after the joint states of their window.
+    max_point_lag_s: float = 0.5
 
     def __post_init__(self):
         checks = {'dwell_s': self.dwell_s > 0, 'joint_tolerance': self.joint_tolerance > 0,
                   'point_tolerance': self.point_tolerance > 0,
                   'min_points': isinstance(self.min_points, int) and self.min_points >= 1,
-                  'max_gap_s': self.max_gap_s > 0}
+                  'max_gap_s': self.max_gap_s > 0,
+                  'max_point_lag_s': self.max_point_lag_s > 0}
         for name, ok in checks.items():
             if not ok:
                 raise ConfigError(f'{name}: expected a positive value, got '
@@ -91,6 +94,8 @@ class SamplePairer:
         self._dwell_start_ns = None
         self._last_joint_ns = None
         self._captured = False
+        # A finished dwell whose tracker points may still be on their way: (start, end, joints).
+        self._pending = None
 
     # -- input -----------------------------------------------------------------------------------
     def add_joint_state(self, stamp_ns: int, joints) -> 'Sample | None':
@@ -109,6 +114,9 @@ class SamplePairer:
         if self._anchor is not None and \
                 np.max(np.abs(joints - self._anchor)) > config.joint_tolerance:
             sample = self._end_dwell()
+        if self._pending is not None and \
+                stamp_ns - self._pending[1] > config.max_point_lag_s * NS:
+            sample = sample or self._settle_pending(final=True)
         self._last_joint_ns = stamp_ns
         if self._anchor is None:
             self._anchor = joints.copy()
@@ -127,14 +135,18 @@ class SamplePairer:
             self._captured = True
         return sample
 
-    def add_point(self, stamp_ns: int, point) -> None:
-        """Feed one tracker point (base frame, m)."""
+    def add_point(self, stamp_ns: int, point) -> 'Sample | None':
+        """Feed one tracker point (base frame, m); return a late sample it completed, if any."""
         if self._points and stamp_ns < self._points[-1][0]:
             self.counts['point_stamp_backwards'] += 1
-            return
+            return None
         self._points.append((stamp_ns, np.asarray(point, dtype=float)))
         if self._last_joint_ns is not None:
             self._prune_points(self._last_joint_ns - int(self.config.dwell_s * NS))
+        if self._pending is not None and stamp_ns >= self._pending[1]:
+            # The point stream has passed the end of the finished dwell: all its points are in.
+            return self._settle_pending(final=True)
+        return None
 
     # -- capture ---------------------------------------------------------------------------------
     def capture(self) -> Sample:
@@ -158,8 +170,8 @@ class SamplePairer:
 
     # -- internals -------------------------------------------------------------------------------
     def _prune_points(self, horizon_ns):
-        # Keep one dwell of points before the horizon: a capture looks back dwell_s.
-        keep_from = horizon_ns - int(self.config.dwell_s * NS)
+        # Keep a dwell and the allowed lag before the horizon: a pending dwell looks back so far.
+        keep_from = horizon_ns - int((self.config.dwell_s + self.config.max_point_lag_s) * NS)
         while self._points and self._points[0][0] < keep_from:
             self._points.popleft()
 
@@ -167,11 +179,11 @@ class SamplePairer:
         end = self._last_joint_ns
         start = max(self._dwell_start_ns, end - int(self.config.dwell_s * NS))
         joints = [q for stamp, q in self._joints if start <= stamp <= end]
-        points = [p for stamp, p in self._points if start <= stamp <= end]
-        return start, end, joints, points
+        return start, end, joints
 
-    def _form(self, source) -> Sample:
-        start, end, joints, points = self._window()
+    def _form(self, source, window=None) -> Sample:
+        start, end, joints = window or self._window()
+        points = [p for stamp, p in self._points if start <= stamp <= end]
         if len(points) < self.config.min_points:
             raise CaptureError(f'{len(points)} tracker points in the last '
                                f'{self.config.dwell_s:.2f} s; min_points is '
@@ -186,17 +198,35 @@ class SamplePairer:
                       source, spread)
 
     def _end_dwell(self) -> 'Sample | None':
-        """Close the current dwell; take it late if it was long enough, else count it missed."""
+        """
+        Close the current dwell; take it late if it was long enough and not taken yet.
+
+        Points stamped inside the dwell may still be on their way: if they do not suffice now,
+        the dwell waits, pending, until the point stream passes its end or ``max_point_lag_s``.
+        """
         sample = None
         if self._anchor is not None and not self._captured and \
                 self._last_joint_ns - self._dwell_start_ns >= self.config.dwell_s * NS:
-            # Points stamped inside the dwell may have arrived after its last joint state.
-            try:
-                sample = self._form('auto')
-            except CaptureError as err:
-                reason = 'too_few_points' if 'min_points' in str(err) else 'points_unstable'
-                self.counts[f'dwell_missed_{reason}'] += 1
+            if self._pending is not None:
+                # Two dwells within the allowed lag: the older one is decided now.
+                sample = self._settle_pending(final=True)
+            self._pending = self._window()
+            if sample is None:
+                sample = self._settle_pending(final=False)
         self._joints.clear()
         self._anchor = None
         self._captured = False
+        return sample
+
+    def _settle_pending(self, final) -> 'Sample | None':
+        """Try the pending dwell; when ``final``, count it missed if it still fails."""
+        try:
+            sample = self._form('auto', self._pending)
+        except CaptureError as err:
+            if final:
+                reason = 'too_few_points' if 'min_points' in str(err) else 'points_unstable'
+                self.counts[f'dwell_missed_{reason}'] += 1
+                self._pending = None
+            return None
+        self._pending = None
         return sample

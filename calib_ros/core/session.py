@@ -50,10 +50,13 @@ class CalibrationSession:
             return None
         return self.store.append(sample), sample
 
-    def point(self, stamp_ns: int, point) -> None:
-        """Feed a valid tracker measurement (base frame, m)."""
+    def point(self, stamp_ns: int, point):
+        """Feed a valid tracker measurement; return (sample id, sample) if one was stored."""
         self.received['tracker/points'] += 1
-        self.pairer.add_point(stamp_ns, point)
+        sample = self.pairer.add_point(stamp_ns, point)
+        if sample is None or not self.auto_capture:
+            return None
+        return self.store.append(sample), sample
 
     def reject(self, topic: str, reason: str) -> None:
         """Count a message of ``topic`` dropped for ``reason``."""

@@ -55,7 +55,8 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from threadpoolctl import threadpool_limits
 
-PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points')
+PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
+                      'max_point_lag_s')
 
 
 def companion_arguments(argv) -> list:
@@ -96,6 +97,8 @@ class CalibratorNode(Node):
                 low=1e-9, high=1.0)
         declare('min_points', 5, 'Fewest tracker points in the dwell window of a sample.',
                 low=1, high=100000)
+        declare('max_point_lag_s', 0.5, 'How late (in stamps) tracker points may arrive '
+                'after the joint states of their dwell.', low=0.001, high=3600.0)
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
         data_dir = Path(declare('data_dir', default_data_dir(), 'Directory of the sample '
                                 'store and the model.', read_only=True)).expanduser().resolve()
@@ -205,7 +208,9 @@ class CalibratorNode(Node):
         except MessageRejected as err:
             self._reject('tracker/points', err)
             return
-        self._session.point(stamp_ns, point)
+        stored = self._session.point(stamp_ns, point)
+        if stored is not None:
+            self._log_sample(*stored)
 
     def _log_sample(self, sample_id, sample):
         self.get_logger().info(

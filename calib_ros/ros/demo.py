@@ -100,15 +100,17 @@ class _Watcher:
             stamp_ns, joints = joint_state_to_array(msg, JOINT_NAMES)
         except MessageRejected:
             return
-        sample = self.pairer.add_joint_state(stamp_ns, joints)
-        if sample is not None and self.watch_fresh:
-            self.fresh.append(sample)
+        self._keep(self.pairer.add_joint_state(stamp_ns, joints))
 
     def _on_point(self, msg):
         try:
-            self.pairer.add_point(*point_to_array(msg, 'base_link'))
+            self._keep(self.pairer.add_point(*point_to_array(msg, 'base_link')))
         except MessageRejected:
             return
+
+    def _keep(self, sample):
+        if sample is not None and self.watch_fresh:
+            self.fresh.append(sample)
 
     def errors_at(self, sample):
         """Return {kind: error vector (m)} of the poses published during ``sample``'s window."""
