@@ -1,0 +1,128 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""POE kinematics and the Adjoint error model, against Appendix A and finite differences."""
+
+from calib_ros.core.errors import ConfigError, ShapeError
+from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
+from calib_ros.core.poe import (
+    _pose_deviation, adjoint, iiwa7_arm, minimum_norm_errors, roof_bolter_arm, SerialArm,
+    twist_exp)
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+from scipy.spatial.transform import Rotation
+
+
+def test_roof_bolter_poe_equals_appendix_a():
+    kinematics = RoofBolterKinematics()
+    arm = roof_bolter_arm(kinematics)
+    q = np.random.default_rng(0).uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], (200, 6))
+    assert np.max(np.abs(arm.transform(q) - kinematics.transform(q))) < 1e-9
+    assert arm.joint_types[2] == 'prismatic' and np.allclose(arm.twists[2, 3:], 0)
+
+
+def test_twist_exponential_is_rodrigues_and_conjugates():
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    point = np.array([0.3, -0.2, 1.0])
+    twist = np.concatenate([-np.cross(axis, point), axis])
+    angles = np.array([0.0, 0.4, -2.0])
+    g = twist_exp(twist, angles)
+    for angle, pose in zip(angles, g):
+        rotation = Rotation.from_rotvec(axis * angle).as_matrix()
+        assert_allclose(pose[:3, :3], rotation, atol=1e-12)
+        # A point on the axis does not move.
+        assert_allclose(pose[:3, :3] @ point + pose[:3, 3], point, atol=1e-12)
+    prismatic = twist_exp([0, 0, 1, 0, 0, 0], [0.25])[0]
+    assert_allclose(prismatic[:3, 3], [0, 0, 0.25])
+    # exp(Ad_h xi t) = h exp(xi t) h^-1 : the identity behind the Adjoint error model.
+    h = twist_exp([0.1, -0.3, 0.2, 0.05, 0.02, -0.04], [1.0])[0]
+    assert_allclose(twist_exp(adjoint(h) @ twist, [0.7])[0],
+                    h @ twist_exp(twist, [0.7])[0] @ np.linalg.inv(h), atol=1e-12)
+
+
+def test_iiwa_nominal_geometry():
+    arm = iiwa7_arm()
+    assert_allclose(arm.position(np.zeros(7)), [[0.0, 0.0, 1.266]])
+    # Joint 2 turns about y at 0.34 m: folding it by 90 degrees swings the flange forward.
+    q = np.zeros(7)
+    q[1] = np.pi / 2
+    assert_allclose(arm.position(q), [[1.266 - 0.34, 0.0, 0.34]], atol=1e-12)
+
+
+def _finite_difference(arm, q, position_only):
+    n_params = 6 * (arm.n_joints + 1)
+    step = 1e-7
+    columns = []
+    nominal = arm.transform(q)
+    for j in range(n_params):
+        delta = np.zeros(n_params)
+        delta[j] = step
+        plus, minus = arm.transform(q, *arm.with_errors(delta)), arm.transform(
+            q, *arm.with_errors(-delta))
+        if position_only:
+            columns.append((plus[:, :3, 3] - minus[:, :3, 3]) / (2 * step))
+        else:
+            columns.append((_pose_deviation(plus, nominal) - _pose_deviation(minus, nominal))
+                           / (2 * step))
+    return np.stack(columns, axis=2)
+
+
+@pytest.mark.parametrize('make_arm', [iiwa7_arm, roof_bolter_arm])
+def test_error_jacobians_match_finite_differences(make_arm):
+    arm = make_arm()
+    rng = np.random.default_rng(3)
+    q = rng.uniform(arm.joint_limits[:, 0], arm.joint_limits[:, 1], (4, arm.n_joints))
+    assert_allclose(arm.error_jacobian(q), _finite_difference(arm, q, False), atol=1e-7)
+    assert_allclose(arm.position_error_jacobian(q), _finite_difference(arm, q, True),
+                    atol=1e-7)
+
+
+@pytest.mark.parametrize('position_only', [True, False])
+def test_minimum_norm_errors_explain_each_pose(position_only):
+    arm = iiwa7_arm()
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-1.5, 1.5, (30, 7))
+    true = rng.normal(0.0, 5e-4, 48)
+    measured = arm.transform(q, *arm.with_errors(true))
+    H = minimum_norm_errors(arm, q, measured[:, :3, 3] if position_only else measured,
+                            position_only)
+    if position_only:
+        predicted = np.einsum('nij,nj->ni', arm.position_error_jacobian(q), H)
+        assert_allclose(predicted, measured[:, :3, 3] - arm.position(q), atol=1e-15)
+        assert np.all(H[:, -3:] == 0.0)      # tool rotation: not observable from positions
+    else:
+        predicted = np.einsum('nij,nj->ni', arm.error_jacobian(q), H)
+        assert_allclose(predicted, _pose_deviation(measured, arm.transform(q)), atol=1e-15)
+    # The minimum-norm solution is never longer than the true parameters it explains.
+    assert np.all(np.linalg.norm(H, axis=1) <= np.linalg.norm(true) + 1e-12)
+    # Applied per pose, the error parameters reproduce the measured positions up to the
+    # second-order terms the linearization leaves out: under 1 % of the deviation.
+    corrected = np.array([arm.transform(qi[None], *arm.with_errors(h))[0, :3, 3]
+                          for qi, h in zip(q, H)])
+    deviation = np.linalg.norm(measured[:, :3, 3] - arm.position(q), axis=1)
+    residual = np.linalg.norm(corrected - measured[:, :3, 3], axis=1)
+    assert np.max(residual) < 0.01 * np.max(deviation)
+
+
+def test_bad_arms_and_inputs_are_refused():
+    arm = iiwa7_arm()
+    with pytest.raises(ConfigError, match='needs a unit axis'):
+        SerialArm('bad', ('j',), ('revolute',), [[0, 0, 0, 0, 0, 2.0]], np.eye(4), [[-1, 1]])
+    with pytest.raises(ConfigError, match='prismatic joint j needs w = 0'):
+        SerialArm('bad', ('j',), ('prismatic',), [[0, 0, 1, 0, 0, 1.0]], np.eye(4), [[0, 1]])
+    with pytest.raises(ShapeError, match='expected 1 twists'):
+        SerialArm('bad', ('j',), ('revolute',), np.zeros((2, 6)), np.eye(4), [[-1, 1]])
+    with pytest.raises(ShapeError, match=r'expected \(2, 3\) positions'):
+        minimum_norm_errors(arm, np.zeros((2, 7)), np.zeros((2, 4)))
