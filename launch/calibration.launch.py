@@ -21,26 +21,22 @@ Every node reads its parameters from ``params_file`` (default: the package's
 ``config/calibration.yaml``: the digital twin in real time).
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
+from launch_ros.substitutions import FindPackageShare
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory('calib_ros'), 'config',
-                                  'calibration.yaml')
     params_file = LaunchConfiguration('params_file')
+    default_params = PathJoinSubstitution(
+        [FindPackageShare('calib_ros'), 'config', 'calibration.yaml'])
+    nodes = [Node(package='calib_ros', executable=name, name=name, parameters=[params_file],
+                  output='screen')
+             for name in ('joint_state_node', 'tracker_bridge', 'calibrator')]
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='Parameter file of the three nodes.'),
-        Node(package='calib_ros', executable='joint_state_node', name='joint_state_node',
-             parameters=[params_file], output='screen'),
-        Node(package='calib_ros', executable='tracker_bridge', name='tracker_bridge',
-             parameters=[params_file], output='screen'),
-        Node(package='calib_ros', executable='calibrator', name='calibrator',
-             parameters=[params_file], output='screen'),
+        *nodes,
     ])

@@ -14,6 +14,7 @@
 
 """``colcon build`` installs what ``ros2 run`` and ``ros2 launch`` need."""
 
+import ast
 import os
 from pathlib import Path
 import shutil
@@ -22,6 +23,7 @@ import sys
 
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = ('calibrator', 'joint_state_node', 'tracker_bridge')
+REPLAY = 'bag_replay'
 
 
 def _tracked_files():
@@ -49,11 +51,19 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     assert (prefix / 'share' / 'calib_ros' / 'package.xml').is_file()
     assert (prefix / 'share' / 'calib_ros' / 'launch' / 'calibration.launch.py').is_file()
     assert (prefix / 'share' / 'calib_ros' / 'config' / 'calibration.yaml').is_file()
+    # The launch file (launch is not on PyPI: checked with the real ros2 launch elsewhere)
+    # compiles and starts only executables that the install provides.
+    launch = prefix / 'share' / 'calib_ros' / 'launch' / 'calibration.launch.py'
+    tree = ast.parse(launch.read_text(encoding='utf-8'))
+    started = {node.value for node in ast.walk(tree) if isinstance(node, ast.Constant)
+               and node.value in EXECUTABLES}
+    assert started == set(EXECUTABLES)
     for name in EXECUTABLES:
         executable = prefix / 'lib' / 'calib_ros' / name
         assert executable.is_file() and os.access(executable, os.X_OK), executable
         assert executable.read_text(encoding='utf-8').startswith('#!')
         assert not (prefix / 'bin' / name).exists()
+    assert os.access(prefix / 'lib' / 'calib_ros' / REPLAY, os.X_OK)
     # The installed package runs from the install space (as ros2 run would start it).
     site = next(prefix.glob('lib/python3*/site-packages'))
     probe = subprocess.run(
