@@ -1,0 +1,147 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""SIGKILL the calibrator mid-collection and mid-recalibration: nothing acknowledged is lost."""
+
+import json
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.model_io import read_document
+from calib_ros.core.sample_store import SampleStore
+from calib_ros.ros import qos
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+from geometry_msgs.msg import PointStamped
+import numpy as np
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+BIN = Path(sys.executable).parent
+NS = 10**9
+
+
+def _start(tmp_path, name):
+    log = open(tmp_path / name, 'w', encoding='utf-8')
+    process = subprocess.Popen([str(BIN / 'calibrator'), '--ros-args', '-p',
+                                f'data_dir:={tmp_path / "data"}'],
+                               stdout=log, stderr=subprocess.STDOUT)
+    return process, log
+
+
+def _acknowledged(log_path):
+    text = Path(log_path).read_text(encoding='utf-8')
+    return [int(n) for n in re.findall(r'sample (\d+) stored', text)]
+
+
+def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
+    process, log = _start(tmp_path, 'first.log')
+    joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+    points = graph.helper.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
+    assert graph.spin_until(lambda: joints.get_subscription_count() > 0 and
+                            points.get_subscription_count() > 0, 20.0)
+    graph.spin_until(lambda: False, 0.5)
+    killed = False
+    for pose in range(40):
+        reading = np.full(6, 0.01 * pose)
+        for step in range(30):   # 1.5 s of stamps per dwell at 20 Hz
+            stamp = int((3 * pose + step * 0.05) * NS)
+            points.publish(array_to_point(stamp, [3.0 + 0.01 * pose, 0.0, 1.5], 'base_link'))
+            joints.publish(array_to_joint_state(stamp, reading, JOINT_NAMES))
+        graph.spin_until(lambda: False, 0.02)
+        log.flush()
+        if not killed and len(_acknowledged(tmp_path / 'first.log')) >= 8:
+            process.send_signal(signal.SIGKILL)   # mid-collection: dwells are still coming
+            killed = True
+    process.wait(timeout=10)
+    log.close()
+    assert killed, 'the calibrator never acknowledged 8 samples'
+    acknowledged = _acknowledged(tmp_path / 'first.log')
+    store = SampleStore(tmp_path / 'data' / 'samples.sqlite3')
+    try:
+        assert len(store) >= max(acknowledged)
+        positions = store.dataset().positions
+        # Every acknowledged sample is there, whole.
+        np.testing.assert_allclose(positions[:max(acknowledged), 0],
+                                   3.0 + 0.01 * np.arange(max(acknowledged)))
+    finally:
+        store.close()
+    # A restarted calibrator continues with them. (It says so in its first log line: a
+    # service call could reach the killed process's endpoint, which DDS lists until its
+    # lease runs out.)
+    restarted, log = _start(tmp_path, 'second.log')
+    try:
+        def started():
+            return re.search(r'(\d+) samples stored',
+                             (tmp_path / 'second.log').read_text(encoding='utf-8'))
+        assert graph.spin_until(started, 20.0)
+        assert int(started().group(1)) >= max(acknowledged)
+    finally:
+        restarted.send_signal(signal.SIGINT)
+        restarted.wait(timeout=10)
+        log.close()
+
+
+def _set_parameters(graph, node, values):
+    client = graph.helper.create_client(SetParameters, f'{node}/set_parameters')
+    request = SetParameters.Request()
+    for name, value in values.items():
+        request.parameters.append(ParameterMsg(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_INTEGER, integer_value=value)))
+    results = graph.call(client, request).results
+    assert all(result.successful for result in results), results
+
+
+def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
+    from test_ros_calibrator import _preload
+    _preload(tmp_path / 'data')
+    process, log = _start(tmp_path, 'first.log')
+    model_path = tmp_path / 'data' / 'model.json'
+    try:
+        recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
+        answer = graph.call(recalibrate, Trigger.Request(), timeout_s=60.0)
+        assert answer.success, answer.message
+        model_id = json.loads(answer.message)['model_id']
+        before = model_path.read_bytes()
+        # A solve long enough to be killed in the middle of it.
+        _set_parameters(graph, 'calibrator', {'elga_pop_size': 4000,
+                                              'elga_generations': 5000})
+        recalibrate.call_async(Trigger.Request())
+        deadline = time.monotonic() + 1.5
+        graph.spin_until(lambda: time.monotonic() > deadline, 5.0)
+        process.send_signal(signal.SIGKILL)
+        process.wait(timeout=10)
+    finally:
+        log.close()
+    assert model_path.read_bytes() == before
+    assert read_document(model_path)['model']['settings']['pop_size'] == 30
+    leftovers = [p.name for p in model_path.parent.iterdir() if p.name.startswith('.')]
+    restarted, log = _start(tmp_path, 'second.log')
+    try:
+        assert graph.spin_until(lambda: 'loaded model' in (tmp_path / 'second.log').read_text(
+            encoding='utf-8'), 20.0)
+        assert f'loaded model {model_id}' in (tmp_path / 'second.log').read_text(
+            encoding='utf-8')
+    finally:
+        restarted.send_signal(signal.SIGINT)
+        restarted.wait(timeout=10)
+        log.close()
+    # A write that was cut off leaves at most its temporary file, never a half model.
+    assert all(name.endswith('.tmp') for name in leftovers)
