@@ -227,3 +227,24 @@ def test_companion_arguments_drop_only_renames():
     assert companion_arguments(argv) == ['--ros-args', '-r', '__ns:=/robot', '-r',
                                          'joint_states:=js']
     assert companion_arguments(['calibrator']) == []
+
+
+def test_a_worse_model_never_replaces_the_active_one(graph, tmp_path):
+    _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    first = graph.call(io.recalibrate, Trigger.Request())
+    assert first.success, first.message
+    model_id = json.loads(first.message)['model_id']
+    active = (tmp_path / 'data' / 'model.json').read_bytes()
+    # A hopeless configuration: one generation of two individuals, one hidden node.
+    assert all(r.successful for r in node.set_parameters([
+        Parameter('elga_pop_size', value=2), Parameter('elga_generations', value=1),
+        Parameter('relm_hidden_nodes', value=1), Parameter('seed', value=0)]))
+    second = graph.call(io.recalibrate, Trigger.Request())
+    assert not second.success
+    assert second.message.startswith(f'kept model {model_id}: the new model')
+    assert 'validates worse on the same held-out poses' in second.message
+    assert node._model_id == model_id
+    assert (tmp_path / 'data' / 'model.json').read_bytes() == active
+    assert [p.stem for p in (tmp_path / 'data' / 'models').iterdir()] == [model_id]

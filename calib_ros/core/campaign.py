@@ -81,11 +81,14 @@ def model_id_of(document: dict) -> str:
 
 def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = None,
                 test_fraction: float = 0.2, seed: int = 0, min_samples: int = 30,
-                pose_tolerance: float = 0.02) -> Recalibration:
+                pose_tolerance: float = 0.02, incumbent=None) -> Recalibration:
     """
     Fit ``method`` on the training poses of ``dataset`` and report on the held-out poses.
 
-    Raises CalibrationError (with the reason) for too few samples or poses.
+    With an ``incumbent`` (the active model), the report also holds its errors on the same
+    held-out poses (``incumbent_after``) and whether the new model is at least as good
+    (``better_than_incumbent``). Raises CalibrationError (with the reason) for too few
+    samples or poses.
     """
     if len(dataset) < min_samples:
         raise CalibrationError(f'{len(dataset)} samples stored; recalibration needs at least '
@@ -108,4 +111,10 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
               'n_samples': len(dataset), 'n_train': len(train), 'n_test': len(test),
               'n_poses': int(len(np.unique(labels))),
               'n_test_poses': int(len(np.unique(labels[test_rows])))}
+    if incumbent is not None:
+        incumbent_after = evaluation(test.positions - model.kinematics.position(test.joints),
+                                     test.positions - incumbent.predict(test.joints))['after']
+        report['incumbent_after'] = incumbent_after
+        report['better_than_incumbent'] = bool(
+            held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])
     return Recalibration(model, document, report, model_id)

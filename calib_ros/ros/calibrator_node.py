@@ -250,7 +250,19 @@ class CalibratorNode(Node):
                     method=get('method').value, settings=self._method_settings(),
                     test_fraction=get('test_fraction').value, seed=get('seed').value,
                     min_samples=get('min_samples').value,
-                    pose_tolerance=get('pose_tolerance').value)
+                    pose_tolerance=get('pose_tolerance').value, incumbent=self._model)
+            if not result.report.get('better_than_incumbent', True):
+                response.success = False
+                response.message = (
+                    f'kept model {self._model_id}: the new model {result.model_id} validates '
+                    f'worse on the same held-out poses (RMSE '
+                    f'{result.report["after"]["rmse_total"]:.2f} mm > '
+                    f'{result.report["incumbent_after"]["rmse_total"]:.2f} mm)')
+                self.get_logger().warning(response.message)
+                return response
+            # Every accepted model is kept; model_path names the active one.
+            save_model(result.document, self._model_path.parent / 'models' /
+                       f'{result.model_id}.json')
             save_model(result.document, self._model_path)
         except (CalibRosError, OSError) as err:
             response.success = False
