@@ -248,3 +248,21 @@ def test_a_worse_model_never_replaces_the_active_one(graph, tmp_path):
     assert node._model_id == model_id
     assert (tmp_path / 'data' / 'model.json').read_bytes() == active
     assert [p.stem for p in (tmp_path / 'data' / 'models').iterdir()] == [model_id]
+
+
+def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, tmp_path):
+    _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert answer.success, answer.message
+    model_id = json.loads(answer.message)['model_id']
+    graph.nodes.remove(node)
+    for each in (node, node.solver_node):
+        graph.executor.remove_node(each)
+    node.destroy_node()
+    path = tmp_path / 'data' / 'model.json'
+    path.write_bytes(path.read_bytes()[:200])    # cut off, as a full disk would leave it
+    restarted = _calibrator(graph, tmp_path)
+    assert restarted._model_id == model_id
+    assert restarted._session.rejected['model_file_invalid'] == 1

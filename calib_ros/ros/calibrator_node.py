@@ -173,17 +173,23 @@ class CalibratorNode(Node):
 
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):
-        if not self._model_path.exists():
+        """Load the active model; if it is corrupt, the newest good one of the history."""
+        history = sorted((self._model_path.parent / 'models').glob('*.json'),
+                         key=lambda path: path.stat().st_mtime, reverse=True)
+        for path in [self._model_path, *history]:
+            if not path.exists():
+                continue
+            try:
+                model = load_model(path, self._kinematics)
+                model_id = model_id_of(read_document(path))
+            except ModelFileError as err:
+                self._session.rejected['model_file_invalid'] += 1
+                self.get_logger().error(f'not using the model file: {err}')
+                continue
+            self._model, self._model_id = model, model_id
+            self._model_loaded_at = time.monotonic()
+            self.get_logger().info(f'loaded model {model_id} from {path}')
             return
-        try:
-            model = load_model(self._model_path, self._kinematics)
-            model_id = model_id_of(read_document(self._model_path))
-        except ModelFileError as err:
-            self._session.rejected['model_file_invalid'] += 1
-            self.get_logger().error(f'not using the model file: {err}')
-            return
-        self._model, self._model_id, self._model_loaded_at = model, model_id, time.monotonic()
-        self.get_logger().info(f'loaded model {model_id} from {self._model_path}')
 
     # -- inputs ----------------------------------------------------------------------------------
     def _reject(self, topic, err: MessageRejected):
