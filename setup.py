@@ -60,6 +60,7 @@ setup(
         ],
         'test': [
             'pytest>=7',
+            'hypothesis>=6',
             'pandas',
             'flake8>=6',
             'flake8-blind-except',

@@ -1,0 +1,121 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Property-based tests of the parsers and converters: any input gives a value or our error."""
+
+from types import SimpleNamespace
+
+from calib_ros.core.dataset import Dataset, read_csv
+from calib_ros.core.errors import DatasetError
+from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.ros.conversions import (
+    joint_state_to_array, MessageRejected, ns_to_stamp, point_to_array, stamp_to_ns)
+from calib_ros.ros.tracker_bridge import parse_tracker_line
+from hypothesis import given, settings, strategies as st
+import numpy as np
+
+finite = st.floats(min_value=-3.0, max_value=3.0, allow_nan=False)
+anything = st.floats(allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.tuples(finite, st.lists(finite, min_size=6, max_size=6),
+                          st.lists(finite, min_size=3, max_size=3)), min_size=1, max_size=20))
+def test_dataset_csv_round_trips_any_si_values(tmp_path_factory, rows):
+    stamps = [r[0] for r in rows]
+    dataset = Dataset(stamps, [r[1] for r in rows], [r[2] for r in rows])
+    path = tmp_path_factory.mktemp('csv') / 'data.csv'
+    dataset.to_csv(path)
+    again = read_csv(path)
+    assert np.array_equal(again.joints, dataset.joints)
+    assert np.array_equal(again.positions, dataset.positions)
+
+
+HEADER = 'stamp,' + ','.join(JOINT_NAMES) + ',x,y,z\n'
+body = st.lists(st.one_of(finite.map(repr), anything.map(repr), st.text(max_size=6)),
+                max_size=12).map(','.join)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.one_of(st.text(max_size=200),
+                 st.lists(body, min_size=1, max_size=4).map(lambda rows: HEADER + '\n'.join(
+                     rows))))
+def test_any_csv_text_reads_or_says_why(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp('csv') / 'data.csv'
+    path.write_text(text, encoding='utf-8')
+    try:
+        dataset = read_csv(path)
+    except DatasetError as err:
+        assert str(path) in str(err)
+    else:
+        assert np.all(np.isfinite(dataset.joints)) and np.all(np.isfinite(dataset.positions))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=80), st.sampled_from(['xyz', 'txyz']))
+def test_any_tracker_line_parses_or_raises_value_error(line, line_format):
+    try:
+        stamp, point = parse_tracker_line(line, line_format, 1e-3)
+    except ValueError:
+        return
+    assert point.shape == (3,) and np.all(np.isfinite(point))
+    assert (stamp is None) == (line_format == 'xyz')
+
+
+def _joint_state(names, positions, stamp_ns=0):
+    return SimpleNamespace(name=names, position=positions,
+                           header=SimpleNamespace(stamp=ns_to_stamp(stamp_ns)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.sampled_from([*JOINT_NAMES, 'drill_feed', '']), max_size=8),
+       st.lists(anything, max_size=8))
+def test_any_joint_state_converts_or_is_rejected_with_a_reason(names, positions):
+    try:
+        _, values = joint_state_to_array(_joint_state(names, positions), JOINT_NAMES)
+    except MessageRejected as err:
+        assert err.reason in {'length_mismatch', 'duplicate_joint', 'unknown_joint',
+                              'missing_joint', 'not_finite'}
+        return
+    assert values.shape == (6,) and np.all(np.isfinite(values))
+    assert sorted(names) == sorted(JOINT_NAMES)
+    assert [positions[names.index(n)] for n in JOINT_NAMES] == list(values)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.permutations(list(range(6))), st.lists(finite, min_size=6, max_size=6))
+def test_joint_order_does_not_matter(order, values):
+    names = [JOINT_NAMES[i] for i in order]
+    shuffled = [values[i] for i in order]
+    _, result = joint_state_to_array(_joint_state(names, shuffled), JOINT_NAMES)
+    assert list(result) == values
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(min_value=0, max_value=2**62))
+def test_stamps_round_trip(stamp_ns):
+    assert stamp_to_ns(ns_to_stamp(stamp_ns)) == stamp_ns
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(max_size=12), anything, anything, anything)
+def test_any_point_converts_or_is_rejected(frame, x, y, z):
+    msg = SimpleNamespace(header=SimpleNamespace(frame_id=frame, stamp=ns_to_stamp(5)),
+                          point=SimpleNamespace(x=x, y=y, z=z))
+    try:
+        stamp, point = point_to_array(msg, 'base_link')
+    except MessageRejected as err:
+        assert err.reason in {'wrong_frame', 'not_finite'}
+        return
+    assert frame == 'base_link' and stamp == 5 and np.all(np.isfinite(point))
