@@ -29,8 +29,8 @@ import sys
 from calib_ros.core import experiments
 from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
 from calib_ros.core.errors import CalibRosError
-from calib_ros.core.methods import make_method, METHODS
-from calib_ros.core.metrics import AXES, error_metrics, evaluation, MM
+from calib_ros.core.methods import evaluate_model, make_method, METHODS
+from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.registration import fit_rigid_transform
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
@@ -107,9 +107,7 @@ def cmd_calibrate(args) -> int:
     dataset = read_csv(args.data)
     model = make_method(args.method, **_method_settings(args))
     model.fit(dataset.joints, dataset.positions)
-    nominal = model.kinematics.position(dataset.joints)
-    training = evaluation(dataset.positions - nominal,
-                          dataset.positions - model.predict(dataset.joints))
+    training = evaluate_model(model, dataset)
     save_model(model_document(model, dataset, training), args.out)
     names = model.kinematics.parameter_names
     delta = (model.params_ - model.kinematics.design_parameters) * MM
@@ -126,9 +124,7 @@ def cmd_calibrate(args) -> int:
 def cmd_evaluate(args) -> int:
     model = load_model(args.model)
     dataset = read_csv(args.data)
-    nominal = model.kinematics.position(dataset.joints)
-    report = evaluation(dataset.positions - nominal,
-                        dataset.positions - model.predict(dataset.joints))
+    report = evaluate_model(model, dataset)
     if args.json:
         print(json.dumps(report))
         return 0

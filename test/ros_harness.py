@@ -37,6 +37,13 @@ class Graph:
         self.nodes.append(node)
         return node
 
+    def remove(self, node):
+        """Stop and destroy ``node`` (and its companion nodes), as a process exit would."""
+        self.nodes.remove(node)
+        for each in (node, *companions(node)):
+            self.executor.remove_node(each)
+        node.destroy_node()
+
     def spin_until(self, condition, timeout_s=10.0):
         """Spin until ``condition()`` is true; return whether it became true in time."""
         deadline = time.monotonic() + timeout_s

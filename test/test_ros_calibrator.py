@@ -201,10 +201,7 @@ def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
     assert all(corrected[stamp] < nominal[stamp] for stamp in corrected if stamp in nominal)
     assert np.mean(list(corrected.values())) < 0.015
     model_id = report['model_id']
-    graph.nodes.remove(node)
-    for each in (node, node.solver_node):
-        graph.executor.remove_node(each)
-    node.destroy_node()
+    graph.remove(node)
     restarted = _calibrator(graph, tmp_path)
     assert restarted._model_id == model_id and len(restarted._session.store) == 480
 
@@ -257,10 +254,7 @@ def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, t
     answer = graph.call(io.recalibrate, Trigger.Request())
     assert answer.success, answer.message
     model_id = json.loads(answer.message)['model_id']
-    graph.nodes.remove(node)
-    for each in (node, node.solver_node):
-        graph.executor.remove_node(each)
-    node.destroy_node()
+    graph.remove(node)
     path = tmp_path / 'data' / 'model.json'
     path.write_bytes(path.read_bytes()[:200])    # cut off, as a full disk would leave it
     restarted = _calibrator(graph, tmp_path)

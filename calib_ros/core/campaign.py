@@ -24,8 +24,7 @@ import hashlib
 
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.errors import CalibrationError
-from calib_ros.core.methods import make_method
-from calib_ros.core.metrics import evaluation
+from calib_ros.core.methods import evaluate_model, make_method
 from calib_ros.core.model_io import dumps, model_document
 import numpy as np
 
@@ -99,12 +98,8 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     model = make_method(method, seed=seed, **(settings or {}))
     model.fit(train.joints, train.positions)
 
-    def errors(part):
-        nominal = model.kinematics.position(part.joints)
-        return part.positions - nominal, part.positions - model.predict(part.joints)
-
-    training = evaluation(*errors(train))
-    held_out = evaluation(*errors(test))
+    training = evaluate_model(model, train)
+    held_out = evaluate_model(model, test)
     document = model_document(model, train, {**training, 'split': 'pose'})
     model_id = model_id_of(document)
     report = {**held_out, 'split': 'pose', 'method': method, 'model_id': model_id,
@@ -112,8 +107,7 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
               'n_poses': int(len(np.unique(labels))),
               'n_test_poses': int(len(np.unique(labels[test_rows])))}
     if incumbent is not None:
-        incumbent_after = evaluation(test.positions - model.kinematics.position(test.joints),
-                                     test.positions - incumbent.predict(test.joints))['after']
+        incumbent_after = evaluate_model(incumbent, test)['after']
         report['incumbent_after'] = incumbent_after
         report['better_than_incumbent'] = bool(
             held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])

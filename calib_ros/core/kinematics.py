@@ -186,9 +186,11 @@ class RoofBolterKinematics:
             after.append(rotation)
         return Frames(tuple(parents), tuple(after))
 
-    def position_model(self, joints):
+    def position_model(self, joints, frames=None):
         """
         Return ``(A, b)`` with ``position = A @ params + b``.
+
+        ``frames`` (from :meth:`frames` of the same joints) saves composing them again.
 
         Returns
         -------
@@ -199,7 +201,7 @@ class RoofBolterKinematics:
 
         """
         q = check_joints(joints)
-        frames = self.frames(q)
+        frames = self.frames(q) if frames is None else frames
         design = np.zeros((q.shape[0], 3, len(PARAMETER_NAMES)))
         offset = np.zeros((q.shape[0], 3))
         for k, link in enumerate(_LINKS):
@@ -231,9 +233,11 @@ class RoofBolterKinematics:
         if params.ndim != 1:
             raise ShapeError('transform: params must have shape (11,)')
         q = check_joints(joints)
+        frames = self.frames(q)
+        design, offset = self.position_model(q, frames)
         out = np.zeros((q.shape[0], 4, 4))
-        out[:, :3, :3] = self.rotation(q)
-        out[:, :3, 3] = self.position(q, params)
+        out[:, :3, :3] = frames.rotations[-1]
+        out[:, :3, 3] = design @ params + offset
         out[:, 3, 3] = 1.0
         return out
 

@@ -31,6 +31,7 @@ position ``P`` (and optionally the joint readings).
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
+from calib_ros.core.metrics import evaluation
 from calib_ros.core.relm import ACTIVATIONS, RELMRegressor
 import numpy as np
 
@@ -313,6 +314,13 @@ def _elga_relm(**kwargs):
 METHODS = {'elga': _elga, 'elga-relm': _elga_relm}
 #: Method name -> class with ``from_dict(state, method, kinematics)``.
 METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration}
+
+
+def evaluate_model(model, dataset) -> dict:
+    """Return the ``evaluate --json`` object of ``model`` on ``dataset``: design vs model."""
+    nominal = model.kinematics.position(dataset.joints)
+    return evaluation(dataset.positions - nominal,
+                      dataset.positions - model.predict(dataset.joints))
 
 
 def make_method(name: str, **settings):

@@ -224,8 +224,9 @@ class CalibratorNode(Node):
             f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
 
     def _publish_poses(self, stamp_ns, joints):
-        rotation = self._kinematics.rotation(joints)[0]
-        nominal = self._kinematics.position(joints)[0]
+        # One pass over the chain gives both the orientation and the nominal position.
+        nominal_pose = self._kinematics.transform(joints)[0]
+        rotation, nominal = nominal_pose[:3, :3], nominal_pose[:3, 3]
         self._nominal_pub.publish(pose_stamped(stamp_ns, nominal, rotation, self._frame_id))
         model = self._model
         if model is not None:
