@@ -18,6 +18,7 @@
   <exec_depend>python3-threadpoolctl</exec_depend>
   <exec_depend>python3-can</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <!-- rosbags and mcap are pip packages (pip install rosbags mcap); no rosdep key is assumed. -->
   <exec_depend>rclpy</exec_depend>

@@ -51,6 +51,7 @@ setup(
         'rosbags>=0.10',
         'mcap>=1.1',
         'zstandard',
+        'matplotlib>=3.6',
     ],
     extras_require={
         'ros': [

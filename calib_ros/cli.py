@@ -26,18 +26,22 @@ import json
 from pathlib import Path
 import sys
 
-from calib_ros.core import experiments
+from calib_ros.core import adjoint_experiments, experiments
+from calib_ros.core.adjoint import FEATURES, INPUTS
+from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.methods import evaluate_model, make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.registration import fit_rigid_transform
+from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 TABLES = ('4', '5', '3', '7', '2', 'fig5')
+ADJOINT_TABLES = ('2', '3')
 
 
 def _twin_config(args) -> TwinConfig:
@@ -95,6 +99,13 @@ def cmd_simulate(args) -> int:
 
 
 def _method_settings(args) -> dict:
+    if args.method.startswith('adjoint-'):
+        return {'seed': args.seed, 'degree': args.degree, 'inputs': args.regression_inputs,
+                'features': args.features, 'identify_constant': not args.paper_stages,
+                'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
+    if args.estimate_base or args.estimate_tool:
+        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method; '
+                            f'{args.method} works in the base frame')
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
                 'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}
     if args.method == 'elga-relm':
@@ -103,18 +114,38 @@ def _method_settings(args) -> dict:
     return settings
 
 
+def _robot(args) -> tuple:
+    """Return (the robot for the methods, its POE arm): None is the built-in roof bolter."""
+    arm = load_robot(args.robot)
+    return (None if args.robot == 'roof_bolter' else arm), arm
+
+
+def _summary_of(model) -> str:
+    if model.method.startswith('adjoint-'):
+        modelled = sum(regressor is not None for regressor in model.regressors_)
+        r2 = [value for value in model.r2_ if value is not None]
+        return (f'base+target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target offset '
+                f'{np.round(model.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
+                f'modelled, training R^2 median {np.median(r2) if r2 else float("nan"):.2f}'
+                + (f'; {model.unconverged_fits_} CV fits stopped at the iteration limit'
+                   if model.unconverged_fits_ else ''))
+    names = model.kinematics.parameter_names
+    delta = (model.params_ - model.kinematics.design_parameters) * MM
+    return (f'ELGA training RMSE {model.elga_result_.fun * MM:.2f} mm; identified corrections '
+            '(mm): ' + ', '.join(f'Δ{name} {value:+.0f}' for name, value in zip(names, delta)
+                                 if name in model.identified))
+
+
 def cmd_calibrate(args) -> int:
-    dataset = read_csv(args.data)
-    model = make_method(args.method, **_method_settings(args))
+    robot, arm = _robot(args)
+    model = make_method(args.method, robot, **_method_settings(args))
+    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
     model.fit(dataset.joints, dataset.positions)
     training = evaluate_model(model, dataset)
     save_model(model_document(model, dataset, training), args.out)
-    names = model.kinematics.parameter_names
-    delta = (model.params_ - model.kinematics.design_parameters) * MM
-    print(f'{args.method}: {len(dataset)} training samples, seed {model.seed}, '
-          f'ELGA training RMSE {model.elga_result_.fun * MM:.2f} mm -> {args.out}')
-    print('identified corrections (mm): ' + ', '.join(
-        f'Δ{name} {value:+.0f}' for name, value in zip(names, delta) if name in model.identified))
+    print(f'{args.method} for {arm.name}: {len(dataset)} training samples, seed {model.seed} '
+          f'-> {args.out}')
+    print(_summary_of(model))
     print(format_table(_metric_headers(), [
         _metric_row('training, before (mm)', training['before']),
         _metric_row('training, after (mm)', training['after'])]))
@@ -122,18 +153,22 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    model = load_model(args.model)
-    dataset = read_csv(args.data)
+    robot, arm = _robot(args)
+    model = load_model(args.model, robot)
+    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
     report = evaluate_model(model, dataset)
     if args.json:
         print(json.dumps(report))
         return 0
     print(f'{model.method} model {args.model} on {args.data} ({report["n"]} samples)')
     print(format_table(_metric_headers(), [
-        _metric_row('before (design model, mm)', report['before']),
+        _metric_row('before (nominal model, mm)', report['before']),
         _metric_row('after (calibrated, mm)', report['after']),
         ['reduction (%)', *report['reduction_pct']['rmse'], *report['reduction_pct']['mae'],
          *report['reduction_pct']['maxe'], '']]))
+    distance = report['before']['distance'], report['after']['distance']
+    print('distance error (mm): mean {:.3f} -> {:.3f}, std {:.3f} -> {:.3f}, max {:.3f} -> '
+          '{:.3f}'.format(*(d[key] for key in ('mean', 'std', 'max') for d in distance)))
     return 0
 
 
@@ -147,6 +182,8 @@ def _print_table4(result):
         _metric_row('After ELGA-RELM (mm)', rows['elga-relm']),
         ['After ELGA-RELM (%)', *result['reduction_pct']['rmse'], *result['reduction_pct']['mae'],
          *result['reduction_pct']['maxe'], ''],
+        *(_metric_row(f'Method B, {name} (mm)', rows[name])
+          for name in rows if name.startswith('adjoint-')),
         _metric_row('Twin floor (mm)', rows['floor'])]))
     ratio = np.asarray(rows['elga-relm']['rmse']) / np.asarray(rows['floor']['rmse'])
     print('ELGA-RELM test RMSE / irreducible floor per axis: '
@@ -213,12 +250,67 @@ def _print_figure5(result):
                         'J gen 1', 'J gen 10', 'J gen 25', 'J gen 50'], rows))
 
 
+def _print_adjoint_table2(result):
+    print(f'Table 2 (Adjoint paper) - distance error (mm) on {result["n_test"]} test poses, '
+          f'{result["n_train"]} training poses, iiwa twin seed {result["seed"]}')
+    names = list(result['rows'])
+    print(format_table(['', *names], [
+        [statistic, *(f'{result["rows"][name][statistic]:.3f}' for name in names)]
+        for statistic in ('mean', 'std', 'max')] + [
+        ['mean reduction (%)', '', *(f'{result["reduction_pct_mean"][name]:.1f}'
+                                     for name in names[1:])]]))
+    print("('constant': the identified constant Adjoint errors alone; 'paper stages': per-pose "
+          'parameters of Eq. 12 regressed without that stage)')
+
+
+def _print_adjoint_table3(result):
+    print(f'Table 3 (Adjoint paper) - distance error (mm) against the training-set size; '
+          f'{result["folds"]}-fold CV repeated {result["repeats"]} times')
+    names = [key for key in result['rows'][0] if key != 'size']
+    statistics = ('mean', 'std', 'max')
+    print(format_table(['size', *(f'{n} {s}' for n in names for s in statistics)],
+                       [[row['size'], *(f'{row[n][s]:.3f}' for n in names for s in statistics)]
+                        for row in result['rows']]))
+
+
+def _adjoint_experiment(args, wanted) -> dict:
+    config = ArmTwinConfig(seed=args.seed or 0, tracker_rotation=(0.02, -0.03, 1.2),
+                           tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
+    results = {}
+    if '2' in wanted:
+        results['2'] = adjoint_experiments.table2(config)
+    if '3' in wanted:
+        results['3'] = adjoint_experiments.table3(config, repeats=args.repeats or 1)
+    if not args.json:
+        if '2' in results:
+            _print_adjoint_table2(results['2'])
+            print()
+        if '3' in results:
+            _print_adjoint_table3(results['3'])
+            print()
+    if args.plots and '2' in results:
+        from calib_ros.plots import distance_histograms
+        for path in distance_histograms(results['2']['distances'], args.plots):
+            print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout)
+    if '2' in results:
+        del results['2']['distances']
+    return results
+
+
 def cmd_experiment(args) -> int:
-    config = _twin_config(args)
-    wanted = TABLES if args.tables == 'all' else tuple(t.strip() for t in args.tables.split(','))
-    unknown = [t for t in wanted if t not in TABLES]
+    known = ADJOINT_TABLES if args.paper == 'adjoint' else TABLES
+    requested = args.tables or ('2' if args.paper == 'adjoint' else '4')
+    wanted = known if requested == 'all' else tuple(t.strip() for t in requested.split(','))
+    unknown = [t for t in wanted if t not in known]
     if unknown:
-        raise CalibRosError(f'--tables: unknown {unknown}; choose from {",".join(TABLES)} or all')
+        raise CalibRosError(f'--tables: unknown {unknown} for --paper {args.paper}; choose from '
+                            f'{",".join(known)} or all')
+    if args.paper == 'adjoint':
+        results = _adjoint_experiment(args, wanted)
+        if args.json:
+            print(json.dumps(results))
+        return 0
+    config = _twin_config(args)
     runners = {
         '4': (experiments.table4, _print_table4, {}),
         '5': (experiments.table5, _print_table5, {'repeats': args.repeats or 5}),
@@ -314,6 +406,41 @@ def build_parser() -> argparse.ArgumentParser:
                     'millimetres in reports).')
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
+    def method_options(command):
+        command.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
+        command.add_argument('--seed', type=int, default=None,
+                             help='seed of every random stage (default: drawn and recorded)')
+        command.add_argument('--pop-size', type=int, default=30, help='ELGA population')
+        command.add_argument('--generations', type=int, default=50, help='ELGA iterations')
+        command.add_argument('--error-limit', type=float, default=100.0,
+                             help='ELGA error limit, mm (fitness = limit - RMSE)')
+        command.add_argument('--resolution', type=float, default=1.0,
+                             help='ELGA coding resolution, mm')
+        command.add_argument('--hidden-nodes', type=int, default=140, help='RELM hidden nodes')
+        command.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
+                             help='RELM regularization λ (0 = plain ELM)')
+        command.add_argument('--activation', default='sigmoid',
+                             choices=('sigmoid', 'tanh', 'gaussian', 'rbf'))
+        command.add_argument('--relm-inputs', default='position',
+                             choices=('position', 'position+joints'))
+        command.add_argument('--estimate-base', action='store_true',
+                             help='adjoint-*: also fit the base-from-tracker transform')
+        command.add_argument('--estimate-tool', action='store_true',
+                             help="adjoint-*: also fit the target's offset on the flange")
+        command.add_argument('--degree', type=int, default=2,
+                             help='adjoint-*: polynomial degree of the regressions')
+        command.add_argument('--regression-inputs', default='position+joints', choices=INPUTS,
+                             help='adjoint-*: inputs of the regressions')
+        command.add_argument('--features', default='powers', choices=FEATURES,
+                             help="adjoint-*: the paper's powers, or all monomials")
+        command.add_argument('--paper-stages', action='store_true',
+                             help='adjoint-*: skip the constant-error stage (as the paper)')
+
+    def robot_option(command):
+        command.add_argument('--robot', default='roof_bolter',
+                             help=f'robot description (YAML or URDF) or a built-in arm: '
+                                  f'{", ".join(BUILT_IN)} (default roof_bolter)')
+
     def twin_options(command):
         command.add_argument('--seed', type=int, default=None, help='twin seed (default 0)')
         command.add_argument('--config',
@@ -329,34 +456,25 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate = commands.add_parser('calibrate', help='fit a calibration model')
     calibrate.add_argument('--data', required=True, help='training CSV')
     calibrate.add_argument('--out', required=True, help='model file to write (JSON)')
-    calibrate.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
-    calibrate.add_argument('--seed', type=int, default=None,
-                           help='seed of every random stage (default: drawn and recorded)')
-    calibrate.add_argument('--pop-size', type=int, default=30, help='ELGA population')
-    calibrate.add_argument('--generations', type=int, default=50, help='ELGA iterations')
-    calibrate.add_argument('--error-limit', type=float, default=100.0,
-                           help='ELGA error limit, mm (fitness = limit - RMSE)')
-    calibrate.add_argument('--resolution', type=float, default=1.0,
-                           help='ELGA coding resolution, mm')
-    calibrate.add_argument('--hidden-nodes', type=int, default=140, help='RELM hidden nodes')
-    calibrate.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
-                           help='RELM regularization λ (0 = plain ELM)')
-    calibrate.add_argument('--activation', default='sigmoid',
-                           choices=('sigmoid', 'tanh', 'gaussian', 'rbf'))
-    calibrate.add_argument('--relm-inputs', default='position',
-                           choices=('position', 'position+joints'))
+    method_options(calibrate)
+    robot_option(calibrate)
     calibrate.set_defaults(run=cmd_calibrate)
 
     evaluate = commands.add_parser('evaluate', help='errors of a model on a dataset')
     evaluate.add_argument('--model', required=True)
     evaluate.add_argument('--data', required=True)
     evaluate.add_argument('--json', action='store_true', help='print one JSON object')
+    robot_option(evaluate)
     evaluate.set_defaults(run=cmd_evaluate)
 
     experiment = commands.add_parser('experiment', help="the paper's experiments on the twin")
     twin_options(experiment)
-    experiment.add_argument('--tables', default='4',
-                            help=f'comma-separated from {",".join(TABLES)}, or all (default 4)')
+    experiment.add_argument('--paper', choices=('elga-relm', 'adjoint'), default='elga-relm',
+                            help='elga-relm: the roof-bolter twin; adjoint: the iiwa twin')
+    experiment.add_argument('--tables', default=None,
+                            help=f'comma-separated from {",".join(TABLES)} (elga-relm, default '
+                                 f'4) or {",".join(ADJOINT_TABLES)} (adjoint, default 2); or all')
+    experiment.add_argument('--plots', help='adjoint: directory for the PNGs of Fig. 2-4')
     experiment.add_argument('--repeats', type=int, default=None,
                             help='runs per configuration (default: as the paper, 5 for Table 5)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
@@ -392,17 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument('bag', help='rosbag2 directory, .mcap or .db3 file')
     replay.add_argument('--headless', action='store_true',
                         help='in-process, without DDS, faster than real time')
-    replay.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
-    replay.add_argument('--seed', type=int, default=0)
     replay.add_argument('--data-dir', help='keep the sample store here (default: temporary)')
     replay.add_argument('--json', action='store_true', help='print one JSON object')
-    for option, default in (('--pop-size', 30), ('--generations', 50), ('--hidden-nodes', 140)):
-        replay.add_argument(option, type=int, default=default)
-    replay.add_argument('--error-limit', type=float, default=100.0)
-    replay.add_argument('--resolution', type=float, default=1.0)
-    replay.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0)
-    replay.add_argument('--activation', default='sigmoid')
-    replay.add_argument('--relm-inputs', default='position')
+    method_options(replay)
     replay.set_defaults(run=cmd_replay)
 
     demo = commands.add_parser('demo', help='the three ROS 2 nodes live on the twin')

@@ -52,7 +52,7 @@ def test_calibrate_then_evaluate_json(simulated, capsys):
     assert set(report) == {'n', 'units', 'before', 'after', 'reduction_pct'}
     assert report['n'] == 60 and report['units'] == 'mm'
     for part in ('before', 'after'):
-        assert set(report[part]) == {'rmse', 'mae', 'maxe', 'rmse_total'}
+        assert set(report[part]) == {'rmse', 'mae', 'maxe', 'rmse_total', 'distance'}
         assert all(len(report[part][k]) == 3 for k in ('rmse', 'mae', 'maxe'))
     assert min(report['reduction_pct']['rmse']) >= 78.0
     assert max(report['after']['maxe']) < 30.0
@@ -131,3 +131,51 @@ def test_demo_runs_the_live_graph(tmp_path):
     assert corrected < 0.2 * nominal
     for name in ('calibrator', 'tracker_bridge', 'joint_state_node'):
         assert (tmp_path / f'{name}.log').exists()
+
+
+def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path, capsys):
+    from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
+    from calib_ros.core.dataset import Dataset
+    from calib_ros.core.robot import description_of
+    import numpy as np
+    import yaml
+    twin = ArmTwin(ArmTwinConfig(n_poses=100, seed=3, tracker_translation=(1.5, 0.5, 0.2),
+                                 tracker_rotation=(0.0, 0.0, 0.7), tool_offset=(0, 0, 0.03)))
+    joints, measured = twin.experiment()
+    robot = tmp_path / 'iiwa.yaml'
+    robot.write_text(yaml.safe_dump(description_of(twin.nominal)), encoding='utf-8')
+    arm = twin.nominal
+    for name, rows in (('train', slice(0, 50)), ('test', slice(50, None))):
+        Dataset(np.arange(100.0)[rows], joints[rows], measured[rows], arm.joint_names,
+                arm.joint_types).to_csv(tmp_path / f'{name}.csv')
+    model = tmp_path / 'model.json'
+    common = ['--robot', str(robot)]
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
+                 '--method', 'adjoint-ridge', '--estimate-base', '--estimate-tool',
+                 *common]) == 0
+    assert 'base+target fit RMS' in capsys.readouterr().out
+    assert main(['evaluate', '--model', str(model), '--data', str(tmp_path / 'test.csv'),
+                 *common]) == 0
+    out = capsys.readouterr().out
+    assert 'distance error (mm): mean' in out
+    # Without the description the model is refused: it is for another robot.
+    assert main(['evaluate', '--model', str(model), '--data', str(tmp_path / 'test.csv')]) == 2
+    assert "the model is for robot 'kuka_lbr_iiwa_7_r800'" in capsys.readouterr().err
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
+                 '--method', 'elga', *common]) == 2
+    assert 'needs an adjoint-* method' in capsys.readouterr().err
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
+                 '--method', 'elga', '--estimate-base']) == 2
+    assert '--estimate-base and --estimate-tool need an adjoint-* method' in \
+        capsys.readouterr().err
+
+
+def test_experiment_adjoint_prints_table2_and_writes_the_histograms(tmp_path, capsys):
+    assert main(['experiment', '--paper', 'adjoint', '--plots', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert 'Table 2 (Adjoint paper)' in out and 'elasticnet, paper stages' in out
+    written = sorted(path.name for path in tmp_path.glob('*.png'))
+    assert written == ['fig2_ridge.png', 'fig3_lasso.png', 'fig4_elasticnet.png']
+    assert all((tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for name in written)
+    assert main(['experiment', '--paper', 'adjoint', '--tables', '4']) == 2
+    assert "unknown ['4'] for --paper adjoint" in capsys.readouterr().err

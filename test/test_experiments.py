@@ -22,10 +22,15 @@ import pytest
 def test_table4_reports_every_row_and_reads_against_the_floor():
     result = experiments.table4()
     rows = result['rows']
-    assert set(rows) == {'before', 'elga', 'elga-relm', 'floor'}
+    methods_b = ['adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet']
+    assert set(rows) == {'before', 'elga', 'elga-relm', 'floor', *methods_b}
     totals = [rows[k]['rmse_total'] for k in ('before', 'elga', 'elga-relm', 'floor')]
     assert totals == sorted(totals, reverse=True), totals
     assert min(result['reduction_pct']['rmse']) >= 78.0
+    # Method B on the same split: better than ELGA-RELM, within 1.2x of the floor.
+    for name in methods_b:
+        assert rows[name]['rmse_total'] < rows['elga-relm']['rmse_total']
+        assert rows[name]['rmse_total'] < 1.2 * rows['floor']['rmse_total']
 
 
 def test_table3_regularization_prevents_overfitting():

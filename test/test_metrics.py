@@ -41,9 +41,12 @@ def test_evaluation_schema_in_millimetres():
     report = evaluation(before, after)
     assert report['n'] == 4 and report['units'] == 'mm'
     assert set(report) == {'n', 'units', 'before', 'after', 'reduction_pct'}
-    assert set(report['before']) == {'rmse', 'mae', 'maxe', 'rmse_total'}
+    assert set(report['before']) == {'rmse', 'mae', 'maxe', 'rmse_total', 'distance'}
     assert_allclose(report['before']['rmse'], [10.0] * 3)
     assert_allclose(report['reduction_pct']['maxe'], [80.0] * 3)
+    # A 10 mm error on every axis is a distance of 10 sqrt(3) mm.
+    assert_allclose(report['before']['distance']['mean'], 10.0 * np.sqrt(3))
+    assert_allclose(report['after']['distance']['max'], 2.0 * np.sqrt(3))
 
 
 def test_bad_shape():

@@ -19,6 +19,8 @@ Arrays in, arrays out, SI units (metres, radians, seconds). The ROS 2 nodes are 
 that convert messages and call into this package.
 """
 
+from calib_ros.core.adjoint import AdjointCalibration
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.core.dataset import Dataset, read_csv
 from calib_ros.core.elga import BinaryCoding, ELGAResult, minimize_elga
 from calib_ros.core.errors import (
@@ -28,14 +30,17 @@ from calib_ros.core.kinematics import (
 from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective, make_method, METHODS
 from calib_ros.core.metrics import error_metrics, evaluation, rms_maxe, rmse_total
 from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.poe import SerialArm
 from calib_ros.core.relm import RELMRegressor
+from calib_ros.core.robot import load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 
 __all__ = [
-    'BinaryCoding', 'CalibRosError', 'CalibrationError', 'ConfigError', 'DESIGN_PARAMETERS',
-    'Dataset', 'DatasetError', 'ELGAResult', 'ElgaRelmCalibration', 'GeometricObjective',
-    'JOINT_LIMITS', 'JOINT_NAMES', 'METHODS', 'ModelFileError', 'PARAMETER_NAMES',
-    'RELMRegressor', 'RoofBolterKinematics', 'RoofBolterTwin', 'ShapeError', 'TwinConfig',
-    'error_floor', 'error_metrics', 'evaluation', 'load_model', 'make_method', 'minimize_elga',
-    'model_document', 'read_csv', 'rms_maxe', 'rmse_total', 'save_model',
+    'AdjointCalibration', 'ArmTwin', 'ArmTwinConfig', 'BinaryCoding', 'CalibRosError',
+    'CalibrationError', 'ConfigError', 'DESIGN_PARAMETERS', 'Dataset', 'DatasetError',
+    'ELGAResult', 'ElgaRelmCalibration', 'GeometricObjective', 'JOINT_LIMITS', 'JOINT_NAMES',
+    'METHODS', 'ModelFileError', 'PARAMETER_NAMES', 'RELMRegressor', 'RoofBolterKinematics',
+    'RoofBolterTwin', 'SerialArm', 'ShapeError', 'TwinConfig', 'error_floor', 'error_metrics',
+    'evaluation', 'load_model', 'load_robot', 'make_method', 'minimize_elga', 'model_document',
+    'read_csv', 'rms_maxe', 'rmse_total', 'save_model',
 ]

@@ -22,9 +22,11 @@ prints them as the paper's tables. Every experiment is seeded.
 import time
 import warnings
 
+from calib_ros.core.adjoint import AdjointCalibration, REGRESSIONS
 from calib_ros.core.elga import minimize_elga
 from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective
 from calib_ros.core.metrics import error_metrics, MM, rms_maxe
+from calib_ros.core.poe import roof_bolter_arm
 from calib_ros.core.relm import RELMRegressor
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
@@ -38,7 +40,7 @@ def _experiment(config: TwinConfig, split=None):
 
 
 def table4(config: TwinConfig = None, split=None, **method_settings) -> dict:
-    """Table 4: test errors before calibration, after ELGA, after ELGA-RELM; and the floor."""
+    """Table 4: test errors before, after ELGA, ELGA-RELM and Method B; and the floor."""
     config = config or TwinConfig()
     twin, experiment = _experiment(config, split)
     train, test = experiment.train, experiment.test
@@ -49,8 +51,14 @@ def table4(config: TwinConfig = None, split=None, **method_settings) -> dict:
         'before': error_metrics((test.measured - nominal) * MM),
         'elga': error_metrics((test.measured - model.predict_geometric(test.readings)) * MM),
         'elga-relm': error_metrics((test.measured - model.predict(test.readings)) * MM),
-        'floor': error_metrics(error_floor(test) * MM),
     }
+    # Method B on the same split, for comparison (the prismatic boom is a twist like any other).
+    for regression in REGRESSIONS:
+        adjoint = AdjointCalibration(roof_bolter_arm(twin.kinematics), regression,
+                                     seed=config.seed).fit(train.readings, train.measured)
+        rows[f'adjoint-{regression}'] = error_metrics(
+            (test.measured - adjoint.predict(test.readings)) * MM)
+    rows['floor'] = error_metrics(error_floor(test) * MM)
     reduction = {key: (100.0 * (1 - np.asarray(rows['elga-relm'][key])
                                 / np.asarray(rows['before'][key]))).tolist()
                  for key in ('rmse', 'mae', 'maxe')}
@@ -126,8 +134,8 @@ def table5(config: TwinConfig = None, split=None, nodes=(20, 60, 100, 140, 180),
 
 
 def _scale_metrics(metrics, factor):
-    return {key: (np.asarray(value) * factor).tolist() if key != 'rmse_total'
-            else value * factor for key, value in metrics.items()}
+    return {key: _scale_metrics(value, factor) if isinstance(value, dict)
+            else (np.asarray(value) * factor).tolist() for key, value in metrics.items()}
 
 
 def table3(config: TwinConfig = None, split=None, nodes=(50, 100, 150, 200, 250, 300),

@@ -28,10 +28,12 @@ geometric parameters, then a RELM learns the residual ``E = P_r - P`` from the c
 position ``P`` (and optionally the joint readings).
 """
 
+from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
 from calib_ros.core.metrics import evaluation
+from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, RELMRegressor
 import numpy as np
 
@@ -230,6 +232,10 @@ class ElgaRelmCalibration:
         return self.kinematics.position(check_joints(joints, self.kinematics.n_joints),
                                         self.params_)
 
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the mast-end positions (N, 3) of the design parameters."""
+        return self.kinematics.position(check_joints(joints, self.kinematics.n_joints))
+
     def predict(self, joints) -> np.ndarray:
         """Predict the mast-end positions (N, 3): identified model plus learned residual."""
         joints = check_joints(joints, self.kinematics.n_joints)
@@ -258,6 +264,7 @@ class ElgaRelmCalibration:
     @classmethod
     def from_dict(cls, state: dict, method: str, kinematics=None) -> 'ElgaRelmCalibration':
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        kinematics = roof_bolter_kinematics(kinematics)
         try:
             model = cls(kinematics, use_relm=(method == 'elga-relm'), seed=state['seed'],
                         **state['settings'])
@@ -302,29 +309,55 @@ class _StoredElgaResult:
                         for key, value in state['history'].items()}
 
 
-def _elga(**kwargs):
-    return ElgaRelmCalibration(use_relm=False, **kwargs)
+def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
+    """Return the Appendix-A kinematics of ``robot``; ConfigError for another arm."""
+    if robot is None:
+        return RoofBolterKinematics()
+    if isinstance(robot, RoofBolterKinematics):
+        return robot
+    reference = RoofBolterKinematics()
+    if robot.name == reference.name and tuple(robot.joint_names) == reference.joint_names:
+        return reference
+    raise ConfigError(f'Method A (elga, elga-relm) models the roof bolter of Appendix A only; '
+                      f'robot {robot.name!r} needs an adjoint-* method')
 
 
-def _elga_relm(**kwargs):
-    return ElgaRelmCalibration(use_relm=True, **kwargs)
+def serial_arm(robot=None) -> SerialArm:
+    """Return ``robot`` as a POE arm (the roof bolter's exact POE form by default)."""
+    return robot if isinstance(robot, SerialArm) else roof_bolter_arm(robot)
 
 
-#: Method name -> factory taking the method's settings as keyword arguments.
-METHODS = {'elga': _elga, 'elga-relm': _elga_relm}
-#: Method name -> class with ``from_dict(state, method, kinematics)``.
-METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration}
+def _elga(robot=None, **kwargs):
+    return ElgaRelmCalibration(roof_bolter_kinematics(robot), use_relm=False, **kwargs)
+
+
+def _elga_relm(robot=None, **kwargs):
+    return ElgaRelmCalibration(roof_bolter_kinematics(robot), use_relm=True, **kwargs)
+
+
+def _adjoint(regression):
+    def factory(robot=None, **kwargs):
+        return AdjointCalibration(serial_arm(robot), regression=regression, **kwargs)
+    return factory
+
+
+#: Method name -> factory taking the robot and the method's settings as keyword arguments.
+METHODS = {'elga': _elga, 'elga-relm': _elga_relm, 'adjoint-ridge': _adjoint('ridge'),
+           'adjoint-lasso': _adjoint('lasso'), 'adjoint-elasticnet': _adjoint('elasticnet')}
+#: Method name -> class with ``from_dict(state, method, robot)``.
+METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
+                  'adjoint-ridge': AdjointCalibration, 'adjoint-lasso': AdjointCalibration,
+                  'adjoint-elasticnet': AdjointCalibration}
 
 
 def evaluate_model(model, dataset) -> dict:
-    """Return the ``evaluate --json`` object of ``model`` on ``dataset``: design vs model."""
-    nominal = model.kinematics.position(dataset.joints)
-    return evaluation(dataset.positions - nominal,
+    """Return the ``evaluate --json`` object of ``model`` on ``dataset``: nominal vs model."""
+    return evaluation(dataset.positions - model.predict_nominal(dataset.joints),
                       dataset.positions - model.predict(dataset.joints))
 
 
-def make_method(name: str, **settings):
-    """Build the calibration method ``name`` with ``settings``; ConfigError if unknown."""
+def make_method(name: str, robot=None, **settings):
+    """Build the calibration method ``name`` for ``robot`` with ``settings``."""
     if name not in METHODS:
         raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
-    return METHODS[name](**settings)
+    return METHODS[name](robot, **settings)

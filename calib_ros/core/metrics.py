@@ -44,13 +44,21 @@ def rmse_total(errors) -> float:
 
 
 def error_metrics(errors) -> dict:
-    """Per-axis RMSE, MAE and MAXE (lists of 3) and the total RMSE of Eq. 2."""
+    """
+    Per-axis RMSE, MAE and MAXE (lists of 3), the total RMSE of Eq. 2, and the distance.
+
+    ``distance`` holds the mean, standard deviation and maximum of the Euclidean error (the
+    Adjoint paper's Table 2).
+    """
     errors = check_errors(errors)
+    distance = np.linalg.norm(errors, axis=1)
     return {
         'rmse': np.sqrt(np.mean(errors ** 2, axis=0)).tolist(),
         'mae': np.mean(np.abs(errors), axis=0).tolist(),
         'maxe': np.max(np.abs(errors), axis=0).tolist(),
         'rmse_total': rmse_total(errors),
+        'distance': {'mean': float(distance.mean()), 'std': float(distance.std()),
+                     'max': float(distance.max())},
     }
 
 

@@ -96,14 +96,14 @@ def read_document(path) -> dict:
     return document
 
 
-def load_model(path, kinematics=None):
+def load_model(path, robot=None):
     """
     Load a fitted calibration method from a model file.
 
     Raises ModelFileError for an unknown version or method, a malformed file, or a model of
-    another robot than ``kinematics`` (default: the roof bolter).
+    another robot than ``robot`` (a RoofBolterKinematics or SerialArm; default the roof bolter).
     """
-    kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+    kinematics = robot if robot is not None else RoofBolterKinematics()
     document = read_document(path)
     method = document['method']
     if method not in METHOD_CLASSES:

@@ -97,9 +97,10 @@ class SerialArm:
     joint_limits: np.ndarray
 
     def __post_init__(self):
-        self.twists = np.asarray(self.twists, dtype=float)
-        self.g_st0 = np.asarray(self.g_st0, dtype=float)
-        self.joint_limits = np.asarray(self.joint_limits, dtype=float)
+        # Copies: an arm never shares (and so never changes) a caller's or a module's arrays.
+        self.twists = np.array(self.twists, dtype=float)
+        self.g_st0 = np.array(self.g_st0, dtype=float)
+        self.joint_limits = np.array(self.joint_limits, dtype=float)
         n = len(self.joint_names)
         if self.twists.shape != (n, 6) or self.g_st0.shape != (4, 4) or \
                 self.joint_limits.shape != (n, 2) or len(self.joint_types) != n:
@@ -120,7 +121,7 @@ class SerialArm:
         """Return the number of joints."""
         return len(self.joint_names)
 
-    def _products(self, joints, twists=None):
+    def running_products(self, joints, twists=None):
         """Return the running products P_0 = I, P_i = exp(xi_1 q_1)...exp(xi_i q_i)."""
         q = check_joints(joints, self.n_joints)
         twists = self.twists if twists is None else twists
@@ -132,7 +133,7 @@ class SerialArm:
     def transform(self, joints, twists=None, g_st0=None) -> np.ndarray:
         """Return the tool poses ``g_st`` (N, 4, 4) of Eq. 4 (optionally other twists)."""
         g_st0 = self.g_st0 if g_st0 is None else g_st0
-        return self._products(joints, twists)[-1] @ g_st0
+        return self.running_products(joints, twists)[-1] @ g_st0
 
     def position(self, joints) -> np.ndarray:
         """Return the tool positions (N, 3)."""
@@ -152,7 +153,7 @@ class SerialArm:
         ``delta = sum_i Ad_{P_(i-1)} (I - Ad_{exp(xi_i q_i)}) eta_i + Ad_{P_n} eta_st``, the
         first-order change ``(g_a g_n^-1 - I)^vee`` of the tool pose (Eq. 9-11).
         """
-        products = self._products(joints)
+        products = self.running_products(joints)
         q = check_joints(joints, self.n_joints)
         n = self.n_joints
         jac = np.zeros((q.shape[0], 6, 6 * (n + 1)))

@@ -1,0 +1,422 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Method B: the Adjoint error model with Ridge, LASSO or Elastic-Net models of its parameters.
+
+Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tracker):
+
+1. Optionally the base-from-tracker transform and the target's offset on the flange, by a rigid
+   SVD fit on the nominal model refined by Levenberg-Marquardt (:func:`fit_base_and_tool`).
+2. ``identify_constant``: the constant Adjoint errors by the left pseudo-inverse of the stacked
+   Eq. 11, iterated (Gauss-Newton) so that the identified arm is exact, not first-order. The
+   paper skips this stage; without it the per-pose parameters of Eq. 12 are minimum-norm
+   projections of the constant errors, which change with the pose in a way low-degree
+   polynomials follow badly (measured on the iiwa twin: 38-57 % instead of 98 % with it).
+   It also refines the base and the tool jointly, since both are Adjoint errors too.
+3. Per-pose minimum-norm error parameters of what is left (Eq. 12), and one regression model
+   per parameter (Eq. 16-20) on polynomial features of the nominal position and the joints,
+   standardized on the training set, penalties chosen by k-fold cross-validation.
+
+Prediction adds the modelled parameters to the identified arm at first order.
+"""
+
+from dataclasses import replace
+import warnings
+
+from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.core.kinematics import check_joints
+from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm
+from calib_ros.core.registration import fit_rigid_transform, RigidTransform
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.linear_model import ElasticNet, ElasticNetCV, Lasso, LassoCV, Ridge
+from sklearn.metrics import r2_score
+from sklearn.model_selection import KFold
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
+
+REGRESSIONS = ('ridge', 'lasso', 'elasticnet')
+INPUTS = ('position+joints', 'position', 'joints')
+FEATURES = ('powers', 'polynomial')
+#: Error parameters whose per-pose values vary less than this are not modelled (zero).
+MIN_TARGET_STD = 1e-12
+
+
+def power_features(x, degree):
+    """Return the paper's polynomial inputs ``[x_1, x_1^2, ..., x_1^p, ..., x_n^p]``."""
+    x = np.asarray(x, dtype=float)
+    return np.hstack([x ** power for power in range(1, degree + 1)])
+
+
+def _feature_pipeline(kind, degree):
+    expand = (PolynomialFeatures(degree, include_bias=False) if kind == 'polynomial'
+              else FunctionTransformer(power_features, kw_args={'degree': degree}))
+    return make_pipeline(expand, StandardScaler())
+
+
+def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
+                      estimate_tool=True) -> tuple:
+    """
+    Fit ``measured ~ base(g_st(q) [tool, 1])``: (base RigidTransform, tool (3,) m, rms m).
+
+    ``tool`` is the measured point's offset in the arm's tool frame ``g_st0``. The rigid SVD
+    fit of the nominal points starts the Levenberg-Marquardt fit of both.
+    """
+    poses = arm.transform(joints)
+    rotations, origins = poses[:, :3, :3], poses[:, :3, 3]
+    measured = np.asarray(measured, dtype=float)
+    base = RigidTransform(np.eye(3), np.zeros(3))
+    if estimate_base:
+        base, _ = fit_rigid_transform(origins, measured)
+    start = np.concatenate([Rotation.from_matrix(base.rotation).as_rotvec(), base.translation,
+                            np.zeros(3)])
+    free = np.array([estimate_base] * 6 + [estimate_tool] * 3)
+
+    def unpack(x):
+        full = start.copy()
+        full[free] = x
+        return RigidTransform(Rotation.from_rotvec(full[:3]).as_matrix(), full[3:6]), full[6:]
+
+    def residuals(x):
+        transform, tool = unpack(x)
+        return (transform.apply(origins + rotations @ tool) - measured).reshape(-1)
+
+    x = start[free]
+    if free.any():
+        x = least_squares(residuals, x, method='lm', x_scale='jac').x
+    base, tool = unpack(x)
+    rms = np.sqrt(np.mean(np.sum(residuals(x).reshape(-1, 3) ** 2, axis=1)))
+    return base, tool, float(rms)
+
+
+def with_tool_offset(arm: SerialArm, tool) -> SerialArm:
+    """Return ``arm`` with its tool frame moved by ``tool`` (3,) m along its own axes."""
+    g_st0 = arm.g_st0.copy()
+    g_st0[:3, 3] += g_st0[:3, :3] @ np.asarray(tool, dtype=float)
+    return replace(arm, g_st0=g_st0)
+
+
+def identify_constant_errors(arm: SerialArm, joints, points, iterations=6, rcond=1e-9):
+    """
+    Return the arm whose constant Adjoint errors best explain ``points`` (N, 3) in its frame.
+
+    Gauss-Newton on the stacked position Jacobian of Eq. 11; each step is the minimum-norm
+    least-squares solution, so directions the poses cannot see (the tool's rotation, joint
+    errors along their own axis) are left at zero instead of fitted to noise.
+    """
+    current = arm
+    for _ in range(iterations):
+        jacobian = current.position_error_jacobian(joints).reshape(-1, 6 * (arm.n_joints + 1))
+        residual = (points - current.position(joints)).reshape(-1)
+        step = np.linalg.lstsq(jacobian, residual, rcond=rcond)[0]
+        twists, g_st0 = current.with_errors(step)
+        current = replace(current, twists=twists, g_st0=g_st0)
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    return current
+
+
+class AdjointCalibration:
+    """
+    Method B: Adjoint error parameters modelled by Ridge, LASSO or Elastic Net regression.
+
+    Parameters
+    ----------
+    arm : SerialArm, optional
+        The nominal arm (default: the roof bolter in POE form).
+    regression : {'ridge', 'lasso', 'elasticnet'}
+    degree : int
+        Polynomial degree p of the inputs.
+    inputs : {'position+joints', 'position', 'joints'}
+        The paper uses the nominal position and the joint values.
+    features : {'powers', 'polynomial'}
+        'powers' is the paper's ``x_i^k`` without cross terms; 'polynomial' adds them.
+    identify_constant : bool
+        Identify constant Adjoint errors before the regression (module docstring).
+    cv_folds : int
+        k of the k-fold cross-validation of the penalties.
+    n_alphas : int
+        Penalties tried per model (a log grid chosen by scikit-learn or 1e-6..1e3 for Ridge).
+    l1_ratios : sequence of float
+        Elastic Net's second dimension of the 2-D search.
+    estimate_base, estimate_tool : bool
+        Also fit the base-from-tracker transform and the target offset (stage 1).
+    tol : float
+        Coordinate-descent tolerance of LASSO and Elastic Net (targets have unit variance).
+    seed : int or None
+        Seeds the fold shuffling; None draws one and records it.
+
+    """
+
+    def __init__(self, arm=None, regression='elasticnet', degree=2, inputs='position+joints',
+                 features='powers', identify_constant=True, cv_folds=5, n_alphas=30,
+                 l1_ratios=(0.1, 0.5, 0.9, 1.0), estimate_base=False, estimate_tool=False,
+                 tol=1e-3, seed=None):
+        self.arm = arm if arm is not None else roof_bolter_arm()
+        self.regression = regression
+        self.degree = int(degree)
+        self.inputs = inputs
+        self.features = features
+        self.identify_constant = bool(identify_constant)
+        self.cv_folds = int(cv_folds)
+        self.n_alphas = int(n_alphas)
+        self.l1_ratios = tuple(float(ratio) for ratio in l1_ratios)
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
+        self.tol = float(tol)
+        self.seed = seed
+        self._validate()
+
+    @property
+    def method(self) -> str:
+        """Return the method's name in :data:`calib_ros.core.methods.METHODS`."""
+        return f'adjoint-{self.regression}'
+
+    @property
+    def kinematics(self) -> SerialArm:
+        """Return the nominal arm (the model file names its robot and joints)."""
+        return self.arm
+
+    def _validate(self):
+        for name, value, allowed in (('regression', self.regression, REGRESSIONS),
+                                     ('inputs', self.inputs, INPUTS),
+                                     ('features', self.features, FEATURES)):
+            if value not in allowed:
+                raise ConfigError(f'{name}: expected one of {allowed}, got {value!r}')
+        if not 1 <= self.degree <= 5 or self.cv_folds < 2 or self.n_alphas < 1:
+            raise ConfigError(f'degree in 1..5, cv_folds >= 2 and n_alphas >= 1 required; got '
+                              f'{self.degree}, {self.cv_folds}, {self.n_alphas}')
+        if not self.l1_ratios or not all(0 < ratio <= 1 for ratio in self.l1_ratios):
+            raise ConfigError(f'l1_ratios: expected values in (0, 1], got {self.l1_ratios}')
+
+    def settings(self) -> dict:
+        """Return the constructor arguments (but the arm) as JSON types."""
+        return {'regression': self.regression, 'degree': self.degree, 'inputs': self.inputs,
+                'features': self.features, 'identify_constant': self.identify_constant,
+                'cv_folds': self.cv_folds, 'n_alphas': self.n_alphas,
+                'l1_ratios': list(self.l1_ratios), 'estimate_base': self.estimate_base,
+                'estimate_tool': self.estimate_tool, 'tol': self.tol}
+
+    def _regression_inputs(self, joints):
+        position = self.nominal_arm_.position(joints)
+        return {'position+joints': lambda: np.hstack([position, joints]),
+                'position': lambda: position, 'joints': lambda: joints}[self.inputs]()
+
+    def _cv_estimator(self, folds):
+        if self.regression == 'lasso':
+            return LassoCV(alphas=self.n_alphas, cv=folds, tol=self.tol, max_iter=5000)
+        return ElasticNetCV(l1_ratio=list(self.l1_ratios), alphas=self.n_alphas, cv=folds,
+                            tol=self.tol, max_iter=5000)
+
+    def _ridge_fits(self, x, targets, folds) -> list:
+        """
+        Return (alpha, l1_ratio, coef, intercept) per target column, penalties by k-fold CV.
+
+        ``RidgeCV(cv=k)`` runs a grid search per target (3 ms per candidate fit here); one
+        multi-target ``Ridge`` per fold and penalty scores all targets at once, 100x faster.
+        """
+        alphas = np.logspace(-6, 3, self.n_alphas)
+        cv_error = np.zeros((alphas.size, targets.shape[1]))
+        for train, test in folds.split(x):
+            for index, alpha in enumerate(alphas):
+                fitted = Ridge(alpha=alpha).fit(x[train], targets[train])
+                cv_error[index] += np.mean((fitted.predict(x[test]) - targets[test]) ** 2, axis=0)
+        best = alphas[np.argmin(cv_error, axis=0)]
+        final = Ridge(alpha=best).fit(x, targets)
+        return [(alpha, 1.0, coef, intercept)
+                for alpha, coef, intercept in zip(best, final.coef_, final.intercept_)]
+
+    def fit(self, joints, measured) -> 'AdjointCalibration':
+        """Run the three stages of the module docstring; return ``self``."""
+        joints = check_joints(joints, self.arm.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if measured.shape != (joints.shape[0], 3):
+            raise ShapeError(f'measured: expected ({joints.shape[0]}, 3), got {measured.shape}')
+        if joints.shape[0] < 2 * self.cv_folds:
+            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples '
+                                   f'({self.cv_folds}-fold cross-validation), got '
+                                   f'{joints.shape[0]}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        self.base_, tool, self.base_tool_rms_ = fit_base_and_tool(
+            self.arm, joints, measured, self.estimate_base, self.estimate_tool)
+        self.tool_ = tool
+        self.nominal_arm_ = with_tool_offset(self.arm, tool)
+        local = self.base_.inverse().apply(measured)
+        self.identified_arm_ = (identify_constant_errors(self.nominal_arm_, joints, local)
+                                if self.identify_constant else self.nominal_arm_)
+        errors = minimum_norm_errors(self.identified_arm_, joints, local)
+        self.feature_pipeline_ = _feature_pipeline(self.features, self.degree)
+        x = self.feature_pipeline_.fit_transform(self._regression_inputs(joints))
+        folds = KFold(self.cv_folds, shuffle=True, random_state=self.seed % 2 ** 32)
+        modelled = np.flatnonzero(np.std(errors, axis=0) >= MIN_TARGET_STD)
+        # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
+        # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
+        scales = np.std(errors[:, modelled], axis=0)
+        targets = errors[:, modelled] / scales
+        self.unconverged_fits_ = 0
+        if self.regression == 'ridge':
+            fits = self._ridge_fits(x, targets, folds)
+        else:
+            fits = []
+            with warnings.catch_warnings(record=True) as caught:
+                # The smallest penalties of a path may hit max_iter on few samples; the CV
+                # then scores those candidates as they are. Counted, not printed per path.
+                warnings.simplefilter('always', ConvergenceWarning)
+                for target in targets.T:
+                    fitted = self._cv_estimator(folds).fit(x, target)
+                    fits.append((fitted.alpha_, getattr(fitted, 'l1_ratio_', 1.0),
+                                 fitted.coef_, fitted.intercept_))
+            self.unconverged_fits_ = sum(issubclass(w.category, ConvergenceWarning)
+                                         for w in caught)
+        self.regressors_ = [None] * errors.shape[1]
+        self.r2_ = [None] * errors.shape[1]
+        for column, scale, (alpha, l1_ratio, coef, intercept) in zip(modelled, scales, fits):
+            # The plain model with the chosen penalty is what the model file stores.
+            model = _linear_model(self.regression, alpha, l1_ratio, coef * scale,
+                                  intercept * scale)
+            self.regressors_[column] = model
+            self.r2_[column] = float(r2_score(errors[:, column], model.predict(x)))
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'regressors_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def error_parameters(self, joints) -> np.ndarray:
+        """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        x = self.feature_pipeline_.transform(self._regression_inputs(joints))
+        out = np.zeros((joints.shape[0], len(self.regressors_)))
+        for column, regressor in enumerate(self.regressors_):
+            if regressor is not None:
+                out[:, column] = regressor.predict(x)
+        return out
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the nominal points (N, 3) in the measurement frame (stage 1 only)."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(self.nominal_arm_.position(joints))
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the identified arm's points (N, 3) in the measurement frame (stages 1-2)."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(self.identified_arm_.position(joints))
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the calibrated points (N, 3) in the measurement frame (all stages)."""
+        joints = check_joints(joints, self.arm.n_joints)
+        errors = self.error_parameters(joints)
+        jacobian = self.identified_arm_.position_error_jacobian(joints)
+        local = self.identified_arm_.position(joints) + np.einsum('nij,nj->ni', jacobian, errors)
+        return self.base_.apply(local)
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types (the model file's method part)."""
+        self._check_fitted()
+        scaler = self.feature_pipeline_[-1]
+        return {
+            'settings': self.settings(),
+            'seed': self.seed,
+            'base': {'rotation': self.base_.rotation.tolist(),
+                     'translation': self.base_.translation.tolist(),
+                     'base_tool_rms': self.base_tool_rms_},
+            'tool': self.tool_.tolist(),
+            'nominal_arm': {'twists': self.arm.twists.tolist(), 'g_st0': self.arm.g_st0.tolist()},
+            'identified_arm': {'twists': self.identified_arm_.twists.tolist(),
+                               'g_st0': self.identified_arm_.g_st0.tolist()},
+            'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
+                       'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
+            'unconverged_fits': self.unconverged_fits_,
+            'regressors': [None if regressor is None else {
+                'alpha': float(regressor.alpha),
+                'l1_ratio': float(getattr(regressor, 'l1_ratio', 1.0)),
+                'coef': regressor.coef_.tolist(), 'intercept': float(regressor.intercept_),
+                'r2_train': r2} for regressor, r2 in zip(self.regressors_, self.r2_)],
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict, method: str, kinematics=None) -> 'AdjointCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        arm = kinematics if isinstance(kinematics, SerialArm) else roof_bolter_arm(kinematics)
+        if not isinstance(state, dict):
+            raise ModelFileError(f'{method} model: expected an object, got {type(state).__name__}')
+        try:
+            model = cls(arm, seed=state['seed'], **state['settings'])
+            if model.method != method:
+                raise ModelFileError(f'settings.regression {model.regression!r} does not '
+                                     f'match method {method!r}')
+            model.base_ = RigidTransform(_array(state['base']['rotation'], (3, 3)),
+                                         _array(state['base']['translation'], (3,)))
+            model.base_tool_rms_ = float(state['base']['base_tool_rms'])
+            model.tool_ = _array(state['tool'], (3,))
+            n = arm.n_joints
+            nominal = state['nominal_arm']
+            if not (np.allclose(_array(nominal['twists'], (n, 6)), arm.twists, atol=1e-9) and
+                    np.allclose(_array(nominal['g_st0'], (4, 4)), arm.g_st0, atol=1e-9)):
+                raise ModelFileError(f'the model was fitted to another nominal {arm.name!r} '
+                                     '(twists or g_st0 differ from the robot description)')
+            model.nominal_arm_ = with_tool_offset(arm, model.tool_)
+            model.identified_arm_ = replace(
+                arm, twists=_array(state['identified_arm']['twists'], (n, 6)),
+                g_st0=_array(state['identified_arm']['g_st0'], (4, 4)))
+            model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
+            n_inputs = int(state['scaler']['n_inputs'])
+            model.feature_pipeline_.fit(np.zeros((2, n_inputs)))
+            scaler = model.feature_pipeline_[-1]
+            n_features = scaler.mean_.size
+            scaler.mean_ = _array(state['scaler']['mean'], (n_features,))
+            scaler.scale_ = _array(state['scaler']['scale'], (n_features,))
+            stored = state['regressors']
+            if not isinstance(stored, list) or len(stored) != 6 * (n + 1):
+                raise ModelFileError(f'regressors: expected a list of {6 * (n + 1)}')
+            model.regressors_ = [None if item is None else _linear_model(
+                model.regression, float(item['alpha']), float(item['l1_ratio']),
+                _array(item['coef'], (n_features,)), item['intercept']) for item in stored]
+            model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
+            model.unconverged_fits_ = int(state['unconverged_fits'])
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        if n_inputs != model._regression_inputs(np.zeros((1, n))).shape[1]:
+            raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
+                                 f'{model.inputs!r}')
+        return model
+
+
+def _array(value, shape) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ModelFileError(f'expected finite values of shape {shape}, got shape {array.shape}')
+    return array
+
+
+def _linear_model(regression, alpha, l1_ratio, coef, intercept):
+    """Return a fitted plain Ridge, Lasso or ElasticNet with the given penalty and weights."""
+    if regression == 'ridge':
+        model = Ridge(alpha=alpha)
+    elif regression == 'lasso':
+        model = Lasso(alpha=alpha)
+    else:
+        model = ElasticNet(alpha=alpha, l1_ratio=l1_ratio)
+    model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
+    model.n_features_in_ = model.coef_.size
+    return model

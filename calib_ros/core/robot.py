@@ -1,0 +1,275 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Robot descriptions: a YAML file (POE, standard or modified DH) or a URDF serial chain.
+
+A description becomes a :class:`~calib_ros.core.poe.SerialArm`. YAML keys (SI units)::
+
+    name: my_arm
+    convention: poe | standard_dh | modified_dh
+    joints:
+      - {name: j1, type: revolute, twist: [vx, vy, vz, wx, wy, wz], limits: [lo, hi]}  # poe
+      - {name: j1, type: revolute, a: 0.0, alpha: -1.5708, d: 0.29, theta_offset: 0.0,
+         limits: [lo, hi]}                                                            # DH
+    g_st0: 4x4 nested list          # poe: the measured point's frame at zero joints
+    tool: [x, y, z]                 # DH: the measured point in the last link's frame
+
+The file is parsed with ``yaml.safe_load`` and every key is checked: nothing in it is ever
+executed. :func:`load_robot` also takes the built-in names of :data:`BUILT_IN`.
+"""
+
+from pathlib import Path
+import xml.etree.ElementTree as ElementTree
+
+from calib_ros.core.errors import ConfigError
+from calib_ros.core.poe import iiwa7_arm, roof_bolter_arm, SerialArm
+import numpy as np
+import yaml
+
+CONVENTIONS = ('poe', 'standard_dh', 'modified_dh')
+JOINT_KINDS = ('revolute', 'prismatic')
+#: Built-in arms by name: the roof bolter of Appendix A and the Adjoint paper's iiwa.
+BUILT_IN = {'roof_bolter': roof_bolter_arm, 'kuka_lbr_iiwa_7_r800': iiwa7_arm}
+
+
+def load_robot(source) -> SerialArm:
+    """Return the arm of a built-in name, a YAML description or a URDF file."""
+    if isinstance(source, SerialArm):
+        return source
+    if str(source) in BUILT_IN:
+        return BUILT_IN[str(source)]()
+    path = Path(source)
+    if not path.is_file():
+        raise ConfigError(f'robot: {str(source)!r} is neither a built-in arm '
+                          f'({", ".join(BUILT_IN)}) nor a file ({path.resolve()} not found)')
+    if path.suffix.lower() == '.urdf':
+        return urdf_to_arm(path)
+    try:
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise ConfigError(f'{path.resolve()}: cannot read the robot description: {err}') from err
+    try:
+        return arm_from_description(document)
+    except ConfigError as err:
+        raise ConfigError(f'{path.resolve()}: {err}') from err
+
+
+def _number_list(value, length, where) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.shape != (length,) or not np.all(np.isfinite(array)):
+        raise ConfigError(f'{where}: expected a list of {length} finite numbers, got {value!r}')
+    return array
+
+
+def _number(value, where) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ConfigError(f'{where}: expected a finite number, got {value!r}')
+    return float(value)
+
+
+def _check_keys(mapping, allowed, required, where):
+    if not isinstance(mapping, dict):
+        raise ConfigError(f'{where}: expected a mapping, got {type(mapping).__name__}')
+    unknown = sorted(set(mapping) - set(allowed))
+    if unknown:
+        raise ConfigError(f'{where}: unknown keys {unknown}; allowed: {sorted(allowed)}')
+    missing = [key for key in required if key not in mapping]
+    if missing:
+        raise ConfigError(f'{where}: missing keys {missing}')
+
+
+def arm_from_description(document) -> SerialArm:
+    """Build the arm of a parsed YAML description; ConfigError names the bad key."""
+    _check_keys(document, {'name', 'convention', 'joints', 'g_st0', 'tool'},
+                ('name', 'convention', 'joints'), 'robot description')
+    convention = document['convention']
+    if convention not in CONVENTIONS:
+        raise ConfigError(f'convention: expected one of {CONVENTIONS}, got {convention!r}')
+    joints = document['joints']
+    if not isinstance(joints, list) or not joints:
+        raise ConfigError('joints: expected a non-empty list')
+    geometry = ('twist',) if convention == 'poe' else ('a', 'alpha', 'd', 'theta_offset')
+    names, kinds, limits, rows = [], [], [], []
+    for index, joint in enumerate(joints):
+        where = f'joints[{index}]'
+        _check_keys(joint, {'name', 'type', 'limits', *geometry},
+                    ('name', 'type', 'limits', *geometry), where)
+        if joint['type'] not in JOINT_KINDS:
+            raise ConfigError(f'{where}.type: expected one of {JOINT_KINDS}, '
+                              f'got {joint["type"]!r}')
+        low, high = _number_list(joint['limits'], 2, f'{where}.limits')
+        if not low < high:
+            raise ConfigError(f'{where}.limits: expected [lower, upper] with lower < upper')
+        names.append(str(joint['name']))
+        kinds.append(joint['type'])
+        limits.append((low, high))
+        if convention == 'poe':
+            rows.append(_number_list(joint['twist'], 6, f'{where}.twist'))
+        else:
+            rows.append(np.array([_number(joint[key], f'{where}.{key}') for key in geometry]))
+    if len(set(names)) != len(names):
+        raise ConfigError(f'joints: names must be unique, got {names}')
+    used, unused = ('g_st0', 'tool') if convention == 'poe' else ('tool', 'g_st0')
+    if unused in document or used not in document:
+        raise ConfigError(f'convention {convention} takes {used!r}, not {unused!r}')
+    if convention == 'poe':
+        try:
+            g_st0 = np.asarray(document['g_st0'], dtype=float)
+        except (TypeError, ValueError):
+            g_st0 = np.zeros(0)
+        if g_st0.shape != (4, 4) or not np.all(np.isfinite(g_st0)):
+            raise ConfigError('g_st0: expected a 4x4 matrix of finite numbers')
+        twists = np.array(rows)
+    else:
+        tool = _number_list(document['tool'], 3, 'tool')
+        twists, g_st0 = dh_to_poe(np.array(rows), kinds, tool,
+                                  modified=convention == 'modified_dh')
+    return SerialArm(str(document['name']), tuple(names), tuple(kinds), twists, g_st0,
+                     np.array(limits))
+
+
+def _rot_x(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
+
+
+def _rot_z(angle):
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1]])
+
+
+def _translation(xyz):
+    out = np.eye(4)
+    out[:3, 3] = xyz
+    return out
+
+
+def dh_link(a, alpha, d, theta, modified=False) -> np.ndarray:
+    """Return one DH link transform: standard Rz Tz Tx Rx, or Craig's modified Rx Tx Rz Tz."""
+    if modified:
+        return _rot_x(alpha) @ _translation([a, 0, 0]) @ _rot_z(theta) @ _translation([0, 0, d])
+    return _rot_z(theta) @ _translation([0, 0, d]) @ _translation([a, 0, 0]) @ _rot_x(alpha)
+
+
+def dh_to_poe(table, kinds, tool, modified=False) -> tuple:
+    """
+    Return (twists (n, 6), g_st0) of a DH table (n, 4) of ``a, alpha, d, theta_offset``.
+
+    Standard DH: joint i turns about (slides along) z of frame i - 1; modified DH: z of frame
+    i. The twists are those axes at zero joint values, in the base frame.
+    """
+    frame = np.eye(4)
+    twists = []
+    for (a, alpha, d, offset), kind in zip(table, kinds):
+        link = dh_link(a, alpha, d, offset, modified)
+        axis_frame = frame @ link if modified else frame
+        axis, point = axis_frame[:3, 2], axis_frame[:3, 3]
+        twists.append(np.concatenate([-np.cross(axis, point), axis]) if kind == 'revolute'
+                      else np.concatenate([axis, np.zeros(3)]))
+        frame = frame @ link
+    return np.array(twists), frame @ _translation(tool)
+
+
+def _rpy(roll, pitch, yaw) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
+    """
+    Import the serial chain of a URDF from ``base_link`` to ``tip_link`` as a POE arm.
+
+    Defaults: the root link and the one leaf (a tree with several leaves needs ``tip_link``).
+    Fixed joints fold into the next joint; revolute, continuous and prismatic joints become
+    twists from their origin and axis; ``g_st0`` is the tip link's frame at zero.
+    """
+    path = Path(path)
+    try:
+        # Leading blank lines before the XML declaration are common in exported URDFs.
+        root = ElementTree.fromstring(path.read_text(encoding='utf-8').lstrip())
+    except (OSError, UnicodeDecodeError, ElementTree.ParseError) as err:
+        raise ConfigError(f'{path.resolve()}: cannot read the URDF: {err}') from err
+    if root.tag != 'robot':
+        raise ConfigError(f'{path.resolve()}: not a URDF (root element <{root.tag}>)')
+    by_child, children = {}, {}
+    for joint in root.findall('joint'):
+        parent, child = joint.find('parent'), joint.find('child')
+        if parent is None or child is None:
+            raise ConfigError(f'{path}: joint {joint.get("name")!r} lacks parent or child')
+        by_child[child.get('link')] = joint
+        children.setdefault(parent.get('link'), []).append(child.get('link'))
+    links = [link.get('name') for link in root.findall('link')]
+    roots = [link for link in links if link not in by_child]
+    base_link = base_link or (roots[0] if len(roots) == 1 else None)
+    leaves = [link for link in links if link not in children]
+    tip_link = tip_link or (leaves[0] if len(leaves) == 1 else None)
+    if base_link is None or tip_link is None:
+        raise ConfigError(f'{path}: name base_link and tip_link (roots {roots}, leaves {leaves})')
+    chain, link = [], tip_link
+    while link != base_link:
+        if link not in by_child:
+            raise ConfigError(f'{path}: link {link!r} is not below {base_link!r}')
+        chain.append(by_child[link])
+        link = by_child[link].find('parent').get('link')
+    frame = np.eye(4)
+    names, kinds, twists, limits = [], [], [], []
+    for joint in reversed(chain):
+        origin = joint.find('origin')
+        xyz = [float(v) for v in (origin.get('xyz', '0 0 0') if origin is not None
+                                  else '0 0 0').split()]
+        rpy = [float(v) for v in (origin.get('rpy', '0 0 0') if origin is not None
+                                  else '0 0 0').split()]
+        local = np.eye(4)
+        local[:3, :3], local[:3, 3] = _rpy(*rpy), xyz
+        frame = frame @ local
+        kind = joint.get('type')
+        if kind == 'fixed':
+            continue
+        if kind not in ('revolute', 'continuous', 'prismatic'):
+            raise ConfigError(f'{path}: joint {joint.get("name")!r} of type {kind!r} is not '
+                              'supported in a serial chain')
+        axis_element = joint.find('axis')
+        axis = np.array([float(v) for v in (axis_element.get('xyz') if axis_element is not None
+                                            else '1 0 0').split()])
+        axis = frame[:3, :3] @ (axis / np.linalg.norm(axis))
+        limit = joint.find('limit')
+        if kind == 'continuous' or limit is None:
+            low, high = -np.pi, np.pi
+        else:
+            low, high = float(limit.get('lower', '0')), float(limit.get('upper', '0'))
+        names.append(joint.get('name'))
+        kinds.append('prismatic' if kind == 'prismatic' else 'revolute')
+        limits.append((low, high))
+        twists.append(np.concatenate([axis, np.zeros(3)]) if kind == 'prismatic'
+                      else np.concatenate([-np.cross(axis, frame[:3, 3]), axis]))
+    return SerialArm(name or root.get('name', path.stem), tuple(names), tuple(kinds),
+                     np.array(twists), frame, np.array(limits))
+
+
+def description_of(arm: SerialArm) -> dict:
+    """Return the POE YAML description of ``arm`` (what :func:`arm_from_description` reads)."""
+    return {'name': arm.name, 'convention': 'poe',
+            'joints': [{'name': name, 'type': kind, 'twist': twist.tolist(),
+                        'limits': limits.tolist()}
+                       for name, kind, twist, limits in zip(
+                           arm.joint_names, arm.joint_types, arm.twists, arm.joint_limits)],
+            'g_st0': arm.g_st0.tolist()}

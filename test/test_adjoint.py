@@ -1,0 +1,185 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Method B (Adjoint error model + regressions) and the iiwa twin."""
+
+import json
+
+from calib_ros.core.adjoint import (
+    AdjointCalibration, fit_base_and_tool, identify_constant_errors, power_features)
+from calib_ros.core.adjoint_experiments import table2, table3
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError
+from calib_ros.core.methods import evaluate_model, make_method
+from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.poe import iiwa7_arm
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+import numpy as np
+import pytest
+
+TRACKER = {'tracker_rotation': (0.05, -0.1, 1.0), 'tracker_translation': (2.0, -1.0, 0.4),
+           'tool_offset': (0.01, -0.02, 0.04)}
+
+
+@pytest.fixture(scope='module')
+def campaign():
+    twin = ArmTwin(ArmTwinConfig(n_poses=300, seed=4, **TRACKER))
+    joints, measured = twin.experiment()
+    return twin, joints, measured
+
+
+def distance_mm(a, b):
+    return np.linalg.norm(a - b, axis=1) * 1e3
+
+
+def test_gravity_torque_is_minus_the_gradient_of_potential_energy():
+    twin = ArmTwin(ArmTwinConfig(error_translation=0.0, error_rotation=0.0))
+    masses = np.asarray(twin.config.masses)
+    q = twin.draw_poses(5)
+
+    def potential(joints):
+        products = twin.true_arm.running_products(joints)
+        return sum(m * -GRAVITY @ (p[:, :3, :3] @ c + p[:, :3, 3]).T
+                   for (m, *c), p in zip(masses, products[1:]))
+
+    torque = twin.joint_deflection(q) * np.asarray(twin.config.stiffness)
+    step = 1e-6
+    for i in range(q.shape[1]):
+        dq = np.zeros_like(q)
+        dq[:, i] = step
+        gradient = (potential(q + dq) - potential(q - dq)) / (2 * step)
+        assert np.allclose(torque[:, i], -gradient, atol=1e-5)
+
+
+def test_poses_lie_in_the_box_within_the_limits(campaign):
+    twin, joints, _ = campaign
+    centre, half = np.asarray(twin.config.box_center), np.asarray(twin.config.box_size) / 2
+    assert np.all(np.abs(twin.nominal.position(joints) - centre) <= half + 1e-12)
+    low, high = twin.nominal.joint_limits.T
+    assert np.all((joints >= low) & (joints <= high))
+
+
+def test_base_and_tool_fit_recovers_the_tracker_and_the_target_offset():
+    twin = ArmTwin(ArmTwinConfig(n_poses=60, error_translation=0.0, error_rotation=0.0,
+                                 masses=(), tracker_noise=0.0, **TRACKER))
+    joints, measured = twin.experiment()
+    base, tool, rms = fit_base_and_tool(twin.nominal, joints, measured)
+    assert rms < 1e-9
+    assert np.allclose(tool, TRACKER['tool_offset'], atol=1e-9)
+    # ``base`` maps the arm's base frame into the measurements' (tracker) frame.
+    assert np.allclose(base.rotation, twin.tracker_from_base.rotation, atol=1e-9)
+    assert np.allclose(base.translation, twin.tracker_from_base.translation, atol=1e-9)
+
+
+def test_constant_errors_identified_exactly_without_noise_or_elasticity():
+    twin = ArmTwin(ArmTwinConfig(n_poses=80, masses=(), tracker_noise=0.0,
+                                 error_translation=1e-3, error_rotation=2e-3))
+    joints, measured = twin.experiment()
+    identified = identify_constant_errors(twin.nominal, joints, measured)
+    fresh = twin.draw_poses(50)
+    assert np.max(distance_mm(identified.position(fresh), twin.true_arm.position(fresh))) < 1e-6
+
+
+@pytest.mark.parametrize('regression', ['ridge', 'lasso', 'elasticnet'])
+def test_each_regression_cuts_the_mean_distance_error_by_85_percent(campaign, regression):
+    twin, joints, measured = campaign
+    train, test = slice(0, 60), slice(60, None)
+    model = make_method(f'adjoint-{regression}', twin.nominal, seed=0, estimate_base=True,
+                        estimate_tool=True).fit(joints[train], measured[train])
+    before = distance_mm(model.predict_nominal(joints[test]), measured[test]).mean()
+    after = distance_mm(model.predict(joints[test]), measured[test]).mean()
+    assert after < 0.15 * before
+    assert np.allclose(model.tool_, TRACKER['tool_offset'], atol=5e-4)
+    modelled = [r2 for r2 in model.r2_ if r2 is not None]
+    # Position-only data: the tool's three rotation errors are not modelled.
+    assert len(modelled) == 6 * 8 - 3 and all(r2 <= 1.0 for r2 in modelled)
+
+
+def test_the_regression_stage_learns_what_the_constant_errors_cannot(campaign):
+    """Paper stages alone (Eq. 12 + regression) reduce the error; with the stage much more."""
+    twin, joints, measured = campaign
+    train, test = slice(0, 60), slice(60, None)
+    model = AdjointCalibration(twin.nominal, 'ridge', identify_constant=False,
+                               estimate_base=True, estimate_tool=True, seed=0)
+    model.fit(joints[train], measured[train])
+    before = distance_mm(model.predict_nominal(joints[test]), measured[test]).mean()
+    regressed = distance_mm(model.predict(joints[test]), measured[test]).mean()
+    assert regressed < 0.85 * before
+
+
+def test_model_file_round_trip_and_refusals(campaign, tmp_path):
+    twin, joints, measured = campaign
+    arm = twin.nominal
+    dataset = Dataset(np.arange(60.0), joints[:60], measured[:60], arm.joint_names,
+                      arm.joint_types)
+    model = make_method('adjoint-lasso', arm, seed=2, estimate_base=True, estimate_tool=True)
+    model.fit(dataset.joints, dataset.positions)
+    path = tmp_path / 'model.json'
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
+    loaded = load_model(path, arm)
+    assert np.array_equal(loaded.predict(joints), model.predict(joints))
+    assert loaded.method == 'adjoint-lasso' and loaded.settings() == model.settings()
+    with pytest.raises(ModelFileError, match="expected 'roof_bolter'"):
+        load_model(path)
+    other = iiwa7_arm()
+    other.twists[1, 0] += 0.01
+    with pytest.raises(ModelFileError, match='fitted to another nominal'):
+        load_model(path, other)
+    document = json.loads(path.read_text(encoding='utf-8'))
+    document['model']['regressors'][0]['coef'] = [1.0]
+    path.write_text(json.dumps(document), encoding='utf-8')
+    with pytest.raises(ModelFileError, match='shape'):
+        load_model(path, arm)
+
+
+def test_settings_and_sample_count_are_checked():
+    with pytest.raises(ConfigError, match='regression: expected one of'):
+        AdjointCalibration(regression='svm')
+    with pytest.raises(ConfigError, match='degree in 1..5'):
+        AdjointCalibration(degree=0)
+    model = AdjointCalibration(iiwa7_arm(), 'ridge')
+    with pytest.raises(CalibrationError, match='at least 10 samples'):
+        model.fit(np.zeros((9, 7)), np.zeros((9, 3)))
+    with pytest.raises(CalibrationError, match='not fitted'):
+        model.predict(np.zeros((1, 7)))
+    with pytest.raises(ConfigError, match='needs an adjoint-\\* method'):
+        make_method('elga', iiwa7_arm())
+
+
+def test_power_features_are_the_papers_powers_without_cross_terms():
+    x = np.array([[2.0, 3.0]])
+    assert np.array_equal(power_features(x, 3), [[2, 3, 4, 9, 8, 27]])
+
+
+def test_roof_bolter_with_method_b_beats_elga_relm_on_the_same_pose_split():
+    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+    train, test = experiment.train, experiment.test
+    errors = {}
+    for method in ('elga-relm', 'adjoint-ridge'):
+        model = make_method(method, seed=0).fit(train.readings, train.measured)
+        errors[method] = np.sqrt(np.mean((model.predict(test.readings) - test.measured) ** 2))
+    assert errors['adjoint-ridge'] < errors['elga-relm'] < 0.03
+
+
+def test_adjoint_tables_have_the_papers_rows():
+    config = ArmTwinConfig(n_poses=120, seed=1, **TRACKER)
+    result = table2(config, n_train=40, regressions=('ridge', 'lasso'))
+    sizes = table3(config, sizes=(20, 40), repeats=1, folds=3, regressions=('ridge',))
+    assert list(result['rows']) == ['measured', 'constant', 'ridge', 'lasso',
+                                    'lasso, paper stages']
+    assert result['n_test'] == 80 and len(result['distances']['ridge']) == 80
+    assert result['reduction_pct_mean']['lasso'] > 80
+    assert [row['size'] for row in sizes['rows']] == [20, 40]
+    assert sizes['rows'][1]['ridge']['mean'] <= sizes['rows'][0]['ridge']['mean']

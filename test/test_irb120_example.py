@@ -1,0 +1,97 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Real data: the ABB IRB120 + FARO example, converted and calibrated through the CLI."""
+
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+from calib_ros.cli import main
+from calib_ros.core.adjoint import fit_base_and_tool
+from calib_ros.core.dataset import read_csv
+from calib_ros.core.robot import load_robot
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / 'examples' / 'abb_irb120'
+DATA = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro'
+pytestmark = pytest.mark.skipif(not DATA.exists(),
+                                reason=f'{DATA} absent: ../shared is not checked out')
+
+
+@pytest.fixture(scope='module')
+def split(tmp_path_factory):
+    """Convert SMR 1 (982 poses) and split it: even rows train, odd rows test."""
+    out = tmp_path_factory.mktemp('irb120')
+    subprocess.run([sys.executable, str(EXAMPLE / 'convert.py'), '--data', str(DATA),
+                    '--smr', '1', '--out', str(out / 'all.csv')], check=True)
+    dataset = read_csv(out / 'all.csv', *_names_and_types())
+    assert len(dataset) == 982
+    rows = np.arange(len(dataset))
+    dataset.subset(rows % 2 == 0).to_csv(out / 'train.csv')
+    dataset.subset(rows % 2 == 1).to_csv(out / 'test.csv')
+    return out, dataset.subset(rows % 2 == 0), dataset.subset(rows % 2 == 1)
+
+
+def _names_and_types():
+    arm = load_robot(EXAMPLE / 'irb120.yaml')
+    return arm.joint_names, arm.joint_types
+
+
+def rms_mm(predicted, measured):
+    return float(np.sqrt(np.mean(np.sum((predicted - measured) ** 2, axis=1))) * 1e3)
+
+
+@pytest.fixture(scope='module')
+def base_and_target_only(split):
+    """Held-out RMS distance of the nominal arm with only the base and the SMR offset fitted."""
+    _, train, test = split
+    arm = load_robot(EXAMPLE / 'irb120.yaml')
+    base, tool, _ = fit_base_and_tool(arm, train.joints, train.positions)
+    poses = arm.transform(test.joints)
+    predicted = base.apply(poses[:, :3, 3] + poses[:, :3, :3] @ tool)
+    return rms_mm(predicted, test.positions)
+
+
+def test_base_and_target_fit_is_the_data_sets_0_9_mm(base_and_target_only):
+    assert 0.8 < base_and_target_only < 1.0
+
+
+@pytest.mark.parametrize('method', ['adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet'])
+def test_method_b_beats_the_base_and_target_fit_on_held_out_poses(
+        split, base_and_target_only, method, capsys):
+    out, _, test = split
+    model = out / f'{method}.json'
+    assert main(['calibrate', '--data', str(out / 'train.csv'), '--out', str(model),
+                 '--method', method, '--robot', str(EXAMPLE / 'irb120.yaml'), '--seed', '0',
+                 '--estimate-base', '--estimate-tool']) == 0
+    capsys.readouterr()
+    assert main(['evaluate', '--model', str(model), '--data', str(out / 'test.csv'),
+                 '--robot', str(EXAMPLE / 'irb120.yaml'), '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    held_out = np.sqrt(np.sum(np.square(report['after']['rmse'])))
+    assert held_out < 0.6 * base_and_target_only
+    document = json.loads(model.read_text(encoding='utf-8'))
+    # The SMR sits about 118 mm out along the flange axis (the data set's README).
+    assert abs(np.linalg.norm(document['model']['tool']) - 0.1184) < 0.002
+
+
+def test_converter_refuses_a_missing_directory(tmp_path):
+    result = subprocess.run([sys.executable, str(EXAMPLE / 'convert.py'), '--data',
+                             str(tmp_path), '--out', str(tmp_path / 'x.csv')],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and 'cannot read' in result.stderr
