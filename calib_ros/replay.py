@@ -25,9 +25,8 @@ from pathlib import Path
 import tempfile
 import time
 
-from calib_ros.bag_io import BagReader, deserialize
+from calib_ros.bag_io import BagError, BagReader, deserialize
 from calib_ros.core.errors import CalibRosError
-from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.pairing import PairingConfig
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, point_to_array
@@ -35,19 +34,36 @@ from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, poi
 JOINT_TOPIC, POINT_TOPIC = 'joint_states', 'tracker/points'
 
 
+def feed_message(session: CalibrationSession, raw, frame_id='base_link') -> None:
+    """
+    Decode, check and feed one recorded message; count it rejected if it is unusable.
+
+    A message whose bytes do not decode is counted (``undecodable``) and skipped, so one
+    corrupt message does not cost the rest of a session.
+    """
+    kinematics = session.kinematics
+    # A recorded session lies in the past of the wall clock: later stamps are corrupt.
+    now_ns = time.time_ns()
+    try:
+        message = deserialize(raw)
+        if raw.topic.name == JOINT_TOPIC:
+            session.joint_state(*joint_state_to_array(
+                message, kinematics.joint_names, kinematics.joint_limits,
+                kinematics.joint_types, now_ns))
+        else:
+            session.point(*point_to_array(message, frame_id, now_ns))
+    except MessageRejected as err:
+        session.reject(raw.topic.name, err.reason)
+    except BagError:
+        session.reject(raw.topic.name, 'undecodable')
+
+
 def feed_bag(session: CalibrationSession, bag, frame_id='base_link') -> int:
     """Feed every joint state and tracker point of ``bag`` to ``session``; return the count."""
     count = 0
     for raw in BagReader(bag).messages({JOINT_TOPIC, POINT_TOPIC}):
         count += 1
-        message = deserialize(raw)
-        try:
-            if raw.topic.name == JOINT_TOPIC:
-                session.joint_state(*joint_state_to_array(message, JOINT_NAMES))
-            else:
-                session.point(*point_to_array(message, frame_id))
-        except MessageRejected as err:
-            session.reject(raw.topic.name, err.reason)
+        feed_message(session, raw, frame_id)
     return count
 
 

@@ -45,7 +45,8 @@ calibrator:
     min_points: 5
     max_point_lag_s: 0.5
     auto_capture: true
-    method: elga-relm             # elga-relm | elga
+    method: elga-relm             # elga-relm | elga | adjoint-ridge | adjoint-lasso | adjoint-elasticnet
+    max_stamp_future_s: 60.0      # 0 disables: for a twin running faster than real time
     seed: 0
     elga_pop_size: 30
     elga_generations: 50

@@ -65,7 +65,9 @@ def test_faulty_bag_counts_the_bad_parts_and_pairs_every_good_dwell(reports):
     assert report['samples_stored'] == 39
     assert report['rejected'] == {'joint_states:not_finite': 10,
                                   'joint_states:unknown_joint': 5}
-    assert report['pairing'] == {'joint_stream_gap': 1, 'dwell_missed_too_few_points': 1}
+    # The 50 mm tracker spike at visit 7 is dropped from its dwell, which is kept.
+    assert report['pairing'] == {'joint_stream_gap': 1, 'dwell_missed_too_few_points': 1,
+                                 'tracker_outliers_dropped': 1}
 
 
 def test_bare_mcap_and_reordered_metadata_read_the_same(tmp_path):

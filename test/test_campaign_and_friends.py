@@ -16,7 +16,7 @@
 
 from calib_ros.core.campaign import group_poses, recalibrate, split_by_pose
 from calib_ros.core.can_map import parse_can_map
-from calib_ros.core.dataset import read_columns, read_csv
+from calib_ros.core.dataset import Dataset, read_columns, read_csv
 from calib_ros.core.errors import CalibrationError, ConfigError, DatasetError, ShapeError
 from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.pairing import Sample
@@ -82,6 +82,11 @@ def test_recalibrate_reports_on_held_out_poses():
     assert result.model_id.startswith('elga-relm-') and result.document['training']['n'] == 384
     with pytest.raises(CalibrationError, match='10 samples stored; recalibration needs at least'):
         recalibrate(dataset.subset(np.arange(10)))
+    # Degenerate: 40 samples, all of one pose.
+    repeated = Dataset(np.arange(40.0), np.repeat(dataset.joints[:1], 40, axis=0),
+                       np.repeat(dataset.positions[:1], 40, axis=0))
+    with pytest.raises(CalibrationError, match='all samples are at 1 pose'):
+        recalibrate(repeated)
 
 
 def test_registration_recovers_a_known_transform():

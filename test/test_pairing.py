@@ -104,13 +104,31 @@ def _static_stream(pairer, seconds, rate_hz=20.0, start_s=0.0, joints=None, poin
     return taken
 
 
-def test_an_outlier_spike_delays_the_sample_until_it_leaves_the_window():
+def test_an_outlier_spike_is_dropped_and_counted_and_the_dwell_kept():
     pairer = SamplePairer(6, PairingConfig(dwell_s=1.0))
     taken = _static_stream(pairer, 3.0, spike_at=5)
     assert len(taken) == 1
-    # The spike at 0.25 s is out of the trailing 1 s window from 1.3 s on.
-    assert taken[0].stamp_start_ns > 0.25 * NS
-    assert taken[0].point_spread < 5e-4
+    # The first full second is taken, without the 10 mm spike at 0.25 s.
+    assert taken[0].stamp_start_ns == 0
+    assert taken[0].n_points == 20 and taken[0].point_spread < 5e-4
+    assert np.allclose(taken[0].position, [3.0, 0.0, 1.5])
+    assert pairer.counts['tracker_outliers_dropped'] == 1
+
+
+def test_a_target_jump_mid_dwell_leaves_no_majority_and_the_dwell_is_missed():
+    pairer = SamplePairer(6, PairingConfig(dwell_s=1.0, max_point_lag_s=0.1))
+    joints = np.zeros(6)
+    for step in range(22):
+        stamp = int(step / 20 * NS)
+        pairer.add_point(stamp, np.array([3.0, 0.0, 1.5 + (0.005 if step >= 11 else 0.0)]))
+        assert pairer.add_joint_state(stamp, joints) is None
+    # The arm moves on: the dwell is decided, and missed.
+    for step in range(22, 30):
+        stamp = int(step / 20 * NS)
+        pairer.add_point(stamp, np.array([3.0, 0.0, 1.6]))
+        pairer.add_joint_state(stamp, joints + 0.01 * step)
+    assert pairer.counts['dwell_missed_points_unstable'] == 1
+    assert pairer.counts['tracker_outliers_dropped'] == 0
 
 
 def test_capture_says_why_it_cannot():

@@ -73,7 +73,7 @@ def test_any_tracker_line_parses_or_raises_value_error(line, line_format):
     assert (stamp is None) == (line_format == 'xyz')
 
 
-def _joint_state(names, positions, stamp_ns=0):
+def _joint_state(names, positions, stamp_ns=1_000_000_000):
     return SimpleNamespace(name=names, position=positions,
                            header=SimpleNamespace(stamp=ns_to_stamp(stamp_ns)))
 

@@ -15,6 +15,7 @@
 """The calibrator node in-process: pairing, storage, services, diagnostics, parameters."""
 
 import json
+import time
 
 from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.pairing import Sample
@@ -119,15 +120,33 @@ def test_bad_messages_are_counted_and_dropped(graph, tmp_path):
     missing = array_to_joint_state(NS, np.zeros(5), JOINT_NAMES[:5])
     nan = array_to_joint_state(NS, [np.nan] + [0.0] * 5, JOINT_NAMES)
     shuffled = array_to_joint_state(2 * NS, np.arange(6) * 0.01, JOINT_NAMES[::-1])
-    for msg in (good, unknown, missing, nan, shuffled):
+    duplicate = array_to_joint_state(NS, np.zeros(6), (*JOINT_NAMES[:5], JOINT_NAMES[0]))
+    short = array_to_joint_state(NS, np.zeros(6), JOINT_NAMES)
+    short.position = [0.0] * 5
+    extension_mm = array_to_joint_state(NS, [0, 0, 800.0, 0, 0, 0], JOINT_NAMES)
+    swing_degrees = array_to_joint_state(NS, [20.0, 0, 0, 0, 0, 0], JOINT_NAMES)
+    unstamped = array_to_joint_state(0, np.zeros(6), JOINT_NAMES)
+    an_hour_ahead = time.time_ns() + 3600 * NS
+    future = array_to_joint_state(an_hour_ahead, np.zeros(6), JOINT_NAMES)
+    for msg in (good, unknown, missing, nan, shuffled, duplicate, short, extension_mm,
+                swing_degrees, unstamped, future):
         io.joints.publish(msg)
     io.points.publish(array_to_point(NS, [3.0, 0, 1.5], 'tracker'))
     io.points.publish(array_to_point(NS, [np.inf, 0, 1.5], 'base_link'))
+    io.points.publish(array_to_point(NS, [3000.0, 0, 1500.0], 'base_link'))
+    io.points.publish(array_to_point(an_hour_ahead, [3.0, 0, 1.5], 'base_link'))
     expected = {'rejected/joint_states:unknown_joint': '1',
                 'rejected/joint_states:missing_joint': '1',
                 'rejected/joint_states:not_finite': '1',
+                'rejected/joint_states:duplicate_joint': '1',
+                'rejected/joint_states:length_mismatch': '1',
+                'rejected/joint_states:out_of_limits': '2',
+                'rejected/joint_states:stamp_zero': '1',
+                'rejected/joint_states:stamp_in_future': '1',
                 'rejected/tracker/points:wrong_frame': '1',
-                'rejected/tracker/points:not_finite': '1'}
+                'rejected/tracker/points:not_finite': '1',
+                'rejected/tracker/points:not_metres': '1',
+                'rejected/tracker/points:stamp_in_future': '1'}
     assert graph.spin_until(
         lambda: all(io.diagnostics().get(k) == v for k, v in expected.items()), 5.0), \
         io.diagnostics()
@@ -260,3 +279,24 @@ def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, t
     restarted = _calibrator(graph, tmp_path)
     assert restarted._model_id == model_id
     assert restarted._session.rejected['model_file_invalid'] == 1
+
+
+def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better(
+        graph, tmp_path):
+    _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    io = _Io(graph)
+    first = graph.call(io.recalibrate, Trigger.Request())
+    assert first.success, first.message
+    assert all(r.successful for r in node.set_parameters([
+        Parameter('method', value='adjoint-ridge'), Parameter('adjoint_degree', value=2)]))
+    second = graph.call(io.recalibrate, Trigger.Request())
+    assert second.success, second.message
+    report = json.loads(second.message)
+    assert report['method'] == 'adjoint-ridge' and report['better_than_incumbent']
+    assert report['after']['rmse_total'] < report['incumbent_after']['rmse_total']
+    assert node._model_id == report['model_id'] and node._model.method == 'adjoint-ridge'
+    document = json.loads((tmp_path / 'data' / 'model.json').read_text(encoding='utf-8'))
+    assert document['method'] == 'adjoint-ridge'
+    result = node.set_parameters([Parameter('adjoint_inputs', value='torques')])[0]
+    assert not result.successful

@@ -69,8 +69,11 @@ def processes(tmp_path):
             process.send_signal(signal.SIGINT)
     for process, log in started:
         try:
-            assert process.wait(timeout=10) == 0, f'exit status {process.returncode}'
+            # Under load, DDS teardown of three participants can take some seconds.
+            assert process.wait(timeout=20) == 0, f'exit status {process.returncode}'
         finally:
+            if process.poll() is None:
+                process.kill()   # never leave a process behind to load the next tests
             log.close()
 
 
@@ -92,7 +95,8 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
         capture = helper.create_client(Trigger, 'calibrator/capture')
         recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
 
-        calibrator = processes('calibrator', data_dir=tmp_path / 'data')
+        # The twin at 30x real time stamps ahead of the clock: no future check.
+        calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0)
         processes('tracker_bridge', wait_for_subscribers=1)
         # Before any joint state: capture answers why it cannot.
         answer = graph.call(capture, Trigger.Request())

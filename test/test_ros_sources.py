@@ -25,7 +25,7 @@ from calib_ros.core.twin import RoofBolterTwin
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
 from calib_ros.ros.conversions import (
-    array_to_joint_state, joint_state_to_array, point_to_array, stamp_to_ns)
+    array_to_joint_state, joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
 from calib_ros.ros.joint_state_node import JointStateNode
 from calib_ros.ros.tracker_bridge import parse_tracker_line, TrackerBridge
 import can
@@ -125,7 +125,7 @@ def test_tracker_twin_source_measures_in_the_base_frame(graph):
     readings = twin.acquire().readings[:10]
     for i, reading in enumerate(readings):
         for k in range(3):   # 3 joint states 0.03 s apart: points at 0 and 0.06 s
-            publisher.publish(array_to_joint_state(i * NS + k * NS * 3 // 100, reading,
+            publisher.publish(array_to_joint_state((i + 1) * NS + k * NS * 3 // 100, reading,
                                                    JOINT_NAMES))
     assert graph.spin_until(lambda: len(points) == 20, 5.0), len(points)
     measured = np.array([point_to_array(m, 'base_link')[1] for m in points])
@@ -240,3 +240,39 @@ def test_config_file_and_docs_name_only_real_parameters(graph, tmp_path):
         assert configured <= declared, (name, configured - declared)
         undocumented = [p for p in declared if f'`{p}`' not in docs]
         assert not undocumented, (name, undocumented)
+
+
+@pytest.mark.parametrize('joint, value, hint', [
+    ('boom_extension', 800.0, 'looks like millimetres, expected metres'),
+    ('boom_swing', 20.0, 'looks like degrees, expected radians'),
+    ('boom_swing', 700.0, None),
+])
+def test_readings_outside_the_joint_limits_are_rejected_with_a_unit_hint(joint, value, hint):
+    from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_TYPES
+    positions = np.zeros(6)
+    positions[JOINT_NAMES.index(joint)] = value
+    msg = array_to_joint_state(NS, positions, JOINT_NAMES)
+    with pytest.raises(MessageRejected, match=f'{joint} = {value:g} is outside') as caught:
+        joint_state_to_array(msg, JOINT_NAMES, JOINT_LIMITS, JOINT_TYPES)
+    assert caught.value.reason == 'out_of_limits'
+    if hint is None:
+        assert 'looks like' not in str(caught.value)
+    else:
+        assert str(caught.value).endswith(hint)
+    # Within the limits' 2 % margin a reading passes: sensors overshoot a little.
+    positions[JOINT_NAMES.index(joint)] = JOINT_LIMITS[JOINT_NAMES.index(joint)][1] * 1.01
+    msg = array_to_joint_state(NS, positions, JOINT_NAMES)
+    assert joint_state_to_array(msg, JOINT_NAMES, JOINT_LIMITS, JOINT_TYPES)[0] == NS
+
+
+def test_stamps_zero_or_far_ahead_of_the_clock_are_rejected():
+    from calib_ros.ros.conversions import checked_stamp, ns_to_stamp
+    now = 1_800_000_000 * NS
+    with pytest.raises(MessageRejected, match='stamp_zero'):
+        checked_stamp(ns_to_stamp(0), now)
+    with pytest.raises(MessageRejected, match=r'3600.0 s ahead of this clock'):
+        checked_stamp(ns_to_stamp(now + 3600 * NS), now)
+    assert checked_stamp(ns_to_stamp(now + 30 * NS), now) == now + 30 * NS
+    # Old stamps (a recorded bag) and a simulated clock before its first /clock pass.
+    assert checked_stamp(ns_to_stamp(NS), now) == NS
+    assert checked_stamp(ns_to_stamp(now + 3600 * NS), 0) == now + 3600 * NS

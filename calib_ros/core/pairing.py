@@ -62,6 +62,10 @@ class PairingConfig:
                                   f'{getattr(self, name)!r}')
 
 
+#: The largest share of a window's tracker points that may be dropped as outliers.
+MAX_OUTLIER_FRACTION = 0.2
+
+
 @dataclass(frozen=True)
 class Sample:
     """One paired sample: mean joints (n,) and mean point (3,) over a static window."""
@@ -189,11 +193,23 @@ class SamplePairer:
                                f'{self.config.dwell_s:.2f} s; min_points is '
                                f'{self.config.min_points}')
         points = np.array(points)
+        # A few stray points (a beam break, a reflection: at most a fifth) are dropped if
+        # still min_points agree; a jump of the target leaves more: the window is unstable.
+        inliers = np.linalg.norm(points - np.median(points, axis=0), axis=1) <= \
+            self.config.point_tolerance
+        n_outliers = int(np.count_nonzero(~inliers))
+        if n_outliers and inliers.sum() >= self.config.min_points and \
+                n_outliers <= MAX_OUTLIER_FRACTION * len(points):
+            points = points[inliers]
+        else:
+            n_outliers = 0
         mean_point = points.mean(axis=0)
         spread = float(np.max(np.linalg.norm(points - mean_point, axis=1)))
         if spread > self.config.point_tolerance:
             raise CaptureError(f'tracker points unstable: spread {spread * 1e3:.2f} mm > '
                                f'point_tolerance {self.config.point_tolerance * 1e3:.2f} mm')
+        if n_outliers:
+            self.counts['tracker_outliers_dropped'] += n_outliers
         return Sample(start, end, np.mean(joints, axis=0), mean_point, len(joints), len(points),
                       source, spread)
 

@@ -35,6 +35,7 @@ from pathlib import Path
 import sys
 import time
 
+from calib_ros.core.adjoint import INPUTS as ADJOINT_INPUTS
 from calib_ros.core.campaign import model_id_of
 from calib_ros.core.errors import CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
@@ -99,6 +100,9 @@ class CalibratorNode(Node):
                 low=1, high=100000)
         declare('max_point_lag_s', 0.5, 'How late (in stamps) tracker points may arrive '
                 'after the joint states of their dwell.', low=0.001, high=3600.0)
+        declare('max_stamp_future_s', 60.0, 'Drop messages stamped further ahead of this '
+                "node's clock (s); 0 disables (a twin faster than real time).", low=0.0,
+                high=1e9)
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
         data_dir = Path(declare('data_dir', default_data_dir(), 'Directory of the sample '
                                 'store and the model.', read_only=True)).expanduser().resolve()
@@ -106,7 +110,8 @@ class CalibratorNode(Node):
                              '(empty: data_dir/model.json).', read_only=True)
         self._model_path = Path(model_path).expanduser().resolve() if model_path else \
             data_dir / 'model.json'
-        declare('method', 'elga-relm', 'Calibration method.', choices=sorted(METHODS))
+        declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
+                'adjoint-*).', choices=sorted(METHODS))
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
         declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
         declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
@@ -116,6 +121,10 @@ class CalibratorNode(Node):
                 choices=['sigmoid', 'tanh', 'gaussian', 'rbf'])
         declare('relm_inputs', 'position', 'RELM inputs.',
                 choices=['position', 'position+joints'])
+        declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
+                'regressions.', low=1, high=5)
+        declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions.',
+                choices=list(ADJOINT_INPUTS))
         declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
                 low=0.01, high=0.9)
         declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
@@ -166,6 +175,8 @@ class CalibratorNode(Node):
 
     def _method_settings(self) -> dict:
         get = self.get_parameter
+        if get('method').value.startswith('adjoint-'):
+            return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value}
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
                 'activation': get('relm_activation').value,
@@ -199,7 +210,9 @@ class CalibratorNode(Node):
 
     def _on_joint_state(self, msg):
         try:
-            stamp_ns, joints = joint_state_to_array(msg, JOINT_NAMES)
+            stamp_ns, joints = joint_state_to_array(
+                msg, JOINT_NAMES, self._kinematics.joint_limits, self._kinematics.joint_types,
+                *self._stamp_check())
         except MessageRejected as err:
             self._reject('joint_states', err)
             return
@@ -208,9 +221,14 @@ class CalibratorNode(Node):
             self._log_sample(*stored)
         self._publish_poses(stamp_ns, joints)
 
+    def _stamp_check(self) -> tuple:
+        """Return (now_ns, max_future_s) for the stamp check of the converters."""
+        return (self.get_clock().now().nanoseconds,
+                self.get_parameter('max_stamp_future_s').value)
+
     def _on_point(self, msg):
         try:
-            stamp_ns, point = point_to_array(msg, self._frame_id)
+            stamp_ns, point = point_to_array(msg, self._frame_id, *self._stamp_check())
         except MessageRejected as err:
             self._reject('tracker/points', err)
             return

@@ -145,7 +145,9 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     commands = {
-        'calibrator': node_command('calibrator_node', {'data_dir': workdir / 'data'}),
+        # The twin runs faster than the clock, so its stamps run ahead of it by design.
+        'calibrator': node_command('calibrator_node', {'data_dir': workdir / 'data',
+                                                       'max_stamp_future_s': 0.0}),
         'tracker_bridge': node_command('tracker_bridge', {'wait_for_subscribers': 1}),
         'joint_state_node': node_command('joint_state_node', {
             'n_poses': n_poses, 'repeats': repeats, 'real_time_factor': real_time_factor,

@@ -1,0 +1,93 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Fuzz the bag reader and the message path with mutated copies of an MCAP file.
+
+``python fuzz_bag_reader.py SOURCE.mcap WORKDIR CASES SEED`` runs CASES mutated files
+through the headless replay's feed (each reads or fails with a BagError), then CASES mutated
+messages through :func:`calib_ros.replay.feed_message` (each is fed or counted rejected),
+and prints one JSON line: the outcomes and the slowest case. Anything else (another
+exception, a crash, a hang, unbounded memory) is a bug. The caller bounds time and memory
+from outside (timeout, RLIMIT_AS).
+"""
+
+from dataclasses import replace
+import json
+from pathlib import Path
+import sys
+import time
+
+from calib_ros.bag_io import BagError, BagReader
+from calib_ros.core.session import CalibrationSession
+from calib_ros.replay import feed_bag, feed_message
+import numpy as np
+
+
+def mutate(data: bytes, rng) -> bytes:
+    """Return one random corruption of ``data``: flips, a cut, a zeroed or repeated span."""
+    array = bytearray(data)
+    kind = rng.integers(4)
+    start = int(rng.integers(0, len(array)))
+    if kind == 0:
+        for position in rng.integers(0, len(array), rng.integers(1, 32)):
+            array[position] ^= int(rng.integers(1, 256))
+    elif kind == 1:
+        del array[start:]
+    elif kind == 2:
+        end = min(len(array), start + int(rng.integers(1, 512)))
+        array[start:end] = bytes(end - start)
+    else:
+        array[start:start] = array[start:start + int(rng.integers(1, 4096))]
+    return bytes(array)
+
+
+def main(argv) -> int:
+    source, workdir, cases, seed = Path(argv[1]), Path(argv[2]), int(argv[3]), int(argv[4])
+    data = source.read_bytes()
+    rng = np.random.default_rng(seed)
+    outcomes = {'read': 0, 'bag_error': 0}
+    slowest = 0.0
+    for case in range(cases):
+        path = workdir / f'case{case}.mcap'
+        path.write_bytes(mutate(data, rng))
+        session = CalibrationSession(workdir / f'store{case}')
+        started = time.monotonic()
+        try:
+            feed_bag(session, path)
+            outcomes['read'] += 1
+        except BagError:
+            outcomes['bag_error'] += 1
+        finally:
+            session.close()
+        slowest = max(slowest, time.monotonic() - started)
+        path.unlink()
+    messages = list(BagReader(source).messages())
+    session = CalibrationSession(workdir / 'messages')
+    for case in range(cases):
+        raw = messages[int(rng.integers(len(messages)))]
+        started = time.monotonic()
+        feed_message(session, replace(raw, data=mutate(raw.data, rng)))
+        slowest = max(slowest, time.monotonic() - started)
+    statistics = session.statistics()
+    session.close()
+    outcomes['messages_rejected'] = sum(statistics['rejected'].values())
+    outcomes['messages_fed'] = sum(statistics['received'].values())
+    print(json.dumps({'outcomes': outcomes, 'rejected': statistics['rejected'],
+                      'slowest_s': slowest}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv))

@@ -1,0 +1,53 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""msg_docs/bad_input.md names a real test for every row, and every reason it lists exists."""
+
+import ast
+from pathlib import Path
+import re
+
+ROOT = Path(__file__).resolve().parents[1]
+CATALOGUE = ROOT / 'msg_docs' / 'bad_input.md'
+
+
+def _rows():
+    for line in CATALOGUE.read_text(encoding='utf-8').splitlines():
+        cells = [cell.strip() for cell in line.strip('|').split('|')]
+        if len(cells) == 4 and cells[3].startswith('`test_'):
+            yield cells
+
+
+def _test_names(path):
+    tree = ast.parse(path.read_text(encoding='utf-8'))
+    return {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
+
+
+def test_every_row_names_an_existing_test():
+    rows = list(_rows())
+    assert len(rows) >= 30
+    for _, _, _, test in rows:
+        file, name = test.strip('`').split('::')
+        assert name in _test_names(ROOT / 'test' / file), test
+
+
+def test_every_counted_reason_is_one_the_code_produces():
+    sources = ''.join(path.read_text(encoding='utf-8')
+                      for path in (ROOT / 'calib_ros').rglob('*.py'))
+    for _, _, counted, _ in _rows():
+        for reason in re.findall(r'`(?:<topic>:|joint_states:|tracker/points:)?([a-z_]+)`',
+                                 counted):
+            # Missed dwells are counted as f'dwell_missed_{reason}'.
+            literal = reason.removeprefix('dwell_missed_')
+            assert f"'{literal}'" in sources, reason
