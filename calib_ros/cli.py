@@ -31,6 +31,7 @@ from calib_ros.core.adjoint import FEATURES, INPUTS
 from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
 from calib_ros.core.errors import CalibRosError
+from calib_ros.core.lm import LOSSES, SOLVERS
 from calib_ros.core.methods import evaluate_model, make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
@@ -106,6 +107,10 @@ def _method_settings(args) -> dict:
     if args.estimate_base or args.estimate_tool:
         raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method; '
                             f'{args.method} works in the base frame')
+    if args.method == 'auto':
+        return {'seed': args.seed}
+    if args.method in ('lm', 'lm-relm', 'elga-lm-relm'):
+        return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss}
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
                 'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}
     if args.method == 'elga-relm':
@@ -121,6 +126,33 @@ def _robot(args) -> tuple:
 
 
 def _summary_of(model) -> str:
+    lines = []
+    if hasattr(model, 'ranking_'):
+        lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
+            f'{row["method"]} {row["cv_rmse"] * MM:.2f}' if row['cv_rmse'] is not None
+            else f'{row["method"]} failed' for row in model.ranking_)
+            + f'; chosen {model.method}')
+        model = model.chosen_
+    if hasattr(model, 'theta_'):
+        state = model.to_dict()
+        fitted = state['parameters']['fitted']
+        std = dict(zip(fitted, np.asarray(state['parameters']['std']) * MM))
+        lines.append(f'{model.method}: LM training RMSE {state["lm"]["rmse"] * MM:.2f} mm; '
+                     + ', '.join(f'{name} ±{std[name]:.2f}' for name in fitted) + ' (mm or '
+                     'mrad, 1 sigma)')
+        lines.extend(f'warning: {text}' for text in state['identifiability']['warnings'])
+        if len(model.outliers_):
+            lines.append(f'{len(model.outliers_)} training samples flagged as outliers: rows '
+                         f'{model.outliers_.tolist()}')
+        lines.append('residual stage: ' + ('none (no RELM beat the geometric model in CV)'
+                                           if model.relm_ is None else
+                                           f'RELM {model.relm_.n_hidden} nodes, λ '
+                                           f'{model.relm_.alpha:g}, inputs '
+                                           f'{model.relm_inputs_} (by {model.cv_folds}-fold CV)'))
+        return '\n'.join(lines)
+    if lines:
+        lines.append(_summary_of(model))
+        return '\n'.join(lines)
     if model.method.startswith('adjoint-'):
         modelled = sum(regressor is not None for regressor in model.regressors_)
         r2 = [value for value in model.r2_ if value is not None]
@@ -423,6 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
                              choices=('sigmoid', 'tanh', 'gaussian', 'rbf'))
         command.add_argument('--relm-inputs', default='position',
                              choices=('position', 'position+joints'))
+        command.add_argument('--solver', default='lm', choices=SOLVERS,
+                             help='lm*: least_squares solver (trf with bounds)')
+        command.add_argument('--loss', default='linear', choices=LOSSES,
+                             help='lm*: robust loss (not linear: the trf solver)')
         command.add_argument('--estimate-base', action='store_true',
                              help='adjoint-*: also fit the base-from-tracker transform')
         command.add_argument('--estimate-tool', action='store_true',

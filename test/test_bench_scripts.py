@@ -27,6 +27,8 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('bench_elga.py', ['--repeats', '1'], ['ELGA 30 x 50 (ours)', 'DEAP / ours', 'target >= 5x']),
     ('bench_relm.py', ['--repeats', '2', '--twins', '1'],
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
+    ('bench_load.py', ['--duration', '6', '--latency-duration', '2'],
+     ['memory (RSS)', 'stored of', 'longest gap', 'bare DDS hop', 'target: p99 <= 5 ms']),
 ])
 def test_bench_script_runs(script, arguments, expected):
     result = subprocess.run([sys.executable, str(BENCH / script), *arguments], cwd=BENCH,

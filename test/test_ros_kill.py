@@ -99,6 +99,23 @@ def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
         log.close()
 
 
+def _children(pid) -> list:
+    """Return the child process ids of ``pid`` (Linux /proc)."""
+    children = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        children += [int(c) for c in (task / 'children').read_text().split()]
+    return children
+
+
+def _alive(pid) -> bool:
+    """Return whether ``pid`` runs (a zombie, dead but not reaped, does not)."""
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except FileNotFoundError:
+        return False
+    return '\nState:\tZ' not in status
+
+
 def _set_parameters(graph, node, values):
     client = graph.helper.create_client(SetParameters, f'{node}/set_parameters')
     request = SetParameters.Request()
@@ -126,8 +143,15 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
         recalibrate.call_async(Trigger.Request())
         deadline = time.monotonic() + 1.5
         graph.spin_until(lambda: time.monotonic() > deadline, 5.0)
+        workers = _children(process.pid)
+        assert workers, 'the solve runs in a worker process'
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=10)
+        # The worker dies with the calibrator: no solve outlives it and loads the machine.
+        deadline = time.monotonic() + 5.0
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(_alive(pid) for pid in workers)
     finally:
         log.close()
     assert model_path.read_bytes() == before

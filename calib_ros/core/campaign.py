@@ -22,32 +22,12 @@ the stored samples; it imports no ROS.
 from dataclasses import dataclass
 import hashlib
 
-from calib_ros.core.dataset import Dataset
+from calib_ros.core.dataset import Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
 from calib_ros.core.methods import evaluate_model, make_method
-from calib_ros.core.model_io import dumps, model_document
+from calib_ros.core.model_io import dumps, model_document, model_from_document
 import numpy as np
-
-
-def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
-    """
-    Label samples by pose: readings within ``tolerance`` (rad or m, every joint) of a pose.
-
-    Repeated visits of one commanded pose differ by the arm's positioning repeatability
-    (mrad); distinct poses differ by far more. Labels are in order of first appearance.
-    """
-    joints = np.asarray(joints, dtype=float)
-    labels = np.full(len(joints), -1)
-    representatives = []
-    for row, reading in enumerate(joints):
-        for label, representative in enumerate(representatives):
-            if np.max(np.abs(reading - representative)) <= tolerance:
-                labels[row] = label
-                break
-        else:
-            labels[row] = len(representatives)
-            representatives.append(reading)
-    return labels
+from threadpoolctl import threadpool_limits
 
 
 def split_by_pose(labels, test_fraction: float, seed) -> tuple:
@@ -112,3 +92,18 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
         report['better_than_incumbent'] = bool(
             held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])
     return Recalibration(model, document, report, model_id)
+
+
+def recalibrate_detached(stamps, joints, positions, incumbent_document=None, **kwargs) -> tuple:
+    """
+    Run :func:`recalibrate` on plain arrays; return (document, report, model_id).
+
+    For a worker process: the arguments and the result are plain data, the incumbent comes
+    as its model document, and the caller rebuilds the model from the returned document, so
+    nothing but JSON-like values crosses the process boundary.
+    """
+    incumbent = None if incumbent_document is None else model_from_document(incumbent_document)
+    # Small matrices: BLAS threads would only contend for the cores.
+    with threadpool_limits(limits=1, user_api='blas'):
+        result = recalibrate(Dataset(stamps, joints, positions), incumbent=incumbent, **kwargs)
+    return result.document, result.report, result.model_id

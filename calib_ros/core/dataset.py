@@ -221,6 +221,27 @@ def _parse_rows(path, rows, n_columns, names, indices):
     return np.array(values), lines
 
 
+def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
+    """
+    Label samples by pose: readings within ``tolerance`` (rad or m, every joint) of a pose.
+
+    Repeated visits of one commanded pose differ by the arm's positioning repeatability
+    (mrad); distinct poses differ by far more. Labels are in order of first appearance.
+    """
+    joints = np.asarray(joints, dtype=float)
+    labels = np.full(len(joints), -1)
+    representatives = []
+    for row, reading in enumerate(joints):
+        for label, representative in enumerate(representatives):
+            if np.max(np.abs(reading - representative)) <= tolerance:
+                labels[row] = label
+                break
+        else:
+            labels[row] = len(representatives)
+            representatives.append(reading)
+    return labels
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` so that a reader sees the old file or the whole new one."""
     path = Path(path)

@@ -29,13 +29,18 @@ position ``P`` (and optionally the joint readings).
 """
 
 from calib_ros.core.adjoint import AdjointCalibration
+from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
+from calib_ros.core.lm import (
+    DEFAULT_IDENTIFIED, EXTENDED_NAMES, ExtendedModel, flag_outliers, Identifiability, LOSSES,
+    minimize_lm, SOLVERS)
 from calib_ros.core.metrics import evaluation
 from calib_ros.core.poe import roof_bolter_arm, SerialArm
-from calib_ros.core.relm import ACTIVATIONS, RELMRegressor
+from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 import numpy as np
+from sklearn.model_selection import GroupKFold, KFold
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
 PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
@@ -88,35 +93,6 @@ def _spawn_seeds(seed, count):
     """Independent 32-bit seeds for each random stage, all derived from one ``seed``."""
     return [int(child.generate_state(1)[0])
             for child in np.random.SeedSequence(seed).spawn(count)]
-
-
-def _relm_to_dict(relm: RELMRegressor) -> dict:
-    return {'n_hidden': relm.n_hidden, 'alpha': relm.alpha, 'activation': relm.activation,
-            'gaussian_mean': relm.gaussian_mean, 'random_state': relm.random_state,
-            'input_mean': relm.input_mean_.tolist(), 'input_scale': relm.input_scale_.tolist(),
-            'input_weights': relm.input_weights_.tolist(), 'biases': relm.biases_.tolist(),
-            'beta': relm.beta_.tolist()}
-
-
-def _relm_from_dict(state: dict, n_features: int) -> RELMRegressor:
-    relm = RELMRegressor(n_hidden=int(state['n_hidden']), alpha=float(state['alpha']),
-                         activation=state['activation'],
-                         gaussian_mean=float(state['gaussian_mean']),
-                         random_state=state['random_state'])
-    relm._check_params()
-    shapes = {'input_mean': (n_features,), 'input_scale': (n_features,),
-              'input_weights': (n_features, relm.n_hidden), 'biases': (relm.n_hidden,),
-              'beta': (relm.n_hidden, 3)}
-    for key, shape in shapes.items():
-        value = np.asarray(state[key], dtype=float)
-        if value.shape != shape or not np.all(np.isfinite(value)):
-            raise ModelFileError(f'residual.{key}: expected finite values of shape {shape}, '
-                                 f'got shape {value.shape}')
-        setattr(relm, f'{key}_' if key != 'input_weights' else 'input_weights_', value)
-    relm.biases_ = np.asarray(state['biases'], dtype=float)
-    relm.beta_ = np.asarray(state['beta'], dtype=float)
-    relm.n_features_in_ = n_features
-    return relm
 
 
 class ElgaRelmCalibration:
@@ -258,7 +234,7 @@ class ElgaRelmCalibration:
                      'nfev': result.nfev, 'message': result.message,
                      'history': {key: value.tolist() for key, value in result.history.items()}},
             'residual': None if self.relm_ is None else {'type': 'relm',
-                                                         **_relm_to_dict(self.relm_)},
+                                                         **relm_to_dict(self.relm_)},
         }
 
     @classmethod
@@ -288,7 +264,7 @@ class ElgaRelmCalibration:
         if residual is not None:
             n_features = 3 if model.relm_inputs == 'position' else 3 + model.kinematics.n_joints
             try:
-                model.relm_ = _relm_from_dict(residual, n_features)
+                model.relm_ = relm_from_dict(residual, n_features)
             except (KeyError, TypeError, ValueError) as err:
                 if isinstance(err, ModelFileError):
                     raise
@@ -307,6 +283,228 @@ class _StoredElgaResult:
         self.message = str(state['message'])
         self.history = {key: np.asarray(value, dtype=float)
                         for key, value in state['history'].items()}
+
+
+#: Residual-stage candidates tried by cross-validation (besides none).
+RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
+                 'inputs': ('position', 'position+joints')}
+#: Beyond the training inputs' range, the residual correction fades to zero over this share
+#: of the range: a learned correction is not trusted where no training pose was.
+FADE_FRACTION = 0.1
+
+
+class LMCalibration:
+    """
+    Methods ``lm``, ``lm-relm`` and ``elga-lm-relm``: least squares, then a residual stage.
+
+    Parameters
+    ----------
+    kinematics : RoofBolterKinematics, optional
+    residual : bool
+        Consider a RELM residual stage: chosen and tuned by ``cv_folds``-fold cross-validation
+        on the training set among :data:`RESIDUAL_GRID` and *none*; kept only if it beats
+        the geometric model in CV.
+    start : {'design', 'elga'}
+        Start LM from the design values, or from ELGA's answer (``elga-lm-relm``).
+    identified : sequence of str
+        Names of :data:`EXTENDED_NAMES` to fit; the rest stay at their design values.
+    solver, loss
+        ``least_squares`` settings; a robust loss uses the trust-region solver.
+    cv_folds : int
+    seed : int or None
+
+    """
+
+    def __init__(self, kinematics=None, residual=True, start='design',
+                 identified=DEFAULT_IDENTIFIED, solver='lm', loss='linear', cv_folds=5,
+                 seed=None):
+        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+        self.residual = bool(residual)
+        self.start = start
+        self.identified = tuple(identified)
+        self.solver = solver
+        self.loss = loss
+        self.cv_folds = int(cv_folds)
+        self.seed = seed
+        if start not in ('design', 'elga') or solver not in SOLVERS or loss not in LOSSES:
+            raise ConfigError(f"start in ('design', 'elga'), solver in {SOLVERS} and loss in "
+                              f'{LOSSES} required; got {start!r}, {solver!r}, {loss!r}')
+        if self.cv_folds < 2:
+            raise ConfigError(f'cv_folds: expected >= 2, got {self.cv_folds}')
+        self.model_ = ExtendedModel(self.kinematics)
+
+    @property
+    def method(self) -> str:
+        """Return the method's name."""
+        if self.start == 'elga':
+            return 'elga-lm-relm'
+        return 'lm-relm' if self.residual else 'lm'
+
+    def settings(self) -> dict:
+        """Return the constructor arguments as JSON types."""
+        return {'residual': self.residual, 'start': self.start,
+                'identified': list(self.identified), 'solver': self.solver,
+                'loss': self.loss, 'cv_folds': self.cv_folds}
+
+    def fit(self, joints, measured) -> 'LMCalibration':
+        """Identify the parameters, then choose the residual stage by CV; return ``self``."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if joints.shape[0] < 2 * self.cv_folds:
+            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples, '
+                                   f'got {joints.shape[0]}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        x0 = None
+        if self.start == 'elga':
+            elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
+            x0 = np.concatenate([elga.fit(joints, measured).params_, np.zeros(7)])
+        self.result_ = minimize_lm(self.model_, joints, measured, self.identified, x0,
+                                   self.solver, self.loss)
+        self.theta_ = self.result_['x']
+        self.outliers_ = flag_outliers(self.result_['residuals'])
+        geometric = self.predict_geometric(joints)
+        self.relm_, self.residual_cv_ = None, []
+        if self.residual:
+            self._choose_residual(joints, geometric, measured - geometric)
+        return self
+
+    def _features(self, geometric, joints, inputs):
+        return geometric if inputs == 'position' else np.hstack([geometric, joints])
+
+    def _choose_residual(self, joints, geometric, residual):
+        folds = list(KFold(self.cv_folds, shuffle=True,
+                           random_state=self.seed % 2 ** 32).split(joints))
+
+        def cv_rmse(make):
+            errors = []
+            for train, test in folds:
+                if make is None:
+                    errors.append(residual[test])
+                    continue
+                relm = make().fit(features[train], residual[train])
+                errors.append(residual[test] - relm.predict(features[test]))
+            stacked = np.vstack(errors)
+            return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
+
+        best = {'inputs': None, 'cv_rmse': cv_rmse(None)}
+        self.residual_cv_ = [dict(best)]
+        for inputs in RESIDUAL_GRID['inputs']:
+            features = self._features(geometric, joints, inputs)
+            for n_hidden in RESIDUAL_GRID['n_hidden']:
+                for alpha in RESIDUAL_GRID['alpha']:
+                    row = {'inputs': inputs, 'n_hidden': n_hidden, 'alpha': alpha,
+                           'cv_rmse': cv_rmse(lambda: RELMRegressor(
+                               n_hidden, alpha, random_state=self.seed % 2 ** 32))}
+                    self.residual_cv_.append(row)
+                    if row['cv_rmse'] < best['cv_rmse']:
+                        best = row
+        if best['inputs'] is None:
+            return
+        self.relm_inputs_ = best['inputs']
+        features = self._features(geometric, joints, best['inputs'])
+        self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
+                                   random_state=self.seed % 2 ** 32).fit(features, residual)
+        self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+
+    def _check_fitted(self):
+        if not hasattr(self, 'theta_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the design model's positions (N, 3)."""
+        return self.kinematics.position(check_joints(joints, self.kinematics.n_joints))
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the identified model's positions (N, 3)."""
+        self._check_fitted()
+        return self.model_.position(check_joints(joints, self.kinematics.n_joints),
+                                    self.theta_)
+
+    def residual_weight(self, joints) -> np.ndarray:
+        """
+        Return the weight (N,) of the residual correction: 1 inside the training range.
+
+        It falls linearly to 0 within :data:`FADE_FRACTION` of the range beyond it, so a
+        learned correction never extrapolates; 0 everywhere without a residual stage.
+        """
+        joints = check_joints(joints, self.kinematics.n_joints)
+        if self.relm_ is None:
+            return np.zeros(len(joints))
+        features = self._features(self.predict_geometric(joints), joints, self.relm_inputs_)
+        span = np.maximum(self.input_high_ - self.input_low_, 1e-12)
+        excess = np.maximum(self.input_low_ - features, features - self.input_high_) / span
+        return np.clip(1.0 - np.max(np.maximum(excess, 0.0), axis=1) / FADE_FRACTION, 0, 1)
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the calibrated positions (N, 3): identified model plus faded residual."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        geometric = self.predict_geometric(joints)
+        if self.relm_ is None:
+            return geometric
+        features = self._features(geometric, joints, self.relm_inputs_)
+        return geometric + self.residual_weight(joints)[:, None] * self.relm_.predict(features)
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types."""
+        self._check_fitted()
+        result = self.result_
+        return {
+            'settings': self.settings(), 'seed': self.seed,
+            'parameters': {'names': list(EXTENDED_NAMES), 'design': self.model_.design.tolist(),
+                           'identified': self.theta_.tolist(),
+                           'fitted': list(result['identified']),
+                           'std': result['std'].tolist(),
+                           'correlation': result['correlation'].tolist()},
+            'identifiability': result['identifiability'].to_dict(),
+            'lm': {'rmse': result['rmse'], 'nfev': result['nfev'], 'message': result['message'],
+                   'method': result['method']},
+            'outliers': {'rows': self.outliers_.tolist(),
+                         'distance_mm': (np.linalg.norm(result['residuals'][self.outliers_],
+                                                        axis=1) * 1e3).tolist()},
+            'residual_cv': self.residual_cv_,
+            'residual': None if self.relm_ is None else {
+                'type': 'relm', 'inputs': self.relm_inputs_,
+                'input_low': self.input_low_.tolist(), 'input_high': self.input_high_.tolist(),
+                **relm_to_dict(self.relm_)},
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict, method: str, kinematics=None) -> 'LMCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; ModelFileError if bad."""
+        try:
+            model = cls(roof_bolter_kinematics(kinematics), seed=state['seed'],
+                        **state['settings'])
+            if model.method != method:
+                raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
+            theta = np.asarray(state['parameters']['identified'], dtype=float)
+            if theta.shape != (len(EXTENDED_NAMES),) or not np.all(np.isfinite(theta)):
+                raise ModelFileError(f'parameters.identified: expected {len(EXTENDED_NAMES)} '
+                                     'finite values')
+            model.theta_ = theta
+            model.result_ = {'identified': tuple(state['parameters']['fitted']),
+                             'std': np.asarray(state['parameters']['std'], dtype=float),
+                             'correlation': np.asarray(state['parameters']['correlation'],
+                                                       dtype=float),
+                             'identifiability': Identifiability(**{
+                                 key: tuple(value) if isinstance(value, list) else value
+                                 for key, value in state['identifiability'].items()}),
+                             'residuals': np.zeros((0, 3)), **state['lm']}
+            model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
+            model.residual_cv_ = list(state['residual_cv'])
+            residual = state['residual']
+            model.relm_ = None
+            if residual is not None:
+                model.relm_inputs_ = residual['inputs']
+                n_features = 3 if model.relm_inputs_ == 'position' else 3 + 6
+                model.relm_ = relm_from_dict(residual, n_features)
+                model.input_low_ = np.asarray(residual['input_low'], dtype=float)
+                model.input_high_ = np.asarray(residual['input_high'], dtype=float)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        return model
 
 
 def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
@@ -335,6 +533,18 @@ def _elga_relm(robot=None, **kwargs):
     return ElgaRelmCalibration(roof_bolter_kinematics(robot), use_relm=True, **kwargs)
 
 
+def _lm(robot=None, **kwargs):
+    return LMCalibration(roof_bolter_kinematics(robot), residual=False, **kwargs)
+
+
+def _lm_relm(robot=None, **kwargs):
+    return LMCalibration(roof_bolter_kinematics(robot), residual=True, **kwargs)
+
+
+def _elga_lm_relm(robot=None, **kwargs):
+    return LMCalibration(roof_bolter_kinematics(robot), residual=True, start='elga', **kwargs)
+
+
 def _adjoint(regression):
     def factory(robot=None, **kwargs):
         return AdjointCalibration(serial_arm(robot), regression=regression, **kwargs)
@@ -342,18 +552,119 @@ def _adjoint(regression):
 
 
 #: Method name -> factory taking the robot and the method's settings as keyword arguments.
-METHODS = {'elga': _elga, 'elga-relm': _elga_relm, 'adjoint-ridge': _adjoint('ridge'),
+METHODS = {'elga': _elga, 'elga-relm': _elga_relm, 'lm': _lm, 'lm-relm': _lm_relm,
+           'elga-lm-relm': _elga_lm_relm, 'adjoint-ridge': _adjoint('ridge'),
            'adjoint-lasso': _adjoint('lasso'), 'adjoint-elasticnet': _adjoint('elasticnet')}
 #: Method name -> class with ``from_dict(state, method, robot)``.
 METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
+                  'lm': LMCalibration, 'lm-relm': LMCalibration, 'elga-lm-relm': LMCalibration,
                   'adjoint-ridge': AdjointCalibration, 'adjoint-lasso': AdjointCalibration,
                   'adjoint-elasticnet': AdjointCalibration}
+
+
+#: The methods ``auto`` compares, in this order (ties go to the earlier, simpler one).
+AUTO_CANDIDATES = ('lm', 'lm-relm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge',
+                   'adjoint-lasso', 'adjoint-elasticnet')
+
+
+class AutoCalibration:
+    """
+    Method ``auto``: every applicable method, ranked by pose-disjoint cross-validation.
+
+    The training samples are grouped by pose and split by :class:`~sklearn.model_selection.
+    GroupKFold`, so a method is scored on poses it never saw. The best is fitted on all the
+    training samples and is what this object predicts with and saves (its own method name);
+    ``ranking_`` lists every candidate's CV RMSE (m).
+    """
+
+    def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5, pose_tolerance=0.02,
+                 seed=None):
+        self.robot = robot
+        self.candidates = tuple(candidates)
+        self.cv_folds = int(cv_folds)
+        self.pose_tolerance = float(pose_tolerance)
+        self.seed = seed
+        unknown = [name for name in self.candidates if name not in METHODS or name == 'auto']
+        if unknown or not self.candidates:
+            raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
+
+    def _applicable(self):
+        names = []
+        for name in self.candidates:
+            try:
+                METHODS[name](self.robot)
+            except ConfigError:
+                continue   # Method A on another arm
+            names.append(name)
+        return names
+
+    @property
+    def method(self) -> str:
+        """Return the chosen method's name once fitted, else 'auto'."""
+        return self.chosen_.method if hasattr(self, 'chosen_') else 'auto'
+
+    @property
+    def kinematics(self):
+        """Return the chosen method's robot."""
+        return self.chosen_.kinematics
+
+    def fit(self, joints, measured) -> 'AutoCalibration':
+        """Rank the candidates by CV, fit the best on everything; return ``self``."""
+        joints = np.asarray(joints, dtype=float)
+        measured = np.asarray(measured, dtype=float)
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        groups = group_poses(joints, self.pose_tolerance)
+        n_splits = min(self.cv_folds, len(np.unique(groups)))
+        if n_splits < 2:
+            raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
+        folds = list(GroupKFold(n_splits).split(joints, groups=groups))
+        self.ranking_ = []
+        for name in self._applicable():
+            errors = []
+            try:
+                for train, test in folds:
+                    model = METHODS[name](self.robot, seed=self.seed)
+                    model.fit(joints[train], measured[train])
+                    errors.append(model.predict(joints[test]) - measured[test])
+            except CalibrationError as err:
+                self.ranking_.append({'method': name, 'cv_rmse': None, 'error': str(err)})
+                continue
+            stacked = np.vstack(errors)
+            self.ranking_.append({'method': name, 'cv_rmse': float(
+                np.sqrt(np.sum(stacked ** 2) / len(stacked)))})
+        scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
+        if not scored:
+            raise CalibrationError(f'auto: no candidate could be fitted: {self.ranking_}')
+        self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0))
+        best = self.ranking_[0]['method']
+        self.chosen_ = METHODS[best](self.robot, seed=self.seed).fit(joints, measured)
+        return self
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the chosen method's calibrated positions."""
+        return self.chosen_.predict(joints)
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the chosen method's geometric positions."""
+        return self.chosen_.predict_geometric(joints)
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the nominal positions."""
+        return self.chosen_.predict_nominal(joints)
+
+    def to_dict(self) -> dict:
+        """Return the chosen method's state with the ranking that chose it."""
+        return {**self.chosen_.to_dict(), 'auto_ranking': self.ranking_}
 
 
 def evaluate_model(model, dataset) -> dict:
     """Return the ``evaluate --json`` object of ``model`` on ``dataset``: nominal vs model."""
     return evaluation(dataset.positions - model.predict_nominal(dataset.joints),
                       dataset.positions - model.predict(dataset.joints))
+
+
+METHODS['auto'] = AutoCalibration
 
 
 def make_method(name: str, robot=None, **settings):

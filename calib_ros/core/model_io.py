@@ -83,17 +83,22 @@ def read_document(path) -> dict:
         raise ModelFileError(f'{path}: cannot read the model file: {err}') from err
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ModelFileError(f'{path}: not a JSON model file: {err}') from err
+    check_envelope(document, path)
+    return document
+
+
+def check_envelope(document, source) -> None:
+    """Raise ModelFileError unless ``document`` is a model file of a supported version."""
     if not isinstance(document, dict) or document.get('format') != FORMAT:
-        raise ModelFileError(f'{path}: not a calib_ros model file (expected "format": '
+        raise ModelFileError(f'{source}: not a calib_ros model file (expected "format": '
                              f'"{FORMAT}")')
     version = document.get('version')
     if version not in SUPPORTED_VERSIONS:
-        raise ModelFileError(f'{path}: model file version {version!r} is not supported; this '
-                             f'calib_ros reads versions {list(SUPPORTED_VERSIONS)}')
+        raise ModelFileError(f'{source}: model file version {version!r} is not supported; '
+                             f'this calib_ros reads versions {list(SUPPORTED_VERSIONS)}')
     for key in ('method', 'robot', 'joint_names', 'model'):
         if key not in document:
-            raise ModelFileError(f'{path}: malformed model file: missing "{key}"')
-    return document
+            raise ModelFileError(f'{source}: malformed model file: missing "{key}"')
 
 
 def load_model(path, robot=None):
@@ -103,18 +108,23 @@ def load_model(path, robot=None):
     Raises ModelFileError for an unknown version or method, a malformed file, or a model of
     another robot than ``robot`` (a RoofBolterKinematics or SerialArm; default the roof bolter).
     """
+    return model_from_document(read_document(path), robot, path)
+
+
+def model_from_document(document: dict, robot=None, source='model'):
+    """Rebuild the fitted method of a model document (checked as :func:`load_model` does)."""
+    check_envelope(document, source)
     kinematics = robot if robot is not None else RoofBolterKinematics()
-    document = read_document(path)
     method = document['method']
     if method not in METHOD_CLASSES:
-        raise ModelFileError(f'{path}: unknown method {method!r}; known: '
+        raise ModelFileError(f'{source}: unknown method {method!r}; known: '
                              f'{sorted(METHOD_CLASSES)}')
     if document['robot'] != kinematics.name or \
             list(document['joint_names']) != list(kinematics.joint_names):
-        raise ModelFileError(f'{path}: the model is for robot {document["robot"]!r} with joints '
-                             f'{document["joint_names"]}, expected {kinematics.name!r} with '
-                             f'{list(kinematics.joint_names)}')
+        raise ModelFileError(f'{source}: the model is for robot {document["robot"]!r} with '
+                             f'joints {document["joint_names"]}, expected {kinematics.name!r} '
+                             f'with {list(kinematics.joint_names)}')
     try:
         return METHOD_CLASSES[method].from_dict(document['model'], method, kinematics)
     except ModelFileError as err:
-        raise ModelFileError(f'{path}: {err}') from err
+        raise ModelFileError(f'{source}: {err}') from err

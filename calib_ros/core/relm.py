@@ -28,6 +28,7 @@ saturate the sigmoid.
 
 import numbers
 
+from calib_ros.core.errors import ModelFileError
 import numpy as np
 import scipy.linalg
 from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
@@ -147,3 +148,34 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
         return tags
+
+
+def relm_to_dict(relm: RELMRegressor) -> dict:
+    """Return a fitted RELM as JSON types (settings, input scaling, weights)."""
+    return {'n_hidden': relm.n_hidden, 'alpha': relm.alpha, 'activation': relm.activation,
+            'gaussian_mean': relm.gaussian_mean, 'random_state': relm.random_state,
+            'input_mean': relm.input_mean_.tolist(), 'input_scale': relm.input_scale_.tolist(),
+            'input_weights': relm.input_weights_.tolist(), 'biases': relm.biases_.tolist(),
+            'beta': relm.beta_.tolist()}
+
+
+def relm_from_dict(state: dict, n_features: int) -> RELMRegressor:
+    """Rebuild a fitted RELM from :func:`relm_to_dict`; ModelFileError if it is bad."""
+    relm = RELMRegressor(n_hidden=int(state['n_hidden']), alpha=float(state['alpha']),
+                         activation=state['activation'],
+                         gaussian_mean=float(state['gaussian_mean']),
+                         random_state=state['random_state'])
+    relm._check_params()
+    shapes = {'input_mean': (n_features,), 'input_scale': (n_features,),
+              'input_weights': (n_features, relm.n_hidden), 'biases': (relm.n_hidden,),
+              'beta': (relm.n_hidden, 3)}
+    for key, shape in shapes.items():
+        value = np.asarray(state[key], dtype=float)
+        if value.shape != shape or not np.all(np.isfinite(value)):
+            raise ModelFileError(f'residual.{key}: expected finite values of shape {shape}, '
+                                 f'got shape {value.shape}')
+        setattr(relm, f'{key}_' if key != 'input_weights' else 'input_weights_', value)
+    relm.biases_ = np.asarray(state['biases'], dtype=float)
+    relm.beta_ = np.asarray(state['beta'], dtype=float)
+    relm.n_features_in_ = n_features
+    return relm

@@ -29,18 +29,24 @@ single-threaded executor. rclpy's MultiThreadedExecutor was measured here delive
 all of them.
 """
 
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+import ctypes
+import ctypes.util
 import json
+import multiprocessing
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 
 from calib_ros.core.adjoint import INPUTS as ADJOINT_INPUTS
-from calib_ros.core.campaign import model_id_of
+from calib_ros.core.campaign import model_id_of, recalibrate_detached
 from calib_ros.core.errors import CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
 from calib_ros.core.methods import METHODS
-from calib_ros.core.model_io import load_model, read_document, save_model
+from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
@@ -54,8 +60,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from threadpoolctl import threadpool_limits
 
+#: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
 PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
                       'max_point_lag_s')
 
@@ -111,7 +118,8 @@ class CalibratorNode(Node):
         self._model_path = Path(model_path).expanduser().resolve() if model_path else \
             data_dir / 'model.json'
         declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
-                'adjoint-*).', choices=sorted(METHODS))
+                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; auto: chosen by CV).',
+                choices=sorted(METHODS))
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
         declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
         declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
@@ -137,6 +145,8 @@ class CalibratorNode(Node):
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
                                            self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
+        self._model_document = None
+        self._solver = _solver_pool()
         self._load_model()
         self.get_logger().info(f'data_dir {data_dir}: {len(self._session.store)} samples '
                                f'stored; model_path {self._model_path}')
@@ -175,8 +185,11 @@ class CalibratorNode(Node):
 
     def _method_settings(self) -> dict:
         get = self.get_parameter
-        if get('method').value.startswith('adjoint-'):
+        method = get('method').value
+        if method.startswith('adjoint-'):
             return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value}
+        if method in ('auto', 'lm', 'lm-relm', 'elga-lm-relm'):
+            return {}
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
                 'activation': get('relm_activation').value,
@@ -191,13 +204,14 @@ class CalibratorNode(Node):
             if not path.exists():
                 continue
             try:
-                model = load_model(path, self._kinematics)
-                model_id = model_id_of(read_document(path))
+                document = read_document(path)
+                model = model_from_document(document, self._kinematics, path)
             except ModelFileError as err:
                 self._session.rejected['model_file_invalid'] += 1
                 self.get_logger().error(f'not using the model file: {err}')
                 continue
-            self._model, self._model_id = model, model_id
+            model_id = model_id_of(document)
+            self._model, self._model_id, self._model_document = model, model_id, document
             self._model_loaded_at = time.monotonic()
             self.get_logger().info(f'loaded model {model_id} from {path}')
             return
@@ -268,40 +282,44 @@ class CalibratorNode(Node):
     def _on_recalibrate(self, request, response):
         get = self.get_parameter
         started = time.monotonic()
+        dataset = self._session.store.dataset()
         try:
-            # Small matrices: BLAS threads would only contend with the sensor callbacks.
-            with threadpool_limits(limits=1, user_api='blas'):
-                result = self._session.recalibrate(
-                    method=get('method').value, settings=self._method_settings(),
-                    test_fraction=get('test_fraction').value, seed=get('seed').value,
-                    min_samples=get('min_samples').value,
-                    pose_tolerance=get('pose_tolerance').value, incumbent=self._model)
-            if not result.report.get('better_than_incumbent', True):
+            # The fit runs in a worker process: in this one it would hold the GIL for the
+            # whole solve and stall the sensor callbacks (a 130 ms gap in corrected_pose).
+            document, report, model_id = self._solver.submit(
+                recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
+                incumbent_document=self._model_document, method=get('method').value,
+                settings=self._method_settings(), test_fraction=get('test_fraction').value,
+                seed=get('seed').value, min_samples=get('min_samples').value,
+                pose_tolerance=get('pose_tolerance').value).result()
+            if not report.get('better_than_incumbent', True):
                 response.success = False
                 response.message = (
-                    f'kept model {self._model_id}: the new model {result.model_id} validates '
+                    f'kept model {self._model_id}: the new model {model_id} validates '
                     f'worse on the same held-out poses (RMSE '
-                    f'{result.report["after"]["rmse_total"]:.2f} mm > '
-                    f'{result.report["incumbent_after"]["rmse_total"]:.2f} mm)')
+                    f'{report["after"]["rmse_total"]:.2f} mm > '
+                    f'{report["incumbent_after"]["rmse_total"]:.2f} mm)')
                 self.get_logger().warning(response.message)
                 return response
+            model = model_from_document(document, self._kinematics)
             # Every accepted model is kept; model_path names the active one.
-            save_model(result.document, self._model_path.parent / 'models' /
-                       f'{result.model_id}.json')
-            save_model(result.document, self._model_path)
-        except (CalibRosError, OSError) as err:
+            save_model(document, self._model_path.parent / 'models' / f'{model_id}.json')
+            save_model(document, self._model_path)
+        except (CalibRosError, OSError, BrokenProcessPool) as err:
+            if isinstance(err, BrokenProcessPool):
+                self._solver = _solver_pool()
             response.success = False
             response.message = f'recalibration failed: {err}'
             self.get_logger().error(response.message)
             return response
-        self._model, self._model_id = result.model, result.model_id
+        self._model, self._model_id, self._model_document = model, model_id, document
         self._model_loaded_at = time.monotonic()
-        report = {**result.report, 'solve_s': time.monotonic() - started}
+        report = {**report, 'solve_s': time.monotonic() - started}
         text = json.dumps(report)
         self._report_pub.publish(String(data=text))
         after = report['after']['rmse']
         self.get_logger().info(
-            f'recalibrated: model {result.model_id} on {report["n_train"]} samples; held-out '
+            f'recalibrated: model {model_id} on {report["n_train"]} samples; held-out '
             f'RMSE x {after[0]:.2f} y {after[1]:.2f} z {after[2]:.2f} mm')
         response.success, response.message = True, text
         return response
@@ -326,10 +344,26 @@ class CalibratorNode(Node):
         self._diagnostics_pub.publish(array)
 
     def destroy_node(self):
-        """Destroy the solver node and close the sample store with the node."""
+        """Destroy the solver node and its worker, and close the sample store with the node."""
+        self._solver.shutdown(wait=False, cancel_futures=True)
         self.solver_node.destroy_node()
         self._session.close()
         return super().destroy_node()
+
+
+def _solver_pool() -> ProcessPoolExecutor:
+    """Return the one-worker pool of recalibrations (spawned: never fork a DDS process)."""
+    return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context('spawn'),
+                               initializer=_die_with_parent)
+
+
+def _die_with_parent():
+    """In the worker: get SIGKILL when the calibrator dies, so no solve outlives it."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass   # not Linux: an orphaned solve ends when it tries to return its result
 
 
 def main(args=None):

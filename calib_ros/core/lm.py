@@ -1,0 +1,204 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Nonlinear least-squares identification of the roof bolter over an extended parameter set.
+
+The parameters (SI) are the eleven of Appendix A (a..h, x6, y6, z6), a zero offset per joint
+sensor and the boom-extension sensor's scale error: the actual joints are
+``q = q_read + offset`` and ``d3 = (1 + scale) d3_read + offset_3``. Any subset is identified
+(a mask), within bounds, by scipy's ``least_squares`` (Levenberg-Marquardt, or trust-region
+reflective with bounds or a robust loss), with the analytic Jacobian.
+
+Before the fit, the identification Jacobian at the start point says what the poses can
+identify: its rank and condition number (columns scaled to unit norm), and the parameters
+that lie in its null space are named and held at their start values. After the fit the
+covariance ``s^2 (J^T J)^-1`` gives each parameter's standard deviation and the correlations.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.core.errors import CalibrationError, ConfigError
+from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
+import numpy as np
+from scipy.optimize import least_squares
+
+JOINT_OFFSET_NAMES = ('offset_boom_swing', 'offset_boom_lift', 'offset_boom_extension',
+                      'offset_mast_pitch', 'offset_mast_swing', 'offset_mast_roll')
+EXTENDED_NAMES = (*RoofBolterKinematics().parameter_names, *JOINT_OFFSET_NAMES,
+                  'scale_boom_extension')
+#: The default identified set: everything but the sensor scale (identifiable only with
+#: extensions spread over the stroke; add it when the poses are).
+DEFAULT_IDENTIFIED = EXTENDED_NAMES[:-1]
+#: Relative singular value below which a direction counts as unidentifiable.
+RANK_TOLERANCE = 1e-8
+#: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale.
+BOUNDS = {'length': 0.5, 'offset': 0.2, 'scale': 0.1}
+SOLVERS = ('lm', 'trf')
+LOSSES = ('linear', 'soft_l1', 'huber', 'cauchy')
+
+
+@dataclass
+class Identifiability:
+    """What the poses can identify: rank, condition number, unidentifiable names, warnings."""
+
+    rank: int
+    n_parameters: int
+    condition_number: float
+    unidentifiable: tuple
+    warnings: tuple
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'rank': self.rank, 'n_parameters': self.n_parameters,
+                'condition_number': self.condition_number,
+                'unidentifiable': list(self.unidentifiable), 'warnings': list(self.warnings)}
+
+
+class ExtendedModel:
+    """The roof bolter's position as a function of the extended parameters and the readings."""
+
+    def __init__(self, kinematics=None):
+        self.kinematics = kinematics or RoofBolterKinematics()
+        self.names = EXTENDED_NAMES
+        self.design = np.concatenate([self.kinematics.design_parameters, np.zeros(7)])
+
+    def actual_joints(self, readings, theta) -> np.ndarray:
+        """Return the actual joints (N, 6) for sensor readings and parameters ``theta``."""
+        joints = readings + theta[11:17]
+        joints[:, 2] += theta[17] * readings[:, 2]
+        return joints
+
+    def position(self, readings, theta) -> np.ndarray:
+        """Return the mast-end positions (N, 3) m."""
+        return self.kinematics.position(self.actual_joints(readings, theta), theta[:11])
+
+    def jacobian(self, readings, theta) -> np.ndarray:
+        """Return d(position)/d(theta) (N, 3, 18), analytic."""
+        joints = self.actual_joints(readings, theta)
+        design, _ = self.kinematics.position_model(joints)
+        # The linear rows of the geometric Jacobian: d position / d joint.
+        joint_jacobian = self.kinematics.joint_jacobian(joints, theta[:11])[:, :3, :]
+        scale = joint_jacobian[:, :, 2:3] * readings[:, None, 2:3]
+        return np.concatenate([design, joint_jacobian, scale], axis=2)
+
+    def bounds(self) -> tuple:
+        """Return the lower and upper limits, (18,) each, around the design values."""
+        width = np.array([BOUNDS['length']] * 11 + [BOUNDS['offset']] * 6 + [BOUNDS['scale']])
+        return self.design - width, self.design + width
+
+
+def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiability:
+    """
+    Analyse a stacked Jacobian (rows, p): rank, condition number and unidentifiable names.
+
+    Columns are scaled to unit norm first, so mixed units do not decide. A parameter is named
+    unidentifiable when it carries the largest share of a null-space direction; removing it
+    and repeating names one parameter per lost rank.
+    """
+    columns = np.linalg.norm(jacobian, axis=0)
+    warnings = [f'{names[i]} has no effect on the measured points at these poses'
+                for i in np.flatnonzero(columns == 0)]
+    keep = list(np.flatnonzero(columns > 0))
+    unidentifiable = [names[i] for i in np.flatnonzero(columns == 0)]
+    scaled = jacobian / np.where(columns > 0, columns, 1.0)
+    singular = np.linalg.svd(scaled[:, keep], compute_uv=False)
+    rank = int(np.sum(singular > tolerance * singular[0]))
+    while True:
+        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
+        if singular[-1] > tolerance * singular[0]:
+            break
+        worst = keep[int(np.argmax(np.abs(vt[-1])))]
+        partners = [names[keep[j]] for j in np.flatnonzero(np.abs(vt[-1]) > 0.1)
+                    if keep[j] != worst]
+        warnings.append(f'{names[worst]} cannot be told apart from {", ".join(partners)} at '
+                        f'these poses; it is held at its start value')
+        unidentifiable.append(names[worst])
+        keep.remove(worst)
+    # The condition number of what is identified (the held parameters' zeros left out).
+    condition = float(singular[0] / singular[-1])
+    if condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    return Identifiability(rank, jacobian.shape[1], condition, tuple(unidentifiable),
+                           tuple(warnings))
+
+
+def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDENTIFIED,
+                x0=None, solver='lm', loss='linear', f_scale=1e-3):
+    """
+    Identify the ``identified`` parameters; return a dict like scipy's OptimizeResult.
+
+    Keys: ``x`` (all 18 parameters), ``std`` and ``correlation`` (of the identified ones),
+    ``identifiability``, ``rmse``, ``nfev``, ``message``, ``residuals`` (N, 3) m, and
+    ``identified`` (the names actually fitted: unidentifiable ones are held).
+    """
+    readings = check_joints(readings)
+    measured = np.asarray(measured, dtype=float)
+    if solver not in SOLVERS or loss not in LOSSES:
+        raise ConfigError(f'solver in {SOLVERS} and loss in {LOSSES} required; got '
+                          f'{solver!r}, {loss!r}')
+    unknown = [name for name in identified if name not in model.names]
+    if unknown:
+        raise ConfigError(f'identified: unknown parameters {unknown}; known: {model.names}')
+    start = model.design.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    mask = np.array([name in identified for name in model.names])
+    analysis = identifiability(model.jacobian(readings, start)[:, :, mask].reshape(-1, mask.sum()),
+                               [n for n, m in zip(model.names, mask) if m])
+    mask &= np.array([name not in analysis.unidentifiable for name in model.names])
+    free = np.flatnonzero(mask)
+    if len(measured) * 3 <= free.size:
+        raise CalibrationError(f'{len(measured)} samples cannot identify {free.size} parameters')
+    lower, upper = model.bounds()
+
+    def unpack(x):
+        theta = start.copy()
+        theta[free] = x
+        return theta
+
+    def residuals(x):
+        return (model.position(readings, unpack(x)) - measured).reshape(-1)
+
+    def jacobian(x):
+        return model.jacobian(readings, unpack(x))[:, :, free].reshape(-1, free.size)
+
+    # LM takes no bounds and no robust loss: with either, the trust-region reflective solver.
+    method = solver if loss == 'linear' else 'trf'
+    kwargs = {} if method == 'lm' else {
+        'bounds': (lower[free], upper[free]), 'loss': loss, 'f_scale': f_scale}
+    solution = least_squares(residuals, np.clip(start[free], lower[free], upper[free]),
+                             jac=jacobian, method=method, x_scale='jac', **kwargs)
+    theta = unpack(solution.x)
+    residual = solution.fun.reshape(-1, 3)
+    jac = solution.jac
+    dof = max(residual.size - free.size, 1)
+    variance = float(np.sum(residual ** 2) / dof)
+    covariance = variance * np.linalg.pinv(jac.T @ jac)
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    correlation = covariance / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
+    return {'x': theta, 'identified': tuple(model.names[i] for i in free), 'std': std,
+            'correlation': correlation, 'identifiability': analysis,
+            'rmse': float(np.sqrt(np.sum(residual ** 2) / len(residual))),
+            'nfev': int(solution.nfev), 'message': str(solution.message),
+            'residuals': residual, 'method': method}
+
+
+def flag_outliers(residuals, threshold=3.5) -> np.ndarray:
+    """Return the rows whose residual distance is beyond ``threshold`` robust deviations."""
+    distance = np.linalg.norm(residuals, axis=1)
+    median = np.median(distance)
+    mad = 1.4826 * np.median(np.abs(distance - median))
+    if mad == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(distance > median + threshold * mad)

@@ -1,0 +1,157 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Least-squares identification, identifiability, the CV-chosen residual stage, and auto."""
+
+import json
+
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
+from calib_ros.core.methods import AutoCalibration, evaluate_model, make_method
+from calib_ros.core.metrics import error_metrics
+from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.poe import iiwa7_arm
+from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope='module')
+def pose_split():
+    return RoofBolterTwin(TwinConfig(split='pose')).experiment()
+
+
+def _rmse_total(model, part):
+    return error_metrics(part.measured - model.predict(part.readings))['rmse_total']
+
+
+def test_analytic_jacobian_matches_finite_differences(pose_split):
+    model = ExtendedModel()
+    readings = pose_split.train.readings[:7]
+    theta = model.design + 0.003
+    step = 1e-7
+    numeric = np.stack([(model.position(readings, theta + step * e)
+                         - model.position(readings, theta - step * e)) / (2 * step)
+                        for e in np.eye(len(theta))], axis=2)
+    assert np.max(np.abs(model.jacobian(readings, theta) - numeric)) < 1e-7
+
+
+def test_noise_free_parameters_are_recovered_where_identifiable(pose_split):
+    model = ExtendedModel()
+    readings = pose_split.train.readings
+    truth = model.design.copy()
+    truth[:11] += np.random.default_rng(1).normal(0, 0.02, 11)
+    truth[11:17] += np.random.default_rng(2).normal(0, 0.005, 6)
+    result = minimize_lm(model, readings, model.position(readings, truth))
+    fresh = pose_split.test.readings
+    assert np.max(np.abs(model.position(fresh, result['x'])
+                         - model.position(fresh, truth))) < 1e-8
+    assert result['rmse'] < 1e-9
+
+
+def test_structural_degeneracies_are_named(pose_split):
+    model = ExtendedModel()
+    readings = pose_split.train.readings
+    names = EXTENDED_NAMES[:17]
+    analysis = identifiability(
+        model.jacobian(readings, model.design)[:, :, :17].reshape(-1, 17), names)
+    assert analysis.rank == 13 and len(analysis.unidentifiable) == 4
+    # f and h act along one axis (the note of issue 2): exactly one of them is held.
+    assert len({'f', 'h'} & set(analysis.unidentifiable)) == 1
+    assert any('cannot be told apart' in text for text in analysis.warnings)
+
+
+def test_poses_at_one_boom_extension_cannot_give_the_extension_scale(pose_split):
+    model = ExtendedModel()
+    readings = pose_split.train.readings.copy()
+    readings[:, 2] = 0.8   # every pose at one extension
+    analysis = identifiability(model.jacobian(readings, model.design).reshape(-1, 18),
+                               EXTENDED_NAMES)
+    assert {'scale_boom_extension', 'offset_boom_extension'} & set(analysis.unidentifiable)
+
+
+def test_lm_relm_reaches_the_floor_on_the_pose_disjoint_split(pose_split):
+    train, test = pose_split.train, pose_split.test
+    floor = error_metrics(error_floor(test))['rmse_total']
+    elga_relm = _rmse_total(make_method('elga-relm', seed=0).fit(train.readings, train.measured),
+                            test)
+    lm_relm = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
+    assert _rmse_total(lm_relm, test) < 1.25 * floor < elga_relm
+    assert lm_relm.relm_ is not None and lm_relm.residual_cv_[0]['inputs'] is None
+
+
+def test_the_residual_stage_is_left_out_when_it_does_not_help():
+    # Rigid (no sag), no backlash, sensor errors the extended model holds: nothing is left
+    # for a residual model but noise and quantization.
+    geometric_only = TwinConfig(split='pose', lift_stiffness=1e15, pitch_stiffness=1e15,
+                                roll_stiffness=1e15, boom_bending_stiffness=1e15,
+                                backlash=(0.0,) * 6, sensor_scale=(1.0,) * 6)
+    experiment = RoofBolterTwin(geometric_only).experiment()
+    train, test = experiment.train, experiment.test
+    lm = make_method('lm', seed=0).fit(train.readings, train.measured)
+    lm_relm = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
+    assert lm_relm.relm_ is None
+    assert _rmse_total(lm_relm, test) == _rmse_total(lm, test)
+
+
+def test_outliers_are_flagged_by_row(pose_split):
+    train = pose_split.train
+    measured = train.measured.copy()
+    measured[[5, 50, 150]] += [0.05, 0.0, 0.0]
+    model = make_method('lm', seed=0, loss='soft_l1').fit(train.readings, measured)
+    assert set(model.outliers_.tolist()) >= {5, 50, 150}
+    assert len(model.outliers_) <= 6
+
+
+def test_the_residual_fades_outside_the_training_range(pose_split):
+    train = pose_split.train
+    model = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
+    assert np.all(model.residual_weight(train.readings) == 1.0)
+    beyond = train.readings[:3].copy()
+    beyond[:, 2] += 5.0   # far beyond the stroke the training poses covered
+    assert np.all(model.residual_weight(beyond) == 0.0)
+    assert np.allclose(model.predict(beyond), model.predict_geometric(beyond))
+
+
+def test_lm_model_file_round_trip(pose_split, tmp_path):
+    train = pose_split.train
+    dataset = Dataset(train.stamps, train.readings, train.measured)
+    model = make_method('elga-lm-relm', seed=3).fit(dataset.joints, dataset.positions)
+    path = tmp_path / 'model.json'
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
+    loaded = load_model(path)
+    assert loaded.method == 'elga-lm-relm'
+    assert np.array_equal(loaded.predict(pose_split.test.readings),
+                          model.predict(pose_split.test.readings))
+    document = json.loads(path.read_text(encoding='utf-8'))
+    assert document['model']['identifiability']['rank'] == 13
+    assert len(document['model']['parameters']['std']) == len(
+        document['model']['parameters']['fitted'])
+
+
+def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
+    train = pose_split.train
+    auto = AutoCalibration(candidates=('lm', 'lm-relm', 'elga-relm'), seed=0)
+    auto.fit(train.readings, train.measured)
+    ranked = [row['method'] for row in auto.ranking_]
+    assert sorted(ranked) == ['elga-relm', 'lm', 'lm-relm']
+    assert auto.method == ranked[0] and auto.method != 'elga-relm'
+    scores = [row['cv_rmse'] for row in auto.ranking_]
+    assert scores == sorted(scores)
+    assert 'auto_ranking' in auto.to_dict()
+
+
+def test_auto_on_another_arm_leaves_out_the_roof_bolter_methods():
+    auto = AutoCalibration(iiwa7_arm(), candidates=('lm', 'elga-relm', 'adjoint-ridge'))
+    assert auto._applicable() == ['adjoint-ridge']
