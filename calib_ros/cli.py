@@ -29,19 +29,22 @@ import sys
 from calib_ros.core import adjoint_experiments, experiments
 from calib_ros.core.adjoint import FEATURES, INPUTS
 from calib_ros.core.arm_twin import ArmTwinConfig
+from calib_ros.core.compensation import solve_trajectory
 from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
 from calib_ros.core.errors import CalibRosError
+from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.lm import LOSSES, SOLVERS
 from calib_ros.core.methods import evaluate_model, make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
+from calib_ros.core.planning import plan_poses
 from calib_ros.core.registration import fit_rigid_transform
 from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-TABLES = ('4', '5', '3', '7', '2', 'fig5')
+TABLES = ('4', '5', '3', '7', '2', 'fig5', '6')
 ADJOINT_TABLES = ('2', '3')
 
 
@@ -305,6 +308,15 @@ def _print_adjoint_table3(result):
                         for row in result['rows']]))
 
 
+def _print_table6(result):
+    print(f'Table 6 - the "III" trajectory ({result["n_targets"]} targets), true mast-end '
+          f'errors on the twin, commanded without and with pre-compensation (pose split, '
+          f'seed {result["seed"]})')
+    print(format_table(_metric_headers(), [
+        _metric_row(f'{"uncompensated" if name == "nominal" else name} (mm)', row)
+        for name, row in result['rows'].items()]))
+
+
 def _adjoint_experiment(args, wanted) -> dict:
     config = ArmTwinConfig(seed=args.seed or 0, tracker_rotation=(0.02, -0.03, 1.2),
                            tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
@@ -350,6 +362,7 @@ def cmd_experiment(args) -> int:
         '7': (experiments.figure7, _print_figure7, {'repeats': args.repeats or 20}),
         '2': (experiments.table2, _print_table2, {'repeats': args.repeats or 20}),
         'fig5': (experiments.figure5, _print_figure5, {'repeats': args.repeats or 30}),
+        '6': (experiments.table6, _print_table6, {}),
     }
     results = {}
     for table in wanted:
@@ -360,6 +373,61 @@ def cmd_experiment(args) -> int:
             print()
     if args.json:
         print(json.dumps(results))
+    return 0
+
+
+def cmd_compensate(args) -> int:
+    robot, arm = _robot(args)
+    model = load_model(args.model, robot)
+    if args.target:
+        try:
+            targets = np.array([[float(v) for v in args.target.split(',')]])
+        except ValueError:
+            targets = np.zeros((0, 3))
+        if targets.shape != (1, 3):
+            raise CalibRosError(f'--target: expected x,y,z in metres, got {args.target!r}')
+    else:
+        _, targets = read_columns(args.targets, POSITION_COLUMNS, ('position',) * 3,
+                                  stamped=False)
+    start = arm.joint_limits.mean(axis=1)
+    if args.start:
+        _, rows = read_columns(args.start, arm.joint_names, arm.joint_types, stamped=False)
+        start = rows[0]
+    commands = solve_trajectory(model.predict, targets, start, arm.joint_limits)
+    reached = model.predict(commands)
+    lines = [','.join([*arm.joint_names, 'x', 'y', 'z'])]
+    lines += [','.join(repr(float(v)) for v in (*command, *target))
+              for command, target in zip(commands, targets)]
+    text = '\n'.join(lines) + '\n'
+    if args.out:
+        atomic_write_text(args.out, text)
+        print(f'{len(commands)} commands written to {args.out} (joints in rad and m); model '
+              f'error at the targets at most '
+              f'{np.max(np.linalg.norm(reached - targets, axis=1)) * MM:.3f} mm')
+    else:
+        print(text, end='')
+    return 0
+
+
+def cmd_plan_poses(args) -> int:
+    robot, arm = _robot(args)
+    ranges = TwinConfig().workspace if robot is None else arm.joint_limits * 0.9
+    plan = plan_poses(robot if robot is not None else RoofBolterKinematics(), args.n, ranges,
+                      args.candidates, args.seed)
+    lines = [','.join(arm.joint_names)] + [','.join(repr(float(v)) for v in row)
+                                           for row in plan['joints']]
+    atomic_write_text(args.out, '\n'.join(lines) + '\n')
+    planned, random = plan['planned'], plan['random']
+    print(f'{args.n} poses for {arm.name} ({len(plan["names"])} identifiable parameters) '
+          f'-> {args.out}')
+    print(format_table(['design', 'log det', 'condition number', 'mean std per unit noise'], [
+        ['D-optimal (planned)', planned['log_det'], planned['condition_number'],
+         planned['mean_std_per_noise']],
+        ['random, same count (mean of 10)', random['log_det'], random['condition_number'],
+         random['mean_std_per_noise']]]))
+    ratio = random['mean_std_per_noise'] / planned['mean_std_per_noise']
+    print(f'parameter standard deviations: {ratio:.2f}x smaller than with random poses; '
+          f'drive them with joint_state_node -p plan_file:={args.out}')
     return 0
 
 
@@ -515,6 +583,25 @@ def build_parser() -> argparse.ArgumentParser:
                             help='runs per configuration (default: as the paper, 5 for Table 5)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.set_defaults(run=cmd_experiment)
+    plan = commands.add_parser('plan-poses', help='D-optimal poses to measure')
+    plan.add_argument('--n', type=int, default=80, help='poses to plan (default 80)')
+    plan.add_argument('--out', required=True, help='CSV of poses (header: the joint names)')
+    plan.add_argument('--candidates', type=int, default=3000, help='random candidates')
+    plan.add_argument('--seed', type=int, default=0)
+    robot_option(plan)
+    plan.set_defaults(run=cmd_plan_poses)
+
+    compensate = commands.add_parser(
+        'compensate', help='joint commands whose calibrated position reaches the targets')
+    compensate.add_argument('--model', required=True)
+    target = compensate.add_mutually_exclusive_group(required=True)
+    target.add_argument('--target', help='one target x,y,z in m (base frame)')
+    target.add_argument('--targets', help='CSV x,y,z in m: a trajectory, solved in order')
+    compensate.add_argument('--start', help='CSV with the joint columns: the start command '
+                                            '(default: the middle of the joint limits)')
+    compensate.add_argument('--out', help='CSV of commands (joint columns and the target)')
+    robot_option(compensate)
+    compensate.set_defaults(run=cmd_compensate)
     register = commands.add_parser(
         'register', help='fit the tracker-to-base transform (Eq. 12) from reference points')
     register.add_argument('--tracker', required=True,

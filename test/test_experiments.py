@@ -72,3 +72,32 @@ def test_figure5_elitism_and_elga_improve_on_the_plain_ga():
 @pytest.mark.parametrize('split', ['sample', 'pose'])
 def test_experiments_name_their_split(split):
     assert experiments.table4(split=split)['split'] == split
+
+
+def test_table6_compensated_iii_trajectory_is_within_10_mm():
+    result = experiments.table6()
+    rows = result['rows']
+    assert result['n_targets'] == 100
+    assert max(rows['nominal']['maxe']) > 50.0
+    for name in ('elga-relm', 'lm-relm'):
+        assert max(rows[name]['maxe']) < 10.0
+
+
+def test_iii_trajectory_and_the_solver_reach_their_targets():
+    from calib_ros.core.compensation import iii_trajectory, solve_trajectory
+    from calib_ros.core.errors import CalibrationError
+    from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
+    import pytest
+    kinematics = RoofBolterKinematics()
+    start = JOINT_LIMITS.mean(axis=1) * 0.5
+    centre = kinematics.position(start[None])[0]
+    targets = iii_trajectory(centre)
+    assert targets.shape == (100, 3)
+    # Three columns 0.5 m apart in y, each a 0.6 m stroke in z.
+    assert sorted(set(np.round(targets[:, 1] - centre[1], 6))) == [-0.5, 0.0, 0.5]
+    assert np.isclose(np.ptp(targets[:34, 2]), 0.6)
+    commands = solve_trajectory(kinematics.position, targets, start, JOINT_LIMITS)
+    assert np.all((commands >= JOINT_LIMITS[:, 0]) & (commands <= JOINT_LIMITS[:, 1]))
+    assert np.max(np.linalg.norm(kinematics.position(commands) - targets, axis=1)) < 1e-4
+    with pytest.raises(CalibrationError, match='not reached within the joint limits'):
+        solve_trajectory(kinematics.position, [[30.0, 0.0, 0.0]], start, JOINT_LIMITS)

@@ -23,7 +23,8 @@ from calib_ros.core.sample_store import SampleStore
 from calib_ros.core.twin import RoofBolterTwin
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point, stamp_to_ns
+from calib_ros.ros.conversions import (
+    array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
@@ -300,3 +301,29 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     assert document['method'] == 'adjoint-ridge'
     result = node.set_parameters([Parameter('adjoint_inputs', value='torques')])[0]
     assert not result.successful
+
+
+def test_a_target_point_gets_the_compensated_joint_command(graph, tmp_path):
+    _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    helper = graph.helper
+    targets = helper.create_publisher(PointStamped, 'calibrator/target', qos.SENSOR_OUTPUT)
+    commands = []
+    helper.create_subscription(JointState, 'calibrator/compensated_command', commands.append,
+                               qos.SENSOR_INPUT)
+    io = _Io(graph)
+    assert graph.spin_until(lambda: targets.get_subscription_count() > 0)
+    # Before any model: counted, nothing published.
+    targets.publish(array_to_point(NS, [3.5, 0.2, 1.8], 'base_link'))
+    assert graph.spin_until(
+        lambda: io.diagnostics().get('rejected/calibrator/target:no_model') == '1', 5.0)
+    assert graph.call(io.recalibrate, Trigger.Request()).success
+    targets.publish(array_to_point(2 * NS, [3.5, 0.2, 1.8], 'base_link'))
+    targets.publish(array_to_point(3 * NS, [30.0, 0.0, 0.0], 'base_link'))   # out of reach
+    assert graph.spin_until(lambda: len(commands) == 1, 10.0)
+    assert stamp_to_ns(commands[0].header.stamp) == 2 * NS
+    command = joint_state_to_array(commands[0], JOINT_NAMES)[1]
+    np.testing.assert_allclose(node._model.predict(command[None])[0], [3.5, 0.2, 1.8],
+                               atol=1e-4)
+    assert graph.spin_until(
+        lambda: io.diagnostics().get('rejected/calibrator/target:unreachable') == '1', 10.0)

@@ -23,8 +23,10 @@ import time
 import warnings
 
 from calib_ros.core.adjoint import AdjointCalibration, REGRESSIONS
+from calib_ros.core.compensation import iii_trajectory, solve_trajectory
 from calib_ros.core.elga import minimize_elga
-from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective
+from calib_ros.core.kinematics import JOINT_LIMITS
+from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective, make_method
 from calib_ros.core.metrics import error_metrics, MM, rms_maxe
 from calib_ros.core.poe import roof_bolter_arm
 from calib_ros.core.relm import RELMRegressor
@@ -231,3 +233,32 @@ def figure5(config: TwinConfig = None, split=None, repeats=30,
                      'median_run': {key: (np.asarray(value) * MM).tolist()
                                     for key, value in median_run.items()}})
     return {'repeats': repeats, 'rows': rows}
+
+
+def table6(config: TwinConfig = None, methods=('elga-relm', 'lm-relm')) -> dict:
+    """
+    Table 6: the "III" trajectory commanded with and without target pre-compensation.
+
+    Each model is fitted on the protocol's training samples; its joint commands for the 100
+    targets are found by damped least squares on that model (the nominal commands on the
+    design model), and the twin says where the mast end truly goes, backlash included (each
+    joint sits on the side it last moved towards). Errors are true minus target, mm.
+    """
+    config = config or TwinConfig()
+    twin, experiment = _experiment(config, 'pose')
+    train = experiment.train
+    workspace = np.asarray(config.workspace, dtype=float)
+    start = workspace.mean(axis=1)
+    targets = iii_trajectory(twin.kinematics.position(start[None])[0])
+    predictors = {'nominal': twin.kinematics.position}
+    for name in methods:
+        model = make_method(name, seed=config.seed).fit(train.readings, train.measured)
+        predictors[name] = model.predict
+    rows = {}
+    for name, predict in predictors.items():
+        commands = solve_trajectory(predict, targets, start, JOINT_LIMITS)
+        moves = np.diff(np.vstack([start, commands]), axis=0)
+        approach = np.sign(moves)
+        truth = twin.mast_end(twin.actual_from_readings(commands), approach)
+        rows[name] = error_metrics((truth - targets) * MM)
+    return {'n_targets': len(targets), 'seed': config.seed, 'units': 'mm', 'rows': rows}

@@ -43,7 +43,8 @@ import time
 
 from calib_ros.core.adjoint import INPUTS as ADJOINT_INPUTS
 from calib_ros.core.campaign import model_id_of, recalibrate_detached
-from calib_ros.core.errors import CalibRosError, ModelFileError
+from calib_ros.core.compensation import solve_command
+from calib_ros.core.errors import CalibrationError, CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
 from calib_ros.core.methods import METHODS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
@@ -51,7 +52,7 @@ from calib_ros.core.pairing import CaptureError, PairingConfig
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
-    joint_state_to_array, MessageRejected, point_to_array, pose_stamped)
+    array_to_joint_state, joint_state_to_array, MessageRejected, point_to_array, pose_stamped)
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -171,6 +172,12 @@ class CalibratorNode(Node):
             cli_args=companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())]),
             use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
+        # Pre-compensation solves take milliseconds: beside the solver, not the sensor path.
+        self._last_joints = None
+        self._command_pub = self.solver_node.create_publisher(
+            JointState, 'calibrator/compensated_command', qos.POSE_OUTPUT)
+        self.solver_node.create_subscription(PointStamped, 'calibrator/target', self._on_target,
+                                             qos.SENSOR_INPUT)
         self.companion_nodes = (self.solver_node,)
 
     # -- parameters ------------------------------------------------------------------------------
@@ -233,7 +240,26 @@ class CalibratorNode(Node):
         stored = self._session.joint_state(stamp_ns, joints)
         if stored is not None:
             self._log_sample(*stored)
+        self._last_joints = joints
         self._publish_poses(stamp_ns, joints)
+
+    def _on_target(self, msg):
+        """Publish the joint command whose calibrated mast end reaches the target point."""
+        try:
+            stamp_ns, target = point_to_array(msg, self._frame_id, *self._stamp_check())
+            if self._model is None:
+                raise MessageRejected('no_model', 'no calibration model yet: recalibrate first')
+            start = self._last_joints if self._last_joints is not None else \
+                self._kinematics.joint_limits.mean(axis=1)
+            try:
+                command, _, _ = solve_command(self._model.predict, target, start,
+                                              self._kinematics.joint_limits)
+            except CalibrationError as err:
+                raise MessageRejected('unreachable', str(err)) from err
+        except MessageRejected as err:
+            self._reject('calibrator/target', err)
+            return
+        self._command_pub.publish(array_to_joint_state(stamp_ns, command, JOINT_NAMES))
 
     def _stamp_check(self) -> tuple:
         """Return (now_ns, max_future_s) for the stamp check of the converters."""
