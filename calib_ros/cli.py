@@ -44,7 +44,7 @@ from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-TABLES = ('4', '5', '3', '7', '2', 'fig5', '6')
+TABLES = ('4', '5', '3', '7', '2', 'fig5', '6', 'residual')
 ADJOINT_TABLES = ('2', '3')
 
 
@@ -317,6 +317,22 @@ def _print_table6(result):
         for name, row in result['rows'].items()]))
 
 
+def _residual_value(config, **kwargs):
+    nongeometric = Path(__file__).resolve().parent / 'data' / 'twin_nongeometric.yaml'
+    return experiments.residual_value({'default': config,
+                                       'non-geometric': TwinConfig.from_yaml(nongeometric)},
+                                      **kwargs)
+
+
+def _print_residual_value(result):
+    methods = result['methods']
+    print('Residual stage - test RMSE total (mm), whole poses held out; the non-geometric twin '
+          'adds a periodic extension-sensor error and boom torsion')
+    print(format_table(['twin', 'seed', 'floor', *methods],
+                       [[row['twin'], row['seed'], row['floor'], *(row[m] for m in methods)]
+                        for row in result['rows']]))
+
+
 def _adjoint_experiment(args, wanted) -> dict:
     config = ArmTwinConfig(seed=args.seed or 0, tracker_rotation=(0.02, -0.03, 1.2),
                            tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
@@ -363,6 +379,7 @@ def cmd_experiment(args) -> int:
         '2': (experiments.table2, _print_table2, {'repeats': args.repeats or 20}),
         'fig5': (experiments.figure5, _print_figure5, {'repeats': args.repeats or 30}),
         '6': (experiments.table6, _print_table6, {}),
+        'residual': (_residual_value, _print_residual_value, {}),
     }
     results = {}
     for table in wanted:

@@ -101,3 +101,18 @@ def test_iii_trajectory_and_the_solver_reach_their_targets():
     assert np.max(np.linalg.norm(kinematics.position(commands) - targets, axis=1)) < 1e-4
     with pytest.raises(CalibrationError, match='not reached within the joint limits'):
         solve_trajectory(kinematics.position, [[30.0, 0.0, 0.0]], start, JOINT_LIMITS)
+
+
+def test_the_residual_stage_never_makes_lm_worse_on_unseen_poses():
+    from pathlib import Path
+    from calib_ros.core.twin import TwinConfig
+    data = Path(experiments.__file__).resolve().parents[1] / 'data'
+    result = experiments.residual_value(
+        {'default': TwinConfig(),
+         'non-geometric': TwinConfig.from_yaml(data / 'twin_nongeometric.yaml')},
+        seeds=(1,), methods=('lm', 'lm-relm'))
+    rows = {row['twin']: row for row in result['rows']}
+    for row in rows.values():
+        assert row['lm-relm'] <= row['lm']
+    # The non-geometric errors are real: LM alone does worse on that twin, same seed.
+    assert rows['non-geometric']['lm'] > rows['default']['lm']

@@ -128,3 +128,22 @@ def test_yaml_with_unknown_key_is_refused(tmp_path):
     path.write_text('seed: 1\nmast_weight: 2000\n', encoding='utf-8')
     with pytest.raises(ConfigError, match=r"unknown keys \['mast_weight'\]"):
         TwinConfig.from_yaml(path)
+
+
+def test_non_geometric_errors_invert_and_move_the_mast_end():
+    from pathlib import Path
+    data = Path(__file__).resolve().parents[1] / 'calib_ros' / 'data'
+    config = TwinConfig.from_yaml(data / 'twin_nongeometric.yaml')
+    assert config.extension_periodic_error == (0.004, 0.25)
+    twin, plain = RoofBolterTwin(config), RoofBolterTwin(TwinConfig())
+    actual = plain.plan_poses(20, np.random.default_rng(0))
+    # The periodic sensor error is inverted exactly (before quantization).
+    unquantized = RoofBolterTwin(TwinConfig.from_mapping(
+        {**vars(config), 'sensor_resolution': (0.0,) * 6}))
+    np.testing.assert_allclose(
+        unquantized.actual_from_readings(unquantized.read_sensors(actual)), actual, atol=1e-12)
+    readings_shift = twin.read_sensors(actual)[:, 2] - plain.read_sensors(actual)[:, 2]
+    assert 0.001 < np.max(np.abs(readings_shift)) <= 0.0041
+    # Boom torsion moves the mast end by millimetres.
+    moved = np.linalg.norm(twin.mast_end(actual) - plain.mast_end(actual), axis=1)
+    assert 0.5e-3 < np.max(moved) < 0.05

@@ -262,3 +262,25 @@ def table6(config: TwinConfig = None, methods=('elga-relm', 'lm-relm')) -> dict:
         truth = twin.mast_end(twin.actual_from_readings(commands), approach)
         rows[name] = error_metrics((truth - targets) * MM)
     return {'n_targets': len(targets), 'seed': config.seed, 'units': 'mm', 'rows': rows}
+
+
+def residual_value(configs: dict, seeds=(0, 1, 2), methods=('lm', 'lm-relm', 'elga-relm')):
+    """
+    Whether the residual stage helps: test RMSE total (mm) per twin, seed and method.
+
+    ``configs`` maps a label to a TwinConfig; every run holds out whole poses.
+    """
+    rows = []
+    for label, config in configs.items():
+        for seed in seeds:
+            seeded = TwinConfig.from_mapping({**vars(config), 'seed': seed, 'split': 'pose'})
+            twin, experiment = _experiment(seeded, 'pose')
+            train, test = experiment.train, experiment.test
+            row = {'twin': label, 'seed': seed,
+                   'floor': error_metrics(error_floor(test) * MM)['rmse_total']}
+            for name in methods:
+                model = make_method(name, seed=seed).fit(train.readings, train.measured)
+                row[name] = error_metrics((test.measured - model.predict(test.readings))
+                                          * MM)['rmse_total']
+            rows.append(row)
+    return {'methods': list(methods), 'rows': rows, 'units': 'mm', 'split': 'pose'}

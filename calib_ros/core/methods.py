@@ -40,7 +40,7 @@ from calib_ros.core.metrics import evaluation
 from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 import numpy as np
-from sklearn.model_selection import GroupKFold, KFold
+from sklearn.model_selection import GroupKFold
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
 PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
@@ -302,8 +302,8 @@ class LMCalibration:
     kinematics : RoofBolterKinematics, optional
     residual : bool
         Consider a RELM residual stage: chosen and tuned by ``cv_folds``-fold cross-validation
-        on the training set among :data:`RESIDUAL_GRID` and *none*; kept only if it beats
-        the geometric model in CV.
+        over whole poses of the training set among :data:`RESIDUAL_GRID` and *none*; kept
+        only if it beats the geometric model in CV.
     start : {'design', 'elga'}
         Start LM from the design values, or from ELGA's answer (``elga-lm-relm``).
     identified : sequence of str
@@ -373,8 +373,13 @@ class LMCalibration:
         return geometric if inputs == 'position' else np.hstack([geometric, joints])
 
     def _choose_residual(self, joints, geometric, residual):
-        folds = list(KFold(self.cv_folds, shuffle=True,
-                           random_state=self.seed % 2 ** 32).split(joints))
+        # Folds of whole poses: repeated visits of a pose in both the training and the
+        # validation part would reward a residual model for learning that pose's errors.
+        groups = group_poses(joints)
+        n_splits = min(self.cv_folds, len(np.unique(groups)))
+        if n_splits < 2:
+            return
+        folds = list(GroupKFold(n_splits).split(joints, groups=groups))
 
         def cv_rmse(make):
             errors = []

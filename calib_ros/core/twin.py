@@ -87,6 +87,11 @@ class TwinConfig:
     sensor_resolution: tuple = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
     # Full clearance of each joint (rad; the prismatic entry is ignored).
     backlash: tuple = (0.0015, 0.0010, 0.0, 0.0015, 0.0015, 0.0010)
+    # Non-geometric errors no kinematic model absorbs (0 by default): a periodic error of the
+    # extension sensor (amplitude m, period m of stroke), and torsion of the boom about its
+    # axis under the mast's weight (rad per N m).
+    extension_periodic_error: tuple = (0.0, 0.2)
+    boom_torsion_compliance: float = 0.0
     tracker_noise_std: float = 5.0e-5
     # Acquisition protocol (paper, section 5.1).
     n_poses: int = 80
@@ -106,6 +111,10 @@ class TwinConfig:
         """Raise :class:`ConfigError` naming the first invalid field."""
         if self.geometry not in ('paper', 'random'):
             raise ConfigError(f"geometry: expected 'paper' or 'random', got {self.geometry!r}")
+        amplitude, period = (float(v) for v in self.extension_periodic_error)
+        if not period > 0 or amplitude < 0 or self.boom_torsion_compliance < 0:
+            raise ConfigError('extension_periodic_error: [amplitude >= 0, period > 0] and '
+                              'boom_torsion_compliance >= 0 required')
         if self.split not in ('sample', 'pose'):
             raise ConfigError(f"split: expected 'sample' or 'pose', got {self.split!r}")
         if self.true_parameters and np.shape(self.true_parameters) != (len(PARAMETER_NAMES),):
@@ -207,6 +216,15 @@ class Experiment:
     all_samples: Acquisition = field(repr=False, default=None)
 
 
+def _rot_x(angle) -> np.ndarray:
+    """Return rotations (N, 3, 3) about x by ``angle`` (N,) rad."""
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros(np.shape(angle) + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 1, 1], out[..., 1, 2], out[..., 2, 1], out[..., 2, 2] = c, -s, s, c
+    return out
+
+
 class RoofBolterTwin:
     """A "true" roof bolter, its joint sensors and a laser tracker."""
 
@@ -228,15 +246,27 @@ class RoofBolterTwin:
         self._half_backlash = 0.5 * np.asarray(self.config.backlash, dtype=float) * _REVOLUTE
 
     # -- sensors -------------------------------------------------------------------------------
+    def _periodic(self, extension):
+        amplitude, period = self.config.extension_periodic_error
+        return amplitude * np.sin(2.0 * np.pi * extension / period)
+
     def read_sensors(self, actual) -> np.ndarray:
         """Joint sensor readings for the actuators' actual positions (quantized)."""
-        reading = self._scale * np.asarray(actual, dtype=float) + self._offset
+        actual = np.asarray(actual, dtype=float)
+        reading = self._scale * actual + self._offset
+        reading[..., 2] += self._periodic(actual[..., 2])
         quantized = np.round(reading / np.where(self._resolution > 0, self._resolution, 1.0))
         return np.where(self._resolution > 0, quantized * self._resolution, reading)
 
     def actual_from_readings(self, readings) -> np.ndarray:
-        """Invert :meth:`read_sensors`."""
-        return (np.asarray(readings, dtype=float) - self._offset) / self._scale
+        """Invert :meth:`read_sensors` (the periodic error by fixed-point iteration)."""
+        readings = np.asarray(readings, dtype=float)
+        actual = (readings - self._offset) / self._scale
+        if self.config.extension_periodic_error[0]:
+            linear = actual[..., 2].copy()
+            for _ in range(50):   # a contraction: 2 pi amplitude / period << scale
+                actual[..., 2] = linear - self._periodic(actual[..., 2]) / self._scale[2]
+        return actual
 
     # -- mechanics -----------------------------------------------------------------------------
     def mast_end(self, actual, approach=None) -> np.ndarray:
@@ -265,7 +295,18 @@ class RoofBolterTwin:
         boom = links[2]
         boom[:, :3, :3] = rot_z(tilt) @ boom[:, :3, :3]
         boom[:, 1, 3] += droop
+        if self.config.boom_torsion_compliance:
+            twist = self.config.boom_torsion_compliance * self._boom_torque(links)
+            boom[:, :3, :3] = boom[:, :3, :3] @ _rot_x(twist)
         return cumulative_transforms(links)[-1]
+
+    def _boom_torque(self, links):
+        """Return the mast weight's torque (N m) about the boom's own axis at its tip."""
+        frames = cumulative_transforms(links)
+        origin = frames[:, :, :3, 3]
+        mast_com = 0.5 * (origin[4] + origin[6])
+        moment = np.cross(mast_com - origin[2], self.config.mast_mass * GRAVITY)
+        return np.einsum('ni,ni->n', frames[2][:, :3, 0], moment)
 
     def _gravity_loads(self, links):
         """Compute gravity torques about the lift, mast-pitch and mast-roll axes; boom bending."""

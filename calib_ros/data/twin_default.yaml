@@ -26,6 +26,9 @@ sensor_resolution: [1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4, 1.0e-4]  # rad, m; 0
 
 # --- unpredictable from the readings: the irreducible floor (with the quantization) ----------
 backlash: [0.0015, 0.0010, 0.0, 0.0015, 0.0015, 0.0010]  # rad, full clearance (extension ignored)
+# Non-geometric errors that no kinematic model absorbs (off here; see twin_nongeometric.yaml):
+extension_periodic_error: [0.0, 0.2]  # m amplitude, m period: a periodic extension-sensor error
+boom_torsion_compliance: 0.0  # rad per N m of the mast's weight about the boom axis
 tracker_noise_std: 5.0e-5    # m per axis (a +-0.1 mm class laser tracker)
 
 # --- acquisition protocol (paper, section 5.1) ------------------------------------------------
