@@ -327,3 +327,25 @@ def test_a_target_point_gets_the_compensated_joint_command(graph, tmp_path):
                                atol=1e-4)
     assert graph.spin_until(
         lambda: io.diagnostics().get('rejected/calibrator/target:unreachable') == '1', 10.0)
+
+
+def test_corrected_poses_carry_their_predicted_covariance(graph, tmp_path):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    twin = _preload(tmp_path / 'data')
+    node = _calibrator(graph, tmp_path)
+    assert all(r.successful for r in node.set_parameters([Parameter('method', value='lm-relm')]))
+    received = []
+    graph.helper.create_subscription(PoseWithCovarianceStamped, 'calibrator/corrected_pose_cov',
+                                     received.append, qos.SENSOR_INPUT)
+    io = _Io(graph)
+    assert io.matched()
+    assert graph.call(io.recalibrate, Trigger.Request()).success
+    reading = twin.acquire().readings[0]
+    io.joints.publish(array_to_joint_state(5 * NS, reading, JOINT_NAMES))
+    assert graph.spin_until(lambda: received, 5.0)
+    covariance = np.asarray(received[0].pose.covariance).reshape(6, 6)
+    position = covariance[:3, :3]
+    # A few millimetres, symmetric, positive definite; orientation marked not estimated.
+    assert np.allclose(position, position.T) and np.all(np.linalg.eigvalsh(position) > 0)
+    assert 1e-3 < np.sqrt(np.trace(position) / 3) < 1e-2
+    assert covariance[3, 3] == 1e6 and received[0].header.stamp.sec == 5

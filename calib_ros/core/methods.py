@@ -441,6 +441,25 @@ class LMCalibration:
         excess = np.maximum(self.input_low_ - features, features - self.input_high_) / span
         return np.clip(1.0 - np.max(np.maximum(excess, 0.0), axis=1) / FADE_FRACTION, 0, 1)
 
+    def position_covariance(self, joints) -> np.ndarray:
+        """
+        Return the predicted covariance (N, 3, 3) m^2 of the calibrated positions.
+
+        The identified parameters' covariance carried through the Jacobian, plus the error no
+        parameter explains: the residual stage's cross-validated RMSE on unseen poses (or
+        LM's training RMSE without one), split evenly over the axes.
+        """
+        joints = check_joints(joints, self.kinematics.n_joints)
+        result = self.result_
+        free = [EXTENDED_NAMES.index(name) for name in result['identified']]
+        std = np.asarray(result['std'])
+        covariance = np.asarray(result['correlation']) * np.outer(std, std)
+        jacobian = self.model_.jacobian(joints, self.theta_)[:, :, free]
+        chosen = min(self.residual_cv_, key=lambda row: row['cv_rmse'], default=None)
+        unexplained = chosen['cv_rmse'] if chosen else result['rmse']
+        return (jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
+                + np.eye(3) * unexplained ** 2 / 3.0)
+
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated positions (N, 3): identified model plus faded residual."""
         joints = check_joints(joints, self.kinematics.n_joints)

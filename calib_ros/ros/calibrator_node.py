@@ -56,12 +56,15 @@ from calib_ros.ros.conversions import (
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+#: The orientation variance (rad^2) of corrected poses: not estimated (positions only).
+ORIENTATION_UNKNOWN = 1e6
 #: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
 PR_SET_PDEATHSIG = 1
 PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
@@ -147,6 +150,7 @@ class CalibratorNode(Node):
                                            self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._model_document = None
+        self._position_variance = np.zeros(3)
         self._solver = _solver_pool()
         self._load_model()
         self.get_logger().info(f'data_dir {data_dir}: {len(self._session.store)} samples '
@@ -154,6 +158,8 @@ class CalibratorNode(Node):
 
         self._corrected_pub = self.create_publisher(PoseStamped, 'calibrator/corrected_pose',
                                                     qos.POSE_OUTPUT)
+        self._corrected_cov_pub = self.create_publisher(
+            PoseWithCovarianceStamped, 'calibrator/corrected_pose_cov', qos.POSE_OUTPUT)
         self._nominal_pub = self.create_publisher(PoseStamped, 'calibrator/nominal_pose',
                                                   qos.POSE_OUTPUT)
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
@@ -219,6 +225,8 @@ class CalibratorNode(Node):
                 continue
             model_id = model_id_of(document)
             self._model, self._model_id, self._model_document = model, model_id, document
+            # Until a recalibration reports held-out errors, the training errors stand in.
+            self._position_variance = _variance_of(document.get('training'))
             self._model_loaded_at = time.monotonic()
             self.get_logger().info(f'loaded model {model_id} from {path}')
             return
@@ -289,8 +297,28 @@ class CalibratorNode(Node):
         model = self._model
         if model is not None:
             corrected = model.predict(joints[None])[0]
-            self._corrected_pub.publish(pose_stamped(stamp_ns, corrected, rotation,
-                                                     self._frame_id))
+            pose = pose_stamped(stamp_ns, corrected, rotation, self._frame_id)
+            self._corrected_pub.publish(pose)
+            self._corrected_cov_pub.publish(self._with_covariance(pose, model, joints))
+
+    def _with_covariance(self, pose, model, joints) -> PoseWithCovarianceStamped:
+        """
+        Return ``pose`` with its predicted position covariance (row-major 6x6, m^2 and rad^2).
+
+        Least-squares models carry their parameter covariance through the Jacobian; others
+        give the per-axis RMSE of their report. Orientation is the nominal model's and is not
+        estimated: a variance of ORIENTATION_UNKNOWN says so.
+        """
+        covariance = np.zeros((6, 6))
+        if hasattr(model, 'position_covariance'):
+            covariance[:3, :3] = model.position_covariance(joints[None])[0]
+        else:
+            covariance[:3, :3] = np.diag(self._position_variance)
+        covariance[3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
+        msg = PoseWithCovarianceStamped(header=pose.header)
+        msg.pose.pose = pose.pose
+        msg.pose.covariance = covariance.reshape(-1).tolist()
+        return msg
 
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
@@ -339,6 +367,7 @@ class CalibratorNode(Node):
             self.get_logger().error(response.message)
             return response
         self._model, self._model_id, self._model_document = model, model_id, document
+        self._position_variance = _variance_of(report)
         self._model_loaded_at = time.monotonic()
         report = {**report, 'solve_s': time.monotonic() - started}
         text = json.dumps(report)
@@ -375,6 +404,15 @@ class CalibratorNode(Node):
         self.solver_node.destroy_node()
         self._session.close()
         return super().destroy_node()
+
+
+def _variance_of(report) -> np.ndarray:
+    """Return per-axis variances (3,) m^2 from a report's ``after.rmse`` (mm); else zeros."""
+    try:
+        rmse = np.asarray(report['after']['rmse'], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        return np.zeros(3)
+    return (rmse / 1000.0) ** 2 if rmse.shape == (3,) else np.zeros(3)
 
 
 def _solver_pool() -> ProcessPoolExecutor:
