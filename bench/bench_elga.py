@@ -26,6 +26,7 @@ import argparse
 import random
 
 from calib_ros.core.elga import minimize_elga, PAPER_BIT_WIDTHS
+from calib_ros.core.methods import make_method
 from common import median_seconds, paper_problem
 from deap import algorithms, base, creator, tools
 import numpy as np
@@ -75,6 +76,8 @@ def deap_ga(objective, pop_size, generations, seed):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=20)
+    parser.add_argument('--no-auto', action='store_true',
+                        help='leave out the auto fit (about 45 s: its CV fits every method)')
     args = parser.parse_args()
     _, _, objective = paper_problem()
     print(f'ELGA benchmark: {objective.n_samples} training samples, median of {args.repeats} runs')
@@ -102,6 +105,17 @@ def main():
     print(f'  DEAP / ours (30 x 50): {ratio:.1f}x  target >= 5x: '
           f'{"met" if ratio >= 5 else "MISSED"}')
     print(f'  paper MATLAB 30 x 50: 114 s -> {114.0 / ours_30:,.0f}x faster here')
+    # The other identification methods on the same training samples, against ELGA.
+    _, experiment, _ = paper_problem()
+    train = experiment.train
+    with threadpool_limits(1):
+        fits = {name: median_seconds(lambda name=name: make_method(name, seed=0).fit(
+                    train.readings, train.measured), repeats)
+                for name, repeats in (('elga', args.repeats), ('lm', args.repeats),
+                                      ('lm-relm', max(3, args.repeats // 4)),
+                                      *([] if args.no_auto else [('auto', 1)]))}
+    for name, seconds in fits.items():
+        print(f'  fit {name:34s} {seconds * 1e3:9.2f} ms  ({seconds / fits["elga"]:.2f}x ELGA)')
 
 
 if __name__ == '__main__':

@@ -107,11 +107,12 @@ def _method_settings(args) -> dict:
         return {'seed': args.seed, 'degree': args.degree, 'inputs': args.regression_inputs,
                 'features': args.features, 'identify_constant': not args.paper_stages,
                 'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
-    if args.estimate_base or args.estimate_tool:
-        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method; '
-                            f'{args.method} works in the base frame')
     if args.method == 'auto':
-        return {'seed': args.seed}
+        return {'seed': args.seed, 'estimate_base': args.estimate_base,
+                'estimate_tool': args.estimate_tool}
+    if args.estimate_base or args.estimate_tool:
+        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method or '
+                            f'auto; {args.method} works in the base frame')
     if args.method in ('lm', 'lm-relm', 'elga-lm-relm'):
         return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss}
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
@@ -426,6 +427,18 @@ def cmd_compensate(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from calib_ros.report import write_report
+    robot, arm = _robot(args)
+    model = load_model(args.model, robot)
+    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
+    path = write_report(model, dataset, args.out,
+                        title=f'Calibration report: {Path(args.model).name} on '
+                              f'{Path(args.data).name}')
+    print(f'wrote {path} (open it in a browser)')
+    return 0
+
+
 def cmd_plan_poses(args) -> int:
     robot, arm = _robot(args)
     ranges = TwinConfig().workspace if robot is None else arm.joint_limits * 0.9
@@ -600,6 +613,13 @@ def build_parser() -> argparse.ArgumentParser:
                             help='runs per configuration (default: as the paper, 5 for Table 5)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.set_defaults(run=cmd_experiment)
+    report = commands.add_parser('report', help='an HTML report with plots of a model on data')
+    report.add_argument('--model', required=True)
+    report.add_argument('--data', required=True, help='CSV of held-out samples')
+    report.add_argument('--out', required=True, help='directory for index.html and the PNGs')
+    robot_option(report)
+    report.set_defaults(run=cmd_report)
+
     plan = commands.add_parser('plan-poses', help='D-optimal poses to measure')
     plan.add_argument('--n', type=int, default=80, help='poses to plan (default 80)')
     plan.add_argument('--out', required=True, help='CSV of poses (header: the joint names)')

@@ -166,7 +166,7 @@ def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path,
     assert 'needs an adjoint-* method' in capsys.readouterr().err
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'elga', '--estimate-base']) == 2
-    assert '--estimate-base and --estimate-tool need an adjoint-* method' in \
+    assert '--estimate-base and --estimate-tool need an adjoint-* method or auto' in \
         capsys.readouterr().err
 
 

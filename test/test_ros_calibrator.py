@@ -15,6 +15,7 @@
 """The calibrator node in-process: pairing, storage, services, diagnostics, parameters."""
 
 import json
+from pathlib import Path
 import time
 
 from calib_ros.core.kinematics import JOINT_NAMES
@@ -295,6 +296,11 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     assert second.success, second.message
     report = json.loads(second.message)
     assert report['method'] == 'adjoint-ridge' and report['better_than_incumbent']
+    # Every recalibration leaves its HTML report with the figures in data_dir/reports.
+    page = Path(report['report_html'])
+    assert page.parent == tmp_path / 'data' / 'reports' / report['model_id']
+    assert 'Errors (Table 4)' in page.read_text(encoding='utf-8')
+    assert (page.parent / 'distance_histograms.png').stat().st_size > 10_000
     assert report['after']['rmse_total'] < report['incumbent_after']['rmse_total']
     assert node._model_id == report['model_id'] and node._model.method == 'adjoint-ridge'
     document = json.loads((tmp_path / 'data' / 'model.json').read_text(encoding='utf-8'))

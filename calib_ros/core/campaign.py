@@ -21,6 +21,7 @@ the stored samples; it imports no ROS.
 
 from dataclasses import dataclass
 import hashlib
+from pathlib import Path
 
 from calib_ros.core.dataset import Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
@@ -44,12 +45,13 @@ def split_by_pose(labels, test_fraction: float, seed) -> tuple:
 
 @dataclass
 class Recalibration:
-    """A fitted model, its model-file document and the held-out report."""
+    """A fitted model, its model-file document, the held-out report and samples."""
 
     model: object
     document: dict
     report: dict
     model_id: str
+    test: Dataset
 
 
 def model_id_of(document: dict) -> str:
@@ -91,19 +93,28 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
         report['incumbent_after'] = incumbent_after
         report['better_than_incumbent'] = bool(
             held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])
-    return Recalibration(model, document, report, model_id)
+    return Recalibration(model, document, report, model_id, test)
 
 
-def recalibrate_detached(stamps, joints, positions, incumbent_document=None, **kwargs) -> tuple:
+def recalibrate_detached(stamps, joints, positions, incumbent_document=None, report_dir=None,
+                         **kwargs) -> tuple:
     """
     Run :func:`recalibrate` on plain arrays; return (document, report, model_id).
 
     For a worker process: the arguments and the result are plain data, the incumbent comes
     as its model document, and the caller rebuilds the model from the returned document, so
-    nothing but JSON-like values crosses the process boundary.
+    nothing but JSON-like values crosses the process boundary. With ``report_dir``, the HTML
+    report of the new model on the held-out samples is written to ``report_dir/<model_id>``
+    and its path is in the report (``report_html``).
     """
     incumbent = None if incumbent_document is None else model_from_document(incumbent_document)
     # Small matrices: BLAS threads would only contend for the cores.
     with threadpool_limits(limits=1, user_api='blas'):
         result = recalibrate(Dataset(stamps, joints, positions), incumbent=incumbent, **kwargs)
-    return result.document, result.report, result.model_id
+    report = result.report
+    if report_dir is not None:
+        from calib_ros.report import write_report   # matplotlib: only where a page is wanted
+        page = write_report(result.model, result.test, Path(report_dir) / result.model_id,
+                            title=f'Recalibration {result.model_id}: held-out poses')
+        report = {**report, 'report_html': str(page)}
+    return result.document, report, result.model_id

@@ -602,8 +602,11 @@ class AutoCalibration:
     """
 
     def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5, pose_tolerance=0.02,
-                 seed=None):
+                 estimate_base=False, estimate_tool=False, seed=None):
         self.robot = robot
+        # Measurements in the tracker's frame: only the methods that fit the frame apply.
+        self.estimate = {'estimate_base': bool(estimate_base),
+                         'estimate_tool': bool(estimate_tool)}
         self.candidates = tuple(candidates)
         self.cv_folds = int(cv_folds)
         self.pose_tolerance = float(pose_tolerance)
@@ -612,9 +615,14 @@ class AutoCalibration:
         if unknown or not self.candidates:
             raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
 
+    def _settings(self, name) -> dict:
+        return self.estimate if name.startswith('adjoint-') else {}
+
     def _applicable(self):
         names = []
         for name in self.candidates:
+            if any(self.estimate.values()) and not name.startswith('adjoint-'):
+                continue
             try:
                 METHODS[name](self.robot)
             except ConfigError:
@@ -648,7 +656,7 @@ class AutoCalibration:
             errors = []
             try:
                 for train, test in folds:
-                    model = METHODS[name](self.robot, seed=self.seed)
+                    model = METHODS[name](self.robot, seed=self.seed, **self._settings(name))
                     model.fit(joints[train], measured[train])
                     errors.append(model.predict(joints[test]) - measured[test])
             except CalibrationError as err:
@@ -662,7 +670,8 @@ class AutoCalibration:
             raise CalibrationError(f'auto: no candidate could be fitted: {self.ranking_}')
         self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0))
         best = self.ranking_[0]['method']
-        self.chosen_ = METHODS[best](self.robot, seed=self.seed).fit(joints, measured)
+        self.chosen_ = METHODS[best](self.robot, seed=self.seed, **self._settings(best)).fit(
+            joints, measured)
         return self
 
     def predict(self, joints) -> np.ndarray:

@@ -342,7 +342,8 @@ class CalibratorNode(Node):
             # whole solve and stall the sensor callbacks (a 130 ms gap in corrected_pose).
             document, report, model_id = self._solver.submit(
                 recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
-                incumbent_document=self._model_document, method=get('method').value,
+                incumbent_document=self._model_document,
+                report_dir=str(self._model_path.parent / 'reports'), method=get('method').value,
                 settings=self._method_settings(), test_fraction=get('test_fraction').value,
                 seed=get('seed').value, min_samples=get('min_samples').value,
                 pose_tolerance=get('pose_tolerance').value).result()

@@ -1,0 +1,74 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The HTML report: every section and figure, for the methods that have them."""
+
+from html.parser import HTMLParser
+
+from calib_ros.cli import main
+import pytest
+
+
+class _Page(HTMLParser):
+    """Collects the images, the h2 headings and the text of a page."""
+
+    def __init__(self):
+        super().__init__()
+        self.images, self.headings, self.text, self._tag = [], [], [], None
+
+    def handle_starttag(self, tag, attrs):
+        self._tag = tag
+        if tag == 'img':
+            self.images.append(dict(attrs)['src'])
+
+    def handle_endtag(self, tag):
+        self._tag = None
+
+    def handle_data(self, data):
+        if self._tag == 'h2':
+            self.headings.append(data.strip())
+        self.text.append(data)
+
+
+@pytest.fixture(scope='module')
+def simulated(tmp_path_factory):
+    out = tmp_path_factory.mktemp('sim')
+    assert main(['simulate', '--out', str(out), '--split', 'pose']) == 0
+    return out
+
+
+@pytest.mark.parametrize('method, figures', [
+    ('elga-relm', {'axis_errors.png', 'distance_histograms.png', 'residual_vectors.png',
+                   'convergence.png'}),
+    ('lm-relm', {'axis_errors.png', 'distance_histograms.png', 'residual_vectors.png'}),
+])
+def test_report_page_has_its_sections_and_figures(simulated, tmp_path, method, figures, capsys):
+    model = tmp_path / 'model.json'
+    assert main(['calibrate', '--data', str(simulated / 'train.csv'), '--out', str(model),
+                 '--method', method, '--seed', '0']) == 0
+    out = tmp_path / 'report'
+    assert main(['report', '--model', str(model), '--data', str(simulated / 'test.csv'),
+                 '--out', str(out)]) == 0
+    page = _Page()
+    page.feed((out / 'index.html').read_text(encoding='utf-8'))
+    assert page.headings == ['Errors (Table 4)', 'Figures', 'Parameters', 'Identifiability',
+                             'Outliers']
+    assert set(page.images) == figures
+    for name in figures:
+        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = ' '.join(page.text)
+    if method == 'lm-relm':
+        assert 'cannot be told apart' in text and 'held' in text
+    else:
+        assert 'No identifiability warnings.' in text
