@@ -129,13 +129,19 @@ def _robot(args) -> tuple:
     return (None if args.robot == 'roof_bolter' else arm), arm
 
 
+def _outlier_rows(model) -> np.ndarray:
+    """Return the training rows a least-squares fit flagged (none for other methods)."""
+    chosen = getattr(model, 'chosen_', model)
+    return np.asarray(getattr(chosen, 'outliers_', ()), dtype=int)
+
+
 def _summary_of(model) -> str:
     lines = []
     if hasattr(model, 'ranking_'):
         lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
             f'{row["method"]} {row["cv_rmse"] * MM:.2f}' if row['cv_rmse'] is not None
             else f'{row["method"]} failed' for row in model.ranking_)
-            + f'; chosen {model.method}')
+            + f'; chosen {model.chosen_label_}')
         model = model.chosen_
     if hasattr(model, 'theta_'):
         state = model.to_dict()
@@ -145,9 +151,6 @@ def _summary_of(model) -> str:
                      + ', '.join(f'{name} ±{std[name]:.2f}' for name in fitted) + ' (mm or '
                      'mrad, 1 sigma)')
         lines.extend(f'warning: {text}' for text in state['identifiability']['warnings'])
-        if len(model.outliers_):
-            lines.append(f'{len(model.outliers_)} training samples flagged as outliers: rows '
-                         f'{model.outliers_.tolist()}')
         lines.append('residual stage: ' + ('none (no RELM beat the geometric model in CV)'
                                            if model.relm_ is None else
                                            f'RELM {model.relm_.n_hidden} nodes, λ '
@@ -177,6 +180,15 @@ def cmd_calibrate(args) -> int:
     model = make_method(args.method, robot, **_method_settings(args))
     dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
     model.fit(dataset.joints, dataset.positions)
+    outliers = _outlier_rows(model)
+    if outliers.size:
+        print(f'{outliers.size} training samples beyond the robust threshold, at stamps '
+              + ', '.join(f'{stamp:.3f}' for stamp in dataset.stamps[outliers]) + ' s')
+        if args.exclude_outliers:
+            dataset = dataset.subset(np.setdiff1d(np.arange(len(dataset)), outliers))
+            model = make_method(args.method, robot, **_method_settings(args))
+            model.fit(dataset.joints, dataset.positions)
+            print(f'refitted on the other {len(dataset)} samples')
     training = evaluate_model(model, dataset)
     save_model(model_document(model, dataset, training), args.out)
     print(f'{args.method} for {arm.name}: {len(dataset)} training samples, seed {model.seed} '
@@ -218,8 +230,9 @@ def _print_table4(result):
         _metric_row('After ELGA-RELM (mm)', rows['elga-relm']),
         ['After ELGA-RELM (%)', *result['reduction_pct']['rmse'], *result['reduction_pct']['mae'],
          *result['reduction_pct']['maxe'], ''],
-        *(_metric_row(f'Method B, {name} (mm)', rows[name])
-          for name in rows if name.startswith('adjoint-')),
+        *(_metric_row(f'{"Method B, " if name.startswith("adjoint-") else ""}{name} (mm)',
+                      rows[name])
+          for name in rows if name.startswith(('adjoint-', 'lm', 'auto'))),
         _metric_row('Twin floor (mm)', rows['floor'])]))
     ratio = np.asarray(rows['elga-relm']['rmse']) / np.asarray(rows['floor']['rmse'])
     print('ELGA-RELM test RMSE / irreducible floor per axis: '
@@ -373,7 +386,7 @@ def cmd_experiment(args) -> int:
         return 0
     config = _twin_config(args)
     runners = {
-        '4': (experiments.table4, _print_table4, {}),
+        '4': (experiments.table4, _print_table4, {'auto': True}),
         '5': (experiments.table5, _print_table5, {'repeats': args.repeats or 5}),
         '3': (experiments.table3, _print_table3, {'repeats': args.repeats or 30}),
         '7': (experiments.figure7, _print_figure7, {'repeats': args.repeats or 20}),
@@ -557,6 +570,8 @@ def build_parser() -> argparse.ArgumentParser:
                              help='lm*: least_squares solver (trf with bounds)')
         command.add_argument('--loss', default='linear', choices=LOSSES,
                              help='lm*: robust loss (not linear: the trf solver)')
+        command.add_argument('--exclude-outliers', action='store_true',
+                             help='lm*, auto: refit without the samples a first fit flags')
         command.add_argument('--estimate-base', action='store_true',
                              help='adjoint-*: also fit the base-from-tracker transform')
         command.add_argument('--estimate-tool', action='store_true',

@@ -23,7 +23,7 @@ def test_table4_reports_every_row_and_reads_against_the_floor():
     result = experiments.table4()
     rows = result['rows']
     methods_b = ['adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet']
-    assert set(rows) == {'before', 'elga', 'elga-relm', 'floor', *methods_b}
+    assert set(rows) == {'before', 'elga', 'elga-relm', 'floor', 'lm', 'lm-relm', *methods_b}
     totals = [rows[k]['rmse_total'] for k in ('before', 'elga', 'elga-relm', 'floor')]
     assert totals == sorted(totals, reverse=True), totals
     assert min(result['reduction_pct']['rmse']) >= 78.0

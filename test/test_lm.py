@@ -155,3 +155,22 @@ def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
 def test_auto_on_another_arm_leaves_out_the_roof_bolter_methods():
     auto = AutoCalibration(iiwa7_arm(), candidates=('lm', 'elga-relm', 'adjoint-ridge'))
     assert auto._applicable() == ['adjoint-ridge']
+
+
+def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path, capsys):
+    from calib_ros.cli import main
+    from calib_ros.core.dataset import read_csv
+    assert main(['simulate', '--out', str(tmp_path), '--split', 'pose']) == 0
+    train = read_csv(tmp_path / 'train.csv')
+    positions = train.positions.copy()
+    positions[[7, 70]] += [0.0, 0.04, 0.0]
+    Dataset(train.stamps, train.joints, positions).to_csv(tmp_path / 'bad.csv')
+    capsys.readouterr()
+    assert main(['calibrate', '--data', str(tmp_path / 'bad.csv'), '--out',
+                 str(tmp_path / 'm.json'), '--method', 'lm', '--loss', 'soft_l1',
+                 '--exclude-outliers', '--seed', '0']) == 0
+    out = capsys.readouterr().out
+    assert f'{train.stamps[7]:.3f}' in out and f'{train.stamps[70]:.3f}' in out
+    assert 'refitted on the other' in out
+    document = json.loads((tmp_path / 'm.json').read_text(encoding='utf-8'))
+    assert document['data']['n'] < 300

@@ -41,8 +41,12 @@ def _experiment(config: TwinConfig, split=None):
     return twin, twin.experiment(split=split)
 
 
-def table4(config: TwinConfig = None, split=None, **method_settings) -> dict:
-    """Table 4: test errors before, after ELGA, ELGA-RELM and Method B; and the floor."""
+def table4(config: TwinConfig = None, split=None, auto=False, **method_settings) -> dict:
+    """
+    Table 4: test errors before, after ELGA, ELGA-RELM, least squares and Method B; the floor.
+
+    ``auto`` adds the row of ``--method auto`` (it cross-validates every method: a minute).
+    """
     config = config or TwinConfig()
     twin, experiment = _experiment(config, split)
     train, test = experiment.train, experiment.test
@@ -60,6 +64,10 @@ def table4(config: TwinConfig = None, split=None, **method_settings) -> dict:
                                      seed=config.seed).fit(train.readings, train.measured)
         rows[f'adjoint-{regression}'] = error_metrics(
             (test.measured - adjoint.predict(test.readings)) * MM)
+    for name in ('lm', 'lm-relm', *(('auto',) if auto else ())):
+        other = make_method(name, seed=config.seed).fit(train.readings, train.measured)
+        rows[name if name != 'auto' else f'auto ({other.chosen_label_})'] = error_metrics(
+            (test.measured - other.predict(test.readings)) * MM)
     rows['floor'] = error_metrics(error_floor(test) * MM)
     reduction = {key: (100.0 * (1 - np.asarray(rows['elga-relm'][key])
                                 / np.asarray(rows['before'][key]))).tolist()

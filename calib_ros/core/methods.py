@@ -586,9 +586,20 @@ METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
                   'adjoint-elasticnet': AdjointCalibration}
 
 
-#: The methods ``auto`` compares, in this order (ties go to the earlier, simpler one).
+#: The methods ``auto`` compares, in this order (ties go to the earlier, simpler one); a
+#: name with settings after a colon is that method so configured.
 AUTO_CANDIDATES = ('lm', 'lm-relm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge',
-                   'adjoint-lasso', 'adjoint-elasticnet')
+                   'adjoint-ridge:degree=3', 'adjoint-lasso', 'adjoint-elasticnet')
+
+
+def _candidate(label) -> tuple:
+    """Split an auto candidate label into (method name, settings)."""
+    name, _, options = label.partition(':')
+    settings = {}
+    for option in filter(None, options.split(',')):
+        key, _, value = option.partition('=')
+        settings[key] = int(value) if value.isdigit() else value
+    return name, settings
 
 
 class AutoCalibration:
@@ -611,24 +622,28 @@ class AutoCalibration:
         self.cv_folds = int(cv_folds)
         self.pose_tolerance = float(pose_tolerance)
         self.seed = seed
-        unknown = [name for name in self.candidates if name not in METHODS or name == 'auto']
+        unknown = [label for label in self.candidates
+                   if _candidate(label)[0] not in METHODS or label == 'auto']
         if unknown or not self.candidates:
             raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
 
-    def _settings(self, name) -> dict:
-        return self.estimate if name.startswith('adjoint-') else {}
+    def _make(self, label):
+        name, settings = _candidate(label)
+        if name.startswith('adjoint-'):
+            settings = {**settings, **self.estimate}
+        return METHODS[name](self.robot, seed=self.seed, **settings)
 
     def _applicable(self):
-        names = []
-        for name in self.candidates:
-            if any(self.estimate.values()) and not name.startswith('adjoint-'):
+        labels = []
+        for label in self.candidates:
+            if any(self.estimate.values()) and not label.startswith('adjoint-'):
                 continue
             try:
-                METHODS[name](self.robot)
+                self._make(label)
             except ConfigError:
                 continue   # Method A on another arm
-            names.append(name)
-        return names
+            labels.append(label)
+        return labels
 
     @property
     def method(self) -> str:
@@ -656,7 +671,7 @@ class AutoCalibration:
             errors = []
             try:
                 for train, test in folds:
-                    model = METHODS[name](self.robot, seed=self.seed, **self._settings(name))
+                    model = self._make(name)
                     model.fit(joints[train], measured[train])
                     errors.append(model.predict(joints[test]) - measured[test])
             except CalibrationError as err:
@@ -670,8 +685,8 @@ class AutoCalibration:
             raise CalibrationError(f'auto: no candidate could be fitted: {self.ranking_}')
         self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0))
         best = self.ranking_[0]['method']
-        self.chosen_ = METHODS[best](self.robot, seed=self.seed, **self._settings(best)).fit(
-            joints, measured)
+        self.chosen_label_ = best
+        self.chosen_ = self._make(best).fit(joints, measured)
         return self
 
     def predict(self, joints) -> np.ndarray:
