@@ -129,6 +129,14 @@ def _robot(args) -> tuple:
     return (None if args.robot == 'roof_bolter' else arm), arm
 
 
+def _faded(model, joints) -> int:
+    """Return how many of ``joints`` get less than the full residual correction."""
+    chosen = getattr(model, 'chosen_', model)
+    if getattr(chosen, 'relm_', None) is None or not hasattr(chosen, 'residual_weight'):
+        return 0
+    return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
+
+
 def _outlier_rows(model) -> np.ndarray:
     """Return the training rows a least-squares fit flagged (none for other methods)."""
     chosen = getattr(model, 'chosen_', model)
@@ -214,6 +222,10 @@ def cmd_evaluate(args) -> int:
         _metric_row('after (calibrated, mm)', report['after']),
         ['reduction (%)', *report['reduction_pct']['rmse'], *report['reduction_pct']['mae'],
          *report['reduction_pct']['maxe'], '']]))
+    faded = _faded(model, dataset.joints)
+    if faded:
+        print(f'{faded} of {len(dataset)} samples lie outside the range the training poses '
+              'covered: there the residual correction fades out (geometric model only)')
     distance = report['before']['distance'], report['after']['distance']
     print('distance error (mm): mean {:.3f} -> {:.3f}, std {:.3f} -> {:.3f}, max {:.3f} -> '
           '{:.3f}'.format(*(d[key] for key in ('mean', 'std', 'max') for d in distance)))

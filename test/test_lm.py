@@ -174,3 +174,19 @@ def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path
     assert 'refitted on the other' in out
     document = json.loads((tmp_path / 'm.json').read_text(encoding='utf-8'))
     assert document['data']['n'] < 300
+
+
+def test_evaluate_says_where_the_residual_correction_fades(tmp_path, capsys):
+    from calib_ros.cli import main
+    from calib_ros.core.dataset import read_csv
+    assert main(['simulate', '--out', str(tmp_path), '--split', 'pose']) == 0
+    model = tmp_path / 'm.json'
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
+                 '--method', 'lm-relm', '--seed', '0']) == 0
+    test = read_csv(tmp_path / 'test.csv')
+    joints = test.joints.copy()
+    joints[:5, 0] += 0.3   # five samples swung beyond the trained range
+    Dataset(test.stamps, joints, test.positions).to_csv(tmp_path / 'beyond.csv')
+    capsys.readouterr()
+    assert main(['evaluate', '--model', str(model), '--data', str(tmp_path / 'beyond.csv')]) == 0
+    assert 'samples lie outside the range the training poses covered' in capsys.readouterr().out
