@@ -331,7 +331,7 @@ class LMCalibration:
                               f'{LOSSES} required; got {start!r}, {solver!r}, {loss!r}')
         if self.cv_folds < 2:
             raise ConfigError(f'cv_folds: expected >= 2, got {self.cv_folds}')
-        self.model_ = ExtendedModel(self.kinematics)
+        self._extended = ExtendedModel(self.kinematics)
 
     @property
     def method(self) -> str:
@@ -359,7 +359,7 @@ class LMCalibration:
         if self.start == 'elga':
             elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
             x0 = np.concatenate([elga.fit(joints, measured).params_, np.zeros(7)])
-        self.result_ = minimize_lm(self.model_, joints, measured, self.identified, x0,
+        self.result_ = minimize_lm(self._extended, joints, measured, self.identified, x0,
                                    self.solver, self.loss)
         self.theta_ = self.result_['x']
         self.outliers_ = flag_outliers(self.result_['residuals'])
@@ -423,8 +423,8 @@ class LMCalibration:
     def predict_geometric(self, joints) -> np.ndarray:
         """Return the identified model's positions (N, 3)."""
         self._check_fitted()
-        return self.model_.position(check_joints(joints, self.kinematics.n_joints),
-                                    self.theta_)
+        joints = check_joints(joints, self.kinematics.n_joints)
+        return self._extended.position(joints, self.theta_)
 
     def residual_weight(self, joints) -> np.ndarray:
         """
@@ -454,7 +454,7 @@ class LMCalibration:
         free = [EXTENDED_NAMES.index(name) for name in result['identified']]
         std = np.asarray(result['std'])
         covariance = np.asarray(result['correlation']) * np.outer(std, std)
-        jacobian = self.model_.jacobian(joints, self.theta_)[:, :, free]
+        jacobian = self._extended.jacobian(joints, self.theta_)[:, :, free]
         chosen = min(self.residual_cv_, key=lambda row: row['cv_rmse'], default=None)
         unexplained = chosen['cv_rmse'] if chosen else result['rmse']
         return (jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
@@ -475,7 +475,8 @@ class LMCalibration:
         result = self.result_
         return {
             'settings': self.settings(), 'seed': self.seed,
-            'parameters': {'names': list(EXTENDED_NAMES), 'design': self.model_.design.tolist(),
+            'parameters': {'names': list(EXTENDED_NAMES),
+                           'design': self._extended.design.tolist(),
                            'identified': self.theta_.tolist(),
                            'fitted': list(result['identified']),
                            'std': result['std'].tolist(),
