@@ -35,6 +35,7 @@ Prediction adds the modelled parameters to the identified arm at first order.
 from dataclasses import replace
 import warnings
 
+from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm
@@ -45,7 +46,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import ElasticNet, ElasticNetCV, Lasso, LassoCV, Ridge
 from sklearn.metrics import r2_score
-from sklearn.model_selection import KFold
+from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
 
@@ -148,7 +149,7 @@ class AdjointCalibration:
     identify_constant : bool
         Identify constant Adjoint errors before the regression (module docstring).
     cv_folds : int
-        k of the k-fold cross-validation of the penalties.
+        k of the k-fold cross-validation of the penalties (folds of whole poses).
     n_alphas : int
         Penalties tried per model (a log grid chosen by scikit-learn or 1e-6..1e3 for Ridge).
     l1_ratios : sequence of float
@@ -231,7 +232,7 @@ class AdjointCalibration:
         """
         alphas = np.logspace(-6, 3, self.n_alphas)
         cv_error = np.zeros((alphas.size, targets.shape[1]))
-        for train, test in folds.split(x):
+        for train, test in folds:
             for index, alpha in enumerate(alphas):
                 fitted = Ridge(alpha=alpha).fit(x[train], targets[train])
                 cv_error[index] += np.mean((fitted.predict(x[test]) - targets[test]) ** 2, axis=0)
@@ -262,7 +263,14 @@ class AdjointCalibration:
         errors = minimum_norm_errors(self.identified_arm_, joints, local)
         self.feature_pipeline_ = _feature_pipeline(self.features, self.degree)
         x = self.feature_pipeline_.fit_transform(self._regression_inputs(joints))
-        folds = KFold(self.cv_folds, shuffle=True, random_state=self.seed % 2 ** 32)
+        # Folds of whole poses: a pose measured in several passes must not be in both parts.
+        groups = group_poses(joints)
+        if len(np.unique(groups)) < self.cv_folds:
+            raise CalibrationError(f'{self.method} needs at least {self.cv_folds} distinct poses '
+                                   f'({self.cv_folds}-fold cross-validation), got '
+                                   f'{len(np.unique(groups))}')
+        folds = list(GroupKFold(self.cv_folds, shuffle=True, random_state=self.seed % 2 ** 32)
+                     .split(x, groups=groups))
         modelled = np.flatnonzero(np.std(errors, axis=0) >= MIN_TARGET_STD)
         # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
         # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
