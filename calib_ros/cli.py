@@ -171,9 +171,15 @@ def _summary_of(model) -> str:
     if model.method.startswith('adjoint-'):
         modelled = sum(regressor is not None for regressor in model.regressors_)
         r2 = [value for value in model.r2_ if value is not None]
+        cv = model.regression_cv_
+        verdict = (f'kept: pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with them, '
+                   f'{cv["without"] * MM:.3f} mm without' if cv['kept'] else
+                   f'left out: they did not beat the constant errors in pose-disjoint CV '
+                   f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without)')
         return (f'base+target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target offset '
                 f'{np.round(model.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
-                f'modelled, training R^2 median {np.median(r2) if r2 else float("nan"):.2f}'
+                f'modelled (regressions {verdict}), training R^2 median '
+                f'{np.median(r2) if r2 else float("nan"):.2f}'
                 + (f'; {model.unconverged_fits_} CV fits stopped at the iteration limit'
                    if model.unconverged_fits_ else ''))
     names = model.kinematics.parameter_names

@@ -102,9 +102,9 @@ def test_each_regression_cuts_the_mean_distance_error_by_85_percent(campaign, re
     after = distance_mm(model.predict(joints[test]), measured[test]).mean()
     assert after < 0.15 * before
     assert np.allclose(model.tool_, TRACKER['tool_offset'], atol=5e-4)
-    modelled = [r2 for r2 in model.r2_ if r2 is not None]
+    fitted = [r2 for r2 in model.r2_ if r2 is not None]
     # Position-only data: the tool's three rotation errors are not modelled.
-    assert len(modelled) == 6 * 8 - 3 and all(r2 <= 1.0 for r2 in modelled)
+    assert len(fitted) == 6 * 8 - 3 and all(r2 <= 1.0 for r2 in fitted)
 
 
 def test_the_regression_stage_learns_what_the_constant_errors_cannot(campaign):
@@ -138,7 +138,7 @@ def test_model_file_round_trip_and_refusals(campaign, tmp_path):
     with pytest.raises(ModelFileError, match='fitted to another nominal'):
         load_model(path, other)
     document = json.loads(path.read_text(encoding='utf-8'))
-    document['model']['regressors'][0]['coef'] = [1.0]
+    document['model']['scaler']['mean'] = [1.0]
     path.write_text(json.dumps(document), encoding='utf-8')
     with pytest.raises(ModelFileError, match='shape'):
         load_model(path, arm)
@@ -183,3 +183,17 @@ def test_adjoint_tables_have_the_papers_rows():
     assert result['reduction_pct_mean']['lasso'] > 80
     assert [row['size'] for row in sizes['rows']] == [20, 40]
     assert sizes['rows'][1]['ridge']['mean'] <= sizes['rows'][0]['ridge']['mean']
+
+
+def test_regressions_that_do_not_beat_the_constant_errors_in_cv_are_left_out():
+    rigid = ArmTwin(ArmTwinConfig(n_poses=120, masses=(), seed=3))
+    joints, measured = rigid.experiment()
+    model = AdjointCalibration(rigid.nominal, 'ridge', seed=0).fit(joints[:60], measured[:60])
+    # Nothing is left but noise: the CV says so, and the model is the identified arm alone.
+    assert not model.regression_cv_['kept']
+    assert model.regression_cv_['with'] >= model.regression_cv_['without']
+    assert all(regressor is None for regressor in model.regressors_)
+    assert np.array_equal(model.predict(joints[60:]), model.predict_geometric(joints[60:]))
+    # As the paper runs it (no constant stage) the regressions are all there is, and help.
+    paper = AdjointCalibration(rigid.nominal, 'ridge', identify_constant=False, seed=0)
+    assert paper.fit(joints[:60], measured[:60]).regression_cv_['kept']

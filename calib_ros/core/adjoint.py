@@ -299,7 +299,42 @@ class AdjointCalibration:
                                   intercept * scale)
             self.regressors_[column] = model
             self.r2_[column] = float(r2_score(errors[:, column], model.predict(x)))
+        self.regression_cv_ = self._regression_cv(joints, local, x, targets, modelled, scales,
+                                                  fits, folds)
+        if not self.regression_cv_['kept']:
+            # The regressions do not beat the constant errors on unseen poses: left out.
+            self.regressors_ = [None] * errors.shape[1]
         return self
+
+    def _regression_cv(self, joints, local, x, targets, modelled, scales, fits, folds) -> dict:
+        """
+        Return the CV position RMSE (m) of the identified arm with and without the regressions.
+
+        Each fold refits the regressions, with the penalties already chosen, on its training
+        poses and corrects its held-out poses; they are kept only if that beats no correction.
+        """
+        jacobian = self.identified_arm_.position_error_jacobian(joints)
+        residual = local - self.identified_arm_.position(joints)
+        corrected, uncorrected = [], []
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore', ConvergenceWarning)   # counted in the main fit
+            for train, test in folds:
+                parameters = np.zeros((len(test), jacobian.shape[2]))
+                for column, scale, target, (alpha, l1_ratio, _, _) in zip(
+                        modelled, scales, targets.T, fits):
+                    model = _plain_model(self.regression, alpha, l1_ratio, self.tol)
+                    model.fit(x[train], target[train])
+                    parameters[:, column] = model.predict(x[test]) * scale
+                correction = np.einsum('nij,nj->ni', jacobian[test], parameters)
+                corrected.append(residual[test] - correction)
+                uncorrected.append(residual[test])
+
+        def rms(parts):
+            stacked = np.vstack(parts)
+            return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
+
+        with_rms, without_rms = rms(corrected), rms(uncorrected)
+        return {'with': with_rms, 'without': without_rms, 'kept': with_rms < without_rms}
 
     def _check_fitted(self):
         if not hasattr(self, 'regressors_'):
@@ -353,6 +388,7 @@ class AdjointCalibration:
             'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
                        'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
             'unconverged_fits': self.unconverged_fits_,
+            'regression_cv': self.regression_cv_,
             'regressors': [None if regressor is None else {
                 'alpha': float(regressor.alpha),
                 'l1_ratio': float(getattr(regressor, 'l1_ratio', 1.0)),
@@ -400,6 +436,9 @@ class AdjointCalibration:
                 _array(item['coef'], (n_features,)), item['intercept']) for item in stored]
             model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
             model.unconverged_fits_ = int(state['unconverged_fits'])
+            model.regression_cv_ = {'with': float(state['regression_cv']['with']),
+                                    'without': float(state['regression_cv']['without']),
+                                    'kept': bool(state['regression_cv']['kept'])}
         except ModelFileError:
             raise
         except (KeyError, TypeError, ValueError, ConfigError) as err:
@@ -417,14 +456,18 @@ def _array(value, shape) -> np.ndarray:
     return array
 
 
-def _linear_model(regression, alpha, l1_ratio, coef, intercept):
-    """Return a fitted plain Ridge, Lasso or ElasticNet with the given penalty and weights."""
+def _plain_model(regression, alpha, l1_ratio, tol=1e-4):
+    """Return an unfitted Ridge, Lasso or ElasticNet with the given penalty."""
     if regression == 'ridge':
-        model = Ridge(alpha=alpha)
-    elif regression == 'lasso':
-        model = Lasso(alpha=alpha)
-    else:
-        model = ElasticNet(alpha=alpha, l1_ratio=l1_ratio)
+        return Ridge(alpha=alpha)
+    if regression == 'lasso':
+        return Lasso(alpha=alpha, tol=tol, max_iter=5000)
+    return ElasticNet(alpha=alpha, l1_ratio=l1_ratio, tol=tol, max_iter=5000)
+
+
+def _linear_model(regression, alpha, l1_ratio, coef, intercept):
+    """Return a plain Ridge, Lasso or ElasticNet with the given penalty and fitted weights."""
+    model = _plain_model(regression, alpha, l1_ratio)
     model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
     model.n_features_in_ = model.coef_.size
     return model
