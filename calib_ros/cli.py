@@ -132,7 +132,9 @@ def _robot(args) -> tuple:
 def _faded(model, joints) -> int:
     """Return how many of ``joints`` get less than the full residual correction."""
     chosen = getattr(model, 'chosen_', model)
-    if getattr(chosen, 'relm_', None) is None or not hasattr(chosen, 'residual_weight'):
+    has_residual = getattr(chosen, 'relm_', None) is not None or any(
+        regressor is not None for regressor in getattr(chosen, 'regressors_', ()))
+    if not has_residual:
         return 0
     return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
 

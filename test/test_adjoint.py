@@ -197,3 +197,15 @@ def test_regressions_that_do_not_beat_the_constant_errors_in_cv_are_left_out():
     # As the paper runs it (no constant stage) the regressions are all there is, and help.
     paper = AdjointCalibration(rigid.nominal, 'ridge', identify_constant=False, seed=0)
     assert paper.fit(joints[:60], measured[:60]).regression_cv_['kept']
+
+
+def test_the_regressions_fade_out_beyond_the_trained_range(campaign):
+    twin, joints, measured = campaign
+    model = AdjointCalibration(twin.nominal, 'ridge', identify_constant=False, seed=0)
+    model.fit(joints[:60], measured[:60])
+    assert model.regression_cv_['kept']
+    assert np.all(model.residual_weight(joints[:60]) == 1.0)
+    beyond = joints[:3].copy()
+    beyond[:, 0] += 2.0   # far outside the trained range of joint 1
+    assert np.all(model.residual_weight(beyond) == 0.0)
+    assert np.allclose(model.predict(beyond), model.predict_geometric(beyond))

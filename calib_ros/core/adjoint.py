@@ -37,6 +37,7 @@ import warnings
 
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
@@ -262,7 +263,9 @@ class AdjointCalibration:
                                 if self.identify_constant else self.nominal_arm_)
         errors = minimum_norm_errors(self.identified_arm_, joints, local)
         self.feature_pipeline_ = _feature_pipeline(self.features, self.degree)
-        x = self.feature_pipeline_.fit_transform(self._regression_inputs(joints))
+        inputs = self._regression_inputs(joints)
+        self.input_low_, self.input_high_ = inputs.min(axis=0), inputs.max(axis=0)
+        x = self.feature_pipeline_.fit_transform(inputs)
         # Folds of whole poses: a pose measured in several passes must not be in both parts.
         groups = group_poses(joints)
         if len(np.unique(groups)) < self.cv_folds:
@@ -344,12 +347,22 @@ class AdjointCalibration:
         """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
-        x = self.feature_pipeline_.transform(self._regression_inputs(joints))
+        inputs = self._regression_inputs(joints)
+        x = self.feature_pipeline_.transform(inputs)
         out = np.zeros((joints.shape[0], len(self.regressors_)))
         for column, regressor in enumerate(self.regressors_):
             if regressor is not None:
                 out[:, column] = regressor.predict(x)
-        return out
+        # Polynomials extrapolate wildly: the correction fades out beyond the trained range.
+        return out * range_weight(inputs, self.input_low_, self.input_high_)[:, None]
+
+    def residual_weight(self, joints) -> np.ndarray:
+        """Return the weight (N,) of the regressions' correction: 1 inside the trained range."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        if all(regressor is None for regressor in self.regressors_):
+            return np.zeros(len(joints))
+        return range_weight(self._regression_inputs(joints), self.input_low_, self.input_high_)
 
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the nominal points (N, 3) in the measurement frame (stage 1 only)."""
@@ -385,6 +398,7 @@ class AdjointCalibration:
             'nominal_arm': {'twists': self.arm.twists.tolist(), 'g_st0': self.arm.g_st0.tolist()},
             'identified_arm': {'twists': self.identified_arm_.twists.tolist(),
                                'g_st0': self.identified_arm_.g_st0.tolist()},
+            'input_range': {'low': self.input_low_.tolist(), 'high': self.input_high_.tolist()},
             'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
                        'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
             'unconverged_fits': self.unconverged_fits_,
@@ -423,6 +437,8 @@ class AdjointCalibration:
                 g_st0=_array(state['identified_arm']['g_st0'], (4, 4)))
             model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
             n_inputs = int(state['scaler']['n_inputs'])
+            model.input_low_ = _array(state['input_range']['low'], (n_inputs,))
+            model.input_high_ = _array(state['input_range']['high'], (n_inputs,))
             model.feature_pipeline_.fit(np.zeros((2, n_inputs)))
             scaler = model.feature_pipeline_[-1]
             n_features = scaler.mean_.size

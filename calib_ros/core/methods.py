@@ -32,6 +32,7 @@ from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
 from calib_ros.core.lm import (
     DEFAULT_IDENTIFIED, EXTENDED_NAMES, ExtendedModel, flag_outliers, Identifiability, LOSSES,
@@ -288,9 +289,6 @@ class _StoredElgaResult:
 #: Residual-stage candidates tried by cross-validation (besides none).
 RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
                  'inputs': ('position', 'position+joints')}
-#: Beyond the training inputs' range, the residual correction fades to zero over this share
-#: of the range: a learned correction is not trusted where no training pose was.
-FADE_FRACTION = 0.1
 
 
 class LMCalibration:
@@ -430,16 +428,14 @@ class LMCalibration:
         """
         Return the weight (N,) of the residual correction: 1 inside the training range.
 
-        It falls linearly to 0 within :data:`FADE_FRACTION` of the range beyond it, so a
+        It falls linearly to 0 within ``FADE_FRACTION`` of the range beyond it, so a
         learned correction never extrapolates; 0 everywhere without a residual stage.
         """
         joints = check_joints(joints, self.kinematics.n_joints)
         if self.relm_ is None:
             return np.zeros(len(joints))
         features = self._features(self.predict_geometric(joints), joints, self.relm_inputs_)
-        span = np.maximum(self.input_high_ - self.input_low_, 1e-12)
-        excess = np.maximum(self.input_low_ - features, features - self.input_high_) / span
-        return np.clip(1.0 - np.max(np.maximum(excess, 0.0), axis=1) / FADE_FRACTION, 0, 1)
+        return range_weight(features, self.input_low_, self.input_high_)
 
     def position_covariance(self, joints) -> np.ndarray:
         """
