@@ -102,6 +102,13 @@ class Probe(Node):
             log.append((arrival, stamp_to_ns(msg.header.stamp)))
 
 
+def twin_plan(n_poses) -> tuple:
+    """Return the twin and the plan runner of ``n_poses`` poses (seeded by the count)."""
+    twin = RoofBolterTwin()
+    rng = np.random.default_rng(n_poses)
+    return twin, PlanRunner(twin, twin.plan_poses(n_poses, rng), 1, MOTION, rng)
+
+
 def publish_plan(n_poses, joint_rate, tracker_rate, duration_s, subscribers):
     """
     In a process of its own: publish the plan's joint states and dwell points in real time.
@@ -115,9 +122,7 @@ def publish_plan(n_poses, joint_rate, tracker_rate, duration_s, subscribers):
     points = node.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
     while joints.get_subscription_count() < subscribers:
         time.sleep(0.01)
-    twin = RoofBolterTwin()
-    rng = np.random.default_rng(n_poses)
-    runner = PlanRunner(twin, twin.plan_poses(n_poses, rng), 1, MOTION, rng)
+    twin, runner = twin_plan(n_poses)
     tracker = TwinTracker(twin)
     joint_period, point_period = 1.0 / joint_rate, 1.0 / tracker_rate
     start = time.monotonic()
@@ -157,9 +162,7 @@ def longest_gap_ms(log, since_ns) -> float:
 
 def count_dwells(n_poses, duration_s, dwell_s=CALIBRATOR_DWELL_S) -> int:
     """Return the plan's dwells within ``duration_s`` that last ``dwell_s``: one sample each."""
-    twin = RoofBolterTwin()
-    rng = np.random.default_rng(n_poses)
-    runner = PlanRunner(twin, twin.plan_poses(n_poses, rng), 1, MOTION, rng)
+    _, runner = twin_plan(n_poses)
     step = 0.01
     dwelling = [runner.state_at(t)[1] == 'dwell' for t in np.arange(0.0, duration_s, step)]
     runs, length = [], 0

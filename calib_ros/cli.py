@@ -34,7 +34,7 @@ from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_col
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.lm import LOSSES, SOLVERS
-from calib_ros.core.methods import evaluate_model, make_method, METHODS
+from calib_ros.core.methods import evaluate_model, LM_METHODS, make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.planning import plan_poses
@@ -113,7 +113,7 @@ def _method_settings(args) -> dict:
     if args.estimate_base or args.estimate_tool:
         raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method or '
                             f'auto; {args.method} works in the base frame')
-    if args.method in ('lm', 'lm-relm', 'elga-lm-relm'):
+    if args.method in LM_METHODS:
         return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss}
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
                 'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}

@@ -572,6 +572,8 @@ def _adjoint(regression):
     return factory
 
 
+#: The least-squares methods (settings: solver, loss).
+LM_METHODS = ('lm', 'lm-relm', 'elga-lm-relm')
 #: Method name -> factory taking the robot and the method's settings as keyword arguments.
 METHODS = {'elga': _elga, 'elga-relm': _elga_relm, 'lm': _lm, 'lm-relm': _lm_relm,
            'elga-lm-relm': _elga_lm_relm, 'adjoint-ridge': _adjoint('ridge'),

@@ -46,7 +46,7 @@ from calib_ros.core.campaign import model_id_of, recalibrate_detached
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.errors import CalibrationError, CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
-from calib_ros.core.methods import METHODS
+from calib_ros.core.methods import LM_METHODS, METHODS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
 from calib_ros.core.session import CalibrationSession
@@ -201,7 +201,7 @@ class CalibratorNode(Node):
         method = get('method').value
         if method.startswith('adjoint-'):
             return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value}
-        if method in ('auto', 'lm', 'lm-relm', 'elga-lm-relm'):
+        if method == 'auto' or method in LM_METHODS:
             return {}
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
