@@ -110,11 +110,13 @@ def _method_settings(args) -> dict:
     if args.method == 'auto':
         return {'seed': args.seed, 'estimate_base': args.estimate_base,
                 'estimate_tool': args.estimate_tool}
-    if args.estimate_base or args.estimate_tool:
-        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-* method or '
-                            f'auto; {args.method} works in the base frame')
     if args.method in LM_METHODS:
-        return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss}
+        # The least-squares set always holds the target's offset: --estimate-tool is implied.
+        return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
+                'estimate_base': args.estimate_base}
+    if args.estimate_base or args.estimate_tool:
+        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-*, lm* or '
+                            f'auto method; {args.method} works in the base frame')
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
                 'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}
     if args.method == 'elga-relm':
@@ -593,9 +595,10 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument('--exclude-outliers', action='store_true',
                              help='lm*, auto: refit without the samples a first fit flags')
         command.add_argument('--estimate-base', action='store_true',
-                             help='adjoint-*: also fit the base-from-tracker transform')
+                             help='adjoint-*, lm*: also fit the base-from-tracker transform')
         command.add_argument('--estimate-tool', action='store_true',
-                             help="adjoint-*: also fit the target's offset on the flange")
+                             help="adjoint-*: also fit the target's offset on the flange "
+                                  '(lm* always do)')
         command.add_argument('--degree', type=int, default=2,
                              help='adjoint-*: polynomial degree of the regressions')
         command.add_argument('--regression-inputs', default='position+joints', choices=INPUTS,

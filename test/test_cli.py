@@ -67,6 +67,28 @@ def test_evaluate_prints_a_table(simulated, capsys):
     assert 'elga model' in out and 'reduction (%)' in out
 
 
+def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated, tmp_path,
+                                                                      capsys):
+    from calib_ros.core.dataset import read_csv
+    from calib_ros.core.registration import RigidTransform
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+    tracker = RigidTransform(Rotation.from_rotvec([0.0, 0.01, -1.2]).as_matrix(),
+                             np.array([-2.0, 6.0, 0.4]))
+    for name in ('train', 'test'):
+        part = read_csv(simulated / f'{name}.csv')
+        part.positions = tracker.apply(part.positions)
+        part.to_csv(tmp_path / f'{name}.csv')
+    model = tmp_path / 'model.json'
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
+                 '--method', 'lm', '--estimate-base', '--estimate-tool']) == 0
+    assert 'base_x ±' in capsys.readouterr().out
+    assert main(['evaluate', '--model', str(model), '--data', str(tmp_path / 'test.csv'),
+                 '--json']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['before']['rmse_total'] < 100.0 and report['after']['rmse_total'] < 6.0
+
+
 def test_experiment_prints_table4_with_the_floor(capsys):
     assert main(['experiment']) == 0
     out = capsys.readouterr().out
@@ -166,7 +188,7 @@ def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path,
     assert 'needs an adjoint-* method' in capsys.readouterr().err
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'elga', '--estimate-base']) == 2
-    assert '--estimate-base and --estimate-tool need an adjoint-* method or auto' in \
+    assert '--estimate-base and --estimate-tool need an adjoint-*, lm* or auto method' in \
         capsys.readouterr().err
 
 

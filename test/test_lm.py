@@ -22,9 +22,11 @@ from calib_ros.core.methods import AutoCalibration, evaluate_model, make_method
 from calib_ros.core.metrics import error_metrics
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.poe import iiwa7_arm
+from calib_ros.core.registration import RigidTransform
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 
 @pytest.fixture(scope='module')
@@ -36,8 +38,9 @@ def _rmse_total(model, part):
     return error_metrics(part.measured - model.predict(part.readings))['rmse_total']
 
 
-def test_analytic_jacobian_matches_finite_differences(pose_split):
-    model = ExtendedModel()
+@pytest.mark.parametrize('base', [None, [0.3, -0.2, 2.0, 1.0, -4.0, 0.5]])
+def test_analytic_jacobian_matches_finite_differences(pose_split, base):
+    model = ExtendedModel(base=base)
     readings = pose_split.train.readings[:7]
     theta = model.design + 0.003
     step = 1e-7
@@ -138,6 +141,48 @@ def test_lm_model_file_round_trip(pose_split, tmp_path):
     assert document['model']['identifiability']['rank'] == 13
     assert len(document['model']['parameters']['std']) == len(
         document['model']['parameters']['fitted'])
+
+
+@pytest.fixture(scope='module')
+def tracker_frame():
+    """Return a tracker frame turned 137 degrees about the vertical, tilted, metres away."""
+    return RigidTransform(Rotation.from_rotvec([0.02, -0.03, 2.4]).as_matrix(),
+                          np.array([5.0, -3.0, 1.2]))
+
+
+def test_lm_with_the_base_fits_points_in_the_tracker_frame(pose_split, tracker_frame,
+                                                           tmp_path):
+    train, test = pose_split.train, pose_split.test
+    in_base_frame = make_method('lm', seed=0).fit(train.readings, train.measured)
+    model = make_method('lm', seed=0, estimate_base=True).fit(
+        train.readings, tracker_frame.apply(train.measured))
+    measured = tracker_frame.apply(test.measured)
+    rmse = error_metrics(measured - model.predict(test.readings))['rmse_total']
+    assert rmse < 1.05 * _rmse_total(in_base_frame, test)
+    # The "before" is the design model registered to the points, not left in another frame.
+    nominal = error_metrics(measured - model.predict_nominal(test.readings))['rmse_total']
+    assert 5 * rmse < nominal < 0.1
+    # The base's yaw cannot be told apart from the boom-swing sensor's zero: one is held.
+    held = set(model.result_['identifiability'].unidentifiable)
+    assert len({'base_rz', 'offset_boom_swing'} & held) == 1
+    fitted = model._extended.base_transform(model.theta_)
+    assert np.linalg.norm(Rotation.from_matrix(
+        fitted.rotation @ tracker_frame.rotation.T).as_rotvec()) < 0.02
+    dataset = Dataset(train.stamps, train.readings, tracker_frame.apply(train.measured))
+    path = tmp_path / 'model.json'
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
+    loaded = load_model(path)
+    assert np.array_equal(loaded.predict(test.readings), model.predict(test.readings))
+    assert np.array_equal(loaded.predict_nominal(test.readings),
+                          model.predict_nominal(test.readings))
+    assert len(loaded.position_covariance(test.readings[:2])) == 2
+
+
+def test_auto_with_the_base_keeps_the_least_squares_methods():
+    auto = AutoCalibration(candidates=('lm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge'),
+                           estimate_base=True, seed=0)
+    assert auto._applicable() == ['lm', 'elga-lm-relm', 'adjoint-ridge']
+    assert auto._make('elga-lm-relm').estimate_base
 
 
 def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):

@@ -17,9 +17,12 @@ Nonlinear least-squares identification of the roof bolter over an extended param
 
 The parameters (SI) are the eleven of Appendix A (a..h, x6, y6, z6), a zero offset per joint
 sensor and the boom-extension sensor's scale error: the actual joints are
-``q = q_read + offset`` and ``d3 = (1 + scale) d3_read + offset_3``. Any subset is identified
-(a mask), within bounds, by scipy's ``least_squares`` (Levenberg-Marquardt, or trust-region
-reflective with bounds or a robust loss), with the analytic Jacobian.
+``q = q_read + offset`` and ``d3 = (1 + scale) d3_read + offset_3``. Optionally six more
+give the base-from-tracker transform, for points measured in the tracker's own frame:
+``p_tracker = R(r) p_base + t`` with ``r`` a rotation vector (rad) and ``t`` in metres.
+Any subset is identified (a mask), within bounds, by scipy's ``least_squares``
+(Levenberg-Marquardt, or trust-region reflective with bounds or a robust loss), with the
+analytic Jacobian.
 
 Before the fit, the identification Jacobian at the start point says what the poses can
 identify: its rank and condition number (columns scaled to unit norm), and the parameters
@@ -31,20 +34,26 @@ from dataclasses import dataclass
 
 from calib_ros.core.errors import CalibrationError, ConfigError
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
+from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 JOINT_OFFSET_NAMES = ('offset_boom_swing', 'offset_boom_lift', 'offset_boom_extension',
                       'offset_mast_pitch', 'offset_mast_swing', 'offset_mast_roll')
 EXTENDED_NAMES = (*RoofBolterKinematics().parameter_names, *JOINT_OFFSET_NAMES,
                   'scale_boom_extension')
+#: The base-from-tracker transform: a rotation vector (rad), then a translation (m).
+BASE_NAMES = ('base_rx', 'base_ry', 'base_rz', 'base_x', 'base_y', 'base_z')
 #: The default identified set: everything but the sensor scale (identifiable only with
 #: extensions spread over the stroke; add it when the poses are).
 DEFAULT_IDENTIFIED = EXTENDED_NAMES[:-1]
 #: Relative singular value below which a direction counts as unidentifiable.
 RANK_TOLERANCE = 1e-8
-#: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale.
-BOUNDS = {'length': 0.5, 'offset': 0.2, 'scale': 0.1}
+#: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale,
+#: and the base's rotation (rad) and translation (m) from their registered start.
+BOUNDS = {'length': 0.5, 'offset': 0.2, 'scale': 0.1, 'base_rotation': 0.2,
+          'base_translation': 0.5}
 SOLVERS = ('lm', 'trf')
 LOSSES = ('linear', 'soft_l1', 'huber', 'cauchy')
 
@@ -67,12 +76,26 @@ class Identifiability:
 
 
 class ExtendedModel:
-    """The roof bolter's position as a function of the extended parameters and the readings."""
+    """
+    The roof bolter's position as a function of the extended parameters and the readings.
 
-    def __init__(self, kinematics=None):
+    Parameters
+    ----------
+    kinematics : RoofBolterKinematics, optional
+    base : (6,) array_like, optional
+        The start (design) value of the base-from-tracker transform, a rotation vector and a
+        translation; with it the model has the six :data:`BASE_NAMES` parameters too and
+        gives positions in the tracker's frame. See :func:`registered_base`.
+
+    """
+
+    def __init__(self, kinematics=None, base=None):
         self.kinematics = kinematics or RoofBolterKinematics()
-        self.names = EXTENDED_NAMES
-        self.design = np.concatenate([self.kinematics.design_parameters, np.zeros(7)])
+        self.has_base = base is not None
+        self.names = EXTENDED_NAMES + (BASE_NAMES if self.has_base else ())
+        self.design = np.concatenate([self.kinematics.design_parameters, np.zeros(7)]
+                                     + ([np.asarray(base, dtype=float)] if self.has_base
+                                        else []))
 
     def actual_joints(self, readings, theta) -> np.ndarray:
         """Return the actual joints (N, 6) for sensor readings and parameters ``theta``."""
@@ -80,23 +103,70 @@ class ExtendedModel:
         joints[:, 2] += theta[17] * readings[:, 2]
         return joints
 
+    def base_transform(self, theta) -> RigidTransform:
+        """Return the base-from-tracker transform of ``theta`` (the identity without one)."""
+        if not self.has_base:
+            return RigidTransform(np.eye(3), np.zeros(3))
+        return RigidTransform(Rotation.from_rotvec(theta[18:21]).as_matrix(), theta[21:24])
+
     def position(self, readings, theta) -> np.ndarray:
-        """Return the mast-end positions (N, 3) m."""
-        return self.kinematics.position(self.actual_joints(readings, theta), theta[:11])
+        """Return the mast-end positions (N, 3) m, in the tracker's frame if there is a base."""
+        base_frame = self.kinematics.position(self.actual_joints(readings, theta), theta[:11])
+        return self.base_transform(theta).apply(base_frame) if self.has_base else base_frame
 
     def jacobian(self, readings, theta) -> np.ndarray:
-        """Return d(position)/d(theta) (N, 3, 18), analytic."""
+        """Return d(position)/d(theta) (N, 3, 18 or 24), analytic."""
         joints = self.actual_joints(readings, theta)
         design, _ = self.kinematics.position_model(joints)
         # The linear rows of the geometric Jacobian: d position / d joint.
         joint_jacobian = self.kinematics.joint_jacobian(joints, theta[:11])[:, :3, :]
         scale = joint_jacobian[:, :, 2:3] * readings[:, None, 2:3]
-        return np.concatenate([design, joint_jacobian, scale], axis=2)
+        jacobian = np.concatenate([design, joint_jacobian, scale], axis=2)
+        if not self.has_base:
+            return jacobian
+        rotation = self.base_transform(theta).rotation
+        base_frame = self.kinematics.position(joints, theta[:11])
+        # R(r + dr) p = R p - R [p]x J_r(r) dr, with J_r the right Jacobian of SO(3).
+        turn = -rotation @ _skew(base_frame) @ _right_jacobian(theta[18:21])
+        shift = np.broadcast_to(np.eye(3), turn.shape)
+        return np.concatenate([rotation @ jacobian, turn, shift], axis=2)
 
     def bounds(self) -> tuple:
-        """Return the lower and upper limits, (18,) each, around the design values."""
-        width = np.array([BOUNDS['length']] * 11 + [BOUNDS['offset']] * 6 + [BOUNDS['scale']])
+        """Return the lower and upper limits, (18,) or (24,) each, around the design values."""
+        width = np.array([BOUNDS['length']] * 11 + [BOUNDS['offset']] * 6 + [BOUNDS['scale']]
+                         + ([BOUNDS['base_rotation']] * 3 + [BOUNDS['base_translation']] * 3
+                            if self.has_base else []))
         return self.design - width, self.design + width
+
+
+def registered_base(kinematics, readings, measured) -> np.ndarray:
+    """
+    Return the rigid fit of the design model's points to ``measured`` as a (6,) base start.
+
+    The rotation vector and translation of :class:`ExtendedModel`'s ``base``: the nominal
+    registration, from which least squares refines the base with everything else.
+    """
+    transform, _ = fit_rigid_transform(kinematics.position(check_joints(readings)), measured)
+    return np.concatenate([Rotation.from_matrix(transform.rotation).as_rotvec(),
+                           transform.translation])
+
+
+def _skew(vectors) -> np.ndarray:
+    """Return the cross-product matrices (N, 3, 3) of ``vectors`` (N, 3)."""
+    x, y, z = np.moveaxis(vectors, -1, 0)
+    zero = np.zeros_like(x)
+    return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
+                     np.stack([-y, x, zero], -1)], -2)
+
+
+def _right_jacobian(rotation_vector) -> np.ndarray:
+    """Return the right Jacobian (3, 3) of SO(3) at a rotation vector."""
+    angle = np.linalg.norm(rotation_vector)
+    skew = _skew(np.asarray(rotation_vector, dtype=float))
+    if angle < 1e-6:
+        return np.eye(3) - skew / 2.0
+    return (np.eye(3) - (1.0 - np.cos(angle)) / angle ** 2 * skew
+            + (angle - np.sin(angle)) / angle ** 3 * skew @ skew)
 
 
 def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiability:
@@ -140,7 +210,7 @@ def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDE
     """
     Identify the ``identified`` parameters; return a dict like scipy's OptimizeResult.
 
-    Keys: ``x`` (all 18 parameters), ``std`` and ``correlation`` (of the identified ones),
+    Keys: ``x`` (all the model's parameters), ``std`` and ``correlation`` (of the identified ones),
     ``identifiability``, ``rmse``, ``nfev``, ``message``, ``residuals`` (N, 3) m, and
     ``identified`` (the names actually fitted: unidentifiable ones are held).
     """

@@ -35,8 +35,8 @@ from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError,
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
 from calib_ros.core.lm import (
-    DEFAULT_IDENTIFIED, EXTENDED_NAMES, ExtendedModel, flag_outliers, Identifiability, LOSSES,
-    minimize_lm, SOLVERS)
+    BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, flag_outliers, Identifiability, LOSSES,
+    minimize_lm, registered_base, SOLVERS)
 from calib_ros.core.metrics import evaluation
 from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
@@ -305,7 +305,12 @@ class LMCalibration:
     start : {'design', 'elga'}
         Start LM from the design values, or from ELGA's answer (``elga-lm-relm``).
     identified : sequence of str
-        Names of :data:`EXTENDED_NAMES` to fit; the rest stay at their design values.
+        Names of :data:`~calib_ros.core.lm.EXTENDED_NAMES` to fit; the others stay at their
+        design values.
+    estimate_base : bool
+        The measured points are in the tracker's frame: fit the base-from-tracker transform
+        too (the six :data:`BASE_NAMES`), from the rigid registration of the design model.
+        Positions are then predicted in the tracker's frame.
     solver, loss
         ``least_squares`` settings; a robust loss uses the trust-region solver.
     cv_folds : int
@@ -314,12 +319,13 @@ class LMCalibration:
     """
 
     def __init__(self, kinematics=None, residual=True, start='design',
-                 identified=DEFAULT_IDENTIFIED, solver='lm', loss='linear', cv_folds=5,
-                 seed=None):
+                 identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='lm',
+                 loss='linear', cv_folds=5, seed=None):
         self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
         self.residual = bool(residual)
         self.start = start
         self.identified = tuple(identified)
+        self.estimate_base = bool(estimate_base)
         self.solver = solver
         self.loss = loss
         self.cv_folds = int(cv_folds)
@@ -341,7 +347,8 @@ class LMCalibration:
     def settings(self) -> dict:
         """Return the constructor arguments as JSON types."""
         return {'residual': self.residual, 'start': self.start,
-                'identified': list(self.identified), 'solver': self.solver,
+                'identified': list(self.identified), 'estimate_base': self.estimate_base,
+                'solver': self.solver,
                 'loss': self.loss, 'cv_folds': self.cv_folds}
 
     def fit(self, joints, measured) -> 'LMCalibration':
@@ -353,11 +360,16 @@ class LMCalibration:
                                    f'got {joints.shape[0]}')
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
-        x0 = None
+        base = registered_base(self.kinematics, joints, measured) if self.estimate_base else None
+        self._extended = ExtendedModel(self.kinematics, base)
+        identified = self.identified + (BASE_NAMES if self.estimate_base else ())
+        x0 = self._extended.design.copy()
         if self.start == 'elga':
+            # ELGA works in the base frame: on the points the registration brings there.
+            in_base_frame = self._extended.base_transform(x0).inverse().apply(measured)
             elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
-            x0 = np.concatenate([elga.fit(joints, measured).params_, np.zeros(7)])
-        self.result_ = minimize_lm(self._extended, joints, measured, self.identified, x0,
+            x0[:11] = elga.fit(joints, in_base_frame).params_
+        self.result_ = minimize_lm(self._extended, joints, measured, identified, x0,
                                    self.solver, self.loss)
         self.theta_ = self.result_['x']
         self.outliers_ = flag_outliers(self.result_['residuals'])
@@ -415,8 +427,9 @@ class LMCalibration:
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
     def predict_nominal(self, joints) -> np.ndarray:
-        """Return the design model's positions (N, 3)."""
-        return self.kinematics.position(check_joints(joints, self.kinematics.n_joints))
+        """Return the design model's positions (N, 3), registered if the base is fitted."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        return self._extended.position(joints, self._extended.design)
 
     def predict_geometric(self, joints) -> np.ndarray:
         """Return the identified model's positions (N, 3)."""
@@ -447,7 +460,7 @@ class LMCalibration:
         """
         joints = check_joints(joints, self.kinematics.n_joints)
         result = self.result_
-        free = [EXTENDED_NAMES.index(name) for name in result['identified']]
+        free = [self._extended.names.index(name) for name in result['identified']]
         std = np.asarray(result['std'])
         covariance = np.asarray(result['correlation']) * np.outer(std, std)
         jacobian = self._extended.jacobian(joints, self.theta_)[:, :, free]
@@ -471,7 +484,7 @@ class LMCalibration:
         result = self.result_
         return {
             'settings': self.settings(), 'seed': self.seed,
-            'parameters': {'names': list(EXTENDED_NAMES),
+            'parameters': {'names': list(self._extended.names),
                            'design': self._extended.design.tolist(),
                            'identified': self.theta_.tolist(),
                            'fitted': list(result['identified']),
@@ -498,10 +511,15 @@ class LMCalibration:
                         **state['settings'])
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
+            design = np.asarray(state['parameters']['design'], dtype=float)
+            model._extended = ExtendedModel(model.kinematics,
+                                            design[18:] if model.estimate_base else None)
             theta = np.asarray(state['parameters']['identified'], dtype=float)
-            if theta.shape != (len(EXTENDED_NAMES),) or not np.all(np.isfinite(theta)):
-                raise ModelFileError(f'parameters.identified: expected {len(EXTENDED_NAMES)} '
-                                     'finite values')
+            expected = len(model._extended.names)
+            if (design.shape != (expected,) or theta.shape != (expected,)
+                    or not np.all(np.isfinite(theta)) or not np.all(np.isfinite(design))):
+                raise ModelFileError(f'parameters.design and .identified: expected {expected} '
+                                     'finite values each')
             model.theta_ = theta
             model.result_ = {'identified': tuple(state['parameters']['fitted']),
                              'std': np.asarray(state['parameters']['std'], dtype=float),
@@ -630,13 +648,16 @@ class AutoCalibration:
         name, settings = _candidate(label)
         if name.startswith('adjoint-'):
             settings = {**settings, **self.estimate}
+        elif name in LM_METHODS:
+            # The least-squares set always holds the target's offset (x6, y6, z6).
+            settings = {**settings, 'estimate_base': self.estimate['estimate_base']}
         return METHODS[name](self.robot, seed=self.seed, **settings)
 
     def _applicable(self):
         labels = []
         for label in self.candidates:
-            if any(self.estimate.values()) and not label.startswith('adjoint-'):
-                continue
+            if any(self.estimate.values()) and _candidate(label)[0] in ('elga', 'elga-relm'):
+                continue   # ELGA's model has neither the tracker frame nor all of the tool
             try:
                 self._make(label)
             except ConfigError:
