@@ -41,6 +41,7 @@ from calib_ros.core.planning import plan_poses
 from calib_ros.core.registration import fit_rigid_transform
 from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.summary import faded_count, model_summary, outlier_rows
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -131,74 +132,12 @@ def _robot(args) -> tuple:
     return (None if args.robot == 'roof_bolter' else arm), arm
 
 
-def _faded(model, joints) -> int:
-    """Return how many of ``joints`` get less than the full residual correction."""
-    chosen = getattr(model, 'chosen_', model)
-    has_residual = getattr(chosen, 'relm_', None) is not None or any(
-        regressor is not None for regressor in getattr(chosen, 'regressors_', ()))
-    if not has_residual:
-        return 0
-    return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
-
-
-def _outlier_rows(model) -> np.ndarray:
-    """Return the training rows a least-squares fit flagged (none for other methods)."""
-    chosen = getattr(model, 'chosen_', model)
-    return np.asarray(getattr(chosen, 'outliers_', ()), dtype=int)
-
-
-def _summary_of(model) -> str:
-    lines = []
-    if hasattr(model, 'ranking_'):
-        lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
-            f'{row["method"]} {row["cv_rmse"] * MM:.2f}' if row['cv_rmse'] is not None
-            else f'{row["method"]} failed' for row in model.ranking_)
-            + f'; chosen {model.chosen_label_}')
-        model = model.chosen_
-    if hasattr(model, 'theta_'):
-        state = model.to_dict()
-        fitted = state['parameters']['fitted']
-        std = dict(zip(fitted, np.asarray(state['parameters']['std']) * MM))
-        lines.append(f'{model.method}: LM training RMSE {state["lm"]["rmse"] * MM:.2f} mm; '
-                     + ', '.join(f'{name} ±{std[name]:.2f}' for name in fitted) + ' (mm or '
-                     'mrad, 1 sigma)')
-        lines.extend(f'warning: {text}' for text in state['identifiability']['warnings'])
-        lines.append('residual stage: ' + ('none (no RELM beat the geometric model in CV)'
-                                           if model.relm_ is None else
-                                           f'RELM {model.relm_.n_hidden} nodes, λ '
-                                           f'{model.relm_.alpha:g}, inputs '
-                                           f'{model.relm_inputs_} (by {model.cv_folds}-fold CV)'))
-        return '\n'.join(lines)
-    if lines:
-        lines.append(_summary_of(model))
-        return '\n'.join(lines)
-    if model.method.startswith('adjoint-'):
-        modelled = sum(regressor is not None for regressor in model.regressors_)
-        r2 = [value for value in model.r2_ if value is not None]
-        cv = model.regression_cv_
-        verdict = (f'kept: pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with them, '
-                   f'{cv["without"] * MM:.3f} mm without' if cv['kept'] else
-                   f'left out: they did not beat the constant errors in pose-disjoint CV '
-                   f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without)')
-        return (f'base+target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target offset '
-                f'{np.round(model.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
-                f'modelled (regressions {verdict}), training R^2 median '
-                f'{np.median(r2) if r2 else float("nan"):.2f}'
-                + (f'; {model.unconverged_fits_} CV fits stopped at the iteration limit'
-                   if model.unconverged_fits_ else ''))
-    names = model.kinematics.parameter_names
-    delta = (model.params_ - model.kinematics.design_parameters) * MM
-    return (f'ELGA training RMSE {model.elga_result_.fun * MM:.2f} mm; identified corrections '
-            '(mm): ' + ', '.join(f'Δ{name} {value:+.0f}' for name, value in zip(names, delta)
-                                 if name in model.identified))
-
-
 def cmd_calibrate(args) -> int:
     robot, arm = _robot(args)
     model = make_method(args.method, robot, **_method_settings(args))
     dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
     model.fit(dataset.joints, dataset.positions)
-    outliers = _outlier_rows(model)
+    outliers = outlier_rows(model)
     if outliers.size:
         print(f'{outliers.size} training samples beyond the robust threshold, at stamps '
               + ', '.join(f'{stamp:.3f}' for stamp in dataset.stamps[outliers]) + ' s')
@@ -211,7 +150,7 @@ def cmd_calibrate(args) -> int:
     save_model(model_document(model, dataset, training), args.out)
     print(f'{args.method} for {arm.name}: {len(dataset)} training samples, seed {model.seed} '
           f'-> {args.out}')
-    print(_summary_of(model))
+    print('\n'.join(model_summary(model)))
     print(format_table(_metric_headers(), [
         _metric_row('training, before (mm)', training['before']),
         _metric_row('training, after (mm)', training['after'])]))
@@ -232,7 +171,7 @@ def cmd_evaluate(args) -> int:
         _metric_row('after (calibrated, mm)', report['after']),
         ['reduction (%)', *report['reduction_pct']['rmse'], *report['reduction_pct']['mae'],
          *report['reduction_pct']['maxe'], '']]))
-    faded = _faded(model, dataset.joints)
+    faded = faded_count(model, dataset.joints)
     if faded:
         print(f'{faded} of {len(dataset)} samples lie outside the range the training poses '
               'covered: there the residual correction fades out (geometric model only)')

@@ -16,10 +16,12 @@
 The calibration report: one HTML page with PNG figures, for a person to read.
 
 ``write_report(model, dataset, out_dir)`` evaluates ``model`` on ``dataset`` (held-out samples)
-and writes ``index.html`` and its figures: the Table 4 metrics, per-axis errors before and
-after over the samples (Fig. 8 style), distance-error histograms, the 3-D residual vectors,
-the GA convergence curves when the model has them (Fig. 5 style), the parameter table with
-standard deviations, identifiability warnings and flagged outliers. Everything is in mm.
+and writes ``index.html`` and its figures: how the model was chosen and fitted (the ``auto``
+ranking, the residual stage, how many samples lie where its correction fades), the Table 4
+metrics, per-axis errors before and after over the samples (Fig. 8 style), distance-error
+histograms, the 3-D residual vectors, the GA convergence curves when the model has them
+(Fig. 5 style), the parameter table with units and standard deviations, identifiability
+warnings and flagged outliers. Errors are in mm; parameters in mm, mrad or per mille.
 """
 
 import html
@@ -28,6 +30,7 @@ from pathlib import Path
 from calib_ros.core.dataset import atomic_write_text
 from calib_ros.core.methods import evaluate_model
 from calib_ros.core.metrics import AXES, MM
+from calib_ros.summary import faded_count, model_summary, parameter_unit
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -123,12 +126,21 @@ def _parameter_section(state) -> tuple:
                '</p>', warnings, outliers
     names, design = parameters['names'], parameters['design']
     identified = parameters['identified']
-    std = dict(zip(parameters.get('fitted', []), parameters.get('std', [])))
-    rows = [[name, value * MM, (value - nominal) * MM,
-             f'{std[name] * MM:.2f}' if name in std else 'held']
+    if 'fitted' in parameters:
+        std = dict(zip(parameters['fitted'], parameters['std']))
+        fitted = set(std)
+    else:   # a GA gives no standard deviations
+        std, fitted = {}, set(state['settings']['identified'])
+
+    def spread(name):
+        if name not in fitted:
+            return 'held'
+        return f'{std[name] * MM:.2f}' if name in std else 'not estimated'
+
+    rows = [[name, parameter_unit(name), value * MM, (value - nominal) * MM, spread(name)]
             for name, nominal, value in zip(names, design, identified)]
-    return (_table(['parameter', 'identified (mm, mrad)', 'change (mm, mrad)',
-                    'std (mm, mrad)'], rows), warnings, outliers)
+    return (_table(['parameter', 'unit', 'identified', 'change', 'std (1 sigma)'], rows),
+            warnings, outliers)
 
 
 def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
@@ -154,16 +166,30 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     headers = ['', *(f'{metric} {axis}' for metric in ('RMSE', 'MAE', 'MAXE') for axis in AXES),
                'distance mean', 'distance max']
     parameters, warnings, outliers = _parameter_section(state)
-    warning_html = ''.join(f'<li class="warning">{html.escape(text)}</li>' for text in warnings)
+    notes = model_summary(model, warnings=False)
+    faded = faded_count(model, dataset.joints)
+    if faded:
+        notes.append(f'{faded} of {len(dataset)} samples lie outside the range the training '
+                     'poses covered: there the residual correction fades out (geometric model '
+                     'only)')
+    notes_html = ''.join(f'<li>{html.escape(text)}</li>' for text in notes)
+    # Only the least-squares methods analyse identifiability and flag outliers.
+    analysed = 'identifiability' in state
+    warning_html = (''.join(f'<li class="warning">{html.escape(text)}</li>' for text in warnings)
+                    if warnings else '<p>No identifiability warnings.</p>' if analysed else
+                    f'<p>Not analysed by {html.escape(model.method)}; the least-squares '
+                    'methods (lm, lm-relm, elga-lm-relm) analyse it.</p>')
     outlier_html = (f'<p>{len(outliers)} training samples flagged as outliers (rows '
                     f'{html.escape(str(outliers))}).</p>' if outliers else
-                    '<p>No training sample was flagged as an outlier.</p>')
+                    '<p>No training sample was flagged as an outlier.</p>' if analysed else
+                    f'<p>Not checked by {html.escape(model.method)}.</p>')
     page = f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>{STYLE}</style></head><body>
 <h1>{html.escape(title)}</h1>
 <p>Method <b>{html.escape(model.method)}</b> for <b>{html.escape(model.kinematics.name)}</b>,
 evaluated on {evaluation['n']} samples. All errors in mm.</p>
+<ul>{notes_html}</ul>
 <h2>Errors (Table 4)</h2>
 {_table(headers, metric_rows)}
 <h2>Figures</h2>
@@ -171,7 +197,7 @@ evaluated on {evaluation['n']} samples. All errors in mm.</p>
 <h2>Parameters</h2>
 {parameters}
 <h2>Identifiability</h2>
-{f'<ul>{warning_html}</ul>' if warnings else '<p>No identifiability warnings.</p>'}
+{f'<ul>{warning_html}</ul>' if warnings else warning_html}
 <h2>Outliers</h2>
 {outlier_html}
 </body></html>

@@ -58,13 +58,14 @@ def test_calibrate_then_evaluate_json(simulated, capsys):
     assert max(report['after']['maxe']) < 30.0
 
 
-def test_evaluate_prints_a_table(simulated, capsys):
-    model = simulated / 'elga.json'
+@pytest.mark.parametrize('method', ['elga', 'elga-relm'])
+def test_evaluate_prints_a_table(simulated, capsys, method):
+    model = simulated / f'{method}.json'
     assert main(['calibrate', '--data', str(simulated / 'train.csv'), '--out', str(model),
-                 '--method', 'elga', '--seed', '1']) == 0
+                 '--method', method, '--seed', '1']) == 0
     assert main(['evaluate', '--model', str(model), '--data', str(simulated / 'test.csv')]) == 0
     out = capsys.readouterr().out
-    assert 'elga model' in out and 'reduction (%)' in out
+    assert f'{method} model' in out and 'reduction (%)' in out
 
 
 def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated, tmp_path,

@@ -70,5 +70,9 @@ def test_report_page_has_its_sections_and_figures(simulated, tmp_path, method, f
     text = ' '.join(page.text)
     if method == 'lm-relm':
         assert 'cannot be told apart' in text and 'held' in text
+        assert 'residual stage: ' in text and 'mrad' in text
+        assert 'No training sample was flagged as an outlier.' in text
     else:
-        assert 'No identifiability warnings.' in text
+        # A GA identifies a..h without standard deviations, and analyses nothing else.
+        assert 'not estimated' in text and 'ELGA training RMSE' in text
+        assert 'Not analysed by elga-relm' in text and 'Not checked by elga-relm' in text

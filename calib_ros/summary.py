@@ -1,0 +1,113 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""What a fitted model says of itself, in words: for the CLI's output and the HTML report."""
+
+from calib_ros.core.lm import BASE_NAMES
+from calib_ros.core.metrics import MM
+import numpy as np
+
+#: The parameters that are angles (the rest are lengths, and the extension scale); their
+#: SI values times 1000 are mrad (angles), mm (lengths) and per mille (the scale).
+ANGLE_PARAMETERS = ('offset_boom_swing', 'offset_boom_lift', 'offset_mast_pitch',
+                    'offset_mast_swing', 'offset_mast_roll', *BASE_NAMES[:3])
+
+
+def parameter_unit(name) -> str:
+    """Return the unit of a parameter's value times 1000: 'mm', 'mrad' or '‰'."""
+    if name in ANGLE_PARAMETERS:
+        return 'mrad'
+    return '‰' if name.startswith('scale_') else 'mm'
+
+
+def chosen_method(model):
+    """Return the method an ``auto`` model chose, or ``model`` itself."""
+    return getattr(model, 'chosen_', model)
+
+
+def faded_count(model, joints) -> int:
+    """
+    Return how many of ``joints`` get less than the full residual correction.
+
+    Zero for a model without a residual stage, and for ELGA-RELM, whose RELM (as the
+    paper's) does not fade.
+    """
+    chosen = chosen_method(model)
+    if not hasattr(chosen, 'residual_weight'):
+        return 0
+    has_residual = getattr(chosen, 'relm_', None) is not None or any(
+        regressor is not None for regressor in getattr(chosen, 'regressors_', ()))
+    if not has_residual:
+        return 0
+    return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
+
+
+def outlier_rows(model) -> np.ndarray:
+    """Return the training rows a least-squares fit flagged (none for other methods)."""
+    return np.asarray(getattr(chosen_method(model), 'outliers_', ()), dtype=int)
+
+
+def model_summary(model, warnings=True) -> list:
+    """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
+    lines = []
+    if hasattr(model, 'ranking_'):
+        lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
+            f'{row["method"]} {row["cv_rmse"] * MM:.2f}' if row['cv_rmse'] is not None
+            else f'{row["method"]} failed' for row in model.ranking_)
+            + f'; chosen {model.chosen_label_}')
+    model = chosen_method(model)
+    if hasattr(model, 'theta_'):
+        lines.extend(_least_squares_summary(model, warnings))
+    elif model.method.startswith('adjoint-'):
+        lines.append(_adjoint_summary(model))
+    else:
+        names = model.kinematics.parameter_names
+        delta = (model.params_ - model.kinematics.design_parameters) * MM
+        lines.append(f'ELGA training RMSE {model.elga_result_.fun * MM:.2f} mm; identified '
+                     'corrections (mm): ' + ', '.join(
+                         f'Δ{name} {value:+.0f}' for name, value in zip(names, delta)
+                         if name in model.identified))
+    return lines
+
+
+def _least_squares_summary(model, warnings) -> list:
+    state = model.to_dict()
+    fitted = state['parameters']['fitted']
+    std = dict(zip(fitted, np.asarray(state['parameters']['std']) * MM))
+    lines = [f'{model.method}: LM training RMSE {state["lm"]["rmse"] * MM:.2f} mm; '
+             + ', '.join(f'{name} ±{std[name]:.2f} {parameter_unit(name)}' for name in fitted)
+             + ' (1 sigma)']
+    if warnings:
+        lines.extend(f'warning: {text}' for text in state['identifiability']['warnings'])
+    lines.append('residual stage: ' + (
+        'none (no RELM beat the geometric model in CV)' if model.relm_ is None else
+        f'RELM {model.relm_.n_hidden} nodes, λ {model.relm_.alpha:g}, inputs '
+        f'{model.relm_inputs_} (by {model.cv_folds}-fold CV)'))
+    return lines
+
+
+def _adjoint_summary(model) -> str:
+    modelled = sum(regressor is not None for regressor in model.regressors_)
+    r2 = [value for value in model.r2_ if value is not None]
+    cv = model.regression_cv_
+    verdict = (f'kept: pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with them, '
+               f'{cv["without"] * MM:.3f} mm without' if cv['kept'] else
+               f'left out: they did not beat the constant errors in pose-disjoint CV '
+               f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without)')
+    return (f'base+target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target offset '
+            f'{np.round(model.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
+            f'modelled (regressions {verdict}), training R^2 median '
+            f'{np.median(r2) if r2 else float("nan"):.2f}'
+            + (f'; {model.unconverged_fits_} CV fits stopped at the iteration limit'
+               if model.unconverged_fits_ else ''))
