@@ -347,7 +347,7 @@ def cmd_experiment(args) -> int:
         return 0
     config = _twin_config(args)
     runners = {
-        '4': (experiments.table4, _print_table4, {'auto': True}),
+        '4': (experiments.table4, _print_table4, {'auto': not args.no_auto}),
         '5': (experiments.table5, _print_table5, {'repeats': args.repeats or 5}),
         '3': (experiments.table3, _print_table3, {'repeats': args.repeats or 30}),
         '7': (experiments.figure7, _print_figure7, {'repeats': args.repeats or 20}),
@@ -588,6 +588,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument('--plots', help='adjoint: directory for the PNGs of Fig. 2-4')
     experiment.add_argument('--repeats', type=int, default=None,
                             help='runs per configuration (default: as the paper, 5 for Table 5)')
+    experiment.add_argument('--no-auto', action='store_true',
+                            help='Table 4 without the auto row (its CV of every method takes '
+                                 'about a minute)')
     experiment.add_argument('--json', action='store_true', help='print one JSON object')
     experiment.set_defaults(run=cmd_experiment)
     report = commands.add_parser('report', help='an HTML report with plots of a model on data')

@@ -192,6 +192,9 @@ def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
     ranked = [row['method'] for row in auto.ranking_]
     assert sorted(ranked) == ['elga-relm', 'lm', 'lm-relm']
     assert auto.method == ranked[0] and auto.method != 'elga-relm'
+    # The target of issue 6: within 1.25x of the twin's floor on poses it never saw.
+    floor = error_metrics(error_floor(pose_split.test))['rmse_total']
+    assert _rmse_total(auto, pose_split.test) < 1.25 * floor
     scores = [row['cv_rmse'] for row in auto.ranking_]
     assert scores == sorted(scores)
     assert 'auto_ranking' in auto.to_dict()
