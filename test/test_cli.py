@@ -92,10 +92,10 @@ def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated,
 
 def test_experiment_prints_table4_with_the_floor(capsys):
     # The auto row is left out here: test_lm checks auto, and its CV costs a minute.
-    assert main(['experiment', '--no-auto']) == 0
+    assert main(['experiment', '--no-auto', '--split', 'pose']) == 0
     out = capsys.readouterr().out
     for label in ('Before calibration (mm)', 'After ELGA (mm)', 'After ELGA-RELM (mm)',
-                  'After ELGA-RELM (%)', 'Twin floor (mm)', 'split by sample'):
+                  'After ELGA-RELM (%)', 'Twin floor (mm)', 'split by pose'):
         assert label in out
     assert 'auto' not in out
 

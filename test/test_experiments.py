@@ -22,6 +22,7 @@ import pytest
 def test_table4_reports_every_row_and_reads_against_the_floor():
     result = experiments.table4()
     rows = result['rows']
+    assert result['split'] == 'sample'   # the twin's default (the CLI test asks for 'pose')
     methods_b = ['adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet']
     assert set(rows) == {'before', 'elga', 'elga-relm', 'floor', 'lm', 'lm-relm', *methods_b}
     totals = [rows[k]['rmse_total'] for k in ('before', 'elga', 'elga-relm', 'floor')]
@@ -69,11 +70,6 @@ def test_figure5_elitism_and_elga_improve_on_the_plain_ga():
     assert len(curve) == 50
 
 
-@pytest.mark.parametrize('split', ['sample', 'pose'])
-def test_experiments_name_their_split(split):
-    assert experiments.table4(split=split)['split'] == split
-
-
 def test_table6_compensated_iii_trajectory_is_within_10_mm():
     result = experiments.table6()
     rows = result['rows']
@@ -87,7 +83,6 @@ def test_iii_trajectory_and_the_solver_reach_their_targets():
     from calib_ros.core.compensation import iii_trajectory, solve_trajectory
     from calib_ros.core.errors import CalibrationError
     from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
-    import pytest
     kinematics = RoofBolterKinematics()
     start = JOINT_LIMITS.mean(axis=1) * 0.5
     centre = kinematics.position(start[None])[0]
