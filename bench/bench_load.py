@@ -27,8 +27,9 @@ points at ``--tracker-rate`` during dwells) to a ``calibrator`` process over Fas
   the baseline in the same run: joint state -> this process's own subscriber, the bare DDS
   hop. A second phase at ``--latency-rate`` (100 Hz) checks the target p99 <= 5 ms.
 
-The calibrator starts with 480 stored twin samples and a model fitted on them, so that
-corrected poses flow from the first joint state and the mid-run recalibration has work.
+The calibrator starts with 480 stored twin samples and a model fitted on them (``--method``,
+ELGA-RELM by default), so that corrected poses flow from the first joint state and the
+mid-run recalibration has work.
 """
 
 import argparse
@@ -42,6 +43,7 @@ import threading
 import time
 
 from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.methods import METHODS
 from calib_ros.core.pairing import Sample
 from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
 from calib_ros.core.sample_store import SampleStore
@@ -182,7 +184,8 @@ def run(args) -> dict:
     log = open(scratch / 'calibrator.log', 'w', encoding='utf-8')
     calibrator = subprocess.Popen(
         [str(Path(sys.executable).parent / 'calibrator'), '--ros-args', '-p',
-         f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}'],
+         f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
+         f'method:={args.method}'],
         stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     probe = Probe()
@@ -281,6 +284,8 @@ def main(argv=None) -> int:
     parser.add_argument('--duration', type=float, default=120.0, help='s of sustained load')
     parser.add_argument('--latency-rate', type=float, default=100.0, help='Hz, phase 2')
     parser.add_argument('--latency-duration', type=float, default=20.0, help='s, phase 2')
+    parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
+                        help="the calibrator's method (lm*: a covariance per joint state)")
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
     result = run(args)
@@ -291,7 +296,7 @@ def main(argv=None) -> int:
     start, end, peak = load['rss_mib']
     first, last = load['rss_first_last_quarter_mib']
     print(f'load: joint states {load["joint_rate_hz"]:g} Hz, tracker {load["tracker_rate_hz"]:g} '
-          f'Hz, {load["duration_s"]:g} s through the calibrator executable')
+          f'Hz, {load["duration_s"]:g} s through the calibrator executable ({args.method})')
     print(f'  memory (RSS)      start {start:.1f} MiB, end {end:.1f}, peak {peak:.1f}; first '
           f'quarter {first:.1f}, last quarter {last:.1f} ({last - first:+.1f} MiB)')
     print(f'  CPU               {100 * load["cpu_share"]:.0f} % of one core')

@@ -28,7 +28,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['ELGA 30 x 50 (ours)', 'DEAP / ours', 'target >= 5x', 'fit lm-relm']),
     ('bench_relm.py', ['--repeats', '2', '--twins', '1'],
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
-    ('bench_load.py', ['--duration', '6', '--latency-duration', '2'],
+    ('bench_correction.py', ['--calls', '20'],
+     ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
+    ('bench_load.py', ['--duration', '6', '--latency-duration', '2', '--method', 'lm'],
      ['memory (RSS)', 'stored of', 'longest gap', 'bare DDS hop', 'target: p99 <= 5 ms']),
 ])
 def test_bench_script_runs(script, arguments, expected):

@@ -123,12 +123,17 @@ class SerialArm:
 
     def running_products(self, joints, twists=None):
         """Return the running products P_0 = I, P_i = exp(xi_1 q_1)...exp(xi_i q_i)."""
+        return self._products_and_exponentials(joints, twists)[0]
+
+    def _products_and_exponentials(self, joints, twists=None) -> tuple:
+        """Return the running products and the joints' exponentials exp(xi_i q_i)."""
         q = check_joints(joints, self.n_joints)
         twists = self.twists if twists is None else twists
+        exponentials = [twist_exp(twists[i], q[:, i]) for i in range(self.n_joints)]
         products = [np.broadcast_to(np.eye(4), (q.shape[0], 4, 4))]
-        for i in range(self.n_joints):
-            products.append(products[-1] @ twist_exp(twists[i], q[:, i]))
-        return products
+        for exponential in exponentials:
+            products.append(products[-1] @ exponential)
+        return products, exponentials
 
     def transform(self, joints, twists=None, g_st0=None) -> np.ndarray:
         """Return the tool poses ``g_st`` (N, 4, 4) of Eq. 4 (optionally other twists)."""
@@ -153,21 +158,28 @@ class SerialArm:
         ``delta = sum_i Ad_{P_(i-1)} (I - Ad_{exp(xi_i q_i)}) eta_i + Ad_{P_n} eta_st``, the
         first-order change ``(g_a g_n^-1 - I)^vee`` of the tool pose (Eq. 9-11).
         """
-        products = self.running_products(joints)
-        q = check_joints(joints, self.n_joints)
+        return self._error_jacobian(joints)[1]
+
+    def _error_jacobian(self, joints) -> tuple:
+        """Return the tool poses (N, 4, 4) and J_H, from one pass over the chain."""
+        products, exponentials = self._products_and_exponentials(joints)
         n = self.n_joints
-        jac = np.zeros((q.shape[0], 6, 6 * (n + 1)))
+        jac = np.zeros((products[0].shape[0], 6, 6 * (n + 1)))
         for i in range(n):
-            local = adjoint(twist_exp(self.twists[i], q[:, i]))
-            jac[:, :, 6 * i:6 * i + 6] = adjoint(products[i]) @ (np.eye(6) - local)
+            jac[:, :, 6 * i:6 * i + 6] = adjoint(products[i]) @ (
+                np.eye(6) - adjoint(exponentials[i]))
         jac[:, :, 6 * n:] = adjoint(products[n])
-        return jac
+        return products[n] @ self.g_st0, jac
 
     def position_error_jacobian(self, joints) -> np.ndarray:
         """Return d(position) / dH (N, 3, 6 (n + 1)): ``[I, -hat(p)]`` of the spatial twist."""
-        jac = self.error_jacobian(joints)
-        p = self.position(joints)
-        return jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
+        return self.position_and_error_jacobian(joints)[1]
+
+    def position_and_error_jacobian(self, joints) -> tuple:
+        """Return the tool positions (N, 3) and :meth:`position_error_jacobian`, in one pass."""
+        poses, jac = self._error_jacobian(joints)
+        p = poses[:, :3, 3]
+        return p, jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
 
 
 def roof_bolter_arm(kinematics=None) -> SerialArm:

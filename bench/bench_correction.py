@@ -1,0 +1,79 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The calibrator's work per joint state, for each method: against ELGA-RELM in the same run.
+
+For every joint state the calibrator computes the nominal pose, the corrected position and
+its covariance (``calibrator/corrected_pose_cov``): for a least-squares model the parameter
+covariance carried through the Jacobian at that joint state, for the others a constant.
+This bench times those calls one joint state at a time, as the node makes them, on models
+fitted to the twin's 300 training samples, and prints each method's cost against
+ELGA-RELM's and against the 5 ms between joint states at 200 Hz.
+
+    python bench/bench_correction.py [--calls N]
+"""
+
+import argparse
+import statistics
+import time
+
+from calib_ros.core.methods import make_method
+from common import paper_problem
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+METHODS = ('elga-relm', 'lm', 'lm-relm', 'adjoint-ridge')
+JOINT_STATE_PERIOD_S = 1.0 / 200.0
+
+
+def per_call_seconds(function, joints) -> float:
+    """Return the median time of ``function`` over single joint states (after a warm-up)."""
+    function(joints[:1])
+    times = []
+    for row in joints:
+        start = time.perf_counter()
+        function(row[None])
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--calls', type=int, default=2000, help='joint states per method')
+    args = parser.parse_args()
+    twin, experiment, _ = paper_problem()
+    train = experiment.train
+    rng = np.random.default_rng(0)
+    joints = experiment.test.readings[rng.integers(0, len(experiment.test.readings),
+                                                   args.calls)]
+    print(f'per joint state, median of {args.calls} single calls (1 BLAS thread), in µs')
+    nominal = per_call_seconds(twin.kinematics.transform, joints)
+    print(f'  {"nominal pose (every method)":30s} {nominal * 1e6:8.1f}')
+    costs = {}
+    with threadpool_limits(1):
+        for name in METHODS:
+            model = make_method(name, seed=0).fit(train.readings, train.measured)
+            predict = per_call_seconds(model.predict, joints)
+            covariance = (per_call_seconds(model.position_covariance, joints)
+                          if hasattr(model, 'position_covariance') else 0.0)
+            costs[name] = nominal + predict + covariance
+            print(f'  {name:13s} predict {predict * 1e6:8.1f}, covariance '
+                  f'{covariance * 1e6:8.1f}; with the nominal pose {costs[name] * 1e6:8.1f} '
+                  f'({costs[name] / costs["elga-relm"]:.2f}x ELGA-RELM, '
+                  f'{100 * costs[name] / JOINT_STATE_PERIOD_S:.1f} % of 5 ms)')
+
+
+if __name__ == '__main__':
+    main()
