@@ -27,7 +27,7 @@ from pathlib import Path
 import sys
 
 from calib_ros.core import adjoint_experiments, experiments
-from calib_ros.core.adjoint import FEATURES, INPUTS
+from calib_ros.core.adjoint import FEATURES, INPUT_CHOICES
 from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.compensation import solve_trajectory
 from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
@@ -540,8 +540,10 @@ def build_parser() -> argparse.ArgumentParser:
                                   '(lm* always do)')
         command.add_argument('--degree', type=int, default=2,
                              help='adjoint-*: polynomial degree of the regressions')
-        command.add_argument('--regression-inputs', default='position+joints', choices=INPUTS,
-                             help='adjoint-*: inputs of the regressions')
+        command.add_argument('--regression-inputs', default='position+joints',
+                             choices=INPUT_CHOICES,
+                             help='adjoint-*: inputs of the regressions (cv: chosen by '
+                                  'pose-disjoint CV)')
         command.add_argument('--features', default='powers', choices=FEATURES,
                              help="adjoint-*: the paper's powers, or all monomials")
         command.add_argument('--paper-stages', action='store_true',

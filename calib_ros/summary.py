@@ -105,9 +105,12 @@ def _adjoint_summary(model) -> str:
                f'{cv["without"] * MM:.3f} mm without' if cv['kept'] else
                f'left out: they did not beat the constant errors in pose-disjoint CV '
                f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without)')
+    inputs = model.inputs_ + (' (by pose-disjoint CV: ' + ', '.join(
+        f'{row["inputs"]} {row["cv_rmse"] * MM:.3f} mm' for row in model.input_cv_) + ')'
+        if len(model.input_cv_) > 1 else '')
     return (f'base+target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target offset '
             f'{np.round(model.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
-            f'modelled (regressions {verdict}), training R^2 median '
+            f'modelled on {inputs} (regressions {verdict}), training R^2 median '
             f'{np.median(r2) if r2 else float("nan"):.2f}'
             + (f'; {model.unconverged_fits_} CV fits stopped at the iteration limit'
                if model.unconverged_fits_ else ''))

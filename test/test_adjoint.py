@@ -17,7 +17,7 @@
 import json
 
 from calib_ros.core.adjoint import (
-    AdjointCalibration, fit_base_and_tool, identify_constant_errors, power_features)
+    AdjointCalibration, fit_base_and_tool, identify_constant_errors, INPUTS, power_features)
 from calib_ros.core.adjoint_experiments import table2, table3
 from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
 from calib_ros.core.dataset import Dataset
@@ -209,3 +209,36 @@ def test_the_regressions_fade_out_beyond_the_trained_range(campaign):
     beyond[:, 0] += 2.0   # far outside the trained range of joint 1
     assert np.all(model.residual_weight(beyond) == 0.0)
     assert np.allclose(model.predict(beyond), model.predict_geometric(beyond))
+
+
+def test_error_parameters_are_each_regression_s_own_prediction(campaign):
+    twin, joints, measured = campaign
+    model = AdjointCalibration(twin.nominal, 'lasso', identify_constant=False, seed=0)
+    model.fit(joints[:60], measured[:60])
+    modelled = [column for column, regressor in enumerate(model.regressors_)
+                if regressor is not None]
+    assert 0 < len(modelled) < len(model.regressors_)   # some are constant: left out
+    x = model.feature_pipeline_.transform(model._regression_inputs(joints[60:70]))
+    expected = np.zeros((10, len(model.regressors_)))
+    for column in modelled:
+        expected[:, column] = model.regressors_[column].predict(x)
+    expected *= model.residual_weight(joints[60:70])[:, None]   # faded beyond the range
+    assert np.allclose(model.error_parameters(joints[60:70]), expected, rtol=1e-12, atol=1e-15)
+
+
+def test_inputs_chosen_by_pose_disjoint_cv(tmp_path):
+    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+    train, test = experiment.train, experiment.test
+    model = make_method('adjoint-ridge', seed=0, inputs='cv').fit(train.readings, train.measured)
+    assert [row['inputs'] for row in model.input_cv_] == list(INPUTS)
+    assert model.inputs_ == min(model.input_cv_, key=lambda row: row['cv_rmse'])['inputs']
+    # The same as asking for the chosen inputs in the first place.
+    fixed = make_method('adjoint-ridge', seed=0, inputs=model.inputs_).fit(
+        train.readings, train.measured)
+    assert np.allclose(model.predict(test.readings), fixed.predict(test.readings), atol=1e-12)
+    dataset = Dataset(train.stamps, train.readings, train.measured)
+    path = tmp_path / 'model.json'
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
+    loaded = load_model(path)
+    assert loaded.inputs == 'cv' and loaded.inputs_ == model.inputs_
+    assert np.array_equal(loaded.predict(test.readings), model.predict(test.readings))

@@ -14,6 +14,8 @@
 
 """The sample store, the campaign's recalibration, registration, CAN maps, the twin in time."""
 
+import re
+
 from calib_ros.core.campaign import group_poses, recalibrate, split_by_pose
 from calib_ros.core.can_map import parse_can_map
 from calib_ros.core.dataset import Dataset, read_columns, read_csv
@@ -80,6 +82,7 @@ def test_recalibrate_reports_on_held_out_poses():
     assert report['n_train'] + report['n_test'] == 480 == report['n_samples']
     assert min(report['reduction_pct']['rmse']) >= 78.0 and max(report['after']['maxe']) < 30
     assert result.model_id.startswith('elga-relm-') and result.document['training']['n'] == 384
+    assert report['warnings'] == []   # the protocol moves every joint over its range
     with pytest.raises(CalibrationError, match='10 samples stored; recalibration needs at least'):
         recalibrate(dataset.subset(np.arange(10)))
     # Degenerate: 40 samples, all of one pose.
@@ -87,6 +90,21 @@ def test_recalibrate_reports_on_held_out_poses():
                        np.repeat(dataset.positions[:1], 40, axis=0))
     with pytest.raises(CalibrationError, match='all samples are at 1 pose'):
         recalibrate(repeated)
+
+
+@pytest.mark.parametrize('method', ['elga-relm', 'lm'])
+def test_recalibrate_warns_when_every_pose_is_at_one_boom_extension(method):
+    twin = RoofBolterTwin()
+    poses = twin.plan_poses(rng=np.random.default_rng(0))
+    poses[:, 2] = poses[0, 2]
+    dataset = twin.acquire(poses, rng=np.random.default_rng(1)).to_dataset()
+    warnings = recalibrate(dataset, method, seed=0).report['warnings']
+    # The readings still move a little: backlash, sensor errors, quantization.
+    coverage = re.match(r'the poses hold boom_extension within [\d.]+ mm of its 1000 mm range '
+                        r'\(([\d.]+) %\)', warnings[0])
+    assert coverage and float(coverage.group(1)) < 5.0, warnings
+    # Least squares also says which parameters it held.
+    assert any('cannot be told apart' in text for text in warnings) == (method == 'lm')
 
 
 def test_registration_recovers_a_known_transform():

@@ -18,7 +18,8 @@ import json
 
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
-from calib_ros.core.methods import AutoCalibration, evaluate_model, make_method
+from calib_ros.core.methods import (
+    AutoCalibration, evaluate_model, make_method, RESIDUAL_GRID)
 from calib_ros.core.metrics import error_metrics
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.poe import iiwa7_arm
@@ -183,6 +184,18 @@ def test_auto_with_the_base_keeps_the_least_squares_methods():
                            estimate_base=True, seed=0)
     assert auto._applicable() == ['lm', 'elga-lm-relm', 'adjoint-ridge']
     assert auto._make('elga-lm-relm').estimate_base
+
+
+def test_a_residual_stage_on_the_joints_alone_survives_its_model_file(
+        pose_split, tmp_path, monkeypatch):
+    monkeypatch.setitem(RESIDUAL_GRID, 'inputs', ('joints',))
+    train, test = pose_split.train, pose_split.test
+    model = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
+    assert model.relm_inputs_ == 'joints' and model.relm_.n_features_in_ == 6
+    dataset = Dataset(train.stamps, train.readings, train.measured)
+    path = tmp_path / 'model.json'
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
+    assert np.array_equal(load_model(path).predict(test.readings), model.predict(test.readings))
 
 
 def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):

@@ -53,6 +53,8 @@ from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, Stand
 
 REGRESSIONS = ('ridge', 'lasso', 'elasticnet')
 INPUTS = ('position+joints', 'position', 'joints')
+#: ``inputs`` may also be 'cv': each of :data:`INPUTS` is tried, the pose-disjoint CV chooses.
+INPUT_CHOICES = (*INPUTS, 'cv')
 FEATURES = ('powers', 'polynomial')
 #: Error parameters whose per-pose values vary less than this are not modelled (zero).
 MIN_TARGET_STD = 1e-12
@@ -143,8 +145,10 @@ class AdjointCalibration:
     regression : {'ridge', 'lasso', 'elasticnet'}
     degree : int
         Polynomial degree p of the inputs.
-    inputs : {'position+joints', 'position', 'joints'}
-        The paper uses the nominal position and the joint values.
+    inputs : {'position+joints', 'position', 'joints', 'cv'}
+        The paper uses the nominal position and the joint values; 'cv' fits the regressions
+        on each input set and keeps the one with the lowest pose-disjoint CV RMSE (three
+        times the fitting time).
     features : {'powers', 'polynomial'}
         'powers' is the paper's ``x_i^k`` without cross terms; 'polynomial' adds them.
     identify_constant : bool
@@ -195,7 +199,7 @@ class AdjointCalibration:
 
     def _validate(self):
         for name, value, allowed in (('regression', self.regression, REGRESSIONS),
-                                     ('inputs', self.inputs, INPUTS),
+                                     ('inputs', self.inputs, INPUT_CHOICES),
                                      ('features', self.features, FEATURES)):
             if value not in allowed:
                 raise ConfigError(f'{name}: expected one of {allowed}, got {value!r}')
@@ -213,10 +217,13 @@ class AdjointCalibration:
                 'l1_ratios': list(self.l1_ratios), 'estimate_base': self.estimate_base,
                 'estimate_tool': self.estimate_tool, 'tol': self.tol}
 
-    def _regression_inputs(self, joints):
+    def _regression_inputs(self, joints, inputs=None):
+        """Return the regressions' inputs at ``joints``: ``inputs``, or the fitted ones."""
+        inputs = inputs or self.inputs_
+        if inputs == 'joints':
+            return joints
         position = self.nominal_arm_.position(joints)
-        return {'position+joints': lambda: np.hstack([position, joints]),
-                'position': lambda: position, 'joints': lambda: joints}[self.inputs]()
+        return position if inputs == 'position' else np.hstack([position, joints])
 
     def _cv_estimator(self, folds):
         if self.regression == 'lasso':
@@ -262,10 +269,6 @@ class AdjointCalibration:
         self.identified_arm_ = (identify_constant_errors(self.nominal_arm_, joints, local)
                                 if self.identify_constant else self.nominal_arm_)
         errors = minimum_norm_errors(self.identified_arm_, joints, local)
-        self.feature_pipeline_ = _feature_pipeline(self.features, self.degree)
-        inputs = self._regression_inputs(joints)
-        self.input_low_, self.input_high_ = inputs.min(axis=0), inputs.max(axis=0)
-        x = self.feature_pipeline_.fit_transform(inputs)
         # Folds of whole poses: a pose measured in several passes must not be in both parts.
         groups = group_poses(joints)
         if len(np.unique(groups)) < self.cv_folds:
@@ -273,13 +276,31 @@ class AdjointCalibration:
                                    f'({self.cv_folds}-fold cross-validation), got '
                                    f'{len(np.unique(groups))}')
         folds = list(GroupKFold(self.cv_folds, shuffle=True, random_state=self.seed % 2 ** 32)
-                     .split(x, groups=groups))
+                     .split(joints, groups=groups))
+        candidates = INPUTS if self.inputs == 'cv' else (self.inputs,)
+        fitted = [self._fit_regressions(inputs, joints, local, errors, folds)
+                  for inputs in candidates]
+        self.input_cv_ = [{'inputs': inputs, 'cv_rmse': result['regression_cv_']['with']}
+                          for inputs, result in zip(candidates, fitted)]
+        best = min(fitted, key=lambda result: result['regression_cv_']['with'])
+        for name, value in best.items():
+            setattr(self, name, value)
+        if not self.regression_cv_['kept']:
+            # The regressions do not beat the constant errors on unseen poses: left out.
+            self.regressors_ = [None] * errors.shape[1]
+        return self
+
+    def _fit_regressions(self, inputs_name, joints, local, errors, folds) -> dict:
+        """Fit the regressions on one input set; return the fitted attributes by name."""
+        pipeline = _feature_pipeline(self.features, self.degree)
+        inputs = self._regression_inputs(joints, inputs_name)
+        x = pipeline.fit_transform(inputs)
         modelled = np.flatnonzero(np.std(errors, axis=0) >= MIN_TARGET_STD)
         # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
         # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
         scales = np.std(errors[:, modelled], axis=0)
         targets = errors[:, modelled] / scales
-        self.unconverged_fits_ = 0
+        unconverged = 0
         if self.regression == 'ridge':
             fits = self._ridge_fits(x, targets, folds)
         else:
@@ -289,25 +310,23 @@ class AdjointCalibration:
                 # then scores those candidates as they are. Counted, not printed per path.
                 warnings.simplefilter('always', ConvergenceWarning)
                 for target in targets.T:
-                    fitted = self._cv_estimator(folds).fit(x, target)
-                    fits.append((fitted.alpha_, getattr(fitted, 'l1_ratio_', 1.0),
-                                 fitted.coef_, fitted.intercept_))
-            self.unconverged_fits_ = sum(issubclass(w.category, ConvergenceWarning)
-                                         for w in caught)
-        self.regressors_ = [None] * errors.shape[1]
-        self.r2_ = [None] * errors.shape[1]
+                    cv_fit = self._cv_estimator(folds).fit(x, target)
+                    fits.append((cv_fit.alpha_, getattr(cv_fit, 'l1_ratio_', 1.0),
+                                 cv_fit.coef_, cv_fit.intercept_))
+            unconverged = sum(issubclass(w.category, ConvergenceWarning) for w in caught)
+        regressors = [None] * errors.shape[1]
+        r2 = [None] * errors.shape[1]
         for column, scale, (alpha, l1_ratio, coef, intercept) in zip(modelled, scales, fits):
             # The plain model with the chosen penalty is what the model file stores.
             model = _linear_model(self.regression, alpha, l1_ratio, coef * scale,
                                   intercept * scale)
-            self.regressors_[column] = model
-            self.r2_[column] = float(r2_score(errors[:, column], model.predict(x)))
-        self.regression_cv_ = self._regression_cv(joints, local, x, targets, modelled, scales,
-                                                  fits, folds)
-        if not self.regression_cv_['kept']:
-            # The regressions do not beat the constant errors on unseen poses: left out.
-            self.regressors_ = [None] * errors.shape[1]
-        return self
+            regressors[column] = model
+            r2[column] = float(r2_score(errors[:, column], model.predict(x)))
+        return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
+                'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
+                'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
+                'regression_cv_': self._regression_cv(joints, local, x, targets, modelled,
+                                                      scales, fits, folds)}
 
     def _regression_cv(self, joints, local, x, targets, modelled, scales, fits, folds) -> dict:
         """
@@ -350,9 +369,14 @@ class AdjointCalibration:
         inputs = self._regression_inputs(joints)
         x = self.feature_pipeline_.transform(inputs)
         out = np.zeros((joints.shape[0], len(self.regressors_)))
-        for column, regressor in enumerate(self.regressors_):
-            if regressor is not None:
-                out[:, column] = regressor.predict(x)
+        columns = [column for column, regressor in enumerate(self.regressors_)
+                   if regressor is not None]
+        if columns:
+            # One product for all the linear models: each one's predict() would validate
+            # its input again, and that made a single joint state cost milliseconds.
+            coef = np.stack([self.regressors_[column].coef_ for column in columns], axis=1)
+            intercept = np.array([self.regressors_[column].intercept_ for column in columns])
+            out[:, columns] = x @ coef + intercept
         # Polynomials extrapolate wildly: the correction fades out beyond the trained range.
         return out * range_weight(inputs, self.input_low_, self.input_high_)[:, None]
 
@@ -380,9 +404,8 @@ class AdjointCalibration:
         """Return the calibrated points (N, 3) in the measurement frame (all stages)."""
         joints = check_joints(joints, self.arm.n_joints)
         errors = self.error_parameters(joints)
-        jacobian = self.identified_arm_.position_error_jacobian(joints)
-        local = self.identified_arm_.position(joints) + np.einsum('nij,nj->ni', jacobian, errors)
-        return self.base_.apply(local)
+        position, jacobian = self.identified_arm_.position_and_error_jacobian(joints)
+        return self.base_.apply(position + np.einsum('nij,nj->ni', jacobian, errors))
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""
@@ -402,6 +425,7 @@ class AdjointCalibration:
             'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
                        'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
             'unconverged_fits': self.unconverged_fits_,
+            'inputs': self.inputs_, 'input_cv': self.input_cv_,
             'regression_cv': self.regression_cv_,
             'regressors': [None if regressor is None else {
                 'alpha': float(regressor.alpha),
@@ -435,6 +459,11 @@ class AdjointCalibration:
             model.identified_arm_ = replace(
                 arm, twists=_array(state['identified_arm']['twists'], (n, 6)),
                 g_st0=_array(state['identified_arm']['g_st0'], (4, 4)))
+            # Files before the 'cv' choice name their inputs in the settings only.
+            model.inputs_ = state.get('inputs', model.inputs)
+            if model.inputs_ not in INPUTS:
+                raise ModelFileError(f'inputs: expected one of {INPUTS}, got {model.inputs_!r}')
+            model.input_cv_ = list(state.get('input_cv', []))
             model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
             n_inputs = int(state['scaler']['n_inputs'])
             model.input_low_ = _array(state['input_range']['low'], (n_inputs,))
@@ -461,7 +490,7 @@ class AdjointCalibration:
             raise ModelFileError(f'{method} model: malformed ({err!r})') from err
         if n_inputs != model._regression_inputs(np.zeros((1, n))).shape[1]:
             raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
-                                 f'{model.inputs!r}')
+                                 f'{model.inputs_!r}')
         return model
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import hashlib
 from pathlib import Path
 
-from calib_ros.core.dataset import Dataset, group_poses
+from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
 from calib_ros.core.methods import evaluate_model, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
@@ -66,8 +66,10 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     """
     Fit ``method`` on the training poses of ``dataset`` and report on the held-out poses.
 
-    With an ``incumbent`` (the active model), the report also holds its errors on the same
-    held-out poses (``incumbent_after``) and whether the new model is at least as good
+    The report's ``warnings`` say where the data is degenerate: joints the training poses
+    barely move, and what a least-squares fit found it cannot identify. With an
+    ``incumbent`` (the active model), the report also holds its errors on the same held-out
+    poses (``incumbent_after``) and whether the new model is at least as good
     (``better_than_incumbent``). Raises CalibrationError (with the reason) for too few
     samples or poses.
     """
@@ -87,13 +89,24 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     report = {**held_out, 'split': 'pose', 'method': method, 'model_id': model_id,
               'n_samples': len(dataset), 'n_train': len(train), 'n_test': len(test),
               'n_poses': int(len(np.unique(labels))),
-              'n_test_poses': int(len(np.unique(labels[test_rows])))}
+              'n_test_poses': int(len(np.unique(labels[test_rows]))),
+              'warnings': data_warnings(model, train.joints)}
     if incumbent is not None:
         incumbent_after = evaluate_model(incumbent, test)['after']
         report['incumbent_after'] = incumbent_after
         report['better_than_incumbent'] = bool(
             held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])
     return Recalibration(model, document, report, model_id, test)
+
+
+def data_warnings(model, joints) -> list:
+    """Return the coverage warnings of ``joints`` and the model's identifiability warnings."""
+    robot = model.kinematics
+    chosen = getattr(model, 'chosen_', model)   # auto: the method it chose
+    result = getattr(chosen, 'result_', None)
+    identifiability = [] if result is None else list(result['identifiability'].warnings)
+    return coverage_warnings(joints, robot.joint_names, robot.joint_types,
+                             robot.joint_limits) + identifiability
 
 
 def recalibrate_detached(stamps, joints, positions, incumbent_document=None, report_dir=None,

@@ -242,6 +242,32 @@ def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
     return labels
 
 
+#: A joint whose training readings span less than this share of its range is flagged.
+MIN_COVERAGE = 0.05
+
+
+def coverage_warnings(joints, joint_names, joint_types, joint_limits,
+                      min_coverage=MIN_COVERAGE) -> list:
+    """
+    Return a warning per joint whose readings span less than ``min_coverage`` of its range.
+
+    Whatever the method, errors that depend on such a joint (its zero, a scale, a link along
+    it) cannot be told from constant ones: all poses at one boom extension, say.
+    """
+    joints = np.asarray(joints, dtype=float)
+    limits = np.asarray(joint_limits, dtype=float)
+    span, full = np.ptp(joints, axis=0), limits[:, 1] - limits[:, 0]
+    warnings = []
+    for name, kind, covered, whole in zip(joint_names, joint_types, span, full):
+        if covered < min_coverage * whole:
+            unit = 'mm' if kind == 'prismatic' else 'mrad'
+            warnings.append(f'the poses hold {name} within {covered * 1e3:.3g} {unit} of its '
+                            f'{whole * 1e3:.4g} {unit} range ({100 * covered / whole:.1f} %): '
+                            'errors that depend on it cannot be identified; spread the poses '
+                            'over its range')
+    return warnings
+
+
 def atomic_write_text(path, text: str) -> None:
     """Write ``text`` to ``path`` so that a reader sees the old file or the whole new one."""
     path = Path(path)

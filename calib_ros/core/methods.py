@@ -288,7 +288,7 @@ class _StoredElgaResult:
 
 #: Residual-stage candidates tried by cross-validation (besides none).
 RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
-                 'inputs': ('position', 'position+joints')}
+                 'inputs': ('position', 'joints', 'position+joints')}
 
 
 class LMCalibration:
@@ -380,7 +380,8 @@ class LMCalibration:
         return self
 
     def _features(self, geometric, joints, inputs):
-        return geometric if inputs == 'position' else np.hstack([geometric, joints])
+        return {'position': lambda: geometric, 'joints': lambda: joints,
+                'position+joints': lambda: np.hstack([geometric, joints])}[inputs]()
 
     def _choose_residual(self, joints, geometric, residual):
         # Folds of whole poses: repeated visits of a pose in both the training and the
@@ -535,7 +536,8 @@ class LMCalibration:
             model.relm_ = None
             if residual is not None:
                 model.relm_inputs_ = residual['inputs']
-                n_features = 3 if model.relm_inputs_ == 'position' else 3 + 6
+                n_features = model._features(np.zeros((1, 3)), np.zeros((1, 6)),
+                                             model.relm_inputs_).shape[1]
                 model.relm_ = relm_from_dict(residual, n_features)
                 model.input_low_ = np.asarray(residual['input_low'], dtype=float)
                 model.input_high_ = np.asarray(residual['input_high'], dtype=float)
@@ -604,9 +606,11 @@ METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
 
 
 #: The methods ``auto`` compares, in this order (ties go to the earlier, simpler one); a
-#: name with settings after a colon is that method so configured.
+#: name with settings after a colon is that method so configured. Ridge, the fast one, is
+#: also tried with its inputs chosen by an inner CV (which the outer CV judges as a whole).
 AUTO_CANDIDATES = ('lm', 'lm-relm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge',
-                   'adjoint-ridge:degree=3', 'adjoint-lasso', 'adjoint-elasticnet')
+                   'adjoint-ridge:inputs=cv', 'adjoint-ridge:degree=3', 'adjoint-lasso',
+                   'adjoint-elasticnet')
 
 
 def _candidate(label) -> tuple:

@@ -41,7 +41,7 @@ import signal
 import sys
 import time
 
-from calib_ros.core.adjoint import INPUTS as ADJOINT_INPUTS
+from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
 from calib_ros.core.campaign import model_id_of, recalibrate_detached
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.errors import CalibrationError, CalibRosError, ModelFileError
@@ -135,7 +135,8 @@ class CalibratorNode(Node):
                 choices=['position', 'position+joints'])
         declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
                 'regressions.', low=1, high=5)
-        declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions.',
+        declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions (cv: '
+                'chosen by pose-disjoint CV).',
                 choices=list(ADJOINT_INPUTS))
         declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
                 low=0.01, high=0.9)
@@ -347,13 +348,16 @@ class CalibratorNode(Node):
                 settings=self._method_settings(), test_fraction=get('test_fraction').value,
                 seed=get('seed').value, min_samples=get('min_samples').value,
                 pose_tolerance=get('pose_tolerance').value).result()
+            for warning in report['warnings']:
+                self.get_logger().warning(f'recalibration data: {warning}')
             if not report.get('better_than_incumbent', True):
                 response.success = False
                 response.message = (
                     f'kept model {self._model_id}: the new model {model_id} validates '
                     f'worse on the same held-out poses (RMSE '
                     f'{report["after"]["rmse_total"]:.2f} mm > '
-                    f'{report["incumbent_after"]["rmse_total"]:.2f} mm)')
+                    f'{report["incumbent_after"]["rmse_total"]:.2f} mm)'
+                    + ''.join(f'; warning: {text}' for text in report['warnings']))
                 self.get_logger().warning(response.message)
                 return response
             model = model_from_document(document, self._kinematics)
