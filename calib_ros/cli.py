@@ -30,7 +30,8 @@ from calib_ros.core import adjoint_experiments, experiments
 from calib_ros.core.adjoint import FEATURES, INPUT_CHOICES
 from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.compensation import solve_trajectory
-from calib_ros.core.dataset import atomic_write_text, POSITION_COLUMNS, read_columns, read_csv
+from calib_ros.core.dataset import (
+    atomic_write_text, coverage_warnings, POSITION_COLUMNS, read_columns, read_csv)
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.lm import LOSSES, SOLVERS
@@ -150,6 +151,9 @@ def cmd_calibrate(args) -> int:
     save_model(model_document(model, dataset, training), args.out)
     print(f'{args.method} for {arm.name}: {len(dataset)} training samples, seed {model.seed} '
           f'-> {args.out}')
+    for text in coverage_warnings(dataset.joints, arm.joint_names, arm.joint_types,
+                                  arm.joint_limits):
+        print(f'warning: {text}')
     print('\n'.join(model_summary(model)))
     print(format_table(_metric_headers(), [
         _metric_row('training, before (mm)', training['before']),

@@ -90,6 +90,20 @@ def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated,
     assert report['before']['rmse_total'] < 100.0 and report['after']['rmse_total'] < 6.0
 
 
+def test_calibrate_warns_of_a_joint_the_poses_do_not_move(tmp_path, capsys):
+    from calib_ros.core.twin import RoofBolterTwin
+    import numpy as np
+    twin = RoofBolterTwin()
+    poses = twin.plan_poses(rng=np.random.default_rng(0))
+    poses[:, 4] = 0.1   # mast swing held
+    twin.acquire(poses, rng=np.random.default_rng(1)).to_dataset().to_csv(tmp_path / 'd.csv')
+    assert main(['calibrate', '--data', str(tmp_path / 'd.csv'), '--out',
+                 str(tmp_path / 'm.json'), '--method', 'elga', '--seed', '0']) == 0
+    warnings = [line for line in capsys.readouterr().out.splitlines()
+                if line.startswith('warning: ')]
+    assert len(warnings) == 1 and 'the poses hold mast_swing within' in warnings[0]
+
+
 def test_experiment_prints_table4_with_the_floor(capsys):
     # The auto row is left out here: test_lm checks auto, and its CV costs a minute.
     assert main(['experiment', '--no-auto', '--split', 'pose']) == 0

@@ -16,6 +16,7 @@
 
 import json
 from pathlib import Path
+import re
 import time
 
 from calib_ros.core.kinematics import JOINT_NAMES
@@ -34,6 +35,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+ROOT = Path(__file__).resolve().parents[1]
 NS = 10**9
 
 
@@ -296,6 +298,13 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     assert second.success, second.message
     report = json.loads(second.message)
     assert report['method'] == 'adjoint-ridge' and report['better_than_incumbent']
+    assert report['warnings'] == []   # the twin's protocol moves every joint
+    # Every field of the answer is documented.
+    documented = set()
+    for page_name in ('calibrator_report.md', 'calibrator_recalibrate.md'):
+        documented |= set(re.findall(r'`(\w+)`', (ROOT / 'msg_docs' / page_name).read_text(
+            encoding='utf-8')))
+    assert set(report) <= documented, set(report) - documented
     # Every recalibration leaves its HTML report with the figures in data_dir/reports.
     page = Path(report['report_html'])
     assert page.parent == tmp_path / 'data' / 'reports' / report['model_id']
