@@ -59,8 +59,9 @@ def _axis_errors_figure(before, after, path):
         axes.axhline(0.0, color='#888', linewidth=0.8)
         axes.set_ylabel(f'{axis_name} error (mm)')
         if index == 0:
-            axes.set_title('Errors per axis over the samples (Fig. 8 style)')
-            axes.legend(loc='upper right')
+            # Above the axes, beside the title: inside, it would hide samples.
+            axes.set_title('Errors per axis over the samples (Fig. 8 style)', loc='left')
+            axes.legend(loc='lower right', bbox_to_anchor=(1.0, 1.0), ncol=2, frameon=False)
     axes.set_xlabel('sample')
     return _save(figure, path)
 

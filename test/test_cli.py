@@ -165,6 +165,8 @@ def test_demo_runs_the_live_graph(tmp_path):
     out = result.stdout
     assert 'campaign over: 60 dwells' in out and 'recalibrated: model elga-relm-' in out
     assert 'mean distance error: nominal' in out
+    page = Path(out.split('report with figures: ')[1].splitlines()[0])
+    assert page.parent.parent == tmp_path / 'data' / 'reports' and page.is_file()
     nominal, corrected = (float(v.split()[0]) for v in
                           out.split('mean distance error: nominal ')[1].split(' -> corrected '))
     assert corrected < 0.2 * nominal

@@ -238,3 +238,6 @@ def _print_report(report, say):
     rows.append(['reduction (%)', *report['reduction_pct']['rmse'],
                  *report['reduction_pct']['mae'], *report['reduction_pct']['maxe']])
     say(format_table(headers, rows))
+    for warning in report['warnings']:
+        say(f'warning: {warning}')
+    say(f'report with figures: {report["report_html"]}')
