@@ -88,10 +88,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'bag_replay = calib_ros.ros.bag_replay:main',
-            'calibrator = calib_ros.ros.calibrator_node:main',
-            'joint_state_node = calib_ros.ros.joint_state_node:main',
-            'tracker_bridge = calib_ros.ros.tracker_bridge:main',
+            'bag_replay = calib_ros.ros.entry_points:bag_replay',
+            'calibrator = calib_ros.ros.entry_points:calibrator',
+            'joint_state_node = calib_ros.ros.entry_points:joint_state_node',
+            'tracker_bridge = calib_ros.ros.entry_points:tracker_bridge',
         ],
     },
 )

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""SIGKILL the calibrator mid-collection and mid-recalibration: nothing acknowledged is lost."""
+"""Signals: SIGKILL mid-collection or mid-recalibration loses nothing; SIGINT always stops."""
 
 import json
 from pathlib import Path
@@ -29,6 +29,7 @@ from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
 from geometry_msgs.msg import PointStamped
 import numpy as np
+import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
@@ -169,3 +170,30 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
         log.close()
     # A write that was cut off leaves at most its temporary file, never a half model.
     assert all(name.endswith('.tmp') for name in leftovers)
+
+
+@pytest.mark.parametrize('phase', ['importing', 'running'])
+def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
+    # A background job of a non-interactive shell starts with SIGINT ignored; rclpy.init
+    # handles it from then on, and the entry point from before the imports.
+    log_path = tmp_path / 'node.log'
+    with open(log_path, 'w', encoding='utf-8') as log:
+        process = subprocess.Popen(
+            ['bash', '-c', 'trap "" INT; exec "$0" "$@"', str(BIN / 'joint_state_node'),
+             '--ros-args', '-p', 'real_time_factor:=30.0'], stdout=log, stderr=subprocess.STDOUT)
+        try:
+            if phase == 'importing':
+                time.sleep(0.3)   # the imports before rclpy.init take a second or two
+            else:
+                deadline = time.monotonic() + 30.0
+                while 'twin source' not in log_path.read_text(encoding='utf-8'):
+                    assert time.monotonic() < deadline and process.poll() is None
+                    time.sleep(0.1)
+            process.send_signal(signal.SIGINT)
+            returncode = process.wait(timeout=20)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    # 130: stopped while importing; 0: a clean shutdown of the running node.
+    assert returncode in ((0, 130) if phase == 'importing' else (0,)), log_path.read_text(
+        encoding='utf-8')

@@ -36,6 +36,9 @@ def run_node(node_class, args=None) -> None:
         rclpy.logging.get_logger(node_class.__name__).fatal(f'cannot start: {err}')
         rclpy.try_shutdown()
         raise SystemExit(2) from err
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()   # SIGINT while the node was being built: stop, quietly
+        return
     executors = [SingleThreadedExecutor() for _ in range(1 + len(companions(node)))]
     threads = []
     for executor, companion in zip(executors[1:], companions(node)):

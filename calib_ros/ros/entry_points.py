@@ -1,0 +1,56 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The executables' entry points: each honours SIGINT from its first instant, then runs.
+
+A process started as a background job of a non-interactive shell inherits SIGINT ignored
+(POSIX), and Python then installs no handler for it. ``rclpy.init`` installs its own anyway,
+so a node stops on SIGINT once it is up; but one sent during the second or two of imports
+before that was lost, and the node ran on. This module imports only the standard library, so
+the handler is in place before anything slow is imported; the node's own module comes after.
+"""
+
+import importlib
+import signal
+
+
+def _run(module: str) -> None:
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        main = importlib.import_module(module).main
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None   # stopped while starting: nothing to clean up yet
+    main()
+
+
+def bag_replay() -> None:
+    """Run ``bag_replay``."""
+    _run('calib_ros.ros.bag_replay')
+
+
+def calibrator() -> None:
+    """Run ``calibrator``."""
+    _run('calib_ros.ros.calibrator_node')
+
+
+def joint_state_node() -> None:
+    """Run ``joint_state_node``."""
+    _run('calib_ros.ros.joint_state_node')
+
+
+def tracker_bridge() -> None:
+    """Run ``tracker_bridge``."""
+    _run('calib_ros.ros.tracker_bridge')
