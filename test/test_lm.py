@@ -166,14 +166,14 @@ def test_lm_with_the_base_fits_points_in_the_tracker_frame(pose_split, tracker_f
     # The base's yaw cannot be told apart from the boom-swing sensor's zero: one is held.
     held = set(model.result_['identifiability'].unidentifiable)
     assert len({'base_rz', 'offset_boom_swing'} & held) == 1
-    fitted = model._extended.base_transform(model.theta_)
     assert np.linalg.norm(Rotation.from_matrix(
-        fitted.rotation @ tracker_frame.rotation.T).as_rotvec()) < 0.02
+        model.base_.rotation @ tracker_frame.rotation.T).as_rotvec()) < 0.02
     dataset = Dataset(train.stamps, train.readings, tracker_frame.apply(train.measured))
     path = tmp_path / 'model.json'
     save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
     loaded = load_model(path)
     assert np.array_equal(loaded.predict(test.readings), model.predict(test.readings))
+    assert np.array_equal(loaded.base_.translation, model.base_.translation)
     assert np.array_equal(loaded.predict_nominal(test.readings),
                           model.predict_nominal(test.readings))
     assert len(loaded.position_covariance(test.readings[:2])) == 2

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 from calib_ros.core.errors import CalibrationError, ConfigError
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
+from calib_ros.core.poe import hat
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 import numpy as np
 from scipy.optimize import least_squares
@@ -127,7 +128,7 @@ class ExtendedModel:
         rotation = self.base_transform(theta).rotation
         base_frame = self.kinematics.position(joints, theta[:11])
         # R(r + dr) p = R p - R [p]x J_r(r) dr, with J_r the right Jacobian of SO(3).
-        turn = -rotation @ _skew(base_frame) @ _right_jacobian(theta[18:21])
+        turn = -rotation @ hat(base_frame) @ _right_jacobian(theta[18:21])
         shift = np.broadcast_to(np.eye(3), turn.shape)
         return np.concatenate([rotation @ jacobian, turn, shift], axis=2)
 
@@ -151,18 +152,10 @@ def registered_base(kinematics, readings, measured) -> np.ndarray:
                            transform.translation])
 
 
-def _skew(vectors) -> np.ndarray:
-    """Return the cross-product matrices (N, 3, 3) of ``vectors`` (N, 3)."""
-    x, y, z = np.moveaxis(vectors, -1, 0)
-    zero = np.zeros_like(x)
-    return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1),
-                     np.stack([-y, x, zero], -1)], -2)
-
-
 def _right_jacobian(rotation_vector) -> np.ndarray:
     """Return the right Jacobian (3, 3) of SO(3) at a rotation vector."""
     angle = np.linalg.norm(rotation_vector)
-    skew = _skew(np.asarray(rotation_vector, dtype=float))
+    skew = hat(np.asarray(rotation_vector, dtype=float))
     if angle < 1e-6:
         return np.eye(3) - skew / 2.0
     return (np.eye(3) - (1.0 - np.cos(angle)) / angle ** 2 * skew

@@ -310,7 +310,8 @@ class LMCalibration:
     estimate_base : bool
         The measured points are in the tracker's frame: fit the base-from-tracker transform
         too (the six :data:`BASE_NAMES`), from the rigid registration of the design model.
-        Positions are then predicted in the tracker's frame.
+        Positions are then predicted in the tracker's frame, and ``base_`` is the fitted
+        transform (the identity without it).
     solver, loss
         ``least_squares`` settings; a robust loss uses the trust-region solver.
     cv_folds : int
@@ -348,8 +349,7 @@ class LMCalibration:
         """Return the constructor arguments as JSON types."""
         return {'residual': self.residual, 'start': self.start,
                 'identified': list(self.identified), 'estimate_base': self.estimate_base,
-                'solver': self.solver,
-                'loss': self.loss, 'cv_folds': self.cv_folds}
+                'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
 
     def fit(self, joints, measured) -> 'LMCalibration':
         """Identify the parameters, then choose the residual stage by CV; return ``self``."""
@@ -372,6 +372,7 @@ class LMCalibration:
         self.result_ = minimize_lm(self._extended, joints, measured, identified, x0,
                                    self.solver, self.loss)
         self.theta_ = self.result_['x']
+        self.base_ = self._extended.base_transform(self.theta_)
         self.outliers_ = flag_outliers(self.result_['residuals'])
         geometric = self.predict_geometric(joints)
         self.relm_, self.residual_cv_ = None, []
@@ -522,6 +523,7 @@ class LMCalibration:
                 raise ModelFileError(f'parameters.design and .identified: expected {expected} '
                                      'finite values each')
             model.theta_ = theta
+            model.base_ = model._extended.base_transform(theta)
             model.result_ = {'identified': tuple(state['parameters']['fitted']),
                              'std': np.asarray(state['parameters']['std'], dtype=float),
                              'correlation': np.asarray(state['parameters']['correlation'],
