@@ -172,20 +172,32 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
     assert all(name.endswith('.tmp') for name in leftovers)
 
 
+def _catches_sigint(pid) -> bool:
+    """Return whether process ``pid`` has a handler for SIGINT (bit 2 of SigCgt)."""
+    status = Path(f'/proc/{pid}/status').read_text(encoding='utf-8')
+    caught = int(re.search(r'^SigCgt:\s*([0-9a-f]+)$', status, re.MULTILINE).group(1), 16)
+    return bool(caught & (1 << (signal.SIGINT - 1)))
+
+
 @pytest.mark.parametrize('phase', ['importing', 'running'])
 def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
-    # A background job of a non-interactive shell starts with SIGINT ignored; rclpy.init
-    # handles it from then on, and the entry point from before the imports.
+    # A background job of a non-interactive shell starts with SIGINT ignored. rclpy.init
+    # handles it from then on; the entry point must from before the imports that precede it.
     log_path = tmp_path / 'node.log'
     with open(log_path, 'w', encoding='utf-8') as log:
         process = subprocess.Popen(
             ['bash', '-c', 'trap "" INT; exec "$0" "$@"', str(BIN / 'joint_state_node'),
              '--ros-args', '-p', 'real_time_factor:=30.0'], stdout=log, stderr=subprocess.STDOUT)
         try:
+            deadline = time.monotonic() + 30.0
             if phase == 'importing':
-                time.sleep(0.3)   # the imports before rclpy.init take a second or two
+                while not _catches_sigint(process.pid):
+                    assert time.monotonic() < deadline and process.poll() is None
+                    time.sleep(0.002)
+                # The handler is there before rclpy is even loaded (imports take a second).
+                assert 'rclpy' not in Path(f'/proc/{process.pid}/maps').read_text(
+                    encoding='utf-8')
             else:
-                deadline = time.monotonic() + 30.0
                 while 'twin source' not in log_path.read_text(encoding='utf-8'):
                     assert time.monotonic() < deadline and process.poll() is None
                     time.sleep(0.1)
@@ -195,5 +207,5 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
             if process.poll() is None:
                 process.kill()
     # 130: stopped while importing; 0: a clean shutdown of the running node.
-    assert returncode in ((0, 130) if phase == 'importing' else (0,)), log_path.read_text(
+    assert returncode == (130 if phase == 'importing' else 0), log_path.read_text(
         encoding='utf-8')
