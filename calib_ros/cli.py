@@ -35,11 +35,13 @@ from calib_ros.core.dataset import (
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.lm import LOSSES, SOLVERS
-from calib_ros.core.methods import evaluate_model, LM_METHODS, make_method, METHODS
+from calib_ros.core.methods import (
+    evaluate_model, LM_METHODS, make_method, METHODS, RELM_INPUTS)
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.planning import plan_poses
 from calib_ros.core.registration import fit_rigid_transform
+from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 from calib_ros.summary import faded_count, model_summary, outlier_rows
@@ -527,10 +529,8 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument('--hidden-nodes', type=int, default=140, help='RELM hidden nodes')
         command.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
                              help='RELM regularization λ (0 = plain ELM)')
-        command.add_argument('--activation', default='sigmoid',
-                             choices=('sigmoid', 'tanh', 'gaussian', 'rbf'))
-        command.add_argument('--relm-inputs', default='position',
-                             choices=('position', 'position+joints'))
+        command.add_argument('--activation', default='sigmoid', choices=ACTIVATIONS)
+        command.add_argument('--relm-inputs', default='position', choices=RELM_INPUTS)
         command.add_argument('--solver', default='lm', choices=SOLVERS,
                              help='lm*: least_squares solver (trf with bounds)')
         command.add_argument('--loss', default='linear', choices=LOSSES,

@@ -82,14 +82,13 @@ def model_summary(model, warnings=True) -> list:
 
 
 def _least_squares_summary(model, warnings) -> list:
-    state = model.to_dict()
-    fitted = state['parameters']['fitted']
-    std = dict(zip(fitted, np.asarray(state['parameters']['std']) * MM))
-    lines = [f'{model.method}: LM training RMSE {state["lm"]["rmse"] * MM:.2f} mm; '
-             + ', '.join(f'{name} ±{std[name]:.2f} {parameter_unit(name)}' for name in fitted)
-             + ' (1 sigma)']
+    result = model.result_
+    std = dict(zip(result['identified'], np.asarray(result['std']) * MM))
+    lines = [f'{model.method}: LM training RMSE {result["rmse"] * MM:.2f} mm; '
+             + ', '.join(f'{name} ±{value:.2f} {parameter_unit(name)}'
+                         for name, value in std.items()) + ' (1 sigma)']
     if warnings:
-        lines.extend(f'warning: {text}' for text in state['identifiability']['warnings'])
+        lines.extend(f'warning: {text}' for text in result['identifiability'].warnings)
     lines.append('residual stage: ' + (
         'none (no RELM beat the geometric model in CV)' if model.relm_ is None else
         f'RELM {model.relm_.n_hidden} nodes, λ {model.relm_.alpha:g}, inputs '

@@ -118,7 +118,7 @@ class ExtendedModel:
     def jacobian(self, readings, theta) -> np.ndarray:
         """Return d(position)/d(theta) (N, 3, 18 or 24), analytic."""
         joints = self.actual_joints(readings, theta)
-        design, _ = self.kinematics.position_model(joints)
+        design, offset = self.kinematics.position_model(joints)
         # The linear rows of the geometric Jacobian: d position / d joint.
         joint_jacobian = self.kinematics.joint_jacobian(joints, theta[:11])[:, :3, :]
         scale = joint_jacobian[:, :, 2:3] * readings[:, None, 2:3]
@@ -126,7 +126,7 @@ class ExtendedModel:
         if not self.has_base:
             return jacobian
         rotation = self.base_transform(theta).rotation
-        base_frame = self.kinematics.position(joints, theta[:11])
+        base_frame = design @ theta[:11] + offset   # the position, as kinematics.position
         # R(r + dr) p = R p - R [p]x J_r(r) dr, with J_r the right Jacobian of SO(3).
         turn = -rotation @ hat(base_frame) @ _right_jacobian(theta[18:21])
         shift = np.broadcast_to(np.eye(3), turn.shape)
@@ -176,12 +176,9 @@ def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiabilit
     keep = list(np.flatnonzero(columns > 0))
     unidentifiable = [names[i] for i in np.flatnonzero(columns == 0)]
     scaled = jacobian / np.where(columns > 0, columns, 1.0)
-    singular = np.linalg.svd(scaled[:, keep], compute_uv=False)
+    _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
     rank = int(np.sum(singular > tolerance * singular[0]))
-    while True:
-        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
-        if singular[-1] > tolerance * singular[0]:
-            break
+    while singular[-1] <= tolerance * singular[0]:
         worst = keep[int(np.argmax(np.abs(vt[-1])))]
         partners = [names[keep[j]] for j in np.flatnonzero(np.abs(vt[-1]) > 0.1)
                     if keep[j] != worst]
@@ -189,6 +186,7 @@ def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiabilit
                         f'these poses; it is held at its start value')
         unidentifiable.append(names[worst])
         keep.remove(worst)
+        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
     # The condition number of what is identified (the held parameters' zeros left out).
     condition = float(singular[0] / singular[-1])
     if condition > 1e4:

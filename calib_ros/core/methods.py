@@ -48,6 +48,17 @@ PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
 RELM_INPUTS = ('position', 'position+joints')
 
 
+def relm_features(geometric, joints, inputs) -> np.ndarray:
+    """Return a residual RELM's inputs: the geometric position, the joints, or both."""
+    return {'position': lambda: geometric, 'joints': lambda: joints,
+            'position+joints': lambda: np.hstack([geometric, joints])}[inputs]()
+
+
+def _relm_width(inputs, n_joints) -> int:
+    """Return how many inputs a residual RELM on ``inputs`` has, for its model file."""
+    return relm_features(np.zeros((1, 3)), np.zeros((1, n_joints)), inputs).shape[1]
+
+
 class GeometricObjective:
     """
     Vectorized training RMSE (Eq. 2) of parameter corrections, in metres.
@@ -170,11 +181,6 @@ class ElgaRelmCalibration:
                 'alpha': self.alpha, 'activation': self.activation,
                 'relm_inputs': self.relm_inputs}
 
-    def _relm_features(self, geometric, joints):
-        if self.relm_inputs == 'position':
-            return geometric
-        return np.hstack([geometric, joints])
-
     def fit(self, joints, measured) -> 'ElgaRelmCalibration':
         """Identify the geometric parameters, then fit the residual model; return ``self``."""
         joints = check_joints(joints, self.kinematics.n_joints)
@@ -196,7 +202,8 @@ class ElgaRelmCalibration:
             geometric = self.kinematics.position(joints, self.params_)
             self.relm_ = RELMRegressor(self.n_hidden, self.alpha, self.activation,
                                        random_state=relm_seed)
-            self.relm_.fit(self._relm_features(geometric, joints), measured - geometric)
+            self.relm_.fit(relm_features(geometric, joints, self.relm_inputs),
+                           measured - geometric)
         return self
 
     def _check_fitted(self):
@@ -219,7 +226,7 @@ class ElgaRelmCalibration:
         geometric = self.predict_geometric(joints)
         if self.relm_ is None:
             return geometric
-        return geometric + self.relm_.predict(self._relm_features(geometric, joints))
+        return geometric + self.relm_.predict(relm_features(geometric, joints, self.relm_inputs))
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""
@@ -263,7 +270,7 @@ class ElgaRelmCalibration:
                                  f'{"present" if model.use_relm else "null"}')
         model.relm_ = None
         if residual is not None:
-            n_features = 3 if model.relm_inputs == 'position' else 3 + model.kinematics.n_joints
+            n_features = _relm_width(model.relm_inputs, model.kinematics.n_joints)
             try:
                 model.relm_ = relm_from_dict(residual, n_features)
             except (KeyError, TypeError, ValueError) as err:
@@ -380,10 +387,6 @@ class LMCalibration:
             self._choose_residual(joints, geometric, measured - geometric)
         return self
 
-    def _features(self, geometric, joints, inputs):
-        return {'position': lambda: geometric, 'joints': lambda: joints,
-                'position+joints': lambda: np.hstack([geometric, joints])}[inputs]()
-
     def _choose_residual(self, joints, geometric, residual):
         # Folds of whole poses: repeated visits of a pose in both the training and the
         # validation part would reward a residual model for learning that pose's errors.
@@ -407,7 +410,7 @@ class LMCalibration:
         best = {'inputs': None, 'cv_rmse': cv_rmse(None)}
         self.residual_cv_ = [dict(best)]
         for inputs in RESIDUAL_GRID['inputs']:
-            features = self._features(geometric, joints, inputs)
+            features = relm_features(geometric, joints, inputs)
             for n_hidden in RESIDUAL_GRID['n_hidden']:
                 for alpha in RESIDUAL_GRID['alpha']:
                     row = {'inputs': inputs, 'n_hidden': n_hidden, 'alpha': alpha,
@@ -419,7 +422,7 @@ class LMCalibration:
         if best['inputs'] is None:
             return
         self.relm_inputs_ = best['inputs']
-        features = self._features(geometric, joints, best['inputs'])
+        features = relm_features(geometric, joints, best['inputs'])
         self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
                                    random_state=self.seed % 2 ** 32).fit(features, residual)
         self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
@@ -449,7 +452,7 @@ class LMCalibration:
         joints = check_joints(joints, self.kinematics.n_joints)
         if self.relm_ is None:
             return np.zeros(len(joints))
-        features = self._features(self.predict_geometric(joints), joints, self.relm_inputs_)
+        features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
         return range_weight(features, self.input_low_, self.input_high_)
 
     def position_covariance(self, joints) -> np.ndarray:
@@ -477,8 +480,10 @@ class LMCalibration:
         geometric = self.predict_geometric(joints)
         if self.relm_ is None:
             return geometric
-        features = self._features(geometric, joints, self.relm_inputs_)
-        return geometric + self.residual_weight(joints)[:, None] * self.relm_.predict(features)
+        # The weight of residual_weight(), from the features at hand: one kinematics pass.
+        features = relm_features(geometric, joints, self.relm_inputs_)
+        weight = range_weight(features, self.input_low_, self.input_high_)
+        return geometric + weight[:, None] * self.relm_.predict(features)
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""
@@ -538,9 +543,8 @@ class LMCalibration:
             model.relm_ = None
             if residual is not None:
                 model.relm_inputs_ = residual['inputs']
-                n_features = model._features(np.zeros((1, 3)), np.zeros((1, 6)),
-                                             model.relm_inputs_).shape[1]
-                model.relm_ = relm_from_dict(residual, n_features)
+                model.relm_ = relm_from_dict(
+                    residual, _relm_width(model.relm_inputs_, model.kinematics.n_joints))
                 model.input_low_ = np.asarray(residual['input_low'], dtype=float)
                 model.input_high_ = np.asarray(residual['input_high'], dtype=float)
         except ModelFileError:
@@ -559,8 +563,8 @@ def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
     reference = RoofBolterKinematics()
     if robot.name == reference.name and tuple(robot.joint_names) == reference.joint_names:
         return reference
-    raise ConfigError(f'Method A (elga, elga-relm) models the roof bolter of Appendix A only; '
-                      f'robot {robot.name!r} needs an adjoint-* method')
+    raise ConfigError(f'Method A and least squares (elga*, lm*) model the roof bolter of '
+                      f'Appendix A only; robot {robot.name!r} needs an adjoint-* method')
 
 
 def serial_arm(robot=None) -> SerialArm:

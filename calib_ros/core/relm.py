@@ -174,8 +174,6 @@ def relm_from_dict(state: dict, n_features: int) -> RELMRegressor:
         if value.shape != shape or not np.all(np.isfinite(value)):
             raise ModelFileError(f'residual.{key}: expected finite values of shape {shape}, '
                                  f'got shape {value.shape}')
-        setattr(relm, f'{key}_' if key != 'input_weights' else 'input_weights_', value)
-    relm.biases_ = np.asarray(state['biases'], dtype=float)
-    relm.beta_ = np.asarray(state['beta'], dtype=float)
+        setattr(relm, f'{key}_', value)
     relm.n_features_in_ = n_features
     return relm

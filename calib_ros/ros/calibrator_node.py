@@ -46,9 +46,10 @@ from calib_ros.core.campaign import model_id_of, recalibrate_detached
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.errors import CalibrationError, CalibRosError, ModelFileError
 from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
-from calib_ros.core.methods import LM_METHODS, METHODS
+from calib_ros.core.methods import LM_METHODS, METHODS, RELM_INPUTS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
+from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
@@ -130,9 +131,9 @@ class CalibratorNode(Node):
         declare('relm_hidden_nodes', 140, 'RELM hidden nodes.', low=1, high=100000)
         declare('relm_lambda', 1.0, 'RELM regularization (0: plain ELM).', low=0.0)
         declare('relm_activation', 'sigmoid', 'RELM activation.',
-                choices=['sigmoid', 'tanh', 'gaussian', 'rbf'])
+                choices=list(ACTIVATIONS))
         declare('relm_inputs', 'position', 'RELM inputs.',
-                choices=['position', 'position+joints'])
+                choices=list(RELM_INPUTS))
         declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
                 'regressions.', low=1, high=5)
         declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions (cv: '
