@@ -103,6 +103,19 @@ def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray
     return array
 
 
+def rot_x(theta) -> np.ndarray:
+    """Rotations about x by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
+    theta = np.asarray(theta, dtype=float)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 1, 1] = c
+    out[..., 1, 2] = -s
+    out[..., 2, 1] = s
+    out[..., 2, 2] = c
+    return out
+
+
 def rot_z(theta) -> np.ndarray:
     """Rotations about z by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
     theta = np.asarray(theta, dtype=float)

@@ -34,6 +34,7 @@ from pathlib import Path
 import xml.etree.ElementTree as ElementTree
 
 from calib_ros.core.errors import ConfigError
+from calib_ros.core.kinematics import rot_x, rot_z
 from calib_ros.core.poe import iiwa7_arm, roof_bolter_arm, SerialArm
 import numpy as np
 import yaml
@@ -143,14 +144,10 @@ def arm_from_description(document) -> SerialArm:
                      np.array(limits))
 
 
-def _rot_x(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0, 0, 0], [0, c, -s, 0], [0, s, c, 0], [0, 0, 0, 1]])
-
-
-def _rot_z(angle):
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0, 0], [s, c, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1]])
+def _rotation(matrix):
+    out = np.eye(4)
+    out[:3, :3] = matrix
+    return out
 
 
 def _translation(xyz):
@@ -162,8 +159,10 @@ def _translation(xyz):
 def dh_link(a, alpha, d, theta, modified=False) -> np.ndarray:
     """Return one DH link transform: standard Rz Tz Tx Rx, or Craig's modified Rx Tx Rz Tz."""
     if modified:
-        return _rot_x(alpha) @ _translation([a, 0, 0]) @ _rot_z(theta) @ _translation([0, 0, d])
-    return _rot_z(theta) @ _translation([0, 0, d]) @ _translation([a, 0, 0]) @ _rot_x(alpha)
+        return (_rotation(rot_x(alpha)) @ _translation([a, 0, 0]) @ _rotation(rot_z(theta))
+                @ _translation([0, 0, d]))
+    return (_rotation(rot_z(theta)) @ _translation([0, 0, d]) @ _translation([a, 0, 0])
+            @ _rotation(rot_x(alpha)))
 
 
 def dh_to_poe(table, kinds, tool, modified=False) -> tuple:

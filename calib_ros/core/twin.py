@@ -40,7 +40,7 @@ from calib_ros.core.dataset import Dataset
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.kinematics import (
     cumulative_transforms, DESIGN_PARAMETERS, JOINT_LIMITS, JOINT_NAMES, JOINT_TYPES,
-    PARAMETER_NAMES, RoofBolterKinematics, rot_z)
+    PARAMETER_NAMES, RoofBolterKinematics, rot_x, rot_z)
 import numpy as np
 from scipy.stats import qmc
 
@@ -216,15 +216,6 @@ class Experiment:
     all_samples: Acquisition = field(repr=False, default=None)
 
 
-def _rot_x(angle) -> np.ndarray:
-    """Return rotations (N, 3, 3) about x by ``angle`` (N,) rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    out = np.zeros(np.shape(angle) + (3, 3))
-    out[..., 0, 0] = 1.0
-    out[..., 1, 1], out[..., 1, 2], out[..., 2, 1], out[..., 2, 2] = c, -s, s, c
-    return out
-
-
 class RoofBolterTwin:
     """A "true" roof bolter, its joint sensors and a laser tracker."""
 
@@ -297,7 +288,7 @@ class RoofBolterTwin:
         boom[:, 1, 3] += droop
         if self.config.boom_torsion_compliance:
             twist = self.config.boom_torsion_compliance * self._boom_torque(links)
-            boom[:, :3, :3] = boom[:, :3, :3] @ _rot_x(twist)
+            boom[:, :3, :3] = boom[:, :3, :3] @ rot_x(twist)
         return cumulative_transforms(links)[-1]
 
     def _boom_torque(self, links):
