@@ -74,6 +74,14 @@ def twist_exp(twist, angle) -> np.ndarray:
     return out
 
 
+def joint_twist(kind, axis, point=None) -> np.ndarray:
+    """Return the twist (6,) of a joint: about ``axis`` through ``point``, or along ``axis``."""
+    axis = np.asarray(axis, dtype=float)
+    if kind == 'prismatic':
+        return np.concatenate([axis, np.zeros(3)])
+    return np.concatenate([-np.cross(axis, point), axis])
+
+
 def adjoint(g) -> np.ndarray:
     """Return the adjoint matrices (..., 6, 6) of transforms (..., 4, 4), twists as (v, w)."""
     g = np.asarray(g, dtype=float)
@@ -191,12 +199,10 @@ def roof_bolter_arm(kinematics=None) -> SerialArm:
     for index, kind in enumerate(kinematics.joint_types):
         if kind == 'revolute':
             # Each revolute joint turns about the z axis of the frame after its link.
-            axis, point = frames[index][:3, 2], frames[index][:3, 3]
-            twists.append(np.concatenate([-np.cross(axis, point), axis]))
+            twists.append(joint_twist(kind, frames[index][:3, 2], frames[index][:3, 3]))
         else:
             # The boom extension slides along x of the frame before its link.
-            direction = frames[index - 1][:3, 0]
-            twists.append(np.concatenate([direction, np.zeros(3)]))
+            twists.append(joint_twist(kind, frames[index - 1][:3, 0]))
     return SerialArm(kinematics.name, kinematics.joint_names, kinematics.joint_types,
                      np.array(twists), frames[-1], kinematics.joint_limits)
 

@@ -35,8 +35,9 @@ import xml.etree.ElementTree as ElementTree
 
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.kinematics import rot_x, rot_z
-from calib_ros.core.poe import iiwa7_arm, roof_bolter_arm, SerialArm
+from calib_ros.core.poe import iiwa7_arm, joint_twist, roof_bolter_arm, SerialArm
 import numpy as np
+from scipy.spatial.transform import Rotation
 import yaml
 
 CONVENTIONS = ('poe', 'standard_dh', 'modified_dh')
@@ -177,20 +178,9 @@ def dh_to_poe(table, kinds, tool, modified=False) -> tuple:
     for (a, alpha, d, offset), kind in zip(table, kinds):
         link = dh_link(a, alpha, d, offset, modified)
         axis_frame = frame @ link if modified else frame
-        axis, point = axis_frame[:3, 2], axis_frame[:3, 3]
-        twists.append(np.concatenate([-np.cross(axis, point), axis]) if kind == 'revolute'
-                      else np.concatenate([axis, np.zeros(3)]))
+        twists.append(joint_twist(kind, axis_frame[:3, 2], axis_frame[:3, 3]))
         frame = frame @ link
     return np.array(twists), frame @ _translation(tool)
-
-
-def _rpy(roll, pitch, yaw) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
@@ -238,7 +228,8 @@ def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
         rpy = [float(v) for v in (origin.get('rpy', '0 0 0') if origin is not None
                                   else '0 0 0').split()]
         local = np.eye(4)
-        local[:3, :3], local[:3, 3] = _rpy(*rpy), xyz
+        # URDF's roll-pitch-yaw about fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll).
+        local[:3, :3], local[:3, 3] = Rotation.from_euler('xyz', rpy).as_matrix(), xyz
         frame = frame @ local
         kind = joint.get('type')
         if kind == 'fixed':
@@ -258,8 +249,7 @@ def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
         names.append(joint.get('name'))
         kinds.append('prismatic' if kind == 'prismatic' else 'revolute')
         limits.append((low, high))
-        twists.append(np.concatenate([axis, np.zeros(3)]) if kind == 'prismatic'
-                      else np.concatenate([-np.cross(axis, frame[:3, 3]), axis]))
+        twists.append(joint_twist(kinds[-1], axis, frame[:3, 3]))
     return SerialArm(name or root.get('name', path.stem), tuple(names), tuple(kinds),
                      np.array(twists), frame, np.array(limits))
 
