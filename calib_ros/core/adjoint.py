@@ -39,7 +39,7 @@ from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
-from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm
+from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 import numpy as np
 from scipy.optimize import least_squares
@@ -105,13 +105,6 @@ def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
     base, tool = unpack(x)
     rms = np.sqrt(np.mean(np.sum(residuals(x).reshape(-1, 3) ** 2, axis=1)))
     return base, tool, float(rms)
-
-
-def with_tool_offset(arm: SerialArm, tool) -> SerialArm:
-    """Return ``arm`` with its tool frame moved by ``tool`` (3,) m along its own axes."""
-    g_st0 = arm.g_st0.copy()
-    g_st0[:3, 3] += g_st0[:3, :3] @ np.asarray(tool, dtype=float)
-    return replace(arm, g_st0=g_st0)
 
 
 def identify_constant_errors(arm: SerialArm, joints, points, iterations=6, rcond=1e-9):

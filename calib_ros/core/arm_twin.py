@@ -25,7 +25,7 @@ limits so that the nominal target lies in a box (the paper: 875 poses in 170 x 5
 from dataclasses import dataclass, field, replace
 
 from calib_ros.core.errors import ConfigError
-from calib_ros.core.poe import iiwa7_arm, SerialArm
+from calib_ros.core.poe import adjoint, iiwa7_arm, SerialArm, with_tool_offset
 from calib_ros.core.registration import RigidTransform
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -85,9 +85,8 @@ class ArmTwin:
         errors[:, 3:] = rng.normal(0.0, self.config.error_rotation, (n + 1, 3))
         self.true_errors = errors
         twists, g_st0 = self.nominal.with_errors(errors)
-        g_st0 = g_st0.copy()
-        g_st0[:3, 3] += g_st0[:3, :3] @ np.asarray(self.config.tool_offset, dtype=float)
-        self.true_arm = replace(self.nominal, twists=twists, g_st0=g_st0)
+        self.true_arm = with_tool_offset(replace(self.nominal, twists=twists, g_st0=g_st0),
+                                         self.config.tool_offset)
         self.tracker_from_base = RigidTransform(
             Rotation.from_rotvec(self.config.tracker_rotation).as_matrix(),
             np.asarray(self.config.tracker_translation, dtype=float)).inverse()
@@ -126,9 +125,8 @@ class ArmTwin:
         deflection = np.zeros_like(joints)
         for i, (twist, kind) in enumerate(zip(self.true_arm.twists, self.true_arm.joint_types)):
             # Joint i's twist in space at the current pose: Ad_{P_(i-1)} xi_i.
-            rotation, origin = products[i][:, :3, :3], products[i][:, :3, 3]
-            v = rotation @ twist[:3] + np.cross(origin, rotation @ twist[3:])
-            w = rotation @ twist[3:]
+            spatial = adjoint(products[i]) @ twist
+            v, w = spatial[:, :3], spatial[:, 3:]
             beyond_force = forces[i:].sum(axis=0)
             if kind == 'prismatic':
                 load = v @ beyond_force

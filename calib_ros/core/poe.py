@@ -27,7 +27,7 @@ order change of the pose is a spatial twist linear in ``H = (eta_1, ..., eta_n, 
 :meth:`SerialArm.error_jacobian` returns it.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from calib_ros.core.errors import ConfigError, ShapeError
 from calib_ros.core.kinematics import (
@@ -188,6 +188,13 @@ class SerialArm:
         poses, jac = self._error_jacobian(joints)
         p = poses[:, :3, 3]
         return p, jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
+
+
+def with_tool_offset(arm: SerialArm, tool) -> SerialArm:
+    """Return ``arm`` with its tool frame moved by ``tool`` (3,) m along its own axes."""
+    g_st0 = arm.g_st0.copy()
+    g_st0[:3, 3] += g_st0[:3, :3] @ np.asarray(tool, dtype=float)
+    return replace(arm, g_st0=g_st0)
 
 
 def roof_bolter_arm(kinematics=None) -> SerialArm:
