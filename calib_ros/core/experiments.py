@@ -22,13 +22,12 @@ prints them as the paper's tables. Every experiment is seeded.
 import time
 import warnings
 
-from calib_ros.core.adjoint import AdjointCalibration, REGRESSIONS
+from calib_ros.core.adjoint import REGRESSIONS
 from calib_ros.core.compensation import iii_trajectory, solve_trajectory
 from calib_ros.core.elga import minimize_elga
 from calib_ros.core.kinematics import JOINT_LIMITS
 from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective, make_method
 from calib_ros.core.metrics import error_metrics, MM, rms_maxe
-from calib_ros.core.poe import roof_bolter_arm
 from calib_ros.core.relm import RELMRegressor
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
@@ -58,13 +57,10 @@ def table4(config: TwinConfig = None, split=None, auto=False, **method_settings)
         'elga': error_metrics((test.measured - model.predict_geometric(test.readings)) * MM),
         'elga-relm': error_metrics((test.measured - model.predict(test.readings)) * MM),
     }
-    # Method B on the same split, for comparison (the prismatic boom is a twist like any other).
-    for regression in REGRESSIONS:
-        adjoint = AdjointCalibration(roof_bolter_arm(twin.kinematics), regression,
-                                     seed=config.seed).fit(train.readings, train.measured)
-        rows[f'adjoint-{regression}'] = error_metrics(
-            (test.measured - adjoint.predict(test.readings)) * MM)
-    for name in ('lm', 'lm-relm', *(('auto',) if auto else ())):
+    # Method B on the same split too (the prismatic boom is a twist like any other).
+    others = (*(f'adjoint-{regression}' for regression in REGRESSIONS), 'lm', 'lm-relm',
+              *(('auto',) if auto else ()))
+    for name in others:
         other = make_method(name, seed=config.seed).fit(train.readings, train.measured)
         rows[name if name != 'auto' else f'auto ({other.chosen_label_})'] = error_metrics(
             (test.measured - other.predict(test.readings)) * MM)
