@@ -44,7 +44,7 @@ from calib_ros.core.registration import fit_rigid_transform
 from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
-from calib_ros.summary import faded_count, model_summary, outlier_rows
+from calib_ros.summary import fade_notes, model_summary, outlier_rows
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -177,10 +177,8 @@ def cmd_evaluate(args) -> int:
         _metric_row('after (calibrated, mm)', report['after']),
         ['reduction (%)', *report['reduction_pct']['rmse'], *report['reduction_pct']['mae'],
          *report['reduction_pct']['maxe'], '']]))
-    faded = faded_count(model, dataset.joints)
-    if faded:
-        print(f'{faded} of {len(dataset)} samples lie outside the range the training poses '
-              'covered: there the residual correction fades out (geometric model only)')
+    for note in fade_notes(model, dataset.joints):
+        print(note)
     distance = report['before']['distance'], report['after']['distance']
     print('distance error (mm): mean {:.3f} -> {:.3f}, std {:.3f} -> {:.3f}, max {:.3f} -> '
           '{:.3f}'.format(*(d[key] for key in ('mean', 'std', 'max') for d in distance)))

@@ -28,9 +28,8 @@ import html
 from pathlib import Path
 
 from calib_ros.core.dataset import atomic_write_text
-from calib_ros.core.methods import evaluate_model
-from calib_ros.core.metrics import AXES, MM
-from calib_ros.summary import faded_count, model_summary, parameter_unit
+from calib_ros.core.metrics import AXES, evaluation, MM
+from calib_ros.summary import fade_notes, model_summary, parameter_unit
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -148,9 +147,10 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     """Write ``out_dir/index.html`` and its figures; return the page's path."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    evaluation = evaluate_model(model, dataset)
-    before = (dataset.positions - model.predict_nominal(dataset.joints)) * MM
-    after = (dataset.positions - model.predict(dataset.joints)) * MM
+    before = dataset.positions - model.predict_nominal(dataset.joints)
+    after = dataset.positions - model.predict(dataset.joints)
+    metrics = evaluation(before, after)   # what evaluate_model gives, from these predictions
+    before, after = before * MM, after * MM
     figures = [_axis_errors_figure(before, after, out / 'axis_errors.png'),
                _histogram_figure(np.linalg.norm(before, axis=1), np.linalg.norm(after, axis=1),
                                  out / 'distance_histograms.png'),
@@ -161,18 +161,13 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
         figures.append(_convergence_figure(history, out / 'convergence.png'))
     metric_rows = []
     for label, key in (('before (nominal)', 'before'), ('after (calibrated)', 'after')):
-        m = evaluation[key]
+        m = metrics[key]
         metric_rows.append([label, *m['rmse'], *m['mae'], *m['maxe'], m['distance']['mean'],
                             m['distance']['max']])
     headers = ['', *(f'{metric} {axis}' for metric in ('RMSE', 'MAE', 'MAXE') for axis in AXES),
                'distance mean', 'distance max']
     parameters, warnings, outliers = _parameter_section(state)
-    notes = model_summary(model, warnings=False)
-    faded = faded_count(model, dataset.joints)
-    if faded:
-        notes.append(f'{faded} of {len(dataset)} samples lie outside the range the training '
-                     'poses covered: there the residual correction fades out (geometric model '
-                     'only)')
+    notes = model_summary(model, warnings=False) + fade_notes(model, dataset.joints)
     notes_html = ''.join(f'<li>{html.escape(text)}</li>' for text in notes)
     # Only the least-squares methods analyse identifiability and flag outliers.
     analysed = 'identifiability' in state
@@ -189,7 +184,7 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
 <style>{STYLE}</style></head><body>
 <h1>{html.escape(title)}</h1>
 <p>Method <b>{html.escape(model.method)}</b> for <b>{html.escape(model.kinematics.name)}</b>,
-evaluated on {evaluation['n']} samples. All errors in mm.</p>
+evaluated on {metrics['n']} samples. All errors in mm.</p>
 <ul>{notes_html}</ul>
 <h2>Errors (Table 4)</h2>
 {_table(headers, metric_rows)}

@@ -53,6 +53,15 @@ def faded_count(model, joints) -> int:
     return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
 
 
+def fade_notes(model, joints) -> list:
+    """Return the sentence on how many of ``joints`` the residual correction fades at, if any."""
+    faded = faded_count(model, joints)
+    if not faded:
+        return []
+    return [f'{faded} of {len(joints)} samples lie outside the range the training poses '
+            'covered: there the residual correction fades out (geometric model only)']
+
+
 def outlier_rows(model) -> np.ndarray:
     """Return the training rows a least-squares fit flagged (none for other methods)."""
     return np.asarray(getattr(chosen_method(model), 'outliers_', ()), dtype=int)
