@@ -49,7 +49,7 @@ from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
 from calib_ros.core.sample_store import SampleStore
 from calib_ros.core.twin import RoofBolterTwin
 from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point, stamp_to_ns
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point, NS, stamp_to_ns
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import rclpy
@@ -58,7 +58,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-NS = 1_000_000_000
 CLOCK_TICKS = 100   # /proc/<pid>/stat counts CPU time in these per second (USER_HZ)
 MOTION = MotionConfig(move_s=1.0, settle_s=0.5, dwell_s=1.5)
 LOAD_POSES, LATENCY_POSES = 400, 100

@@ -16,6 +16,7 @@
 
 import json
 from pathlib import Path
+import re
 import socket
 import threading
 
@@ -240,6 +241,15 @@ def test_config_file_and_docs_name_only_real_parameters(graph, tmp_path):
         assert configured <= declared, (name, configured - declared)
         undocumented = [p for p in declared if f'`{p}`' not in docs]
         assert not undocumented, (name, undocumented)
+        # And each documented value list holds every value the descriptor allows.
+        section = docs.split(f'## `{name}`')[1].split('\n## ')[0]
+        for parameter in declared:
+            choices = re.search(r'One of: (.*)\.$', node.describe_parameter(parameter).description)
+            if choices:
+                row = next(line for line in section.splitlines()
+                           if line.startswith(f'| `{parameter}` |'))
+                missing = [c for c in choices.group(1).split(', ') if c not in row.split('|')[4]]
+                assert not missing, (name, parameter, missing)
 
 
 @pytest.mark.parametrize('joint, value, hint', [
