@@ -159,7 +159,7 @@ def test_settings_and_sample_count_are_checked():
         model.fit(np.zeros((9, 7)), np.zeros((9, 3)))
     with pytest.raises(CalibrationError, match='not fitted'):
         model.predict(np.zeros((1, 7)))
-    with pytest.raises(ConfigError, match='needs an adjoint-\\* method'):
+    with pytest.raises(ConfigError, match='models the roof bolter of Appendix A only'):
         make_method('elga', iiwa7_arm())
 
 

@@ -18,7 +18,7 @@ import re
 
 from calib_ros.core.campaign import group_poses, recalibrate, split_by_pose
 from calib_ros.core.can_map import parse_can_map
-from calib_ros.core.dataset import Dataset, read_columns, read_csv
+from calib_ros.core.dataset import Dataset, read_csv, read_joint_columns, read_point_columns
 from calib_ros.core.errors import CalibrationError, ConfigError, DatasetError, ShapeError
 from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.pairing import Sample
@@ -197,15 +197,15 @@ def test_twin_tracker_backlash_is_a_play_operator():
     assert np.linalg.norm(back - at_rest) > 5e-3
 
 
-def test_read_columns_reads_plans_and_scales_points(tmp_path):
+def test_column_readers_read_plans_and_scale_points(tmp_path):
     plan = tmp_path / 'plan.csv'
     plan.write_text(','.join(JOINT_NAMES) + '\n' + ','.join(['0.1'] * 6) + '\n',
                     encoding='utf-8')
-    stamps, poses = read_columns(plan, stamped=False)
+    stamps, poses = read_joint_columns(plan, stamped=False)
     assert stamps is None and poses.shape == (1, 6)
     points = tmp_path / 'points.csv'
     points.write_text('stamp,x,y,z\n0.0,3700,-100,1500\n', encoding='utf-8')
-    _, xyz = read_columns(points, ('x', 'y', 'z'), ('position',) * 3, scale=1e-3)
+    _, xyz = read_point_columns(points, scale=1e-3)
     assert_allclose(xyz, [[3.7, -0.1, 1.5]])
     with pytest.raises(DatasetError, match='column x: value 3700.0 looks like millimetres'):
-        read_columns(points, ('x', 'y', 'z'), ('position',) * 3)
+        read_point_columns(points)

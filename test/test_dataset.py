@@ -16,6 +16,7 @@
 
 from calib_ros.core.dataset import Dataset, read_csv
 from calib_ros.core.errors import DatasetError
+from calib_ros.core.kinematics import JOINT_LIMITS
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
@@ -32,7 +33,8 @@ def _write(tmp_path, *lines):
 
 def test_round_trip_is_exact(tmp_path):
     rng = np.random.default_rng(0)
-    dataset = Dataset(np.arange(5) * 0.1, rng.normal(0, 0.3, (5, 6)), rng.normal(2, 1, (5, 3)))
+    joints = rng.uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], (5, 6))
+    dataset = Dataset(np.arange(5) * 0.1, joints, rng.normal(2, 1, (5, 3)))
     dataset.to_csv(tmp_path / 'd.csv')
     assert (tmp_path / 'd.csv').read_text(encoding='utf-8').splitlines()[0] == HEADER
     again = read_csv(tmp_path / 'd.csv')
@@ -58,9 +60,14 @@ def test_repeated_poses_and_blank_lines_are_fine(tmp_path):
     ([HEADER, GOOD_ROW.replace('3.7', '3700.0')],
      r'data.csv:2, column x: value 3700.0 looks like millimetres'),
     ([HEADER, GOOD_ROW.replace('0.5', '500.0')],
-     r'data.csv:2, column boom_extension: value 500.0 looks like millimetres'),
+     r'data.csv:2, column boom_extension: boom_extension = 500 is outside \[0, 1\]: looks '
+     'like millimetres'),
     ([HEADER, GOOD_ROW.replace('-0.2', '-20.0')],
-     r'data.csv:2, column boom_lift: value -20.0 looks like degrees'),
+     r'data.csv:2, column boom_lift: boom_lift = -20 is outside \[-0.6, 0.3\]: looks like '
+     'degrees'),
+    # Just past a limit: refused, and no units hint (0.49 rad is not degrees).
+    ([HEADER, GOOD_ROW.replace('0.05,3.7', '0.49,3.7')],
+     r'column mast_roll: mast_roll = 0.49 is outside \[-0.4, 0.4\]$'),
     ([HEADER, GOOD_ROW.replace('12.0', 'noon')], r"data.csv:2, column stamp: 'noon' is not"),
     ([HEADER, GOOD_ROW.replace('12.0', 'inf')], r'data.csv:2, column stamp: value inf'),
 ])

@@ -39,17 +39,12 @@ def split(tmp_path_factory):
     out = tmp_path_factory.mktemp('irb120')
     subprocess.run([sys.executable, str(EXAMPLE / 'convert.py'), '--data', str(DATA),
                     '--smr', '1', '--out', str(out / 'all.csv')], check=True)
-    dataset = read_csv(out / 'all.csv', *_names_and_types())
+    dataset = read_csv(out / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
     assert len(dataset) == 982
     rows = np.arange(len(dataset))
     dataset.subset(rows % 2 == 0).to_csv(out / 'train.csv')
     dataset.subset(rows % 2 == 1).to_csv(out / 'test.csv')
     return out, dataset.subset(rows % 2 == 0), dataset.subset(rows % 2 == 1)
-
-
-def _names_and_types():
-    arm = load_robot(EXAMPLE / 'irb120.yaml')
-    return arm.joint_names, arm.joint_types
 
 
 def rms_mm(predicted, measured):

@@ -15,8 +15,8 @@
 """Pose planning (D-optimal) and target pre-compensation through the CLI."""
 
 from calib_ros.cli import main
-from calib_ros.core.dataset import read_columns
-from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
+from calib_ros.core.dataset import read_joint_columns
+from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.planning import plan_poses
 from calib_ros.core.poe import iiwa7_arm
 from calib_ros.core.twin import TwinConfig
@@ -46,7 +46,7 @@ def test_plan_poses_and_compensate_commands(tmp_path, capsys):
     assert main(['plan-poses', '--n', '12', '--candidates', '400', '--out', str(out)]) == 0
     assert 'D-optimal (planned)' in capsys.readouterr().out
     # joint_state_node reads plan files so: the joint names as the header, no stamps.
-    _, poses = read_columns(out, JOINT_NAMES, stamped=False)
+    _, poses = read_joint_columns(out, stamped=False)
     assert poses.shape == (12, 6)
     assert main(['simulate', '--out', str(tmp_path), '--split', 'pose']) == 0
     model = tmp_path / 'model.json'
@@ -59,7 +59,7 @@ def test_plan_poses_and_compensate_commands(tmp_path, capsys):
     assert main(['compensate', '--model', str(model), '--targets', str(targets), '--out',
                  str(commands)]) == 0
     assert 'model error at the targets at most 0.0' in capsys.readouterr().out
-    _, joints = read_columns(commands, JOINT_NAMES, stamped=False)
+    _, joints = read_joint_columns(commands, stamped=False)
     assert joints.shape == (2, 6)
     assert main(['compensate', '--model', str(model), '--target', '3.5,0.2']) == 2
     assert '--target: expected x,y,z' in capsys.readouterr().err

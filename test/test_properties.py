@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 from calib_ros.core.dataset import Dataset, read_csv
 from calib_ros.core.errors import DatasetError
-from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
 from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, ns_to_stamp, point_to_array, stamp_to_ns)
 from calib_ros.ros.tracker_bridge import parse_tracker_line
@@ -29,10 +29,13 @@ finite = st.floats(min_value=-3.0, max_value=3.0, allow_nan=False)
 anything = st.floats(allow_nan=True, allow_infinity=True)
 
 
+in_limits = st.tuples(*(st.floats(min_value=low, max_value=high) for low, high in JOINT_LIMITS))
+
+
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.tuples(finite, st.lists(finite, min_size=6, max_size=6),
-                          st.lists(finite, min_size=3, max_size=3)), min_size=1, max_size=20))
-def test_dataset_csv_round_trips_any_si_values(tmp_path_factory, rows):
+@given(st.lists(st.tuples(finite, in_limits, st.lists(finite, min_size=3, max_size=3)),
+                min_size=1, max_size=20))
+def test_dataset_csv_round_trips_any_si_values_within_the_limits(tmp_path_factory, rows):
     stamps = [r[0] for r in rows]
     dataset = Dataset(stamps, [r[1] for r in rows], [r[2] for r in rows])
     path = tmp_path_factory.mktemp('csv') / 'data.csv'

@@ -124,7 +124,7 @@ def test_bad_joints_are_refused_with_their_index(joint_change, message):
 
 
 def test_missing_or_unreadable_robot_files_name_the_path(tmp_path):
-    with pytest.raises(ConfigError, match='neither a built-in arm'):
+    with pytest.raises(ConfigError, match='neither a built-in robot'):
         load_robot(tmp_path / 'nowhere.yaml')
     bad = tmp_path / 'bad.yaml'
     bad.write_text('name: [unclosed', encoding='utf-8')

@@ -18,7 +18,7 @@ import dataclasses
 from pathlib import Path
 
 from calib_ros.core.errors import ConfigError
-from calib_ros.core.kinematics import RoofBolterKinematics
+from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
 from calib_ros.core.metrics import error_metrics
 from calib_ros.core.twin import (
     error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin, TwinConfig)
@@ -104,6 +104,16 @@ def test_geometry_defaults_to_table1_and_random_is_seeded():
     assert not np.allclose(first, other)
 
 
+def test_the_workspace_must_lie_within_the_machines_limits():
+    wide = TwinConfig().workspace[:5] + ((-1.5, 1.5),)
+    with pytest.raises(ConfigError, match='within the joint limits of roof_bolter'):
+        RoofBolterTwin(TwinConfig(workspace=wide))
+    limits = JOINT_LIMITS.copy()
+    limits[5] = (-1.55, 1.55)
+    twin = RoofBolterTwin(TwinConfig(workspace=wide), RoofBolterKinematics(joint_limits=limits))
+    assert np.max(np.abs(twin.acquire().readings[:, 5])) > 1.0
+
+
 def test_same_seed_same_campaign():
     first, second = RoofBolterTwin().acquire(), RoofBolterTwin().acquire()
     assert np.array_equal(first.measured, second.measured)
@@ -115,7 +125,6 @@ def test_same_seed_same_campaign():
     ({'sensor_scale': (1.0, 1.0)}, 'sensor_scale: expected 6 finite values'),
     ({'n_train': 400, 'n_test': 100}, 'exceeds the 480 samples'),
     ({'mast_mass': -1.0}, 'mast_mass: expected a positive number'),
-    ({'workspace': ((-2.0, 2.0),) * 6}, 'within the joint limits'),
     ({'split': 'pose', 'n_train': 301}, 'multiples of repeats'),
 ])
 def test_invalid_config_is_refused_by_name(change, message):

@@ -22,7 +22,7 @@ with Gaussian noise, in its own frame (``base_from_tracker``). Poses are drawn w
 limits so that the nominal target lies in a box (the paper: 875 poses in 170 x 520 x 520 mm).
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.poe import adjoint, iiwa7_arm, SerialArm, with_tool_offset
@@ -61,6 +61,8 @@ class ArmTwinConfig:
     #: The target's true offset from the nominal tool point, in the tool frame.
     tool_offset: tuple = (0.0, 0.0, 0.0)
     joint_margin: float = 0.1
+    #: Repeatability (rad or m, every joint) with which the arm reaches a commanded pose.
+    positioning_std: float = 0.0
     arm: SerialArm = field(default_factory=iiwa7_arm)
 
     def __post_init__(self):
@@ -68,8 +70,37 @@ class ArmTwinConfig:
         if self.masses and len(self.masses) != n or len(self.stiffness) != n:
             raise ConfigError(f'masses and stiffness: expected one per joint ({n}), got '
                               f'{len(self.masses)} and {len(self.stiffness)}')
-        if min(self.stiffness) <= 0 or self.n_poses < 1 or self.tracker_noise < 0:
-            raise ConfigError('stiffness > 0, n_poses >= 1 and tracker_noise >= 0 required')
+        if min(self.stiffness) <= 0 or self.n_poses < 1 or self.tracker_noise < 0 or \
+                self.positioning_std < 0:
+            raise ConfigError('stiffness > 0, n_poses >= 1, tracker_noise >= 0 and '
+                              'positioning_std >= 0 required')
+        if self.box_size and len(self.box_size) != 3:
+            raise ConfigError(f'box_size: expected 3 lengths or none, got {self.box_size!r}')
+
+    @classmethod
+    def for_arm(cls, arm: SerialArm, **overrides) -> 'ArmTwinConfig':
+        """
+        Return the twin settings for ``arm``: the paper's for the iiwa, else a rigid arm.
+
+        Another arm has no known masses, so its joints do not yield; its poses are drawn over
+        its joint limits (no target box). ``overrides`` set any field (a twin YAML's keys).
+        """
+        known = {f.name for f in fields(cls)} - {'arm'}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise ConfigError(f'arm twin config: unknown keys {unknown}; known: {sorted(known)}')
+        if arm.name == iiwa7_arm().name:
+            defaults = {}
+        else:
+            defaults = {'masses': (), 'stiffness': (1e5,) * arm.n_joints, 'box_size': ()}
+        values = {key: tuple(value) if isinstance(value, list) else value
+                  for key, value in {**defaults, **overrides}.items()}
+        try:
+            return cls(arm=arm, **values)
+        except (TypeError, ValueError) as err:
+            if isinstance(err, ConfigError):
+                raise
+            raise ConfigError(f'arm twin config: {err}') from err
 
 
 class ArmTwin:
@@ -92,17 +123,51 @@ class ArmTwin:
             np.asarray(self.config.tracker_translation, dtype=float)).inverse()
         self._rng = rng
 
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """Return the arm's joint limits (n, 2)."""
+        return self.nominal.joint_limits
+
+    @property
+    def home(self) -> np.ndarray:
+        """Return where a plan starts: the middle of the joint ranges."""
+        return self.nominal.joint_limits.mean(axis=1)
+
+    @property
+    def positioning_std(self) -> np.ndarray:
+        """Return the repeatability per joint of a commanded pose."""
+        return np.full(self.nominal.n_joints, self.config.positioning_std)
+
+    def read_sensors(self, actual) -> np.ndarray:
+        """Return the joint readings: exact (this twin's errors are in the arm, not sensors)."""
+        return np.asarray(actual, dtype=float)
+
+    def tracker(self, rng=None) -> 'ArmTracker':
+        """Return a tracker measuring this twin with noise from ``rng``."""
+        return ArmTracker(self, rng)
+
     def draw_poses(self, count=None) -> np.ndarray:
-        """Return joint values (count, n) within the limits whose nominal point is in the box."""
+        """Return the experiment's poses (count, n), drawn with the twin's own generator."""
+        return self.plan_poses(count, self._rng)
+
+    def plan_poses(self, count=None, rng=None) -> np.ndarray:
+        """
+        Return joint values (count, n) within the limits (less ``joint_margin``).
+
+        With a target box (``box_size``), only poses whose nominal point lies in it.
+        """
         count = self.config.n_poses if count is None else count
+        rng = np.random.default_rng(self.config.seed) if rng is None else rng
         low, high = self.nominal.joint_limits.T
-        margin = self.config.joint_margin
+        margin = np.minimum(self.config.joint_margin, 0.25 * (high - low))
+        if not self.config.box_size:
+            return rng.uniform(low + margin, high - margin, (count, len(low)))
         centre = np.asarray(self.config.box_center)
         half = np.asarray(self.config.box_size) / 2.0
         accepted = []
         total = 0
         for _ in range(1000):
-            candidates = self._rng.uniform(low + margin, high - margin, (20000, len(low)))
+            candidates = rng.uniform(low + margin, high - margin, (20000, len(low)))
             inside = np.all(np.abs(self.nominal.position(candidates) - centre) <= half, axis=1)
             accepted.append(candidates[inside])
             total += int(inside.sum())
@@ -139,15 +204,32 @@ class ArmTwin:
             deflection[:, i] = load / self.config.stiffness[i]
         return deflection
 
-    def measure(self, joints) -> np.ndarray:
+    def measure(self, joints, rng=None) -> np.ndarray:
         """Return tracker readings (N, 3) of the target at ``joints``, in the tracker frame."""
         joints = np.atleast_2d(joints)
         loaded = joints + self.joint_deflection(joints)
         points = self.true_arm.position(loaded)
-        noise = self._rng.normal(0.0, self.config.tracker_noise, points.shape)
+        rng = self._rng if rng is None else rng
+        noise = rng.normal(0.0, self.config.tracker_noise, points.shape)
         return self.tracker_from_base.apply(points) + noise
 
     def experiment(self) -> tuple:
         """Return (joints (n_poses, n), tracker readings (n_poses, 3)) of one campaign."""
         joints = self.draw_poses()
         return joints, self.measure(joints)
+
+
+class ArmTracker:
+    """A laser tracker on an :class:`ArmTwin`: ``measure(readings)`` gives one point (3,)."""
+
+    def __init__(self, twin: ArmTwin, rng=None):
+        self.twin = twin
+        self.rng = np.random.default_rng(twin.config.seed + 1) if rng is None else rng
+
+    def measure(self, readings) -> np.ndarray:
+        """Return the measured target (3,), in the twin's tracker frame, for one reading."""
+        return self.measure_sequence(np.asarray(readings, dtype=float)[None])[0]
+
+    def measure_sequence(self, readings) -> np.ndarray:
+        """Return the measured targets (N, 3) for readings (N, n) in turn."""
+        return self.twin.measure(readings, self.rng)

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
+from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.methods import evaluate_model, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
 import numpy as np
@@ -52,6 +53,7 @@ class Recalibration:
     report: dict
     model_id: str
     test: Dataset
+    test_rows: np.ndarray
 
 
 def model_id_of(document: dict) -> str:
@@ -62,9 +64,9 @@ def model_id_of(document: dict) -> str:
 
 def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = None,
                 test_fraction: float = 0.2, seed: int = 0, min_samples: int = 30,
-                pose_tolerance: float = 0.02, incumbent=None) -> Recalibration:
+                pose_tolerance: float = 0.02, incumbent=None, robot=None) -> Recalibration:
     """
-    Fit ``method`` on the training poses of ``dataset`` and report on the held-out poses.
+    Fit ``method`` for ``robot`` on the training poses of ``dataset``; report on the others.
 
     The report's ``warnings`` say where the data is degenerate: joints the training poses
     barely move, and what a least-squares fit found it cannot identify. With an
@@ -79,7 +81,7 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     labels = group_poses(dataset.joints, pose_tolerance)
     train_rows, test_rows = split_by_pose(labels, test_fraction, seed)
     train, test = dataset.subset(train_rows), dataset.subset(test_rows)
-    model = make_method(method, seed=seed, **(settings or {}))
+    model = make_method(method, robot, seed=seed, **(settings or {}))
     model.fit(train.joints, train.positions)
 
     training = evaluate_model(model, train)
@@ -96,7 +98,7 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
         report['incumbent_after'] = incumbent_after
         report['better_than_incumbent'] = bool(
             held_out['after']['rmse_total'] <= incumbent_after['rmse_total'])
-    return Recalibration(model, document, report, model_id, test)
+    return Recalibration(model, document, report, model_id, test, test_rows)
 
 
 def data_warnings(model, joints) -> list:
@@ -109,25 +111,35 @@ def data_warnings(model, joints) -> list:
                              robot.joint_limits) + identifiability
 
 
-def recalibrate_detached(stamps, joints, positions, incumbent_document=None, report_dir=None,
+def recalibrate_detached(stamps, joints, positions, incumbent_document=None, robot=None,
                          **kwargs) -> tuple:
     """
-    Run :func:`recalibrate` on plain arrays; return (document, report, model_id).
+    Run :func:`recalibrate` on plain arrays; return (document, report, model_id, test rows).
 
-    For a worker process: the arguments and the result are plain data, the incumbent comes
-    as its model document, and the caller rebuilds the model from the returned document, so
-    nothing but JSON-like values crosses the process boundary. With ``report_dir``, the HTML
-    report of the new model on the held-out samples is written to ``report_dir/<model_id>``
-    and its path is in the report (``report_html``).
+    For a worker process: the arguments and the result are plain data (and the robot), the
+    incumbent comes as its model document, and the caller rebuilds the model from the
+    returned document. ``test rows`` index the held-out samples, for :func:`write_report_of`.
     """
-    incumbent = None if incumbent_document is None else model_from_document(incumbent_document)
+    robot = robot if robot is not None else RoofBolterKinematics()
+    incumbent = None if incumbent_document is None else \
+        model_from_document(incumbent_document, robot)
+    dataset = Dataset(stamps, joints, positions, robot.joint_names, robot.joint_types)
     # Small matrices: BLAS threads would only contend for the cores.
     with threadpool_limits(limits=1, user_api='blas'):
-        result = recalibrate(Dataset(stamps, joints, positions), incumbent=incumbent, **kwargs)
-    report = result.report
-    if report_dir is not None:
-        from calib_ros.report import write_report   # matplotlib: only where a page is wanted
-        page = write_report(result.model, result.test, Path(report_dir) / result.model_id,
-                            title=f'Recalibration {result.model_id}: held-out poses')
-        report = {**report, 'report_html': str(page)}
-    return result.document, report, result.model_id
+        result = recalibrate(dataset, incumbent=incumbent, robot=robot, **kwargs)
+    return result.document, result.report, result.model_id, result.test_rows
+
+
+def report_page(report_dir, model_id) -> Path:
+    """Return where :func:`write_report_of` puts the HTML report of ``model_id``."""
+    return Path(report_dir) / model_id / 'index.html'
+
+
+def write_report_of(document, test: Dataset, report_dir, robot=None) -> Path:
+    """Write the HTML report of a model document on its held-out samples; return the page."""
+    from calib_ros.report import write_report   # matplotlib: only where a page is wanted
+    model = model_from_document(document, robot)
+    model_id = model_id_of(document)
+    with threadpool_limits(limits=1, user_api='blas'):
+        return write_report(model, test, report_page(report_dir, model_id).parent,
+                            title=f'Recalibration {model_id}: held-out poses')

@@ -28,15 +28,14 @@ import os
 from pathlib import Path
 
 from calib_ros.core.errors import DatasetError
-from calib_ros.core.kinematics import JOINT_NAMES, JOINT_TYPES
+from calib_ros.core.kinematics import JOINT_NAMES, JOINT_TYPES, RoofBolterKinematics
+from calib_ros.core.limits import first_limit_problem
 import numpy as np
 
 POSITION_COLUMNS = ('x', 'y', 'z')
 
-# Values beyond these cannot be SI for a machine of this size: they are millimetres or degrees.
+#: Largest |coordinate| (m) taken as metres: a tracker point beyond it is millimetres.
 MAX_POSITION_M = 100.0
-MAX_EXTENSION_M = 20.0
-MAX_ANGLE_RAD = 2.0 * np.pi
 
 
 @dataclass
@@ -92,44 +91,71 @@ class Dataset:
         return digest.hexdigest()
 
 
-def check_sample_values(joints, positions, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES,
-                        where=None):
-    """
-    Raise :class:`DatasetError` if a value is not finite or cannot be SI.
+def _robot(robot):
+    """Return ``robot``, or the built-in roof bolter for None."""
+    return robot if robot is not None else RoofBolterKinematics()
 
+
+def _check_finite(values, names, where):
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise DatasetError(
+            f'{where(row, names[col])}: value {float(values[row, col])!r} is not finite')
+
+
+def check_positions(positions, where=None) -> None:
+    """Raise :class:`DatasetError` for a point that is not finite or looks like millimetres."""
+    where = where or _sample_where
+    positions = np.asarray(positions, dtype=float).reshape(-1, 3)
+    _check_finite(positions, POSITION_COLUMNS, where)
+    over = np.argwhere(np.abs(positions) > MAX_POSITION_M)
+    if over.size:
+        row, col = over[0]
+        raise DatasetError(f'{where(row, POSITION_COLUMNS[col])}: value '
+                           f'{float(positions[row, col])!r} looks like millimetres, expected '
+                           f'metres (|value| > {MAX_POSITION_M:g})')
+
+
+def check_joint_values(joints, robot=None, where=None) -> None:
+    """Raise :class:`DatasetError` for a joint value that is not finite or out of limits."""
+    robot = _robot(robot)
+    where = where or _sample_where
+    joints = np.asarray(joints, dtype=float).reshape(-1, robot.n_joints)
+    _check_finite(joints, robot.joint_names, where)
+    problem = first_limit_problem(joints, robot.joint_names, robot.joint_types,
+                                  robot.joint_limits)
+    if problem is not None:
+        row, col, message = problem
+        raise DatasetError(f'{where(row, robot.joint_names[col])}: {message}')
+
+
+def check_sample_values(joints, positions, robot=None, where=None) -> None:
+    """
+    Raise :class:`DatasetError` if a value is not finite, or a joint is outside its limits.
+
+    Joints go by the one rule of :mod:`calib_ros.core.limits` against ``robot``'s limits (the
+    roof bolter's by default); positions beyond :data:`MAX_POSITION_M` look like millimetres.
     ``where(row, column)`` names a location for the message (a CSV line, a bag stamp).
     """
-    where = where or (lambda row, column: f'sample {row}, column {column}')
-    joints = np.asarray(joints, dtype=float)
-    positions = np.asarray(positions, dtype=float)
-    checks = [(positions, POSITION_COLUMNS, ['position'] * 3)]
-    checks.append((joints, joint_names, joint_types))
-    for values, names, kinds in checks:
-        bad = ~np.isfinite(values)
-        if bad.any():
-            row, col = np.argwhere(bad)[0]
-            raise DatasetError(
-                f'{where(row, names[col])}: value {float(values[row, col])!r} is not finite')
-        for col, kind in enumerate(kinds):
-            limit, unit = {'position': (MAX_POSITION_M, 'millimetres, expected metres'),
-                           'prismatic': (MAX_EXTENSION_M, 'millimetres, expected metres'),
-                           'revolute': (MAX_ANGLE_RAD, 'degrees, expected radians')}[kind]
-            over = np.flatnonzero(np.abs(values[:, col]) > limit)
-            if over.size:
-                row = over[0]
-                value = float(values[row, col])
-                raise DatasetError(f'{where(row, names[col])}: value {value!r} looks '
-                                   f'like {unit} (|value| > {limit:g})')
+    check_positions(positions, where)
+    check_joint_values(joints, robot, where)
 
 
-def read_csv(path, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES) -> Dataset:
+def _sample_where(row, column) -> str:
+    return f'sample {row}, column {column}'
+
+
+def read_csv(path, robot=None) -> Dataset:
     """
-    Read a dataset CSV; refuse a bad file with a message naming the line and the column.
+    Read a dataset CSV of ``robot`` (default: the roof bolter); refuse a bad file.
 
-    The whole file is parsed and checked before anything is returned: nothing half-read is
-    ever used.
+    The message names the line and the column. The whole file is parsed and checked before
+    anything is returned: nothing half-read is ever used.
     """
+    robot = _robot(robot)
     path = Path(path)
+    joint_names = robot.joint_names
     expected = ['stamp', *joint_names, *POSITION_COLUMNS]
     try:
         text = path.read_text(encoding='utf-8')
@@ -162,20 +188,12 @@ def read_csv(path, joint_names=JOINT_NAMES, joint_types=JOINT_TYPES) -> Dataset:
         row = int(np.flatnonzero(~np.isfinite(stamps))[0])
         raise DatasetError(f'{where(row, "stamp")}: value {float(stamps[row])!r} is not finite')
     joints, positions = table[:, 1:1 + n_joints], table[:, 1 + n_joints:]
-    check_sample_values(joints, positions, joint_names, joint_types, where)
-    return Dataset(stamps, joints, positions, tuple(joint_names), tuple(joint_types))
+    check_sample_values(joints, positions, robot, where)
+    return Dataset(stamps, joints, positions, tuple(joint_names), tuple(robot.joint_types))
 
 
-def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
-                 scale=1.0) -> tuple:
-    """
-    Read some columns of a CSV: (stamps or None, values (N, len(columns)) * scale).
-
-    The header must hold ``stamp`` (when ``stamped``) and every name in ``columns``; other
-    columns (``x,y,z`` of a dataset, say) are ignored. ``kinds`` ('revolute', 'prismatic',
-    'position') say how each column is checked, as in :func:`read_csv`, after ``scale``.
-    Joint columns of a dataset, a pose plan (no stamps) and tracker points are read so.
-    """
+def _read_columns(path, columns, stamped) -> tuple:
+    """Read the columns of a CSV by name: (stamps or None, values, where(row, column))."""
     path = Path(path)
     try:
         rows = list(csv.reader(io.StringIO(path.read_text(encoding='utf-8'))))
@@ -188,14 +206,34 @@ def read_columns(path, columns=JOINT_NAMES, kinds=JOINT_TYPES, stamped=True,
         raise DatasetError(f'{path}:1: bad header: missing {missing}; needs {",".join(needed)}')
     table, lines = _parse_rows(path, rows, len(header), needed,
                                [header.index(name) for name in needed])
-    data = (table[:, 1:] if stamped else table) * scale
     stamps = table[:, 0] if stamped else None
     if stamped and not np.all(np.isfinite(stamps)):
         row = int(np.flatnonzero(~np.isfinite(stamps))[0])
         raise DatasetError(f'{path}:{lines[row]}, column stamp: value is not finite')
-    check_sample_values(data, np.zeros((len(data), 3)), columns, kinds,
-                        lambda row, column: f'{path}:{lines[row]}, column {column}')
-    return stamps, data
+    return stamps, (table[:, 1:] if stamped else table), \
+        lambda row, column: f'{path}:{lines[row]}, column {column}'
+
+
+def read_joint_columns(path, robot=None, stamped=True) -> tuple:
+    """
+    Read the joint columns of ``robot`` from a CSV: (stamps or None, joints (N, n)).
+
+    The header must hold ``stamp`` (when ``stamped``) and every joint name; other columns
+    (``x,y,z`` of a dataset, say) are ignored. Values are checked as :func:`read_csv` does.
+    A dataset's joints, a pose plan (no stamps) and a joint-state source file are read so.
+    """
+    robot = _robot(robot)
+    stamps, joints, where = _read_columns(path, robot.joint_names, stamped)
+    check_joint_values(joints, robot, where)
+    return stamps, joints
+
+
+def read_point_columns(path, stamped=True, scale=1.0) -> tuple:
+    """Read ``x,y,z`` (times ``scale``, to metres) from a CSV: (stamps or None, (N, 3))."""
+    stamps, points, where = _read_columns(path, POSITION_COLUMNS, stamped)
+    points = points * scale
+    check_positions(points, where)
+    return stamps, points
 
 
 def _parse_rows(path, rows, n_columns, names, indices):

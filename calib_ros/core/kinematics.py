@@ -54,6 +54,8 @@ JOINT_LIMITS = np.array([
 ])
 
 _I3 = np.eye(3)
+#: Up to this many poses, :meth:`RoofBolterKinematics.frames` keeps its last answer.
+POSE_CACHE_ROWS = 64
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,20 @@ def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
     return selector
 
 
+class _PoseEntry:
+    """What the kinematics kept of the last few poses: frames and position model, if made."""
+
+    __slots__ = ('key', 'frames', 'model')
+
+    def __init__(self, key):
+        self.key, self.frames, self.model = key, None, None
+
+
+def _read_only(*arrays):
+    for array in arrays:
+        array.flags.writeable = False
+
+
 @dataclass(frozen=True)
 class Frames:
     """
@@ -161,21 +177,34 @@ class RoofBolterKinematics:
     design_parameters : array_like, shape (11,), optional
         The parameters used when a method is called without ``params``; defaults to
         :data:`DESIGN_PARAMETERS`.
+    joint_limits : array_like, shape (6, 2), optional
+        The machine's joint limits (rad, m); defaults to :data:`JOINT_LIMITS`.
+    joint_names : sequence of 6 str, optional
+        The machine's own names of the joints, in the chain's order; :data:`JOINT_NAMES`.
+    name : str
+        The robot's name, which model files and sample stores record.
 
     """
 
-    joint_names = JOINT_NAMES
     joint_types = JOINT_TYPES
     parameter_names = PARAMETER_NAMES
-    name = 'roof_bolter'
 
-    def __init__(self, design_parameters=None):
+    def __init__(self, design_parameters=None, joint_limits=None, joint_names=JOINT_NAMES,
+                 name='roof_bolter'):
         if design_parameters is None:
             design_parameters = DESIGN_PARAMETERS
         self.design_parameters = check_parameters(design_parameters).copy()
         if self.design_parameters.ndim != 1:
             raise ShapeError('design_parameters: expected shape (11,)')
-        self.joint_limits = JOINT_LIMITS.copy()
+        self.joint_limits = np.array(JOINT_LIMITS if joint_limits is None else joint_limits,
+                                     dtype=float)
+        self.joint_names = tuple(joint_names)
+        self.name = str(name)
+        self._pose_cache = None
+        if self.joint_limits.shape != (len(JOINT_NAMES), 2) or \
+                len(self.joint_names) != len(JOINT_NAMES):
+            raise ShapeError(f'{self.name}: expected {len(JOINT_NAMES)} joint names and limits '
+                             f'(6, 2), got {len(self.joint_names)} and {self.joint_limits.shape}')
         n_params = len(PARAMETER_NAMES)
         self._selectors = tuple(_translation_matrix(link, n_params) for link in _LINKS)
 
@@ -185,19 +214,46 @@ class RoofBolterKinematics:
         return len(JOINT_NAMES)
 
     def frames(self, joints) -> Frames:
-        """Compose the joint-dependent rotations of every link for (N, 6) joint readings."""
+        """
+        Compose the joint-dependent rotations of every link for (N, 6) joint readings.
+
+        The frames (and :meth:`position_model`) of the last few poses asked for are kept,
+        read-only: a corrected pose asks for them three times (orientation, nominal and
+        calibrated position), and on arrays of one pose composing them costs more than all
+        the rest of the pose.
+        """
         q = check_joints(joints)
-        n = q.shape[0]
-        rotation = np.broadcast_to(_I3, (n, 3, 3))
+        entry = self._small_pose_entry(q)
+        if entry is None:
+            return self._compose_frames(q)
+        if entry.frames is None:
+            frames = self._compose_frames(q)
+            _read_only(*frames.parent_rotations, *frames.rotations)
+            entry.frames = frames
+        return entry.frames
+
+    def _compose_frames(self, q) -> Frames:
+        rotation = np.broadcast_to(_I3, (q.shape[0], 3, 3))
         parents, after = [], []
         for link in _LINKS:
             parents.append(rotation)
-            local = np.broadcast_to(link.fixed_rotation, (n, 3, 3))
             if link.joint >= 0 and not link.slide_axis:
-                local = link.fixed_rotation @ rot_z(q[:, link.joint])
-            rotation = rotation @ local
+                rotation = rotation @ (link.fixed_rotation @ rot_z(q[:, link.joint]))
+            else:
+                rotation = rotation @ link.fixed_rotation
             after.append(rotation)
         return Frames(tuple(parents), tuple(after))
+
+    def _small_pose_entry(self, q) -> '_PoseEntry | None':
+        """Return the kept entry of joints ``q`` (a new one if they changed), None if large."""
+        if len(q) > POSE_CACHE_ROWS:
+            return None
+        key = q.tobytes()
+        entry = self._pose_cache
+        if entry is None or entry.key != key:
+            # One assignment, so another thread sees the old entry or the new one, whole.
+            entry = self._pose_cache = _PoseEntry(key)
+        return entry
 
     def position_model(self, joints, frames=None):
         """
@@ -214,6 +270,9 @@ class RoofBolterKinematics:
 
         """
         q = check_joints(joints)
+        entry = self._small_pose_entry(q) if frames is None else None
+        if entry is not None and entry.model is not None:
+            return entry.model
         frames = self.frames(q) if frames is None else frames
         design = np.zeros((q.shape[0], 3, len(PARAMETER_NAMES)))
         offset = np.zeros((q.shape[0], 3))
@@ -222,6 +281,9 @@ class RoofBolterKinematics:
             design += parent @ self._selectors[k]
             if link.slide_axis:
                 offset += (parent @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
+        if entry is not None:
+            _read_only(design, offset)
+            entry.model = (design, offset)
         return design, offset
 
     def position(self, joints, params=None) -> np.ndarray:

@@ -226,7 +226,8 @@ class ElgaRelmCalibration:
         geometric = self.predict_geometric(joints)
         if self.relm_ is None:
             return geometric
-        return geometric + self.relm_.predict(relm_features(geometric, joints, self.relm_inputs))
+        return geometric + self.relm_.predict_unchecked(
+            relm_features(geometric, joints, self.relm_inputs))
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""
@@ -483,7 +484,7 @@ class LMCalibration:
         # The weight of residual_weight(), from the features at hand: one kinematics pass.
         features = relm_features(geometric, joints, self.relm_inputs_)
         weight = range_weight(features, self.input_low_, self.input_high_)
-        return geometric + weight[:, None] * self.relm_.predict(features)
+        return geometric + weight[:, None] * self.relm_.predict_unchecked(features)
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""
@@ -555,21 +556,20 @@ class LMCalibration:
 
 
 def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
-    """Return the Appendix-A kinematics of ``robot``; ConfigError for another arm."""
+    """Return the Appendix-A kinematics of ``robot`` (None: the built-in); ConfigError if not."""
     if robot is None:
         return RoofBolterKinematics()
     if isinstance(robot, RoofBolterKinematics):
         return robot
-    reference = RoofBolterKinematics()
-    if robot.name == reference.name and tuple(robot.joint_names) == reference.joint_names:
-        return reference
-    raise ConfigError(f'Method A and least squares (elga*, lm*) model the roof bolter of '
-                      f'Appendix A only; robot {robot.name!r} needs an adjoint-* method')
+    raise ConfigError(f'Method A (elga*) models the roof bolter of Appendix A only; robot '
+                      f'{robot.name!r} is a {robot.n_joints}-joint serial arm')
 
 
 def serial_arm(robot=None) -> SerialArm:
     """Return ``robot`` as a POE arm (the roof bolter's exact POE form by default)."""
-    return robot if isinstance(robot, SerialArm) else roof_bolter_arm(robot)
+    if isinstance(robot, SerialArm):
+        return robot
+    return roof_bolter_arm(roof_bolter_kinematics(robot))
 
 
 def _elga(robot=None, **kwargs):
@@ -743,6 +743,30 @@ def evaluate_model(model, dataset) -> dict:
 
 
 METHODS['auto'] = AutoCalibration
+
+
+def applicable_methods(robot=None) -> list:
+    """Return the names of the methods of :data:`METHODS` that can calibrate ``robot``."""
+    names = []
+    for name in sorted(METHODS):
+        try:
+            METHODS[name](robot)
+        except ConfigError:
+            continue
+        names.append(name)
+    return names
+
+
+def check_method(name: str, robot=None) -> None:
+    """Raise ConfigError, with the reason and the methods that do, unless ``name`` applies."""
+    if name not in METHODS:
+        raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
+    try:
+        METHODS[name](robot)
+    except ConfigError as err:
+        robot_name = 'roof_bolter' if robot is None else robot.name
+        raise ConfigError(f'method {name} does not apply to robot {robot_name!r}: {err}; '
+                          f'methods that do: {", ".join(applicable_methods(robot))}') from err
 
 
 def make_method(name: str, robot=None, **settings):

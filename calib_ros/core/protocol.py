@@ -23,12 +23,38 @@ approach-direction backlash that follows from the motion it has seen, and tracke
 
 from dataclasses import dataclass
 
+from pathlib import Path
+
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.core.errors import ConfigError
-from calib_ros.core.kinematics import JOINT_LIMITS
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.core.kinematics import RoofBolterKinematics
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 import numpy as np
+import yaml
 
 PHASES = ('move', 'settle', 'dwell', 'done')
+
+
+def make_twin(robot, seed=0, config_path=''):
+    """
+    Return the digital twin of ``robot`` with ``seed``, configured by ``config_path`` (YAML).
+
+    The roof bolter's twin (:class:`RoofBolterTwin`, keys of ``twin_default.yaml``) for an
+    Appendix-A robot, within its limits; for a serial arm an :class:`ArmTwin` (keys of
+    :class:`ArmTwinConfig`: the iiwa's masses for the iiwa, a rigid arm otherwise).
+    """
+    if isinstance(robot, RoofBolterKinematics):
+        config = TwinConfig.from_yaml(config_path) if config_path else TwinConfig()
+        return RoofBolterTwin(TwinConfig.from_mapping({**vars(config), 'seed': seed}), robot)
+    overrides = {}
+    if config_path:
+        try:
+            overrides = yaml.safe_load(Path(config_path).read_text(encoding='utf-8')) or {}
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+            raise ConfigError(f'{config_path}: cannot read the twin config: {err}') from err
+        if not isinstance(overrides, dict):
+            raise ConfigError(f'{config_path}: expected a mapping of arm twin settings')
+    return ArmTwin(ArmTwinConfig.for_arm(robot, **{**overrides, 'seed': seed}))
 
 
 @dataclass(frozen=True)
@@ -60,11 +86,12 @@ class PlanRunner:
     """
     The twin's actuators driven through ``poses``, ``repeats`` passes in random orders.
 
-    The plan starts at simulated time ``start_s`` from ``home`` (default: the middle of the
-    workspace).
+    Any twin with ``plan_poses``, ``joint_limits``, ``home`` and ``positioning_std`` will do
+    (the roof bolter's or a serial arm's). The plan starts at simulated time ``start_s`` from
+    ``home`` (default: the twin's).
     """
 
-    def __init__(self, twin: RoofBolterTwin, poses=None, repeats=None, motion=None, rng=None,
+    def __init__(self, twin, poses=None, repeats=None, motion=None, rng=None,
                  home=None, start_s=0.0):
         self.twin = twin
         rng = np.random.default_rng(twin.config.seed) if rng is None else rng
@@ -72,13 +99,11 @@ class PlanRunner:
         repeats = twin.config.repeats if repeats is None else repeats
         self.motion = motion or MotionConfig()
         self.order = np.concatenate([rng.permutation(len(poses)) for _ in range(repeats)])
-        scatter = rng.normal(0.0, twin.config.positioning_std,
-                             (len(self.order), poses.shape[1]))
-        self.targets = np.clip(poses[self.order] + scatter, JOINT_LIMITS[:, 0],
-                               JOINT_LIMITS[:, 1])
+        scatter = rng.normal(0.0, twin.positioning_std, (len(self.order), poses.shape[1]))
+        limits = twin.joint_limits
+        self.targets = np.clip(poses[self.order] + scatter, limits[:, 0], limits[:, 1])
         self.overshoot = rng.uniform(-1.0, 1.0, self.targets.shape) * self.motion.overshoot
-        self.home = np.asarray(twin.config.workspace, dtype=float).mean(axis=1) \
-            if home is None else np.asarray(home, dtype=float)
+        self.home = twin.home if home is None else np.asarray(home, dtype=float)
         self.start_s = float(start_s)
 
     @property
@@ -130,6 +155,23 @@ class TwinTracker:
         self.rng = np.random.default_rng(twin.config.seed + 1) if rng is None else rng
         self._half = 0.5 * np.asarray(twin.config.backlash, dtype=float)
         self._link = None
+
+    def measure_sequence(self, readings) -> np.ndarray:
+        """
+        Return the points (N, 3) that :meth:`measure` would give for readings (N, 6) in turn.
+
+        The clearances follow the sequence as in N calls; the mechanics and the noise run on
+        all N at once (a benchmark's whole stream in one pass).
+        """
+        actual = self.twin.actual_from_readings(np.asarray(readings, dtype=float))
+        approach = np.zeros_like(actual)
+        for row, position in enumerate(actual):
+            if self._link is None:
+                self._link = position.copy()
+            self._link = np.clip(self._link, position - self._half, position + self._half)
+            approach[row] = np.divide(self._link - position, self._half,
+                                      out=np.zeros_like(position), where=self._half > 0)
+        return self.twin.measure(actual, approach, self.rng)
 
     def measure(self, readings) -> np.ndarray:
         """Return the measured mast-end point (3,), base frame, for one set of readings."""

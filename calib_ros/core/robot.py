@@ -13,18 +13,27 @@
 # limitations under the License.
 
 """
-Robot descriptions: a YAML file (POE, standard or modified DH) or a URDF serial chain.
+Robot descriptions: YAML (Appendix A, POE, standard or modified DH) or a URDF serial chain.
 
-A description becomes a :class:`~calib_ros.core.poe.SerialArm`. YAML keys (SI units)::
+YAML keys (SI units)::
 
     name: my_arm
-    convention: poe | standard_dh | modified_dh
+    convention: appendix_a | poe | standard_dh | modified_dh
     joints:
+      - {name: j1, type: revolute, limits: [lo, hi]}                                  # appendix_a
       - {name: j1, type: revolute, twist: [vx, vy, vz, wx, wy, wz], limits: [lo, hi]}  # poe
       - {name: j1, type: revolute, a: 0.0, alpha: -1.5708, d: 0.29, theta_offset: 0.0,
          limits: [lo, hi]}                                                            # DH
+    parameters: {a: 0.230, b: 0.139, ..., z6: 0.435}   # appendix_a: the design values a..z6
     g_st0: 4x4 nested list          # poe: the measured point's frame at zero joints
     tool: [x, y, z]                 # DH: the measured point in the last link's frame
+
+An ``appendix_a`` description is the roof bolter of the ELGA-RELM paper with the machine's own
+joint names, limits and design values (``config/roof_bolter.yaml`` is the built-in one); it
+becomes a :class:`~calib_ros.core.kinematics.RoofBolterKinematics`, which every method takes.
+The other conventions become a :class:`~calib_ros.core.poe.SerialArm`. Both have ``name``,
+``joint_names``, ``joint_types``, ``joint_limits`` and ``n_joints``: that is what a *robot*
+is to the rest of calib_ros.
 
 The file is parsed with ``yaml.safe_load`` and every key is checked: nothing in it is ever
 executed. :func:`load_robot` also takes the built-in names of :data:`BUILT_IN`.
@@ -34,38 +43,61 @@ from pathlib import Path
 import xml.etree.ElementTree as ElementTree
 
 from calib_ros.core.errors import ConfigError
-from calib_ros.core.kinematics import rot_x, rot_z
-from calib_ros.core.poe import iiwa7_arm, joint_twist, roof_bolter_arm, SerialArm
+from calib_ros.core.kinematics import (
+    JOINT_TYPES, PARAMETER_NAMES, RoofBolterKinematics, rot_x, rot_z)
+from calib_ros.core.poe import iiwa7_arm, joint_twist, SerialArm
 import numpy as np
 from scipy.spatial.transform import Rotation
 import yaml
 
-CONVENTIONS = ('poe', 'standard_dh', 'modified_dh')
+CONVENTIONS = ('appendix_a', 'poe', 'standard_dh', 'modified_dh')
 JOINT_KINDS = ('revolute', 'prismatic')
-#: Built-in arms by name: the roof bolter of Appendix A and the Adjoint paper's iiwa.
-BUILT_IN = {'roof_bolter': roof_bolter_arm, 'kuka_lbr_iiwa_7_r800': iiwa7_arm}
+#: The limits (rad) given to a URDF joint without any: continuous joints turn two turns
+#: either way (a multi-turn wrist); declare limits in the URDF where the machine has others.
+CONTINUOUS_RANGE = 4.0 * np.pi
+#: Built-in robots by name: the roof bolter of Appendix A and the Adjoint paper's iiwa.
+BUILT_IN = {'roof_bolter': RoofBolterKinematics, 'kuka_lbr_iiwa_7_r800': iiwa7_arm}
 
 
-def load_robot(source) -> SerialArm:
-    """Return the arm of a built-in name, a YAML description or a URDF file."""
-    if isinstance(source, SerialArm):
+def load_robot(source, base_link=None, tip_link=None):
+    """
+    Return the robot of a built-in name, a YAML description or a URDF file.
+
+    A URDF chain runs from ``base_link`` to ``tip_link`` (defaults: the root and the only
+    leaf). Robots pass through unchanged, so a caller may hand over either.
+    """
+    if isinstance(source, (SerialArm, RoofBolterKinematics)):
         return source
     if str(source) in BUILT_IN:
         return BUILT_IN[str(source)]()
     path = Path(source)
     if not path.is_file():
-        raise ConfigError(f'robot: {str(source)!r} is neither a built-in arm '
+        raise ConfigError(f'robot: {str(source)!r} is neither a built-in robot '
                           f'({", ".join(BUILT_IN)}) nor a file ({path.resolve()} not found)')
     if path.suffix.lower() == '.urdf':
-        return urdf_to_arm(path)
+        return urdf_to_arm(path, base_link, tip_link)
     try:
         document = yaml.safe_load(path.read_text(encoding='utf-8'))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
         raise ConfigError(f'{path.resolve()}: cannot read the robot description: {err}') from err
     try:
-        return arm_from_description(document)
+        return robot_from_description(document)
     except ConfigError as err:
         raise ConfigError(f'{path.resolve()}: {err}') from err
+
+
+def robot_of_parameters(robot='roof_bolter', robot_description='', base_link='',
+                        tip_link=''):
+    """
+    Return the robot that a node's parameters name: URDF XML if given, else ``robot``.
+
+    ``robot_description`` takes the URDF text as robot_state_publisher does (a launch file's
+    ``Command(['xacro ', ...])``); it wins over ``robot`` when not empty. Empty link names
+    mean the defaults of :func:`urdf_string_to_arm`.
+    """
+    if robot_description.strip():
+        return urdf_string_to_arm(robot_description, base_link or None, tip_link or None)
+    return load_robot(robot, base_link or None, tip_link or None)
 
 
 def _number_list(value, length, where) -> np.ndarray:
@@ -95,17 +127,19 @@ def _check_keys(mapping, allowed, required, where):
         raise ConfigError(f'{where}: missing keys {missing}')
 
 
-def arm_from_description(document) -> SerialArm:
-    """Build the arm of a parsed YAML description; ConfigError names the bad key."""
-    _check_keys(document, {'name', 'convention', 'joints', 'g_st0', 'tool'},
+def robot_from_description(document):
+    """Build the robot of a parsed YAML description; ConfigError names the bad key."""
+    _check_keys(document, {'name', 'convention', 'joints', 'g_st0', 'tool', 'parameters'},
                 ('name', 'convention', 'joints'), 'robot description')
-    convention = document['convention']
-    if convention not in CONVENTIONS:
-        raise ConfigError(f'convention: expected one of {CONVENTIONS}, got {convention!r}')
-    joints = document['joints']
+    if document['convention'] == 'appendix_a':
+        return _appendix_a(document)
+    return arm_from_description(document)
+
+
+def _joint_list(joints, geometry) -> tuple:
+    """Return (names, kinds, limits, the geometry keys' values) of a description's joints."""
     if not isinstance(joints, list) or not joints:
         raise ConfigError('joints: expected a non-empty list')
-    geometry = ('twist',) if convention == 'poe' else ('a', 'alpha', 'd', 'theta_offset')
     names, kinds, limits, rows = [], [], [], []
     for index, joint in enumerate(joints):
         where = f'joints[{index}]'
@@ -120,12 +154,43 @@ def arm_from_description(document) -> SerialArm:
         names.append(str(joint['name']))
         kinds.append(joint['type'])
         limits.append((low, high))
+        rows.append({key: joint[key] for key in geometry})
+    if len(set(names)) != len(names):
+        raise ConfigError(f'joints: names must be unique, got {names}')
+    return names, kinds, limits, rows
+
+
+def _appendix_a(document) -> RoofBolterKinematics:
+    """Return the Appendix-A roof bolter with the description's names, limits and values."""
+    for key in ('g_st0', 'tool'):
+        if key in document:
+            raise ConfigError(f'convention appendix_a takes parameters, not {key!r}')
+    names, kinds, limits, _ = _joint_list(document['joints'], ())
+    if tuple(kinds) != JOINT_TYPES:
+        raise ConfigError(f'joints: the Appendix-A chain has {len(JOINT_TYPES)} joints of types '
+                          f'{list(JOINT_TYPES)} in this order, got {kinds}')
+    parameters = document.get('parameters')
+    _check_keys(parameters, PARAMETER_NAMES, PARAMETER_NAMES, 'parameters')
+    design = [_number(parameters[key], f'parameters.{key}') for key in PARAMETER_NAMES]
+    return RoofBolterKinematics(design, np.array(limits), names, str(document['name']))
+
+
+def arm_from_description(document) -> SerialArm:
+    """Build the POE arm of a parsed POE or DH description; ConfigError names the bad key."""
+    _check_keys(document, {'name', 'convention', 'joints', 'g_st0', 'tool'},
+                ('name', 'convention', 'joints'), 'robot description')
+    convention = document['convention']
+    if convention not in CONVENTIONS or convention == 'appendix_a':
+        raise ConfigError(f'convention: expected one of {CONVENTIONS}, got {convention!r}')
+    geometry = ('twist',) if convention == 'poe' else ('a', 'alpha', 'd', 'theta_offset')
+    names, kinds, limits, values = _joint_list(document['joints'], geometry)
+    rows = []
+    for index, joint in enumerate(values):
+        where = f'joints[{index}]'
         if convention == 'poe':
             rows.append(_number_list(joint['twist'], 6, f'{where}.twist'))
         else:
             rows.append(np.array([_number(joint[key], f'{where}.{key}') for key in geometry]))
-    if len(set(names)) != len(names):
-        raise ConfigError(f'joints: names must be unique, got {names}')
     used, unused = ('g_st0', 'tool') if convention == 'poe' else ('tool', 'g_st0')
     if unused in document or used not in document:
         raise ConfigError(f'convention {convention} takes {used!r}, not {unused!r}')
@@ -184,26 +249,38 @@ def dh_to_poe(table, kinds, tool, modified=False) -> tuple:
 
 
 def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
+    """Import the serial chain of a URDF file (see :func:`urdf_string_to_arm`)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f'{path.resolve()}: cannot read the URDF: {err}') from err
+    return urdf_string_to_arm(text, base_link, tip_link, name, str(path.resolve()))
+
+
+def urdf_string_to_arm(text, base_link=None, tip_link=None, name=None,
+                       source='robot_description') -> SerialArm:
     """
-    Import the serial chain of a URDF from ``base_link`` to ``tip_link`` as a POE arm.
+    Import the serial chain of URDF XML ``text`` from ``base_link`` to ``tip_link`` as a POE arm.
 
     Defaults: the root link and the one leaf (a tree with several leaves needs ``tip_link``).
     Fixed joints fold into the next joint; revolute, continuous and prismatic joints become
-    twists from their origin and axis; ``g_st0`` is the tip link's frame at zero.
+    twists from their origin and axis; ``g_st0`` is the tip link's frame at zero. ``name``
+    defaults to the URDF's robot name; ``source`` names the text in messages (a file, or the
+    ``robot_description`` parameter).
     """
-    path = Path(path)
     try:
         # Leading blank lines before the XML declaration are common in exported URDFs.
-        root = ElementTree.fromstring(path.read_text(encoding='utf-8').lstrip())
-    except (OSError, UnicodeDecodeError, ElementTree.ParseError) as err:
-        raise ConfigError(f'{path.resolve()}: cannot read the URDF: {err}') from err
+        root = ElementTree.fromstring(text.lstrip())
+    except ElementTree.ParseError as err:
+        raise ConfigError(f'{source}: cannot read the URDF: {err}') from err
     if root.tag != 'robot':
-        raise ConfigError(f'{path.resolve()}: not a URDF (root element <{root.tag}>)')
+        raise ConfigError(f'{source}: not a URDF (root element <{root.tag}>)')
     by_child, children = {}, {}
     for joint in root.findall('joint'):
         parent, child = joint.find('parent'), joint.find('child')
         if parent is None or child is None:
-            raise ConfigError(f'{path}: joint {joint.get("name")!r} lacks parent or child')
+            raise ConfigError(f'{source}: joint {joint.get("name")!r} lacks parent or child')
         by_child[child.get('link')] = joint
         children.setdefault(parent.get('link'), []).append(child.get('link'))
     links = [link.get('name') for link in root.findall('link')]
@@ -212,11 +289,12 @@ def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
     leaves = [link for link in links if link not in children]
     tip_link = tip_link or (leaves[0] if len(leaves) == 1 else None)
     if base_link is None or tip_link is None:
-        raise ConfigError(f'{path}: name base_link and tip_link (roots {roots}, leaves {leaves})')
+        raise ConfigError(f'{source}: name base_link and tip_link (roots {roots}, leaves '
+                          f'{leaves})')
     chain, link = [], tip_link
     while link != base_link:
         if link not in by_child:
-            raise ConfigError(f'{path}: link {link!r} is not below {base_link!r}')
+            raise ConfigError(f'{source}: link {link!r} is not below {base_link!r}')
         chain.append(by_child[link])
         link = by_child[link].find('parent').get('link')
     frame = np.eye(4)
@@ -235,7 +313,7 @@ def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
         if kind == 'fixed':
             continue
         if kind not in ('revolute', 'continuous', 'prismatic'):
-            raise ConfigError(f'{path}: joint {joint.get("name")!r} of type {kind!r} is not '
+            raise ConfigError(f'{source}: joint {joint.get("name")!r} of type {kind!r} is not '
                               'supported in a serial chain')
         axis_element = joint.find('axis')
         axis = np.array([float(v) for v in (axis_element.get('xyz') if axis_element is not None
@@ -243,22 +321,29 @@ def urdf_to_arm(path, base_link=None, tip_link=None, name=None) -> SerialArm:
         axis = frame[:3, :3] @ (axis / np.linalg.norm(axis))
         limit = joint.find('limit')
         if kind == 'continuous' or limit is None:
-            low, high = -np.pi, np.pi
+            low, high = -CONTINUOUS_RANGE, CONTINUOUS_RANGE
         else:
             low, high = float(limit.get('lower', '0')), float(limit.get('upper', '0'))
         names.append(joint.get('name'))
         kinds.append('prismatic' if kind == 'prismatic' else 'revolute')
         limits.append((low, high))
         twists.append(joint_twist(kinds[-1], axis, frame[:3, 3]))
-    return SerialArm(name or root.get('name', path.stem), tuple(names), tuple(kinds),
-                     np.array(twists), frame, np.array(limits))
+    return SerialArm(name or root.get('name') or Path(source).stem, tuple(names),
+                     tuple(kinds), np.array(twists), frame, np.array(limits))
 
 
-def description_of(arm: SerialArm) -> dict:
-    """Return the POE YAML description of ``arm`` (what :func:`arm_from_description` reads)."""
-    return {'name': arm.name, 'convention': 'poe',
+def description_of(robot) -> dict:
+    """Return the YAML description of ``robot`` (what :func:`robot_from_description` reads)."""
+    if isinstance(robot, RoofBolterKinematics):
+        return {'name': robot.name, 'convention': 'appendix_a',
+                'parameters': dict(zip(PARAMETER_NAMES, robot.design_parameters.tolist())),
+                'joints': [{'name': name, 'type': kind, 'limits': limits.tolist()}
+                           for name, kind, limits in zip(
+                               robot.joint_names, robot.joint_types, robot.joint_limits)]}
+    return {'name': robot.name, 'convention': 'poe',
             'joints': [{'name': name, 'type': kind, 'twist': twist.tolist(),
                         'limits': limits.tolist()}
                        for name, kind, twist, limits in zip(
-                           arm.joint_names, arm.joint_types, arm.twists, arm.joint_limits)],
-            'g_st0': arm.g_st0.tolist()}
+                           robot.joint_names, robot.joint_types, robot.twists,
+                           robot.joint_limits)],
+            'g_st0': robot.g_st0.tolist()}

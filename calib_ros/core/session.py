@@ -26,6 +26,7 @@ from calib_ros.core.campaign import recalibrate
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.pairing import PairingConfig, SamplePairer
 from calib_ros.core.sample_store import SampleStore
+import numpy as np
 
 
 class CalibrationSession:
@@ -67,9 +68,31 @@ class CalibrationSession:
         sample = self.pairer.capture()
         return self.store.append(sample), sample
 
+    def feed(self, joint_stamps, joints, point_stamps, points) -> list:
+        """
+        Feed a batch of valid joint readings and tracker points, merged in stamp order.
+
+        Readings and points with equal stamps go readings first, as a recording interleaves
+        them. Return the (sample id, sample) pairs stored on the way.
+        """
+        joint_stamps = np.asarray(joint_stamps, dtype=np.int64)
+        point_stamps = np.asarray(point_stamps, dtype=np.int64)
+        order = np.argsort(np.concatenate([joint_stamps, point_stamps]), kind='stable')
+        stored = []
+        n_joints = len(joint_stamps)
+        for index in order:
+            if index < n_joints:
+                result = self.joint_state(int(joint_stamps[index]), joints[index])
+            else:
+                result = self.point(int(point_stamps[index - n_joints]),
+                                    points[index - n_joints])
+            if result is not None:
+                stored.append(result)
+        return stored
+
     def recalibrate(self, **kwargs):
         """Recalibrate on every stored sample; the arguments are those of campaign.recalibrate."""
-        return recalibrate(self.store.dataset(), **kwargs)
+        return recalibrate(self.store.dataset(), robot=self.kinematics, **kwargs)
 
     def statistics(self) -> dict:
         """Return what the session has seen: messages, rejections, pairing events, samples."""

@@ -39,7 +39,7 @@ from pathlib import Path
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.kinematics import (
-    cumulative_transforms, DESIGN_PARAMETERS, JOINT_LIMITS, JOINT_NAMES, JOINT_TYPES,
+    cumulative_transforms, JOINT_NAMES, JOINT_TYPES,
     PARAMETER_NAMES, RoofBolterKinematics, rot_x, rot_z)
 import numpy as np
 from scipy.stats import qmc
@@ -136,10 +136,6 @@ class TwinConfig:
         if workspace.shape != (len(JOINT_NAMES), 2) or np.any(workspace[:, 0] > workspace[:, 1]):
             raise ConfigError(f'workspace: expected {len(JOINT_NAMES)} [low, high] pairs, '
                               f'got {self.workspace!r}')
-        outside = (workspace[:, 0] < JOINT_LIMITS[:, 0]) | (workspace[:, 1] > JOINT_LIMITS[:, 1])
-        if outside.any():
-            raise ConfigError('workspace: every range must lie within the joint limits '
-                              f'{JOINT_LIMITS.tolist()}')
         for name in ('n_poses', 'repeats', 'n_train', 'n_test'):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
@@ -217,24 +213,56 @@ class Experiment:
 
 
 class RoofBolterTwin:
-    """A "true" roof bolter, its joint sensors and a laser tracker."""
+    """
+    A "true" roof bolter, its joint sensors and a laser tracker.
 
-    def __init__(self, config: TwinConfig = None):
+    ``kinematics`` is the machine's description (:class:`RoofBolterKinematics`: joint names,
+    limits and design values; the built-in one by default): the twin moves within its limits,
+    and ``config.workspace`` must lie within them.
+    """
+
+    def __init__(self, config: TwinConfig = None, kinematics: RoofBolterKinematics = None):
         self.config = config if config is not None else TwinConfig()
-        self.kinematics = RoofBolterKinematics()
+        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+        limits = self.kinematics.joint_limits
+        workspace = np.asarray(self.config.workspace, dtype=float)
+        if np.any((workspace[:, 0] < limits[:, 0]) | (workspace[:, 1] > limits[:, 1])):
+            raise ConfigError(f'workspace: every range must lie within the joint limits of '
+                              f'{self.kinematics.name}, {limits.tolist()}; got '
+                              f'{workspace.tolist()}')
         rng = np.random.default_rng(self.config.seed)
         if self.config.true_parameters:
             true = np.asarray(self.config.true_parameters, dtype=float)
         elif self.config.geometry == 'paper':
             true = PAPER_TABLE1_PARAMETERS.copy()
         else:
-            true = DESIGN_PARAMETERS.copy()
+            true = self.kinematics.design_parameters.copy()
             true[:8] += rng.normal(0.0, self.config.geometry_std, 8)
         self.true_parameters = true
         self._offset = np.asarray(self.config.sensor_offset, dtype=float)
         self._scale = np.asarray(self.config.sensor_scale, dtype=float)
         self._resolution = np.asarray(self.config.sensor_resolution, dtype=float)
         self._half_backlash = 0.5 * np.asarray(self.config.backlash, dtype=float) * _REVOLUTE
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """Return the machine's joint limits (6, 2), rad and m."""
+        return self.kinematics.joint_limits
+
+    @property
+    def home(self) -> np.ndarray:
+        """Return where a plan starts: the middle of the workspace."""
+        return np.asarray(self.config.workspace, dtype=float).mean(axis=1)
+
+    @property
+    def positioning_std(self) -> np.ndarray:
+        """Return the hydraulic repeatability per joint (rad, m) of a commanded pose."""
+        return np.asarray(self.config.positioning_std, dtype=float)
+
+    def tracker(self, rng=None):
+        """Return a laser tracker on this twin (:class:`~calib_ros.core.protocol.TwinTracker`)."""
+        from calib_ros.core.protocol import TwinTracker
+        return TwinTracker(self, rng)
 
     # -- sensors -------------------------------------------------------------------------------
     def _periodic(self, extension):
@@ -358,12 +386,11 @@ class RoofBolterTwin:
         rng = np.random.default_rng(self.config.seed) if rng is None else rng
         poses = self.plan_poses(rng=rng) if poses is None else np.asarray(poses, dtype=float)
         repeats = self.config.repeats if repeats is None else repeats
-        home = np.asarray(self.config.workspace, dtype=float).mean(axis=1)
         order = np.concatenate([rng.permutation(len(poses)) for _ in range(repeats)])
         repetition = np.repeat(np.arange(repeats), len(poses))
         scatter = rng.normal(0.0, self.config.positioning_std, (len(order), len(JOINT_NAMES)))
-        actual = np.clip(poses[order] + scatter, JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
-        previous = np.vstack([home, actual[:-1]])
+        actual = np.clip(poses[order] + scatter, self.joint_limits[:, 0], self.joint_limits[:, 1])
+        previous = np.vstack([self.home, actual[:-1]])
         approach = np.sign(actual - previous)
         readings = self.read_sensors(actual)
         measured = self.measure(actual, approach, rng)

@@ -60,7 +60,7 @@ def convert(data_dir, smr=1, subset='processed') -> Dataset:
         raise DatasetError(f'{folder}: {len(joints)} joint rows but {len(points)} SMR rows')
     seen = np.any(points != 0.0, axis=1)
     arm = load_robot(ROBOT)
-    check_sample_values(joints[seen], points[seen], arm.joint_names, arm.joint_types)
+    check_sample_values(joints[seen], points[seen], arm)
     return Dataset(np.flatnonzero(seen).astype(float), joints[seen], points[seen],
                    arm.joint_names, arm.joint_types)
 
