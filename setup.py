@@ -31,13 +31,16 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
-    package_data={package_name: ['data/*.yaml']},
+    package_data={package_name: ['data/*.yaml', 'data/*.xml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/msg_docs', glob('msg_docs/*.md')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # The discovery profile is package data (the demo and the tests load it from there)
+        # and is installed beside the parameter files for the launch file.
+        ('share/' + package_name + '/config',
+         glob('config/*.yaml') + ['calib_ros/data/fastdds_localhost.xml']),
     ],
     python_requires='>=3.10',
     install_requires=[

@@ -31,12 +31,12 @@ from calib_ros.core.adjoint import FEATURES, INPUT_CHOICES
 from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.compensation import solve_trajectory
 from calib_ros.core.dataset import (
-    atomic_write_text, coverage_warnings, POSITION_COLUMNS, read_columns, read_csv)
+    atomic_write_text, coverage_warnings, read_csv, read_joint_columns, read_point_columns)
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.lm import LOSSES, SOLVERS
 from calib_ros.core.methods import (
-    evaluate_model, LM_METHODS, make_method, METHODS, RELM_INPUTS)
+    check_method, evaluate_model, LM_METHODS, make_method, METHODS, RELM_INPUTS)
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.planning import plan_poses
@@ -129,16 +129,16 @@ def _method_settings(args) -> dict:
     return settings
 
 
-def _robot(args) -> tuple:
-    """Return (the robot for the methods, its POE arm): None is the built-in roof bolter."""
-    arm = load_robot(args.robot)
-    return (None if args.robot == 'roof_bolter' else arm), arm
+def _robot(args):
+    """Return the robot of ``--robot`` (and ``--base-link``/``--tip-link`` for a URDF)."""
+    return load_robot(args.robot, args.base_link, args.tip_link)
 
 
 def cmd_calibrate(args) -> int:
-    robot, arm = _robot(args)
+    robot = _robot(args)
+    check_method(args.method, robot)
     model = make_method(args.method, robot, **_method_settings(args))
-    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
+    dataset = read_csv(args.data, robot)
     model.fit(dataset.joints, dataset.positions)
     outliers = outlier_rows(model)
     if outliers.size:
@@ -151,10 +151,10 @@ def cmd_calibrate(args) -> int:
             print(f'refitted on the other {len(dataset)} samples')
     training = evaluate_model(model, dataset)
     save_model(model_document(model, dataset, training), args.out)
-    print(f'{args.method} for {arm.name}: {len(dataset)} training samples, seed {model.seed} '
+    print(f'{args.method} for {robot.name}: {len(dataset)} training samples, seed {model.seed} '
           f'-> {args.out}')
-    for text in coverage_warnings(dataset.joints, arm.joint_names, arm.joint_types,
-                                  arm.joint_limits):
+    for text in coverage_warnings(dataset.joints, robot.joint_names, robot.joint_types,
+                                  robot.joint_limits):
         print(f'warning: {text}')
     print('\n'.join(model_summary(model)))
     print(format_table(_metric_headers(), [
@@ -164,9 +164,9 @@ def cmd_calibrate(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    robot, arm = _robot(args)
+    robot = _robot(args)
     model = load_model(args.model, robot)
-    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
+    dataset = read_csv(args.data, robot)
     report = evaluate_model(model, dataset)
     if args.json:
         print(json.dumps(report))
@@ -373,7 +373,7 @@ def cmd_experiment(args) -> int:
 
 
 def cmd_compensate(args) -> int:
-    robot, arm = _robot(args)
+    robot = _robot(args)
     model = load_model(args.model, robot)
     if args.target:
         try:
@@ -383,15 +383,14 @@ def cmd_compensate(args) -> int:
         if targets.shape != (1, 3):
             raise CalibRosError(f'--target: expected x,y,z in metres, got {args.target!r}')
     else:
-        _, targets = read_columns(args.targets, POSITION_COLUMNS, ('position',) * 3,
-                                  stamped=False)
-    start = arm.joint_limits.mean(axis=1)
+        _, targets = read_point_columns(args.targets, stamped=False)
+    start = robot.joint_limits.mean(axis=1)
     if args.start:
-        _, rows = read_columns(args.start, arm.joint_names, arm.joint_types, stamped=False)
+        _, rows = read_joint_columns(args.start, robot, stamped=False)
         start = rows[0]
-    commands = solve_trajectory(model.predict, targets, start, arm.joint_limits)
+    commands = solve_trajectory(model.predict, targets, start, robot.joint_limits)
     reached = model.predict(commands)
-    lines = [','.join([*arm.joint_names, 'x', 'y', 'z'])]
+    lines = [','.join([*robot.joint_names, 'x', 'y', 'z'])]
     lines += [','.join(repr(float(v)) for v in (*command, *target))
               for command, target in zip(commands, targets)]
     text = '\n'.join(lines) + '\n'
@@ -407,9 +406,9 @@ def cmd_compensate(args) -> int:
 
 def cmd_report(args) -> int:
     from calib_ros.report import write_report
-    robot, arm = _robot(args)
+    robot = _robot(args)
     model = load_model(args.model, robot)
-    dataset = read_csv(args.data, arm.joint_names, arm.joint_types)
+    dataset = read_csv(args.data, robot)
     path = write_report(model, dataset, args.out,
                         title=f'Calibration report: {Path(args.model).name} on '
                               f'{Path(args.data).name}')
@@ -418,15 +417,19 @@ def cmd_report(args) -> int:
 
 
 def cmd_plan_poses(args) -> int:
-    robot, arm = _robot(args)
-    ranges = TwinConfig().workspace if robot is None else arm.joint_limits * 0.9
-    plan = plan_poses(robot if robot is not None else RoofBolterKinematics(), args.n, ranges,
-                      args.candidates, args.seed)
-    lines = [','.join(arm.joint_names)] + [','.join(repr(float(v)) for v in row)
-                                           for row in plan['joints']]
+    robot = _robot(args)
+    if isinstance(robot, RoofBolterKinematics):
+        # The twin's workspace, the roof bolter's usual one, within this machine's limits.
+        limits = robot.joint_limits
+        ranges = np.clip(TwinConfig().workspace, limits[:, :1], limits[:, 1:])
+    else:
+        ranges = robot.joint_limits * 0.9
+    plan = plan_poses(robot, args.n, ranges, args.candidates, args.seed)
+    lines = [','.join(robot.joint_names)] + [','.join(repr(float(v)) for v in row)
+                                             for row in plan['joints']]
     atomic_write_text(args.out, '\n'.join(lines) + '\n')
     planned, random = plan['planned'], plan['random']
-    print(f'{args.n} poses for {arm.name} ({len(plan["names"])} identifiable parameters) '
+    print(f'{args.n} poses for {robot.name} ({len(plan["names"])} identifiable parameters) '
           f'-> {args.out}')
     print(format_table(['design', 'log det', 'condition number', 'mean std per unit noise'], [
         ['D-optimal (planned)', planned['log_det'], planned['condition_number'],
@@ -441,9 +444,8 @@ def cmd_plan_poses(args) -> int:
 
 def cmd_register(args) -> int:
     scale = {'m': 1.0, 'mm': 1e-3}[args.units]
-    columns, kinds = POSITION_COLUMNS, ('position',) * 3
-    _, tracker = read_columns(args.tracker, columns, kinds, stamped=False, scale=scale)
-    _, base = read_columns(args.base, columns, kinds, stamped=False, scale=scale)
+    _, tracker = read_point_columns(args.tracker, stamped=False, scale=scale)
+    _, base = read_point_columns(args.base, stamped=False, scale=scale)
     transform, rms = fit_rigid_transform(tracker, base)
     translation = [float(v) for v in transform.translation]
     rotation = [float(v) for v in transform.quaternion()]
@@ -463,9 +465,11 @@ def cmd_record_twin(args) -> int:
     from calib_ros.ros.recording import FAULTS, Faults, record_twin
     counts = record_twin(args.out, seed=args.seed, n_poses=args.poses, repeats=args.repeats,
                          joint_rate_hz=args.joint_rate, tracker_rate_hz=args.tracker_rate,
-                         faults=FAULTS if args.faulty else Faults())
-    print(f'wrote {args.out}: {counts["visits"]} visits, {counts["joint_states"]} joint states, '
-          f'{counts["tracker/points"]} tracker points' + (' (with faults)' if args.faulty else ''))
+                         faults=FAULTS if args.faulty else Faults(), robot=_robot(args),
+                         twin_config=args.config, namespace=args.namespace)
+    print(f'wrote {args.out}: {counts["visits"]} visits, {counts["joint_states"]} joint states '
+          f'on {counts["topics"][0]}, {counts["tracker/points"]} tracker points on '
+          f'{counts["topics"][1]}' + (' (with faults)' if args.faulty else ''))
     return 0
 
 
@@ -483,7 +487,9 @@ def cmd_replay(args) -> int:
     from calib_ros.replay import replay_headless
     settings = _method_settings(args)
     settings.pop('seed')
-    report = replay_headless(args.bag, args.method, settings, args.data_dir, seed=args.seed or 0)
+    report = replay_headless(args.bag, args.method, settings, args.data_dir,
+                             frame_id=args.frame_id, seed=args.seed or 0, robot=_robot(args),
+                             joint_topic=args.joint_topic, point_topic=args.point_topic)
     if args.json:
         print(json.dumps(report))
         return 0 if 'error' not in report else 1
@@ -504,7 +510,8 @@ def cmd_replay(args) -> int:
 def cmd_demo(args) -> int:
     # Imported here: every other command runs without ROS installed.
     from calib_ros.ros.demo import run_demo
-    return run_demo(args.real_time_factor, args.poses, args.repeats, args.fresh, args.out)
+    return run_demo(args.real_time_factor, args.poses, args.repeats, args.fresh, args.out,
+                    robot=args.robot, method=args.method)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -553,8 +560,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     def robot_option(command):
         command.add_argument('--robot', default='roof_bolter',
-                             help=f'robot description (YAML or URDF) or a built-in arm: '
-                                  f'{", ".join(BUILT_IN)} (default roof_bolter)')
+                             help=f'robot description (YAML or URDF) or a built-in robot: '
+                                  f'{", ".join(BUILT_IN)} (default roof_bolter; its '
+                                  'description is config/roof_bolter.yaml)')
+        command.add_argument('--base-link', default=None,
+                             help='URDF: the first link of the chain (default: the root)')
+        command.add_argument('--tip-link', default=None,
+                             help='URDF: the measured link (default: the only leaf)')
 
     def twin_options(command):
         command.add_argument('--seed', type=int, default=None, help='twin seed (default 0)')
@@ -642,6 +654,12 @@ def build_parser() -> argparse.ArgumentParser:
     record_twin.add_argument('--tracker-rate', type=float, default=20.0, help='Hz, in dwells')
     record_twin.add_argument('--faulty', action='store_true',
                              help='inject the faults of bags/faulty (see bags/README.md)')
+    record_twin.add_argument('--config', default='',
+                             help="the twin's YAML settings (default: the robot's default twin)")
+    record_twin.add_argument('--namespace', default='/',
+                             help='the namespace of the recorded topics, as a node there '
+                                  'publishes them (default /: /joint_states, /tracker/points)')
+    robot_option(record_twin)
     record_twin.set_defaults(run=cmd_record_twin)
 
     record = commands.add_parser('record', help='record live topics to a bag (no rosbag2)')
@@ -656,7 +674,15 @@ def build_parser() -> argparse.ArgumentParser:
                         help='in-process, without DDS, faster than real time')
     replay.add_argument('--data-dir', help='keep the sample store here (default: temporary)')
     replay.add_argument('--json', action='store_true', help='print one JSON object')
+    replay.add_argument('--joint-topic', default='/joint_states',
+                        help='the joint states in the bag (a relative name is in the root '
+                             'namespace; default /joint_states)')
+    replay.add_argument('--point-topic', default='/tracker/points',
+                        help='the tracker points in the bag (default /tracker/points)')
+    replay.add_argument('--frame-id', default='base_link',
+                        help='frame_id of the tracker points (as the calibrator parameter)')
     method_options(replay)
+    robot_option(replay)
     replay.set_defaults(run=cmd_replay)
 
     demo = commands.add_parser('demo', help='the three ROS 2 nodes live on the twin')
@@ -666,6 +692,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--repeats', type=int, default=6, help='passes over the poses')
     demo.add_argument('--fresh', type=int, default=5, help='fresh poses shown at the end')
     demo.add_argument('--out', help='directory for the node logs and data (default: temp)')
+    demo.add_argument('--method', default=None, choices=sorted(METHODS),
+                      help="the calibrator's method (default: elga-relm for the roof bolter, "
+                           'adjoint-ridge for another arm)')
+    robot_option(demo)
     demo.set_defaults(run=cmd_demo)
     return parser
 
@@ -681,3 +711,5 @@ def main(argv=None) -> int:
     except CalibRosError as err:
         print(f'calib_ros {args.command}: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 130   # Ctrl-C: the command stopped, as the user asked

@@ -15,10 +15,15 @@
 """
 Headless replay: a recorded session through the calibrator's pairing, storage and calibration.
 
-No DDS: the bag's ``joint_states`` and ``tracker/points`` are decoded, checked by the same
-conversions as the nodes, fed to a :class:`~calib_ros.core.session.CalibrationSession` in
+No DDS: the bag's joint states and tracker points (topics ``/joint_states`` and
+``/tracker/points`` by default, as ``ros2 bag record`` names them) are decoded, checked by the
+same conversions as the nodes, fed to a :class:`~calib_ros.core.session.CalibrationSession` in
 stamp order, and the stored samples are recalibrated. The report is the ``evaluate --json``
 schema of the held-out poses plus the pairing statistics.
+
+Topic names match as ROS resolves them in the root namespace: a relative name (``joint_states``,
+on either side) means ``/joint_states``, and fully qualified names (``/bolter1/joint_states``)
+match exactly.
 """
 
 from pathlib import Path
@@ -31,56 +36,78 @@ from calib_ros.core.pairing import PairingConfig
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, point_to_array
 
-JOINT_TOPIC, POINT_TOPIC = 'joint_states', 'tracker/points'
+JOINT_TOPIC, POINT_TOPIC = '/joint_states', '/tracker/points'
 
 
-def feed_message(session: CalibrationSession, raw, frame_id='base_link') -> None:
+def qualified(topic: str) -> str:
+    """Return ``topic`` fully qualified in the root namespace (``a/b`` -> ``/a/b``)."""
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def feed_message(session: CalibrationSession, raw, kind, frame_id='base_link') -> None:
     """
-    Decode, check and feed one recorded message; count it rejected if it is unusable.
+    Decode, check and feed one recorded message of ``kind`` ('joints' or 'points').
 
-    A message whose bytes do not decode is counted (``undecodable``) and skipped, so one
-    corrupt message does not cost the rest of a session.
+    An unusable message is counted rejected under its topic; one whose bytes do not decode
+    is counted (``undecodable``) and skipped, so one corrupt message does not cost the rest
+    of a session.
     """
-    kinematics = session.kinematics
+    robot = session.kinematics
     # A recorded session lies in the past of the wall clock: later stamps are corrupt.
     now_ns = time.time_ns()
+    topic = raw.topic.name
     try:
         message = deserialize(raw)
-        if raw.topic.name == JOINT_TOPIC:
+        if kind == 'joints':
             session.joint_state(*joint_state_to_array(
-                message, kinematics.joint_names, kinematics.joint_limits,
-                kinematics.joint_types, now_ns))
+                message, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns))
         else:
             session.point(*point_to_array(message, frame_id, now_ns))
     except MessageRejected as err:
-        session.reject(raw.topic.name, err.reason)
+        session.reject(topic, err.reason)
     except BagError:
-        session.reject(raw.topic.name, 'undecodable')
+        session.reject(topic, 'undecodable')
 
 
-def feed_bag(session: CalibrationSession, bag, frame_id='base_link') -> int:
-    """Feed every joint state and tracker point of ``bag`` to ``session``; return the count."""
+def feed_bag(session: CalibrationSession, bag, frame_id='base_link', joint_topic=JOINT_TOPIC,
+             point_topic=POINT_TOPIC) -> int:
+    """
+    Feed every joint state and tracker point of ``bag`` to ``session``; return the count.
+
+    Raises BagError, naming the bag's topics, if it holds neither topic.
+    """
+    reader = BagReader(bag)
+    wanted = {qualified(joint_topic): 'joints', qualified(point_topic): 'points'}
+    kinds = {name: wanted[qualified(name)] for name in reader.topics
+             if qualified(name) in wanted}
+    missing = sorted(set(wanted) - {qualified(name) for name in kinds})
+    if missing:
+        raise BagError(f'{reader.path}: no topic {" or ".join(missing)} in the bag; it has '
+                       f'{sorted(reader.topics)} (name them with --joint-topic and '
+                       '--point-topic)')
     count = 0
-    for raw in BagReader(bag).messages({JOINT_TOPIC, POINT_TOPIC}):
+    for raw in reader.messages(set(kinds)):
         count += 1
-        feed_message(session, raw, frame_id)
+        feed_message(session, raw, kinds[raw.topic.name], frame_id)
     return count
 
 
 def replay_headless(bag, method='elga-relm', settings=None, data_dir=None, pairing=None,
-                    frame_id='base_link', seed=0, test_fraction=0.2, min_samples=30) -> dict:
+                    frame_id='base_link', seed=0, test_fraction=0.2, min_samples=30, robot=None,
+                    joint_topic=JOINT_TOPIC, point_topic=POINT_TOPIC) -> dict:
     """
     Replay ``bag`` without DDS and recalibrate; return the report with pairing statistics.
 
-    Samples go to ``data_dir`` (a temporary directory when None). A recalibration that cannot
-    be done (too few samples) gives a report with ``error`` instead of metrics.
+    Samples of ``robot`` (the roof bolter by default) go to ``data_dir`` (a temporary
+    directory when None). A recalibration that cannot be done (too few samples) gives a
+    report with ``error`` instead of metrics.
     """
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix='calib_ros_replay_') as scratch:
-        session = CalibrationSession(Path(data_dir) if data_dir else Path(scratch),
+        session = CalibrationSession(Path(data_dir) if data_dir else Path(scratch), robot,
                                      pairing=pairing or PairingConfig())
         try:
-            messages = feed_bag(session, bag, frame_id)
+            messages = feed_bag(session, bag, frame_id, joint_topic, point_topic)
             fed_s = time.monotonic() - started
             try:
                 result = session.recalibrate(method=method, settings=settings,

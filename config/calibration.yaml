@@ -1,8 +1,13 @@
 # Parameters of the calibration graph (launch/calibration.launch.py). SI units: m, rad, s.
 # Every parameter is documented in msg_docs/nodes.md; these are the defaults for the digital
 # twin in real time. On the machine: joint_state_node.source can, tracker_bridge.source tcp.
+# The robot, the same for the three nodes: a built-in name (roof_bolter, kuka_lbr_iiwa_7_r800),
+# a YAML description (share/calib_ros/config/roof_bolter.yaml is the built-in roof bolter: copy
+# it and set your machine's joint limits) or a URDF file with base_link/tip_link; a launch file
+# may pass the URDF text as robot_description instead.
 joint_state_node:
   ros__parameters:
+    robot: roof_bolter
     source: twin                  # twin | csv | can
     rate_hz: 50.0
     real_time_factor: 1.0
@@ -23,6 +28,7 @@ joint_state_node:
 
 tracker_bridge:
   ros__parameters:
+    robot: roof_bolter            # the twin's robot (source twin)
     source: twin                  # twin | tcp | csv
     frame_id: base_link
     tracker_to_base_translation: [0.0, 0.0, 0.0]     # python -m calib_ros register writes
@@ -38,6 +44,7 @@ tracker_bridge:
 
 calibrator:
   ros__parameters:
+    robot: roof_bolter
     frame_id: base_link
     dwell_s: 1.0
     joint_tolerance: 0.0002
@@ -45,7 +52,10 @@ calibrator:
     min_points: 5
     max_point_lag_s: 0.5
     auto_capture: true
-    method: elga-relm             # elga-relm | elga | adjoint-ridge | adjoint-lasso | adjoint-elasticnet
+    method: elga-relm             # elga-relm | elga | lm | lm-relm | elga-lm-relm | adjoint-* | auto
+    estimate_base: false          # points in the tracker's frame: fit the base-from-tracker too
+    estimate_tool: false          # fit the target's offset on the flange too (adjoint-*, auto)
+    publish_rate_hz: 50.0         # corrected/nominal poses per second; 0: for every joint state
     max_stamp_future_s: 60.0      # 0 disables: for a twin running faster than real time
     seed: 0
     elga_pop_size: 30

@@ -18,11 +18,14 @@ Launch the calibration graph: joint_state_node, tracker_bridge and calibrator.
     ros2 launch calib_ros calibration.launch.py [params_file:=/path/to/calibration.yaml]
 
 Every node reads its parameters from ``params_file`` (default: the package's
-``config/calibration.yaml``: the digital twin in real time).
+``config/calibration.yaml``: the digital twin in real time). Every process loads calib_ros's
+localhost discovery profile (``config/fastdds_localhost.xml``) unless ``localhost_only:=false``
+(a graph that spans hosts).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
@@ -38,5 +41,12 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='Parameter file of the three nodes.'),
+        DeclareLaunchArgument('localhost_only', default_value='true',
+                              description="Load calib_ros's localhost discovery profile."),
+        SetEnvironmentVariable(
+            'FASTRTPS_DEFAULT_PROFILES_FILE',
+            PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
+                                  'fastdds_localhost.xml']),
+            condition=IfCondition(LaunchConfiguration('localhost_only'))),
         *nodes,
     ])

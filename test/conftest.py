@@ -17,6 +17,7 @@
 import os
 import random
 
+from calib_ros.ros.discovery import localhost_environment
 import pytest
 
 # scikit-learn's estimator checks include an array-API check that needs SciPy's array API
@@ -25,7 +26,9 @@ os.environ.setdefault('SCIPY_ARRAY_API', '1')
 
 # ROS tests talk over Fast DDS on this machine only, in a domain of their own, so that two
 # suites (or a demo) running at once do not hear each other. Child processes inherit both.
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+# Every process of a test (and the nodes it starts) loads calib_ros's localhost discovery
+# profile: fast, reliable discovery on one busy host.
+localhost_environment()
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
 
 

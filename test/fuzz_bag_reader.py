@@ -17,8 +17,10 @@ Fuzz the bag reader and the message path with mutated copies of an MCAP file.
 
 ``python fuzz_bag_reader.py SOURCE.mcap WORKDIR CASES SEED`` runs CASES mutated files
 through the headless replay's feed (each reads or fails with a BagError), then CASES mutated
-messages through :func:`calib_ros.replay.feed_message` (each is fed or counted rejected),
-and prints one JSON line: the outcomes and the slowest case. Anything else (another
+messages through :func:`calib_ros.replay.feed_message` (each is fed or counted rejected) and
+through the calibrator's own CDR readers and conversions (each is a view the conversions
+accept or reject, or a CdrError), and prints one JSON line: the outcomes and the slowest
+case. Anything else (another
 exception, a crash, a hang, unbounded memory) is a bug. The caller bounds time and memory
 from outside (timeout, RLIMIT_AS).
 """
@@ -30,8 +32,11 @@ import sys
 import time
 
 from calib_ros.bag_io import BagError, BagReader
+from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.session import CalibrationSession
 from calib_ros.replay import feed_bag, feed_message
+from calib_ros.ros.cdr import CdrError, JointStateReader, read_point_stamped
+from calib_ros.ros.conversions import joint_states_to_arrays, points_to_arrays
 import numpy as np
 
 
@@ -75,10 +80,25 @@ def main(argv) -> int:
         path.unlink()
     messages = list(BagReader(source).messages())
     session = CalibrationSession(workdir / 'messages')
+    robot = RoofBolterKinematics()
+    outcomes.update(cdr_read=0, cdr_error=0)
     for case in range(cases):
         raw = messages[int(rng.integers(len(messages)))]
+        mutated = mutate(raw.data, rng)
+        joints = raw.topic.msgtype == 'sensor_msgs/msg/JointState'
         started = time.monotonic()
-        feed_message(session, replace(raw, data=mutate(raw.data, rng)))
+        feed_message(session, replace(raw, data=mutated), 'joints' if joints else 'points')
+        try:
+            view = JointStateReader().read(mutated) if joints else read_point_stamped(mutated)
+        except CdrError:
+            outcomes['cdr_error'] += 1
+        else:
+            outcomes['cdr_read'] += 1
+            if joints:
+                joint_states_to_arrays([view], robot.joint_names, robot.joint_limits,
+                                       robot.joint_types)
+            else:
+                points_to_arrays([view], 'base_link')
         slowest = max(slowest, time.monotonic() - started)
     statistics = session.statistics()
     session.close()

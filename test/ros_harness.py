@@ -21,6 +21,10 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 
+#: How long a test waits for a node of another process to be discovered.
+DISCOVERY_S = 60.0
+
+
 class Graph:
     """Nodes under test and a helper node in one executor, spun until conditions hold."""
 
@@ -44,7 +48,7 @@ class Graph:
             self.executor.remove_node(each)
         node.destroy_node()
 
-    def spin_until(self, condition, timeout_s=10.0):
+    def spin_until(self, condition, timeout_s=30.0):
         """Spin until ``condition()`` is true; return whether it became true in time."""
         deadline = time.monotonic() + timeout_s
         while not condition():
@@ -53,9 +57,15 @@ class Graph:
             self.executor.spin_once(timeout_sec=0.02)
         return True
 
-    def call(self, client, request, timeout_s=30.0):
-        """Call a service and return its response (None on time-out)."""
-        assert client.wait_for_service(timeout_sec=5.0), f'{client.srv_name} not available'
+    def call(self, client, request, timeout_s=60.0):
+        """
+        Call a service and return its response (None on time-out).
+
+        The waits are generous: they end as soon as the service answers, and a slow, busy
+        machine only makes them longer.
+        """
+        assert client.wait_for_service(timeout_sec=DISCOVERY_S), \
+            f'{client.srv_name} not available within {DISCOVERY_S:g} s'
         future = client.call_async(request)
         self.spin_until(future.done, timeout_s)
         return future.result()

@@ -63,8 +63,9 @@ def test_faulty_bag_counts_the_bad_parts_and_pairs_every_good_dwell(reports):
     report = reports['faulty']
     # 40 dwells; the one without tracker points is the only one lost.
     assert report['samples_stored'] == 39
-    assert report['rejected'] == {'joint_states:not_finite': 10,
-                                  'joint_states:unknown_joint': 5}
+    # Counted under the topics' names in the bag, as ros2 bag record wrote them.
+    assert report['rejected'] == {'/joint_states:not_finite': 10,
+                                  '/joint_states:unknown_joint': 5}
     # The 50 mm tracker spike at visit 7 is dropped from its dwell, which is kept.
     assert report['pairing'] == {'joint_stream_gap': 1, 'dwell_missed_too_few_points': 1,
                                  'tracker_outliers_dropped': 1}
@@ -181,7 +182,8 @@ def test_record_round_trip_replays_identical_messages(tmp_path):
             topics.setdefault(message.topic.name, []).append(message.data)
         return topics
     original, again = by_topic(source), by_topic(recorded)
-    assert set(again) == {'joint_states', 'tracker/points'}
+    # Under the names ros2 bag record writes: fully qualified.
+    assert set(again) == {'/joint_states', '/tracker/points'}
     for topic, messages in original.items():
         assert again[topic] == messages, topic
 

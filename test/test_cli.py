@@ -16,6 +16,7 @@
 
 import json
 from pathlib import Path
+import re
 import subprocess
 import sys
 
@@ -163,7 +164,13 @@ def test_demo_runs_the_live_graph(tmp_path):
         timeout=180, check=False)
     assert result.returncode == 0, result.stdout + result.stderr
     out = result.stdout
-    assert 'campaign over: 60 dwells' in out and 'recalibrated: model elga-relm-' in out
+    # What was sent and what was stored: at least 95 % of the plan's dwells.
+    stored, planned = (int(v) for v in re.search(r'campaign over in \d+ s: (\d+) of (\d+) '
+                                                 r'dwells stored', out).groups())
+    assert planned == 60 and stored >= 0.95 * planned, out
+    assert 'recalibrated: model elga-relm-' in out
+    # The live table has its rows: one per fresh pose asked for.
+    assert len(re.findall(r'^  pose \d: nominal \|e\| ', out, re.MULTILINE)) == 2, out
     assert 'mean distance error: nominal' in out
     page = Path(out.split('report with figures: ')[1].splitlines()[0])
     assert page.parent.parent == tmp_path / 'data' / 'reports' and page.is_file()
@@ -204,7 +211,9 @@ def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path,
     assert "the model is for robot 'kuka_lbr_iiwa_7_r800'" in capsys.readouterr().err
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'elga', *common]) == 2
-    assert 'needs an adjoint-* method' in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert "method elga does not apply to robot 'kuka_lbr_iiwa_7_r800'" in error
+    assert 'methods that do: adjoint-elasticnet, adjoint-lasso, adjoint-ridge, auto' in error
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'elga', '--estimate-base']) == 2
     assert '--estimate-base and --estimate-tool need an adjoint-*, lm* or auto method' in \

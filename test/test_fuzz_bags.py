@@ -47,5 +47,8 @@ def test_mutated_mcap_files_read_or_fail_with_a_bag_error(tmp_path):
     assert outcomes['bag_error'] > 0 and outcomes['read'] > 0
     # Every mutated message is fed or counted rejected by reason, none lost silently.
     assert outcomes['messages_fed'] + outcomes['messages_rejected'] == CASES
-    assert report['rejected'].get('joint_states:undecodable', 0) > 0
+    assert report['rejected'].get('/joint_states:undecodable', 0) > 0
+    # The calibrator's own CDR readers: a view or a CdrError, never another exception.
+    assert outcomes['cdr_read'] + outcomes['cdr_error'] == CASES
+    assert outcomes['cdr_error'] > 0 and outcomes['cdr_read'] > 0
     assert report['slowest_s'] < 10.0, report

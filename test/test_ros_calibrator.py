@@ -84,7 +84,7 @@ class _Io:
 
 
 def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path):
-    node = _calibrator(graph, tmp_path)
+    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0)
     io = _Io(graph)
     assert io.matched()
     io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
@@ -97,6 +97,29 @@ def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path):
     assert stamp_to_ns(io.received['nominal'][0].header.stamp) == NS
     assert io.received['corrected'] == []
     assert io.diagnostics()['model_id'] == ''
+
+
+def test_poses_go_out_at_the_publish_rate_for_the_newest_joint_state(graph, tmp_path):
+    _calibrator(graph, tmp_path, publish_rate_hz=20.0)
+    io = _Io(graph)
+    assert io.matched()
+    sent = []
+    started = time.monotonic()
+    for step in range(400):
+        stamp = (10 + step) * NS // 100
+        io.joints.publish(array_to_joint_state(stamp, np.full(6, 0.01 * (step % 7)),
+                                               JOINT_NAMES))
+        sent.append(stamp)
+        graph.spin_until(lambda: False, 0.002)
+    assert graph.spin_until(lambda: io.diagnostics().get('received/joint_states') == '400',
+                            10.0), io.diagnostics()
+    elapsed = time.monotonic() - started
+    stamps = [stamp_to_ns(msg.header.stamp) for msg in io.received['nominal']]
+    # Never faster than the rate (one per 50 ms of this node's clock, the first at once), each
+    # for a joint state that was sent, in order; and not starved: a pose every 50 ms at most
+    # a batch's worth late.
+    assert 2 <= len(stamps) <= elapsed * 20.0 + 1, (len(stamps), elapsed)
+    assert set(stamps) <= set(sent) and stamps == sorted(stamps)
 
 
 def test_capture_answers_why_or_stores(graph, tmp_path):
@@ -116,7 +139,7 @@ def test_capture_answers_why_or_stores(graph, tmp_path):
 
 
 def test_bad_messages_are_counted_and_dropped(graph, tmp_path):
-    _calibrator(graph, tmp_path)
+    _calibrator(graph, tmp_path, publish_rate_hz=0.0)
     io = _Io(graph)
     assert io.matched()
     good = array_to_joint_state(NS, np.zeros(6), JOINT_NAMES)
@@ -193,7 +216,7 @@ def _preload(data_dir, count=480):
 
 def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
     twin = _preload(tmp_path / 'data')
-    node = _calibrator(graph, tmp_path)
+    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0)
     io = _Io(graph)
     answer = graph.call(io.recalibrate, Trigger.Request())
     assert answer.success, answer.message
@@ -305,9 +328,11 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
         documented |= set(re.findall(r'`(\w+)`', (ROOT / 'msg_docs' / page_name).read_text(
             encoding='utf-8')))
     assert set(report) <= documented, set(report) - documented
-    # Every recalibration leaves its HTML report with the figures in data_dir/reports.
+    # Every recalibration leaves its HTML report with the figures in data_dir/reports,
+    # written after the answer.
     page = Path(report['report_html'])
     assert page.parent == tmp_path / 'data' / 'reports' / report['model_id']
+    assert graph.spin_until(page.exists, 60.0)
     assert 'Errors (Table 4)' in page.read_text(encoding='utf-8')
     assert (page.parent / 'distance_histograms.png').stat().st_size > 10_000
     assert report['after']['rmse_total'] < report['incumbent_after']['rmse_total']

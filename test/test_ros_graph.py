@@ -96,7 +96,8 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
         recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
 
         # The twin at 30x real time stamps ahead of the clock: no future check.
-        calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0)
+        calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
+                               publish_rate_hz=0.0)
         processes('tracker_bridge', wait_for_subscribers=1)
         # Before any joint state: capture answers why it cannot.
         answer = graph.call(capture, Trigger.Request())

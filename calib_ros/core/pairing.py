@@ -100,6 +100,10 @@ class SamplePairer:
         self._captured = False
         # A finished dwell whose tracker points may still be on their way: (start, end, joints).
         self._pending = None
+        # Points received so far, and that count when the current dwell last failed to form:
+        # a window that had too few or unstable points cannot form before a new one comes.
+        self._points_received = 0
+        self._failed_with = None
 
     # -- input -----------------------------------------------------------------------------------
     def add_joint_state(self, stamp_ns: int, joints) -> 'Sample | None':
@@ -131,10 +135,12 @@ class SamplePairer:
             self._joints.popleft()
         self._prune_points(horizon)
         if sample is None and not self._captured and \
-                stamp_ns - self._dwell_start_ns >= config.dwell_s * NS:
+                stamp_ns - self._dwell_start_ns >= config.dwell_s * NS and \
+                self._failed_with != self._points_received:
             try:
                 sample = self._form('auto')
             except CaptureError:
+                self._failed_with = self._points_received
                 return None
             self._captured = True
         return sample
@@ -145,6 +151,7 @@ class SamplePairer:
             self.counts['point_stamp_backwards'] += 1
             return None
         self._points.append((stamp_ns, np.asarray(point, dtype=float)))
+        self._points_received += 1
         if self._last_joint_ns is not None:
             self._prune_points(self._last_joint_ns - int(self.config.dwell_s * NS))
         if self._pending is not None and stamp_ns >= self._pending[1]:
@@ -232,6 +239,7 @@ class SamplePairer:
         self._joints.clear()
         self._anchor = None
         self._captured = False
+        self._failed_with = None
         return sample
 
     def _settle_pending(self, final) -> 'Sample | None':

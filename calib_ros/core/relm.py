@@ -144,6 +144,16 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         X = validate_data(self, X, reset=False, dtype=np.float64)
         return self._hidden(X) @ self.beta_
 
+    def predict_unchecked(self, X):
+        """
+        Predict for ``X`` that the caller has already made a float (N, n_features_in_) array.
+
+        :meth:`predict` less scikit-learn's input checks, which cost more than the prediction
+        (0.5 ms a call on the 2-core machine): the calibration models call this once per
+        corrected pose, on the features they built themselves.
+        """
+        return self._hidden(X) @ self.beta_
+
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True

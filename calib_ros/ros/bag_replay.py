@@ -21,7 +21,10 @@ files. Messages go out as recorded bytes, with the QoS the bag says they were of
 Parameters: ``rate`` (timing scale), ``loop``, ``wait_for_subscribers`` (start once every topic
 has that many), ``delay`` (seconds to wait then, as ``ros2 bag play --delay``), ``topics``
 (only these), ``start_offset`` (seconds into the bag), ``clock`` (publish ``/clock`` for
-``use_sim_time``). Topics are remapped the ROS way: ``--ros-args -r tracker/points:=points``.
+``use_sim_time``). Topics go out under their recorded names, as ``ros2 bag play`` does: a
+fully qualified name (``/bolter1/joint_states``, what ``ros2 bag record`` writes) as it is, a
+relative one in the node's namespace. They are remapped the ROS way:
+``--ros-args -r /tracker/points:=/points``.
 The node exits when the bag is done (unless ``loop``).
 """
 
@@ -31,6 +34,7 @@ import time
 from builtin_interfaces.msg import Time
 from calib_ros.bag_io import BagReader, message_class
 from calib_ros.core.errors import ConfigError
+from calib_ros.replay import qualified
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 from rclpy.node import Node
@@ -90,12 +94,12 @@ class BagReplay(Node):
         self.add_on_set_parameters_callback(params.validate)
 
         self._reader = BagReader(bag)
-        names = [t for t in wanted if t] or list(self._reader.topics)
-        unknown = [t for t in names if t.lstrip('/') not in {n.lstrip('/')
-                                                             for n in self._reader.topics}]
+        recorded = {qualified(name): name for name in self._reader.topics}
+        unknown = [t for t in wanted if t and qualified(t) not in recorded]
         if unknown:
             raise ConfigError(f'topics: {unknown} are not in {self._reader.path}; it has '
                               f'{sorted(self._reader.topics)}')
+        names = [recorded[qualified(t)] for t in wanted if t] or list(self._reader.topics)
         self._topic_publishers = {}
         for name in names:
             topic = self._reader.topics[name]
@@ -105,9 +109,9 @@ class BagReplay(Node):
                 self.get_logger().warning(f'{name}: type {topic.msgtype!r} is not installed; '
                                           'skipped')
                 continue
-            # A relative name, so ROS remapping (--ros-args -r from:=to) applies to it.
+            # The recorded name; ROS remapping (--ros-args -r from:=to) applies to it.
             self._topic_publishers[name] = self.create_publisher(
-                cls, name.lstrip('/'), offered_qos(topic.offered_qos_profiles))
+                cls, name, offered_qos(topic.offered_qos_profiles))
         self._clock_publisher = self.create_publisher(Clock, '/clock', 10) \
             if self._publish_clock else None
         self.published = 0

@@ -16,46 +16,51 @@
 The calibrator node: pairs joint states and tracker points, stores samples, recalibrates.
 
 Subscribes ``joint_states`` (sensor_msgs/JointState) and ``tracker/points``
-(geometry_msgs/PointStamped); publishes ``calibrator/corrected_pose`` and
-``calibrator/nominal_pose`` (geometry_msgs/PoseStamped) for every joint state,
-``calibrator/report`` (std_msgs/String, JSON, transient local) after each recalibration and
-``diagnostics``; serves ``calibrator/capture`` and ``calibrator/recalibrate``
-(std_srvs/Trigger). See msg_docs/ for every interface.
+(geometry_msgs/PointStamped); publishes ``calibrator/corrected_pose``,
+``calibrator/corrected_pose_cov`` and ``calibrator/nominal_pose`` at ``publish_rate_hz`` (or
+for every joint state), ``calibrator/report`` (std_msgs/String, JSON, transient local) after
+each recalibration and ``diagnostics``; serves ``calibrator/capture`` and
+``calibrator/recalibrate`` (std_srvs/Trigger). See msg_docs/ for every interface.
+
+Every message is paired. A callback does not take one message: it drains what has queued up
+on both inputs (:mod:`calib_ros.ros.batching`), checks the batch at once with numpy, and feeds
+it to the pairing in stamp order. rclpy's executor costs about as much per wake-up as the
+rest of a message's work, so at 1 kHz the draining is what keeps up (bench/README.md).
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
-single-threaded executor. rclpy's MultiThreadedExecutor was measured here delivering 384 of
-900 joint states sent at 300 Hz (214 with four threads); two single-threaded executors deliver
-all of them.
+single-threaded executor, and the fit itself runs in a warm worker process
+(:class:`calib_ros.worker.Worker`), which writes the HTML report after the answer is sent.
+rclpy's MultiThreadedExecutor was measured here delivering 384 of 900 joint states sent at
+300 Hz (214 with four threads); two single-threaded executors deliver all of them.
 """
 
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-import ctypes
-import ctypes.util
 import json
-import multiprocessing
 import os
 from pathlib import Path
-import signal
 import sys
 import time
 
 from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
-from calib_ros.core.campaign import model_id_of, recalibrate_detached
+from calib_ros.core.campaign import (
+    model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
-from calib_ros.core.errors import CalibrationError, CalibRosError, ModelFileError
-from calib_ros.core.kinematics import JOINT_NAMES, RoofBolterKinematics
-from calib_ros.core.methods import LM_METHODS, METHODS, RELM_INPUTS
+from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
+from calib_ros.core.methods import check_method, LM_METHODS, METHODS, RELM_INPUTS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
+from calib_ros.core.registration import quaternions_xyzw
 from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
+from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
+from calib_ros.ros.cdr import JointStateReader, read_point_stamped
 from calib_ros.ros.conversions import (
-    array_to_joint_state, joint_state_to_array, MessageRejected, point_to_array, pose_stamped)
+    array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
+    points_to_arrays, pose_stamped)
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.worker import Worker, WorkerDied
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
@@ -66,10 +71,12 @@ from std_srvs.srv import Trigger
 
 #: The orientation variance (rad^2) of corrected poses: not estimated (positions only).
 ORIENTATION_UNKNOWN = 1e6
-#: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
-PR_SET_PDEATHSIG = 1
 PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
                       'max_point_lag_s')
+#: A message whose bytes cannot be read as its type.
+UNDECODABLE = MessageRejected('undecodable', "the bytes do not decode as the topic's type")
+#: What the worker imports before its first job, so that the first answer comes in seconds.
+WORKER_PRELOAD = ('calib_ros.core.campaign', 'calib_ros.report')
 
 
 def companion_arguments(argv) -> list:
@@ -88,9 +95,15 @@ def companion_arguments(argv) -> list:
     return ['--ros-args', *rules] if rules else []
 
 
-def default_data_dir() -> str:
-    """Return ``$ROS_HOME/calib_ros`` (``~/.ros/calib_ros`` when ROS_HOME is unset)."""
-    return str(Path(os.environ.get('ROS_HOME', Path.home() / '.ros')) / 'calib_ros')
+def default_data_dir(robot_name='roof_bolter') -> str:
+    """
+    Return ``$ROS_HOME/calib_ros`` (``~/.ros`` when ROS_HOME is unset) for the roof bolter.
+
+    Another robot's samples go to ``$ROS_HOME/calib_ros/<robot name>``: a store holds one
+    robot's joints.
+    """
+    root = Path(os.environ.get('ROS_HOME', Path.home() / '.ros')) / 'calib_ros'
+    return str(root if robot_name == 'roof_bolter' else root / robot_name)
 
 
 class CalibratorNode(Node):
@@ -100,8 +113,10 @@ class CalibratorNode(Node):
         super().__init__('calibrator', **kwargs)
         self._params = ParameterDeclarations(self)
         declare = self._params.declare
+        self._kinematics = self._params.declare_robot()
         self._frame_id = declare('frame_id', 'base_link', 'Frame of the tracker points and '
-                                 'of the published poses (the machine base).', read_only=True)
+                                 "of the published poses (the machine base, or the tracker's "
+                                 'frame with estimate_base).', read_only=True)
         declare('dwell_s', 1.0, 'Seconds the joints must be static to form a sample.',
                 low=0.01, high=3600.0)
         declare('joint_tolerance', 2e-4, 'Largest joint change (rad or m) still static.',
@@ -116,16 +131,27 @@ class CalibratorNode(Node):
                 "node's clock (s); 0 disables (a twin faster than real time).", low=0.0,
                 high=1e9)
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
-        data_dir = Path(declare('data_dir', default_data_dir(), 'Directory of the sample '
-                                'store and the model.', read_only=True)).expanduser().resolve()
+        declare('publish_rate_hz', 50.0, "Rate (this node's clock) of corrected_pose, "
+                'corrected_pose_cov and nominal_pose, each for the newest joint state; 0: one '
+                'of each for every joint state.', low=0.0, high=100000.0)
+        data_dir = Path(declare('data_dir', default_data_dir(self._kinematics.name),
+                                'Directory of the sample store and the model (default: '
+                                '$ROS_HOME/calib_ros, and its subdirectory <robot name> for '
+                                'another robot than roof_bolter).', read_only=True)
+                        ).expanduser().resolve()
         model_path = declare('model_path', '', 'Model file to load at start and to write '
                              '(empty: data_dir/model.json).', read_only=True)
         self._model_path = Path(model_path).expanduser().resolve() if model_path else \
             data_dir / 'model.json'
         declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
-                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; auto: chosen by CV).',
-                choices=sorted(METHODS))
+                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; auto: chosen by CV); '
+                'one that does not apply to the robot is refused.',
+                choices=sorted(METHODS), check=self._method_refusal)
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
+        declare('estimate_base', False, 'adjoint-*, lm*, auto: the tracker points are in the '
+                "tracker's frame; fit the base-from-tracker transform too.")
+        declare('estimate_tool', False, "adjoint-*, auto: fit the target's offset on the "
+                'flange too (lm* always do).')
         declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
         declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
         declare('relm_hidden_nodes', 140, 'RELM hidden nodes.', low=1, high=100000)
@@ -147,16 +173,21 @@ class CalibratorNode(Node):
         self.add_on_set_parameters_callback(self._params.validate)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        self._kinematics = RoofBolterKinematics()
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
                                            self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._model_document = None
         self._position_variance = np.zeros(3)
-        self._solver = _solver_pool()
+        self._publish_period_ns = 0
+        self._next_publish_ns = None
+        self._apply_parameters([])
+        self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
+        self._stopping = False
         self._load_model()
-        self.get_logger().info(f'data_dir {data_dir}: {len(self._session.store)} samples '
-                               f'stored; model_path {self._model_path}')
+        self.get_logger().info(f'robot {self._kinematics.name} (joints '
+                               f'{", ".join(self._kinematics.joint_names)}); data_dir '
+                               f'{data_dir}: {len(self._session.store)} samples stored; '
+                               f'model_path {self._model_path}')
 
         self._corrected_pub = self.create_publisher(PoseStamped, 'calibrator/corrected_pose',
                                                     qos.POSE_OUTPUT)
@@ -167,10 +198,14 @@ class CalibratorNode(Node):
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                       qos.DIAGNOSTICS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos.SENSOR_INPUT)
-        self.create_subscription(PointStamped, 'tracker/points', self._on_point,
-                                 qos.SENSOR_INPUT)
+        # Raw: the bytes are read by calib_ros.ros.cdr, not built into rclpy messages.
+        self._joint_reader = JointStateReader()
+        self._joint_sub = self.create_subscription(
+            JointState, 'joint_states', lambda data: self._ingest([data], []),
+            qos.SENSOR_INPUT, raw=True)
+        self._point_sub = self.create_subscription(
+            PointStamped, 'tracker/points', lambda data: self._ingest([], [data]),
+            qos.SENSOR_INPUT, raw=True)
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
@@ -193,18 +228,33 @@ class CalibratorNode(Node):
         values = {name: self.get_parameter(name).value for name in PAIRING_PARAMETERS}
         return PairingConfig(**values)
 
+    def _method_refusal(self, method):
+        """Return why ``method`` cannot calibrate this node's robot, or None."""
+        try:
+            check_method(method, self._kinematics)
+        except ConfigError as err:
+            return str(err)
+        return None
+
     def _apply_parameters(self, parameters):
         if any(p.name in PAIRING_PARAMETERS for p in parameters):
             self._session.pairer.config = self._pairing_config()
         self._session.auto_capture = self.get_parameter('auto_capture').value
+        rate = self.get_parameter('publish_rate_hz').value
+        self._publish_period_ns = int(1e9 / rate) if rate > 0 else 0
 
     def _method_settings(self) -> dict:
         get = self.get_parameter
         method = get('method').value
+        estimate = {'estimate_base': get('estimate_base').value,
+                    'estimate_tool': get('estimate_tool').value}
         if method.startswith('adjoint-'):
-            return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value}
-        if method == 'auto' or method in LM_METHODS:
-            return {}
+            return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value,
+                    **estimate}
+        if method == 'auto':
+            return estimate
+        if method in LM_METHODS:
+            return {'estimate_base': estimate['estimate_base']}
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
                 'activation': get('relm_activation').value,
@@ -239,88 +289,107 @@ class CalibratorNode(Node):
         self.get_logger().warning(f'dropped a message on {topic}: {err}',
                                   throttle_duration_sec=5.0)
 
-    def _on_joint_state(self, msg):
-        try:
-            stamp_ns, joints = joint_state_to_array(
-                msg, JOINT_NAMES, self._kinematics.joint_limits, self._kinematics.joint_types,
-                *self._stamp_check())
-        except MessageRejected as err:
+    def _ingest(self, joint_data, point_data):
+        """Take what has queued on both inputs, check it as one batch, publish, pair it."""
+        joint_messages, undecodable = read_views(
+            joint_data + take_queued(self._joint_sub, MAX_BATCH), self._joint_reader.read,
+            JointState)
+        for _ in range(undecodable):
+            self._reject('joint_states', UNDECODABLE)
+        point_messages, undecodable = read_views(
+            point_data + take_queued(self._point_sub, MAX_BATCH), read_point_stamped,
+            PointStamped)
+        for _ in range(undecodable):
+            self._reject('tracker/points', UNDECODABLE)
+        now_ns, max_future_s = self._stamp_check()
+        robot = self._kinematics
+        _, joint_stamps, joints, rejected = joint_states_to_arrays(
+            joint_messages, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns,
+            max_future_s)
+        for _, err in rejected:
             self._reject('joint_states', err)
-            return
-        stored = self._session.joint_state(stamp_ns, joints)
-        if stored is not None:
+        _, point_stamps, points, rejected = points_to_arrays(
+            point_messages, self._frame_id, now_ns, max_future_s)
+        for _, err in rejected:
+            self._reject('tracker/points', err)
+        if len(joint_stamps):
+            # The poses first: their latency is the pose's, the pairing can wait a moment.
+            self._last_joints = joints[-1]
+            self._publish_poses(joint_stamps, joints)
+        for stored in self._session.feed(joint_stamps, joints, point_stamps, points):
             self._log_sample(*stored)
-        self._last_joints = joints
-        self._publish_poses(stamp_ns, joints)
 
     def _on_target(self, msg):
         """Publish the joint command whose calibrated mast end reaches the target point."""
+        robot = self._kinematics
         try:
             stamp_ns, target = point_to_array(msg, self._frame_id, *self._stamp_check())
             if self._model is None:
                 raise MessageRejected('no_model', 'no calibration model yet: recalibrate first')
             start = self._last_joints if self._last_joints is not None else \
-                self._kinematics.joint_limits.mean(axis=1)
+                robot.joint_limits.mean(axis=1)
             try:
                 command, _, _ = solve_command(self._model.predict, target, start,
-                                              self._kinematics.joint_limits)
+                                              robot.joint_limits)
             except CalibrationError as err:
                 raise MessageRejected('unreachable', str(err)) from err
         except MessageRejected as err:
             self._reject('calibrator/target', err)
             return
-        self._command_pub.publish(array_to_joint_state(stamp_ns, command, JOINT_NAMES))
+        self._command_pub.publish(array_to_joint_state(stamp_ns, command, robot.joint_names))
 
     def _stamp_check(self) -> tuple:
         """Return (now_ns, max_future_s) for the stamp check of the converters."""
         return (self.get_clock().now().nanoseconds,
                 self.get_parameter('max_stamp_future_s').value)
 
-    def _on_point(self, msg):
-        try:
-            stamp_ns, point = point_to_array(msg, self._frame_id, *self._stamp_check())
-        except MessageRejected as err:
-            self._reject('tracker/points', err)
-            return
-        stored = self._session.point(stamp_ns, point)
-        if stored is not None:
-            self._log_sample(*stored)
-
     def _log_sample(self, sample_id, sample):
         self.get_logger().info(
             f'sample {sample_id} stored ({sample.source}): {sample.n_joint_states} joint '
             f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
 
-    def _publish_poses(self, stamp_ns, joints):
-        # One pass over the chain gives both the orientation and the nominal position.
-        nominal_pose = self._kinematics.transform(joints)[0]
-        rotation, nominal = nominal_pose[:3, :3], nominal_pose[:3, 3]
-        self._nominal_pub.publish(pose_stamped(stamp_ns, nominal, rotation, self._frame_id))
+    def _publish_poses(self, stamps_ns, joints):
+        """Publish the poses of the newest joint state when they are due (or of every one)."""
+        if self._publish_period_ns:
+            now_ns = self.get_clock().now().nanoseconds
+            if self._next_publish_ns is not None and now_ns < self._next_publish_ns:
+                return
+            self._next_publish_ns = now_ns + self._publish_period_ns
+            stamps_ns, joints = stamps_ns[-1:], joints[-1:]
         model = self._model
+        # One pass over the chain gives both the orientation and the nominal position.
+        transforms = self._kinematics.transform(joints)
+        rotations, nominal = transforms[:, :3, :3], transforms[:, :3, 3]
         if model is not None:
-            corrected = model.predict(joints[None])[0]
-            pose = pose_stamped(stamp_ns, corrected, rotation, self._frame_id)
-            self._corrected_pub.publish(pose)
-            self._corrected_cov_pub.publish(self._with_covariance(pose, model, joints))
+            # The model's frame is the points' (the tracker's, with a fitted base).
+            base = getattr(getattr(model, 'chosen_', model), 'base_', None)
+            if base is not None:
+                rotations = base.rotation @ rotations
+        quaternions = quaternions_xyzw(rotations)
+        if model is not None:
+            # The corrected pose first: it is the one a controller waits for.
+            corrected = [pose_stamped(stamp_ns, position, quaternion, self._frame_id)
+                         for stamp_ns, position, quaternion in zip(
+                             stamps_ns, model.predict(joints), quaternions)]
+            for pose in corrected:
+                self._corrected_pub.publish(pose)
+            for pose, covariance in zip(corrected, self._position_covariances(model, joints)):
+                self._corrected_cov_pub.publish(_with_covariance(pose, covariance))
+            nominal = model.predict_nominal(joints)
+        for stamp_ns, position, quaternion in zip(stamps_ns, nominal, quaternions):
+            self._nominal_pub.publish(pose_stamped(stamp_ns, position, quaternion,
+                                                   self._frame_id))
 
-    def _with_covariance(self, pose, model, joints) -> PoseWithCovarianceStamped:
+    def _position_covariances(self, model, joints) -> np.ndarray:
         """
-        Return ``pose`` with its predicted position covariance (row-major 6x6, m^2 and rad^2).
+        Return the predicted position covariances (N, 3, 3) m^2 of corrected poses.
 
         Least-squares models carry their parameter covariance through the Jacobian; others
-        give the per-axis RMSE of their report. Orientation is the nominal model's and is not
-        estimated: a variance of ORIENTATION_UNKNOWN says so.
+        give the per-axis RMSE of their report.
         """
-        covariance = np.zeros((6, 6))
         if hasattr(model, 'position_covariance'):
-            covariance[:3, :3] = model.position_covariance(joints[None])[0]
-        else:
-            covariance[:3, :3] = np.diag(self._position_variance)
-        covariance[3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
-        msg = PoseWithCovarianceStamped(header=pose.header)
-        msg.pose.pose = pose.pose
-        msg.pose.covariance = covariance.reshape(-1).tolist()
-        return msg
+            return model.position_covariance(joints)
+        return np.broadcast_to(np.diag(self._position_variance), (len(joints), 3, 3))
 
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
@@ -339,18 +408,24 @@ class CalibratorNode(Node):
         get = self.get_parameter
         started = time.monotonic()
         dataset = self._session.store.dataset()
+        reports_dir = self._model_path.parent / 'reports'
         try:
-            # The fit runs in a worker process: in this one it would hold the GIL for the
+            if not self._worker.alive():
+                self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
+            # The fit runs in the worker process: in this one it would hold the GIL for the
             # whole solve and stall the sensor callbacks (a 130 ms gap in corrected_pose).
-            document, report, model_id = self._solver.submit(
+            document, report, model_id, test_rows = self._worker.submit(
                 recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
-                incumbent_document=self._model_document,
-                report_dir=str(self._model_path.parent / 'reports'), method=get('method').value,
-                settings=self._method_settings(), test_fraction=get('test_fraction').value,
-                seed=get('seed').value, min_samples=get('min_samples').value,
+                incumbent_document=self._model_document, robot=self._kinematics,
+                method=get('method').value, settings=self._method_settings(),
+                test_fraction=get('test_fraction').value, seed=get('seed').value,
+                min_samples=get('min_samples').value,
                 pose_tolerance=get('pose_tolerance').value).result()
             for warning in report['warnings']:
                 self.get_logger().warning(f'recalibration data: {warning}')
+            report = {**report, 'report_html': str(report_page(reports_dir, model_id)),
+                      'solve_s': time.monotonic() - started}
+            self._write_report(document, dataset.subset(test_rows), reports_dir)
             if not report.get('better_than_incumbent', True):
                 response.success = False
                 response.message = (
@@ -365,9 +440,7 @@ class CalibratorNode(Node):
             # Every accepted model is kept; model_path names the active one.
             save_model(document, self._model_path.parent / 'models' / f'{model_id}.json')
             save_model(document, self._model_path)
-        except (CalibRosError, OSError, BrokenProcessPool) as err:
-            if isinstance(err, BrokenProcessPool):
-                self._solver = _solver_pool()
+        except (CalibRosError, OSError) as err:
             response.success = False
             response.message = f'recalibration failed: {err}'
             self.get_logger().error(response.message)
@@ -375,15 +448,31 @@ class CalibratorNode(Node):
         self._model, self._model_id, self._model_document = model, model_id, document
         self._position_variance = _variance_of(report)
         self._model_loaded_at = time.monotonic()
-        report = {**report, 'solve_s': time.monotonic() - started}
         text = json.dumps(report)
         self._report_pub.publish(String(data=text))
         after = report['after']['rmse']
         self.get_logger().info(
-            f'recalibrated: model {model_id} on {report["n_train"]} samples; held-out '
-            f'RMSE x {after[0]:.2f} y {after[1]:.2f} z {after[2]:.2f} mm')
+            f'recalibrated: model {model_id} on {report["n_train"]} samples in '
+            f'{report["solve_s"]:.2f} s; held-out RMSE x {after[0]:.2f} y {after[1]:.2f} '
+            f'z {after[2]:.2f} mm')
         response.success, response.message = True, text
         return response
+
+    def _write_report(self, document, test, reports_dir):
+        """Have the worker write the HTML report, after the answer; log how it went."""
+        future = self._worker.submit(write_report_of, document, test, reports_dir,
+                                     self._kinematics)
+
+        def done(finished):
+            try:
+                self.get_logger().info(f'report written: {finished.result()}')
+            except WorkerDied:
+                if not self._stopping:
+                    self.get_logger().error('the HTML report was not written: the worker '
+                                            'process died')
+            except (CalibRosError, OSError, ValueError) as err:
+                self.get_logger().error(f'the HTML report could not be written: {err}')
+        future.add_done_callback(done)
 
     # -- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self):
@@ -395,6 +484,8 @@ class CalibratorNode(Node):
         session = self._session
         values = {'samples_stored': str(len(session.store)), 'model_id': self._model_id,
                   'model_age_s': age, 'dwelling_s': f'{session.pairer.dwelling_s:.2f}'}
+        values.update({f'received/{topic}': str(n)
+                       for topic, n in sorted(session.received.items())})
         values.update({f'rejected/{reason}': str(n)
                        for reason, n in sorted(session.rejected.items())})
         values.update({f'pairing/{event}': str(n)
@@ -405,11 +496,28 @@ class CalibratorNode(Node):
         self._diagnostics_pub.publish(array)
 
     def destroy_node(self):
-        """Destroy the solver node and its worker, and close the sample store with the node."""
-        self._solver.shutdown(wait=False, cancel_futures=True)
+        """Stop the worker, destroy the solver node and close the sample store with the node."""
+        self._stopping = True   # a report still being written is given up, quietly
+        self._worker.close(timeout=1.0)
         self.solver_node.destroy_node()
         self._session.close()
         return super().destroy_node()
+
+
+def _with_covariance(pose, position_covariance) -> PoseWithCovarianceStamped:
+    """
+    Return ``pose`` with its position covariance (row-major 6x6, m^2 and rad^2).
+
+    Orientation is the nominal model's and is not estimated: a variance of
+    ORIENTATION_UNKNOWN says so.
+    """
+    covariance = np.zeros((6, 6))
+    covariance[:3, :3] = position_covariance
+    covariance[3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
+    msg = PoseWithCovarianceStamped(header=pose.header)
+    msg.pose.pose = pose.pose
+    msg.pose.covariance = covariance.reshape(-1).tolist()
+    return msg
 
 
 def _variance_of(report) -> np.ndarray:
@@ -419,21 +527,6 @@ def _variance_of(report) -> np.ndarray:
     except (KeyError, TypeError, ValueError):
         return np.zeros(3)
     return (rmse / 1000.0) ** 2 if rmse.shape == (3,) else np.zeros(3)
-
-
-def _solver_pool() -> ProcessPoolExecutor:
-    """Return the one-worker pool of recalibrations (spawned: never fork a DDS process)."""
-    return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context('spawn'),
-                               initializer=_die_with_parent)
-
-
-def _die_with_parent():
-    """In the worker: get SIGKILL when the calibrator dies, so no solve outlives it."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        pass   # not Linux: an orphaned solve ends when it tries to return its result
 
 
 def main(args=None):

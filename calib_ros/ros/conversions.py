@@ -24,9 +24,9 @@ message that says what was expected and what came.
 from builtin_interfaces.msg import Time
 from calib_ros.core.dataset import MAX_POSITION_M
 from calib_ros.core.errors import CalibRosError
+from calib_ros.core.limits import limit_problem, outside_limits
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
-from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 
 NS = 1_000_000_000
@@ -65,61 +65,105 @@ def checked_stamp(stamp, now_ns=None, max_future_s=MAX_FUTURE_S) -> int:
     to count, since only the stream's order tells.
     """
     stamp_ns = stamp_to_ns(stamp)
-    if stamp_ns == 0:
-        raise MessageRejected('stamp_zero', 'header.stamp is 0: the sender did not stamp it')
-    if now_ns and max_future_s and stamp_ns - now_ns > max_future_s * NS:
-        raise MessageRejected('stamp_in_future', f'stamp {stamp_ns / NS:.3f} s is '
-                                                 f'{(stamp_ns - now_ns) / NS:.1f} s ahead of '
-                                                 f'this clock (at most {max_future_s:g} s)')
+    if _bad_stamps(np.array([stamp_ns]), now_ns, max_future_s).size:
+        raise _stamp_rejection(stamp_ns, now_ns, max_future_s)
     return stamp_ns
 
 
-def _unit_hint(value, kind, low, high) -> str:
-    if kind == 'prismatic' and low <= value / 1000.0 <= high:
-        return ': looks like millimetres, expected metres'
-    if kind == 'revolute' and low <= np.radians(value) <= high:
-        return ': looks like degrees, expected radians'
-    return ''
+def _joint_order(names, joint_names):
+    """Return the index of each of ``joint_names`` in a message's ``names``, or a rejection."""
+    if len(set(names)) != len(names):
+        duplicates = sorted({name for name in names if names.count(name) > 1})
+        return MessageRejected('duplicate_joint', f'joint names {duplicates} appear twice')
+    unknown = [name for name in names if name not in joint_names]
+    if unknown:
+        return MessageRejected('unknown_joint', f'unknown joints {unknown}; expected '
+                                                f'{list(joint_names)}')
+    missing = [name for name in joint_names if name not in names]
+    if missing:
+        return MessageRejected('missing_joint', f'joints {missing} missing')
+    return np.array([names.index(name) for name in joint_names])
+
+
+def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_ns=None,
+                           max_future_s=MAX_FUTURE_S) -> tuple:
+    """
+    Convert ``sensor_msgs/JointState`` messages at once: (rows, stamps_ns, values, rejected).
+
+    ``rows`` (M,) index the accepted messages, ``stamps_ns`` (M,) int and ``values`` (M, n) in
+    ``joint_names`` order; ``rejected`` lists ``(index, MessageRejected)`` of the others.
+    Names may come in any order; unknown, missing or duplicate names, a length mismatch,
+    values that are not finite, values outside ``limits`` (n, 2) by the rule of
+    :mod:`calib_ros.core.limits` (``kinds`` name the joint types, for its units hint) and bad
+    stamps (:func:`checked_stamp`) are rejected. The checks run on the whole batch, so a burst
+    of messages costs little more than one.
+    """
+    joint_names = tuple(joint_names)
+    orders, rejected, rows, stamps, values = {}, [], [], [], []
+    for index, msg in enumerate(messages):
+        names = tuple(msg.name)
+        order = orders.get(names)
+        if order is None:
+            order = orders[names] = _joint_order(list(names), joint_names)
+        if isinstance(order, MessageRejected):
+            rejected.append((index, order))
+            continue
+        positions = np.asarray(msg.position, dtype=float)
+        if len(positions) != len(names):
+            rejected.append((index, MessageRejected(
+                'length_mismatch', f'{len(names)} names but {len(positions)} positions')))
+            continue
+        rows.append(index)
+        stamps.append(stamp_to_ns(msg.header.stamp))
+        values.append(positions[order])
+    values = np.array(values, dtype=float).reshape(-1, len(joint_names))
+    stamps = np.array(stamps, dtype=np.int64)
+    problems = {}
+    for row in np.flatnonzero(~np.all(np.isfinite(values), axis=1)):
+        problems[row] = MessageRejected('not_finite', f'positions {values[row].tolist()} are '
+                                                      'not all finite')
+    if limits is not None:
+        outside = outside_limits(np.where(np.isfinite(values), values, 0.0), limits)
+        low, high = np.asarray(limits, dtype=float).T
+        for row in np.flatnonzero(outside.any(axis=1)):
+            i = int(np.flatnonzero(outside[row])[0])
+            kind = kinds[i] if kinds else None
+            problems.setdefault(row, MessageRejected('out_of_limits', limit_problem(
+                joint_names[i], float(values[row, i]), kind, low[i], high[i])))
+    for row in _bad_stamps(stamps, now_ns, max_future_s):
+        problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
+    keep = np.ones(len(rows), dtype=bool)
+    for row, err in problems.items():
+        keep[row] = False
+        rejected.append((rows[row], err))
+    rejected.sort(key=lambda item: item[0])
+    return np.array(rows, dtype=int)[keep], stamps[keep], values[keep], rejected
+
+
+def _bad_stamps(stamps, now_ns, max_future_s) -> np.ndarray:
+    """Return the rows of unset stamps and of stamps too far ahead of ``now_ns``."""
+    bad = stamps == 0
+    if now_ns and max_future_s:
+        bad |= stamps - now_ns > max_future_s * NS
+    return np.flatnonzero(bad)
+
+
+def _stamp_rejection(stamp_ns, now_ns, max_future_s) -> MessageRejected:
+    if stamp_ns == 0:
+        return MessageRejected('stamp_zero', 'header.stamp is 0: the sender did not stamp it')
+    return MessageRejected('stamp_in_future', f'stamp {stamp_ns / NS:.3f} s is '
+                                              f'{(stamp_ns - now_ns) / NS:.1f} s ahead of '
+                                              f'this clock (at most {max_future_s:g} s)')
 
 
 def joint_state_to_array(msg, joint_names, limits=None, kinds=None, now_ns=None,
                          max_future_s=MAX_FUTURE_S) -> tuple:
-    """
-    Return (stamp_ns, positions in ``joint_names`` order) of a ``sensor_msgs/JointState``.
-
-    Names may come in any order; unknown, missing or duplicate names, a length mismatch,
-    values that are not finite, values outside ``limits`` (n, 2) by more than
-    :data:`LIMIT_MARGIN` of the range (``kinds`` name the joint types, for a millimetres or
-    degrees hint) and bad stamps (:func:`checked_stamp`) are rejected.
-    """
-    names = list(msg.name)
-    positions = np.asarray(msg.position, dtype=float)
-    if len(names) != len(positions):
-        raise MessageRejected('length_mismatch', f'{len(names)} names but {len(positions)} '
-                                                 'positions')
-    if len(set(names)) != len(names):
-        duplicates = sorted({name for name in names if names.count(name) > 1})
-        raise MessageRejected('duplicate_joint', f'joint names {duplicates} appear twice')
-    unknown = [name for name in names if name not in joint_names]
-    if unknown:
-        raise MessageRejected('unknown_joint', f'unknown joints {unknown}; expected '
-                                               f'{list(joint_names)}')
-    missing = [name for name in joint_names if name not in names]
-    if missing:
-        raise MessageRejected('missing_joint', f'joints {missing} missing')
-    values = positions[[names.index(name) for name in joint_names]]
-    if not np.all(np.isfinite(values)):
-        raise MessageRejected('not_finite', f'positions {values.tolist()} are not all finite')
-    if limits is not None:
-        low, high = np.asarray(limits, dtype=float).T
-        margin = LIMIT_MARGIN * (high - low)
-        outside = np.flatnonzero((values < low - margin) | (values > high + margin))
-        if outside.size:
-            i = int(outside[0])
-            hint = _unit_hint(values[i], kinds[i], low[i], high[i]) if kinds else ''
-            raise MessageRejected('out_of_limits', f'{joint_names[i]} = {values[i]:g} is '
-                                                   f'outside [{low[i]:g}, {high[i]:g}]{hint}')
-    return checked_stamp(msg.header.stamp, now_ns, max_future_s), values
+    """Return (stamp_ns, positions in ``joint_names`` order) of one message, as above."""
+    _, stamps, values, rejected = joint_states_to_arrays(
+        [msg], joint_names, limits, kinds, now_ns, max_future_s)
+    if rejected:
+        raise rejected[0][1]
+    return int(stamps[0]), values[0]
 
 
 def array_to_joint_state(stamp_ns: int, positions, joint_names) -> JointState:
@@ -131,23 +175,49 @@ def array_to_joint_state(stamp_ns: int, positions, joint_names) -> JointState:
     return msg
 
 
-def point_to_array(msg, frame_id: str, now_ns=None, max_future_s=MAX_FUTURE_S) -> tuple:
+def points_to_arrays(messages, frame_id: str, now_ns=None,
+                     max_future_s=MAX_FUTURE_S) -> tuple:
     """
-    Return (stamp_ns, xyz in m) of a ``geometry_msgs/PointStamped`` in ``frame_id``.
+    Convert ``geometry_msgs/PointStamped`` messages at once: (rows, stamps_ns, points, rejected).
 
-    Rejected: another frame, values that are not finite or cannot be metres (beyond
-    ``MAX_POSITION_M``: millimetres), and bad stamps (:func:`checked_stamp`).
+    As :func:`joint_states_to_arrays`. Rejected: another frame than ``frame_id``, values that
+    are not finite or cannot be metres (beyond ``MAX_POSITION_M``: millimetres), bad stamps.
     """
-    if msg.header.frame_id != frame_id:
-        raise MessageRejected('wrong_frame', f'frame_id {msg.header.frame_id!r}, expected '
-                                             f'{frame_id!r}')
-    point = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
-    if not np.all(np.isfinite(point)):
-        raise MessageRejected('not_finite', f'point {point.tolist()} is not finite')
-    if np.max(np.abs(point)) > MAX_POSITION_M:
-        raise MessageRejected('not_metres', f'point {point.tolist()} is beyond '
-                                            f'{MAX_POSITION_M:g} m: millimetres?')
-    return checked_stamp(msg.header.stamp, now_ns, max_future_s), point
+    rows, rejected, stamps, points = [], [], [], []
+    for index, msg in enumerate(messages):
+        if msg.header.frame_id != frame_id:
+            rejected.append((index, MessageRejected(
+                'wrong_frame', f'frame_id {msg.header.frame_id!r}, expected {frame_id!r}')))
+            continue
+        rows.append(index)
+        stamps.append(stamp_to_ns(msg.header.stamp))
+        points.append((msg.point.x, msg.point.y, msg.point.z))
+    points = np.array(points, dtype=float).reshape(-1, 3)
+    stamps = np.array(stamps, dtype=np.int64)
+    problems = {}
+    for row in np.flatnonzero(~np.all(np.isfinite(points), axis=1)):
+        problems[row] = MessageRejected('not_finite', f'point {points[row].tolist()} is not '
+                                                      'finite')
+    for row in np.flatnonzero(np.max(np.abs(np.nan_to_num(points)), axis=1) > MAX_POSITION_M):
+        problems.setdefault(row, MessageRejected('not_metres', f'point {points[row].tolist()} '
+                                                               f'is beyond {MAX_POSITION_M:g} '
+                                                               'm: millimetres?'))
+    for row in _bad_stamps(stamps, now_ns, max_future_s):
+        problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
+    keep = np.ones(len(rows), dtype=bool)
+    for row, err in problems.items():
+        keep[row] = False
+        rejected.append((rows[row], err))
+    rejected.sort(key=lambda item: item[0])
+    return np.array(rows, dtype=int)[keep], stamps[keep], points[keep], rejected
+
+
+def point_to_array(msg, frame_id: str, now_ns=None, max_future_s=MAX_FUTURE_S) -> tuple:
+    """Return (stamp_ns, xyz in m) of one ``geometry_msgs/PointStamped``, as above."""
+    _, stamps, points, rejected = points_to_arrays([msg], frame_id, now_ns, max_future_s)
+    if rejected:
+        raise rejected[0][1]
+    return int(stamps[0]), points[0]
 
 
 def array_to_point(stamp_ns: int, point, frame_id: str) -> PointStamped:
@@ -159,13 +229,12 @@ def array_to_point(stamp_ns: int, point, frame_id: str) -> PointStamped:
     return msg
 
 
-def pose_stamped(stamp_ns: int, position, rotation, frame_id: str) -> PoseStamped:
-    """Build a ``geometry_msgs/PoseStamped`` from a position (m) and a 3x3 rotation."""
+def pose_stamped(stamp_ns: int, position, quaternion, frame_id: str) -> PoseStamped:
+    """Build a ``geometry_msgs/PoseStamped`` from a position (m) and a quaternion x, y, z, w."""
     msg = PoseStamped()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
-    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
-    msg.pose.orientation.x, msg.pose.orientation.y = float(x), float(y)
-    msg.pose.orientation.z, msg.pose.orientation.w = float(z), float(w)
+    msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, \
+        msg.pose.orientation.w = (float(v) for v in quaternion)
     return msg

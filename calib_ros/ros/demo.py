@@ -17,9 +17,12 @@ The live demo: the three nodes as separate processes on the twin, a campaign, a 
 
 ``python -m calib_ros demo`` starts ``joint_state_node`` (the twin's readings through the
 paper's protocol, faster than real time), ``tracker_bridge`` (a tracker on the twin) and
-``calibrator`` over Fast DDS, shows the campaign's progress, calls
-``calibrator/recalibrate`` through an rclpy client, prints the held-out metrics, and then shows
-live nominal-vs-corrected errors at fresh poses the calibration has never seen.
+``calibrator`` over Fast DDS, all with calib_ros's localhost discovery profile, shows the
+campaign's progress and how many of its dwells the calibrator stored, calls
+``calibrator/recalibrate`` through an rclpy client, prints the held-out metrics, and then
+switches the twin to fresh poses (``after_plan``, as ``ros2 param set`` would) to show live
+nominal-vs-corrected errors at poses the calibration has never seen. It fails (exit 1),
+saying why, when the recalibration fails or no fresh pose could be measured.
 """
 
 from collections import deque
@@ -32,19 +35,28 @@ import sys
 import tempfile
 import time
 
-from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.metrics import AXES
 from calib_ros.core.pairing import PairingConfig, SamplePairer
+from calib_ros.core.robot import load_robot
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
+from calib_ros.ros.discovery import localhost_environment
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import rclpy
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+
+#: The calibrator's pose rate in the demo: a fresh dwell lasts 50 ms of wall time at 30x.
+DEMO_PUBLISH_RATE_HZ = 100.0
+#: How long the stored count may take to reach the plan's dwells after the plan is done.
+SETTLE_S = 15.0
 
 
 def node_command(module: str, parameters: dict) -> list:
@@ -57,20 +69,25 @@ def node_command(module: str, parameters: dict) -> list:
 
 
 class _Watcher:
-    """The demo's own node: progress, poses and points, and the recalibrate client."""
+    """The demo's own node: progress, then poses and points of the fresh poses, the client."""
 
-    def __init__(self, node):
+    def __init__(self, node, joint_names):
         self.node = node
+        self.joint_names = joint_names
         self.samples_stored = 0
         self.progress = {}
         self.poses = {'nominal': deque(maxlen=5000), 'corrected': deque(maxlen=5000)}
-        self.pairer = SamplePairer(len(JOINT_NAMES), PairingConfig())
+        self.pairer = SamplePairer(len(joint_names), PairingConfig())
         self.fresh = []
-        self.watch_fresh = False
         node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
                                  qos.DIAGNOSTICS)
         node.create_subscription(String, 'joint_state_node/progress', self._on_progress,
                                  qos.LATCHED)
+        self.client = node.create_client(Trigger, 'calibrator/recalibrate')
+
+    def watch_fresh_poses(self):
+        """Start listening to the readings, points and poses (not needed before: less load)."""
+        node = self.node
         node.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                  qos.SENSOR_INPUT)
         node.create_subscription(PointStamped, 'tracker/points', self._on_point,
@@ -79,7 +96,6 @@ class _Watcher:
             node.create_subscription(PoseStamped, f'calibrator/{kind}_pose',
                                      lambda msg, kind=kind: self._on_pose(kind, msg),
                                      qos.SENSOR_INPUT)
-        self.client = node.create_client(Trigger, 'calibrator/recalibrate')
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
@@ -97,7 +113,7 @@ class _Watcher:
 
     def _on_joint_state(self, msg):
         try:
-            stamp_ns, joints = joint_state_to_array(msg, JOINT_NAMES)
+            stamp_ns, joints = joint_state_to_array(msg, self.joint_names)
         except MessageRejected:
             return
         self._keep(self.pairer.add_joint_state(stamp_ns, joints))
@@ -109,7 +125,7 @@ class _Watcher:
             return
 
     def _keep(self, sample):
-        if sample is not None and self.watch_fresh:
+        if sample is not None:
             self.fresh.append(sample)
 
     def errors_at(self, sample):
@@ -135,29 +151,43 @@ def _spin_until(node, condition, timeout_s, tick=None):
 
 
 def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=None,
-             stream=sys.stdout) -> int:
-    """Run the demo; return 0 on success. Node logs go to ``out`` (default: a temp dir)."""
+             stream=sys.stdout, robot='roof_bolter', method=None) -> int:
+    """
+    Run the demo on ``robot``'s twin; return 0 on success, 1 on a failure it explains.
+
+    ``method`` defaults to elga-relm for a roof bolter and adjoint-ridge for another arm. Node
+    logs go to ``out`` (default: a temporary directory).
+    """
     def say(text):
         print(text, file=stream, flush=True)
 
+    description = load_robot(robot)
+    if Path(str(robot)).is_file():
+        robot = str(Path(robot).resolve())   # the nodes may start elsewhere
+    if method is None:
+        method = 'elga-relm' if isinstance(description, RoofBolterKinematics) else 'adjoint-ridge'
     workdir = Path(out or tempfile.mkdtemp(prefix='calib_ros_demo_')).resolve()
     workdir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env = localhost_environment(dict(os.environ))
+    localhost_environment()   # this process's own participant, too
     commands = {
         # The twin runs faster than the clock, so its stamps run ahead of it by design.
-        'calibrator': node_command('calibrator_node', {'data_dir': workdir / 'data',
-                                                       'max_stamp_future_s': 0.0}),
-        'tracker_bridge': node_command('tracker_bridge', {'wait_for_subscribers': 1}),
+        'calibrator': node_command('calibrator_node', {
+            'data_dir': workdir / 'data', 'max_stamp_future_s': 0.0, 'robot': robot,
+            'method': method, 'publish_rate_hz': DEMO_PUBLISH_RATE_HZ}),
+        'tracker_bridge': node_command('tracker_bridge', {'wait_for_subscribers': 1,
+                                                          'robot': robot}),
         'joint_state_node': node_command('joint_state_node', {
             'n_poses': n_poses, 'repeats': repeats, 'real_time_factor': real_time_factor,
-            'rate_hz': 10.0, 'wait_for_subscribers': 3, 'start_delay_s': 0.5,
-            'after_plan': 'fresh'}),
+            'rate_hz': 10.0, 'wait_for_subscribers': 2, 'start_delay_s': 0.5,
+            'after_plan': 'hold', 'robot': robot}),
     }
     visit_s = 4.0
-    plan_wall_s = n_poses * repeats * visit_s / real_time_factor
-    say(f'calib_ros demo: {n_poses} poses x {repeats} passes on the digital twin at '
-        f'{real_time_factor:g}x real time (about {plan_wall_s:.0f} s); logs in {workdir}')
+    n_visits = n_poses * repeats
+    plan_wall_s = n_visits * visit_s / real_time_factor
+    say(f'calib_ros demo: {n_poses} poses x {repeats} passes on the digital twin of '
+        f'{description.name} at {real_time_factor:g}x real time (about {plan_wall_s:.0f} s), '
+        f'method {method}; logs in {workdir}')
     processes = {}
     rclpy.init()
     node = rclpy.create_node('calib_ros_demo')
@@ -166,9 +196,8 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
             log = open(workdir / f'{name}.log', 'w', encoding='utf-8')
             processes[name] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
                                                env=env)
-        watcher = _Watcher(node)
+        watcher = _Watcher(node, description.joint_names)
         last_print = [0.0]
-        n_visits = n_poses * repeats
 
         def show_progress():
             if time.monotonic() - last_print[0] > 2.0:
@@ -179,40 +208,43 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
             if dead:
                 raise RuntimeError(f'{dead} exited; see the logs in {workdir}')
 
-        done = _spin_until(node, lambda: watcher.progress.get('done') and
-                           watcher.samples_stored >= n_visits,
-                           plan_wall_s + 60.0, show_progress)
-        say(f'  campaign over: {n_visits} dwells, {watcher.samples_stored} samples stored '
-            '(the calibrator keeps pairing the fresh poses that follow the plan)'
-            + ('' if done else '; timed out waiting for the rest'))
-        if not watcher.client.wait_for_service(timeout_sec=10.0):
-            raise RuntimeError('calibrator/recalibrate is not available')
+        started = time.monotonic()
+        if not _spin_until(node, lambda: watcher.progress.get('done'), plan_wall_s + 90.0,
+                           show_progress):
+            say(f'the plan did not finish within {plan_wall_s + 90.0:.0f} s; see the logs in '
+                f'{workdir}')
+            return 1
+        # The arm holds its last pose now: what is stored is the campaign's, once its last
+        # samples are in (the last dwell's diagnostics arrive within a second or two).
+        _spin_until(node, lambda: watcher.samples_stored >= n_visits, SETTLE_S, show_progress)
+        stored = watcher.samples_stored
+        say(f'  campaign over in {time.monotonic() - started:.0f} s: {stored} of {n_visits} '
+            f'dwells stored ({100.0 * stored / n_visits:.1f} %)')
+        if not watcher.client.wait_for_service(timeout_sec=20.0):
+            say('calibrator/recalibrate is not available')
+            return 1
         say('calling calibrator/recalibrate ...')
+        called = time.monotonic()
         future = watcher.client.call_async(Trigger.Request())
-        watcher.watch_fresh = True
         rclpy.spin_until_future_complete(node, future, timeout_sec=120.0)
         response = future.result()
         if response is None or not response.success:
             say(f'recalibration failed: {response.message if response else "no answer"}')
             return 1
-        _print_report(json.loads(response.message), say)
-        watcher.fresh.clear()
-        say(f'live errors at {fresh_poses} fresh poses (never in the campaign), mm:')
-        _spin_until(node, lambda: len(watcher.fresh) >= fresh_poses + 1, 60.0)
-        # The first fresh dwell may straddle the swap of the model: skip it.
-        rows = []
-        for sample in watcher.fresh[1:fresh_poses + 1]:
-            errors = watcher.errors_at(sample)
-            if len(errors) == 2:
-                rows.append(errors)
-                say('  pose {:d}: nominal |e| {:7.2f}   corrected |e| {:6.2f}'.format(
-                    len(rows), np.linalg.norm(errors['nominal']) * 1e3,
-                    np.linalg.norm(errors['corrected']) * 1e3))
-        if rows:
-            nominal = np.mean([np.linalg.norm(r['nominal']) for r in rows]) * 1e3
-            corrected = np.mean([np.linalg.norm(r['corrected']) for r in rows]) * 1e3
-            say(f'  mean distance error: nominal {nominal:.2f} mm -> corrected {corrected:.2f} mm')
-        return 0
+        say(f'  answered in {time.monotonic() - called:.2f} s')
+        report = json.loads(response.message)
+        _print_report(report, say)
+        status = _live_errors(node, watcher, fresh_poses, say)
+        # The calibrator writes the HTML report after its answer; it is done by now, or soon.
+        page = Path(report['report_html'])
+        if _spin_until(node, page.exists, 60.0):
+            say(f'report with figures: {page}')
+        else:
+            say(f'the report was not written within 60 s (see {workdir / "calibrator.log"})')
+        return status
+    except KeyboardInterrupt:
+        say('interrupted')
+        return 130
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -224,6 +256,40 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
                 process.wait(timeout=10.0)
             except subprocess.TimeoutExpired:
                 process.kill()
+
+
+def _live_errors(node, watcher, fresh_poses, say) -> int:
+    """Send the twin to fresh poses and print their live errors; 1 if none could be measured."""
+    watcher.watch_fresh_poses()
+    client = AsyncParameterClient(node, 'joint_state_node')
+    if not client.wait_for_services(timeout_sec=20.0):
+        say('joint_state_node does not answer parameter calls: no fresh poses')
+        return 1
+    future = client.set_parameters([Parameter('after_plan', value='fresh')])
+    rclpy.spin_until_future_complete(node, future, timeout_sec=20.0)
+    results = future.result()
+    if results is None or not results.results[0].successful:
+        say(f'joint_state_node refused after_plan:=fresh: {results}')
+        return 1
+    say(f'live errors at {fresh_poses} fresh poses (never in the campaign), mm:')
+    # The first fresh dwell may have begun before this process's subscriptions matched.
+    _spin_until(node, lambda: len(watcher.fresh) >= fresh_poses + 1, 60.0)
+    rows = []
+    for sample in watcher.fresh[1:fresh_poses + 1]:
+        errors = watcher.errors_at(sample)
+        if len(errors) == 2:
+            rows.append(errors)
+            say('  pose {:d}: nominal |e| {:7.2f}   corrected |e| {:6.2f}'.format(
+                len(rows), np.linalg.norm(errors['nominal']) * 1e3,
+                np.linalg.norm(errors['corrected']) * 1e3))
+    if not rows:
+        say(f'no live errors: {len(watcher.fresh)} fresh dwells seen, none with both a nominal '
+            'and a corrected pose in its window; see the calibrator log')
+        return 1
+    nominal = np.mean([np.linalg.norm(r['nominal']) for r in rows]) * 1e3
+    corrected = np.mean([np.linalg.norm(r['corrected']) for r in rows]) * 1e3
+    say(f'  mean distance error: nominal {nominal:.2f} mm -> corrected {corrected:.2f} mm')
+    return 0
 
 
 def _print_report(report, say):
@@ -240,4 +306,3 @@ def _print_report(report, say):
     say(format_table(headers, rows))
     for warning in report['warnings']:
         say(f'warning: {warning}')
-    say(f'report with figures: {report["report_html"]}')

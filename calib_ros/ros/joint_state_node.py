@@ -17,26 +17,31 @@ The joint-state node: publishes the boom and mast sensor readings on ``joint_sta
 
 Sources (parameter ``source``):
 
-* ``twin`` (default): drives the digital twin through a pose plan, move, settle, dwell, next
-  (the paper's 80 poses x 6 passes, or ``plan_file``), sampled at ``rate_hz`` of simulated
+* ``twin`` (default): drives the digital twin of ``robot`` (the roof bolter's, or a serial
+  arm's) through a pose plan, move, settle, dwell, next (the paper's 80 poses x 6 passes, or
+  ``plan_file``), sampled at ``rate_hz`` of simulated
   time and run ``real_time_factor`` times faster than real time. ``after_plan`` says what
   follows: stop publishing, hold the last pose, or visit fresh poses for ever.
 * ``csv``: the joint columns of a CSV with a ``stamp`` column, at their recorded spacing.
-* ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...).
+* ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...); a decoded
+  value outside the robot's limits is not published (the rule of :mod:`calib_ros.core.limits`,
+  which says when a map's scale looks like degrees or millimetres).
+
+Joint names, types and limits come from the robot description (parameter ``robot``).
 
 ``joint_state_node/progress`` (std_msgs/String, JSON, transient local) tells where the plan is.
 """
 
+from collections import Counter
 import json
 from pathlib import Path
 import threading
 import time
 
 from calib_ros.core.can_map import load_can_map
-from calib_ros.core.dataset import read_columns
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.protocol import MotionConfig, PlanRunner
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.core.dataset import read_joint_columns
+from calib_ros.core.limits import first_limit_problem
+from calib_ros.core.protocol import make_twin, MotionConfig, PlanRunner
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state
 from calib_ros.ros.executable import run_node
@@ -49,12 +54,6 @@ from std_msgs.msg import String
 NS = 1_000_000_000
 
 
-def load_twin(config_path: str, seed: int) -> RoofBolterTwin:
-    """Return the twin of ``config_path`` (empty: the default) with ``seed``."""
-    config = TwinConfig.from_yaml(config_path) if config_path else TwinConfig()
-    return RoofBolterTwin(TwinConfig.from_mapping({**vars(config), 'seed': seed}))
-
-
 class JointStateNode(Node):
     """Publishes ``sensor_msgs/JointState`` from the twin, a CSV file or a CAN bus."""
 
@@ -64,12 +63,14 @@ class JointStateNode(Node):
         declare = params.declare
         source = declare('source', 'twin', 'Where the readings come from.',
                          choices=['twin', 'csv', 'can'], read_only=True)
+        self._robot = params.declare_robot()
         self._rate_hz = declare('rate_hz', 50.0, 'Readings per second of (simulated) time.',
                                 low=0.1, high=10000.0, read_only=True)
         self._speed = declare('real_time_factor', 1.0, 'How much faster than real time the '
                               'twin and csv sources run.', low=0.01, high=1000.0, read_only=True)
         declare('seed', 0, 'Seed of the twin (machine and plan).', low=0, read_only=True)
-        declare('twin_config', '', 'Twin YAML file (empty: the default twin).', read_only=True)
+        declare('twin_config', '', 'Twin YAML file (empty: the default twin of the robot).',
+                read_only=True)
         declare('n_poses', 80, 'Poses of the generated plan.', low=1, read_only=True)
         declare('repeats', 6, 'Passes over the plan, each in a new order.', low=1,
                 read_only=True)
@@ -85,7 +86,8 @@ class JointStateNode(Node):
                 'before the plan starts (as ros2 bag play --delay: the subscribers need a '
                 'moment to match back).', low=0.0, read_only=True)
         declare('after_plan', 'stop', 'After the plan: stop, hold the last pose, or visit '
-                'fresh poses.', choices=['stop', 'hold', 'fresh'], read_only=True)
+                'fresh poses; may change while the node runs (hold, then fresh: new poses '
+                'from where the arm holds).', choices=['stop', 'hold', 'fresh'])
         declare('csv_path', '', 'CSV with stamp and joint columns (source csv).',
                 read_only=True)
         declare('can_interface', 'socketcan', 'python-can interface (source can).',
@@ -102,13 +104,15 @@ class JointStateNode(Node):
                                                    qos.LATCHED)
         self._start_ns = self.get_clock().now().nanoseconds
         self._published = 0
+        self.counts = Counter()
         {'twin': self._start_twin, 'csv': self._start_csv, 'can': self._start_can}[source]()
 
     def _get(self, name):
         return self.get_parameter(name).value
 
     def _publish(self, stamp_ns, positions):
-        self._publisher.publish(array_to_joint_state(stamp_ns, positions, JOINT_NAMES))
+        self._publisher.publish(array_to_joint_state(stamp_ns, positions,
+                                                     self._robot.joint_names))
         self._published += 1
 
     def _progress(self, **fields):
@@ -116,13 +120,13 @@ class JointStateNode(Node):
 
     # -- twin ------------------------------------------------------------------------------------
     def _start_twin(self):
-        self._twin = load_twin(self._get('twin_config'), self._get('seed'))
+        self._twin = make_twin(self._robot, self._get('seed'), self._get('twin_config'))
         self._motion = MotionConfig(self._get('move_s'), self._get('settle_s'),
                                     self._get('dwell_s'))
         self._plan_rng = np.random.default_rng(self._get('seed'))
         plan_file = self._get('plan_file')
         if plan_file:
-            _, poses = read_columns(plan_file, JOINT_NAMES, stamped=False)
+            _, poses = read_joint_columns(plan_file, self._robot, stamped=False)
             self.get_logger().info(f'plan: {len(poses)} poses from {Path(plan_file).resolve()}')
         else:
             poses = self._twin.plan_poses(self._get('n_poses'), self._plan_rng)
@@ -181,7 +185,7 @@ class JointStateNode(Node):
     # -- csv -------------------------------------------------------------------------------------
     def _start_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
-        stamps, joints = read_columns(path, JOINT_NAMES)
+        stamps, joints = read_joint_columns(path, self._robot)
         self._rows = (stamps - stamps[0], joints)
         self._row = 0
         self._csv_start = time.monotonic()
@@ -199,7 +203,7 @@ class JointStateNode(Node):
     # -- can -------------------------------------------------------------------------------------
     def _start_can(self):
         import can
-        self._can_map = load_can_map(self._get('can_map'), JOINT_NAMES)
+        self._can_map = load_can_map(self._get('can_map'), self._robot.joint_names)
         self._can_values = {}
         self._can_lock = threading.Lock()
         self._bus = can.Bus(interface=self._get('can_interface'), channel=self._get('can_channel'))
@@ -227,14 +231,22 @@ class JointStateNode(Node):
         with self._can_lock:
             values = dict(self._can_values)
         now = time.monotonic()
-        stale = [name for name in JOINT_NAMES
+        robot = self._robot
+        stale = [name for name in robot.joint_names
                  if name not in values or now - values[name][1] > self._get('stale_s')]
         if stale:
             self.get_logger().warning(f'no fresh CAN reading of {stale}',
                                       throttle_duration_sec=5.0)
             return
-        self._publish(self.get_clock().now().nanoseconds,
-                      [values[name][0] for name in JOINT_NAMES])
+        positions = [values[name][0] for name in robot.joint_names]
+        problem = first_limit_problem(positions, robot.joint_names, robot.joint_types,
+                                      robot.joint_limits)
+        if problem is not None:
+            self.counts['out_of_limits'] += 1
+            self.get_logger().warning(f'CAN reading not published: {problem[2]} (check the '
+                                      'scale of the CAN map)', throttle_duration_sec=5.0)
+            return
+        self._publish(self.get_clock().now().nanoseconds, positions)
 
     def destroy_node(self):
         """Stop the CAN notifier and bus, if any, with the node."""

@@ -14,6 +14,7 @@
 
 """Declaring ROS parameters with descriptors, and checking new values in one place."""
 
+from calib_ros.core.robot import BUILT_IN, robot_of_parameters
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 
@@ -58,6 +59,25 @@ class ParameterDeclarations:
         if refusal:
             raise ValueError(refusal)
         return value
+
+    def declare_robot(self):
+        """
+        Declare ``robot``, ``robot_description``, ``base_link`` and ``tip_link``; return the robot.
+
+        Read-only: the robot decides the joints every message is checked against.
+        """
+        robot = self.declare('robot', 'roof_bolter', 'The robot: a built-in name '
+                             f'({", ".join(BUILT_IN)}), a YAML description (config/'
+                             'roof_bolter.yaml is the built-in roof bolter) or a URDF file. '
+                             'Joint names, types and limits come from it.', read_only=True)
+        description = self.declare('robot_description', '', 'The URDF XML of the robot, as '
+                                   'robot_state_publisher takes it; when not empty it is used '
+                                   'instead of robot.', read_only=True)
+        base_link = self.declare('base_link', '', 'URDF: the first link of the chain (empty: '
+                                 'the root link).', read_only=True)
+        tip_link = self.declare('tip_link', '', 'URDF: the link whose origin is measured '
+                                '(empty: the only leaf).', read_only=True)
+        return robot_of_parameters(robot, description, base_link, tip_link)
 
     def _refusal(self, name, value):
         allowed = self._choices.get(name)

@@ -16,8 +16,10 @@
 ``python -m calib_ros record``: records live topics to a rosbag2 MCAP bag, without rosbag2.
 
 For machines without ``ros2 bag``: subscribes to each topic as raw bytes (its type from the
-graph), writes every message as received with its receive time, and stops on Ctrl-C or after
-``--duration`` seconds. The bag reads back in ``ros2 bag`` and in ``bag_replay``.
+graph), writes every message as received with its receive time under the topic's fully
+qualified name (as ``ros2 bag record`` does: ``joint_states`` is recorded as
+``/joint_states``), and stops on Ctrl-C or after ``--duration`` seconds. The bag reads back in
+``ros2 bag`` and in ``bag_replay``.
 """
 
 import time
@@ -49,12 +51,13 @@ def record(out, topics, duration_s=None, discovery_timeout_s=10.0, stream=None) 
             rclpy.spin_once(node, timeout_sec=0.1)
         bag = BagWriter(out)
         for topic, msgtype in types.items():
-            bag.add_topic(topic, msgtype)
+            resolved = node.resolve_topic_name(topic)
+            bag.add_topic(resolved, msgtype)
 
-            def write(data, topic=topic):
-                bag.write(topic, node.get_clock().now().nanoseconds, data)
+            def write(data, topic=topic, resolved=resolved):
+                bag.write(resolved, node.get_clock().now().nanoseconds, data)
                 counts[topic] += 1
-            node.create_subscription(message_class(msgtype), topic, write, qos.SENSOR_INPUT,
+            node.create_subscription(message_class(msgtype), resolved, write, qos.SENSOR_INPUT,
                                      raw=True)
         if stream:
             print(f'recording {sorted(types)} to {out}' + (

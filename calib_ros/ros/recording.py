@@ -17,7 +17,9 @@ Recording calibration sessions of the digital twin to rosbag2 MCAP, as the nodes
 
 :func:`record_twin` samples the same plan runner and twin tracker as ``joint_state_node`` and
 ``tracker_bridge``, builds the same messages with the same conversions and writes them with
-their stamps: ``joint_states`` at 50 Hz, ``tracker/points`` at 20 Hz while the arm dwells.
+their stamps: joint states at 50 Hz, tracker points at 20 Hz while the arm dwells, on the
+fully qualified topics that ``ros2 bag record`` writes (``/joint_states`` and
+``/tracker/points``, or under a namespace).
 The bytes are the exact CDR the middleware would send (rclpy's own ``serialize_message``
 leaves trailing bytes). ``faults`` injects what real sessions contain (:data:`FAULTS`).
 """
@@ -25,9 +27,8 @@ leaves trailing bytes). ``faults`` injects what real sessions contain (:data:`FA
 from dataclasses import dataclass
 
 from calib_ros.bag_io import BagWriter, serialize
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.core.protocol import make_twin, MotionConfig, PlanRunner
+from calib_ros.core.robot import load_robot
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
 import numpy as np
 
@@ -65,20 +66,29 @@ def _offered_qos():
 
 
 def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_rate_hz=20.0,
-                motion=None, faults=Faults(), twin_config=None) -> dict:
-    """Write a session of the twin to the rosbag2 directory ``out``; return its counts."""
-    config = twin_config or TwinConfig()
-    twin = RoofBolterTwin(TwinConfig.from_mapping({**vars(config), 'seed': seed}))
+                motion=None, faults=Faults(), twin_config='', robot='roof_bolter',
+                namespace='/') -> dict:
+    """
+    Write a session of ``robot``'s twin to the rosbag2 directory ``out``; return its counts.
+
+    ``twin_config`` is the twin's YAML file (empty: the robot's default twin); the topics are
+    ``<namespace>/joint_states`` and ``<namespace>/tracker/points``.
+    """
+    robot = load_robot(robot)
+    twin = make_twin(robot, seed, twin_config)
     rng = np.random.default_rng(seed)
     runner = PlanRunner(twin, twin.plan_poses(n_poses, rng), repeats, motion or BAG_MOTION, rng)
-    tracker = TwinTracker(twin)
-    counts = {'joint_states': 0, 'tracker/points': 0, 'visits': runner.n_visits}
+    tracker = twin.tracker()
+    prefix = '/' + namespace.strip('/') + '/' if namespace.strip('/') else '/'
+    joint_topic, point_topic = prefix + 'joint_states', prefix + 'tracker/points'
+    counts = {'joint_states': 0, 'tracker/points': 0, 'visits': runner.n_visits,
+              'topics': [joint_topic, point_topic]}
     joint_step = 1.0 / joint_rate_hz
     point_every = int(round(joint_rate_hz / tracker_rate_hz))
     shift_ns = 0
     with BagWriter(out) as bag:
-        bag.add_topic('joint_states', 'sensor_msgs/msg/JointState', _offered_qos())
-        bag.add_topic('tracker/points', 'geometry_msgs/msg/PointStamped', _offered_qos())
+        bag.add_topic(joint_topic, 'sensor_msgs/msg/JointState', _offered_qos())
+        bag.add_topic(point_topic, 'geometry_msgs/msg/PointStamped', _offered_qos())
         steps = int(np.ceil(runner.duration_s / joint_step)) + 1
         since_dwell = {}
         for step in range(steps):
@@ -93,13 +103,13 @@ def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_
                     shift_ns += 3600 * NS
                 continue                   # the controller is down: nothing is published
             stamp = SESSION_START_NS + int(round(t * NS)) + shift_ns
-            names, positions = list(JOINT_NAMES), list(readings)
+            names, positions = list(robot.joint_names), list(readings)
             if faults.nan_burst_visit == visit and phase == 'dwell' and 5 <= offset < 15:
                 positions[1] = float('nan')
             if faults.unknown_joint_visit == visit and phase == 'move' and 20 <= offset < 25:
                 names.append('drill_feed')
                 positions.append(0.0)
-            bag.write('joint_states', stamp, serialize(
+            bag.write(joint_topic, stamp, serialize(
                 array_to_joint_state(stamp, positions, names), 'sensor_msgs/msg/JointState'))
             counts['joint_states'] += 1
             if phase != 'dwell' or offset % point_every:
@@ -108,7 +118,7 @@ def record_twin(out, seed=0, n_poses=80, repeats=6, joint_rate_hz=50.0, tracker_
                 continue
             if faults.outlier_visit == visit and offset == 2 * point_every:
                 measured = measured + np.array([0.0, 0.0, 0.05])
-            bag.write('tracker/points', stamp, serialize(
+            bag.write(point_topic, stamp, serialize(
                 array_to_point(stamp, measured, 'base_link'), 'geometry_msgs/msg/PointStamped'))
             counts['tracker/points'] += 1
     return counts

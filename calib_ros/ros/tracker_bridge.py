@@ -19,9 +19,10 @@ Every point goes through the tracker-to-base transform of Eq. 12 (parameters
 ``tracker_to_base_translation`` and ``tracker_to_base_rotation``, a quaternion x, y, z, w;
 ``python -m calib_ros register`` writes them). Sources (parameter ``source``):
 
-* ``twin`` (default): a laser tracker on the digital twin, measuring its true mast end for the
-  joint states it hears on ``joint_states`` (backlash and tracker noise included), at most
-  ``rate_hz`` points per second of machine time;
+* ``twin`` (default): a laser tracker on the digital twin of ``robot`` (the roof bolter's, or a
+  serial arm's), measuring its true end point for the joint states it hears on
+  ``joint_states`` (backlash and tracker noise included), at most ``rate_hz`` points per
+  second of machine time;
 * ``tcp``: a tracker application's line stream (``x,y,z`` or ``t,x,y,z``, ``units`` m or mm),
   reconnecting after a drop;
 * ``csv``: a file with the columns ``stamp,x,y,z`` (tracker frame), at its recorded spacing.
@@ -33,14 +34,14 @@ import socket
 import threading
 import time
 
-from calib_ros.core.dataset import POSITION_COLUMNS, read_columns
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.protocol import TwinTracker
+from calib_ros.core.dataset import read_point_columns
+from calib_ros.core.protocol import make_twin
 from calib_ros.core.registration import RigidTransform
 from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_point, joint_state_to_array, MessageRejected
+from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
+from calib_ros.ros.cdr import JointStateReader
+from calib_ros.ros.conversions import array_to_point, joint_states_to_arrays
 from calib_ros.ros.executable import run_node
-from calib_ros.ros.joint_state_node import load_twin
 from calib_ros.ros.params import ParameterDeclarations
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -74,6 +75,7 @@ class TrackerBridge(Node):
         declare = params.declare
         source = declare('source', 'twin', 'Where the points come from.',
                          choices=['twin', 'tcp', 'csv'], read_only=True)
+        self._robot = params.declare_robot()
         self._frame_id = declare('frame_id', 'base_link', 'Frame of the published points.',
                                  read_only=True)
         translation = declare('tracker_to_base_translation', [0.0, 0.0, 0.0],
@@ -85,7 +87,8 @@ class TrackerBridge(Node):
         self._tracker_to_base = RigidTransform.from_quaternion(translation, rotation)
         declare('seed', 0, 'Seed of the twin (must match the joint-state node).', low=0,
                 read_only=True)
-        declare('twin_config', '', 'Twin YAML file (empty: the default twin).', read_only=True)
+        declare('twin_config', '', 'Twin YAML file (empty: the default twin of the robot).',
+                read_only=True)
         self._rate_hz = declare('rate_hz', 20.0, 'Twin: points per second of machine time.',
                                 low=0.1, high=100000.0, read_only=True)
         declare('wait_for_subscribers', 0, 'Twin: listen to joint_states only once '
@@ -124,8 +127,8 @@ class TrackerBridge(Node):
 
     # -- twin ------------------------------------------------------------------------------------
     def _start_twin(self):
-        twin = load_twin(self._get('twin_config'), self._get('seed'))
-        self._tracker = TwinTracker(twin)
+        twin = make_twin(self._robot, self._get('seed'), self._get('twin_config'))
+        self._tracker = twin.tracker()
         self._base_to_tracker = self._tracker_to_base.inverse()
         self._last_point_ns = None
         self.get_logger().info(f'twin source: measuring the twin at up to {self._rate_hz:g} Hz')
@@ -142,23 +145,29 @@ class TrackerBridge(Node):
             self._subscribe_joint_states()
 
     def _subscribe_joint_states(self):
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 qos.SENSOR_INPUT)
+        self._joint_reader = JointStateReader()
+        self._joint_sub = self.create_subscription(
+            JointState, 'joint_states', self._on_joint_states, qos.SENSOR_INPUT, raw=True)
 
-    def _on_joint_state(self, msg):
-        try:
-            stamp_ns, readings = joint_state_to_array(msg, JOINT_NAMES)
-        except MessageRejected as err:
+    def _on_joint_states(self, data):
+        """Measure the twin for what has queued: every reading moves it, some give a point."""
+        messages, undecodable = read_views([data, *take_queued(self._joint_sub, MAX_BATCH)],
+                                           self._joint_reader.read, JointState)
+        self.counts['rejected:undecodable'] += undecodable
+        _, stamps, readings, rejected = joint_states_to_arrays(messages, self._robot.joint_names)
+        for _, err in rejected:
             self.counts[f'rejected:{err.reason}'] += 1
             self.get_logger().warning(f'dropped a joint state: {err}', throttle_duration_sec=5.0)
+        if not len(stamps):
             return
         # The tracker follows the arm even between points, for the backlash it has seen.
-        measured = self._tracker.measure(readings)
-        if self._last_point_ns is not None and \
-                stamp_ns - self._last_point_ns < NS / self._rate_hz - 1:
-            return
-        self._last_point_ns = stamp_ns
-        self.publish_tracker_point(stamp_ns, self._base_to_tracker.apply(measured))
+        measured = self._tracker.measure_sequence(readings)
+        for stamp_ns, point in zip(stamps, measured):
+            if self._last_point_ns is not None and \
+                    stamp_ns - self._last_point_ns < NS / self._rate_hz - 1:
+                continue
+            self._last_point_ns = int(stamp_ns)
+            self.publish_tracker_point(int(stamp_ns), self._base_to_tracker.apply(point))
 
     # -- tcp -------------------------------------------------------------------------------------
     def _start_tcp(self):
@@ -214,8 +223,7 @@ class TrackerBridge(Node):
     # -- csv -------------------------------------------------------------------------------------
     def _start_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
-        stamps, points = read_columns(path, POSITION_COLUMNS, ('position',) * 3,
-                                      scale=UNITS[self._get('units')])
+        stamps, points = read_point_columns(path, scale=UNITS[self._get('units')])
         self._rows = (stamps - stamps[0], points)
         self._row = 0
         self._csv_start = time.monotonic()

@@ -1,0 +1,41 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The localhost discovery profile that the demo, the tests and the launch file load.
+
+Fast DDS reads its profile when a participant is created, from the file that
+``FASTRTPS_DEFAULT_PROFILES_FILE`` names, so it has to be in the environment before
+``rclpy.init`` and in every process started after: :func:`localhost_environment`. Importing
+this module imports no ROS.
+"""
+
+import os
+from pathlib import Path
+
+#: calib_ros's Fast DDS 2.14 profile for a graph on one host (see the file's comments).
+PROFILE = Path(__file__).resolve().parents[1] / 'data' / 'fastdds_localhost.xml'
+PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
+def localhost_environment(environment=None) -> dict:
+    """
+    Return ``environment`` (default: this process's, changed in place) with the profile.
+
+    A profile the user already chose is kept; so is a discovery range already set.
+    """
+    environment = os.environ if environment is None else environment
+    environment.setdefault(PROFILE_VARIABLE, str(PROFILE))
+    environment.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return environment

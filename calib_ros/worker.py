@@ -1,0 +1,157 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A warm worker process for long computations (recalibrations, reports), kept for its parent.
+
+The calibrator cannot fit in its own process: a fit holds the GIL for its whole duration and
+would stall the sensor callbacks. :class:`Worker` starts one spawned process (never forked:
+the parent runs DDS threads) when it is built, imports what it is asked to in advance
+(``preload``), and runs the jobs it is given in order, each answered through a
+:class:`concurrent.futures.Future`. Unlike a ``ProcessPoolExecutor`` it leaves nothing to
+clean up on a terminal's Ctrl-C:
+
+* the worker ignores SIGINT, which the terminal sends to the whole process group; its parent
+  alone decides when it stops (:meth:`Worker.close`), so no traceback of an interrupted job;
+* jobs and answers travel over one pipe, with no semaphore for the resource tracker to find
+  leaked;
+* the worker gets SIGKILL when its parent dies (Linux), so no job outlives the parent.
+
+A worker that dies (killed, out of memory) fails its pending futures with
+:class:`WorkerDied`; :meth:`Worker.alive` tells the parent to start another.
+"""
+
+from concurrent.futures import Future
+import ctypes
+import ctypes.util
+import importlib
+import itertools
+import multiprocessing
+import signal
+import threading
+
+from calib_ros.core.errors import CalibRosError
+
+#: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
+
+
+class WorkerDied(CalibRosError):
+    """The worker process ended before it answered."""
+
+
+class Worker:
+    """One spawned worker process running submitted jobs in order (module docstring)."""
+
+    def __init__(self, preload=(), name='calib_ros-worker'):
+        context = multiprocessing.get_context('spawn')
+        self._connection, child = context.Pipe()
+        self._process = context.Process(target=_serve, args=(child, tuple(preload)),
+                                        name=name, daemon=True)
+        self._process.start()
+        child.close()
+        self._pending = {}
+        self._ids = itertools.count()
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, name=f'{name}-answers', daemon=True)
+        self._reader.start()
+
+    def submit(self, function, *args, **kwargs) -> Future:
+        """Run ``function(*args, **kwargs)`` in the worker; return the future of its result."""
+        future = Future()
+        with self._lock:
+            if not self._process.is_alive():
+                future.set_exception(WorkerDied('the worker process is not running'))
+                return future
+            job = next(self._ids)
+            self._pending[job] = future
+            try:
+                self._connection.send((job, function, args, kwargs))
+            except (OSError, EOFError) as err:
+                del self._pending[job]
+                future.set_exception(WorkerDied(f'cannot reach the worker process: {err}'))
+        return future
+
+    def alive(self) -> bool:
+        """Return whether the worker process is running."""
+        return self._process.is_alive()
+
+    def _read(self):
+        while True:
+            try:
+                job, ok, value = self._connection.recv()
+            except (OSError, EOFError):
+                break
+            with self._lock:
+                future = self._pending.pop(job, None)
+            if future is not None:
+                if ok:
+                    future.set_result(value)
+                else:
+                    future.set_exception(value)
+        with self._lock:
+            pending, self._pending = self._pending, {}
+        code = self._process.exitcode
+        for future in pending.values():
+            future.set_exception(WorkerDied(f'the worker process ended (exit code {code}) '
+                                            'before it answered'))
+
+    def close(self, timeout=2.0) -> None:
+        """Stop the worker: after its current job if that ends within ``timeout``, else now."""
+        with self._lock:
+            try:
+                self._connection.send(None)
+            except (OSError, EOFError):
+                pass
+        self._process.join(timeout)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join()
+        self._connection.close()
+        self._reader.join(timeout)
+
+
+def _serve(connection, preload):
+    """Run each job received; send back (job, ok, result or error) until told to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
+    for module in preload:
+        importlib.import_module(module)
+    while True:
+        try:
+            message = connection.recv()
+        except (OSError, EOFError):
+            return
+        if message is None:
+            return
+        job, function, args, kwargs = message
+        try:
+            answer = (job, True, function(*args, **kwargs))
+        except Exception as err:  # noqa: B902 - every failure goes back to the caller
+            answer = (job, False, err)
+        try:
+            connection.send(answer)
+        except (OSError, EOFError):
+            return
+        except Exception as err:  # noqa: B902 - an answer that does not pickle
+            connection.send((job, False, WorkerDied(f'the answer could not be sent: {err!r}')))
+
+
+def _die_with_parent():
+    """Get SIGKILL when the parent dies, so no job outlives it (Linux; elsewhere a no-op)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+    except (OSError, AttributeError):
+        pass   # not Linux: an orphaned job ends when it tries to return its result

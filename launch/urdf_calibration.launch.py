@@ -1,0 +1,68 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Launch the calibration graph for an arm described by a URDF (or xacro) file.
+
+    ros2 launch calib_ros urdf_calibration.launch.py urdf:=/path/to/arm.urdf.xacro
+        base_link:=base_link tip_link:=tool0 [method:=adjoint-ridge] [source:=twin]
+
+The file goes through xacro, and its text reaches every node as the parameter
+``robot_description``, as robot_state_publisher takes it, so the nodes know the arm's joint
+names, types and limits. ``source:=twin`` (the default) runs the arm's digital twin in real
+time; on the machine, set the sources and their parameters in a parameter file of your own.
+Every process loads calib_ros's localhost discovery profile unless ``localhost_only:=false``.
+"""
+
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
+from launch.conditions import IfCondition
+from launch.substitutions import Command, LaunchConfiguration, PathJoinSubstitution
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+from launch_ros.substitutions import FindPackageShare
+
+
+def generate_launch_description():
+    robot = {'robot_description': ParameterValue(
+                 Command(['xacro ', LaunchConfiguration('urdf')]), value_type=str),
+             'base_link': LaunchConfiguration('base_link'),
+             'tip_link': LaunchConfiguration('tip_link')}
+    source = LaunchConfiguration('source')
+    return LaunchDescription([
+        DeclareLaunchArgument('urdf', description='URDF or xacro file of the arm.'),
+        DeclareLaunchArgument('base_link', default_value='',
+                              description='First link of the chain (empty: the root).'),
+        DeclareLaunchArgument('tip_link', default_value='',
+                              description='Measured link (empty: the only leaf).'),
+        DeclareLaunchArgument('method', default_value='adjoint-ridge',
+                              description="The calibrator's method (one for a serial arm)."),
+        DeclareLaunchArgument('source', default_value='twin',
+                              description='Source of joint states and tracker points.'),
+        DeclareLaunchArgument('localhost_only', default_value='true',
+                              description="Load calib_ros's localhost discovery profile."),
+        SetEnvironmentVariable(
+            'FASTRTPS_DEFAULT_PROFILES_FILE',
+            PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
+                                  'fastdds_localhost.xml']),
+            condition=IfCondition(LaunchConfiguration('localhost_only'))),
+        Node(package='calib_ros', executable='joint_state_node', name='joint_state_node',
+             parameters=[robot, {'source': source, 'wait_for_subscribers': 2,
+                                 'after_plan': 'hold'}], output='screen'),
+        Node(package='calib_ros', executable='tracker_bridge', name='tracker_bridge',
+             parameters=[robot, {'source': source, 'wait_for_subscribers': 1}],
+             output='screen'),
+        Node(package='calib_ros', executable='calibrator', name='calibrator',
+             parameters=[robot, {'method': LaunchConfiguration('method')}], output='screen'),
+    ])
