@@ -21,7 +21,7 @@ rosbag2_bagfile_information:
   topics_with_message_count:
   - message_count: 9001
     topic_metadata:
-      name: joint_states
+      name: /joint_states
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
@@ -44,7 +44,7 @@ rosbag2_bagfile_information:
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 2280
     topic_metadata:
-      name: tracker/points
+      name: /tracker/points
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
         deadline:
