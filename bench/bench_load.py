@@ -15,26 +15,29 @@
 """
 Load bench: the calibrator executable under sustained joint-state and tracker streams.
 
-The bench publishes the twin's plan in real time (joint states at ``--joint-rate``, tracker
-points at ``--tracker-rate`` during dwells) to a ``calibrator`` process over Fast DDS, calls
-``calibrator/recalibrate`` half-way, and measures:
+A publisher process of its own sends the twin's plan in real time, joint states at
+``--joint-rate`` and tracker points at ``--point-rate`` during dwells, to a ``calibrator``
+process over Fast DDS (the localhost profile, as the demo and the tests), and the bench calls
+``calibrator/recalibrate`` half-way. It measures:
 
-* the calibrator's resident memory (start, end, peak) and CPU share, from /proc;
-* dwells in the plan against samples stored (none may be missed);
-* the longest gap between ``calibrator/corrected_pose`` messages (target <= 50 ms), and the
-  recalibration's own duration beside it;
-* the end-to-end latency joint state -> corrected pose (stamp to arrival, one clock), and
-  the baseline in the same run: joint state -> this process's own subscriber, the bare DDS
-  hop. A second phase at ``--latency-rate`` (100 Hz) checks the target p99 <= 5 ms.
+* dwells in the plan against samples stored (none may be missed), from the diagnostics;
+* the calibrator's CPU share of one core and its resident memory (start, end, peak), /proc;
+* the latency joint state -> ``calibrator/corrected_pose`` (the joint state's stamp, taken
+  when it was published, to the middleware's reception time of the pose here: one clock), and
+  the baseline in the same run: the same joint states' bare DDS hop to this process's own
+  subscriber, measured alike; their ratio;
+* the longest gap between corrected poses, and the recalibration's answer time beside it.
 
 The calibrator starts with 480 stored twin samples and a model fitted on them (``--method``,
 ELGA-RELM by default), so that corrected poses flow from the first joint state and the
-mid-run recalibration has work.
+mid-run recalibration has work. Targets at 1 kHz + 1 kHz: every dwell stored, the
+calibrator under 70 % of one core, ``latency_p99_ms`` <= 3x ``hop_p99_ms``.
 """
 
 import argparse
 import json
 import multiprocessing
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -42,25 +45,30 @@ import tempfile
 import threading
 import time
 
-from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.methods import METHODS
 from calib_ros.core.pairing import Sample
-from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
+from calib_ros.core.protocol import MotionConfig, PlanRunner
 from calib_ros.core.sample_store import SampleStore
 from calib_ros.core.twin import RoofBolterTwin
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point, NS, stamp_to_ns
-from geometry_msgs.msg import PointStamped, PoseStamped
-import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
+from calib_ros.ros.discovery import localhost_environment
 
-CLOCK_TICKS = 100   # /proc/<pid>/stat counts CPU time in these per second (USER_HZ)
+localhost_environment()   # before rclpy: Fast DDS reads the profile at participant creation
+
+from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on purpose
+from calib_ros.ros.cdr import header_stamp_ns, stamp_into  # noqa: E402
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point, NS  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PointStamped, PoseStamped  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+CLOCK_TICKS = os.sysconf('SC_CLK_TCK')   # /proc/<pid>/stat counts CPU time in these
 MOTION = MotionConfig(move_s=1.0, settle_s=0.5, dwell_s=1.5)
-LOAD_POSES, LATENCY_POSES = 400, 100
 CALIBRATOR_DWELL_S = 1.0
 
 
@@ -83,7 +91,7 @@ def process_stats(pid: int) -> tuple:
 
 
 class Probe(Node):
-    """Listens to the joint states (the bare DDS hop) and to the corrected poses."""
+    """Listens to the joint states (the bare DDS hop), the corrected poses, the diagnostics."""
 
     def __init__(self):
         super().__init__('load_bench_probe')
@@ -91,16 +99,25 @@ class Probe(Node):
         self.lock = threading.Lock()
         self.corrected = []     # (arrival ns, stamp ns)
         self.echo = []
+        self.stored = None
         self.create_subscription(PoseStamped, 'calibrator/corrected_pose',
-                                 lambda msg: self._arrived(self.corrected, msg),
-                                 qos.SENSOR_INPUT)
+                                 lambda data, info: self._arrived(self.corrected, data, info),
+                                 qos.SENSOR_INPUT, raw=True)
         self.create_subscription(JointState, 'joint_states',
-                                 lambda msg: self._arrived(self.echo, msg), qos.SENSOR_INPUT)
+                                 lambda data, info: self._arrived(self.echo, data, info),
+                                 qos.SENSOR_INPUT, raw=True)
+        self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
+                                 qos.DIAGNOSTICS)
 
-    def _arrived(self, log, msg):
-        arrival = time.time_ns()
+    def _arrived(self, log, data, info):
+        # The middleware's reception time, not this callback's: the probe's own executor
+        # may fall behind at 1 kHz, and its lag is not the calibrator's or the hop's.
         with self.lock:
-            log.append((arrival, stamp_to_ns(msg.header.stamp)))
+            log.append((info['received_timestamp'], header_stamp_ns(data)))
+
+    def _on_diagnostics(self, msg):
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        self.stored = int(values['samples_stored'])
 
 
 def twin_plan(n_poses) -> tuple:
@@ -110,55 +127,60 @@ def twin_plan(n_poses) -> tuple:
     return twin, PlanRunner(twin, twin.plan_poses(n_poses, rng), 1, MOTION, rng)
 
 
-def publish_plan(n_poses, joint_rate, tracker_rate, duration_s, subscribers):
+def plan_stream(n_poses, joint_rate, point_rate, duration_s) -> tuple:
+    """
+    Return the stream to publish: (send times (s), kind 0 joints / 1 point, serialized bytes).
+
+    Computed before the clock starts, so that the publisher spends its time publishing: the
+    bench must not be what cannot keep up.
+    """
+    twin, runner = twin_plan(n_poses)
+    joint_times = np.arange(0.0, duration_s, 1.0 / joint_rate)
+    states = [runner.state_at(t) for t in joint_times]
+    readings = twin.read_sensors(np.array([state[0] for state in states]))
+    point_times = np.arange(0.0, duration_s, 1.0 / point_rate)
+    # The readings a point is measured at: the newest joint state's, if the arm dwells there.
+    latest = np.searchsorted(joint_times, point_times, side='right') - 1
+    dwelling = np.array([states[i][1] == 'dwell' for i in latest], dtype=bool)
+    point_times, latest = point_times[dwelling], latest[dwelling]
+    measured = twin.tracker().measure_sequence(readings[latest])
+    names = twin.kinematics.joint_names
+    joints = [serialize_message(array_to_joint_state(1, row, names)) for row in readings]
+    points = [serialize_message(array_to_point(1, point, 'base_link')) for point in measured]
+    times = np.concatenate([joint_times, point_times])
+    order = np.argsort(times, kind='stable')
+    kinds = np.concatenate([np.zeros(len(joints), int), np.ones(len(points), int)])[order]
+    return times[order], kinds, [(joints + points)[i] for i in order]
+
+
+def publish_plan(n_poses, joint_rate, point_rate, duration_s, subscribers):
     """
     In a process of its own: publish the plan's joint states and dwell points in real time.
 
-    Paced by the wall clock; waits until ``subscribers`` match joint_states first. A process
-    of its own, so that neither the probe's callbacks nor this loop wait for the other's GIL.
+    Paced by the wall clock, each message stamped as it is sent; waits until ``subscribers``
+    match joint_states first. A process of its own, so that neither the probe's callbacks nor
+    this loop wait for the other's GIL.
     """
+    times, kinds, messages = plan_stream(n_poses, joint_rate, point_rate, duration_s)
+    localhost_environment()
     rclpy.init()
     node = Node('load_bench_publisher')
-    joints = node.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
-    points = node.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
-    while joints.get_subscription_count() < subscribers:
+    publishers = (node.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT),
+                  node.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT))
+    while publishers[0].get_subscription_count() < subscribers or \
+            publishers[1].get_subscription_count() < 1:
         time.sleep(0.01)
-    twin, runner = twin_plan(n_poses)
-    tracker = TwinTracker(twin)
-    joint_period, point_period = 1.0 / joint_rate, 1.0 / tracker_rate
+    time.sleep(0.5)   # the subscribers' side of the match, as ros2 bag play --delay
     start = time.monotonic()
-    next_joint = next_point = 0.0
-    readings = twin.read_sensors(runner.state_at(0.0)[0])
-    phase = 'move'
-    while (now := time.monotonic() - start) < duration_s:
-        if now >= next_joint:
-            actual, phase, _ = runner.state_at(now)
-            readings = twin.read_sensors(actual)
-            joints.publish(array_to_joint_state(time.time_ns(), readings, JOINT_NAMES))
-            next_joint += joint_period
-        if now >= next_point:
-            if phase == 'dwell':
-                points.publish(array_to_point(time.time_ns(), tracker.measure(readings),
-                                              'base_link'))
-            next_point += point_period
-        time.sleep(max(0.0, min(next_joint, next_point) - (time.monotonic() - start)))
+    for due, kind, data in zip(times, kinds, messages):
+        pause = due - (time.monotonic() - start)
+        if pause > 0:
+            time.sleep(pause)
+        message = bytearray(data)
+        stamp_into(message, time.time_ns())
+        publishers[kind].publish(bytes(message))
     node.destroy_node()
     rclpy.try_shutdown()
-
-
-def start_publisher(*args) -> multiprocessing.Process:
-    process = multiprocessing.get_context('spawn').Process(target=publish_plan, args=args)
-    process.start()
-    return process
-
-
-def latency_ms(log, since_ns=0) -> np.ndarray:
-    return np.array([(arrival - stamp) / 1e6 for arrival, stamp in log if stamp >= since_ns])
-
-
-def longest_gap_ms(log, since_ns) -> float:
-    arrivals = np.array(sorted(arrival for arrival, stamp in log if stamp >= since_ns))
-    return float(np.max(np.diff(arrivals)) / 1e6) if arrivals.size > 1 else float('nan')
 
 
 def count_dwells(n_poses, duration_s, dwell_s=CALIBRATOR_DWELL_S) -> int:
@@ -176,7 +198,20 @@ def count_dwells(n_poses, duration_s, dwell_s=CALIBRATOR_DWELL_S) -> int:
     return sum(1 for seconds in runs if seconds >= dwell_s + 0.05)
 
 
+def _percentile(values, q) -> float:
+    return float(np.percentile(values, q)) if len(values) else float('nan')
+
+
+def _wait_for(condition, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'{what} within {timeout_s:g} s')
+        time.sleep(0.05)
+
+
 def run(args) -> dict:
+    """Run the bench; return the figures of the JSON line."""
     twin = RoofBolterTwin()
     scratch = Path(tempfile.mkdtemp(prefix='calib_ros_load_'))
     preload(scratch / 'data', twin)
@@ -184,68 +219,62 @@ def run(args) -> dict:
     calibrator = subprocess.Popen(
         [str(Path(sys.executable).parent / 'calibrator'), '--ros-args', '-p',
          f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
-         f'method:={args.method}'],
+         f'method:={args.method}', '-p', f'publish_rate_hz:={args.publish_rate}'],
         stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     probe = Probe()
     executor = SingleThreadedExecutor()
     executor.add_node(probe)
     threading.Thread(target=executor.spin, daemon=True).start()
-    result = {}
+    n_poses = int(args.duration / MOTION.visit_s) + 2
     try:
-        deadline = time.monotonic() + 30.0
-        while not probe.recalibrate.service_is_ready():
-            if time.monotonic() > deadline:
-                raise RuntimeError('the calibrator did not come up in 30 s')
-            time.sleep(0.05)
+        _wait_for(probe.recalibrate.service_is_ready, 60.0, 'the calibrator did not come up')
         first = _call(probe.recalibrate)
         assert first[0], first[1]
-        stored_before = _stored(scratch / 'calibrator.log')
+        _wait_for(lambda: probe.stored is not None, 10.0, 'no diagnostics')
+        stored_before = probe.stored
         rss_start, cpu_start = process_stats(calibrator.pid)
         rss = []
         load_start_ns = time.time_ns()
-        publisher = start_publisher(LOAD_POSES, args.joint_rate, args.tracker_rate,
-                                    args.duration, 2)
+        publisher = multiprocessing.get_context('spawn').Process(
+            target=publish_plan, args=(n_poses, args.joint_rate, args.point_rate,
+                                       args.duration, 2))
+        publisher.start()
         wall = time.monotonic()
         recalibration = {}
         while publisher.is_alive():
             rss.append(process_stats(calibrator.pid)[0])
             if not recalibration and time.monotonic() - wall > args.duration / 2:
-                started = time.monotonic()
+                called = time.monotonic()
                 success, message = _call(probe.recalibrate)
-                recalibration = {'seconds': time.monotonic() - started, 'success': success,
+                recalibration = {'answer_s': time.monotonic() - called, 'success': success,
                                  'message': message[:160]}
             publisher.join(timeout=1.0)
         wall = time.monotonic() - wall
-        time.sleep(2.0)   # the last dwell settles and its sample is stored
         rss_end, cpu_end = process_stats(calibrator.pid)
+        time.sleep(2.5)   # the last dwell settles, its sample is stored, diagnostics follow
         with probe.lock:
-            corrected, echo = list(probe.corrected), list(probe.echo)
-        quarter = max(1, len(rss) // 4)
-        result['load'] = {
-            'joint_rate_hz': args.joint_rate, 'tracker_rate_hz': args.tracker_rate,
-            'duration_s': args.duration, 'rss_mib': [rss_start, rss_end, max(rss + [rss_end])],
-            'rss_first_last_quarter_mib': [float(np.mean(rss[:quarter])),
-                                           float(np.mean(rss[-quarter:]))],
-            'cpu_share': (cpu_end - cpu_start) / wall,
-            'dwells': count_dwells(LOAD_POSES, args.duration),
-            'stored': _stored(scratch / 'calibrator.log') - stored_before,
-            'corrected_poses': sum(1 for _, stamp in corrected if stamp >= load_start_ns),
-            'longest_gap_ms': longest_gap_ms(corrected, load_start_ns),
-            'joint_states_longest_gap_ms': longest_gap_ms(echo, load_start_ns),
+            corrected = [row for row in probe.corrected if row[1] >= load_start_ns]
+            echo = [row for row in probe.echo if row[1] >= load_start_ns]
+        latency = np.array([(arrival - stamp) / 1e6 for arrival, stamp in corrected])
+        hop = np.array([(arrival - stamp) / 1e6 for arrival, stamp in echo])
+        arrivals = np.sort([arrival for arrival, _ in corrected])
+        return {
+            'joint_rate_hz': args.joint_rate, 'point_rate_hz': args.point_rate,
+            'duration_s': args.duration, 'method': args.method,
+            'publish_rate_hz': args.publish_rate,
+            'dwells_planned': count_dwells(n_poses, args.duration),
+            'dwells_stored': probe.stored - stored_before,
+            'calibrator_cpu_pct': 100.0 * (cpu_end - cpu_start) / wall,
+            'latency_p50_ms': _percentile(latency, 50), 'latency_p99_ms': _percentile(latency, 99),
+            'hop_p50_ms': _percentile(hop, 50), 'hop_p99_ms': _percentile(hop, 99),
+            'latency_to_hop_p99': _percentile(latency, 99) / _percentile(hop, 99),
+            'corrected_poses': len(corrected), 'joint_states_received_here': len(echo),
+            'longest_gap_ms': float(np.max(np.diff(arrivals)) / 1e6) if len(arrivals) > 1
+            else float('nan'),
             'recalibration': recalibration,
-            'latency_ms': _percentiles(latency_ms(corrected, load_start_ns)),
-            'dds_hop_ms': _percentiles(latency_ms(echo, load_start_ns))}
-        # Phase 2: the latency target at the rate it is stated for.
-        phase2_ns = time.time_ns()
-        start_publisher(LATENCY_POSES, args.latency_rate, args.tracker_rate,
-                        args.latency_duration, 2).join()
-        time.sleep(0.5)
-        with probe.lock:
-            corrected, echo = list(probe.corrected), list(probe.echo)
-        result['latency'] = {'joint_rate_hz': args.latency_rate,
-                             'latency_ms': _percentiles(latency_ms(corrected, phase2_ns)),
-                             'dds_hop_ms': _percentiles(latency_ms(echo, phase2_ns))}
+            'rss_mib': {'start': rss_start, 'end': rss_end, 'peak': max(rss + [rss_end])},
+        }
     finally:
         executor.shutdown()
         probe.destroy_node()
@@ -253,7 +282,6 @@ def run(args) -> dict:
         calibrator.send_signal(2)
         calibrator.wait(timeout=20)
         log.close()
-    return result
 
 
 def _call(client) -> tuple:
@@ -264,56 +292,39 @@ def _call(client) -> tuple:
     return future.result().success, future.result().message
 
 
-def _percentiles(values) -> dict:
-    if not len(values):
-        return {'n': 0}
-    return {'n': int(len(values)), 'p50': float(np.percentile(values, 50)),
-            'p99': float(np.percentile(values, 99)), 'max': float(np.max(values))}
-
-
-def _stored(log_path) -> int:
-    return Path(log_path).read_text(encoding='utf-8').count(' stored (auto)')
-
-
 def main(argv=None) -> int:
-    """Run the bench and print its figures and verdicts."""
+    """Run the bench and print its figures and verdicts (or one JSON line)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('--joint-rate', type=float, default=200.0, help='Hz')
-    parser.add_argument('--tracker-rate', type=float, default=1000.0, help='Hz')
-    parser.add_argument('--duration', type=float, default=120.0, help='s of sustained load')
-    parser.add_argument('--latency-rate', type=float, default=100.0, help='Hz, phase 2')
-    parser.add_argument('--latency-duration', type=float, default=20.0, help='s, phase 2')
+    parser.add_argument('--joint-rate', type=float, default=1000.0, help='Hz')
+    parser.add_argument('--point-rate', type=float, default=1000.0, help='Hz, during dwells')
+    parser.add_argument('--duration', type=float, default=60.0, help='s of sustained load')
+    parser.add_argument('--publish-rate', type=float, default=50.0,
+                        help="the calibrator's publish_rate_hz (0: every joint state)")
     parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
-                        help="the calibrator's method (lm*: a covariance per joint state)")
-    parser.add_argument('--json', action='store_true', help='print one JSON object')
+                        help="the calibrator's method (lm*: a covariance per pose)")
+    parser.add_argument('--json', action='store_true', help='print one JSON line')
     args = parser.parse_args(argv)
     result = run(args)
     if args.json:
         print(json.dumps(result))
         return 0
-    load, latency = result['load'], result['latency']
-    start, end, peak = load['rss_mib']
-    first, last = load['rss_first_last_quarter_mib']
-    print(f'load: joint states {load["joint_rate_hz"]:g} Hz, tracker {load["tracker_rate_hz"]:g} '
-          f'Hz, {load["duration_s"]:g} s through the calibrator executable ({args.method})')
-    print(f'  memory (RSS)      start {start:.1f} MiB, end {end:.1f}, peak {peak:.1f}; first '
-          f'quarter {first:.1f}, last quarter {last:.1f} ({last - first:+.1f} MiB)')
-    print(f'  CPU               {100 * load["cpu_share"]:.0f} % of one core')
-    print(f'  dwells            {load["stored"]} stored of {load["dwells"]} in the plan '
-          f'(target: none missed)')
-    recal = load['recalibration']
-    print(f'  recalibration     {recal.get("seconds", float("nan")):.2f} s, success '
-          f'{recal.get("success")}: {recal.get("message", "")[:90]}')
-    print(f'  corrected_pose    {load["corrected_poses"]} messages, longest gap '
-          f'{load["longest_gap_ms"]:.1f} ms (target <= 50 ms); joint_states themselves, as '
-          f'received here: {load["joint_states_longest_gap_ms"]:.1f} ms')
-    for label, block in (('load', load), (f'{latency["joint_rate_hz"]:g} Hz', latency)):
-        ours, hop = block['latency_ms'], block['dds_hop_ms']
-        print(f'  latency at {label:8s} joint state -> corrected pose p50 {ours["p50"]:.2f} '
-              f'ms, p99 {ours["p99"]:.2f} ms; bare DDS hop p50 {hop["p50"]:.2f}, p99 '
-              f'{hop["p99"]:.2f} ms; ratio p99 {ours["p99"] / hop["p99"]:.1f}x')
-    print(f'  target: p99 <= 5 ms at {latency["joint_rate_hz"]:g} Hz: '
-          f'{"met" if latency["latency_ms"]["p99"] <= 5.0 else "NOT met"}')
+    print(f'load: joint states {result["joint_rate_hz"]:g} Hz, tracker points '
+          f'{result["point_rate_hz"]:g} Hz in dwells, {result["duration_s"]:g} s through the '
+          f'calibrator executable ({args.method}, publish_rate_hz {args.publish_rate:g})')
+    print(f'  dwells            {result["dwells_stored"]} stored of {result["dwells_planned"]} '
+          'in the plan (target: all)')
+    print(f'  CPU               {result["calibrator_cpu_pct"]:.0f} % of one core (target < 70)')
+    print(f'  latency           joint state -> corrected pose p50 {result["latency_p50_ms"]:.2f}'
+          f' ms, p99 {result["latency_p99_ms"]:.2f} ms; bare DDS hop p50 '
+          f'{result["hop_p50_ms"]:.2f}, p99 {result["hop_p99_ms"]:.2f} ms; p99 ratio '
+          f'{result["latency_to_hop_p99"]:.2f}x (target <= 3)')
+    recal = result['recalibration']
+    print(f'  recalibration     answered in {recal.get("answer_s", float("nan")):.2f} s, '
+          f'success {recal.get("success")}; longest corrected_pose gap '
+          f'{result["longest_gap_ms"]:.1f} ms')
+    memory = result['rss_mib']
+    print(f'  memory (RSS)      start {memory["start"]:.1f} MiB, end {memory["end"]:.1f}, peak '
+          f'{memory["peak"]:.1f}')
     return 0
 
 

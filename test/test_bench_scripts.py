@@ -30,8 +30,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
     ('bench_correction.py', ['--calls', '20'],
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
-    ('bench_load.py', ['--duration', '6', '--latency-duration', '2', '--method', 'lm'],
-     ['memory (RSS)', 'stored of', 'longest gap', 'bare DDS hop', 'target: p99 <= 5 ms']),
+    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--json'],
+     ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
+      '"hop_p99_ms"']),
 ])
 def test_bench_script_runs(script, arguments, expected):
     result = subprocess.run([sys.executable, str(BENCH / script), *arguments], cwd=BENCH,
