@@ -16,16 +16,17 @@
 A warm worker process for long computations (recalibrations, reports), kept for its parent.
 
 The calibrator cannot fit in its own process: a fit holds the GIL for its whole duration and
-would stall the sensor callbacks. :class:`Worker` starts one spawned process (never forked:
-the parent runs DDS threads) when it is built, imports what it is asked to in advance
-(``preload``), and runs the jobs it is given in order, each answered through a
-:class:`concurrent.futures.Future`. Unlike a ``ProcessPoolExecutor`` it leaves nothing to
-clean up on a terminal's Ctrl-C:
+would stall the sensor callbacks. :class:`Worker` starts one Python process when it is built
+(a fresh interpreter, never a fork of one that runs DDS threads), has it import what it is
+asked to in advance (``preload``), and runs the jobs it is given in order, each answered
+through a :class:`concurrent.futures.Future`. Unlike a ``ProcessPoolExecutor`` it leaves
+nothing behind on a terminal's Ctrl-C:
 
-* the worker ignores SIGINT, which the terminal sends to the whole process group; its parent
-  alone decides when it stops (:meth:`Worker.close`), so no traceback of an interrupted job;
-* jobs and answers travel over one pipe, with no semaphore for the resource tracker to find
-  leaked;
+* the worker runs in a session of its own, so the SIGINT that a terminal sends to its
+  foreground process group never reaches it, not even while it starts; its parent alone
+  decides when it stops (:meth:`Worker.close`), so no traceback of an interrupted job;
+* jobs and answers travel over one pipe (``multiprocessing.connection``), with no semaphore
+  for a resource tracker to find leaked;
 * the worker gets SIGKILL when its parent dies (Linux), so no job outlives the parent.
 
 A worker that dies (killed, out of memory) fails its pending futures with
@@ -37,8 +38,11 @@ import ctypes
 import ctypes.util
 import importlib
 import itertools
-import multiprocessing
+from multiprocessing.connection import Connection, Pipe
+import os
 import signal
+import subprocess
+import sys
 import threading
 
 from calib_ros.core.errors import CalibRosError
@@ -52,14 +56,17 @@ class WorkerDied(CalibRosError):
 
 
 class Worker:
-    """One spawned worker process running submitted jobs in order (module docstring)."""
+    """One worker process running submitted jobs in order (module docstring)."""
 
     def __init__(self, preload=(), name='calib_ros-worker'):
-        context = multiprocessing.get_context('spawn')
-        self._connection, child = context.Pipe()
-        self._process = context.Process(target=_serve, args=(child, tuple(preload)),
-                                        name=name, daemon=True)
-        self._process.start()
+        self._connection, child = Pipe()
+        # The parent's import path, as multiprocessing's spawn passes it on.
+        environment = {**os.environ, 'PYTHONPATH': os.pathsep.join(filter(None, sys.path))}
+        self._process = subprocess.Popen(
+            [sys.executable, '-c', 'from calib_ros.worker import serve; serve()',
+             str(child.fileno()), *preload],
+            pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, env=environment,
+            start_new_session=True)
         child.close()
         self._pending = {}
         self._ids = itertools.count()
@@ -67,11 +74,16 @@ class Worker:
         self._reader = threading.Thread(target=self._read, name=f'{name}-answers', daemon=True)
         self._reader.start()
 
+    @property
+    def pid(self) -> int:
+        """Return the worker's process id."""
+        return self._process.pid
+
     def submit(self, function, *args, **kwargs) -> Future:
         """Run ``function(*args, **kwargs)`` in the worker; return the future of its result."""
         future = Future()
         with self._lock:
-            if not self._process.is_alive():
+            if not self.alive():
                 future.set_exception(WorkerDied('the worker process is not running'))
                 return future
             job = next(self._ids)
@@ -85,7 +97,7 @@ class Worker:
 
     def alive(self) -> bool:
         """Return whether the worker process is running."""
-        return self._process.is_alive()
+        return self._process.poll() is None
 
     def _read(self):
         while True:
@@ -102,7 +114,7 @@ class Worker:
                     future.set_exception(value)
         with self._lock:
             pending, self._pending = self._pending, {}
-        code = self._process.exitcode
+        code = self._process.poll()
         for future in pending.values():
             future.set_exception(WorkerDied(f'the worker process ended (exit code {code}) '
                                             'before it answered'))
@@ -114,19 +126,21 @@ class Worker:
                 self._connection.send(None)
             except (OSError, EOFError):
                 pass
-        self._process.join(timeout)
-        if self._process.is_alive():
+        try:
+            self._process.wait(timeout)
+        except subprocess.TimeoutExpired:
             self._process.kill()
-            self._process.join()
+            self._process.wait()
         self._connection.close()
         self._reader.join(timeout)
 
 
-def _serve(connection, preload):
-    """Run each job received; send back (job, ok, result or error) until told to stop."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def serve():
+    """Run as the worker (``sys.argv``: the pipe's descriptor, then the modules to preload)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent says when to stop
     _die_with_parent()
-    for module in preload:
+    connection = Connection(int(sys.argv[1]))
+    for module in sys.argv[2:]:
         importlib.import_module(module)
     while True:
         try:
@@ -146,8 +160,6 @@ def _serve(connection, preload):
             return
         except Exception as err:  # noqa: B902 - an answer that does not pickle
             connection.send((job, False, WorkerDied(f'the answer could not be sent: {err!r}')))
-
-
 def _die_with_parent():
     """Get SIGKILL when the parent dies, so no job outlives it (Linux; elsewhere a no-op)."""
     try:

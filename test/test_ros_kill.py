@@ -15,6 +15,7 @@
 """Signals: SIGKILL mid-collection or mid-recalibration loses nothing; SIGINT always stops."""
 
 import json
+import os
 from pathlib import Path
 import re
 import signal
@@ -108,6 +109,18 @@ def _children(pid) -> list:
     return children
 
 
+def _workers(pid) -> list:
+    """Return the worker processes among ``pid``'s children."""
+    return [child for child in _children(pid)
+            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()]
+
+
+def _cpu_seconds(pid) -> float:
+    """Return the CPU time (user and system) that process ``pid`` has used, s."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def _alive(pid) -> bool:
     """Return whether ``pid`` runs (a zombie, dead but not reaped, does not)."""
     try:
@@ -144,7 +157,7 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
         recalibrate.call_async(Trigger.Request())
         deadline = time.monotonic() + 1.5
         graph.spin_until(lambda: time.monotonic() > deadline, 5.0)
-        workers = _children(process.pid)
+        workers = _workers(process.pid)
         assert workers, 'the solve runs in a worker process'
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=10)
@@ -209,3 +222,63 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
     # 130: stopped while importing; 0: a clean shutdown of the running node.
     assert returncode == (130 if phase == 'importing' else 0), log_path.read_text(
         encoding='utf-8')
+
+
+def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph):
+    # A terminal's Ctrl-C reaches every process of the group: the calibrator and its worker.
+    from test_ros_calibrator import _preload
+    _preload(tmp_path / 'data')
+    log_path = tmp_path / 'calibrator.log'
+    with open(log_path, 'w', encoding='utf-8') as log:
+        process = subprocess.Popen(
+            [str(BIN / 'calibrator'), '--ros-args', '-p', f'data_dir:={tmp_path / "data"}',
+             '-p', 'elga_pop_size:=4000', '-p', 'elga_generations:=5000'],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
+            assert recalibrate.wait_for_service(timeout_sec=60.0)
+            workers = _workers(process.pid)
+            assert len(workers) == 1, 'the solve runs in a worker process'
+            started = _cpu_seconds(workers[0])
+            recalibrate.call_async(Trigger.Request())
+            # Mid-solve: the worker has worked a second on it.
+            assert graph.spin_until(lambda: _cpu_seconds(workers[0]) > started + 1.0, 120.0)
+            os.killpg(process.pid, signal.SIGINT)
+            returncode = process.wait(timeout=30)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    output = log_path.read_text(encoding='utf-8')
+    assert returncode in (0, 130), output
+    for noise in ('Traceback', 'resource_tracker', 'leaked', 'SpawnProcess', 'KeyboardInterrupt'):
+        assert noise not in output, output
+    deadline = time.monotonic() + 5.0
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in workers)
+
+
+def test_ctrl_c_of_the_demo_stops_it_and_its_nodes_quietly(tmp_path):
+    process = subprocess.Popen(
+        [sys.executable, '-m', 'calib_ros', 'demo', '--poses', '10', '--repeats', '6', '--out',
+         str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True)
+    try:
+        # Interrupted mid-campaign, once the plan is under way.
+        lines = []
+        for line in process.stdout:
+            lines.append(line)
+            if line.startswith('  visit') and int(line.split()[1].split('/')[0]) > 0:
+                break
+        os.killpg(process.pid, signal.SIGINT)
+        out, _ = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    output = ''.join(lines) + out
+    assert process.returncode in (0, 130), output
+    logs = {name: (tmp_path / f'{name}.log').read_text(encoding='utf-8')
+            for name in ('calibrator', 'tracker_bridge', 'joint_state_node')}
+    for text in (output, *logs.values()):
+        for noise in ('Traceback', 'resource_tracker', 'leaked', 'SpawnProcess'):
+            assert noise not in text, text

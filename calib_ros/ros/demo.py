@@ -189,6 +189,7 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         f'{description.name} at {real_time_factor:g}x real time (about {plan_wall_s:.0f} s), '
         f'method {method}; logs in {workdir}')
     processes = {}
+    interrupted = False
     rclpy.init()
     node = rclpy.create_node('calib_ros_demo')
     try:
@@ -244,18 +245,35 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         return status
     except KeyboardInterrupt:
         say('interrupted')
+        interrupted = True
         return 130
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)   # stopping: a second Ctrl-C waits too
         node.destroy_node()
         rclpy.try_shutdown()
-        for process in processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in processes.values():
-            try:
-                process.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                process.kill()
+        _stop(processes.values(), interrupted)
+
+
+def _stop(processes, interrupted):
+    """Stop the nodes with SIGINT (a terminal's Ctrl-C may have reached them already)."""
+    if interrupted:
+        _wait_all(processes, 10.0)
+    for process in processes:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    _wait_all(processes, 20.0)
+    for process in processes:
+        if process.poll() is None:
+            process.kill()
+
+
+def _wait_all(processes, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    for process in processes:
+        try:
+            process.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            return
 
 
 def _live_errors(node, watcher, fresh_poses, say) -> int:

@@ -14,6 +14,7 @@
 
 """Running a node as an executable: init, build, spin, clean up (the demo_nodes_py shape)."""
 
+import signal
 import threading
 
 from calib_ros.core.errors import CalibRosError
@@ -56,6 +57,9 @@ def run_node(node_class, args=None) -> None:
         if node.context.ok():
             raise
     finally:
+        # Stopping now: a second Ctrl-C (a terminal's, then a supervisor's) must not cut the
+        # clean-up short with a traceback. It takes seconds at most.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         for executor in executors:
             executor.shutdown()
         for thread in threads:
