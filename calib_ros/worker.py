@@ -160,6 +160,8 @@ def serve():
             return
         except Exception as err:  # noqa: B902 - an answer that does not pickle
             connection.send((job, False, WorkerDied(f'the answer could not be sent: {err!r}')))
+
+
 def _die_with_parent():
     """Get SIGKILL when the parent dies, so no job outlives it (Linux; elsewhere a no-op)."""
     try:
