@@ -23,6 +23,7 @@ the twin). Interfaces are SI; printed reports are in millimetres. Errors of the 
 
 import argparse
 import json
+import os
 from pathlib import Path
 import sys
 
@@ -113,7 +114,7 @@ def _method_settings(args) -> dict:
                 'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
     if args.method == 'auto':
         return {'seed': args.seed, 'estimate_base': args.estimate_base,
-                'estimate_tool': args.estimate_tool}
+                'estimate_tool': args.estimate_tool, 'n_jobs': args.jobs}
     if args.method in LM_METHODS:
         # The least-squares set always holds the target's offset: --estimate-tool is implied.
         return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
@@ -557,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
                              help="adjoint-*: the paper's powers, or all monomials")
         command.add_argument('--paper-stages', action='store_true',
                              help='adjoint-*: skip the constant-error stage (as the paper)')
+        command.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                             help='auto: fit the candidates of a fold in this many processes '
+                                  '(default: one per core)')
 
     def robot_option(command):
         command.add_argument('--robot', default='roof_bolter',

@@ -67,14 +67,22 @@ def outlier_rows(model) -> np.ndarray:
     return np.asarray(getattr(chosen_method(model), 'outliers_', ()), dtype=int)
 
 
+def _ranking_entry(row) -> str:
+    """Return one candidate of an ``auto`` ranking as text: its CV RMSE, or why it has none."""
+    if row['cv_rmse'] is not None:
+        return f'{row["method"]} {row["cv_rmse"] * MM:.2f}'
+    if 'cv_rmse_partial' in row:
+        return (f'{row["method"]} {row["cv_rmse_partial"] * MM:.2f} on {row["folds"]} folds '
+                '(left the race)')
+    return f'{row["method"]} failed'
+
+
 def model_summary(model, warnings=True) -> list:
     """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
     lines = []
     if hasattr(model, 'ranking_'):
         lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
-            f'{row["method"]} {row["cv_rmse"] * MM:.2f}' if row['cv_rmse'] is not None
-            else f'{row["method"]} failed' for row in model.ranking_)
-            + f'; chosen {model.chosen_label_}')
+            _ranking_entry(row) for row in model.ranking_) + f'; chosen {model.chosen_label_}')
     model = chosen_method(model)
     if hasattr(model, 'theta_'):
         lines.extend(_least_squares_summary(model, warnings))

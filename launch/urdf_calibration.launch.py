@@ -50,6 +50,8 @@ def generate_launch_description():
                               description="The calibrator's method (one for a serial arm)."),
         DeclareLaunchArgument('source', default_value='twin',
                               description='Source of joint states and tracker points.'),
+        DeclareLaunchArgument('data_dir', default_value='',
+                              description="The calibrator's data_dir (empty: its default)."),
         DeclareLaunchArgument('localhost_only', default_value='true',
                               description="Load calib_ros's localhost discovery profile."),
         SetEnvironmentVariable(
@@ -64,5 +66,7 @@ def generate_launch_description():
              parameters=[robot, {'source': source, 'wait_for_subscribers': 1}],
              output='screen'),
         Node(package='calib_ros', executable='calibrator', name='calibrator',
-             parameters=[robot, {'method': LaunchConfiguration('method')}], output='screen'),
+             parameters=[robot, {'method': LaunchConfiguration('method'),
+                                 'data_dir': LaunchConfiguration('data_dir')}],
+             output='screen'),
     ])

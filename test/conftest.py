@@ -15,7 +15,11 @@
 """Test configuration shared by the whole suite."""
 
 import os
+from pathlib import Path
 import random
+import signal
+import subprocess
+import sys
 
 from calib_ros.ros.discovery import localhost_environment
 import pytest
@@ -42,3 +46,39 @@ def graph():
     yield graph
     graph.close()
     rclpy.shutdown()
+
+
+@pytest.fixture
+def processes(tmp_path):
+    """
+    Start installed executables with ROS parameters: ``start(name, **parameters)``.
+
+    Each logs to ``tmp_path/<name>.log``; at the end each gets SIGINT and must exit with 0.
+    A parameter whose value is a path or a number is passed as its text.
+    """
+    started = []
+    bin_dir = Path(sys.executable).parent
+
+    def start(name, **parameters):
+        path = bin_dir / name
+        assert path.exists(), f'{path}: the console script is not installed (pip install -e .)'
+        command = [str(path), '--ros-args']
+        for key, value in parameters.items():
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            command += ['-p', f'{key}:={text}']
+        log = open(tmp_path / f'{name}.log', 'w', encoding='utf-8')
+        started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), log))
+        return started[-1][0]
+
+    yield start
+    for process, _ in started:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    for process, log in started:
+        try:
+            # Under load, DDS teardown of three participants can take some seconds.
+            assert process.wait(timeout=30) == 0, f'exit status {process.returncode}'
+        finally:
+            if process.poll() is None:
+                process.kill()   # never leave a process behind to load the next tests
+            log.close()

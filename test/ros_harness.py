@@ -19,6 +19,8 @@ import time
 from calib_ros.ros.executable import companions
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 
 
 #: How long a test waits for a node of another process to be discovered.
@@ -70,9 +72,48 @@ class Graph:
         self.spin_until(future.done, timeout_s)
         return future.result()
 
+    def set_parameters(self, node_name, **values):
+        """Set parameters of another process's node, as ``ros2 param set`` does; assert each."""
+        client = AsyncParameterClient(self.helper, node_name)
+        assert client.wait_for_services(timeout_sec=DISCOVERY_S), f'{node_name}: no services'
+        future = client.set_parameters([Parameter(name, value=value)
+                                        for name, value in values.items()])
+        assert self.spin_until(future.done, 30.0), f'{node_name}: set_parameters unanswered'
+        for name, result in zip(values, future.result().results):
+            assert result.successful, (name, result.reason)
+
     def close(self):
         """Destroy every node and the executor."""
         for node in self.nodes:
             node.destroy_node()
         self.helper.destroy_node()
         self.executor.shutdown()
+
+
+class CalibratorWatch:
+    """The calibrator's diagnostics and the plan's progress, as a test's helper node sees them."""
+
+    def __init__(self, graph):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from std_msgs.msg import String
+        from calib_ros.ros import qos
+        self.diagnostics, self.progress = [], []
+        graph.helper.create_subscription(DiagnosticArray, 'diagnostics',
+                                         self.diagnostics.append, qos.DIAGNOSTICS)
+        graph.helper.create_subscription(String, 'joint_state_node/progress',
+                                         self.progress.append, qos.LATCHED)
+
+    def values(self) -> dict:
+        """Return the newest diagnostics' key-value pairs (empty before any)."""
+        if not self.diagnostics:
+            return {}
+        return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
+
+    def stored(self) -> int:
+        """Return the samples stored, as the newest diagnostics say."""
+        return int(self.values().get('samples_stored', 0))
+
+    def plan_done(self) -> bool:
+        """Return whether joint_state_node has said its plan is done."""
+        import json
+        return bool(self.progress) and json.loads(self.progress[-1].data)['done']

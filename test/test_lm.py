@@ -208,8 +208,15 @@ def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
     # The target of issue 6: within 1.25x of the twin's floor on poses it never saw.
     floor = error_metrics(error_floor(pose_split.test))['rmse_total']
     assert _rmse_total(auto, pose_split.test) < 1.25 * floor
-    scores = [row['cv_rmse'] for row in auto.ranking_]
-    assert scores == sorted(scores)
+    complete = [row['cv_rmse'] for row in auto.ranking_ if row['cv_rmse'] is not None]
+    assert complete == sorted(complete) and complete
+    # ELGA-RELM (twice the error of lm-relm here) and lm (a fifth more) leave the race early:
+    # on the folds they ran, they were beyond the margin of the leader.
+    raced_out = {row['method']: row for row in auto.ranking_ if row['cv_rmse'] is None}
+    assert set(raced_out) == {'elga-relm', 'lm'}
+    assert all(row['folds'] < 5 for row in raced_out.values())
+    assert raced_out['elga-relm']['cv_rmse_partial'] > 1.5 * complete[0]
+    assert raced_out['lm']['cv_rmse_partial'] > 1.1 * complete[0]
     assert 'auto_ranking' in auto.to_dict()
 
 

@@ -66,10 +66,10 @@ def test_late_points_still_pair_at_the_end_of_the_dwell(twin):
     runner = PlanRunner(twin, twin.plan_poses(12), 1)
     config = PairingConfig(dwell_s=1.0, min_points=11)
     _, samples = _run_plan(twin, runner, config=config, point_lag=1)
-    # While the arm dwells, the last point of the window is always still in flight (10 of 11);
-    # it has arrived when the next move begins, and the dwell is taken then. The last dwell
-    # of the stream never ends, so it is never taken.
-    assert len(samples) == runner.n_visits - 1
+    # While the arm dwells, the last point of the window is always still in flight (10 of 11):
+    # the window is taken once it has arrived, whole, while the arm still dwells. So is the
+    # last dwell of the stream, which never ends (an arm that holds its last pose).
+    assert len(samples) == runner.n_visits
     assert all(sample.n_points == 11 for sample in samples)
 
 
@@ -77,8 +77,9 @@ def test_points_half_a_second_late_still_pair(twin):
     runner = PlanRunner(twin, twin.plan_poses(12), 1)
     config = PairingConfig(dwell_s=1.0, min_points=11, max_point_lag_s=0.5)
     pairer, samples = _run_plan(twin, runner, config=config, point_lag=4)
-    # Each dwell ends waiting for its last four points; they complete it when they arrive.
-    assert len(samples) == runner.n_visits - 1
+    # Each dwell's window waits for its last four points; they complete it when they arrive,
+    # the last dwell's too.
+    assert len(samples) == runner.n_visits
     assert all(sample.n_points == 11 for sample in samples) and not pairer.counts
 
 

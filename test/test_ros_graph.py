@@ -22,10 +22,6 @@ poses against the twin's truth.
 """
 
 import json
-from pathlib import Path
-import signal
-import subprocess
-import sys
 
 from calib_ros.core.kinematics import JOINT_NAMES
 from calib_ros.core.twin import RoofBolterTwin
@@ -34,47 +30,13 @@ from calib_ros.ros.conversions import joint_state_to_array, stamp_to_ns
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-import pytest
 import rclpy
 from ros_harness import Graph
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-BIN = Path(sys.executable).parent
 POSES, REPEATS = 40, 3
-
-
-def _executable(name):
-    path = BIN / name
-    assert path.exists(), f'{path}: the console script is not installed (pip install -e .)'
-    return str(path)
-
-
-@pytest.fixture
-def processes(tmp_path):
-    started = []
-
-    def start(name, **parameters):
-        command = [_executable(name), '--ros-args']
-        for key, value in parameters.items():
-            command += ['-p', f'{key}:={value}']
-        log = open(tmp_path / f'{name}.log', 'w', encoding='utf-8')
-        started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT), log))
-        return started[-1][0]
-
-    yield start
-    for process, _ in started:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    for process, log in started:
-        try:
-            # Under load, DDS teardown of three participants can take some seconds.
-            assert process.wait(timeout=20) == 0, f'exit status {process.returncode}'
-        finally:
-            if process.poll() is None:
-                process.kill()   # never leave a process behind to load the next tests
-            log.close()
 
 
 def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):

@@ -33,19 +33,18 @@ Prediction adds the modelled parameters to the identified arm at first order.
 """
 
 from dataclasses import replace
-import warnings
 
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
+from calib_ros.core.penalized import fit_penalized
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.linear_model import ElasticNet, ElasticNetCV, Lasso, LassoCV, Ridge
+from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.metrics import r2_score
 from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import make_pipeline
@@ -218,30 +217,6 @@ class AdjointCalibration:
         position = self.nominal_arm_.position(joints)
         return position if inputs == 'position' else np.hstack([position, joints])
 
-    def _cv_estimator(self, folds):
-        if self.regression == 'lasso':
-            return LassoCV(alphas=self.n_alphas, cv=folds, tol=self.tol, max_iter=5000)
-        return ElasticNetCV(l1_ratio=list(self.l1_ratios), alphas=self.n_alphas, cv=folds,
-                            tol=self.tol, max_iter=5000)
-
-    def _ridge_fits(self, x, targets, folds) -> list:
-        """
-        Return (alpha, l1_ratio, coef, intercept) per target column, penalties by k-fold CV.
-
-        ``RidgeCV(cv=k)`` runs a grid search per target (3 ms per candidate fit here); one
-        multi-target ``Ridge`` per fold and penalty scores all targets at once, 100x faster.
-        """
-        alphas = np.logspace(-6, 3, self.n_alphas)
-        cv_error = np.zeros((alphas.size, targets.shape[1]))
-        for train, test in folds:
-            for index, alpha in enumerate(alphas):
-                fitted = Ridge(alpha=alpha).fit(x[train], targets[train])
-                cv_error[index] += np.mean((fitted.predict(x[test]) - targets[test]) ** 2, axis=0)
-        best = alphas[np.argmin(cv_error, axis=0)]
-        final = Ridge(alpha=best).fit(x, targets)
-        return [(alpha, 1.0, coef, intercept)
-                for alpha, coef, intercept in zip(best, final.coef_, final.intercept_)]
-
     def fit(self, joints, measured) -> 'AdjointCalibration':
         """Run the three stages of the module docstring; return ``self``."""
         joints = check_joints(joints, self.arm.n_joints)
@@ -292,63 +267,40 @@ class AdjointCalibration:
         # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
         # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
         scales = np.std(errors[:, modelled], axis=0)
-        targets = errors[:, modelled] / scales
-        unconverged = 0
-        if self.regression == 'ridge':
-            fits = self._ridge_fits(x, targets, folds)
-        else:
-            fits = []
-            with warnings.catch_warnings(record=True) as caught:
-                # The smallest penalties of a path may hit max_iter on few samples; the CV
-                # then scores those candidates as they are. Counted, not printed per path.
-                warnings.simplefilter('always', ConvergenceWarning)
-                for target in targets.T:
-                    cv_fit = self._cv_estimator(folds).fit(x, target)
-                    fits.append((cv_fit.alpha_, getattr(cv_fit, 'l1_ratio_', 1.0),
-                                 cv_fit.coef_, cv_fit.intercept_))
-            unconverged = sum(issubclass(w.category, ConvergenceWarning) for w in caught)
+        fit = fit_penalized(self.regression, x, errors[:, modelled] / scales, folds,
+                            self.n_alphas, self.l1_ratios, self.tol)
         regressors = [None] * errors.shape[1]
         r2 = [None] * errors.shape[1]
-        for column, scale, (alpha, l1_ratio, coef, intercept) in zip(modelled, scales, fits):
+        for index, (column, scale) in enumerate(zip(modelled, scales)):
             # The plain model with the chosen penalty is what the model file stores.
-            model = _linear_model(self.regression, alpha, l1_ratio, coef * scale,
-                                  intercept * scale)
+            model = _linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
+                                  fit.coef[index] * scale, fit.intercept[index] * scale)
             regressors[column] = model
             r2[column] = float(r2_score(errors[:, column], model.predict(x)))
+        # The CV of the regressions: each pose corrected by the fold that held it out.
+        held_out = np.zeros_like(errors)
+        held_out[:, modelled] = fit.cv_predictions * scales
         return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
                 'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
-                'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
-                'regression_cv_': self._regression_cv(joints, local, x, targets, modelled,
-                                                      scales, fits, folds)}
+                'unconverged_fits_': fit.unconverged, 'regressors_': regressors, 'r2_': r2,
+                'regression_cv_': self._regression_cv(joints, local, held_out)}
 
-    def _regression_cv(self, joints, local, x, targets, modelled, scales, fits, folds) -> dict:
+    def _regression_cv(self, joints, local, held_out) -> dict:
         """
         Return the CV position RMSE (m) of the identified arm with and without the regressions.
 
-        Each fold refits the regressions, with the penalties already chosen, on its training
-        poses and corrects its held-out poses; they are kept only if that beats no correction.
+        ``held_out`` (N, 6 (n + 1)) are the error parameters of each pose as predicted by the
+        fold that did not train on it; the regressions are kept only if they beat no
+        correction.
         """
         jacobian = self.identified_arm_.position_error_jacobian(joints)
         residual = local - self.identified_arm_.position(joints)
-        corrected, uncorrected = [], []
-        with warnings.catch_warnings():
-            warnings.simplefilter('ignore', ConvergenceWarning)   # counted in the main fit
-            for train, test in folds:
-                parameters = np.zeros((len(test), jacobian.shape[2]))
-                for column, scale, target, (alpha, l1_ratio, _, _) in zip(
-                        modelled, scales, targets.T, fits):
-                    model = _plain_model(self.regression, alpha, l1_ratio, self.tol)
-                    model.fit(x[train], target[train])
-                    parameters[:, column] = model.predict(x[test]) * scale
-                correction = np.einsum('nij,nj->ni', jacobian[test], parameters)
-                corrected.append(residual[test] - correction)
-                uncorrected.append(residual[test])
+        corrected = residual - np.einsum('nij,nj->ni', jacobian, held_out)
 
-        def rms(parts):
-            stacked = np.vstack(parts)
-            return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
+        def rms(values):
+            return float(np.sqrt(np.sum(values ** 2) / len(values)))
 
-        with_rms, without_rms = rms(corrected), rms(uncorrected)
+        with_rms, without_rms = rms(corrected), rms(residual)
         return {'with': with_rms, 'without': without_rms, 'kept': with_rms < without_rms}
 
     def _check_fitted(self):
@@ -494,18 +446,12 @@ def _array(value, shape) -> np.ndarray:
     return array
 
 
-def _plain_model(regression, alpha, l1_ratio, tol=1e-4):
-    """Return an unfitted Ridge, Lasso or ElasticNet with the given penalty."""
-    if regression == 'ridge':
-        return Ridge(alpha=alpha)
-    if regression == 'lasso':
-        return Lasso(alpha=alpha, tol=tol, max_iter=5000)
-    return ElasticNet(alpha=alpha, l1_ratio=l1_ratio, tol=tol, max_iter=5000)
-
-
 def _linear_model(regression, alpha, l1_ratio, coef, intercept):
     """Return a plain Ridge, Lasso or ElasticNet with the given penalty and fitted weights."""
-    model = _plain_model(regression, alpha, l1_ratio)
+    alpha = float(alpha)
+    model = {'ridge': lambda: Ridge(alpha=alpha), 'lasso': lambda: Lasso(alpha=alpha),
+             'elasticnet': lambda: ElasticNet(alpha=alpha, l1_ratio=float(l1_ratio))}[
+        regression]()
     model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
     model.n_features_in_ = model.coef_.size
     return model

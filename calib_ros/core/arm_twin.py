@@ -204,14 +204,17 @@ class ArmTwin:
             deflection[:, i] = load / self.config.stiffness[i]
         return deflection
 
+    def expected_from_readings(self, joints) -> np.ndarray:
+        """Return the true target (N, 3) in the tracker frame at ``joints``, without noise."""
+        joints = np.atleast_2d(joints)
+        points = self.true_arm.position(joints + self.joint_deflection(joints))
+        return self.tracker_from_base.apply(points)
+
     def measure(self, joints, rng=None) -> np.ndarray:
         """Return tracker readings (N, 3) of the target at ``joints``, in the tracker frame."""
-        joints = np.atleast_2d(joints)
-        loaded = joints + self.joint_deflection(joints)
-        points = self.true_arm.position(loaded)
+        expected = self.expected_from_readings(joints)
         rng = self._rng if rng is None else rng
-        noise = rng.normal(0.0, self.config.tracker_noise, points.shape)
-        return self.tracker_from_base.apply(points) + noise
+        return expected + rng.normal(0.0, self.config.tracker_noise, expected.shape)
 
     def experiment(self) -> tuple:
         """Return (joints (n_poses, n), tracker readings (n_poses, 3)) of one campaign."""

@@ -268,15 +268,14 @@ def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
     """
     joints = np.asarray(joints, dtype=float)
     labels = np.full(len(joints), -1)
-    representatives = []
+    representatives = np.zeros((0, joints.shape[1] if joints.ndim == 2 else 0))
     for row, reading in enumerate(joints):
-        for label, representative in enumerate(representatives):
-            if np.max(np.abs(reading - representative)) <= tolerance:
-                labels[row] = label
-                break
+        close = np.flatnonzero(np.max(np.abs(representatives - reading), axis=1) <= tolerance)
+        if close.size:
+            labels[row] = close[0]
         else:
             labels[row] = len(representatives)
-            representatives.append(reading)
+            representatives = np.vstack([representatives, reading])
     return labels
 
 

@@ -28,6 +28,9 @@ geometric parameters, then a RELM learns the residual ``E = P_r - P`` from the c
 position ``P`` (and optionally the joint readings).
 """
 
+from contextlib import contextmanager
+import multiprocessing
+
 from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
@@ -397,26 +400,25 @@ class LMCalibration:
             return
         folds = list(GroupKFold(n_splits).split(joints, groups=groups))
 
-        def cv_rmse(make):
-            errors = []
-            for train, test in folds:
-                if make is None:
-                    errors.append(residual[test])
-                    continue
-                relm = make().fit(features[train], residual[train])
-                errors.append(residual[test] - relm.predict(features[test]))
-            stacked = np.vstack(errors)
+        def rms(stacked):
             return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
 
-        best = {'inputs': None, 'cv_rmse': cv_rmse(None)}
+        best = {'inputs': None, 'cv_rmse': rms(np.vstack([residual[test] for _, test in folds]))}
         self.residual_cv_ = [dict(best)]
+        alphas = RESIDUAL_GRID['alpha']
         for inputs in RESIDUAL_GRID['inputs']:
             features = relm_features(geometric, joints, inputs)
             for n_hidden in RESIDUAL_GRID['n_hidden']:
-                for alpha in RESIDUAL_GRID['alpha']:
+                # One hidden layer per fold serves every penalty (RELMRegressor.fit_alphas).
+                errors = [[] for _ in alphas]
+                for train, test in folds:
+                    relms = RELMRegressor(n_hidden, random_state=self.seed % 2 ** 32).fit_alphas(
+                        features[train], residual[train], alphas)
+                    for error, relm in zip(errors, relms):
+                        error.append(residual[test] - relm.predict_unchecked(features[test]))
+                for alpha, error in zip(alphas, errors):
                     row = {'inputs': inputs, 'n_hidden': n_hidden, 'alpha': alpha,
-                           'cv_rmse': cv_rmse(lambda: RELMRegressor(
-                               n_hidden, alpha, random_state=self.seed % 2 ** 32))}
+                           'cv_rmse': rms(np.vstack(error))}
                     self.residual_cv_.append(row)
                     if row['cv_rmse'] < best['cv_rmse']:
                         best = row
@@ -611,12 +613,19 @@ METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
                   'adjoint-elasticnet': AdjointCalibration}
 
 
-#: The methods ``auto`` compares, in this order (ties go to the earlier, simpler one); a
-#: name with settings after a colon is that method so configured. Ridge, the fast one, is
-#: also tried with its inputs chosen by an inner CV (which the outer CV judges as a whole).
-AUTO_CANDIDATES = ('lm', 'lm-relm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge',
-                   'adjoint-ridge:inputs=cv', 'adjoint-ridge:degree=3', 'adjoint-lasso',
-                   'adjoint-elasticnet')
+#: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
+#: come first); a name with settings after a colon is that method so configured. Ridge, the
+#: fast one, is also tried with its inputs chosen by an inner CV (which the outer CV judges as
+#: a whole). The inner CVs that choose a residual stage or a penalty use fewer folds than the
+#: methods alone (3; LASSO's exact path 2; Elastic Net one l1_ratio): the outer CV judges
+#: each configuration as a whole, and on every data set here LASSO and Elastic Net came
+#: within 0.05 mm of Ridge at 5 to 20 times its cost.
+AUTO_CANDIDATES = ('lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
+                   'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-ridge:inputs=cv',
+                   'adjoint-lasso:cv_folds=2', 'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
+#: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` may be
+#: after two folds and stay in the race.
+RACE_MARGIN = 1.05
 
 
 def _candidate(label) -> tuple:
@@ -625,8 +634,37 @@ def _candidate(label) -> tuple:
     settings = {}
     for option in filter(None, options.split(',')):
         key, _, value = option.partition('=')
-        settings[key] = int(value) if value.isdigit() else value
+        if key == 'l1_ratios':
+            settings[key] = tuple(float(ratio) for ratio in value.split('/'))
+        else:
+            settings[key] = int(value) if value.isdigit() else value
     return name, settings
+
+
+def _fold_error(job) -> tuple:
+    """Fit an ``auto`` candidate on one fold; return (squared error on its test part, None)."""
+    auto, label, joints, measured, train, test = job
+    try:
+        model = auto._make(label).fit(joints[train], measured[train])
+    except CalibrationError as err:
+        return None, str(err)
+    return float(np.sum((model.predict(joints[test]) - measured[test]) ** 2)), None
+
+
+@contextmanager
+def _fold_pool(n_jobs, n_candidates):
+    """
+    Yield ``run(function, jobs)``: in this process, or in ``n_jobs`` forked ones.
+
+    Forked, not spawned: the children need this process's imports and data, and starting
+    fresh interpreters would cost seconds. Only for a process without other threads that a
+    fork could leave in a bad state (the CLI, the calibrator's worker), so never by default.
+    """
+    if n_jobs == 1 or n_candidates == 1:
+        yield lambda function, jobs: [function(job) for job in jobs]
+        return
+    with multiprocessing.get_context('fork').Pool(n_jobs) as pool:
+        yield lambda function, jobs: pool.map(function, jobs, chunksize=1)
 
 
 class AutoCalibration:
@@ -637,11 +675,20 @@ class AutoCalibration:
     GroupKFold`, so a method is scored on poses it never saw. The best is fitted on all the
     training samples and is what this object predicts with and saves (its own method name);
     ``ranking_`` lists every candidate's CV RMSE (m).
+
+    The candidates race through the folds together: after the second fold and each one after
+    it, a candidate whose RMSE over the folds so far is more than :data:`RACE_MARGIN` times
+    the leader's over the same folds is stopped (its row gives ``cv_rmse_partial`` over its
+    ``folds``). A method 5 % worse on two or more folds of the same poses does not win on
+    the rest, and one that fails a fold is out (its ``error``). With ``n_jobs`` > 1 the
+    candidates of a fold are fitted in that many forked processes (the same ranking; for a
+    process with no other threads, such as the command line).
     """
 
     def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5, pose_tolerance=0.02,
-                 estimate_base=False, estimate_tool=False, seed=None):
+                 estimate_base=False, estimate_tool=False, n_jobs=1, seed=None):
         self.robot = robot
+        self.n_jobs = int(n_jobs)
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
         self.estimate = {'estimate_base': bool(estimate_base),
                          'estimate_tool': bool(estimate_tool)}
@@ -653,6 +700,8 @@ class AutoCalibration:
                    if _candidate(label)[0] not in METHODS or label == 'auto']
         if unknown or not self.candidates:
             raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
+        if self.n_jobs < 1:
+            raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
 
     def _make(self, label):
         name, settings = _candidate(label)
@@ -696,24 +745,44 @@ class AutoCalibration:
         if n_splits < 2:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
         folds = list(GroupKFold(n_splits).split(joints, groups=groups))
+        labels = self._applicable()
+        fold_sse = {label: [] for label in labels}
+        failures = {}
+        racing = list(labels)
+        with _fold_pool(self.n_jobs, len(labels)) as pool:
+            for index, (train, test) in enumerate(folds):
+                jobs = [(self, label, joints, measured, train, test) for label in racing]
+                for label, (sse, error) in zip(racing, pool(_fold_error, jobs)):
+                    if error is not None:
+                        failures[label] = error
+                    else:
+                        fold_sse[label].append(sse)
+                racing = [label for label in racing if label not in failures]
+                if 1 <= index < len(folds) - 1 and racing:
+                    # Racing: the leader's squared error on the folds so far against each one's.
+                    leader = min(sum(fold_sse[label]) for label in racing)
+                    racing = [label for label in racing
+                              if sum(fold_sse[label]) <= RACE_MARGIN ** 2 * leader]
+        tested = np.cumsum([len(test) for _, test in folds])
         self.ranking_ = []
-        for name in self._applicable():
-            errors = []
-            try:
-                for train, test in folds:
-                    model = self._make(name)
-                    model.fit(joints[train], measured[train])
-                    errors.append(model.predict(joints[test]) - measured[test])
-            except CalibrationError as err:
-                self.ranking_.append({'method': name, 'cv_rmse': None, 'error': str(err)})
-                continue
-            stacked = np.vstack(errors)
-            self.ranking_.append({'method': name, 'cv_rmse': float(
-                np.sqrt(np.sum(stacked ** 2) / len(stacked)))})
+        for label in labels:
+            done = len(fold_sse[label])
+            if label in failures:
+                row = {'method': label, 'cv_rmse': None, 'error': failures[label]}
+            elif done == len(folds):
+                row = {'method': label, 'cv_rmse': float(np.sqrt(sum(fold_sse[label])
+                                                                 / tested[-1]))}
+            else:
+                row = {'method': label, 'cv_rmse': None, 'folds': done,
+                       'cv_rmse_partial': float(np.sqrt(sum(fold_sse[label])
+                                                        / tested[done - 1]))}
+            self.ranking_.append(row)
         scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
         if not scored:
             raise CalibrationError(f'auto: no candidate could be fitted: {self.ranking_}')
-        self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0))
+        self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0,
+                                            -row.get('folds', 0),
+                                            row.get('cv_rmse_partial', 0.0)))
         best = self.ranking_[0]['method']
         self.chosen_label_ = best
         self.chosen_ = self._make(best).fit(joints, measured)

@@ -100,6 +100,10 @@ class SamplePairer:
         self._captured = False
         # A finished dwell whose tracker points may still be on their way: (start, end, joints).
         self._pending = None
+        # The window of the current dwell that is due to be taken once the point stream has
+        # passed its end: points lag the joint states, and a window taken before they are in
+        # would leave its newest points out.
+        self._due = None
         # Points received so far, and that count when the current dwell last failed to form:
         # a window that had too few or unstable points cannot form before a new one comes.
         self._points_received = 0
@@ -134,15 +138,12 @@ class SamplePairer:
         while len(self._joints) > 1 and self._joints[1][0] <= horizon:
             self._joints.popleft()
         self._prune_points(horizon)
-        if sample is None and not self._captured and \
-                stamp_ns - self._dwell_start_ns >= config.dwell_s * NS and \
-                self._failed_with != self._points_received:
-            try:
-                sample = self._form('auto')
-            except CaptureError:
-                self._failed_with = self._points_received
-                return None
-            self._captured = True
+        if not self._captured and stamp_ns - self._dwell_start_ns >= config.dwell_s * NS:
+            if self._due is None and self._failed_with != self._points_received:
+                self._due = self._window()
+            if self._due is not None:
+                overdue = stamp_ns - self._due[1] > config.max_point_lag_s * NS
+                sample = sample or self._form_due(final=overdue)
         return sample
 
     def add_point(self, stamp_ns: int, point) -> 'Sample | None':
@@ -157,6 +158,8 @@ class SamplePairer:
         if self._pending is not None and stamp_ns >= self._pending[1]:
             # The point stream has passed the end of the finished dwell: all its points are in.
             return self._settle_pending(final=True)
+        if self._due is not None and stamp_ns >= self._due[1]:
+            return self._form_due(final=True)
         return None
 
     # -- capture ---------------------------------------------------------------------------------
@@ -239,7 +242,26 @@ class SamplePairer:
         self._joints.clear()
         self._anchor = None
         self._captured = False
+        self._due = None
         self._failed_with = None
+        return sample
+
+    def _form_due(self, final) -> 'Sample | None':
+        """
+        Take the due window once its points are in (or, ``final``, with what came in time).
+
+        A window that does not form leaves the dwell open: a later window of it may, once new
+        points have come.
+        """
+        if not final and (not self._points or self._points[-1][0] < self._due[1]):
+            return None   # its newest points are still on their way
+        window, self._due = self._due, None
+        try:
+            sample = self._form('auto', window)
+        except CaptureError:
+            self._failed_with = self._points_received
+            return None
+        self._captured = True
         return sample
 
     def _settle_pending(self, final) -> 'Sample | None':

@@ -31,7 +31,7 @@ import numbers
 from calib_ros.core.errors import ModelFileError
 import numpy as np
 import scipy.linalg
-from sklearn.base import BaseEstimator, MultiOutputMixin, RegressorMixin
+from sklearn.base import BaseEstimator, clone, MultiOutputMixin, RegressorMixin
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -112,8 +112,8 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         return hidden_activation(self.activation, Z @ self.input_weights_ + self.biases_,
                                  self.gaussian_mean)
 
-    def fit(self, X, y):
-        """Draw the hidden layer and solve for the output weights; return ``self``."""
+    def _draw_hidden_layer(self, X, y):
+        """Validate, draw the hidden layer from ``random_state``; return (X, y, H)."""
         self._check_params()
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True,
                              dtype=np.float64)
@@ -124,7 +124,40 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         n_features = X.shape[1]
         self.input_weights_ = rng.uniform(-1.0, 1.0, size=(n_features, self.n_hidden))
         self.biases_ = rng.uniform(0.0, 1.0, size=self.n_hidden)
-        H = self._hidden(X)
+        return X, y, self._hidden(X)
+
+    def fit_alphas(self, X, y, alphas) -> list:
+        """
+        Return one fitted copy of this RELM per ``alpha`` in ``alphas``, for a penalty search.
+
+        The hidden layer depends on ``random_state`` and the data only, not on ``alpha``: it
+        is drawn once, and every ``beta`` comes from one eigendecomposition of the Gram matrix
+        of Eq. 10 (``H^T H``) or Eq. 11 (``H H^T``), whichever is smaller, as the same
+        equations give it. Each copy equals ``fit`` with that ``alpha`` to rounding (for
+        ``alpha > 0``; use ``fit`` for the plain ELM of ``alpha = 0``).
+        """
+        X, y, H = self._draw_hidden_layer(X, y)
+        # The eigenvectors of the smaller Gram matrix, as Eq. 10 or 11 would solve with it.
+        wide = H.shape[1] > H.shape[0]
+        gram = H @ H.T if wide else H.T @ H
+        values, vectors = np.linalg.eigh(gram)
+        kept = values > np.finfo(float).eps * max(H.shape) * values[-1]
+        values, vectors = values[kept], vectors[:, kept]
+        projected = vectors.T @ (y if wide else H.T @ y)
+        fitted = []
+        for alpha in alphas:
+            copy = clone(self).set_params(alpha=float(alpha))
+            for name in ('n_features_in_', 'input_mean_', 'input_scale_', 'input_weights_',
+                         'biases_'):
+                setattr(copy, name, getattr(self, name))
+            solved = vectors @ (projected / (values + alpha).reshape(-1, *[1] * (y.ndim - 1)))
+            copy.beta_ = H.T @ solved if wide else solved
+            fitted.append(copy)
+        return fitted
+
+    def fit(self, X, y):
+        """Draw the hidden layer and solve for the output weights; return ``self``."""
+        X, y, H = self._draw_hidden_layer(X, y)
         n_samples = H.shape[0]
         if self.alpha == 0:
             self.beta_ = scipy.linalg.lstsq(H, y)[0]

@@ -134,10 +134,11 @@ class CalibratorNode(Node):
         declare('publish_rate_hz', 50.0, "Rate (this node's clock) of corrected_pose, "
                 'corrected_pose_cov and nominal_pose, each for the newest joint state; 0: one '
                 'of each for every joint state.', low=0.0, high=100000.0)
-        data_dir = Path(declare('data_dir', default_data_dir(self._kinematics.name),
-                                'Directory of the sample store and the model (default: '
-                                '$ROS_HOME/calib_ros, and its subdirectory <robot name> for '
-                                'another robot than roof_bolter).', read_only=True)
+        default_dir = default_data_dir(self._kinematics.name)
+        data_dir = Path(declare('data_dir', default_dir, 'Directory of the sample store and '
+                                'the model (empty or default: $ROS_HOME/calib_ros, and its '
+                                'subdirectory <robot name> for another robot than '
+                                'roof_bolter).', read_only=True) or default_dir
                         ).expanduser().resolve()
         model_path = declare('model_path', '', 'Model file to load at start and to write '
                              '(empty: data_dir/model.json).', read_only=True)
@@ -152,6 +153,8 @@ class CalibratorNode(Node):
                 "tracker's frame; fit the base-from-tracker transform too.")
         declare('estimate_tool', False, "adjoint-*, auto: fit the target's offset on the "
                 'flange too (lm* always do).')
+        declare('auto_jobs', 1, 'auto: processes that fit the candidates of a fold (more than 1 '
+                'takes cores from the sensor path while it runs).', low=1, high=64)
         declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
         declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
         declare('relm_hidden_nodes', 140, 'RELM hidden nodes.', low=1, high=100000)
@@ -252,7 +255,7 @@ class CalibratorNode(Node):
             return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value,
                     **estimate}
         if method == 'auto':
-            return estimate
+            return {**estimate, 'n_jobs': get('auto_jobs').value}
         if method in LM_METHODS:
             return {'estimate_base': estimate['estimate_base']}
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,

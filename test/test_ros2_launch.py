@@ -1,0 +1,121 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The package as a ROS user runs it: colcon build, then the real ``ros2 launch`` and ``ros2 param``.
+
+ros2cli, launch and launch_ros are not on PyPI; ``scripts/ros2cli-kit`` builds them from their
+Jazzy sources (the kit in ``../shared/tools/ros2cli``) into a venv of their own, once, with
+calib_ros's requirements and xacro. The package is built there with colcon, and
+``urdf_calibration.launch.py`` starts the three nodes on the IRB120's URDF, passed through
+xacro as ``robot_description``: they come up with the URDF's joints.
+"""
+
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+
+from calib_ros.core.robot import load_robot
+from calib_ros.ros import qos
+import pytest
+from ros_harness import CalibratorWatch
+from sensor_msgs.msg import JointState
+
+ROOT = Path(__file__).resolve().parents[1]
+URDF = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro' / 'irb120_model.urdf'
+
+
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """Return (kit venv, colcon workspace) with calib_ros built and installed."""
+    if not URDF.exists():
+        pytest.fail(f'{URDF} is missing: the suite needs ../shared beside the checkout')
+    kit = subprocess.run(['bash', str(ROOT / 'scripts' / 'ros2cli-kit')], capture_output=True,
+                         text=True, timeout=1800, check=False)
+    assert kit.returncode == 0, kit.stderr[-3000:]
+    venv = Path(kit.stdout.strip().splitlines()[-1])
+    workspace = tmp_path_factory.mktemp('ws')
+    listed = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard'],
+                            cwd=ROOT, capture_output=True, text=True, check=True)
+    for name in listed.stdout.split():
+        if (ROOT / name).is_file():
+            (workspace / 'src' / 'calib_ros' / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / name, workspace / 'src' / 'calib_ros' / name)
+    build = _in_kit(venv, workspace, 'colcon build --packages-select calib_ros', timeout=600)
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    return venv, workspace
+
+
+def _kit_shell(venv, workspace, command) -> list:
+    """Return a bash command line that runs ``command`` in the kit with the workspace."""
+    setup = workspace / 'install' / 'setup.bash'
+    source = f'source {venv}/bin/activate' + (f' && source {setup}' if setup.exists() else '')
+    return ['bash', '-c', f'{source} && cd {workspace} && {command}']
+
+
+def _in_kit(venv, workspace, command, timeout=120):
+    # The kit's own Python, not this suite's venv.
+    environment = {key: value for key, value in os.environ.items()
+                   if key not in ('VIRTUAL_ENV', 'PYTHONPATH')}
+    environment['PATH'] = os.pathsep.join(
+        part for part in environment['PATH'].split(os.pathsep)
+        if not part.startswith(str(Path(sys.executable).parent)))
+    return subprocess.run(_kit_shell(venv, workspace, command), capture_output=True, text=True,
+                          timeout=timeout, check=False, env=environment)
+
+
+def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, graph):
+    venv, ws = workspace
+    robot = load_robot(URDF, 'base_link', 'link_6')
+    joints = []
+    graph.helper.create_subscription(JointState, 'joint_states', joints.append,
+                                     qos.SENSOR_INPUT)
+    watch = CalibratorWatch(graph)
+    environment = {key: value for key, value in os.environ.items()
+                   if key not in ('VIRTUAL_ENV', 'PYTHONPATH')}
+    log = open(ws / 'launch.log', 'w', encoding='utf-8')
+    launch = subprocess.Popen(
+        _kit_shell(venv, ws, f'exec ros2 launch calib_ros urdf_calibration.launch.py '
+                             f'urdf:={URDF} base_link:=base_link tip_link:=link_6 '
+                             f'data_dir:={ws / "data"}'),
+        stdout=log, stderr=subprocess.STDOUT, env=environment, start_new_session=True)
+    try:
+        assert graph.spin_until(lambda: joints, 120.0), \
+            (ws / 'launch.log').read_text(encoding='utf-8')[-3000:]
+        # joint_state_node publishes the URDF's joints, and the calibrator takes them.
+        assert tuple(joints[-1].name) == robot.joint_names
+        assert graph.spin_until(lambda: 'received/joint_states' in watch.values(), 60.0)
+        assert watch.diagnostics[-1].status[0].hardware_id == robot.name
+        assert not [key for key in watch.values() if key.startswith('rejected/')]
+        # The real ros2 param: the parameters the launch file set from its arguments.
+        answer = _in_kit(venv, ws, 'ros2 param get --no-daemon --spin-time 5 /calibrator '
+                                   'tip_link')
+        assert 'String value is: link_6' in answer.stdout, answer.stdout + answer.stderr
+        answer = _in_kit(venv, ws, 'ros2 param get --no-daemon --spin-time 5 /calibrator '
+                                   'method')
+        assert 'String value is: adjoint-ridge' in answer.stdout, answer.stdout + answer.stderr
+    finally:
+        os.killpg(launch.pid, signal.SIGINT)
+        try:
+            launch.wait(timeout=60)
+        finally:
+            if launch.poll() is None:
+                os.killpg(launch.pid, signal.SIGKILL)
+            log.close()
+    output = (ws / 'launch.log').read_text(encoding='utf-8')
+    assert 'Traceback' not in output, output[-3000:]
+    assert launch.returncode == 0, output[-3000:]
