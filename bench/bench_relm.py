@@ -54,6 +54,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=200)
     parser.add_argument('--twins', type=int, default=3, help='twin seeds for the accuracy')
+    parser.add_argument('--mlp-seeds', type=int, default=3,
+                        help='MLPRegressor fits timed, and seeds per twin for its accuracy')
     args = parser.parse_args()
     x_train, e_train, _, _ = residual_problem()
     relm = RELMRegressor(n_hidden=140, alpha=1.0, random_state=0)
@@ -63,7 +65,7 @@ def main():
         relm_single = median_seconds(lambda: relm.fit(x_train, e_train), args.repeats)
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', ConvergenceWarning)
-        bp_seconds = median_seconds(lambda: _bp(0).fit(x_train, e_train * 1e3), 3)
+        bp_seconds = median_seconds(lambda: _bp(0).fit(x_train, e_train * 1e3), args.mlp_seeds)
         # Both learners draw random weights: compare means over seeds and over twins.
         relm_rmse, tuned_rmse, bp_rmse, baseline = [], [], [], []
         for twin_seed in range(args.twins):
@@ -74,7 +76,7 @@ def main():
             tuned_rmse += [rmse_total(e_test - _sixfold_lambda(s).fit(
                 x_train, e_train).predict(x_test)) * 1e3 for s in range(5)]
             bp_rmse += [rmse_total(e_test * 1e3 - _bp(s).fit(x_train, e_train * 1e3).predict(
-                x_test)) for s in range(3)]
+                x_test)) for s in range(args.mlp_seeds)]
     best = min(relm_default, relm_single)
     print(f'  RELM fit (default BLAS threads)  {relm_default * 1e3:8.3f} ms')
     print(f'  RELM fit (1 BLAS thread)         {relm_single * 1e3:8.3f} ms  target <= 2 ms: '
@@ -84,7 +86,8 @@ def main():
     print(f'  MLPRegressor / RELM: {ratio:,.0f}x  target >= 100x: '
           f'{"met" if ratio >= 100 else "MISSED"}')
     relm_mean, tuned_mean, bp_mean = np.mean(relm_rmse), np.mean(tuned_rmse), np.mean(bp_rmse)
-    print(f'  test RMSE, mean over {args.twins} twins (RELM 5 seeds, MLP 3 seeds each):')
+    print(f'  test RMSE, mean over {args.twins} twins (RELM 5 seeds, MLP {args.mlp_seeds} seeds '
+          'each):')
     print(f'    ELGA alone {np.mean(baseline):.2f} mm; MLPRegressor {bp_mean:.2f} mm')
     for label, value in (('RELM, λ = 1 (default)', relm_mean),
                          ('RELM, λ by sixfold CV (the paper)', tuned_mean)):

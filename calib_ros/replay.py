@@ -34,9 +34,12 @@ from calib_ros.bag_io import BagError, BagReader, deserialize
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.pairing import PairingConfig
 from calib_ros.core.session import CalibrationSession
-from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, point_to_array
+from calib_ros.ros.cdr import CdrError, JointStateReader, read_point_stamped
+from calib_ros.ros.conversions import joint_states_to_arrays, points_to_arrays
 
 JOINT_TOPIC, POINT_TOPIC = '/joint_states', '/tracker/points'
+#: Recorded messages checked and fed at once: a fraction of a second of a session.
+BATCH = 200
 
 
 def qualified(topic: str) -> str:
@@ -44,29 +47,51 @@ def qualified(topic: str) -> str:
     return topic if topic.startswith('/') else '/' + topic
 
 
-def feed_message(session: CalibrationSession, raw, kind, frame_id='base_link') -> None:
-    """
-    Decode, check and feed one recorded message of ``kind`` ('joints' or 'points').
+def _decode(raw, kind, joint_reader):
+    """Return the message of a recorded one: read from its CDR bytes, else by rosbags."""
+    try:
+        if kind == 'joints':
+            return joint_reader.read(raw.data)
+        return read_point_stamped(raw.data)
+    except CdrError:
+        return deserialize(raw)
 
-    An unusable message is counted rejected under its topic; one whose bytes do not decode
-    is counted (``undecodable``) and skipped, so one corrupt message does not cost the rest
-    of a session.
+
+def feed_messages(session: CalibrationSession, raws, kinds, frame_id='base_link',
+                  joint_reader=None) -> None:
+    """
+    Decode, check and feed recorded messages of ``kinds`` ('joints' or 'points') at once.
+
+    The checks run on the whole batch, as the calibrator's do. An unusable message is
+    counted rejected under its topic; one whose bytes do not decode is counted
+    (``undecodable``) and skipped, so one corrupt message does not cost the rest of a session.
     """
     robot = session.kinematics
     # A recorded session lies in the past of the wall clock: later stamps are corrupt.
     now_ns = time.time_ns()
-    topic = raw.topic.name
-    try:
-        message = deserialize(raw)
-        if kind == 'joints':
-            session.joint_state(*joint_state_to_array(
-                message, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns))
-        else:
-            session.point(*point_to_array(message, frame_id, now_ns))
-    except MessageRejected as err:
-        session.reject(topic, err.reason)
-    except BagError:
-        session.reject(topic, 'undecodable')
+    joint_reader = joint_reader or JointStateReader()
+    decoded = {'joints': [], 'points': []}
+    for raw, kind in zip(raws, kinds):
+        try:
+            decoded[kind].append((raw, _decode(raw, kind, joint_reader)))
+        except BagError:
+            session.reject(raw.topic.name, 'undecodable')
+    joints, points = decoded['joints'], decoded['points']
+    _, joint_stamps, readings, rejected = joint_states_to_arrays(
+        [message for _, message in joints], robot.joint_names, robot.joint_limits,
+        robot.joint_types, now_ns)
+    for index, err in rejected:
+        session.reject(joints[index][0].topic.name, err.reason)
+    _, point_stamps, positions, rejected = points_to_arrays(
+        [message for _, message in points], frame_id, now_ns)
+    for index, err in rejected:
+        session.reject(points[index][0].topic.name, err.reason)
+    session.feed(joint_stamps, readings, point_stamps, positions)
+
+
+def feed_message(session: CalibrationSession, raw, kind, frame_id='base_link') -> None:
+    """Decode, check and feed one recorded message of ``kind``: :func:`feed_messages`."""
+    feed_messages(session, [raw], [kind], frame_id)
 
 
 def feed_bag(session: CalibrationSession, bag, frame_id='base_link', joint_topic=JOINT_TOPIC,
@@ -74,7 +99,8 @@ def feed_bag(session: CalibrationSession, bag, frame_id='base_link', joint_topic
     """
     Feed every joint state and tracker point of ``bag`` to ``session``; return the count.
 
-    Raises BagError, naming the bag's topics, if it holds neither topic.
+    Messages go in batches of :data:`BATCH` in the bag's order. Raises BagError, naming the
+    bag's topics, if it holds neither topic.
     """
     reader = BagReader(bag)
     wanted = {qualified(joint_topic): 'joints', qualified(point_topic): 'points'}
@@ -85,11 +111,17 @@ def feed_bag(session: CalibrationSession, bag, frame_id='base_link', joint_topic
         raise BagError(f'{reader.path}: no topic {" or ".join(missing)} in the bag; it has '
                        f'{sorted(reader.topics)} (name them with --joint-topic and '
                        '--point-topic)')
-    count = 0
+    count, batch, joint_reader = 0, [], JointStateReader()
     for raw in reader.messages(set(kinds)):
-        count += 1
-        feed_message(session, raw, kinds[raw.topic.name], frame_id)
-    return count
+        batch.append(raw)
+        if len(batch) == BATCH:
+            feed_messages(session, batch, [kinds[r.topic.name] for r in batch], frame_id,
+                          joint_reader)
+            count += len(batch)
+            batch = []
+    feed_messages(session, batch, [kinds[r.topic.name] for r in batch], frame_id,
+                  joint_reader)
+    return count + len(batch)
 
 
 def replay_headless(bag, method='elga-relm', settings=None, data_dir=None, pairing=None,

@@ -141,7 +141,7 @@ def test_bag_replay_feeds_the_live_calibrator(tmp_path, reports):
         assert client.wait_for_service(timeout_sec=20.0)
         player = subprocess.run(
             [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={BAGS / "short"}', '-p',
-             'rate:=10.0', '-p', 'wait_for_subscribers:=1', '-p', 'delay:=0.5'],
+             'rate:=20.0', '-p', 'wait_for_subscribers:=1', '-p', 'delay:=0.5'],
             capture_output=True, text=True, timeout=120)
         assert player.returncode == 0, player.stdout + player.stderr
         assert 'done: 11281 messages published' in player.stdout + player.stderr

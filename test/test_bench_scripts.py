@@ -26,7 +26,7 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
 @pytest.mark.parametrize('script, arguments, expected', [
     ('bench_elga.py', ['--repeats', '1', '--no-auto'],
      ['ELGA 30 x 50 (ours)', 'DEAP / ours', 'target >= 5x', 'fit lm-relm']),
-    ('bench_relm.py', ['--repeats', '2', '--twins', '1'],
+    ('bench_relm.py', ['--repeats', '2', '--twins', '1', '--mlp-seeds', '1'],
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
     ('bench_correction.py', ['--calls', '20'],
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),

@@ -87,10 +87,14 @@ def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, gr
     watch = CalibratorWatch(graph)
     environment = {key: value for key, value in os.environ.items()
                    if key not in ('VIRTUAL_ENV', 'PYTHONPATH')}
+    # The data set's URDF starts with a blank line, which xacro refuses before the XML
+    # declaration (calib_ros's own reader takes it): the launch gets it without.
+    urdf = ws / 'irb120.urdf'
+    urdf.write_text(URDF.read_text(encoding='utf-8').lstrip(), encoding='utf-8')
     log = open(ws / 'launch.log', 'w', encoding='utf-8')
     launch = subprocess.Popen(
         _kit_shell(venv, ws, f'exec ros2 launch calib_ros urdf_calibration.launch.py '
-                             f'urdf:={URDF} base_link:=base_link tip_link:=link_6 '
+                             f'urdf:={urdf} base_link:=base_link tip_link:=link_6 '
                              f'data_dir:={ws / "data"}'),
         stdout=log, stderr=subprocess.STDOUT, env=environment, start_new_session=True)
     try:

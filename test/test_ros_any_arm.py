@@ -19,9 +19,10 @@ Any arm through the live graph: the three executables over Fast DDS, robots desc
   calibrator, calibrated with Method B and then with ``auto``;
 * the real IRB120 measurements of ``../shared/data/abb-irb120-faro``, written to a bag with
   rosbags' own Writer and replayed by ``bag_replay`` into a calibrator that fits the tracker
-  frame and the SMR offset;
-* a roof bolter whose mast rolls to +-1.55 rad, described by an edited
-  ``config/roof_bolter.yaml``, whose every dwell is stored.
+  frame and the SMR offset.
+
+(A roof bolter described wider than the built-in one runs through the graph in
+test_ros_graph.py.)
 
 Each waits on conditions (plan done, samples stored, the service's answer) and asserts on what
 was sent and what was stored.
@@ -130,26 +131,6 @@ def test_an_iiwa_twin_calibrates_live_with_method_b_then_auto(tmp_path, graph, p
         answer.message
     nominal, corrected = _live_errors(graph, twin, robot)
     assert corrected <= 0.25 * nominal, (nominal, corrected)
-
-
-def test_a_roof_bolter_described_wider_keeps_every_dwell(tmp_path, graph, processes):
-    robot_file = tmp_path / 'bolter.yaml'
-    robot_file.write_text((ROOT / 'config' / 'roof_bolter.yaml').read_text(
-        encoding='utf-8').replace('limits: [-0.40, 0.40]}', 'limits: [-1.55, 1.55]}'),
-        encoding='utf-8')
-    twin_file = tmp_path / 'twin.yaml'
-    workspace = [[-0.45, 0.45], [-0.45, 0.10], [0.05, 0.90], [-0.25, 0.55], [-0.50, 0.50],
-                 [-1.50, 1.50]]
-    twin_file.write_text(json.dumps({'workspace': workspace}), encoding='utf-8')
-    # The plan really rolls the mast where the built-in limits (+-0.4 rad) would refuse it.
-    robot = load_robot(robot_file)
-    twin = make_twin(robot, 0, str(twin_file))
-    poses = twin.plan_poses(30, np.random.default_rng(0))
-    assert np.sum(np.abs(poses[:, 5]) > 0.45) >= 10
-    watch = CalibratorWatch(graph)
-    _twin_graph(processes, tmp_path, robot_file, poses=30, repeats=2, method='elga-relm',
-                twin_config=twin_file)
-    _every_dwell_stored(graph, watch, 60)
 
 
 def _irb120_dataset():

@@ -15,16 +15,20 @@
 """
 The whole graph over Fast DDS: the real executables as separate processes on the twin.
 
-joint_state_node drives the twin through 40 poses x 3 passes at 30x real time and then holds
-the last pose, tracker_bridge measures it, the calibrator pairs and stores; a client in this
-process calls both services and checks the samples, the held-out metrics, and the corrected
-poses against the twin's truth.
+The machine is described by an edited ``config/roof_bolter.yaml``: its mast rolls to
++-1.55 rad, where the built-in limits (+-0.4 rad) would refuse most of the plan. All three
+nodes take the description; joint_state_node drives the twin (its workspace as wide) through
+40 poses x 3 passes at 30x real time and then holds the last pose, tracker_bridge measures
+it, the calibrator pairs and stores; a client in this process calls both services and checks
+that every dwell was stored, the held-out metrics, and the corrected poses against the
+twin's truth.
 """
 
 import json
+from pathlib import Path
 
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.core.protocol import make_twin
+from calib_ros.core.robot import load_robot
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import joint_state_to_array, stamp_to_ns
 from diagnostic_msgs.msg import DiagnosticArray
@@ -39,7 +43,29 @@ from std_srvs.srv import Trigger
 POSES, REPEATS = 40, 3
 
 
-def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
+ROOT = Path(__file__).resolve().parents[1]
+WIDE_WORKSPACE = [[-0.45, 0.45], [-0.45, 0.10], [0.05, 0.90], [-0.25, 0.55], [-0.50, 0.50],
+                  [-1.50, 1.50]]
+
+
+def _wide_roof_bolter(tmp_path):
+    """Return (robot file, twin file) of a roof bolter whose mast rolls to +-1.55 rad."""
+    robot = tmp_path / 'bolter.yaml'
+    robot.write_text((ROOT / 'config' / 'roof_bolter.yaml').read_text(
+        encoding='utf-8').replace('limits: [-0.40, 0.40]}', 'limits: [-1.55, 1.55]}'),
+        encoding='utf-8')
+    twin = tmp_path / 'twin.yaml'
+    twin.write_text(json.dumps({'workspace': WIDE_WORKSPACE}), encoding='utf-8')
+    return robot, twin
+
+
+def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, processes):
+    robot_file, twin_file = _wide_roof_bolter(tmp_path)
+    robot = load_robot(robot_file)
+    twin = make_twin(robot, 0, str(twin_file))
+    # The plan really rolls the mast where the built-in limits would refuse it.
+    plan = twin.plan_poses(POSES, np.random.default_rng(0))
+    assert np.sum(np.abs(plan[:, 5]) > 0.45) >= 10
     rclpy.init()
     graph = Graph()
     try:
@@ -59,13 +85,15 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
 
         # The twin at 30x real time stamps ahead of the clock: no future check.
         calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
-                               publish_rate_hz=0.0)
-        processes('tracker_bridge', wait_for_subscribers=1)
+                               publish_rate_hz=0.0, robot=robot_file)
+        processes('tracker_bridge', wait_for_subscribers=1, robot=robot_file,
+                  twin_config=twin_file)
         # Before any joint state: capture answers why it cannot.
         answer = graph.call(capture, Trigger.Request())
         assert not answer.success and 'no joint states received yet' in answer.message
         processes('joint_state_node', n_poses=POSES, repeats=REPEATS, real_time_factor=30.0,
-                  rate_hz=10.0, wait_for_subscribers=3, start_delay_s=0.5, after_plan='hold')
+                  rate_hz=10.0, wait_for_subscribers=3, start_delay_s=0.5, after_plan='hold',
+                  robot=robot_file, twin_config=twin_file)
 
         def stored():
             if not diagnostics:
@@ -75,10 +103,13 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
 
         n_visits = POSES * REPEATS
         assert graph.spin_until(lambda: progress and json.loads(progress[-1].data)['done'],
-                                60.0), 'the plan did not finish'
-        assert graph.spin_until(lambda: stored() >= n_visits, 10.0), (
+                                180.0), 'the plan did not finish'
+        assert graph.spin_until(lambda: stored() >= n_visits, 60.0), (
             [(kv.key, kv.value) for kv in diagnostics[-1].status[0].values],
             (tmp_path / 'calibrator.log').read_text(encoding='utf-8')[:3000])
+        # Every dwell of the plan, none of its readings refused.
+        values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+        assert not [key for key in values if key.startswith('rejected/')], values
         answer = graph.call(recalibrate, Trigger.Request(), timeout_s=60.0)
         assert answer.success, answer.message
         report = json.loads(answer.message)
@@ -95,11 +126,10 @@ def test_graph_of_executables_calibrates_the_twin(tmp_path, processes):
         graph.spin_until(lambda: False, 0.5)
         corrected = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['corrected']}
         nominal = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['nominal']}
-        twin = RoofBolterTwin()
         stamps = [stamp_to_ns(m.header.stamp) for m in window]
         missing = [stamp for stamp in stamps if stamp not in corrected]
         assert not missing, f'{len(missing)} of {len(stamps)} joint states had no corrected pose'
-        readings = np.array([joint_state_to_array(m, JOINT_NAMES)[1] for m in window])
+        readings = np.array([joint_state_to_array(m, robot.joint_names)[1] for m in window])
         truth = twin.expected_from_readings(readings)
 
         def error(found):
