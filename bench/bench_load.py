@@ -39,6 +39,7 @@ import json
 import multiprocessing
 import os
 from pathlib import Path
+import random
 import subprocess
 import sys
 import tempfile
@@ -53,6 +54,8 @@ from calib_ros.core.twin import RoofBolterTwin
 from calib_ros.ros.discovery import localhost_environment
 
 localhost_environment()   # before rclpy: Fast DDS reads the profile at participant creation
+# A domain of its own (unless one is set), so that no other graph on the host hears the load.
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
 
 from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on purpose
 from calib_ros.ros.cdr import header_stamp_ns, stamp_into  # noqa: E402
@@ -103,11 +106,21 @@ class Probe(Node):
         self.create_subscription(PoseStamped, 'calibrator/corrected_pose',
                                  lambda data, info: self._arrived(self.corrected, data, info),
                                  qos.SENSOR_INPUT, raw=True)
-        self.create_subscription(JointState, 'joint_states',
-                                 lambda data, info: self._arrived(self.echo, data, info),
-                                 qos.SENSOR_INPUT, raw=True)
+        # The joint states' hop, polled: woken by each of 1000 messages a second, this process
+        # would take a core from the calibrator; their reception times come with them anyway.
+        self.inbox = Node('load_bench_inbox', context=self.context)
+        self._echo_sub = self.inbox.create_subscription(JointState, 'joint_states',
+                                                        lambda data: None, qos.SENSOR_INPUT,
+                                                        raw=True)
+        self.create_timer(0.05, self._drain_echo)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics,
                                  qos.DIAGNOSTICS)
+
+    def _drain_echo(self):
+        sub = self._echo_sub
+        with sub.handle:
+            while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                self._arrived(self.echo, *taken)
 
     def _arrived(self, log, data, info):
         # The middleware's reception time, not this callback's: the probe's own executor
@@ -150,7 +163,8 @@ def plan_stream(n_poses, joint_rate, point_rate, duration_s) -> tuple:
     times = np.concatenate([joint_times, point_times])
     order = np.argsort(times, kind='stable')
     kinds = np.concatenate([np.zeros(len(joints), int), np.ones(len(points), int)])[order]
-    return times[order], kinds, [(joints + points)[i] for i in order]
+    messages = joints + points
+    return times[order], kinds, [messages[i] for i in order]
 
 
 def publish_plan(n_poses, joint_rate, point_rate, duration_s, subscribers):
@@ -219,7 +233,8 @@ def run(args) -> dict:
     calibrator = subprocess.Popen(
         [str(Path(sys.executable).parent / 'calibrator'), '--ros-args', '-p',
          f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
-         f'method:={args.method}', '-p', f'publish_rate_hz:={args.publish_rate}'],
+         f'method:={args.method}', '-p', f'publish_rate_hz:={args.publish_rate}', '-p',
+         f'input_poll_hz:={args.poll}'],
         stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     probe = Probe()
@@ -262,7 +277,7 @@ def run(args) -> dict:
         return {
             'joint_rate_hz': args.joint_rate, 'point_rate_hz': args.point_rate,
             'duration_s': args.duration, 'method': args.method,
-            'publish_rate_hz': args.publish_rate,
+            'publish_rate_hz': args.publish_rate, 'input_poll_hz': args.poll,
             'dwells_planned': count_dwells(n_poses, args.duration),
             'dwells_stored': probe.stored - stored_before,
             'calibrator_cpu_pct': 100.0 * (cpu_end - cpu_start) / wall,
@@ -300,6 +315,8 @@ def main(argv=None) -> int:
     parser.add_argument('--duration', type=float, default=60.0, help='s of sustained load')
     parser.add_argument('--publish-rate', type=float, default=50.0,
                         help="the calibrator's publish_rate_hz (0: every joint state)")
+    parser.add_argument('--poll', type=float, default=0.0,
+                        help="the calibrator's input_poll_hz (0: a wake-up per message)")
     parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
                         help="the calibrator's method (lm*: a covariance per pose)")
     parser.add_argument('--json', action='store_true', help='print one JSON line')

@@ -131,6 +131,11 @@ class CalibratorNode(Node):
                 "node's clock (s); 0 disables (a twin faster than real time).", low=0.0,
                 high=1e9)
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
+        declare('input_poll_hz', 0.0, 'Take the queued joint states and points at this rate '
+                "(this node's clock) instead of at each message: at 1 kHz inputs a message-driven "
+                'executor wakes 2000 times a second, a poll at 200 Hz costs a third of the CPU '
+                'and adds up to 1/input_poll_hz to the latency; 0: at each message.', low=0.0,
+                high=10000.0, read_only=True)
         declare('publish_rate_hz', 50.0, "Rate (this node's clock) of corrected_pose, "
                 'corrected_pose_cov and nominal_pose, each for the newest joint state; 0: one '
                 'of each for every joint state.', low=0.0, high=100000.0)
@@ -203,10 +208,23 @@ class CalibratorNode(Node):
                                                       qos.DIAGNOSTICS)
         # Raw: the bytes are read by calib_ros.ros.cdr, not built into rclpy messages.
         self._joint_reader = JointStateReader()
-        self._joint_sub = self.create_subscription(
+        companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
+        poll_hz = self.get_parameter('input_poll_hz').value
+        if poll_hz > 0:
+            # Polled: the subscriptions belong to a node that no executor spins, so a message
+            # does not wake this process; a timer takes what has queued.
+            self.inbox_node = Node(f'{self.get_name()}_inbox', namespace=self.get_namespace(),
+                                   context=self.context, cli_args=companion_args,
+                                   use_global_arguments=False, start_parameter_services=False)
+            inputs = self.inbox_node
+            self.create_timer(1.0 / poll_hz, lambda: self._ingest([], []))
+        else:
+            self.inbox_node = None
+            inputs = self
+        self._joint_sub = inputs.create_subscription(
             JointState, 'joint_states', lambda data: self._ingest([data], []),
             qos.SENSOR_INPUT, raw=True)
-        self._point_sub = self.create_subscription(
+        self._point_sub = inputs.create_subscription(
             PointStamped, 'tracker/points', lambda data: self._ingest([], [data]),
             qos.SENSOR_INPUT, raw=True)
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
@@ -215,8 +233,7 @@ class CalibratorNode(Node):
         # resolves alike, but not a rename of the node (launch renames every node of a process).
         self.solver_node = Node(
             f'{self.get_name()}_solver', namespace=self.get_namespace(), context=self.context,
-            cli_args=companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())]),
-            use_global_arguments=False)
+            cli_args=companion_args, use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
         # Pre-compensation solves take milliseconds: beside the solver, not the sensor path.
         self._last_joints = None
@@ -503,6 +520,8 @@ class CalibratorNode(Node):
         self._stopping = True   # a report still being written is given up, quietly
         self._worker.close(timeout=1.0)
         self.solver_node.destroy_node()
+        if self.inbox_node is not None:
+            self.inbox_node.destroy_node()
         self._session.close()
         return super().destroy_node()
 
