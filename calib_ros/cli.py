@@ -115,15 +115,18 @@ def _method_settings(args) -> dict:
     if args.method == 'auto':
         return {'seed': args.seed, 'estimate_base': args.estimate_base,
                 'estimate_tool': args.estimate_tool, 'n_jobs': args.jobs}
+    if args.method == 'rigid':
+        return {'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
     if args.method in LM_METHODS:
-        # The least-squares set always holds the target's offset: --estimate-tool is implied.
+        # The roof bolter's least-squares set always holds the target's offset.
         return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
-                'estimate_base': args.estimate_base}
+                'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
     if args.estimate_base or args.estimate_tool:
         raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-*, lm* or '
                             f'auto method; {args.method} works in the base frame')
     settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
-                'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM}
+                'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM,
+                'stage_gate': not args.paper_stages}
     if args.method == 'elga-relm':
         settings.update(n_hidden=args.hidden_nodes, alpha=args.reg_lambda,
                         activation=args.activation, relm_inputs=args.relm_inputs)
@@ -417,6 +420,23 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_export_urdf(args) -> int:
+    from calib_ros.core.urdf_export import export_urdf
+    urdf = Path(args.urdf)
+    robot = load_robot(args.robot or urdf, args.base_link, args.tip_link)
+    model = load_model(args.model, robot)
+    try:
+        text = urdf.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        raise CalibRosError(f'{urdf}: cannot read the URDF: {err}') from err
+    calibrated, notes = export_urdf(text, model, args.base_link, args.tip_link, str(urdf))
+    atomic_write_text(Path(args.out), calibrated)
+    print(f'wrote {args.out}: the geometry of {Path(args.model).name} in {urdf.name}')
+    for note in notes:
+        print(f'note: {note}')
+    return 0
+
+
 def cmd_plan_poses(args) -> int:
     robot = _robot(args)
     if isinstance(robot, RoofBolterKinematics):
@@ -557,7 +577,9 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument('--features', default='powers', choices=FEATURES,
                              help="adjoint-*: the paper's powers, or all monomials")
         command.add_argument('--paper-stages', action='store_true',
-                             help='adjoint-*: skip the constant-error stage (as the paper)')
+                             help="the paper's stages as they are: adjoint-* without the "
+                                  'constant-error stage; elga* without the CV gate that keeps '
+                                  'ELGA and the RELM only where they beat the stage below')
         command.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
                              help='auto: fit the candidates of a fold in this many processes '
                                   '(default: one per core)')
@@ -619,6 +641,17 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument('--out', required=True, help='directory for index.html and the PNGs')
     robot_option(report)
     report.set_defaults(run=cmd_report)
+
+    export = commands.add_parser('export-urdf',
+                                 help="write a model's identified geometry into a URDF")
+    export.add_argument('--model', required=True)
+    export.add_argument('--urdf', required=True, help="the robot's URDF (the nominal one)")
+    export.add_argument('--out', required=True, help='the calibrated URDF to write')
+    export.add_argument('--robot', default=None,
+                        help='the description the model was fitted with (default: the URDF)')
+    export.add_argument('--base-link', default=None, help='the first link of the chain')
+    export.add_argument('--tip-link', default=None, help='the measured link')
+    export.set_defaults(run=cmd_export_urdf)
 
     plan = commands.add_parser('plan-poses', help='D-optimal poses to measure')
     plan.add_argument('--n', type=int, default=80, help='poses to plan (default 80)')

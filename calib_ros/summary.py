@@ -16,6 +16,7 @@
 
 from calib_ros.core.lm import BASE_NAMES
 from calib_ros.core.metrics import MM
+from calib_ros.core.serial_lm import error_names
 import numpy as np
 
 #: The parameters that are angles (the rest are lengths, and the extension scale); their
@@ -26,7 +27,7 @@ ANGLE_PARAMETERS = ('offset_boom_swing', 'offset_boom_lift', 'offset_mast_pitch'
 
 def parameter_unit(name) -> str:
     """Return the unit of a parameter's value times 1000: 'mm', 'mrad' or '‰'."""
-    if name in ANGLE_PARAMETERS:
+    if name in ANGLE_PARAMETERS or name.endswith(('.wx', '.wy', '.wz')):
         return 'mrad'
     return '‰' if name.startswith('scale_') else 'mm'
 
@@ -83,11 +84,20 @@ def model_summary(model, warnings=True) -> list:
     if hasattr(model, 'ranking_'):
         lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
             _ranking_entry(row) for row in model.ranking_) + f'; chosen {model.chosen_label_}')
+        if model.note_:
+            lines.append(f'auto: {model.note_}')
     model = chosen_method(model)
     if hasattr(model, 'theta_'):
         lines.extend(_least_squares_summary(model, warnings))
+    elif hasattr(model, 'constant_fit_'):
+        lines.extend(_serial_least_squares_summary(model, warnings))
     elif model.method.startswith('adjoint-'):
         lines.append(_adjoint_summary(model))
+        lines.extend(_identifiability_lines(model.identifiability_, model.stage_cv_, warnings))
+        lines.extend(_narrow_lines(model))
+    elif model.method == 'rigid':
+        lines.append(f'rigid: base and target fit RMS {model.base_tool_rms_ * MM:.3f} mm, target '
+                     f'offset {np.round(model.tool_ * MM, 2).tolist()} mm; the arm at nominal')
     else:
         names = model.kinematics.parameter_names
         delta = (model.params_ - model.kinematics.design_parameters) * MM
@@ -95,6 +105,11 @@ def model_summary(model, warnings=True) -> list:
                      'corrections (mm): ' + ', '.join(
                          f'Δ{name} {value:+.0f}' for name, value in zip(names, delta)
                          if name in model.identified))
+        gate = model.stage_cv_
+        if gate is not None:
+            lines.append('stages kept by pose-disjoint CV: ' + ' -> '.join(gate['kept']) + ' ('
+                         + ', '.join(f'{name} {gate[name] * MM:.2f} mm' for name in
+                                     ('nominal', 'elga', 'relm') if name in gate) + ')')
     return lines
 
 
@@ -106,11 +121,65 @@ def _least_squares_summary(model, warnings) -> list:
                          for name, value in std.items()) + ' (1 sigma)']
     if warnings:
         lines.extend(f'warning: {text}' for text in result['identifiability'].warnings)
-    lines.append('residual stage: ' + (
+    gate = model.stage_cv_
+    if gate is not None and not gate['kept']:
+        lines.append(f'least squares left out: it did not beat the rigid fit in pose-disjoint CV '
+                     f'({gate["least_squares"] * MM:.3f} mm against {gate["rigid"] * MM:.3f} mm)')
+    lines.append(_residual_line(model))
+    return lines
+
+
+def _identifiability_lines(identifiability, stage_cv, warnings) -> list:
+    """Return what the constant errors' identification found, and whether they were kept."""
+    if identifiability is None:
+        return []
+    held = identifiability.unidentifiable
+    lines = [f'constant errors: {identifiability.rank} of {identifiability.n_parameters} '
+             f'combinations identified (condition number {identifiability.condition_number:.3g})'
+             f'; {len(held)} held at nominal: ' + '; '.join(held)]
+    lines.append('constant errors ' + (
+        f'kept: pose-disjoint CV RMSE {stage_cv["constant_errors"] * MM:.3f} mm, rigid fit '
+        f'{stage_cv["rigid"] * MM:.3f} mm' if stage_cv['kept'] else
+        f'left out: they did not beat the rigid fit in pose-disjoint CV '
+        f'({stage_cv["constant_errors"] * MM:.3f} mm against {stage_cv["rigid"] * MM:.3f} mm)'))
+    if warnings:
+        lines.extend(f'warning: {text}' for text in identifiability.warnings)
+    return lines
+
+
+def _narrow_lines(model) -> list:
+    """Return the sentence on the joints beyond whose trained range the errors fade."""
+    joint_range = model.joint_range_
+    names = [name for name, narrow in zip(model.arm.joint_names, joint_range.narrow) if narrow]
+    if not names:
+        return []
+    return [f'the training poses barely move {", ".join(names)}: beyond their trained range '
+            'the constant errors fade to the rigid fit']
+
+
+def _serial_least_squares_summary(model, warnings) -> list:
+    fit = model.constant_fit_
+    free = [i for i, name in enumerate(error_names(model.arm)) if name not in model.fixed]
+    largest = sorted(free, key=lambda i: -fit.std[i])[:3]
+    names = error_names(model.arm)
+    lines = [f'{model.method}: training RMSE {fit.rmse * MM:.3f} mm (rigid fit '
+             f'{fit.rmse_start * MM:.3f} mm), noise {fit.noise_std * MM:.3f} mm per coordinate; '
+             'largest sigmas ' + ', '.join(
+                 f'{names[i]} ±{fit.std[i] * MM:.2f} {parameter_unit(names[i])}'
+                 for i in largest)]
+    lines.extend(_identifiability_lines(fit.subspace.identifiability, model.stage_cv_,
+                                        warnings))
+    lines.extend(_narrow_lines(model))
+    if model.residual:
+        lines.append(_residual_line(model))
+    return lines
+
+
+def _residual_line(model) -> str:
+    return 'residual stage: ' + (
         'none (no RELM beat the geometric model in CV)' if model.relm_ is None else
         f'RELM {model.relm_.n_hidden} nodes, λ {model.relm_.alpha:g}, inputs '
-        f'{model.relm_inputs_} (by {model.cv_folds}-fold CV)'))
-    return lines
+        f'{model.relm_inputs_} (by {model.cv_folds}-fold CV)')
 
 
 def _adjoint_summary(model) -> str:

@@ -16,8 +16,7 @@
 
 import json
 
-from calib_ros.core.adjoint import (
-    AdjointCalibration, fit_base_and_tool, identify_constant_errors, INPUTS, power_features)
+from calib_ros.core.adjoint import AdjointCalibration, INPUTS, power_features
 from calib_ros.core.adjoint_experiments import table2, table3
 from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
 from calib_ros.core.dataset import Dataset
@@ -25,6 +24,7 @@ from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.core.methods import evaluate_model, make_method
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.poe import iiwa7_arm
+from calib_ros.core.serial_lm import fit_base_and_tool, fit_constant_errors
 from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 import numpy as np
 import pytest
@@ -87,7 +87,7 @@ def test_constant_errors_identified_exactly_without_noise_or_elasticity():
     twin = ArmTwin(ArmTwinConfig(n_poses=80, masses=(), tracker_noise=0.0,
                                  error_translation=1e-3, error_rotation=2e-3))
     joints, measured = twin.experiment()
-    identified = identify_constant_errors(twin.nominal, joints, measured)
+    identified = fit_constant_errors(twin.nominal, joints, measured).arm
     fresh = twin.draw_poses(50)
     assert np.max(distance_mm(identified.position(fresh), twin.true_arm.position(fresh))) < 1e-6
 

@@ -20,9 +20,10 @@ import subprocess
 import sys
 
 from calib_ros.cli import main
-from calib_ros.core.adjoint import fit_base_and_tool
 from calib_ros.core.dataset import read_csv
+from calib_ros.core.methods import make_method
 from calib_ros.core.robot import load_robot
+from calib_ros.core.serial_lm import fit_base_and_tool
 import numpy as np
 import pytest
 
@@ -90,3 +91,41 @@ def test_converter_refuses_a_missing_directory(tmp_path):
                              str(tmp_path), '--out', str(tmp_path / 'x.csv')],
                             capture_output=True, text=True)
     assert result.returncode == 2 and 'cannot read' in result.stderr
+
+
+def _held_out_rms(method, train, test):
+    arm = load_robot(EXAMPLE / 'irb120.yaml')
+    settings = {'n_jobs': 2} if method == 'auto' else {}
+    model = make_method(method, arm, seed=0, estimate_base=True, estimate_tool=True,
+                        **settings).fit(train.joints, train.positions)
+    return rms_mm(model.predict(test.joints), test.positions)
+
+
+def _degenerate_splits(dataset):
+    """Training sets that cannot identify everything; the rest of the poses tests them."""
+    arm = load_robot(EXAMPLE / 'irb120.yaml')
+    span = np.diff(arm.joint_limits[0])[0]
+    j1 = dataset.joints[:, 0]
+    splits = {'joint_1 within 2.5 % of its range':
+              np.flatnonzero(np.abs(j1 - np.median(j1)) <= 0.0125 * span)}
+    splits['15 poses'] = np.random.default_rng(0).choice(len(dataset), 15, replace=False)
+    return splits
+
+
+@pytest.mark.parametrize('method', ['lm', 'lm-relm', 'adjoint-ridge', 'adjoint-elasticnet',
+                                    'auto'])
+def test_no_method_harms_on_degenerate_training_sets(split, method):
+    """Item 4 of issue 13: held-out error at most 10 % above the rigid fit's."""
+    dataset = read_csv(split[0] / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
+    for name, rows in _degenerate_splits(dataset).items():
+        train = dataset.subset(rows)
+        test = dataset.subset(np.setdiff1d(np.arange(len(dataset)), rows))
+        rigid = _held_out_rms('rigid', train, test)
+        assert _held_out_rms(method, train, test) <= 1.10 * rigid, name
+
+
+def test_least_squares_and_auto_on_the_normal_split(split, base_and_target_only):
+    _, train, test = split
+    # The geometric floor of this data set: its README's quick identification gets 0.52 mm.
+    assert _held_out_rms('lm', train, test) < 0.53
+    assert _held_out_rms('auto', train, test) <= 0.5

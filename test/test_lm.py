@@ -18,12 +18,12 @@ import json
 
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
-from calib_ros.core.methods import (
-    AutoCalibration, evaluate_model, make_method, RESIDUAL_GRID)
+from calib_ros.core.methods import AutoCalibration, evaluate_model, make_method
 from calib_ros.core.metrics import error_metrics
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.poe import iiwa7_arm
 from calib_ros.core.registration import RigidTransform
+from calib_ros.core.residual import RESIDUAL_GRID
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 import numpy as np
 import pytest
@@ -221,8 +221,9 @@ def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
 
 
 def test_auto_on_another_arm_leaves_out_the_roof_bolter_methods():
-    auto = AutoCalibration(iiwa7_arm(), candidates=('lm', 'elga-relm', 'adjoint-ridge'))
-    assert auto._applicable() == ['adjoint-ridge']
+    auto = AutoCalibration(iiwa7_arm(), candidates=('lm', 'elga-relm', 'elga-lm-relm',
+                                                    'adjoint-ridge', 'rigid'))
+    assert auto._applicable() == ['lm', 'adjoint-ridge', 'rigid']
 
 
 def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path, capsys):

@@ -32,9 +32,9 @@ import importlib.util
 import json
 from pathlib import Path
 
-from calib_ros.core.adjoint import fit_base_and_tool
 from calib_ros.core.protocol import make_twin
 from calib_ros.core.robot import load_robot
+from calib_ros.core.serial_lm import fit_base_and_tool
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import stamp_to_ns
 from geometry_msgs.msg import PoseStamped

@@ -17,36 +17,35 @@ Method B: the Adjoint error model with Ridge, LASSO or Elastic-Net models of its
 
 Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tracker):
 
-1. Optionally the base-from-tracker transform and the target's offset on the flange, by a rigid
-   SVD fit on the nominal model refined by Levenberg-Marquardt (:func:`fit_base_and_tool`).
-2. ``identify_constant``: the constant Adjoint errors by the left pseudo-inverse of the stacked
-   Eq. 11, iterated (Gauss-Newton) so that the identified arm is exact, not first-order. The
-   paper skips this stage; without it the per-pose parameters of Eq. 12 are minimum-norm
-   projections of the constant errors, which change with the pose in a way low-degree
-   polynomials follow badly (measured on the iiwa twin: 38-57 % instead of 98 % with it).
-   It also refines the base and the tool jointly, since both are Adjoint errors too.
+1. Optionally the base-from-tracker transform and the target's offset on the flange: the
+   rigid fit (:func:`~calib_ros.core.serial_lm.fit_base_and_tool`).
+2. ``identify_constant``: the constant Adjoint errors, by least squares with step control in
+   their identifiable combinations (:func:`~calib_ros.core.serial_lm.fit_constant_errors`),
+   kept only if their pose-disjoint CV beats the rigid fit's. The paper skips this stage;
+   without it the per-pose parameters of Eq. 12 are minimum-norm projections of the constant
+   errors, which change with the pose in a way low-degree polynomials follow badly (measured
+   on the iiwa twin: 38-57 % instead of 98 % with it). It also refines the base and the tool
+   jointly, since both are Adjoint errors too.
 3. Per-pose minimum-norm error parameters of what is left (Eq. 12), and one regression model
    per parameter (Eq. 16-20) on polynomial features of the nominal position and the joints,
-   standardized on the training set, penalties chosen by k-fold cross-validation.
+   standardized on the training set, penalties chosen by k-fold cross-validation; kept only
+   if their pose-disjoint CV beats stage 2.
 
 Prediction adds the modelled parameters to the identified arm at first order.
 """
 
-from dataclasses import replace
-
-from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
+from calib_ros.core.lm import Identifiability
 from calib_ros.core.penalized import fit_penalized
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset
-from calib_ros.core.registration import fit_rigid_transform, RigidTransform
+from calib_ros.core.serial_lm import (
+    check_nominal, faded_position, fit_base_and_tool, fitted_stages, JointRange,
+    narrow_joint_range, pose_folds, read_base_state, stored_arm, stored_array)
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.metrics import r2_score
-from sklearn.model_selection import GroupKFold
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
 
@@ -69,61 +68,6 @@ def _feature_pipeline(kind, degree):
     expand = (PolynomialFeatures(degree, include_bias=False) if kind == 'polynomial'
               else FunctionTransformer(power_features, kw_args={'degree': degree}))
     return make_pipeline(expand, StandardScaler())
-
-
-def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
-                      estimate_tool=True) -> tuple:
-    """
-    Fit ``measured ~ base(g_st(q) [tool, 1])``: (base RigidTransform, tool (3,) m, rms m).
-
-    ``tool`` is the measured point's offset in the arm's tool frame ``g_st0``. The rigid SVD
-    fit of the nominal points starts the Levenberg-Marquardt fit of both.
-    """
-    poses = arm.transform(joints)
-    rotations, origins = poses[:, :3, :3], poses[:, :3, 3]
-    measured = np.asarray(measured, dtype=float)
-    base = RigidTransform(np.eye(3), np.zeros(3))
-    if estimate_base:
-        base, _ = fit_rigid_transform(origins, measured)
-    start = np.concatenate([Rotation.from_matrix(base.rotation).as_rotvec(), base.translation,
-                            np.zeros(3)])
-    free = np.array([estimate_base] * 6 + [estimate_tool] * 3)
-
-    def unpack(x):
-        full = start.copy()
-        full[free] = x
-        return RigidTransform(Rotation.from_rotvec(full[:3]).as_matrix(), full[3:6]), full[6:]
-
-    def residuals(x):
-        transform, tool = unpack(x)
-        return (transform.apply(origins + rotations @ tool) - measured).reshape(-1)
-
-    x = start[free]
-    if free.any():
-        x = least_squares(residuals, x, method='lm', x_scale='jac').x
-    base, tool = unpack(x)
-    rms = np.sqrt(np.mean(np.sum(residuals(x).reshape(-1, 3) ** 2, axis=1)))
-    return base, tool, float(rms)
-
-
-def identify_constant_errors(arm: SerialArm, joints, points, iterations=6, rcond=1e-9):
-    """
-    Return the arm whose constant Adjoint errors best explain ``points`` (N, 3) in its frame.
-
-    Gauss-Newton on the stacked position Jacobian of Eq. 11; each step is the minimum-norm
-    least-squares solution, so directions the poses cannot see (the tool's rotation, joint
-    errors along their own axis) are left at zero instead of fitted to noise.
-    """
-    current = arm
-    for _ in range(iterations):
-        jacobian = current.position_error_jacobian(joints).reshape(-1, 6 * (arm.n_joints + 1))
-        residual = (points - current.position(joints)).reshape(-1)
-        step = np.linalg.lstsq(jacobian, residual, rcond=rcond)[0]
-        twists, g_st0 = current.with_errors(step)
-        current = replace(current, twists=twists, g_st0=g_st0)
-        if np.max(np.abs(step)) < 1e-12:
-            break
-    return current
 
 
 class AdjointCalibration:
@@ -229,22 +173,26 @@ class AdjointCalibration:
                                    f'{joints.shape[0]}')
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
-        self.base_, tool, self.base_tool_rms_ = fit_base_and_tool(
-            self.arm, joints, measured, self.estimate_base, self.estimate_tool)
-        self.tool_ = tool
-        self.nominal_arm_ = with_tool_offset(self.arm, tool)
-        local = self.base_.inverse().apply(measured)
-        self.identified_arm_ = (identify_constant_errors(self.nominal_arm_, joints, local)
-                                if self.identify_constant else self.nominal_arm_)
-        errors = minimum_norm_errors(self.identified_arm_, joints, local)
         # Folds of whole poses: a pose measured in several passes must not be in both parts.
-        groups = group_poses(joints)
-        if len(np.unique(groups)) < self.cv_folds:
-            raise CalibrationError(f'{self.method} needs at least {self.cv_folds} distinct poses '
-                                   f'({self.cv_folds}-fold cross-validation), got '
-                                   f'{len(np.unique(groups))}')
-        folds = list(GroupKFold(self.cv_folds, shuffle=True, random_state=self.seed % 2 ** 32)
-                     .split(joints, groups=groups))
+        folds = pose_folds(joints, self.cv_folds, self.seed)
+        if self.identify_constant:
+            # The constant errors are kept only if they beat the rigid fit on unseen poses.
+            stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
+                                   self.estimate_tool, self.seed)
+            self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
+                stages.base_tool_rms
+            self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
+            self.identifiability_ = stages.constant.subspace.identifiability
+            self.stage_cv_ = stages.stage_cv
+        else:
+            self.base_, tool, self.base_tool_rms_ = fit_base_and_tool(
+                self.arm, joints, measured, self.estimate_base, self.estimate_tool)
+            self.nominal_arm_ = self.identified_arm_ = with_tool_offset(self.arm, tool)
+            self.identifiability_, self.stage_cv_ = None, None
+        self.tool_ = tool
+        self.joint_range_ = narrow_joint_range(self.arm, joints)
+        local = self.base_.inverse().apply(measured)
+        errors = minimum_norm_errors(self.identified_arm_, joints, local)
         candidates = INPUTS if self.inputs == 'cv' else (self.inputs,)
         fitted = [self._fit_regressions(inputs, joints, local, errors, folds)
                   for inputs in candidates]
@@ -340,16 +288,27 @@ class AdjointCalibration:
         return self.base_.apply(self.nominal_arm_.position(joints))
 
     def predict_geometric(self, joints) -> np.ndarray:
-        """Return the identified arm's points (N, 3) in the measurement frame (stages 1-2)."""
+        """
+        Return the identified arm's points (N, 3) in the measurement frame (stages 1-2).
+
+        The constant errors fade to the rigid fit beyond the range of a joint the training
+        poses barely moved, as in
+        :meth:`~calib_ros.core.serial_lm.SerialLMCalibration.predict_geometric`.
+        """
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
-        return self.base_.apply(self.identified_arm_.position(joints))
+        return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
+                                               self.joint_range_))
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated points (N, 3) in the measurement frame (all stages)."""
         joints = check_joints(joints, self.arm.n_joints)
         errors = self.error_parameters(joints)
         position, jacobian = self.identified_arm_.position_and_error_jacobian(joints)
+        weight = self.joint_range_.weight(joints)[:, None]
+        if np.any(weight < 1.0):
+            start = self.nominal_arm_.position(joints)
+            position = start + weight * (position - start)
         return self.base_.apply(position + np.einsum('nij,nj->ni', jacobian, errors))
 
     def to_dict(self) -> dict:
@@ -366,6 +325,10 @@ class AdjointCalibration:
             'nominal_arm': {'twists': self.arm.twists.tolist(), 'g_st0': self.arm.g_st0.tolist()},
             'identified_arm': {'twists': self.identified_arm_.twists.tolist(),
                                'g_st0': self.identified_arm_.g_st0.tolist()},
+            'identifiability': (None if self.identifiability_ is None
+                                else self.identifiability_.to_dict()),
+            'stage_cv': self.stage_cv_,
+            'joint_range': self.joint_range_.to_dict(),
             'input_range': {'low': self.input_low_.tolist(), 'high': self.input_high_.tolist()},
             'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
                        'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
@@ -390,20 +353,17 @@ class AdjointCalibration:
             if model.method != method:
                 raise ModelFileError(f'settings.regression {model.regression!r} does not '
                                      f'match method {method!r}')
-            model.base_ = RigidTransform(_array(state['base']['rotation'], (3, 3)),
-                                         _array(state['base']['translation'], (3,)))
-            model.base_tool_rms_ = float(state['base']['base_tool_rms'])
-            model.tool_ = _array(state['tool'], (3,))
             n = arm.n_joints
-            nominal = state['nominal_arm']
-            if not (np.allclose(_array(nominal['twists'], (n, 6)), arm.twists, atol=1e-9) and
-                    np.allclose(_array(nominal['g_st0'], (4, 4)), arm.g_st0, atol=1e-9)):
-                raise ModelFileError(f'the model was fitted to another nominal {arm.name!r} '
-                                     '(twists or g_st0 differ from the robot description)')
-            model.nominal_arm_ = with_tool_offset(arm, model.tool_)
-            model.identified_arm_ = replace(
-                arm, twists=_array(state['identified_arm']['twists'], (n, 6)),
-                g_st0=_array(state['identified_arm']['g_st0'], (4, 4)))
+            check_nominal(arm, state['nominal_arm'])
+            read_base_state(model, state)
+            model.identified_arm_ = stored_arm(arm, state['identified_arm'])
+            # Files before the stage gate have neither.
+            stored = state.get('identifiability')
+            model.identifiability_ = None if stored is None else Identifiability(**{
+                key: tuple(value) if isinstance(value, list) else value
+                for key, value in stored.items()})
+            model.stage_cv_ = state.get('stage_cv')
+            model.joint_range_ = JointRange.from_dict(state.get('joint_range'), n)
             # Files before the 'cv' choice name their inputs in the settings only.
             model.inputs_ = state.get('inputs', model.inputs)
             if model.inputs_ not in INPUTS:
@@ -411,19 +371,19 @@ class AdjointCalibration:
             model.input_cv_ = list(state.get('input_cv', []))
             model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
             n_inputs = int(state['scaler']['n_inputs'])
-            model.input_low_ = _array(state['input_range']['low'], (n_inputs,))
-            model.input_high_ = _array(state['input_range']['high'], (n_inputs,))
+            model.input_low_ = stored_array(state['input_range']['low'], (n_inputs,))
+            model.input_high_ = stored_array(state['input_range']['high'], (n_inputs,))
             model.feature_pipeline_.fit(np.zeros((2, n_inputs)))
             scaler = model.feature_pipeline_[-1]
             n_features = scaler.mean_.size
-            scaler.mean_ = _array(state['scaler']['mean'], (n_features,))
-            scaler.scale_ = _array(state['scaler']['scale'], (n_features,))
+            scaler.mean_ = stored_array(state['scaler']['mean'], (n_features,))
+            scaler.scale_ = stored_array(state['scaler']['scale'], (n_features,))
             stored = state['regressors']
             if not isinstance(stored, list) or len(stored) != 6 * (n + 1):
                 raise ModelFileError(f'regressors: expected a list of {6 * (n + 1)}')
             model.regressors_ = [None if item is None else _linear_model(
                 model.regression, float(item['alpha']), float(item['l1_ratio']),
-                _array(item['coef'], (n_features,)), item['intercept']) for item in stored]
+                stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
             model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
             model.unconverged_fits_ = int(state['unconverged_fits'])
             model.regression_cv_ = {'with': float(state['regression_cv']['with']),
@@ -437,13 +397,6 @@ class AdjointCalibration:
             raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
                                  f'{model.inputs_!r}')
         return model
-
-
-def _array(value, shape) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.shape != shape or not np.all(np.isfinite(array)):
-        raise ModelFileError(f'expected finite values of shape {shape}, got shape {array.shape}')
-    return array
 
 
 def _linear_model(regression, alpha, l1_ratio, coef, intercept):

@@ -35,7 +35,6 @@ from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
-from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
 from calib_ros.core.lm import (
     BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, flag_outliers, Identifiability, LOSSES,
@@ -43,23 +42,15 @@ from calib_ros.core.lm import (
 from calib_ros.core.metrics import evaluation
 from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
+from calib_ros.core.residual import relm_features, relm_width, ResidualStage
+from calib_ros.core.serial_lm import (
+    cv_by_stage, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
 import numpy as np
 from sklearn.model_selection import GroupKFold
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
 PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
 RELM_INPUTS = ('position', 'position+joints')
-
-
-def relm_features(geometric, joints, inputs) -> np.ndarray:
-    """Return a residual RELM's inputs: the geometric position, the joints, or both."""
-    return {'position': lambda: geometric, 'joints': lambda: joints,
-            'position+joints': lambda: np.hstack([geometric, joints])}[inputs]()
-
-
-def _relm_width(inputs, n_joints) -> int:
-    """Return how many inputs a residual RELM on ``inputs`` has, for its model file."""
-    return relm_features(np.zeros((1, 3)), np.zeros((1, n_joints)), inputs).shape[1]
 
 
 class GeometricObjective:
@@ -127,6 +118,9 @@ class ElgaRelmCalibration:
         RELM settings (:class:`calib_ros.core.relm.RELMRegressor`).
     relm_inputs : {'position', 'position+joints'}
         The RELM's inputs: the ELGA-calibrated position (the paper), or it and the readings.
+    stage_gate : bool
+        Keep ELGA's parameters only if they beat the design values, and the RELM only if it
+        beats ELGA, in a pose-disjoint CV (False: the paper's stages as they are).
     seed : int or None
         One seed for every random stage; None draws one and records it.
 
@@ -135,7 +129,7 @@ class ElgaRelmCalibration:
     def __init__(self, kinematics=None, use_relm=True, pop_size=30, maxiter=50,
                  error_limit=0.1, resolution=1e-3, bit_widths=PAPER_BIT_WIDTHS, strategy='elga',
                  identified=PAPER_IDENTIFIED, n_hidden=140, alpha=1.0, activation='sigmoid',
-                 relm_inputs='position', seed=None):
+                 relm_inputs='position', stage_gate=True, seed=None):
         self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
         self.use_relm = bool(use_relm)
         self.pop_size = int(pop_size)
@@ -149,6 +143,7 @@ class ElgaRelmCalibration:
         self.alpha = float(alpha)
         self.activation = activation
         self.relm_inputs = relm_inputs
+        self.stage_gate = bool(stage_gate)
         self.seed = seed
         self._validate()
 
@@ -182,7 +177,7 @@ class ElgaRelmCalibration:
                 'bit_widths': list(self.bit_widths), 'strategy': self.strategy,
                 'identified': list(self.identified), 'n_hidden': self.n_hidden,
                 'alpha': self.alpha, 'activation': self.activation,
-                'relm_inputs': self.relm_inputs}
+                'relm_inputs': self.relm_inputs, 'stage_gate': self.stage_gate}
 
     def fit(self, joints, measured) -> 'ElgaRelmCalibration':
         """Identify the geometric parameters, then fit the residual model; return ``self``."""
@@ -195,19 +190,57 @@ class ElgaRelmCalibration:
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         elga_seed, relm_seed = _spawn_seeds(self.seed, 2)
-        objective = GeometricObjective(self.kinematics, joints, measured, self.identified)
-        self.elga_result_ = minimize_elga(
-            objective, self.bit_widths, self.resolution, self.error_limit, self.pop_size,
-            self.maxiter, self.strategy, rng=elga_seed)
-        self.params_ = objective.parameters(self.elga_result_.x)
-        self.relm_ = None
-        if self.use_relm:
-            geometric = self.kinematics.position(joints, self.params_)
-            self.relm_ = RELMRegressor(self.n_hidden, self.alpha, self.activation,
-                                       random_state=relm_seed)
-            self.relm_.fit(relm_features(geometric, joints, self.relm_inputs),
-                           measured - geometric)
+        self.params_, self.relm_, self.elga_result_ = self._fit_stages(
+            joints, measured, elga_seed, relm_seed)
+        self.stage_cv_ = None
+        if self.stage_gate:
+            self._gate_stages(joints, measured, elga_seed, relm_seed)
         return self
+
+    def _fit_stages(self, joints, measured, elga_seed, relm_seed) -> tuple:
+        """Return (parameters, RELM or None, ELGA's result) fitted on these samples."""
+        objective = GeometricObjective(self.kinematics, joints, measured, self.identified)
+        result = minimize_elga(objective, self.bit_widths, self.resolution, self.error_limit,
+                               self.pop_size, self.maxiter, self.strategy, rng=elga_seed)
+        params = objective.parameters(result.x)
+        relm = None
+        if self.use_relm:
+            geometric = self.kinematics.position(joints, params)
+            relm = RELMRegressor(self.n_hidden, self.alpha, self.activation,
+                                 random_state=relm_seed)
+            relm.fit(relm_features(geometric, joints, self.relm_inputs), measured - geometric)
+        return params, relm, result
+
+    def _gate_stages(self, joints, measured, elga_seed, relm_seed):
+        """Keep ELGA, then the RELM, only where pose-disjoint CV says each beats the one below."""
+        n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
+        if n_folds < 2:
+            return
+        kinematics, inputs = self.kinematics, self.relm_inputs
+
+        def fit_stages(train_joints, train_measured):
+            params, relm, _ = self._fit_stages(train_joints, train_measured, elga_seed,
+                                               relm_seed)
+
+            def calibrated(q):
+                geometric = kinematics.position(q, params)
+                return geometric + relm.predict_unchecked(relm_features(geometric, q, inputs))
+            return [kinematics.position, lambda q: kinematics.position(q, params),
+                    *([calibrated] if relm is not None else [])]
+
+        cv = cv_by_stage(fit_stages, joints, measured, pose_folds(joints, n_folds, self.seed))
+        names = ('nominal', 'elga', 'relm')
+        self.stage_cv_ = dict(zip(names, cv))
+        kept = [names[0]]
+        for name, value in zip(names[1:], cv[1:]):
+            if value >= self.stage_cv_[kept[-1]]:
+                break   # each stage is fitted on the one below: none above a dropped one
+            kept.append(name)
+        self.stage_cv_['kept'] = kept
+        if 'elga' not in kept:
+            self.params_ = self.kinematics.design_parameters.copy()
+        if 'relm' not in kept:
+            self.relm_ = None
 
     def _check_fitted(self):
         if not hasattr(self, 'params_'):
@@ -247,6 +280,7 @@ class ElgaRelmCalibration:
                      'history': {key: value.tolist() for key, value in result.history.items()}},
             'residual': None if self.relm_ is None else {'type': 'relm',
                                                          **relm_to_dict(self.relm_)},
+            'stage_cv': self.stage_cv_,
         }
 
     @classmethod
@@ -269,12 +303,13 @@ class ElgaRelmCalibration:
             raise ModelFileError(f'parameters.identified: expected {len(names)} finite values')
         model.params_ = identified
         model.elga_result_ = _StoredElgaResult(elga)
+        model.stage_cv_ = state.get('stage_cv')   # files before the gate have none
         if model.use_relm != (residual is not None):
             raise ModelFileError(f'{method} model: residual must be '
                                  f'{"present" if model.use_relm else "null"}')
         model.relm_ = None
         if residual is not None:
-            n_features = _relm_width(model.relm_inputs, model.kinematics.n_joints)
+            n_features = relm_width(model.relm_inputs, model.kinematics.n_joints)
             try:
                 model.relm_ = relm_from_dict(residual, n_features)
             except (KeyError, TypeError, ValueError) as err:
@@ -297,12 +332,7 @@ class _StoredElgaResult:
                         for key, value in state['history'].items()}
 
 
-#: Residual-stage candidates tried by cross-validation (besides none).
-RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
-                 'inputs': ('position', 'joints', 'position+joints')}
-
-
-class LMCalibration:
+class LMCalibration(ResidualStage):
     """
     Methods ``lm``, ``lm-relm`` and ``elga-lm-relm``: least squares, then a residual stage.
 
@@ -311,7 +341,8 @@ class LMCalibration:
     kinematics : RoofBolterKinematics, optional
     residual : bool
         Consider a RELM residual stage: chosen and tuned by ``cv_folds``-fold cross-validation
-        over whole poses of the training set among :data:`RESIDUAL_GRID` and *none*; kept
+        over whole poses of the training set among
+        :data:`~calib_ros.core.residual.RESIDUAL_GRID` and *none*; kept
         only if it beats the geometric model in CV.
     start : {'design', 'elga'}
         Start LM from the design values, or from ELGA's answer (``elga-lm-relm``).
@@ -383,6 +414,7 @@ class LMCalibration:
         self.result_ = minimize_lm(self._extended, joints, measured, identified, x0,
                                    self.solver, self.loss)
         self.theta_ = self.result_['x']
+        self._gate_least_squares(joints, measured, identified, x0)
         self.base_ = self._extended.base_transform(self.theta_)
         self.outliers_ = flag_outliers(self.result_['residuals'])
         geometric = self.predict_geometric(joints)
@@ -391,44 +423,27 @@ class LMCalibration:
             self._choose_residual(joints, geometric, measured - geometric)
         return self
 
-    def _choose_residual(self, joints, geometric, residual):
-        # Folds of whole poses: repeated visits of a pose in both the training and the
-        # validation part would reward a residual model for learning that pose's errors.
-        groups = group_poses(joints)
-        n_splits = min(self.cv_folds, len(np.unique(groups)))
-        if n_splits < 2:
+    def _gate_least_squares(self, joints, measured, identified, x0):
+        """Keep the fit only if it beats the rigid fit in pose-disjoint CV (the stage below)."""
+        self.stage_cv_ = None
+        n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
+        if n_folds < 2:
             return
-        folds = list(GroupKFold(n_splits).split(joints, groups=groups))
+        extended, solver, loss = self._extended, self.solver, self.loss
+        arm, estimate = serial_arm(self.kinematics), self.estimate_base
 
-        def rms(stacked):
-            return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
+        def fit_stages(train_joints, train_measured):
+            result = minimize_lm(extended, train_joints, train_measured, identified, x0, solver,
+                                 loss)
+            # The rigid fit places the base and the target when the base is fitted.
+            rigid = RigidCalibration(arm, estimate, estimate).fit(train_joints, train_measured)
+            return [rigid.predict, lambda q: extended.position(q, result['x'])]
 
-        best = {'inputs': None, 'cv_rmse': rms(np.vstack([residual[test] for _, test in folds]))}
-        self.residual_cv_ = [dict(best)]
-        alphas = RESIDUAL_GRID['alpha']
-        for inputs in RESIDUAL_GRID['inputs']:
-            features = relm_features(geometric, joints, inputs)
-            for n_hidden in RESIDUAL_GRID['n_hidden']:
-                # One hidden layer per fold serves every penalty (RELMRegressor.fit_alphas).
-                errors = [[] for _ in alphas]
-                for train, test in folds:
-                    relms = RELMRegressor(n_hidden, random_state=self.seed % 2 ** 32).fit_alphas(
-                        features[train], residual[train], alphas)
-                    for error, relm in zip(errors, relms):
-                        error.append(residual[test] - relm.predict_unchecked(features[test]))
-                for alpha, error in zip(alphas, errors):
-                    row = {'inputs': inputs, 'n_hidden': n_hidden, 'alpha': alpha,
-                           'cv_rmse': rms(np.vstack(error))}
-                    self.residual_cv_.append(row)
-                    if row['cv_rmse'] < best['cv_rmse']:
-                        best = row
-        if best['inputs'] is None:
-            return
-        self.relm_inputs_ = best['inputs']
-        features = relm_features(geometric, joints, best['inputs'])
-        self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
-                                   random_state=self.seed % 2 ** 32).fit(features, residual)
-        self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+        bottom, fitted = cv_by_stage(fit_stages, joints, measured,
+                                     pose_folds(joints, n_folds, self.seed))
+        self.stage_cv_ = {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
+        if not self.stage_cv_['kept']:
+            self.theta_ = self._extended.design.copy()
 
     def _check_fitted(self):
         if not hasattr(self, 'theta_'):
@@ -445,19 +460,6 @@ class LMCalibration:
         joints = check_joints(joints, self.kinematics.n_joints)
         return self._extended.position(joints, self.theta_)
 
-    def residual_weight(self, joints) -> np.ndarray:
-        """
-        Return the weight (N,) of the residual correction: 1 inside the training range.
-
-        It falls linearly to 0 within ``FADE_FRACTION`` of the range beyond it, so a
-        learned correction never extrapolates; 0 everywhere without a residual stage.
-        """
-        joints = check_joints(joints, self.kinematics.n_joints)
-        if self.relm_ is None:
-            return np.zeros(len(joints))
-        features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
-        return range_weight(features, self.input_low_, self.input_high_)
-
     def position_covariance(self, joints) -> np.ndarray:
         """
         Return the predicted covariance (N, 3, 3) m^2 of the calibrated positions.
@@ -472,21 +474,14 @@ class LMCalibration:
         std = np.asarray(result['std'])
         covariance = np.asarray(result['correlation']) * np.outer(std, std)
         jacobian = self._extended.jacobian(joints, self.theta_)[:, :, free]
-        chosen = min(self.residual_cv_, key=lambda row: row['cv_rmse'], default=None)
-        unexplained = chosen['cv_rmse'] if chosen else result['rmse']
+        unexplained = self._unexplained_rmse(result['rmse'])
         return (jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
                 + np.eye(3) * unexplained ** 2 / 3.0)
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated positions (N, 3): identified model plus faded residual."""
         joints = check_joints(joints, self.kinematics.n_joints)
-        geometric = self.predict_geometric(joints)
-        if self.relm_ is None:
-            return geometric
-        # The weight of residual_weight(), from the features at hand: one kinematics pass.
-        features = relm_features(geometric, joints, self.relm_inputs_)
-        weight = range_weight(features, self.input_low_, self.input_high_)
-        return geometric + weight[:, None] * self.relm_.predict_unchecked(features)
+        return self._with_residual(joints, self.predict_geometric(joints))
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""
@@ -503,14 +498,11 @@ class LMCalibration:
             'identifiability': result['identifiability'].to_dict(),
             'lm': {'rmse': result['rmse'], 'nfev': result['nfev'], 'message': result['message'],
                    'method': result['method']},
+            'stage_cv': self.stage_cv_,
             'outliers': {'rows': self.outliers_.tolist(),
                          'distance_mm': (np.linalg.norm(result['residuals'][self.outliers_],
                                                         axis=1) * 1e3).tolist()},
-            'residual_cv': self.residual_cv_,
-            'residual': None if self.relm_ is None else {
-                'type': 'relm', 'inputs': self.relm_inputs_,
-                'input_low': self.input_low_.tolist(), 'input_high': self.input_high_.tolist(),
-                **relm_to_dict(self.relm_)},
+            **self._residual_state(),
         }
 
     @classmethod
@@ -541,15 +533,8 @@ class LMCalibration:
                                  for key, value in state['identifiability'].items()}),
                              'residuals': np.zeros((0, 3)), **state['lm']}
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
-            model.residual_cv_ = list(state['residual_cv'])
-            residual = state['residual']
-            model.relm_ = None
-            if residual is not None:
-                model.relm_inputs_ = residual['inputs']
-                model.relm_ = relm_from_dict(
-                    residual, _relm_width(model.relm_inputs_, model.kinematics.n_joints))
-                model.input_low_ = np.asarray(residual['input_low'], dtype=float)
-                model.input_high_ = np.asarray(residual['input_high'], dtype=float)
+            model.stage_cv_ = state.get('stage_cv')   # files before the gate have none
+            model._read_residual_state(state)
         except ModelFileError:
             raise
         except (KeyError, TypeError, ValueError, ConfigError) as err:
@@ -582,15 +567,40 @@ def _elga_relm(robot=None, **kwargs):
     return ElgaRelmCalibration(roof_bolter_kinematics(robot), use_relm=True, **kwargs)
 
 
-def _lm(robot=None, **kwargs):
-    return LMCalibration(roof_bolter_kinematics(robot), residual=False, **kwargs)
+def _least_squares(residual):
+    def factory(robot=None, **kwargs):
+        if isinstance(robot, SerialArm):
+            return SerialLMCalibration(robot, residual=residual, **kwargs)
+        # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
+        kwargs.pop('estimate_tool', None)
+        return LMCalibration(roof_bolter_kinematics(robot), residual=residual, **kwargs)
+    return factory
 
 
-def _lm_relm(robot=None, **kwargs):
-    return LMCalibration(roof_bolter_kinematics(robot), residual=True, **kwargs)
+def _rigid(robot=None, **kwargs):
+    return RigidCalibration(serial_arm(robot), **kwargs)
+
+
+class _LeastSquaresFile:
+    """Reads an ``lm`` or ``lm-relm`` model file: the roof bolter's, or any serial arm's."""
+
+    @staticmethod
+    def from_dict(state, method, kinematics=None):
+        if isinstance(kinematics, SerialArm):
+            return SerialLMCalibration.from_dict(state, method, kinematics)
+        return LMCalibration.from_dict(state, method, kinematics)
+
+
+class _RigidFile:
+    """Reads a ``rigid`` model file, for the robot's POE form."""
+
+    @staticmethod
+    def from_dict(state, method, kinematics=None):
+        return RigidCalibration.from_dict(state, method, serial_arm(kinematics))
 
 
 def _elga_lm_relm(robot=None, **kwargs):
+    kwargs.pop('estimate_tool', None)
     return LMCalibration(roof_bolter_kinematics(robot), residual=True, start='elga', **kwargs)
 
 
@@ -603,24 +613,27 @@ def _adjoint(regression):
 #: The least-squares methods (settings: solver, loss).
 LM_METHODS = ('lm', 'lm-relm', 'elga-lm-relm')
 #: Method name -> factory taking the robot and the method's settings as keyword arguments.
-METHODS = {'elga': _elga, 'elga-relm': _elga_relm, 'lm': _lm, 'lm-relm': _lm_relm,
+METHODS = {'rigid': _rigid, 'elga': _elga, 'elga-relm': _elga_relm,
+           'lm': _least_squares(False), 'lm-relm': _least_squares(True),
            'elga-lm-relm': _elga_lm_relm, 'adjoint-ridge': _adjoint('ridge'),
            'adjoint-lasso': _adjoint('lasso'), 'adjoint-elasticnet': _adjoint('elasticnet')}
 #: Method name -> class with ``from_dict(state, method, robot)``.
-METHOD_CLASSES = {'elga': ElgaRelmCalibration, 'elga-relm': ElgaRelmCalibration,
-                  'lm': LMCalibration, 'lm-relm': LMCalibration, 'elga-lm-relm': LMCalibration,
+METHOD_CLASSES = {'rigid': _RigidFile, 'elga': ElgaRelmCalibration,
+                  'elga-relm': ElgaRelmCalibration, 'lm': _LeastSquaresFile,
+                  'lm-relm': _LeastSquaresFile, 'elga-lm-relm': LMCalibration,
                   'adjoint-ridge': AdjointCalibration, 'adjoint-lasso': AdjointCalibration,
                   'adjoint-elasticnet': AdjointCalibration}
 
 
 #: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
-#: come first); a name with settings after a colon is that method so configured. Ridge, the
+#: come first, the rigid fit first of all: nothing is chosen that does not beat it); a name
+#: with settings after a colon is that method so configured. Ridge, the
 #: fast one, is also tried with its inputs chosen by an inner CV (which the outer CV judges as
 #: a whole). The inner CVs that choose a residual stage or a penalty use fewer folds than the
 #: methods alone (3; LASSO's exact path 2; Elastic Net one l1_ratio): the outer CV judges
 #: each configuration as a whole, and on every data set here LASSO and Elastic Net came
 #: within 0.05 mm of Ridge at 5 to 20 times its cost.
-AUTO_CANDIDATES = ('lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
+AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
                    'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-ridge:inputs=cv',
                    'adjoint-lasso:cv_folds=2', 'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
 #: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` may be
@@ -705,11 +718,8 @@ class AutoCalibration:
 
     def _make(self, label):
         name, settings = _candidate(label)
-        if name.startswith('adjoint-'):
+        if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
             settings = {**settings, **self.estimate}
-        elif name in LM_METHODS:
-            # The least-squares set always holds the target's offset (x6, y6, z6).
-            settings = {**settings, 'estimate_base': self.estimate['estimate_base']}
         return METHODS[name](self.robot, seed=self.seed, **settings)
 
     def _applicable(self):
@@ -785,6 +795,9 @@ class AutoCalibration:
                                             row.get('cv_rmse_partial', 0.0)))
         best = self.ranking_[0]['method']
         self.chosen_label_ = best
+        self.note_ = ('no candidate beat the rigid fit in pose-disjoint CV: auto returns the '
+                      'rigid fit' if _candidate(best)[0] == 'rigid' and len(scored) > 1
+                      else None)
         self.chosen_ = self._make(best).fit(joints, measured)
         return self
 
@@ -802,7 +815,20 @@ class AutoCalibration:
 
     def to_dict(self) -> dict:
         """Return the chosen method's state with the ranking that chose it."""
-        return {**self.chosen_.to_dict(), 'auto_ranking': self.ranking_}
+        return {**self.chosen_.to_dict(), 'auto_ranking': self.ranking_,
+                'auto_note': self.note_}
+
+
+def identifiability_of(model):
+    """Return what a fitted model's least-squares stage found identifiable, or None."""
+    chosen = getattr(model, 'chosen_', model)   # auto: the method it chose
+    result = getattr(chosen, 'result_', None)
+    if result is not None:
+        return result['identifiability']
+    fit = getattr(chosen, 'constant_fit_', None)
+    if fit is not None:
+        return fit.subspace.identifiability
+    return getattr(chosen, 'identifiability_', None)
 
 
 def evaluate_model(model, dataset) -> dict:

@@ -1,0 +1,792 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Least-squares kinematic calibration of any serial arm, and the rigid fit below it.
+
+The rigid fit (:func:`fit_base_and_tool`) places the nominal arm in the measurements' frame
+and finds the target's offset on the flange; nothing of the arm changes. The least-squares
+calibration (:func:`fit_constant_errors`) then identifies constant Adjoint errors ``eta``
+of the registered arm, six per joint and six for the tool frame: ``xi_i' = Ad(exp(eta_i))
+xi_i`` and ``g_st0' = exp(eta_st) g_st0``. They are a complete and redundant description of
+the geometry: joint offsets, the link parameters of any convention (DH, modified DH, URDF
+joint origins) and base corrections are all combinations of them. So the arm's convention
+does not matter, and what the poses can identify is decided on the combinations:
+
+* **Identifiable subspace.** The position Jacobian's columns are scaled by the size an error
+  may have (:data:`PRIOR_SCALE`), and its SVD gives orthogonal combinations. One is
+  identified when its estimate's standard deviation, ``noise / s_k``, is below
+  ``1 / NOISE_MARGIN`` of that size; the others stay at nominal and are named. ``noise`` is
+  the measurements' per-coordinate noise: given, or estimated from the fit's residual (the
+  rigid fit's first, an upper bound, then the calibrated one's, once).
+* **Step control.** scipy's ``least_squares`` (trust region reflective, or MINPACK's
+  Levenberg-Marquardt) starts at the rigid fit and accepts a step only where the cost falls,
+  so the training error never ends above the rigid fit's.
+* **Uncertainty.** ``s^2 (J^T J)^-1`` in the identified combinations, mapped back to each
+  error parameter: its sigma and the correlations.
+"""
+
+from collections import OrderedDict
+from dataclasses import dataclass, replace
+import hashlib
+
+from calib_ros.core.dataset import group_poses
+from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.core.extrapolation import range_weight
+from calib_ros.core.kinematics import check_joints
+from calib_ros.core.lm import flag_outliers, Identifiability, LOSSES
+from calib_ros.core.poe import hat, SerialArm, with_tool_offset
+from calib_ros.core.registration import fit_rigid_transform, RigidTransform
+from calib_ros.core.residual import ResidualStage
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+from sklearn.model_selection import GroupKFold
+
+#: The components of one Adjoint error, in the twists' order (v, w): m, then rad.
+ERROR_COMPONENTS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
+#: The size an error may have (m for v, rad for w): the unit of the scaled Jacobian.
+PRIOR_SCALE = 0.01
+#: A combination is identified when its sigma is below 1 / NOISE_MARGIN of PRIOR_SCALE.
+NOISE_MARGIN = 2.0
+#: At most this many linearizations (passes of least squares), and the least relative
+#: fall of the cost for which one more is made.
+MAX_PASSES = 4
+PASS_GAIN = 1e-3
+#: Singular values below this fraction of the largest: no position measurement sees them.
+STRUCTURAL_TOLERANCE = 1e-9
+#: The identified combinations may move at most this many PRIOR_SCALEs (trust region only).
+BOUND_SCALES = 50.0
+SOLVERS = ('trf', 'lm')
+#: How many components of an unidentifiable combination are named (the largest).
+NAMED_COMPONENTS = 3
+
+
+def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
+                      estimate_tool=True) -> tuple:
+    """
+    Fit ``measured ~ base(g_st(q) [tool, 1])``: (base RigidTransform, tool (3,) m, rms m).
+
+    ``tool`` is the measured point's offset in the arm's tool frame ``g_st0``. The rigid SVD
+    fit of the nominal points starts the Levenberg-Marquardt fit of both.
+    """
+    poses = arm.transform(joints)
+    rotations, origins = poses[:, :3, :3], poses[:, :3, 3]
+    measured = np.asarray(measured, dtype=float)
+    base = RigidTransform(np.eye(3), np.zeros(3))
+    if estimate_base:
+        base, _ = fit_rigid_transform(origins, measured)
+    start = np.concatenate([Rotation.from_matrix(base.rotation).as_rotvec(), base.translation,
+                            np.zeros(3)])
+    free = np.array([estimate_base] * 6 + [estimate_tool] * 3)
+
+    def unpack(x):
+        full = start.copy()
+        full[free] = x
+        return RigidTransform(Rotation.from_rotvec(full[:3]).as_matrix(), full[3:6]), full[6:]
+
+    def residuals(x):
+        transform, tool = unpack(x)
+        return (transform.apply(origins + rotations @ tool) - measured).reshape(-1)
+
+    x = start[free]
+    if free.any():
+        x = least_squares(residuals, x, method='lm', x_scale='jac').x
+    base, tool = unpack(x)
+    rms = np.sqrt(np.mean(np.sum(residuals(x).reshape(-1, 3) ** 2, axis=1)))
+    return base, tool, float(rms)
+
+
+def error_names(arm: SerialArm) -> tuple:
+    """Return the names of the 6 (n + 1) Adjoint errors: ``<joint>.<component>``, ``tool.*``."""
+    return tuple(f'{owner}.{component}' for owner in (*arm.joint_names, 'tool')
+                 for component in ERROR_COMPONENTS)
+
+
+def describe_combination(direction, names) -> str:
+    """Return a combination of parameters in words: its largest components with weights."""
+    order = np.argsort(-np.abs(direction))[:NAMED_COMPONENTS]
+    largest = np.abs(direction[order[0]])
+    terms = [f'{direction[i] / largest:+.2f} {names[i]}' for i in order
+             if abs(direction[i]) >= 0.2 * largest]
+    return ' '.join(terms).lstrip('+')
+
+
+@dataclass
+class Subspace:
+    """The identified combinations of a problem's parameters, and what was left at nominal."""
+
+    basis: np.ndarray           # (p, r): parameters = basis @ z, z in PRIOR_SCALE units
+    singular_values: np.ndarray  # (r,) of the scaled Jacobian, m per PRIOR_SCALE
+    identifiability: Identifiability
+
+    @property
+    def rank(self) -> int:
+        """Return how many combinations are identified."""
+        return self.basis.shape[1]
+
+
+def identifiable_subspace(jacobian, names, noise_std, free=None) -> Subspace:
+    """
+    Return the combinations of ``jacobian``'s (rows, p) parameters that the data identify.
+
+    ``noise_std`` (m) is the measurements' noise per coordinate; ``free`` (p,) bool masks
+    the parameters that may change (the others are held, as the structurally invisible ones).
+    """
+    n_params = jacobian.shape[1]
+    free = np.ones(n_params, dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    columns = np.flatnonzero(free)
+    if columns.size == 0:
+        raise ConfigError('no parameter is free to be identified')
+    _, singular, vt = np.linalg.svd(jacobian[:, columns] * PRIOR_SCALE, full_matrices=False)
+    structural = singular <= STRUCTURAL_TOLERANCE * singular[0]
+    below_noise = ~structural & (singular < NOISE_MARGIN * noise_std)
+    keep = ~structural & ~below_noise
+    basis = np.zeros((n_params, int(keep.sum())))
+    basis[columns] = PRIOR_SCALE * vt[keep].T
+    described = [describe_combination(vt[k], [names[i] for i in columns])
+                 for k in np.flatnonzero(~keep)]
+    warnings = [
+        f'{describe_combination(vt[k], [names[i] for i in columns])} cannot be identified '
+        f'above the noise at these poses (sigma {noise_std / singular[k] / PRIOR_SCALE:.2g} '
+        f'of its prior size); it stays at nominal' for k in np.flatnonzero(below_noise)]
+    kept = singular[keep]
+    condition = float(kept[0] / kept[-1]) if kept.size else float('inf')
+    if kept.size and condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    if not kept.size:
+        warnings.append('no combination of the parameters is identifiable above the noise at '
+                        'these poses: the arm stays at nominal')
+    return Subspace(basis, kept, Identifiability(
+        int(keep.sum()), n_params, condition, tuple(described), tuple(warnings)))
+
+
+@dataclass
+class ConstantErrorFit:
+    """The result of :func:`fit_constant_errors`, like scipy's OptimizeResult."""
+
+    arm: SerialArm              # the identified arm
+    errors: np.ndarray          # (6 (n + 1),) the passes' Adjoint errors, summed (first order)
+    std: np.ndarray             # (6 (n + 1),) their sigma (0 where held at nominal)
+    correlation: np.ndarray     # (6 (n + 1), 6 (n + 1))
+    subspace: Subspace
+    noise_std: float            # m per coordinate: the threshold's noise
+    rmse_start: float           # m, the start arm's RMS distance
+    rmse: float                 # m, the identified arm's
+    nfev: int
+    message: str
+
+    def position_covariance(self, joints) -> np.ndarray:
+        """Return the identified arm's position covariance (N, 3, 3) m^2 from the errors'."""
+        jacobian = self.arm.position_error_jacobian(joints)
+        covariance = self.correlation * np.outer(self.std, self.std)
+        return jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
+
+
+def _rms_distance(residual) -> float:
+    return float(np.sqrt(np.sum(residual ** 2) / (residual.size / 3)))
+
+
+def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=(),
+                        solver='trf', loss='linear', f_scale=1e-3) -> ConstantErrorFit:
+    """
+    Identify the constant Adjoint errors of ``arm`` from ``points`` (N, 3) in its frame.
+
+    ``fixed`` names errors (:func:`error_names`) held at zero. ``noise_std`` (m per
+    coordinate) sets the identifiability threshold; None estimates it (module docstring).
+    A robust ``loss`` (trust region only) down-weights residuals beyond ``f_scale`` (m).
+    """
+    names = error_names(arm)
+    unknown = sorted(set(fixed) - set(names))
+    if unknown or solver not in SOLVERS or loss not in LOSSES:
+        raise ConfigError(f'fixed must name errors of {arm.name} ({names[0]} ... '
+                          f'{names[-1]}), solver one of {SOLVERS} and loss one of {LOSSES}; '
+                          f'got unknown {unknown}, {solver!r}, {loss!r}')
+    # MINPACK's LM has no bounds and no robust loss: with a robust loss, the trust region.
+    solver = solver if loss == 'linear' else 'trf'
+    points = np.asarray(points, dtype=float)
+    free = np.array([name not in fixed for name in names])
+    current, errors = arm, np.zeros(len(names))
+    start_residual = (arm.position(joints) - points).reshape(-1)
+    rmse_start = _rms_distance(start_residual)
+    estimated = noise_std is None
+    noise = float(np.sqrt(np.mean(start_residual ** 2)) if estimated else noise_std)
+    solution, nfev, before = None, 0, 0.5 * float(start_residual @ start_residual)
+    for _ in range(MAX_PASSES):
+        # Each pass linearizes at the arm the last one ended with: the combinations that
+        # positions cannot see turn as the arm changes, and a basis fixed at the start would
+        # leave second-order errors (micrometres per mrad squared) unreachable.
+        jacobian = current.position_error_jacobian(joints).reshape(-1, len(names))
+        subspace = identifiable_subspace(jacobian, names, noise, free)
+        passed, z = _solve(current, joints, points, subspace.basis, np.zeros(subspace.rank),
+                           solver, loss, f_scale)
+        if passed is None:
+            break
+        step = subspace.basis @ z
+        twists, g_st0 = current.with_errors(step)
+        current, errors, solution = replace(current, twists=twists, g_st0=g_st0), \
+            errors + step, passed
+        if estimated:
+            # The noise from the calibrated residual, its degrees of freedom counted.
+            noise = float(np.sqrt(np.sum(passed.fun ** 2)
+                                  / max(points.size - subspace.rank, 1)))
+        nfev += int(passed.nfev)
+        if passed.cost >= (1.0 - PASS_GAIN) * before:
+            break
+        before = passed.cost
+    residual = (current.position(joints) - points).reshape(-1)
+    std, correlation = _error_covariance(solution, subspace.basis, residual)
+    return ConstantErrorFit(current, errors, std, correlation, subspace, noise, rmse_start,
+                            _rms_distance(residual), nfev, 'no identifiable combination'
+                            if solution is None else str(solution.message))
+
+
+def _solve(arm, joints, points, basis, z0, solver, loss, f_scale) -> tuple:
+    """Run least_squares over the combinations ``basis`` from ``z0``: (solution, z)."""
+    if basis.shape[1] == 0:
+        return None, z0
+    if points.size <= basis.shape[1] and solver == 'lm':
+        raise CalibrationError(f'{len(points)} points cannot identify {basis.shape[1]} '
+                               'combinations with Levenberg-Marquardt')
+
+    def current(z):
+        twists, g_st0 = arm.with_errors(basis @ z)
+        return replace(arm, twists=twists, g_st0=g_st0)
+
+    def residuals(z):
+        return (current(z).position(joints) - points).reshape(-1)
+
+    def jacobian(z):
+        # The error Jacobian at the current arm is for errors composed on top of it; the
+        # left Jacobian of SE(3) maps a change of the errors themselves onto those.
+        errors = (basis @ z).reshape(-1, 6)
+        composed = np.zeros((basis.shape[0], basis.shape[0]))
+        for index, eta in enumerate(errors):
+            block = slice(6 * index, 6 * index + 6)
+            composed[block, block] = _left_jacobian(eta)
+        return (current(z).position_error_jacobian(joints).reshape(-1, basis.shape[0])
+                @ composed @ basis)
+
+    kwargs = {} if solver == 'lm' else {
+        'bounds': (np.full(z0.size, -BOUND_SCALES), np.full(z0.size, BOUND_SCALES)),
+        'loss': loss, 'f_scale': f_scale}
+    solution = least_squares(residuals, np.clip(z0, -BOUND_SCALES, BOUND_SCALES),
+                             jac=jacobian, method=solver, **kwargs)
+    return solution, solution.x
+
+
+def _left_jacobian(eta) -> np.ndarray:
+    """
+    Return SE(3)'s left Jacobian at a twist ``eta`` (v, w), to third order in ``|eta|``.
+
+    ``exp(eta + d) = exp(J d) exp(eta)`` to first order in ``d``; the errors here are a few
+    mrad, so the series' next term is below 1e-10 of the first.
+    """
+    ad = np.zeros((6, 6))
+    ad[:3, :3] = ad[3:, 3:] = hat(eta[3:])
+    ad[:3, 3:] = hat(eta[:3])
+    return np.eye(6) + ad / 2.0 + ad @ ad / 6.0
+
+
+def _error_covariance(solution, basis, residual) -> tuple:
+    """Return (sigma, correlation) of the errors from the fit's Jacobian in ``basis``."""
+    n_params = basis.shape[0]
+    if solution is None:
+        return np.zeros(n_params), np.eye(n_params)
+    dof = max(residual.size - basis.shape[1], 1)
+    variance = float(np.sum(residual ** 2) / dof)
+    covariance = basis @ (variance * np.linalg.pinv(solution.jac.T @ solution.jac)) @ basis.T
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    scale = np.where(std > 0, std, 1.0)
+    return std, covariance / np.outer(scale, scale)
+
+
+def stored_array(value, shape) -> np.ndarray:
+    """Return a model file's array as floats of ``shape``; ModelFileError unless finite."""
+    array = np.asarray(value, dtype=float)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise ModelFileError(f'expected finite values of shape {shape}, got shape {array.shape}')
+    return array
+
+
+def pose_folds(joints, cv_folds, seed) -> list:
+    """Return ``cv_folds`` (train, test) folds of whole poses, shuffled by ``seed``."""
+    groups = group_poses(joints)
+    n_poses = len(np.unique(groups))
+    if n_poses < cv_folds:
+        raise CalibrationError(f'{cv_folds}-fold cross-validation needs at least {cv_folds} '
+                               f'distinct poses, got {n_poses}')
+    return list(GroupKFold(cv_folds, shuffle=True, random_state=seed % 2 ** 32)
+                .split(joints, groups=groups))
+
+
+def cv_by_stage(fit_stages, joints, measured, folds) -> list:
+    """
+    Return each stage's pose-disjoint CV RMS distance (m), bottom stage first.
+
+    ``fit_stages(train_joints, train_measured)`` fits a method's stages on a fold's training
+    poses and returns one predictor (joints -> points) per stage.
+    """
+    squared = None
+    for train, test in folds:
+        predictors = fit_stages(joints[train], measured[train])
+        errors = [float(np.sum((predict(joints[test]) - measured[test]) ** 2))
+                  for predict in predictors]
+        squared = errors if squared is None else [a + b for a, b in zip(squared, errors)]
+    n_tested = sum(len(test) for _, test in folds)
+    return [float(np.sqrt(value / n_tested)) for value in squared]
+
+
+def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool,
+                      **fit_settings) -> dict:
+    """
+    Return the pose-disjoint CV RMS distance (m) of the rigid fit and of the constant errors.
+
+    Each fold fits both stages on its training poses, as :class:`SerialLMCalibration` does on
+    all of them; ``kept`` says whether the constant errors beat the rigid fit.
+    """
+    def fit_stages(train_joints, train_measured):
+        base, tool, _ = fit_base_and_tool(arm, train_joints, train_measured, estimate_base,
+                                          estimate_tool)
+        nominal = with_tool_offset(arm, tool)
+        fit = fit_constant_errors(nominal, train_joints, base.inverse().apply(train_measured),
+                                  **fit_settings)
+        return [lambda q: base.apply(nominal.position(q)),
+                lambda q: base.apply(fit.arm.position(q))]
+
+    rigid, constant = cv_by_stage(fit_stages, joints, measured, folds)
+    return {'rigid': rigid, 'constant_errors': constant, 'kept': constant < rigid}
+
+
+#: Folds of the constant errors' stage gate (fewer where there are fewer poses).
+STAGE_FOLDS = 5
+#: How many fitted stages :func:`fitted_stages` keeps (auto asks for each one many times).
+STAGE_CACHE_SIZE = 16
+_stage_cache = OrderedDict()
+
+
+@dataclass
+class Stages:
+    """The rigid fit and the constant errors of one training set, and the gate between."""
+
+    base: RigidTransform
+    tool: np.ndarray
+    base_tool_rms: float
+    nominal: SerialArm          # the arm with the target offset: the rigid fit's
+    constant: ConstantErrorFit
+    stage_cv: dict              # :func:`constant_stage_cv`
+
+    @property
+    def identified(self) -> SerialArm:
+        """Return the arm the gate lets through: the constant errors' or the rigid fit's."""
+        return self.constant.arm if self.stage_cv['kept'] else self.nominal
+
+
+def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
+                  **fit_settings) -> Stages:
+    """
+    Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
+
+    Memoized on the arrays and settings: ``auto`` fits the same stages for each of its
+    least-squares and Adjoint candidates on a fold, and they are the same fits.
+    """
+    joints = np.ascontiguousarray(joints, dtype=float)
+    measured = np.ascontiguousarray(measured, dtype=float)
+    # The defaults spelled out, so that a call that names them hits the same fit.
+    fit_settings = {'noise_std': None, 'fixed': (), 'solver': 'trf', 'loss': 'linear',
+                    **fit_settings}
+    fit_settings['fixed'] = tuple(fit_settings['fixed'])
+    key = hashlib.blake2b(b''.join([
+        arm.twists.tobytes(), arm.g_st0.tobytes(), joints.tobytes(), measured.tobytes(),
+        repr((estimate_base, estimate_tool, seed, sorted(fit_settings.items()))).encode()]),
+        digest_size=16).digest()
+    if key in _stage_cache:
+        _stage_cache.move_to_end(key)
+        return _stage_cache[key]
+    base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
+    nominal = with_tool_offset(arm, tool)
+    constant = fit_constant_errors(nominal, joints, base.inverse().apply(measured),
+                                   **fit_settings)
+    n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
+    if n_folds < 2:
+        raise CalibrationError('the stage gate needs samples at 2 or more poses')
+    stage_cv = constant_stage_cv(arm, joints, measured, pose_folds(joints, n_folds, seed),
+                                 estimate_base, estimate_tool, **fit_settings)
+    stages = Stages(base, tool, rms, nominal, constant, stage_cv)
+    _stage_cache[key] = stages
+    while len(_stage_cache) > STAGE_CACHE_SIZE:
+        _stage_cache.popitem(last=False)
+    return stages
+
+
+#: A joint the training poses move over less than this share of its limits: beyond its
+#: trained range the constant errors fade to the rigid fit (measured on the IRB120: with
+#: joint_1 in 2.5 or 5 % of its range they doubled the held-out error there; in 10 % they
+#: cut it by a third).
+TRUSTED_COVERAGE = 0.075
+
+
+@dataclass
+class JointRange:
+    """The trained range of the joints whose coverage is too narrow to extrapolate from."""
+
+    low: np.ndarray     # (n,) rad or m
+    high: np.ndarray    # (n,)
+    narrow: np.ndarray  # (n,) bool: the joints whose range fades the correction
+
+    def weight(self, joints) -> np.ndarray:
+        """Weigh the constant errors (N,): 1 unless a narrow joint is beyond its range."""
+        if not self.narrow.any():
+            return np.ones(len(joints))
+        return range_weight(joints[:, self.narrow], self.low[self.narrow],
+                            self.high[self.narrow])
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'low': self.low.tolist(), 'high': self.high.tolist(),
+                'narrow': self.narrow.tolist()}
+
+    @classmethod
+    def from_dict(cls, state, n_joints) -> 'JointRange':
+        """Read :meth:`to_dict` output; files before it fade nothing."""
+        if state is None:
+            return cls(np.zeros(n_joints), np.zeros(n_joints), np.zeros(n_joints, dtype=bool))
+        narrow = np.asarray(state['narrow'], dtype=bool)
+        if narrow.shape != (n_joints,):
+            raise ModelFileError(f'joint_range.narrow: expected {n_joints} flags')
+        return cls(stored_array(state['low'], (n_joints,)),
+                   stored_array(state['high'], (n_joints,)), narrow)
+
+
+def narrow_joint_range(arm, joints) -> JointRange:
+    """Return the training range of ``joints`` and which joints it covers too narrowly."""
+    low, high = joints.min(axis=0), joints.max(axis=0)
+    limits = arm.joint_limits[:, 1] - arm.joint_limits[:, 0]
+    return JointRange(low, high, (high - low) < TRUSTED_COVERAGE * limits)
+
+
+def faded_position(nominal, identified, joints, joint_range) -> np.ndarray:
+    """Return ``identified``'s positions, faded to ``nominal``'s beyond a narrow range."""
+    weight = joint_range.weight(joints)
+    if np.all(weight == 1.0):
+        return identified.position(joints)
+    start = nominal.position(joints)
+    return start + weight[:, None] * (identified.position(joints) - start)
+
+
+def _arm_state(arm) -> dict:
+    return {'twists': arm.twists.tolist(), 'g_st0': arm.g_st0.tolist()}
+
+
+def _base_state(base, tool, rms) -> dict:
+    return {'base': {'rotation': base.rotation.tolist(), 'translation': base.translation.tolist(),
+                     'base_tool_rms': rms}, 'tool': tool.tolist()}
+
+
+def read_base_state(model, state):
+    """Set ``base_``, ``tool_``, ``base_tool_rms_`` and ``nominal_arm_`` of a stored model."""
+    model.base_ = RigidTransform(stored_array(state['base']['rotation'], (3, 3)),
+                                 stored_array(state['base']['translation'], (3,)))
+    model.base_tool_rms_ = float(state['base']['base_tool_rms'])
+    model.tool_ = stored_array(state['tool'], (3,))
+    model.nominal_arm_ = with_tool_offset(model.arm, model.tool_)
+
+
+def check_nominal(arm, state) -> None:
+    """Raise ModelFileError unless a stored nominal arm is ``arm``'s (twists and g_st0)."""
+    n = arm.n_joints
+    if not (np.allclose(stored_array(state['twists'], (n, 6)), arm.twists, atol=1e-9) and
+            np.allclose(stored_array(state['g_st0'], (4, 4)), arm.g_st0, atol=1e-9)):
+        raise ModelFileError(f'the model was fitted to another nominal {arm.name!r} '
+                             '(twists or g_st0 differ from the robot description)')
+
+
+def stored_arm(arm, state) -> SerialArm:
+    """Return ``arm`` with the twists and g_st0 of a model file's identified arm."""
+    return replace(arm, twists=stored_array(state['twists'], (arm.n_joints, 6)),
+                   g_st0=stored_array(state['g_st0'], (4, 4)))
+
+
+class RigidCalibration:
+    """
+    Method ``rigid``: the nominal arm, placed by the base and the target offset only.
+
+    The bottom stage every other method must beat: with ``estimate_base`` and
+    ``estimate_tool`` it is the rigid base-and-target fit; without them it is the nominal
+    model itself (the points are already in the base frame).
+    """
+
+    method = 'rigid'
+
+    def __init__(self, arm, estimate_base=False, estimate_tool=False, seed=None):
+        self.arm = arm
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
+        self.seed = seed
+
+    @property
+    def kinematics(self):
+        """Return the robot (its POE form for the roof bolter's description)."""
+        return self.arm
+
+    def settings(self) -> dict:
+        """Return the constructor arguments (but the arm) as JSON types."""
+        return {'estimate_base': self.estimate_base, 'estimate_tool': self.estimate_tool}
+
+    def fit(self, joints, measured) -> 'RigidCalibration':
+        """Fit the base and the target offset (as set); return ``self``."""
+        joints = check_joints(joints, self.arm.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if (self.estimate_base or self.estimate_tool) and len(joints) < 3:
+            raise CalibrationError(f'rigid needs at least 3 samples, got {len(joints)}')
+        self.base_, self.tool_, self.base_tool_rms_ = fit_base_and_tool(
+            self.arm, joints, measured, self.estimate_base, self.estimate_tool)
+        self.nominal_arm_ = with_tool_offset(self.arm, self.tool_)
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'base_'):
+            raise CalibrationError('rigid: not fitted; call fit() first')
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the placed nominal arm's points (N, 3) in the measurement frame."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(self.nominal_arm_.position(joints))
+
+    predict_nominal = predict
+    predict_geometric = predict
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types."""
+        self._check_fitted()
+        return {'settings': self.settings(), 'nominal_arm': _arm_state(self.arm),
+                **_base_state(self.base_, self.tool_, self.base_tool_rms_)}
+
+    @classmethod
+    def from_dict(cls, state, method, kinematics) -> 'RigidCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        try:
+            model = cls(kinematics, **state['settings'])
+            check_nominal(kinematics, state['nominal_arm'])
+            read_base_state(model, state)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        return model
+
+
+class SerialLMCalibration(ResidualStage):
+    """
+    Methods ``lm`` and ``lm-relm`` for any serial arm: least squares on constant errors.
+
+    Stages, each kept only if its pose-disjoint CV beats the one below: the rigid fit (base
+    and target, as set), the constant Adjoint errors in their identifiable combinations
+    (module docstring), and with ``residual`` a RELM on what is left.
+
+    Parameters
+    ----------
+    arm : SerialArm
+    residual : bool
+        Consider the RELM residual stage (method ``lm-relm``).
+    estimate_base, estimate_tool : bool
+        The points are in the tracker's frame / the target's offset on the flange is unknown.
+    fixed : sequence of str
+        Errors (:func:`error_names`) held at nominal, as a mask.
+    noise_std : float or None
+        The measurements' noise per coordinate (m); None estimates it.
+    solver, loss
+        ``least_squares`` settings: 'trf' (bounded, robust losses) or 'lm'.
+    cv_folds : int
+        Folds of the stage gates and of the residual stage's choice.
+    seed : int or None
+
+    """
+
+    def __init__(self, arm, residual=False, estimate_base=False, estimate_tool=False,
+                 fixed=(), noise_std=None, solver='trf', loss='linear', cv_folds=5,
+                 seed=None):
+        self.arm = arm
+        self.residual = bool(residual)
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
+        self.fixed = tuple(fixed)
+        self.noise_std = None if noise_std is None else float(noise_std)
+        self.solver = solver
+        self.loss = loss
+        self.cv_folds = int(cv_folds)
+        self.seed = seed
+        unknown = sorted(set(self.fixed) - set(error_names(arm)))
+        if unknown or solver not in SOLVERS or loss not in LOSSES or self.cv_folds < 2:
+            raise ConfigError(f'fixed must name errors of {arm.name} (e.g. '
+                              f'{error_names(arm)[0]}), solver one of {SOLVERS}, loss one of '
+                              f'{LOSSES} and cv_folds >= 2; got unknown {unknown}, '
+                              f'{solver!r}, {loss!r}, {self.cv_folds}')
+
+    @property
+    def method(self) -> str:
+        """Return the method's name."""
+        return 'lm-relm' if self.residual else 'lm'
+
+    @property
+    def kinematics(self) -> SerialArm:
+        """Return the nominal arm."""
+        return self.arm
+
+    def settings(self) -> dict:
+        """Return the constructor arguments (but the arm) as JSON types."""
+        return {'residual': self.residual, 'estimate_base': self.estimate_base,
+                'estimate_tool': self.estimate_tool, 'fixed': list(self.fixed),
+                'noise_std': self.noise_std, 'solver': self.solver, 'loss': self.loss,
+                'cv_folds': self.cv_folds}
+
+    def _fit_settings(self) -> dict:
+        return {'noise_std': self.noise_std, 'fixed': self.fixed, 'solver': self.solver,
+                'loss': self.loss}
+
+    def fit(self, joints, measured) -> 'SerialLMCalibration':
+        """Fit the stages of the class docstring; return ``self``."""
+        joints = check_joints(joints, self.arm.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if measured.shape != (len(joints), 3):
+            raise ShapeError(f'measured: expected ({len(joints)}, 3), got {measured.shape}')
+        if len(joints) < 2 * self.cv_folds:
+            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples '
+                                   f'({self.cv_folds}-fold cross-validation), got {len(joints)}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
+                               self.estimate_tool, self.seed, **self._fit_settings())
+        self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
+            stages.base_tool_rms
+        self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
+        self.constant_fit_, self.stage_cv_ = stages.constant, stages.stage_cv
+        self.joint_range_ = narrow_joint_range(self.arm, joints)
+        geometric = self.predict_geometric(joints)
+        self.outliers_ = flag_outliers(measured - geometric)
+        self.relm_, self.residual_cv_ = None, []
+        if self.residual:
+            self._choose_residual(joints, geometric, measured - geometric)
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'identified_arm_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the rigid fit's points (N, 3) in the measurement frame."""
+        self._check_fitted()
+        return self.base_.apply(self.nominal_arm_.position(check_joints(joints,
+                                                                        self.arm.n_joints)))
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """
+        Return the identified arm's points (N, 3) in the measurement frame.
+
+        Beyond the trained range of a joint the training poses barely moved
+        (:data:`TRUSTED_COVERAGE`), the correction fades to the rigid fit's: such a joint
+        leaves combinations that no CV can check and that extrapolate badly.
+        """
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
+                                               self.joint_range_))
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the calibrated points (N, 3): identified arm plus faded residual."""
+        joints = check_joints(joints, self.arm.n_joints)
+        return self._with_residual(joints, self.predict_geometric(joints))
+
+    def position_covariance(self, joints) -> np.ndarray:
+        """
+        Return the predicted covariance (N, 3, 3) m^2 of the calibrated points.
+
+        The identified errors' covariance carried through the Jacobian (none where the stage
+        gate left the constant errors out), plus what no parameter explains, split evenly
+        over the axes: the residual stage's CV RMSE, else the stage's.
+        """
+        joints = check_joints(joints, self.arm.n_joints)
+        fit = self.constant_fit_
+        if self.stage_cv_['kept']:
+            rotation = self.base_.rotation
+            geometric = rotation @ fit.position_covariance(joints) @ rotation.T
+            unexplained = self._unexplained_rmse(fit.rmse)
+        else:
+            geometric = np.zeros((len(joints), 3, 3))
+            unexplained = self._unexplained_rmse(self.stage_cv_['rigid'])
+        return geometric + np.eye(3) * unexplained ** 2 / 3.0
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types."""
+        self._check_fitted()
+        fit = self.constant_fit_
+        names = error_names(self.arm)
+        return {
+            'settings': self.settings(), 'seed': self.seed,
+            'nominal_arm': _arm_state(self.arm),
+            **_base_state(self.base_, self.tool_, self.base_tool_rms_),
+            'identified_arm': _arm_state(self.identified_arm_),
+            'parameters': {'names': list(names), 'design': [0.0] * len(names),
+                           'identified': fit.errors.tolist(),
+                           'fitted': [name for name in names if name not in self.fixed],
+                           'std': fit.std[[name not in self.fixed for name in names]].tolist(),
+                           'correlation': fit.correlation.tolist()},
+            'identifiability': fit.subspace.identifiability.to_dict(),
+            'lm': {'rmse': fit.rmse, 'rmse_start': fit.rmse_start, 'noise_std': fit.noise_std,
+                   'nfev': fit.nfev, 'message': fit.message, 'method': self.solver},
+            'stage_cv': self.stage_cv_,
+            'joint_range': self.joint_range_.to_dict(),
+            'outliers': {'rows': self.outliers_.tolist()},
+            **self._residual_state(),
+        }
+
+    @classmethod
+    def from_dict(cls, state, method, kinematics) -> 'SerialLMCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        try:
+            model = cls(kinematics, seed=state['seed'], **state['settings'])
+            if model.method != method:
+                raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
+            check_nominal(kinematics, state['nominal_arm'])
+            read_base_state(model, state)
+            model.identified_arm_ = stored_arm(kinematics, state['identified_arm'])
+            names = error_names(kinematics)
+            parameters = state['parameters']
+            free = np.array([name not in model.fixed for name in names])
+            std = np.zeros(len(names))
+            std[free] = stored_array(parameters['std'], (int(free.sum()),))
+            identifiability = Identifiability(**{
+                key: tuple(value) if isinstance(value, list) else value
+                for key, value in state['identifiability'].items()})
+            lm = state['lm']
+            model.constant_fit_ = ConstantErrorFit(
+                model.identified_arm_, stored_array(parameters['identified'], (len(names),)),
+                std, stored_array(parameters['correlation'], (len(names), len(names))),
+                Subspace(np.zeros((len(names), 0)), np.zeros(0), identifiability),
+                float(lm['noise_std']), float(lm['rmse_start']), float(lm['rmse']),
+                int(lm['nfev']), str(lm['message']))
+            model.stage_cv_ = {'rigid': float(state['stage_cv']['rigid']),
+                               'constant_errors': float(state['stage_cv']['constant_errors']),
+                               'kept': bool(state['stage_cv']['kept'])}
+            model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
+            model.joint_range_ = JointRange.from_dict(state.get('joint_range'),
+                                                      kinematics.n_joints)
+            model._read_residual_state(state)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        return model

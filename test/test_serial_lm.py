@@ -1,0 +1,222 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Least squares for any serial arm: step control, identifiable combinations, the rigid bar.
+
+The arms are drawn here, not taken from the project: random standard and modified DH tables
+(revolute and prismatic joints), random tracker frames, target offsets up to 0.5 m, noise,
+and pose sets chosen to be degenerate (a joint that never moves, one within 2.5 % of its
+range, a handful of poses).
+"""
+
+from dataclasses import replace
+
+from calib_ros.core.campaign import recalibrate
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.methods import make_method
+from calib_ros.core.model_io import model_document, model_from_document
+from calib_ros.core.poe import with_tool_offset
+from calib_ros.core.robot import arm_from_description
+from calib_ros.core.serial_lm import error_names, fit_base_and_tool, fit_constant_errors
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+
+def random_dh_arm(rng, n_joints=None):
+    """Return a random DH arm (3 to 7 joints, a prismatic one now and then)."""
+    n_joints = n_joints or int(rng.integers(3, 8))
+    joints = []
+    for index in range(n_joints):
+        kind = 'prismatic' if rng.random() < 0.15 else 'revolute'
+        limits = [-0.3, 0.3] if kind == 'prismatic' else [-2.5, 2.5]
+        joints.append({'name': f'j{index + 1}', 'type': kind,
+                       'a': float(rng.uniform(-0.4, 0.4)),
+                       'alpha': float(rng.choice([0.0, np.pi / 2, -np.pi / 2])
+                                      + rng.normal(0, 0.05)),
+                       'd': float(rng.uniform(-0.3, 0.4)),
+                       'theta_offset': float(rng.uniform(-np.pi, np.pi)),
+                       'limits': limits})
+    return arm_from_description({
+        'name': 'random_dh', 'convention': str(rng.choice(['standard_dh', 'modified_dh'])),
+        'joints': joints, 'tool': [0.0, 0.0, 0.0]})
+
+
+def random_poses(rng, arm, n_poses, degenerate):
+    """Return joint values within the limits; ``degenerate`` narrows or freezes one joint."""
+    low, high = arm.joint_limits.T
+    joints = rng.uniform(low, high, size=(n_poses, arm.n_joints))
+    frozen = int(rng.integers(arm.n_joints))
+    if degenerate == 'frozen':
+        joints[:, frozen] = rng.uniform(low[frozen], high[frozen])
+    elif degenerate == 'narrow':
+        centre = rng.uniform(low[frozen], high[frozen])
+        joints[:, frozen] = centre + rng.uniform(-0.0125, 0.0125, n_poses) * (
+            high[frozen] - low[frozen])
+    return joints
+
+
+def measure(rng, arm, joints, noise, error_scale=3e-3):
+    """Return points of a perturbed ``arm`` in a random tracker frame, with a target offset."""
+    errors = rng.normal(0.0, error_scale, 6 * (arm.n_joints + 1))
+    twists, g_st0 = arm.with_errors(errors)
+    poses = arm.transform(joints, twists, g_st0)
+    tool = rng.uniform(-0.5, 0.5, 3) * rng.random()
+    points = poses[:, :3, 3] + poses[:, :3, :3] @ tool
+    rotation = Rotation.random(random_state=rng)
+    translation = rng.uniform(-3.0, 3.0, 3)
+    return rotation.apply(points) + translation + rng.normal(0.0, noise, points.shape)
+
+
+def rms(residual):
+    return float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))))
+
+
+CASES = 200
+
+
+@pytest.mark.parametrize('chunk', range(4))
+def test_the_training_error_never_rises_above_the_rigid_fit(chunk):
+    """Property of item 1 on 200 random cases: step control from the rigid fit."""
+    for case in range(chunk * CASES // 4, (chunk + 1) * CASES // 4):
+        rng = np.random.default_rng(1000 + case)
+        arm = random_dh_arm(rng)
+        degenerate = rng.choice(['none', 'frozen', 'narrow', 'few'])
+        n_poses = int(rng.integers(6, 12)) if degenerate == 'few' else int(rng.integers(20, 80))
+        joints = random_poses(rng, arm, n_poses, degenerate)
+        measured = measure(rng, arm, joints, noise=float(rng.choice([0.0, 1e-4, 5e-4])))
+        base, tool, rigid_rms = fit_base_and_tool(arm, joints, measured)
+        fit = fit_constant_errors(with_tool_offset(arm, tool), joints,
+                                  base.inverse().apply(measured))
+        assert fit.rmse_start == pytest.approx(rigid_rms, rel=1e-9, abs=1e-12), case
+        assert fit.rmse <= rigid_rms * (1 + 1e-9) + 1e-12, (case, degenerate)
+        assert np.all(np.isfinite(fit.errors)) and np.all(np.isfinite(fit.std)), case
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_the_lm_method_on_random_arms_never_trains_worse_than_the_rigid_fit(seed):
+    rng = np.random.default_rng(seed)
+    arm = random_dh_arm(rng)
+    joints = random_poses(rng, arm, 40, rng.choice(['none', 'frozen', 'narrow']))
+    measured = measure(rng, arm, joints, noise=3e-4)
+    model = make_method('lm', arm, seed=seed, estimate_base=True, estimate_tool=True)
+    model.fit(joints, measured)
+    rigid = make_method('rigid', arm, estimate_base=True, estimate_tool=True)
+    rigid.fit(joints, measured)
+    assert rms(model.predict(joints) - measured) <= rms(rigid.predict(joints) - measured) + 1e-12
+
+
+def test_errors_are_recovered_exactly_without_noise():
+    rng = np.random.default_rng(7)
+    arm = random_dh_arm(rng, n_joints=6)
+    joints = random_poses(rng, arm, 60, 'none')
+    measured = measure(rng, arm, joints, noise=0.0)
+    model = make_method('lm', arm, seed=0, estimate_base=True, estimate_tool=True)
+    model.fit(joints, measured)
+    assert rms(model.predict(joints) - measured) < 1e-9
+    # Unseen poses (the CV's): the identified arm is the true one.
+    assert model.stage_cv_['kept']
+    assert model.stage_cv_['constant_errors'] < 1e-4 * model.stage_cv_['rigid']
+
+
+def test_a_joint_that_never_moves_is_named_with_what_cannot_be_identified():
+    rng = np.random.default_rng(3)
+    arm = random_dh_arm(rng, n_joints=6)
+    moving = random_poses(rng, arm, 60, 'none')
+    frozen = moving.copy()
+    frozen[:, 2] = 0.4
+    measured_moving = measure(np.random.default_rng(4), arm, moving, noise=1e-4)
+    measured_frozen = measure(np.random.default_rng(4), arm, frozen, noise=1e-4)
+    full = make_method('lm', arm, seed=0, estimate_base=True, estimate_tool=True).fit(
+        moving, measured_moving).constant_fit_.subspace.identifiability
+    held = make_method('lm', arm, seed=0, estimate_base=True, estimate_tool=True).fit(
+        frozen, measured_frozen).constant_fit_.subspace.identifiability
+    assert held.rank < full.rank
+    assert len(held.unidentifiable) == held.n_parameters - held.rank
+    assert all(any(name in text for name in error_names(arm)) for text in held.unidentifiable)
+    assert held.condition_number >= 1.0
+
+
+def test_the_covariance_predicts_the_identified_arms_error_at_unseen_poses():
+    """Mahalanobis distances of the geometric error at fresh poses average about 3."""
+    distances = []
+    for seed in range(6):
+        rng = np.random.default_rng(50 + seed)
+        arm = random_dh_arm(rng, n_joints=6)
+        joints = random_poses(rng, arm, 80, 'none')
+        errors = rng.normal(0.0, 3e-3, 6 * (arm.n_joints + 1))
+        twists, g_st0 = arm.with_errors(errors)
+        true_arm = replace(arm, twists=twists, g_st0=g_st0)
+        measured = true_arm.position(joints) + rng.normal(0.0, 2e-4, (len(joints), 3))
+        fit = fit_constant_errors(arm, joints, measured)
+        fresh = random_poses(rng, arm, 30, 'none')
+        error = fit.arm.position(fresh) - true_arm.position(fresh)
+        covariance = fit.position_covariance(fresh)
+        distances.extend(np.einsum('ni,nij,nj->n', error, np.linalg.inv(covariance), error))
+    assert 1.5 < np.mean(distances) < 6.0
+
+
+def test_a_model_file_round_trips_with_its_identifiability():
+    rng = np.random.default_rng(11)
+    arm = random_dh_arm(rng, n_joints=5)
+    joints = random_poses(rng, arm, 50, 'narrow')
+    measured = measure(rng, arm, joints, noise=2e-4)
+    dataset = Dataset(np.arange(len(joints)) * 1e9, joints, measured, arm.joint_names,
+                      arm.joint_types)
+    for method in ('lm', 'lm-relm', 'rigid'):
+        model = make_method(method, arm, seed=0, estimate_base=True, estimate_tool=True)
+        model.fit(joints, measured)
+        document = model_document(model, dataset, {})
+        again = model_from_document(document, arm)
+        assert np.allclose(again.predict(joints), model.predict(joints), atol=1e-12)
+        if method != 'rigid':
+            assert document['model']['identifiability']['unidentifiable'] == list(
+                model.constant_fit_.subspace.identifiability.unidentifiable)
+
+
+def test_auto_returns_the_rigid_fit_when_nothing_beats_it_and_says_so():
+    rng = np.random.default_rng(21)
+    arm = random_dh_arm(rng, n_joints=6)
+    joints = random_poses(rng, arm, 60, 'none')
+    # The nominal arm exactly, placed in a tracker frame, and noise: nothing to calibrate.
+    measured = measure(rng, arm, joints, noise=5e-4, error_scale=0.0)
+    model = make_method('auto', arm, seed=0, estimate_base=True, estimate_tool=True,
+                        candidates=('rigid', 'lm', 'adjoint-ridge'))
+    model.fit(joints, measured)
+    assert model.chosen_label_ == 'rigid'
+    assert 'no candidate beat the rigid fit' in model.note_
+    assert model.to_dict()['auto_note'] == model.note_
+
+
+def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
+    """
+    Refuse what the data cannot support: with no geometric error, only noise.
+
+    ELGA-RELM's residual fits the noise and loses on unseen poses; the recalibration says
+    the model validates worse than the rigid fit.
+    """
+    from calib_ros.core.kinematics import RoofBolterKinematics
+    robot = RoofBolterKinematics()
+    rng = np.random.default_rng(5)
+    low, high = robot.joint_limits.T
+    joints = rng.uniform(low, high, size=(40, robot.n_joints))
+    points = robot.position(joints) + rng.normal(0.0, 2e-3, (40, 3))
+    dataset = Dataset(np.arange(40) * 1e9, joints, points, robot.joint_names,
+                      robot.joint_types)
+    result = recalibrate(dataset, 'elga-relm', {'n_hidden': 140, 'alpha': 1e-6}, seed=0,
+                         robot=robot)
+    report = result.report
+    assert report['after']['rmse_total'] > report['rigid_after']['rmse_total']
+    assert report['better_than_rigid'] is False
