@@ -26,7 +26,7 @@ from pathlib import Path
 from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
 from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.methods import evaluate_model, make_method
+from calib_ros.core.methods import evaluate_model, identifiability_of, LM_METHODS, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -72,8 +72,10 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     barely move, and what a least-squares fit found it cannot identify. With an
     ``incumbent`` (the active model), the report also holds its errors on the same held-out
     poses (``incumbent_after``) and whether the new model is at least as good
-    (``better_than_incumbent``). Raises CalibrationError (with the reason) for too few
-    samples or poses.
+    (``better_than_incumbent``). It always holds the rigid fit's (``rigid_after``: the base and
+    target fitted as the method fits them, else the nominal model) and whether the new model
+    is at least as good (``better_than_rigid``). Raises CalibrationError (with the reason) for
+    too few samples or poses.
     """
     if len(dataset) < min_samples:
         raise CalibrationError(f'{len(dataset)} samples stored; recalibration needs at least '
@@ -93,6 +95,13 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
               'n_poses': int(len(np.unique(labels))),
               'n_test_poses': int(len(np.unique(labels[test_rows]))),
               'warnings': data_warnings(model, train.joints)}
+    # Do no harm: the bottom stage, fitted on the same poses, is the bar on the same test.
+    rigid_after = held_out['after'] if method == 'rigid' else evaluate_model(
+        make_method('rigid', robot, **rigid_settings(method, settings or {})).fit(
+            train.joints, train.positions), test)['after']
+    report['rigid_after'] = rigid_after
+    report['better_than_rigid'] = bool(
+        held_out['after']['rmse_total'] <= rigid_after['rmse_total'])
     if incumbent is not None:
         incumbent_after = evaluate_model(incumbent, test)['after']
         report['incumbent_after'] = incumbent_after
@@ -101,12 +110,20 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     return Recalibration(model, document, report, model_id, test, test_rows)
 
 
+def rigid_settings(method, settings) -> dict:
+    """Return the rigid fit that ``method`` with ``settings`` must beat: what it places."""
+    estimate_base = bool(settings.get('estimate_base', False))
+    # The least-squares methods of the roof bolter fit the target's offset with the base.
+    estimate_tool = bool(settings.get('estimate_tool', False)) or (
+        estimate_base and method in LM_METHODS)
+    return {'estimate_base': estimate_base, 'estimate_tool': estimate_tool}
+
+
 def data_warnings(model, joints) -> list:
     """Return the coverage warnings of ``joints`` and the model's identifiability warnings."""
     robot = model.kinematics
-    chosen = getattr(model, 'chosen_', model)   # auto: the method it chose
-    result = getattr(chosen, 'result_', None)
-    identifiability = [] if result is None else list(result['identifiability'].warnings)
+    analysis = identifiability_of(model)
+    identifiability = [] if analysis is None else list(analysis.warnings)
     return coverage_warnings(joints, robot.joint_names, robot.joint_types,
                              robot.joint_limits) + identifiability
 

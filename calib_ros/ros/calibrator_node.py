@@ -150,8 +150,8 @@ class CalibratorNode(Node):
         self._model_path = Path(model_path).expanduser().resolve() if model_path else \
             data_dir / 'model.json'
         declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
-                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; auto: chosen by CV); '
-                'one that does not apply to the robot is refused.',
+                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; rigid: base and target '
+                'only; auto: chosen by CV); one that does not apply to the robot is refused.',
                 choices=sorted(METHODS), check=self._method_refusal)
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
         declare('estimate_base', False, 'adjoint-*, lm*, auto: the tracker points are in the '
@@ -273,8 +273,8 @@ class CalibratorNode(Node):
                     **estimate}
         if method == 'auto':
             return {**estimate, 'n_jobs': get('auto_jobs').value}
-        if method in LM_METHODS:
-            return {'estimate_base': estimate['estimate_base']}
+        if method in LM_METHODS or method == 'rigid':
+            return estimate
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
                 'activation': get('relm_activation').value,
@@ -446,6 +446,17 @@ class CalibratorNode(Node):
             report = {**report, 'report_html': str(report_page(reports_dir, model_id)),
                       'solve_s': time.monotonic() - started}
             self._write_report(document, dataset.subset(test_rows), reports_dir)
+            if not report['better_than_rigid']:
+                # Never a model worse than placing the nominal arm, not even the first one.
+                response.success = False
+                response.message = (
+                    f'not activated: the new model {model_id} validates worse than the rigid '
+                    f'fit on the held-out poses (RMSE {report["after"]["rmse_total"]:.2f} mm '
+                    f'> {report["rigid_after"]["rmse_total"]:.2f} mm); '
+                    + (f'kept model {self._model_id}' if self._model_id else 'no model active')
+                    + ''.join(f'; warning: {text}' for text in report['warnings']))
+                self.get_logger().warning(response.message)
+                return response
             if not report.get('better_than_incumbent', True):
                 response.success = False
                 response.message = (
