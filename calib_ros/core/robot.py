@@ -269,6 +269,31 @@ def urdf_string_to_arm(text, base_link=None, tip_link=None, name=None,
     defaults to the URDF's robot name; ``source`` names the text in messages (a file, or the
     ``robot_description`` parameter).
     """
+    root = parse_urdf(text, source)
+    chain = urdf_chain(root, base_link, tip_link, source)
+    frame = np.eye(4)
+    names, kinds, twists, limits = [], [], [], []
+    for joint in chain:
+        frame = frame @ joint_origin(joint)
+        kind = joint.get('type')
+        if kind == 'fixed':
+            continue
+        axis = frame[:3, :3] @ joint_axis(joint)
+        limit = joint.find('limit')
+        if kind == 'continuous' or limit is None:
+            low, high = -CONTINUOUS_RANGE, CONTINUOUS_RANGE
+        else:
+            low, high = float(limit.get('lower', '0')), float(limit.get('upper', '0'))
+        names.append(joint.get('name'))
+        kinds.append('prismatic' if kind == 'prismatic' else 'revolute')
+        limits.append((low, high))
+        twists.append(joint_twist(kinds[-1], axis, frame[:3, 3]))
+    return SerialArm(name or root.get('name') or Path(source).stem, tuple(names),
+                     tuple(kinds), np.array(twists), frame, np.array(limits))
+
+
+def parse_urdf(text, source='robot_description'):
+    """Return the ``<robot>`` element of URDF XML ``text``; ConfigError if it is not one."""
     try:
         # Leading blank lines before the XML declaration are common in exported URDFs.
         root = ElementTree.fromstring(text.lstrip())
@@ -276,6 +301,37 @@ def urdf_string_to_arm(text, base_link=None, tip_link=None, name=None,
         raise ConfigError(f'{source}: cannot read the URDF: {err}') from err
     if root.tag != 'robot':
         raise ConfigError(f'{source}: not a URDF (root element <{root.tag}>)')
+    return root
+
+
+def joint_origin(joint) -> np.ndarray:
+    """Return a URDF joint's origin (4, 4): its child's frame in its parent's at zero."""
+    origin = joint.find('origin')
+    xyz = [float(v) for v in (origin.get('xyz', '0 0 0') if origin is not None
+                              else '0 0 0').split()]
+    rpy = [float(v) for v in (origin.get('rpy', '0 0 0') if origin is not None
+                              else '0 0 0').split()]
+    local = np.eye(4)
+    # URDF's roll-pitch-yaw about fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll).
+    local[:3, :3], local[:3, 3] = Rotation.from_euler('xyz', rpy).as_matrix(), xyz
+    return local
+
+
+def joint_axis(joint) -> np.ndarray:
+    """Return a moving URDF joint's unit axis in its own frame (default x)."""
+    source = joint.get('name')
+    kind = joint.get('type')
+    if kind not in ('revolute', 'continuous', 'prismatic'):
+        raise ConfigError(f'joint {source!r} of type {kind!r} is not supported in a serial '
+                          'chain')
+    axis_element = joint.find('axis')
+    axis = np.array([float(v) for v in (axis_element.get('xyz') if axis_element is not None
+                                        else '1 0 0').split()])
+    return axis / np.linalg.norm(axis)
+
+
+def urdf_chain(root, base_link=None, tip_link=None, source='robot_description') -> list:
+    """Return the joint elements from ``base_link`` down to ``tip_link``, in order."""
     by_child, children = {}, {}
     for joint in root.findall('joint'):
         parent, child = joint.find('parent'), joint.find('child')
@@ -297,39 +353,13 @@ def urdf_string_to_arm(text, base_link=None, tip_link=None, name=None,
             raise ConfigError(f'{source}: link {link!r} is not below {base_link!r}')
         chain.append(by_child[link])
         link = by_child[link].find('parent').get('link')
-    frame = np.eye(4)
-    names, kinds, twists, limits = [], [], [], []
-    for joint in reversed(chain):
-        origin = joint.find('origin')
-        xyz = [float(v) for v in (origin.get('xyz', '0 0 0') if origin is not None
-                                  else '0 0 0').split()]
-        rpy = [float(v) for v in (origin.get('rpy', '0 0 0') if origin is not None
-                                  else '0 0 0').split()]
-        local = np.eye(4)
-        # URDF's roll-pitch-yaw about fixed axes: R = Rz(yaw) Ry(pitch) Rx(roll).
-        local[:3, :3], local[:3, 3] = Rotation.from_euler('xyz', rpy).as_matrix(), xyz
-        frame = frame @ local
-        kind = joint.get('type')
-        if kind == 'fixed':
-            continue
-        if kind not in ('revolute', 'continuous', 'prismatic'):
-            raise ConfigError(f'{source}: joint {joint.get("name")!r} of type {kind!r} is not '
-                              'supported in a serial chain')
-        axis_element = joint.find('axis')
-        axis = np.array([float(v) for v in (axis_element.get('xyz') if axis_element is not None
-                                            else '1 0 0').split()])
-        axis = frame[:3, :3] @ (axis / np.linalg.norm(axis))
-        limit = joint.find('limit')
-        if kind == 'continuous' or limit is None:
-            low, high = -CONTINUOUS_RANGE, CONTINUOUS_RANGE
-        else:
-            low, high = float(limit.get('lower', '0')), float(limit.get('upper', '0'))
-        names.append(joint.get('name'))
-        kinds.append('prismatic' if kind == 'prismatic' else 'revolute')
-        limits.append((low, high))
-        twists.append(joint_twist(kinds[-1], axis, frame[:3, 3]))
-    return SerialArm(name or root.get('name') or Path(source).stem, tuple(names),
-                     tuple(kinds), np.array(twists), frame, np.array(limits))
+    for joint in chain:
+        if joint.get('type') != 'fixed':
+            try:
+                joint_axis(joint)
+            except ConfigError as err:
+                raise ConfigError(f'{source}: {err}') from err
+    return chain[::-1]
 
 
 def description_of(robot) -> dict:
