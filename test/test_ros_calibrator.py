@@ -30,6 +30,7 @@ from calib_ros.ros.conversions import (
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
+import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -83,8 +84,10 @@ class _Io:
         return {kv.key: kv.value for kv in status.values}
 
 
-def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path):
-    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0)
+@pytest.mark.parametrize('input_poll_hz', [0.0, 200.0])
+def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path, input_poll_hz):
+    # Per message, or polled from the inbox: the same samples and every pose.
+    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0, input_poll_hz=input_poll_hz)
     io = _Io(graph)
     assert io.matched()
     io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)

@@ -44,7 +44,7 @@ from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.core.residual import relm_features, relm_width, ResidualStage
 from calib_ros.core.serial_lm import (
-    cv_by_stage, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
+    cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
 import numpy as np
 from sklearn.model_selection import GroupKFold
 
@@ -411,10 +411,13 @@ class LMCalibration(ResidualStage):
             in_base_frame = self._extended.base_transform(x0).inverse().apply(measured)
             elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
             x0[:11] = elga.fit(joints, in_base_frame).params_
-        self.result_ = minimize_lm(self._extended, joints, measured, identified, x0,
-                                   self.solver, self.loss)
-        self.theta_ = self.result_['x']
-        self._gate_least_squares(joints, measured, identified, x0)
+        # lm and lm-relm fit the same least squares and gate: on auto's folds, once.
+        self.result_, self.stage_cv_ = memoized(
+            lambda: self._fit_and_gate(joints, measured, identified, x0), 'lm',
+            joints, measured, x0, (identified, self.solver, self.loss, self.estimate_base,
+                                   self.seed))
+        self.theta_ = self.result_['x'] if self.stage_cv_ is None or self.stage_cv_['kept'] \
+            else self._extended.design.copy()
         self.base_ = self._extended.base_transform(self.theta_)
         self.outliers_ = flag_outliers(self.result_['residuals'])
         geometric = self.predict_geometric(joints)
@@ -423,13 +426,17 @@ class LMCalibration(ResidualStage):
             self._choose_residual(joints, geometric, measured - geometric)
         return self
 
-    def _gate_least_squares(self, joints, measured, identified, x0):
-        """Keep the fit only if it beats the rigid fit in pose-disjoint CV (the stage below)."""
-        self.stage_cv_ = None
+    def _fit_and_gate(self, joints, measured, identified, x0) -> tuple:
+        """
+        Return LM's result and its stage gate (None with too few poses to fold).
+
+        The fit is kept only if it beats the rigid fit in pose-disjoint CV (the stage below).
+        """
+        extended, solver, loss = self._extended, self.solver, self.loss
+        result = minimize_lm(extended, joints, measured, identified, x0, solver, loss)
         n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
         if n_folds < 2:
-            return
-        extended, solver, loss = self._extended, self.solver, self.loss
+            return result, None
         arm, estimate = serial_arm(self.kinematics), self.estimate_base
 
         def fit_stages(train_joints, train_measured):
@@ -441,9 +448,7 @@ class LMCalibration(ResidualStage):
 
         bottom, fitted = cv_by_stage(fit_stages, joints, measured,
                                      pose_folds(joints, n_folds, self.seed))
-        self.stage_cv_ = {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
-        if not self.stage_cv_['kept']:
-            self.theta_ = self._extended.design.copy()
+        return result, {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
 
     def _check_fitted(self):
         if not hasattr(self, 'theta_'):
@@ -627,15 +632,15 @@ METHOD_CLASSES = {'rigid': _RigidFile, 'elga': ElgaRelmCalibration,
 
 #: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
 #: come first, the rigid fit first of all: nothing is chosen that does not beat it); a name
-#: with settings after a colon is that method so configured. Ridge, the
-#: fast one, is also tried with its inputs chosen by an inner CV (which the outer CV judges as
-#: a whole). The inner CVs that choose a residual stage or a penalty use fewer folds than the
-#: methods alone (3; LASSO's exact path 2; Elastic Net one l1_ratio): the outer CV judges
-#: each configuration as a whole, and on every data set here LASSO and Elastic Net came
-#: within 0.05 mm of Ridge at 5 to 20 times its cost.
+#: with settings after a colon is that method so configured. The inner CVs that choose a
+#: residual stage or a penalty use fewer folds than the methods alone (3; LASSO's exact path
+#: 2; Elastic Net one l1_ratio): the outer CV judges each configuration as a whole, and on
+#: every data set here LASSO and Elastic Net came within 0.05 mm of Ridge at 5 to 20 times
+#: its cost. Ridge with its inputs chosen by an inner CV is not among them: it tied with
+#: Ridge on every data set here at three times its cost.
 AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
-                   'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-ridge:inputs=cv',
-                   'adjoint-lasso:cv_folds=2', 'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
+                   'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-lasso:cv_folds=2',
+                   'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
 #: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` may be
 #: after two folds and stay in the race.
 RACE_MARGIN = 1.05

@@ -222,7 +222,8 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
     start_residual = (arm.position(joints) - points).reshape(-1)
     rmse_start = _rms_distance(start_residual)
     estimated = noise_std is None
-    noise = float(np.sqrt(np.mean(start_residual ** 2)) if estimated else noise_std)
+    noise = _linearized_noise(arm, joints, start_residual, free) if estimated else \
+        float(noise_std)
     solution, nfev, before = None, 0, 0.5 * float(start_residual @ start_residual)
     for _ in range(MAX_PASSES):
         # Each pass linearizes at the arm the last one ended with: the combinations that
@@ -251,6 +252,19 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
     return ConstantErrorFit(current, errors, std, correlation, subspace, noise, rmse_start,
                             _rms_distance(residual), nfev, 'no identifiable combination'
                             if solution is None else str(solution.message))
+
+
+def _linearized_noise(arm, joints, residual, free) -> float:
+    """
+    Return the noise per coordinate (m) left by the linearized fit of every free error.
+
+    A first estimate for the threshold: the rigid fit's residual would hold all the
+    geometric error too (100 mm on the roof bolter), and admit almost nothing.
+    """
+    jacobian = arm.position_error_jacobian(joints).reshape(len(residual), -1)[:, free]
+    step, _, rank, _ = np.linalg.lstsq(jacobian, -residual, rcond=STRUCTURAL_TOLERANCE)
+    left = residual + jacobian @ step
+    return float(np.sqrt(np.sum(left ** 2) / max(len(residual) - rank, 1)))
 
 
 def _solve(arm, joints, points, basis, z0, solver, loss, f_scale) -> tuple:
@@ -371,9 +385,9 @@ def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool
 
 
 #: Folds of the constant errors' stage gate (fewer where there are fewer poses).
-STAGE_FOLDS = 5
-#: How many fitted stages :func:`fitted_stages` keeps (auto asks for each one many times).
-STAGE_CACHE_SIZE = 16
+STAGE_FOLDS = 3
+#: How many results :func:`memoized` keeps (auto asks for each one many times).
+STAGE_CACHE_SIZE = 32
 _stage_cache = OrderedDict()
 
 
@@ -408,13 +422,37 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings = {'noise_std': None, 'fixed': (), 'solver': 'trf', 'loss': 'linear',
                     **fit_settings}
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
-    key = hashlib.blake2b(b''.join([
-        arm.twists.tobytes(), arm.g_st0.tobytes(), joints.tobytes(), measured.tobytes(),
-        repr((estimate_base, estimate_tool, seed, sorted(fit_settings.items()))).encode()]),
-        digest_size=16).digest()
-    if key in _stage_cache:
-        _stage_cache.move_to_end(key)
-        return _stage_cache[key]
+    return memoized(
+        lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
+                            fit_settings),
+        'stages', arm.twists, arm.g_st0, joints, measured,
+        (estimate_base, estimate_tool, seed, sorted(fit_settings.items())))
+
+
+def memoized(compute, *key):
+    """
+    Return ``compute()``, remembered by ``key`` (arrays and plain values).
+
+    For the fits that ``auto`` asks for again and again: its candidates share stages, so
+    on a fold they fit the same arrays with the same settings. The results are not copied:
+    callers must not change them.
+    """
+    digest = hashlib.blake2b(digest_size=16)
+    for part in key:
+        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray)
+                      else repr(part).encode())
+    digest = digest.digest()
+    if digest in _stage_cache:
+        _stage_cache.move_to_end(digest)
+        return _stage_cache[digest]
+    value = compute()
+    _stage_cache[digest] = value
+    while len(_stage_cache) > STAGE_CACHE_SIZE:
+        _stage_cache.popitem(last=False)
+    return value
+
+
+def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, fit_settings):
     base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
     nominal = with_tool_offset(arm, tool)
     constant = fit_constant_errors(nominal, joints, base.inverse().apply(measured),
@@ -424,11 +462,7 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, joints, measured, pose_folds(joints, n_folds, seed),
                                  estimate_base, estimate_tool, **fit_settings)
-    stages = Stages(base, tool, rms, nominal, constant, stage_cv)
-    _stage_cache[key] = stages
-    while len(_stage_cache) > STAGE_CACHE_SIZE:
-        _stage_cache.popitem(last=False)
-    return stages
+    return Stages(base, tool, rms, nominal, constant, stage_cv)
 
 
 #: A joint the training poses move over less than this share of its limits: beyond its
