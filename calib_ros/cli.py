@@ -128,8 +128,11 @@ def _method_settings(args) -> dict:
                 'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM,
                 'stage_gate': not args.paper_stages}
     if args.method == 'elga-relm':
+        # The paper's stages have no CV to choose the inputs by: its own, the position.
+        inputs = 'position' if args.paper_stages and args.relm_inputs == 'cv' else \
+            args.relm_inputs
         settings.update(n_hidden=args.hidden_nodes, alpha=args.reg_lambda,
-                        activation=args.activation, relm_inputs=args.relm_inputs)
+                        activation=args.activation, relm_inputs=inputs)
     return settings
 
 
@@ -556,7 +559,9 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
                              help='RELM regularization λ (0 = plain ELM)')
         command.add_argument('--activation', default='sigmoid', choices=ACTIVATIONS)
-        command.add_argument('--relm-inputs', default='position', choices=RELM_INPUTS)
+        command.add_argument('--relm-inputs', default='cv', choices=RELM_INPUTS,
+                             help="cv: the position (the paper's) or with the readings, by "
+                                  'pose-disjoint CV')
         command.add_argument('--solver', default='lm', choices=SOLVERS,
                              help='lm*: least_squares solver (trf with bounds)')
         command.add_argument('--loss', default='linear', choices=LOSSES,

@@ -20,8 +20,10 @@ and writes ``index.html`` and its figures: how the model was chosen and fitted (
 ranking, the residual stage, how many samples lie where its correction fades), the Table 4
 metrics, per-axis errors before and after over the samples (Fig. 8 style), distance-error
 histograms, the 3-D residual vectors, the GA convergence curves when the model has them
-(Fig. 5 style), the parameter table with units and standard deviations, identifiability
-warnings and flagged outliers. Errors are in mm; parameters in mm, mrad or per mille.
+(Fig. 5 style), each joint's correction dq(q) against its reading when the residual stage
+is one in the joints, the parameter table with units and standard deviations,
+identifiability warnings and flagged outliers. Errors are in mm; parameters in mm, mrad or
+per mille.
 """
 
 import html
@@ -108,6 +110,30 @@ def _convergence_figure(history, path):
     return _save(figure, path)
 
 
+def _joint_correction_figure(correction, robot, path):
+    """Plot each joint's correction dq_j against its reading, the training readings marked."""
+    n_joints = len(robot.joint_names)
+    columns = 3 if n_joints > 4 else n_joints
+    rows = -(-n_joints // columns)
+    figure = Figure(figsize=(3.2 * columns, 2.6 * rows), dpi=100)
+    readings = np.linspace(correction.low, correction.high, 200)
+    delta = correction.delta(readings) * MM
+    for index, (name, kind) in enumerate(zip(robot.joint_names, robot.joint_types)):
+        axes = figure.add_subplot(rows, columns, index + 1)
+        axes.plot(readings[:, index], delta[:, index], color='tab:blue')
+        trained = correction.readings[:, index]
+        axes.plot(trained, np.zeros_like(trained), '|', color='#444', markersize=8,
+                  label='training readings')
+        unit = 'mm' if kind == 'prismatic' else 'mrad'
+        axes.set_xlabel(f'{name} reading ({"m" if kind == "prismatic" else "rad"})')
+        axes.set_ylabel(f'dq ({unit})')
+        if index == 0:
+            axes.legend(loc='best', fontsize='small', frameon=False)
+    figure.suptitle('Joint-space correction dq(q) the calibration found (q + dq into the '
+                    'kinematics)')
+    return _save(figure, path)
+
+
 def _table(headers, rows) -> str:
     head = ''.join(f'<th>{html.escape(str(h))}</th>' for h in headers)
     body = ''.join('<tr>' + ''.join(
@@ -159,6 +185,10 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     history = state.get('elga', {}).get('history')
     if history:
         figures.append(_convergence_figure(history, out / 'convergence.png'))
+    correction = getattr(getattr(model, 'chosen_', model), 'joint_correction_', None)
+    if correction is not None:
+        figures.append(_joint_correction_figure(correction, model.kinematics,
+                                                out / 'joint_correction.png'))
     metric_rows = []
     for label, key in (('before (nominal)', 'before'), ('after (calibrated)', 'after')):
         m = metrics[key]

@@ -16,6 +16,7 @@
 
 from calib_ros.core.lm import BASE_NAMES
 from calib_ros.core.metrics import MM
+from calib_ros.core.residual import has_residual_stage
 from calib_ros.core.serial_lm import error_names
 import numpy as np
 
@@ -47,9 +48,7 @@ def faded_count(model, joints) -> int:
     chosen = chosen_method(model)
     if not hasattr(chosen, 'residual_weight'):
         return 0
-    has_residual = getattr(chosen, 'relm_', None) is not None or any(
-        regressor is not None for regressor in getattr(chosen, 'regressors_', ()))
-    if not has_residual:
+    if not has_residual_stage(chosen):
         return 0
     return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
 
@@ -176,6 +175,12 @@ def _serial_least_squares_summary(model, warnings) -> list:
 
 
 def _residual_line(model) -> str:
+    correction = getattr(model, 'joint_correction_', None)
+    if correction is not None:
+        return (f'residual stage: joint-space correction dq(q), {correction.n_knots} knots per '
+                'joint' + (f', periodic features of period {correction.period * MM:.0f} mm on '
+                           'the prismatic joints' if correction.period else '')
+                + f', ridge {correction.alpha:g} (by {model.cv_folds}-fold CV, beside RELM)')
     return 'residual stage: ' + (
         'none (no RELM beat the geometric model in CV)' if model.relm_ is None else
         f'RELM {model.relm_.n_hidden} nodes, λ {model.relm_.alpha:g}, inputs '

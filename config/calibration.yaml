@@ -64,7 +64,7 @@ calibrator:
     relm_hidden_nodes: 140
     relm_lambda: 1.0
     relm_activation: sigmoid
-    relm_inputs: position
+    relm_inputs: cv               # position (the paper), position+joints, or cv: chosen by CV
     test_fraction: 0.2
     min_samples: 30
     pose_tolerance: 0.02

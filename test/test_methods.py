@@ -46,8 +46,10 @@ def test_elga_relm_meets_the_papers_claims(experiment):
     assert np.all(reduction >= 0.78), reduction            # paper: >= 78.23 %
     assert max(after['maxe']) < 30.0, after['maxe']         # paper: < 29.54 mm
     assert after['rmse_total'] < elga['rmse_total'] < before['rmse_total']
-    # Nothing beats the physical limit on held-out samples.
-    assert all(a > f for a, f in zip(after['rmse'], floor['rmse']))
+    # Not much below the floor on held-out samples, where a leak of test samples would go.
+    # Not strictly above it: the floor is each sample's backlash and noise, and a RELM of the
+    # readings learns the mean backlash of the usual approach direction at a pose.
+    assert all(a > 0.8 * f for a, f in zip(after['rmse'], floor['rmse'])), (after, floor)
 
 
 def test_geometric_objective_equals_direct_rmse():

@@ -63,7 +63,7 @@ def _mutated(document, change):
     (lambda d: d['model']['residual'].update(beta=[[0.0]]), r'residual.beta: expected'),
     (lambda d: d['model']['parameters'].update(identified=[0.1] * 3), 'parameters.identified'),
     (lambda d: d['model'].pop('settings'), 'malformed'),
-    (lambda d: d['model'].update(residual=None), 'residual must be present'),
+    (lambda d: d['model']['residual'].update(inputs='joints'), 'residual.inputs'),
 ])
 def test_bad_model_files_are_refused(tmp_path, document, change, message):
     path = _save(tmp_path, _mutated(document, change))

@@ -50,7 +50,8 @@ from sklearn.model_selection import GroupKFold
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
 PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
-RELM_INPUTS = ('position', 'position+joints')
+#: A RELM's inputs; 'cv': the stage gate's pose-disjoint CV chooses between the other two.
+RELM_INPUTS = ('position', 'position+joints', 'cv')
 
 
 class GeometricObjective:
@@ -116,8 +117,10 @@ class ElgaRelmCalibration:
         Parameters ELGA corrects, one bit width each.
     n_hidden, alpha, activation
         RELM settings (:class:`calib_ros.core.relm.RELMRegressor`).
-    relm_inputs : {'position', 'position+joints'}
-        The RELM's inputs: the ELGA-calibrated position (the paper), or it and the readings.
+    relm_inputs : {'cv', 'position', 'position+joints'}
+        The RELM's inputs: the ELGA-calibrated position (the paper), or it and the readings,
+        or (default) whichever of the two the stage gate's pose-disjoint CV prefers: the
+        readings let the RELM see errors that are functions of one sensor.
     stage_gate : bool
         Keep ELGA's parameters only if they beat the design values, and the RELM only if it
         beats ELGA, in a pose-disjoint CV (False: the paper's stages as they are).
@@ -129,7 +132,7 @@ class ElgaRelmCalibration:
     def __init__(self, kinematics=None, use_relm=True, pop_size=30, maxiter=50,
                  error_limit=0.1, resolution=1e-3, bit_widths=PAPER_BIT_WIDTHS, strategy='elga',
                  identified=PAPER_IDENTIFIED, n_hidden=140, alpha=1.0, activation='sigmoid',
-                 relm_inputs='position', stage_gate=True, seed=None):
+                 relm_inputs='cv', stage_gate=True, seed=None):
         self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
         self.use_relm = bool(use_relm)
         self.pop_size = int(pop_size)
@@ -162,6 +165,9 @@ class ElgaRelmCalibration:
         if self.relm_inputs not in RELM_INPUTS:
             raise ConfigError(f'relm_inputs: expected one of {RELM_INPUTS}, '
                               f'got {self.relm_inputs!r}')
+        if self.relm_inputs == 'cv' and not self.stage_gate:
+            raise ConfigError("relm_inputs 'cv' is chosen by the stage gate's CV: it needs "
+                              "stage_gate (the paper's configuration: relm_inputs position)")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f'activation: expected one of {ACTIVATIONS}, '
                               f'got {self.activation!r}')
@@ -190,57 +196,71 @@ class ElgaRelmCalibration:
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         elga_seed, relm_seed = _spawn_seeds(self.seed, 2)
-        self.params_, self.relm_, self.elga_result_ = self._fit_stages(
-            joints, measured, elga_seed, relm_seed)
+        candidates = RELM_INPUTS[:-1] if self.relm_inputs == 'cv' else (self.relm_inputs,)
+        self.params_, relms, self.elga_result_ = self._fit_stages(
+            joints, measured, elga_seed, relm_seed, candidates)
+        self.relm_inputs_ = candidates[0]
         self.stage_cv_ = None
         if self.stage_gate:
-            self._gate_stages(joints, measured, elga_seed, relm_seed)
+            self._gate_stages(joints, measured, elga_seed, relm_seed, candidates)
+        self.relm_ = relms.get(self.relm_inputs_)
+        if self.stage_cv_ is not None and 'relm' not in self.stage_cv_['kept']:
+            self.relm_ = None
+        if self.stage_cv_ is not None and 'elga' not in self.stage_cv_['kept']:
+            self.params_ = self.kinematics.design_parameters.copy()
         return self
 
-    def _fit_stages(self, joints, measured, elga_seed, relm_seed) -> tuple:
-        """Return (parameters, RELM or None, ELGA's result) fitted on these samples."""
+    def _fit_stages(self, joints, measured, elga_seed, relm_seed, candidates) -> tuple:
+        """Return (parameters, {inputs: RELM} (none for elga), ELGA's result) on these samples."""
         objective = GeometricObjective(self.kinematics, joints, measured, self.identified)
         result = minimize_elga(objective, self.bit_widths, self.resolution, self.error_limit,
                                self.pop_size, self.maxiter, self.strategy, rng=elga_seed)
         params = objective.parameters(result.x)
-        relm = None
+        relms = {}
         if self.use_relm:
             geometric = self.kinematics.position(joints, params)
-            relm = RELMRegressor(self.n_hidden, self.alpha, self.activation,
-                                 random_state=relm_seed)
-            relm.fit(relm_features(geometric, joints, self.relm_inputs), measured - geometric)
-        return params, relm, result
+            for inputs in candidates:
+                relms[inputs] = RELMRegressor(
+                    self.n_hidden, self.alpha, self.activation, random_state=relm_seed).fit(
+                    relm_features(geometric, joints, inputs), measured - geometric)
+        return params, relms, result
 
-    def _gate_stages(self, joints, measured, elga_seed, relm_seed):
-        """Keep ELGA, then the RELM, only where pose-disjoint CV says each beats the one below."""
+    def _gate_stages(self, joints, measured, elga_seed, relm_seed, candidates):
+        """
+        Keep ELGA, then the RELM, only where pose-disjoint CV says each beats the one below.
+
+        With several RELM input sets the CV also chooses among them (``relm_inputs_``).
+        """
         n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
         if n_folds < 2:
             return
-        kinematics, inputs = self.kinematics, self.relm_inputs
+        kinematics = self.kinematics
 
         def fit_stages(train_joints, train_measured):
-            params, relm, _ = self._fit_stages(train_joints, train_measured, elga_seed,
-                                               relm_seed)
+            params, relms, _ = self._fit_stages(train_joints, train_measured, elga_seed,
+                                                relm_seed, candidates)
 
-            def calibrated(q):
-                geometric = kinematics.position(q, params)
-                return geometric + relm.predict_unchecked(relm_features(geometric, q, inputs))
+            def calibrated(relm, inputs):
+                def predict(q):
+                    geometric = kinematics.position(q, params)
+                    return geometric + relm.predict_unchecked(
+                        relm_features(geometric, q, inputs))
+                return predict
             return [kinematics.position, lambda q: kinematics.position(q, params),
-                    *([calibrated] if relm is not None else [])]
+                    *(calibrated(relms[inputs], inputs) for inputs in relms)]
 
         cv = cv_by_stage(fit_stages, joints, measured, pose_folds(joints, n_folds, self.seed))
-        names = ('nominal', 'elga', 'relm')
-        self.stage_cv_ = dict(zip(names, cv))
-        kept = [names[0]]
-        for name, value in zip(names[1:], cv[1:]):
-            if value >= self.stage_cv_[kept[-1]]:
+        self.stage_cv_ = {'nominal': cv[0], 'elga': cv[1]}
+        if len(cv) > 2:
+            self.stage_cv_['relm_inputs'] = dict(zip(candidates, cv[2:]))
+            self.relm_inputs_ = candidates[int(np.argmin(cv[2:]))]
+            self.stage_cv_['relm'] = min(cv[2:])
+        kept = ['nominal']
+        for name in ('elga', 'relm'):
+            if name not in self.stage_cv_ or self.stage_cv_[name] >= self.stage_cv_[kept[-1]]:
                 break   # each stage is fitted on the one below: none above a dropped one
             kept.append(name)
         self.stage_cv_['kept'] = kept
-        if 'elga' not in kept:
-            self.params_ = self.kinematics.design_parameters.copy()
-        if 'relm' not in kept:
-            self.relm_ = None
 
     def _check_fitted(self):
         if not hasattr(self, 'params_'):
@@ -263,7 +283,7 @@ class ElgaRelmCalibration:
         if self.relm_ is None:
             return geometric
         return geometric + self.relm_.predict_unchecked(
-            relm_features(geometric, joints, self.relm_inputs))
+            relm_features(geometric, joints, self.relm_inputs_))
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""
@@ -278,8 +298,8 @@ class ElgaRelmCalibration:
             'elga': {'rmse': result.fun, 'fitness': result.fitness, 'nit': result.nit,
                      'nfev': result.nfev, 'message': result.message,
                      'history': {key: value.tolist() for key, value in result.history.items()}},
-            'residual': None if self.relm_ is None else {'type': 'relm',
-                                                         **relm_to_dict(self.relm_)},
+            'residual': None if self.relm_ is None else {
+                'type': 'relm', 'inputs': self.relm_inputs_, **relm_to_dict(self.relm_)},
             'stage_cv': self.stage_cv_,
         }
 
@@ -304,12 +324,16 @@ class ElgaRelmCalibration:
         model.params_ = identified
         model.elga_result_ = _StoredElgaResult(elga)
         model.stage_cv_ = state.get('stage_cv')   # files before the gate have none
-        if model.use_relm != (residual is not None):
-            raise ModelFileError(f'{method} model: residual must be '
-                                 f'{"present" if model.use_relm else "null"}')
+        if not model.use_relm and residual is not None:
+            raise ModelFileError(f'{method} model: residual must be null')
         model.relm_ = None
+        # Files before the CV choice of inputs name them in the settings only.
+        model.relm_inputs_ = (residual or {}).get('inputs', model.relm_inputs)
         if residual is not None:
-            n_features = relm_width(model.relm_inputs, model.kinematics.n_joints)
+            if model.relm_inputs_ not in RELM_INPUTS[:-1]:
+                raise ModelFileError(f'residual.inputs: expected one of {RELM_INPUTS[:-1]}, '
+                                     f'got {model.relm_inputs_!r}')
+            n_features = relm_width(model.relm_inputs_, model.kinematics.n_joints)
             try:
                 model.relm_ = relm_from_dict(residual, n_features)
             except (KeyError, TypeError, ValueError) as err:

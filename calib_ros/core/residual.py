@@ -26,10 +26,114 @@ from calib_ros.core.kinematics import check_joints
 from calib_ros.core.relm import relm_from_dict, relm_to_dict, RELMRegressor
 import numpy as np
 from sklearn.model_selection import GroupKFold
+from sklearn.preprocessing import SplineTransformer
 
-#: Residual-stage candidates tried by cross-validation (besides none).
+#: Residual-stage candidates tried by cross-validation (besides none): RELMs on these
+#: inputs, and joint-space corrections (:class:`JointCorrection`).
 RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
                  'inputs': ('position', 'joints', 'position+joints')}
+#: The joint-space corrections' grid: knots per joint, periods (m) of the prismatic joints'
+#: periodic features (None: splines only), and ridge penalties (per unit-variance column).
+JOINT_GRID = {'n_knots': (4, 8), 'period': (None, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5),
+              'alpha': (1e-6, 1e-4, 1e-2, 1.0)}
+#: Finite-difference step (rad or m) of the geometric model's joint Jacobian.
+JACOBIAN_STEP = 1e-6
+
+
+def joint_jacobian(predict, joints) -> np.ndarray:
+    """Return d predict / d joints (N, 3, n) by central differences of any geometric model."""
+    columns = []
+    for index in range(joints.shape[1]):
+        step = np.zeros(joints.shape[1])
+        step[index] = JACOBIAN_STEP
+        columns.append((predict(joints + step) - predict(joints - step)) / (2 * JACOBIAN_STEP))
+    return np.stack(columns, axis=2)
+
+
+class JointCorrection:
+    """
+    A correction of the joint readings, ``q' = q + dq(q)``, each joint's a function of its own.
+
+    ``dq_j(q_j)`` is a cubic spline of ``n_knots`` uniform knots over the training range (the
+    sensor's nonlinearity), plus for the prismatic joints a sine and a cosine of period
+    ``period`` (a periodic, magnetostrictive error). It is fitted by ridge regression through
+    the geometric model's joint Jacobian (``p(q + dq) ~ p(q) + J dq``) and predicted through
+    the model itself.
+    """
+
+    def __init__(self, n_knots, period, alpha, low, high, periodic):
+        self.n_knots, self.period, self.alpha = int(n_knots), period, float(alpha)
+        self.low, self.high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+        self.periodic = np.asarray(periodic, dtype=bool)
+        self._splines = SplineTransformer(self.n_knots, degree=3, extrapolation='constant',
+                                          include_bias=True).fit(np.vstack([low, high]))
+
+    def _blocks(self, joints) -> list:
+        """Return each joint's features (N, k_j): its spline basis, its periodic pair."""
+        basis = self._splines.transform(joints)
+        width = basis.shape[1] // joints.shape[1]
+        blocks = []
+        for index in range(joints.shape[1]):
+            block = [basis[:, index * width:(index + 1) * width]]
+            if self.period is not None and self.periodic[index]:
+                phase = 2 * np.pi * joints[:, index:index + 1] / self.period
+                block += [np.sin(phase), np.cos(phase)]
+            blocks.append(np.hstack(block))
+        return blocks
+
+    def design(self, joints, jacobian) -> np.ndarray:
+        """Return the linear map (3N, F) from the coefficients to the position change."""
+        return np.hstack([np.einsum('nk,nf->nkf', jacobian[:, :, index], block)
+                          .reshape(-1, block.shape[1])
+                          for index, block in enumerate(self._blocks(joints))])
+
+    def fit_coefficients(self, design, residual) -> 'JointCorrection':
+        """Solve the ridge problem for the coefficients; return ``self``."""
+        target = residual.reshape(-1)
+        self.coef_ = _ridge_solutions(design.T @ design, design.T @ target, len(target),
+                                      (self.alpha,))[0]
+        return self
+
+    def delta(self, joints) -> np.ndarray:
+        """Return dq (N, n) at the readings."""
+        blocks, out, start = self._blocks(joints), np.zeros(joints.shape), 0
+        for index, block in enumerate(blocks):
+            out[:, index] = block @ self.coef_[start:start + block.shape[1]]
+            start += block.shape[1]
+        return out
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'type': 'joint-correction', 'n_knots': self.n_knots, 'period': self.period,
+                'alpha': self.alpha, 'low': self.low.tolist(), 'high': self.high.tolist(),
+                'periodic': self.periodic.tolist(), 'coef': self.coef_.tolist()}
+
+    @classmethod
+    def from_dict(cls, state) -> 'JointCorrection':
+        """Rebuild from :meth:`to_dict` output (KeyError or ValueError if malformed)."""
+        model = cls(state['n_knots'], state['period'], state['alpha'], state['low'],
+                    state['high'], state['periodic'])
+        model.coef_ = np.asarray(state['coef'], dtype=float)
+        expected = sum(block.shape[1] for block in model._blocks(np.vstack([model.low])))
+        if model.coef_.shape != (expected,) or not np.all(np.isfinite(model.coef_)):
+            raise ValueError(f'joint correction: expected {expected} finite coefficients')
+        return model
+
+
+def _ridge_solutions(gram, moment, n_rows, alphas) -> list:
+    """
+    Return the ridge coefficients for each penalty from ``A^T A`` and ``A^T y``.
+
+    The columns are standardized first (a penalty per unit-variance column) and one
+    eigendecomposition serves every penalty; from the Gram matrix, so that a fold's is the
+    whole one less its test rows'.
+    """
+    scale = np.sqrt(np.maximum(np.diag(gram), 0.0) / n_rows)
+    scale[scale == 0] = 1.0
+    values, vectors = np.linalg.eigh(gram / np.outer(scale, scale))
+    projected = vectors.T @ (moment / scale)
+    return [vectors @ (projected / (np.maximum(values, 0.0) + n_rows * alpha)) / scale
+            for alpha in alphas]
 
 
 def relm_features(geometric, joints, inputs) -> np.ndarray:
@@ -41,6 +145,13 @@ def relm_features(geometric, joints, inputs) -> np.ndarray:
 def relm_width(inputs, n_joints) -> int:
     """Return how many inputs a residual RELM on ``inputs`` has, for its model file."""
     return relm_features(np.zeros((1, 3)), np.zeros((1, n_joints)), inputs).shape[1]
+
+
+def has_residual_stage(model) -> bool:
+    """Return whether a fitted method has a non-geometric stage (RELM, joints, regressions)."""
+    return getattr(model, 'relm_', None) is not None or getattr(
+        model, 'joint_correction_', None) is not None or any(
+        regressor is not None for regressor in getattr(model, 'regressors_', ()))
 
 
 def _rms(stacked) -> float:
@@ -57,7 +168,7 @@ class ResidualStage:
     """
 
     def _choose_residual(self, joints, geometric, residual):
-        self.relm_, self.residual_cv_ = None, []
+        self.relm_, self.joint_correction_, self.residual_cv_ = None, None, []
         # Folds of whole poses: repeated visits of a pose in both the training and the
         # validation part would reward a residual model for learning that pose's errors.
         groups = group_poses(joints)
@@ -85,6 +196,12 @@ class ResidualStage:
                     self.residual_cv_.append(row)
                     if row['cv_rmse'] < best['cv_rmse']:
                         best = row
+        joint_best = self._joint_corrections(joints, residual, folds)
+        if joint_best is not None and joint_best['cv_rmse'] < best['cv_rmse']:
+            correction, design = joint_best.pop('fitted')
+            self.joint_correction_ = correction.fit_coefficients(design, residual)
+            self.joint_correction_.readings = joints
+            return
         if best['inputs'] is None:
             return
         self.relm_inputs_ = best['inputs']
@@ -92,6 +209,38 @@ class ResidualStage:
         self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
                                    random_state=self.seed % 2 ** 32).fit(features, residual)
         self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+
+    def _joint_corrections(self, joints, residual, folds):
+        """Add the joint corrections' CV rows to ``residual_cv_``; return the best, or None."""
+        jacobian = joint_jacobian(self.predict_geometric, joints)
+        prismatic = np.array([kind == 'prismatic' for kind in self.kinematics.joint_types])
+        periods = JOINT_GRID['period'] if prismatic.any() else (None,)
+        low, high = joints.min(axis=0), joints.max(axis=0)
+        best = None
+        for n_knots in JOINT_GRID['n_knots']:
+            for period in periods:
+                correction = JointCorrection(n_knots, period, 0.0, low, high, prismatic)
+                design = correction.design(joints, jacobian)
+                target = residual.reshape(-1)
+                gram, moment = design.T @ design, design.T @ target
+                errors = [[] for _ in JOINT_GRID['alpha']]
+                for _, test in folds:
+                    test_rows = (3 * test[:, None] + np.arange(3)).reshape(-1)
+                    held = design[test_rows]
+                    solutions = _ridge_solutions(
+                        gram - held.T @ held, moment - held.T @ target[test_rows],
+                        len(target) - len(test_rows), JOINT_GRID['alpha'])
+                    for error, coef in zip(errors, solutions):
+                        error.append((residual[test].reshape(-1) - design[test_rows] @ coef)
+                                     .reshape(-1, 3))
+                for alpha, error in zip(JOINT_GRID['alpha'], errors):
+                    row = {'inputs': 'joint-correction', 'n_knots': n_knots, 'period': period,
+                           'alpha': alpha, 'cv_rmse': _rms(np.vstack(error))}
+                    self.residual_cv_.append(row)
+                    if best is None or row['cv_rmse'] < best['cv_rmse']:
+                        best = dict(row, fitted=(JointCorrection(
+                            n_knots, period, alpha, low, high, prismatic), design))
+        return best
 
     def residual_weight(self, joints) -> np.ndarray:
         """
@@ -101,6 +250,9 @@ class ResidualStage:
         learned correction never extrapolates; 0 everywhere without a residual stage.
         """
         joints = check_joints(joints, self.kinematics.n_joints)
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            return range_weight(joints, correction.low, correction.high)
         if self.relm_ is None:
             return np.zeros(len(joints))
         features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
@@ -108,6 +260,11 @@ class ResidualStage:
 
     def _with_residual(self, joints, geometric) -> np.ndarray:
         """Return ``geometric`` plus the faded residual correction at ``joints``."""
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            # p = FK(q + dq(q)), through the geometric model itself.
+            weight = range_weight(joints, correction.low, correction.high)
+            return self.predict_geometric(joints + weight[:, None] * correction.delta(joints))
         if self.relm_ is None:
             return geometric
         # The weight of residual_weight(), from the features at hand: one kinematics pass.
@@ -122,6 +279,11 @@ class ResidualStage:
 
     def _residual_state(self) -> dict:
         """Return the residual stage's part of the model file."""
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            return {'residual_cv': self.residual_cv_,
+                    'residual': {**correction.to_dict(),
+                                 'readings': correction.readings.tolist()}}
         return {'residual_cv': self.residual_cv_,
                 'residual': None if self.relm_ is None else {
                     'type': 'relm', 'inputs': self.relm_inputs_,
@@ -132,8 +294,11 @@ class ResidualStage:
         """Set the residual stage from :meth:`_residual_state` output (KeyError if bad)."""
         self.residual_cv_ = list(state['residual_cv'])
         residual = state['residual']
-        self.relm_ = None
-        if residual is not None:
+        self.relm_, self.joint_correction_ = None, None
+        if residual is not None and residual.get('type') == 'joint-correction':
+            self.joint_correction_ = JointCorrection.from_dict(residual)
+            self.joint_correction_.readings = np.asarray(residual['readings'], dtype=float)
+        elif residual is not None:
             self.relm_inputs_ = residual['inputs']
             self.relm_ = relm_from_dict(
                 residual, relm_width(self.relm_inputs_, self.kinematics.n_joints))

@@ -29,6 +29,7 @@ tracker's frame as the model predicts it.
 from xml.etree import ElementTree
 
 from calib_ros.core.errors import ConfigError
+from calib_ros.core.residual import has_residual_stage
 from calib_ros.core.robot import joint_axis, joint_origin, parse_urdf, urdf_chain, \
     urdf_string_to_arm
 import numpy as np
@@ -131,8 +132,7 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
              f'{base_name}) is the measurement frame; joint zero offsets are folded into the '
              'origins of the joints after them']
     chosen = getattr(model, 'chosen_', model)
-    if getattr(chosen, 'relm_', None) is not None or any(
-            regressor is not None for regressor in getattr(chosen, 'regressors_', ())):
+    if has_residual_stage(chosen):
         notes.append(f"the {chosen.method} model's non-geometric correction (its residual "
                      'stage) cannot go into a URDF: the URDF has the geometric model only')
     joint_range = getattr(chosen, 'joint_range_', None)

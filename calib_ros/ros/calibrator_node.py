@@ -166,8 +166,8 @@ class CalibratorNode(Node):
         declare('relm_lambda', 1.0, 'RELM regularization (0: plain ELM).', low=0.0)
         declare('relm_activation', 'sigmoid', 'RELM activation.',
                 choices=list(ACTIVATIONS))
-        declare('relm_inputs', 'position', 'RELM inputs.',
-                choices=list(RELM_INPUTS))
+        declare('relm_inputs', 'cv', 'RELM inputs (cv: the position, as the paper, or with the '
+                'readings, by pose-disjoint CV).', choices=list(RELM_INPUTS))
         declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
                 'regressions.', low=1, high=5)
         declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions (cv: '
