@@ -175,6 +175,10 @@ def _serial_least_squares_summary(model, warnings) -> list:
 
 
 def _residual_line(model) -> str:
+    if getattr(model, 'gaussian_process_', None) is not None:
+        return (f'residual stage: Gaussian process of the joints, kernel '
+                f'{model.gaussian_process_.regressor.kernel_} (by {model.cv_folds}-fold CV, '
+                'beside RELM; its sigma is in corrected_pose_cov)')
     correction = getattr(model, 'joint_correction_', None)
     if correction is not None:
         return (f'residual stage: joint-space correction dq(q), {correction.n_knots} knots per '

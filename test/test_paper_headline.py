@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The paper's headline on twins it has not seen, and joint-space errors where they live.
+The paper's headline on twins it has not seen, and non-geometric errors where they live.
 
 Table 4 of the ELGA-RELM paper cuts every axis's RMSE by at least 78 %. The twins here are
 drawn by the test: random geometry, encoder zero offsets, extension-sensor scale and
@@ -26,6 +26,7 @@ from pathlib import Path
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.methods import evaluate_model, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
+from calib_ros.core.residual import JOINT_GRID, RESIDUAL_GRID
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 from calib_ros.report import write_report
 import numpy as np
@@ -103,3 +104,27 @@ def test_joint_space_correction_reaches_the_floor_on_the_non_geometric_twin(tmp_
     page = write_report(again, Dataset(test.stamps, test.readings, test.measured), tmp_path)
     assert 'joint_correction.png' in page.read_text(encoding='utf-8')
     assert (tmp_path / 'joint_correction.png').stat().st_size > 10_000
+
+
+def test_a_gaussian_process_on_a_small_data_set_carries_its_sigma(monkeypatch):
+    """The GP candidate alone against none: chosen where it wins, its sigma in the covariance."""
+    monkeypatch.setitem(RESIDUAL_GRID, 'inputs', ())
+    monkeypatch.setitem(JOINT_GRID, 'n_knots', ())
+    twin = RoofBolterTwin(_config('default', seed=0, split='pose', n_poses=30, n_train=120,
+                                  n_test=60))
+    experiment = twin.experiment(split='pose')
+    train, test = experiment.train, experiment.test
+    model = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
+    rows = {row['inputs']: row['cv_rmse'] for row in model.residual_cv_}
+    assert rows['gaussian-process'] < rows[None] and model.gaussian_process_ is not None
+    lm = make_method('lm', seed=0).fit(train.readings, train.measured)
+    error = test.measured - model.predict(test.readings)
+    assert np.mean(np.sum(error ** 2, axis=1)) < np.mean(
+        np.sum((test.measured - lm.predict(test.readings)) ** 2, axis=1))
+    # Held-out errors against the predicted covariance: about 3 on average (3 axes).
+    covariance = model.position_covariance(test.readings)
+    assert 1.0 < np.mean(np.einsum('ni,nij,nj->n', error, np.linalg.inv(covariance),
+                                   error)) < 9.0
+    dataset = Dataset(train.stamps, train.readings, train.measured)
+    again = model_from_document(json.loads(dumps(model_document(model, dataset, {}))))
+    assert np.allclose(again.predict(test.readings), model.predict(test.readings), atol=1e-9)

@@ -20,11 +20,16 @@ It learns what the geometric model leaves, ``E = measured - geometric``, is tune
 geometric model there, and fades out beyond the range it was trained on.
 """
 
+import warnings
+
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.relm import relm_from_dict, relm_to_dict, RELMRegressor
 import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, RBF, WhiteKernel
 from sklearn.model_selection import GroupKFold
 from sklearn.preprocessing import SplineTransformer
 
@@ -36,6 +41,9 @@ RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
 #: periodic features (None: splines only), and ridge penalties (per unit-variance column).
 JOINT_GRID = {'n_knots': (4, 8), 'period': (None, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5),
               'alpha': (1e-6, 1e-4, 1e-2, 1.0)}
+#: A Gaussian process on the joints is a candidate up to this many training samples (its
+#: fit grows as the cube of them; on small data sets its smoothness prior pays).
+GP_MAX_SAMPLES = 200
 #: Finite-difference step (rad or m) of the geometric model's joint Jacobian.
 JACOBIAN_STEP = 1e-6
 
@@ -120,6 +128,62 @@ class JointCorrection:
         return model
 
 
+class JointGaussianProcess:
+    """
+    The residual as a Gaussian process of the joint readings, with its predictive sigma.
+
+    An anisotropic squared-exponential kernel (one length scale per joint) plus white noise,
+    its hyperparameters by maximum likelihood (scikit-learn's GaussianProcessRegressor); the
+    three axes share the kernel. Stored as the training samples and the fitted kernel, and
+    rebuilt by a fit with that kernel held.
+    """
+
+    def __init__(self, kernel=None):
+        # A stored kernel is held; without one, maximum likelihood from the prior's.
+        self.kernel = kernel
+
+    @staticmethod
+    def kernel_for(n_joints):
+        """Return the prior kernel: unit-ish amplitude, length scales of about a radian."""
+        return (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(n_joints), (1e-2, 1e2))
+                + WhiteKernel(0.1, (1e-6, 10.0)))
+
+    def fit(self, joints, residual) -> 'JointGaussianProcess':
+        """Fit on the training readings (N, n) and residuals (N, 3); return ``self``."""
+        held = self.kernel is not None
+        self.regressor = GaussianProcessRegressor(
+            kernel=self.kernel if held else self.kernel_for(joints.shape[1]),
+            normalize_y=True, optimizer=None if held else 'fmin_l_bfgs_b', random_state=0)
+        with warnings.catch_warnings():
+            # A length scale at its bound (a joint the residual does not depend on) is an
+            # answer, not a problem.
+            warnings.simplefilter('ignore', ConvergenceWarning)
+            self.regressor.fit(joints, residual)
+        self.joints_, self.residual_ = joints, residual
+        return self
+
+    def predict(self, joints, return_std=False):
+        """Return the residual (N, 3), and with ``return_std`` its sigma (N, 3)."""
+        return self.regressor.predict(joints, return_std=return_std)
+
+    def to_dict(self) -> dict:
+        """Return JSON types: the training samples and the fitted kernel's parameters."""
+        return {'type': 'gaussian-process', 'joints': self.joints_.tolist(),
+                'residual': self.residual_.tolist(),
+                'theta': self.regressor.kernel_.theta.tolist()}
+
+    @classmethod
+    def from_dict(cls, state) -> 'JointGaussianProcess':
+        """Rebuild from :meth:`to_dict` output: a fit with the stored kernel held."""
+        joints = np.asarray(state['joints'], dtype=float)
+        residual = np.asarray(state['residual'], dtype=float)
+        if joints.ndim != 2 or residual.shape != (len(joints), 3):
+            raise ValueError('gaussian process: joints (N, n) and residual (N, 3) expected')
+        kernel = cls.kernel_for(joints.shape[1]).clone_with_theta(
+            np.asarray(state['theta'], dtype=float))
+        return cls(kernel).fit(joints, residual)
+
+
 def _ridge_solutions(gram, moment, n_rows, alphas) -> list:
     """
     Return the ridge coefficients for each penalty from ``A^T A`` and ``A^T y``.
@@ -150,7 +214,8 @@ def relm_width(inputs, n_joints) -> int:
 def has_residual_stage(model) -> bool:
     """Return whether a fitted method has a non-geometric stage (RELM, joints, regressions)."""
     return getattr(model, 'relm_', None) is not None or getattr(
-        model, 'joint_correction_', None) is not None or any(
+        model, 'joint_correction_', None) is not None or getattr(
+        model, 'gaussian_process_', None) is not None or any(
         regressor is not None for regressor in getattr(model, 'regressors_', ()))
 
 
@@ -169,6 +234,7 @@ class ResidualStage:
 
     def _choose_residual(self, joints, geometric, residual):
         self.relm_, self.joint_correction_, self.residual_cv_ = None, None, []
+        self.gaussian_process_ = None
         # Folds of whole poses: repeated visits of a pose in both the training and the
         # validation part would reward a residual model for learning that pose's errors.
         groups = group_poses(joints)
@@ -197,6 +263,11 @@ class ResidualStage:
                     if row['cv_rmse'] < best['cv_rmse']:
                         best = row
         joint_best = self._joint_corrections(joints, residual, folds)
+        gp_row = self._gaussian_process_row(joints, residual, folds)
+        if gp_row is not None and gp_row['cv_rmse'] < min(
+                best['cv_rmse'], joint_best['cv_rmse'] if joint_best else np.inf):
+            self.gaussian_process_ = JointGaussianProcess().fit(joints, residual)
+            return
         if joint_best is not None and joint_best['cv_rmse'] < best['cv_rmse']:
             correction, design = joint_best.pop('fitted')
             self.joint_correction_ = correction.fit_coefficients(design, residual)
@@ -209,6 +280,16 @@ class ResidualStage:
         self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
                                    random_state=self.seed % 2 ** 32).fit(features, residual)
         self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+
+    def _gaussian_process_row(self, joints, residual, folds):
+        """Add the Gaussian process's CV row on a small data set; return it, or None."""
+        if len(joints) > GP_MAX_SAMPLES:
+            return None
+        errors = [residual[test] - JointGaussianProcess().fit(joints[train], residual[train])
+                  .predict(joints[test]) for train, test in folds]
+        row = {'inputs': 'gaussian-process', 'cv_rmse': _rms(np.vstack(errors))}
+        self.residual_cv_.append(row)
+        return row
 
     def _joint_corrections(self, joints, residual, folds):
         """Add the joint corrections' CV rows to ``residual_cv_``; return the best, or None."""
@@ -253,6 +334,9 @@ class ResidualStage:
         correction = getattr(self, 'joint_correction_', None)
         if correction is not None:
             return range_weight(joints, correction.low, correction.high)
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            return range_weight(joints, process.joints_.min(axis=0), process.joints_.max(axis=0))
         if self.relm_ is None:
             return np.zeros(len(joints))
         features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
@@ -265,12 +349,22 @@ class ResidualStage:
             # p = FK(q + dq(q)), through the geometric model itself.
             weight = range_weight(joints, correction.low, correction.high)
             return self.predict_geometric(joints + weight[:, None] * correction.delta(joints))
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            return geometric + self.residual_weight(joints)[:, None] * process.predict(joints)
         if self.relm_ is None:
             return geometric
         # The weight of residual_weight(), from the features at hand: one kinematics pass.
         features = relm_features(geometric, joints, self.relm_inputs_)
         weight = range_weight(features, self.input_low_, self.input_high_)
         return geometric + weight[:, None] * self.relm_.predict_unchecked(features)
+
+    def _residual_variance(self, joints):
+        """Return the Gaussian process's predictive variance (N, 3) m^2, or None."""
+        process = getattr(self, 'gaussian_process_', None)
+        if process is None:
+            return None
+        return process.predict(joints, return_std=True)[1] ** 2
 
     def _unexplained_rmse(self, training_rmse) -> float:
         """Return the error no parameter explains: the residual stage's CV RMSE, if any."""
@@ -284,6 +378,9 @@ class ResidualStage:
             return {'residual_cv': self.residual_cv_,
                     'residual': {**correction.to_dict(),
                                  'readings': correction.readings.tolist()}}
+        if getattr(self, 'gaussian_process_', None) is not None:
+            return {'residual_cv': self.residual_cv_,
+                    'residual': self.gaussian_process_.to_dict()}
         return {'residual_cv': self.residual_cv_,
                 'residual': None if self.relm_ is None else {
                     'type': 'relm', 'inputs': self.relm_inputs_,
@@ -294,8 +391,10 @@ class ResidualStage:
         """Set the residual stage from :meth:`_residual_state` output (KeyError if bad)."""
         self.residual_cv_ = list(state['residual_cv'])
         residual = state['residual']
-        self.relm_, self.joint_correction_ = None, None
-        if residual is not None and residual.get('type') == 'joint-correction':
+        self.relm_, self.joint_correction_, self.gaussian_process_ = None, None, None
+        if residual is not None and residual.get('type') == 'gaussian-process':
+            self.gaussian_process_ = JointGaussianProcess.from_dict(residual)
+        elif residual is not None and residual.get('type') == 'joint-correction':
             self.joint_correction_ = JointCorrection.from_dict(residual)
             self.joint_correction_.readings = np.asarray(residual['readings'], dtype=float)
         elif residual is not None:

@@ -761,6 +761,9 @@ class SerialLMCalibration(ResidualStage):
         else:
             geometric = np.zeros((len(joints), 3, 3))
             unexplained = self._unexplained_rmse(self.stage_cv_['rigid'])
+        variance = self._residual_variance(joints)
+        if variance is not None:   # a Gaussian process: its own sigma at each pose
+            return geometric + variance[:, :, None] * np.eye(3)
         return geometric + np.eye(3) * unexplained ** 2 / 3.0
 
     def to_dict(self) -> dict:
