@@ -30,6 +30,7 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
     ('bench_correction.py', ['--calls', '20'],
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
+    ('bench_auto.py', ['--repeats', '1'], ['calibrate --method lm', '--method auto', 'auto / lm =']),
     ('bench_load.py', ['--duration', '6', '--method', 'lm', '--json'],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
       '"hop_p99_ms"']),
