@@ -359,9 +359,8 @@ class AdjointCalibration:
             model.identified_arm_ = stored_arm(arm, state['identified_arm'])
             # Files before the stage gate have neither.
             stored = state.get('identifiability')
-            model.identifiability_ = None if stored is None else Identifiability(**{
-                key: tuple(value) if isinstance(value, list) else value
-                for key, value in stored.items()})
+            model.identifiability_ = None if stored is None else \
+                Identifiability.from_dict(stored)
             model.stage_cv_ = state.get('stage_cv')
             model.joint_range_ = JointRange.from_dict(state.get('joint_range'), n)
             # Files before the 'cv' choice name their inputs in the settings only.

@@ -75,6 +75,13 @@ class Identifiability:
                 'condition_number': self.condition_number,
                 'unidentifiable': list(self.unidentifiable), 'warnings': list(self.warnings)}
 
+    @classmethod
+    def from_dict(cls, state) -> 'Identifiability':
+        """Read :meth:`to_dict` output (KeyError or TypeError if malformed)."""
+        return cls(int(state['rank']), int(state['n_parameters']),
+                   float(state['condition_number']), tuple(state['unidentifiable']),
+                   tuple(state['warnings']))
+
 
 class ExtendedModel:
     """

@@ -559,9 +559,8 @@ class LMCalibration(ResidualStage):
                              'std': np.asarray(state['parameters']['std'], dtype=float),
                              'correlation': np.asarray(state['parameters']['correlation'],
                                                        dtype=float),
-                             'identifiability': Identifiability(**{
-                                 key: tuple(value) if isinstance(value, list) else value
-                                 for key, value in state['identifiability'].items()}),
+                             'identifiability': Identifiability.from_dict(
+                                 state['identifiability']),
                              'residuals': np.zeros((0, 3)), **state['lm']}
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
             model.stage_cv_ = state.get('stage_cv')   # files before the gate have none

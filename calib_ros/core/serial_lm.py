@@ -28,8 +28,10 @@ does not matter, and what the poses can identify is decided on the combinations:
   may have (:data:`PRIOR_SCALE`), and its SVD gives orthogonal combinations. One is
   identified when its estimate's standard deviation, ``noise / s_k``, is below
   ``1 / NOISE_MARGIN`` of that size; the others stay at nominal and are named. ``noise`` is
-  the measurements' per-coordinate noise: given, or estimated from the fit's residual (the
-  rigid fit's first, an upper bound, then the calibrated one's, once).
+  the measurements' per-coordinate noise: given, or estimated from a residual, first the
+  linearized fit's of every error, then each pass's.
+* **Passes.** Each pass re-linearizes at the arm the last one ended with (the combinations
+  positions cannot see turn with the arm), until the cost falls by less than ``PASS_GAIN``.
 * **Step control.** scipy's ``least_squares`` (trust region reflective, or MINPACK's
   Levenberg-Marquardt) starts at the rigid fit and accepts a step only where the cost falls,
   so the training error never ends above the rigid fit's.
@@ -224,7 +226,8 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
     estimated = noise_std is None
     noise = _linearized_noise(arm, joints, start_residual, free) if estimated else \
         float(noise_std)
-    solution, nfev, before = None, 0, 0.5 * float(start_residual @ start_residual)
+    solution, solved, nfev = None, None, 0
+    before = 0.5 * float(start_residual @ start_residual)
     for _ in range(MAX_PASSES):
         # Each pass linearizes at the arm the last one ended with: the combinations that
         # positions cannot see turn as the arm changes, and a basis fixed at the start would
@@ -237,8 +240,8 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
             break
         step = subspace.basis @ z
         twists, g_st0 = current.with_errors(step)
-        current, errors, solution = replace(current, twists=twists, g_st0=g_st0), \
-            errors + step, passed
+        current, errors = replace(current, twists=twists, g_st0=g_st0), errors + step
+        solution, solved = passed, subspace
         if estimated:
             # The noise from the calibrated residual, its degrees of freedom counted.
             noise = float(np.sqrt(np.sum(passed.fun ** 2)
@@ -247,9 +250,11 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         if passed.cost >= (1.0 - PASS_GAIN) * before:
             break
         before = passed.cost
+    # The last pass that moved gives the covariance, in its own combinations.
+    solved = solved or subspace
     residual = (current.position(joints) - points).reshape(-1)
-    std, correlation = _error_covariance(solution, subspace.basis, residual)
-    return ConstantErrorFit(current, errors, std, correlation, subspace, noise, rmse_start,
+    std, correlation = _error_covariance(solution, solved.basis, residual)
+    return ConstantErrorFit(current, errors, std, correlation, solved, noise, rmse_start,
                             _rms_distance(residual), nfev, 'no identifiable combination'
                             if solution is None else str(solution.message))
 
@@ -805,9 +810,7 @@ class SerialLMCalibration(ResidualStage):
             free = np.array([name not in model.fixed for name in names])
             std = np.zeros(len(names))
             std[free] = stored_array(parameters['std'], (int(free.sum()),))
-            identifiability = Identifiability(**{
-                key: tuple(value) if isinstance(value, list) else value
-                for key, value in state['identifiability'].items()})
+            identifiability = Identifiability.from_dict(state['identifiability'])
             lm = state['lm']
             model.constant_fit_ = ConstantErrorFit(
                 model.identified_arm_, stored_array(parameters['identified'], (len(names),)),
