@@ -122,6 +122,8 @@ def test_an_iiwa_twin_calibrates_live_with_method_b_then_auto(tmp_path, graph, p
     assert report['method'] == 'adjoint-ridge' and report['n_samples'] == 60
     twin = make_twin(robot, 0)
     nominal, corrected = _live_errors(graph, twin, robot)
+    print(f'iiwa, adjoint-ridge live: nominal {nominal * 1e3:.2f} mm, corrected '
+          f'{corrected * 1e3:.2f} mm ({100 * corrected / nominal:.1f} %)')
     assert corrected <= 0.25 * nominal, (nominal, corrected)
     # auto: every applicable method ranked by pose-disjoint CV. A model that validates
     # worse than the active one on the same held-out poses is refused, and says so.
@@ -130,6 +132,8 @@ def test_an_iiwa_twin_calibrates_live_with_method_b_then_auto(tmp_path, graph, p
     assert answer.success or answer.message.startswith('kept model adjoint-ridge-'), \
         answer.message
     nominal, corrected = _live_errors(graph, twin, robot)
+    print(f'iiwa, auto live: nominal {nominal * 1e3:.2f} mm, corrected '
+          f'{corrected * 1e3:.2f} mm ({100 * corrected / nominal:.1f} %)')
     assert corrected <= 0.25 * nominal, (nominal, corrected)
 
 
@@ -194,4 +198,6 @@ def test_the_irb120_data_replayed_live_beats_the_rigid_fit(tmp_path, graph, proc
     # calibrated model beats it on the held-out poses, and beats the rigid fit of all poses.
     base, tool, rigid_rms = fit_base_and_tool(robot, joints, points)
     assert report['after']['rmse_total'] < report['before']['rmse_total']
+    print(f"IRB120 bag live: held-out {report['after']['rmse_total']:.3f} mm, rigid fit "
+          f'{1e3 * rigid_rms:.3f} mm')
     assert report['after']['rmse_total'] < 1e3 * rigid_rms, (report['after'], rigid_rms)

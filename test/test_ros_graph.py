@@ -116,6 +116,8 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
         # One sample per dwell, the held last pose included once.
         assert report['n_samples'] == n_visits
         assert report['n_poses'] == POSES
+        print(f"roof bolter, mast_roll to ±1.55 rad: {report['n_samples']} of {n_visits} "
+              f"dwells stored, held-out reduction {report['reduction_pct']['rmse']} %")
         assert min(report['reduction_pct']['rmse']) >= 78.0, report
         assert max(report['after']['maxe']) < 30.0, report
         # After the swap: a corrected pose for every joint state (the arm holds its last
