@@ -296,6 +296,28 @@ def test_a_worse_model_never_replaces_the_active_one(graph, tmp_path):
     assert [p.stem for p in (tmp_path / 'data' / 'models').iterdir()] == [model_id]
 
 
+def test_not_even_the_first_model_is_activated_if_it_validates_worse_than_the_nominal(
+        graph, tmp_path):
+    # The design arm measured with 2 mm of noise: nothing to calibrate, and a RELM of 140
+    # nodes with almost no penalty fits the noise and loses on the held-out poses.
+    robot = RoofBolterTwin().kinematics
+    rng = np.random.default_rng(5)
+    low, high = robot.joint_limits.T
+    store = SampleStore(tmp_path / 'data' / 'samples.sqlite3')
+    for i, reading in enumerate(rng.uniform(low, high, size=(40, robot.n_joints))):
+        point = robot.position(reading[None])[0] + rng.normal(0.0, 2e-3, 3)
+        store.append(Sample(i * NS, i * NS + NS, reading, point, 11, 10, 'auto', 1e-4))
+    store.close()
+    node = _calibrator(graph, tmp_path, relm_lambda=1e-6, seed=0)
+    io = _Io(graph)
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert not answer.success
+    assert answer.message.startswith('not activated: the new model elga-relm-')
+    assert 'validates worse than the rigid fit on the held-out poses' in answer.message
+    assert 'no model active' in answer.message
+    assert node._model is None and not (tmp_path / 'data' / 'model.json').exists()
+
+
 def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, tmp_path):
     _preload(tmp_path / 'data')
     node = _calibrator(graph, tmp_path)
