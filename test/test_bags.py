@@ -15,6 +15,7 @@
 """The bags in bags/, the bag reader's robustness, live replay and the round trip of record."""
 
 from pathlib import Path
+import re
 import shutil
 import signal
 import subprocess
@@ -208,29 +209,38 @@ def test_bag_replay_filters_remaps_offsets_and_publishes_clock(tmp_path):
     from rosgraph_msgs.msg import Clock
     from ros_harness import Graph
     from sensor_msgs.msg import JointState
+    from rclpy.qos import HistoryPolicy, QoSProfile
     rclpy.init()
     graph = Graph()
     try:
         received = {'points': [], 'clock': [], 'joints': []}
-        graph.helper.create_subscription(PointStamped, 'pts', received['points'].append, 100)
-        graph.helper.create_subscription(Clock, '/clock', received['clock'].append, 100)
+        # Reliable and keep-all: a slow machine delays what the player sends, never drops it.
+        every = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1)
+        graph.helper.create_subscription(PointStamped, 'pts', received['points'].append, every)
+        graph.helper.create_subscription(Clock, '/clock', received['clock'].append, every)
         graph.helper.create_subscription(JointState, 'joint_states', received['joints'].append,
-                                         100)
+                                         every)
         player = subprocess.Popen(
             [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={BAGS / "short"}', '-p',
              'rate:=20.0', '-p', 'topics:=[tracker/points]', '-r', 'tracker/points:=pts',
              '-p', 'clock:=true', '-p', 'start_offset:=90.0', '-p', 'wait_for_subscribers:=1'],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, text=True)
-        graph.spin_until(lambda: player.poll() is not None, 60.0)
-        graph.spin_until(lambda: False, 0.5)
-        assert player.returncode == 0, player.stdout.read()
-        points = received['points']
+        assert graph.spin_until(lambda: player.poll() is not None, 300.0)
+        output = player.stdout.read()
+        assert player.returncode == 0, output
+        published = int(re.search(r'done: (\d+) messages published', output).group(1))
         # 90 s into the 180 s bag: about half of the 2280 points, and no joint state at all.
-        assert 1000 < len(points) < 1300 and received['joints'] == []
+        assert 1000 < published < 1300
+        points = received['points']
+        assert graph.spin_until(lambda: len(points) >= published, 60.0), (len(points),
+                                                                          published)
+        assert len(points) == published and received['joints'] == []
         first = points[0].header.stamp.sec + points[0].header.stamp.nanosec * 1e-9
         assert first >= 1_767_225_600 + 90.0
-        assert len(received['clock']) == len(points)
+        # One /clock per message, the recorded stamps.
+        assert graph.spin_until(lambda: len(received['clock']) >= published, 60.0)
+        assert [c.clock for c in received['clock']] == [p.header.stamp for p in points]
     finally:
         graph.close()
         rclpy.shutdown()
