@@ -65,6 +65,7 @@ calibrator:
     relm_lambda: 1.0
     relm_activation: sigmoid
     relm_inputs: cv               # position (the paper), position+joints, or cv: chosen by CV
+    paper_stages: false           # true: elga* exactly as the paper (no CV stage gate)
     test_fraction: 0.2
     min_samples: 30
     pose_tolerance: 0.02

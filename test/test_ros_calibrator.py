@@ -298,8 +298,9 @@ def test_a_worse_model_never_replaces_the_active_one(graph, tmp_path):
 
 def test_not_even_the_first_model_is_activated_if_it_validates_worse_than_the_nominal(
         graph, tmp_path):
-    # The design arm measured with 2 mm of noise: nothing to calibrate, and a RELM of 140
-    # nodes with almost no penalty fits the noise and loses on the held-out poses.
+    # The design arm measured with 2 mm of noise: nothing to calibrate. The paper's stages
+    # (no gate) with a RELM of 140 nodes and almost no penalty fit the noise and lose on the
+    # held-out poses.
     robot = RoofBolterTwin().kinematics
     rng = np.random.default_rng(5)
     low, high = robot.joint_limits.T
@@ -308,7 +309,7 @@ def test_not_even_the_first_model_is_activated_if_it_validates_worse_than_the_no
         point = robot.position(reading[None])[0] + rng.normal(0.0, 2e-3, 3)
         store.append(Sample(i * NS, i * NS + NS, reading, point, 11, 10, 'auto', 1e-4))
     store.close()
-    node = _calibrator(graph, tmp_path, relm_lambda=1e-6, seed=0)
+    node = _calibrator(graph, tmp_path, relm_lambda=1e-6, seed=0, paper_stages=True)
     io = _Io(graph)
     answer = graph.call(io.recalibrate, Trigger.Request())
     assert not answer.success
@@ -346,7 +347,10 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     assert second.success, second.message
     report = json.loads(second.message)
     assert report['method'] == 'adjoint-ridge' and report['better_than_incumbent']
-    assert report['warnings'] == []   # the twin's protocol moves every joint
+    # The twin's protocol moves every joint; what the constant errors could not identify
+    # above the noise may be said.
+    assert not [text for text in report['warnings'] if text.startswith('the poses hold')]
+    assert all('cannot be identified above the noise' in text for text in report['warnings'])
     # Every field of the answer is documented.
     documented = set()
     for page_name in ('calibrator_report.md', 'calibrator_recalibrate.md'):

@@ -204,8 +204,8 @@ def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
     """
     Refuse what the data cannot support: with no geometric error, only noise.
 
-    ELGA-RELM's residual fits the noise and loses on unseen poses; the recalibration says
-    the model validates worse than the rigid fit.
+    The paper's ELGA-RELM (no stage gate) fits the noise with its RELM and loses on unseen
+    poses; the recalibration says the model validates worse than the rigid fit.
     """
     from calib_ros.core.kinematics import RoofBolterKinematics
     robot = RoofBolterKinematics()
@@ -215,8 +215,9 @@ def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
     points = robot.position(joints) + rng.normal(0.0, 2e-3, (40, 3))
     dataset = Dataset(np.arange(40) * 1e9, joints, points, robot.joint_names,
                       robot.joint_types)
-    result = recalibrate(dataset, 'elga-relm', {'n_hidden': 140, 'alpha': 1e-6}, seed=0,
-                         robot=robot)
+    result = recalibrate(dataset, 'elga-relm', {'n_hidden': 140, 'alpha': 1e-6,
+                                                'stage_gate': False, 'relm_inputs': 'position'},
+                         seed=0, robot=robot)
     report = result.report
     assert report['after']['rmse_total'] > report['rigid_after']['rmse_total']
     assert report['better_than_rigid'] is False

@@ -32,6 +32,10 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 
+#: Relative difference of two held-out RMSEs below which they count as the same.
+SAME_RMSE = 1e-9
+
+
 def split_by_pose(labels, test_fraction: float, seed) -> tuple:
     """Return (train_rows, test_rows): whole poses held out, at least one each side."""
     poses = np.unique(labels)
@@ -100,8 +104,10 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
         make_method('rigid', robot, **rigid_settings(method, settings or {})).fit(
             train.joints, train.positions), test)['after']
     report['rigid_after'] = rigid_after
+    # A model that falls back to the nominal arm predicts what the rigid fit does, computed
+    # another way: equal up to rounding counts as equal.
     report['better_than_rigid'] = bool(
-        held_out['after']['rmse_total'] <= rigid_after['rmse_total'])
+        held_out['after']['rmse_total'] <= rigid_after['rmse_total'] * (1.0 + SAME_RMSE))
     if incumbent is not None:
         incumbent_after = evaluate_model(incumbent, test)['after']
         report['incumbent_after'] = incumbent_after

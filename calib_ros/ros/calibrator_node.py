@@ -154,10 +154,10 @@ class CalibratorNode(Node):
                 'only; auto: chosen by CV); one that does not apply to the robot is refused.',
                 choices=sorted(METHODS), check=self._method_refusal)
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
-        declare('estimate_base', False, 'adjoint-*, lm*, auto: the tracker points are in the '
-                "tracker's frame; fit the base-from-tracker transform too.")
-        declare('estimate_tool', False, "adjoint-*, auto: fit the target's offset on the "
-                'flange too (lm* always do).')
+        declare('estimate_base', False, 'adjoint-*, lm*, rigid, auto: the tracker points are '
+                "in the tracker's frame; fit the base-from-tracker transform too.")
+        declare('estimate_tool', False, "adjoint-*, lm*, rigid, auto: fit the target's offset "
+                "on the flange too (the roof bolter's lm* always do).")
         declare('auto_jobs', 1, 'auto: processes that fit the candidates of a fold (more than 1 '
                 'takes cores from the sensor path while it runs).', low=1, high=64)
         declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
@@ -168,6 +168,8 @@ class CalibratorNode(Node):
                 choices=list(ACTIVATIONS))
         declare('relm_inputs', 'cv', 'RELM inputs (cv: the position, as the paper, or with the '
                 'readings, by pose-disjoint CV).', choices=list(RELM_INPUTS))
+        declare('paper_stages', False, "elga*: the paper's stages as they are (no CV gate of "
+                "ELGA and the RELM; relm_inputs cv becomes the paper's position).")
         declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
                 'regressions.', low=1, high=5)
         declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions (cv: '
@@ -275,10 +277,12 @@ class CalibratorNode(Node):
             return {**estimate, 'n_jobs': get('auto_jobs').value}
         if method in LM_METHODS or method == 'rigid':
             return estimate
+        paper = get('paper_stages').value
+        inputs = get('relm_inputs').value
         return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
                 'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
-                'activation': get('relm_activation').value,
-                'relm_inputs': get('relm_inputs').value}
+                'activation': get('relm_activation').value, 'stage_gate': not paper,
+                'relm_inputs': 'position' if paper and inputs == 'cv' else inputs}
 
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):

@@ -47,6 +47,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
@@ -243,7 +244,9 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         else:
             say(f'the report was not written within 60 s (see {workdir / "calibrator.log"})')
         return status
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
+        # Ctrl-C: as an exception where it lands, or through rclpy's handler, which shuts the
+        # context down under a waiting executor.
         say('interrupted')
         interrupted = True
         return 130

@@ -44,7 +44,8 @@ def run_node(node_class, args=None) -> None:
     threads = []
     for executor, companion in zip(executors[1:], companions(node)):
         executor.add_node(companion)
-        threads.append(threading.Thread(target=_spin, args=(executor,), daemon=True))
+        threads.append(threading.Thread(target=_spin, args=(executor, node.context),
+                                        daemon=True))
         threads[-1].start()
     executors[0].add_node(node)
     try:
@@ -73,11 +74,13 @@ def companions(node) -> tuple:
     return tuple(getattr(node, 'companion_nodes', ()))
 
 
-def _spin(executor):
+def _spin(executor, context):
     try:
         executor.spin()
     except ExternalShutdownException:
         pass
     except RuntimeError:
-        if all(node.context.ok() for node in executor.get_nodes()):
+        # What rclpy raises while a SIGINT shuts the context down (a handle being destroyed)
+        # is the shutdown. The executor may have no nodes left by then: the context decides.
+        if context.ok():
             raise
