@@ -56,8 +56,11 @@ NS = 10**9
 def _twin_graph(processes, tmp_path, robot, poses, repeats, method, twin_config=''):
     """Start the calibrator, tracker_bridge and joint_state_node of ``robot``'s twin."""
     twin = {'robot': robot, 'twin_config': twin_config} if twin_config else {'robot': robot}
+    # Best effort is the sensor inputs' contract: on a loaded machine a few points of a dwell
+    # may not arrive (a fresh-clone run stored 5 of 11 in one). Three still make a sample.
     calibrator = processes('calibrator', data_dir=tmp_path / 'data', method=method,
-                           max_stamp_future_s=0.0, publish_rate_hz=0.0, robot=robot)
+                           max_stamp_future_s=0.0, publish_rate_hz=0.0, robot=robot,
+                           min_points=3)
     processes('tracker_bridge', wait_for_subscribers=1, **twin)
     processes('joint_state_node', n_poses=poses, repeats=repeats, real_time_factor=30.0,
               rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold',

@@ -83,9 +83,10 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
         capture = helper.create_client(Trigger, 'calibrator/capture')
         recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
 
-        # The twin at 30x real time stamps ahead of the clock: no future check.
+        # The twin at 30x real time stamps ahead of the clock: no future check. Best effort
+        # may lose a few of a dwell's points on a loaded machine: three still make a sample.
         calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
-                               publish_rate_hz=0.0, robot=robot_file)
+                               publish_rate_hz=0.0, robot=robot_file, min_points=3)
         processes('tracker_bridge', wait_for_subscribers=1, robot=robot_file,
                   twin_config=twin_file)
         # Before any joint state: capture answers why it cannot.
