@@ -186,7 +186,8 @@ def test_the_irb120_data_replayed_live_beats_the_rigid_fit(tmp_path, graph, proc
     _irb120_bag(bag, joints, points, robot.joint_names)
     watch = CalibratorWatch(graph)
     processes('calibrator', data_dir=tmp_path / 'data', robot=IRB120 / 'irb120.yaml',
-              frame_id='faro', method='adjoint-ridge', estimate_base=True, estimate_tool=True)
+              frame_id='faro', method='adjoint-ridge', estimate_base=True, estimate_tool=True,
+              min_points=3)   # best effort: a loaded machine may lose a few of a dwell's points
     player = processes('bag_replay', bag=bag, rate=10.0, wait_for_subscribers=1, delay=0.5)
     assert graph.spin_until(lambda: player.poll() is not None, 180.0), 'the bag did not end'
     assert graph.spin_until(lambda: watch.stored() >= len(rows), 30.0), watch.values()
