@@ -56,11 +56,12 @@ NS = 10**9
 def _twin_graph(processes, tmp_path, robot, poses, repeats, method, twin_config=''):
     """Start the calibrator, tracker_bridge and joint_state_node of ``robot``'s twin."""
     twin = {'robot': robot, 'twin_config': twin_config} if twin_config else {'robot': robot}
-    # Best effort is the sensor inputs' contract: on a loaded machine a few points of a dwell
-    # may not arrive (a fresh-clone run stored 5 of 11 in one). Three still make a sample.
+    # At 30x the default half second of stamps that points may lag is 17 ms of wall time:
+    # on a loaded machine the tracker lags more (a fresh-clone run paired 5 of a dwell's 11
+    # points). The lag in wall time, as on the machine.
     calibrator = processes('calibrator', data_dir=tmp_path / 'data', method=method,
                            max_stamp_future_s=0.0, publish_rate_hz=0.0, robot=robot,
-                           min_points=3)
+                           max_point_lag_s=15.0)
     processes('tracker_bridge', wait_for_subscribers=1, **twin)
     processes('joint_state_node', n_poses=poses, repeats=repeats, real_time_factor=30.0,
               rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold',
@@ -187,7 +188,7 @@ def test_the_irb120_data_replayed_live_beats_the_rigid_fit(tmp_path, graph, proc
     watch = CalibratorWatch(graph)
     processes('calibrator', data_dir=tmp_path / 'data', robot=IRB120 / 'irb120.yaml',
               frame_id='faro', method='adjoint-ridge', estimate_base=True, estimate_tool=True,
-              min_points=3)   # best effort: a loaded machine may lose a few of a dwell's points
+              max_point_lag_s=5.0)   # the bag plays at 10x: half a second of wall time
     player = processes('bag_replay', bag=bag, rate=10.0, wait_for_subscribers=1, delay=0.5)
     assert graph.spin_until(lambda: player.poll() is not None, 180.0), 'the bag did not end'
     assert graph.spin_until(lambda: watch.stored() >= len(rows), 30.0), watch.values()

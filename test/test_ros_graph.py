@@ -83,10 +83,10 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
         capture = helper.create_client(Trigger, 'calibrator/capture')
         recalibrate = helper.create_client(Trigger, 'calibrator/recalibrate')
 
-        # The twin at 30x real time stamps ahead of the clock: no future check. Best effort
-        # may lose a few of a dwell's points on a loaded machine: three still make a sample.
+        # The twin at 30x real time stamps ahead of the clock: no future check, and the points'
+        # lag allowed in wall time (half a second), not the default's half a second of stamps.
         calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
-                               publish_rate_hz=0.0, robot=robot_file, min_points=3)
+                               publish_rate_hz=0.0, robot=robot_file, max_point_lag_s=15.0)
         processes('tracker_bridge', wait_for_subscribers=1, robot=robot_file,
                   twin_config=twin_file)
         # Before any joint state: capture answers why it cannot.
@@ -126,10 +126,14 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
         first = len(joints)
         graph.spin_until(lambda: len(joints) >= first + 200, 20.0)
         window = joints[first + 20:first + 180]
-        graph.spin_until(lambda: False, 0.5)
+        stamps = [stamp_to_ns(m.header.stamp) for m in window]
+
+        def answered(kind):
+            return {stamp_to_ns(m.header.stamp) for m in poses[kind]} >= set(stamps)
+        # A slow machine answers later: wait for the poses, not a fixed time.
+        graph.spin_until(lambda: answered('corrected') and answered('nominal'), 30.0)
         corrected = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['corrected']}
         nominal = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['nominal']}
-        stamps = [stamp_to_ns(m.header.stamp) for m in window]
         missing = [stamp for stamp in stamps if stamp not in corrected]
         assert not missing, f'{len(missing)} of {len(stamps)} joint states had no corrected pose'
         readings = np.array([joint_state_to_array(m, robot.joint_names)[1] for m in window])

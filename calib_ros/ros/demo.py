@@ -56,6 +56,8 @@ from std_srvs.srv import Trigger
 
 #: The calibrator's pose rate in the demo: a fresh dwell lasts 50 ms of wall time at 30x.
 DEMO_PUBLISH_RATE_HZ = 100.0
+#: Wall seconds tracker points may lag their joint states (the calibrator's default, in stamps).
+POINT_LAG_S = 0.5
 #: How long the stored count may take to reach the plan's dwells after the plan is done.
 SETTLE_S = 15.0
 
@@ -172,10 +174,13 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
     env = localhost_environment(dict(os.environ))
     localhost_environment()   # this process's own participant, too
     commands = {
-        # The twin runs faster than the clock, so its stamps run ahead of it by design.
+        # The twin runs faster than the clock, so its stamps run ahead of it by design, and
+        # the half second of stamps that tracker points may lag is 17 ms of wall time at 30x:
+        # the lag is allowed in wall time instead, as on the machine.
         'calibrator': node_command('calibrator_node', {
             'data_dir': workdir / 'data', 'max_stamp_future_s': 0.0, 'robot': robot,
-            'method': method, 'publish_rate_hz': DEMO_PUBLISH_RATE_HZ}),
+            'method': method, 'publish_rate_hz': DEMO_PUBLISH_RATE_HZ,
+            'max_point_lag_s': POINT_LAG_S * real_time_factor}),
         'tracker_bridge': node_command('tracker_bridge', {'wait_for_subscribers': 1,
                                                           'robot': robot}),
         'joint_state_node': node_command('joint_state_node', {
