@@ -147,7 +147,14 @@ def _spin_until(node, condition, timeout_s, tick=None):
     while not condition():
         if time.monotonic() > deadline:
             return False
-        rclpy.spin_once(node, timeout_sec=0.05)
+        try:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        except Exception:   # noqa: B902 - whatever rclpy raises under a shut-down context
+            # A Ctrl-C lands in rclpy's handler, which shuts the context down under the
+            # executor: its errors then (no valid context, a handle gone) are the interrupt.
+            if node.context.ok():
+                raise
+            raise KeyboardInterrupt from None
         if tick is not None:
             tick()
     return True
