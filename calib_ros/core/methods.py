@@ -512,7 +512,7 @@ class LMCalibration(ResidualStage):
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated positions (N, 3): identified model plus faded residual."""
         joints = check_joints(joints, self.kinematics.n_joints)
-        return self._with_residual(joints, self.predict_geometric(joints))
+        return self._with_residual(joints)
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""

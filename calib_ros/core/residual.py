@@ -342,13 +342,14 @@ class ResidualStage:
         features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
         return range_weight(features, self.input_low_, self.input_high_)
 
-    def _with_residual(self, joints, geometric) -> np.ndarray:
-        """Return ``geometric`` plus the faded residual correction at ``joints``."""
+    def _with_residual(self, joints) -> np.ndarray:
+        """Return the geometric model's points plus the faded residual correction."""
         correction = getattr(self, 'joint_correction_', None)
         if correction is not None:
-            # p = FK(q + dq(q)), through the geometric model itself.
+            # p = FK(q + dq(q)), through the geometric model itself: its one pass.
             weight = range_weight(joints, correction.low, correction.high)
             return self.predict_geometric(joints + weight[:, None] * correction.delta(joints))
+        geometric = self.predict_geometric(joints)
         process = getattr(self, 'gaussian_process_', None)
         if process is not None:
             return geometric + self.residual_weight(joints)[:, None] * process.predict(joints)

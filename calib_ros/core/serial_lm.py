@@ -747,7 +747,7 @@ class SerialLMCalibration(ResidualStage):
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated points (N, 3): identified arm plus faded residual."""
         joints = check_joints(joints, self.arm.n_joints)
-        return self._with_residual(joints, self.predict_geometric(joints))
+        return self._with_residual(joints)
 
     def position_covariance(self, joints) -> np.ndarray:
         """
