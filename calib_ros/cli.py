@@ -108,6 +108,9 @@ def cmd_simulate(args) -> int:
 
 
 def _method_settings(args) -> dict:
+    if args.no_compliance and args.method not in ('lm', 'lm-relm'):
+        raise CalibRosError(f'--no-compliance is for lm and lm-relm; {args.method} has no '
+                            'joint compliance stage')
     if args.method.startswith('adjoint-'):
         return {'seed': args.seed, 'degree': args.degree, 'inputs': args.regression_inputs,
                 'features': args.features, 'identify_constant': not args.paper_stages,
@@ -119,8 +122,11 @@ def _method_settings(args) -> dict:
         return {'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
     if args.method in LM_METHODS:
         # The roof bolter's least-squares set always holds the target's offset.
-        return {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
-                'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
+        settings = {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
+                    'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
+        if args.no_compliance:
+            settings['compliance'] = False
+        return settings
     if args.estimate_base or args.estimate_tool:
         raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-*, lm* or '
                             f'auto method; {args.method} works in the base frame')
@@ -566,6 +572,9 @@ def build_parser() -> argparse.ArgumentParser:
                              help='lm*: least_squares solver (trf with bounds)')
         command.add_argument('--loss', default='linear', choices=LOSSES,
                              help='lm*: robust loss (not linear: the trf solver)')
+        command.add_argument('--no-compliance', action='store_true',
+                             help='lm, lm-relm (serial arms): leave out the joint compliance '
+                                  'under gravity')
         command.add_argument('--exclude-outliers', action='store_true',
                              help='lm*, auto: refit without the samples a first fit flags')
         command.add_argument('--estimate-base', action='store_true',

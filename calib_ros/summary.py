@@ -168,10 +168,26 @@ def _serial_least_squares_summary(model, warnings) -> list:
                  for i in largest)]
     lines.extend(_identifiability_lines(fit.subspace.identifiability, model.stage_cv_,
                                         warnings))
+    lines.extend(_compliance_lines(model))
     lines.extend(_narrow_lines(model))
     if model.residual:
         lines.append(_residual_line(model))
     return lines
+
+
+def _compliance_lines(model) -> list:
+    """Return whether the joint compliance stage was kept, and its largest deflections."""
+    gate = model.stage_cv_
+    if gate.get('compliance') is None or not gate['kept']:
+        return []
+    if model.compliance_ is None:
+        return ['joint compliance left out: ' + (
+            'disabled' if not model.compliance else
+            f'it did not beat the constant errors in pose-disjoint CV '
+            f'({gate["compliance"] * MM:.3f} mm against {gate["constant_errors"] * MM:.3f} mm)')]
+    return [f'joint compliance kept: pose-disjoint CV RMSE {gate["compliance"] * MM:.3f} mm '
+            f'(constant errors {gate["constant_errors"] * MM:.3f} mm); '
+            f'{len(model.compliance_.terms)} load terms']
 
 
 def _residual_line(model) -> str:

@@ -126,6 +126,7 @@ def test_no_method_harms_on_degenerate_training_sets(split, method):
 
 def test_least_squares_and_auto_on_the_normal_split(split, base_and_target_only):
     _, train, test = split
-    # The geometric floor of this data set: its README's quick identification gets 0.52 mm.
-    assert _held_out_rms('lm', train, test) < 0.53
+    # The geometry alone stops at 0.52 mm (its README's quick identification, and lm
+    # without its joint compliance stage); the arm's sag under its links' weights is the rest.
+    assert _held_out_rms('lm', train, test) <= 0.5
     assert _held_out_rms('auto', train, test) <= 0.5

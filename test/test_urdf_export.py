@@ -27,6 +27,7 @@ from calib_ros.cli import main
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.model_io import model_document, save_model
 from calib_ros.core.robot import load_robot
+from calib_ros.core.serial_lm import faded_position
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -153,7 +154,13 @@ def test_the_exported_urdf_gives_the_models_geometry(tmp_path, capsys, arm_kind,
     tracker = urdf_fk(text, 'calibration_tracker', fresh)
     target = urdf_fk(text, 'calibration_target', fresh)
     in_tracker = np.einsum('nij,nj->ni', np.linalg.inv(tracker), target[:, :, 3])[:, :3]
-    assert np.max(np.abs(in_tracker - model.predict_geometric(fresh))) < 1e-6
+    # The URDF carries the unloaded geometry: the model's without its joint compliance.
+    geometry = model.base_.apply(faded_position(model.nominal_arm_, model.identified_arm_,
+                                                fresh, model.joint_range_)) \
+        if method != 'rigid' else model.predict_geometric(fresh)
+    assert np.max(np.abs(in_tracker - geometry)) < 1e-6
+    if getattr(model, 'compliance_', None) is not None:
+        assert 'joint compliance under gravity cannot go into a URDF' in printed
     if method == 'adjoint-ridge' and model.regressors_ and any(
             regressor is not None for regressor in model.regressors_):
         assert 'cannot go into a URDF' in printed

@@ -603,6 +603,9 @@ def _least_squares(residual):
             return SerialLMCalibration(robot, residual=residual, **kwargs)
         # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
         kwargs.pop('estimate_tool', None)
+        if 'compliance' in kwargs:
+            raise ConfigError("the roof bolter's least squares has no joint compliance stage "
+                              '(its Appendix-A parameters are what it fits)')
         return LMCalibration(roof_bolter_kinematics(robot), residual=residual, **kwargs)
     return factory
 

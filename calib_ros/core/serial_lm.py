@@ -37,12 +37,16 @@ does not matter, and what the poses can identify is decided on the combinations:
   so the training error never ends above the rigid fit's.
 * **Uncertainty.** ``s^2 (J^T J)^-1`` in the identified combinations, mapped back to each
   error parameter: its sigma and the correlations.
+* **Compliance.** Optionally the joints' compliance under gravity
+  (:mod:`calib_ros.core.compliance`) is identified with the errors; it is linear, so each
+  pass projects it out (variable projection) and it is solved from the pass's end.
 """
 
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 import hashlib
 
+from calib_ros.core.compliance import JointCompliance
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
@@ -50,7 +54,7 @@ from calib_ros.core.kinematics import check_joints
 from calib_ros.core.lm import flag_outliers, Identifiability, LOSSES
 from calib_ros.core.poe import hat, SerialArm, with_tool_offset
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
-from calib_ros.core.residual import ResidualStage
+from calib_ros.core.residual import joint_jacobian, ResidualStage
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -68,6 +72,9 @@ MAX_PASSES = 4
 PASS_GAIN = 1e-3
 #: Singular values below this fraction of the largest: no position measurement sees them.
 STRUCTURAL_TOLERANCE = 1e-9
+#: Singular values of the compliance's column-scaled design below this share of the
+#: largest are left out of its projection: load terms along one link are nearly collinear.
+PROJECTION_TOLERANCE = 1e-6
 #: The identified combinations may move at most this many PRIOR_SCALEs (trust region only).
 BOUND_SCALES = 50.0
 SOLVERS = ('trf', 'lm')
@@ -189,6 +196,7 @@ class ConstantErrorFit:
     rmse: float                 # m, the identified arm's
     nfev: int
     message: str
+    compliance: JointCompliance = None  # identified with the errors, if asked for
 
     def position_covariance(self, joints) -> np.ndarray:
         """Return the identified arm's position covariance (N, 3, 3) m^2 from the errors'."""
@@ -202,13 +210,18 @@ def _rms_distance(residual) -> float:
 
 
 def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=(),
-                        solver='trf', loss='linear', f_scale=1e-3) -> ConstantErrorFit:
+                        solver='trf', loss='linear', f_scale=1e-3,
+                        compliance=False) -> ConstantErrorFit:
     """
     Identify the constant Adjoint errors of ``arm`` from ``points`` (N, 3) in its frame.
 
     ``fixed`` names errors (:func:`error_names`) held at zero. ``noise_std`` (m per
     coordinate) sets the identifiability threshold; None estimates it (module docstring).
     A robust ``loss`` (trust region only) down-weights residuals beyond ``f_scale`` (m).
+    With ``compliance``, the joints' compliance under gravity (:mod:`compliance
+    <calib_ros.core.compliance>`) is identified with them: it is linear, so each pass
+    projects it out of the residual and the Jacobian (variable projection) and solves it
+    from the pass's end.
     """
     names = error_names(arm)
     unknown = sorted(set(fixed) - set(names))
@@ -220,22 +233,25 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
     solver = solver if loss == 'linear' else 'trf'
     points = np.asarray(points, dtype=float)
     free = np.array([name not in fixed for name in names])
+    loads = JointCompliance(arm).loaded_by(joints) if compliance else None
     current, errors = arm, np.zeros(len(names))
-    start_residual = (arm.position(joints) - points).reshape(-1)
+    projection = _Projection(loads, current, joints)
+    start_residual = projection.apply((arm.position(joints) - points).reshape(-1))
     rmse_start = _rms_distance(start_residual)
     estimated = noise_std is None
-    noise = _linearized_noise(arm, joints, start_residual, free) if estimated else \
-        float(noise_std)
+    noise = _linearized_noise(arm, joints, start_residual, free, projection) if estimated \
+        else float(noise_std)
     solution, solved, nfev = None, None, 0
     before = 0.5 * float(start_residual @ start_residual)
     for _ in range(MAX_PASSES):
         # Each pass linearizes at the arm the last one ended with: the combinations that
         # positions cannot see turn as the arm changes, and a basis fixed at the start would
         # leave second-order errors (micrometres per mrad squared) unreachable.
-        jacobian = current.position_error_jacobian(joints).reshape(-1, len(names))
+        jacobian = projection.apply(current.position_error_jacobian(joints)
+                                    .reshape(-1, len(names)))
         subspace = identifiable_subspace(jacobian, names, noise, free)
         passed, z = _solve(current, joints, points, subspace.basis, np.zeros(subspace.rank),
-                           solver, loss, f_scale)
+                           solver, loss, f_scale, projection)
         if passed is None:
             break
         step = subspace.basis @ z
@@ -244,39 +260,77 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         solution, solved = passed, subspace
         if estimated:
             # The noise from the calibrated residual, its degrees of freedom counted.
-            noise = float(np.sqrt(np.sum(passed.fun ** 2)
-                                  / max(points.size - subspace.rank, 1)))
+            noise = float(np.sqrt(np.sum(passed.fun ** 2) / max(
+                points.size - subspace.rank - projection.rank, 1)))
         nfev += int(passed.nfev)
         if passed.cost >= (1.0 - PASS_GAIN) * before:
             break
         before = passed.cost
+        projection = _Projection(loads, current, joints)
     # The last pass that moved gives the covariance, in its own combinations.
     solved = solved or subspace
     residual = (current.position(joints) - points).reshape(-1)
-    std, correlation = _error_covariance(solution, solved.basis, residual)
+    if loads is not None:
+        loads.coef_ = projection.coefficients(-residual)
+        residual = (current.position(joints + loads.delta(joints)) - points).reshape(-1)
+    std, correlation = _error_covariance(solution, solved.basis, residual,
+                                         projection.rank)
     return ConstantErrorFit(current, errors, std, correlation, solved, noise, rmse_start,
                             _rms_distance(residual), nfev, 'no identifiable combination'
-                            if solution is None else str(solution.message))
+                            if solution is None else str(solution.message), loads)
 
 
-def _linearized_noise(arm, joints, residual, free) -> float:
+class _Projection:
+    """
+    The projection out of the compliance's column space at one arm (identity without).
+
+    The compliance's design ``D = J_q diag(f)`` (:meth:`JointCompliance.design`) changes
+    little with the constant errors, so each pass holds the one of the arm it starts from.
+    """
+
+    def __init__(self, loads, arm, joints):
+        self.basis, self.rank = None, 0
+        if loads is None or not loads.terms:
+            return
+        self.design = loads.design(joints, joint_jacobian(arm.position, joints))
+        scale = np.linalg.norm(self.design, axis=0)
+        scale[scale == 0] = 1.0
+        left, values, right = np.linalg.svd(self.design / scale, full_matrices=False)
+        keep = values > PROJECTION_TOLERANCE * values[0]
+        self.basis, self.rank = left[:, keep], int(keep.sum())
+        # The minimum-norm coefficients of a target, from the same decomposition.
+        self._solver = (right[keep].T / values[keep]) / scale[:, None]
+
+    def apply(self, array) -> np.ndarray:
+        """Return ``array`` (rows: the 3N coordinates) less its part in the column space."""
+        if self.basis is None:
+            return array
+        return array - self.basis @ (self.basis.T @ array)
+
+    def coefficients(self, target) -> np.ndarray:
+        """Return the compliances whose deflection best explains ``target`` (3N,)."""
+        return self._solver @ (self.basis.T @ target)
+
+
+def _linearized_noise(arm, joints, residual, free, projection) -> float:
     """
     Return the noise per coordinate (m) left by the linearized fit of every free error.
 
     A first estimate for the threshold: the rigid fit's residual would hold all the
     geometric error too (100 mm on the roof bolter), and admit almost nothing.
     """
-    jacobian = arm.position_error_jacobian(joints).reshape(len(residual), -1)[:, free]
+    jacobian = projection.apply(arm.position_error_jacobian(joints)
+                                .reshape(len(residual), -1))[:, free]
     step, _, rank, _ = np.linalg.lstsq(jacobian, -residual, rcond=STRUCTURAL_TOLERANCE)
     left = residual + jacobian @ step
-    return float(np.sqrt(np.sum(left ** 2) / max(len(residual) - rank, 1)))
+    return float(np.sqrt(np.sum(left ** 2) / max(len(residual) - rank - projection.rank, 1)))
 
 
-def _solve(arm, joints, points, basis, z0, solver, loss, f_scale) -> tuple:
+def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection) -> tuple:
     """Run least_squares over the combinations ``basis`` from ``z0``: (solution, z)."""
     if basis.shape[1] == 0:
         return None, z0
-    if points.size <= basis.shape[1] and solver == 'lm':
+    if points.size <= basis.shape[1] + projection.rank and solver == 'lm':
         raise CalibrationError(f'{len(points)} points cannot identify {basis.shape[1]} '
                                'combinations with Levenberg-Marquardt')
 
@@ -285,7 +339,7 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale) -> tuple:
         return replace(arm, twists=twists, g_st0=g_st0)
 
     def residuals(z):
-        return (current(z).position(joints) - points).reshape(-1)
+        return projection.apply((current(z).position(joints) - points).reshape(-1))
 
     def jacobian(z):
         # The error Jacobian at the current arm is for errors composed on top of it; the
@@ -295,8 +349,8 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale) -> tuple:
         for index, eta in enumerate(errors):
             block = slice(6 * index, 6 * index + 6)
             composed[block, block] = _left_jacobian(eta)
-        return (current(z).position_error_jacobian(joints).reshape(-1, basis.shape[0])
-                @ composed @ basis)
+        return projection.apply(current(z).position_error_jacobian(joints)
+                                .reshape(-1, basis.shape[0]) @ composed @ basis)
 
     kwargs = {} if solver == 'lm' else {
         'bounds': (np.full(z0.size, -BOUND_SCALES), np.full(z0.size, BOUND_SCALES)),
@@ -319,12 +373,17 @@ def _left_jacobian(eta) -> np.ndarray:
     return np.eye(6) + ad / 2.0 + ad @ ad / 6.0
 
 
-def _error_covariance(solution, basis, residual) -> tuple:
-    """Return (sigma, correlation) of the errors from the fit's Jacobian in ``basis``."""
+def _error_covariance(solution, basis, residual, projected_rank=0) -> tuple:
+    """
+    Return (sigma, correlation) of the errors from the fit's Jacobian in ``basis``.
+
+    Its Jacobian has the compliance projected out, so the covariance is the errors' with
+    the compliance's uncertainty carried in (variable projection's marginal one).
+    """
     n_params = basis.shape[0]
     if solution is None:
         return np.zeros(n_params), np.eye(n_params)
-    dof = max(residual.size - basis.shape[1], 1)
+    dof = max(residual.size - basis.shape[1] - projected_rank, 1)
     variance = float(np.sum(residual ** 2) / dof)
     covariance = basis @ (variance * np.linalg.pinv(solution.jac.T @ solution.jac)) @ basis.T
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
@@ -369,30 +428,50 @@ def cv_by_stage(fit_stages, joints, measured, folds) -> list:
 
 
 def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool,
-                      **fit_settings) -> dict:
+                      compliance=False, **fit_settings) -> dict:
     """
-    Return the pose-disjoint CV RMS distance (m) of the rigid fit and of the constant errors.
+    Return the pose-disjoint CV RMS distance (m) of each stage, bottom first.
 
-    Each fold fits both stages on its training poses, as :class:`SerialLMCalibration` does on
-    all of them; ``kept`` says whether the constant errors beat the rigid fit.
+    The stages: the rigid fit, the constant errors, and with ``compliance`` the constant
+    errors and the joint compliance identified together. Each fold fits the stages on its
+    training poses, as :class:`SerialLMCalibration` does on all of them; ``kept`` says
+    whether the constant errors beat the rigid fit, and ``compliance_kept`` whether the
+    compliance beat those kept constant errors.
     """
     def fit_stages(train_joints, train_measured):
         base, tool, _ = fit_base_and_tool(arm, train_joints, train_measured, estimate_base,
                                           estimate_tool)
         nominal = with_tool_offset(arm, tool)
-        fit = fit_constant_errors(nominal, train_joints, base.inverse().apply(train_measured),
-                                  **fit_settings)
-        return [lambda q: base.apply(nominal.position(q)),
-                lambda q: base.apply(fit.arm.position(q))]
+        local = base.inverse().apply(train_measured)
+        fit = constant_fit(nominal, train_joints, local, fit_settings)
+        predictors = [lambda q: base.apply(nominal.position(q)),
+                      lambda q: base.apply(fit.arm.position(q))]
+        if compliance:
+            loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True)
+            predictors.append(lambda q: base.apply(loaded.arm.position(
+                q + loaded.compliance.delta(q))))
+        return predictors
 
-    rigid, constant = cv_by_stage(fit_stages, joints, measured, folds)
-    return {'rigid': rigid, 'constant_errors': constant, 'kept': constant < rigid}
+    rigid, constant, *loaded = cv_by_stage(fit_stages, joints, measured, folds)
+    gate = {'rigid': rigid, 'constant_errors': constant, 'kept': constant < rigid}
+    if compliance:
+        gate.update(compliance=loaded[0], compliance_kept=constant < rigid and
+                    loaded[0] < constant)
+    return gate
+
+
+def constant_fit(nominal, joints, local, fit_settings, compliance=False) -> ConstantErrorFit:
+    """Return :func:`fit_constant_errors`, memoized: lm and Method B share these fits."""
+    return memoized(lambda: fit_constant_errors(nominal, joints, local, compliance=compliance,
+                                                **fit_settings),
+                    'constant', nominal.twists, nominal.g_st0, joints, local,
+                    (sorted(fit_settings.items()), compliance))
 
 
 #: Folds of the constant errors' stage gate (fewer where there are fewer poses).
 STAGE_FOLDS = 3
 #: How many results :func:`memoized` keeps (auto asks for each one many times).
-STAGE_CACHE_SIZE = 32
+STAGE_CACHE_SIZE = 128
 _stage_cache = OrderedDict()
 
 
@@ -406,6 +485,7 @@ class Stages:
     nominal: SerialArm          # the arm with the target offset: the rigid fit's
     constant: ConstantErrorFit
     stage_cv: dict              # :func:`constant_stage_cv`
+    loaded: ConstantErrorFit = None  # the constant errors with the joint compliance
 
     @property
     def identified(self) -> SerialArm:
@@ -414,12 +494,13 @@ class Stages:
 
 
 def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                  **fit_settings) -> Stages:
+                  compliance=False, **fit_settings) -> Stages:
     """
     Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
 
-    Memoized on the arrays and settings: ``auto`` fits the same stages for each of its
-    least-squares and Adjoint candidates on a fold, and they are the same fits.
+    With ``compliance``, the constant errors with the joint compliance too. Memoized on the
+    arrays and settings: ``auto`` fits the same stages for each of its least-squares and
+    Adjoint candidates on a fold, and they are the same fits.
     """
     joints = np.ascontiguousarray(joints, dtype=float)
     measured = np.ascontiguousarray(measured, dtype=float)
@@ -429,9 +510,9 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
     return memoized(
         lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                            fit_settings),
+                            compliance, fit_settings),
         'stages', arm.twists, arm.g_st0, joints, measured,
-        (estimate_base, estimate_tool, seed, sorted(fit_settings.items())))
+        (estimate_base, estimate_tool, seed, compliance, sorted(fit_settings.items())))
 
 
 def memoized(compute, *key):
@@ -457,17 +538,19 @@ def memoized(compute, *key):
     return value
 
 
-def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, fit_settings):
+def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
+                fit_settings):
     base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
     nominal = with_tool_offset(arm, tool)
-    constant = fit_constant_errors(nominal, joints, base.inverse().apply(measured),
-                                   **fit_settings)
+    local = base.inverse().apply(measured)
     n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
     if n_folds < 2:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, joints, measured, pose_folds(joints, n_folds, seed),
-                                 estimate_base, estimate_tool, **fit_settings)
-    return Stages(base, tool, rms, nominal, constant, stage_cv)
+                                 estimate_base, estimate_tool, compliance, **fit_settings)
+    return Stages(base, tool, rms, nominal, constant_fit(nominal, joints, local, fit_settings),
+                  stage_cv, constant_fit(nominal, joints, local, fit_settings, True)
+                  if compliance else None)
 
 
 #: A joint the training poses move over less than this share of its limits: beyond its
@@ -516,13 +599,19 @@ def narrow_joint_range(arm, joints) -> JointRange:
     return JointRange(low, high, (high - low) < TRUSTED_COVERAGE * limits)
 
 
-def faded_position(nominal, identified, joints, joint_range) -> np.ndarray:
-    """Return ``identified``'s positions, faded to ``nominal``'s beyond a narrow range."""
+def faded_position(nominal, identified, joints, joint_range, compliance=None) -> np.ndarray:
+    """
+    Return ``identified``'s positions, faded to ``nominal``'s beyond a narrow range.
+
+    With a :class:`JointCompliance`, the identified arm's at the deflected joints.
+    """
     weight = joint_range.weight(joints)
+    position = identified.position(joints if compliance is None else
+                                   joints + compliance.delta(joints))
     if np.all(weight == 1.0):
-        return identified.position(joints)
+        return position
     start = nominal.position(joints)
-    return start + weight[:, None] * (identified.position(joints) - start)
+    return start + weight[:, None] * (position - start)
 
 
 def _arm_state(arm) -> dict:
@@ -634,7 +723,8 @@ class SerialLMCalibration(ResidualStage):
 
     Stages, each kept only if its pose-disjoint CV beats the one below: the rigid fit (base
     and target, as set), the constant Adjoint errors in their identifiable combinations
-    (module docstring), and with ``residual`` a RELM on what is left.
+    (module docstring), the joint compliance under gravity
+    (:mod:`calib_ros.core.compliance`), and with ``residual`` a RELM on what is left.
 
     Parameters
     ----------
@@ -645,6 +735,8 @@ class SerialLMCalibration(ResidualStage):
         The points are in the tracker's frame / the target's offset on the flange is unknown.
     fixed : sequence of str
         Errors (:func:`error_names`) held at nominal, as a mask.
+    compliance : bool
+        Consider the joint compliance stage.
     noise_std : float or None
         The measurements' noise per coordinate (m); None estimates it.
     solver, loss
@@ -656,13 +748,14 @@ class SerialLMCalibration(ResidualStage):
     """
 
     def __init__(self, arm, residual=False, estimate_base=False, estimate_tool=False,
-                 fixed=(), noise_std=None, solver='trf', loss='linear', cv_folds=5,
-                 seed=None):
+                 fixed=(), compliance=True, noise_std=None, solver='trf', loss='linear',
+                 cv_folds=5, seed=None):
         self.arm = arm
         self.residual = bool(residual)
         self.estimate_base = bool(estimate_base)
         self.estimate_tool = bool(estimate_tool)
         self.fixed = tuple(fixed)
+        self.compliance = bool(compliance)
         self.noise_std = None if noise_std is None else float(noise_std)
         self.solver = solver
         self.loss = loss
@@ -689,8 +782,8 @@ class SerialLMCalibration(ResidualStage):
         """Return the constructor arguments (but the arm) as JSON types."""
         return {'residual': self.residual, 'estimate_base': self.estimate_base,
                 'estimate_tool': self.estimate_tool, 'fixed': list(self.fixed),
-                'noise_std': self.noise_std, 'solver': self.solver, 'loss': self.loss,
-                'cv_folds': self.cv_folds}
+                'compliance': self.compliance, 'noise_std': self.noise_std,
+                'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
 
     def _fit_settings(self) -> dict:
         return {'noise_std': self.noise_std, 'fixed': self.fixed, 'solver': self.solver,
@@ -708,11 +801,16 @@ class SerialLMCalibration(ResidualStage):
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
-                               self.estimate_tool, self.seed, **self._fit_settings())
+                               self.estimate_tool, self.seed, self.compliance,
+                               **self._fit_settings())
         self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
             stages.base_tool_rms
         self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
         self.constant_fit_, self.stage_cv_ = stages.constant, stages.stage_cv
+        self.compliance_ = None
+        if self.compliance and self.stage_cv_['compliance_kept']:
+            self.constant_fit_ = stages.loaded
+            self.identified_arm_, self.compliance_ = stages.loaded.arm, stages.loaded.compliance
         self.joint_range_ = narrow_joint_range(self.arm, joints)
         geometric = self.predict_geometric(joints)
         self.outliers_ = flag_outliers(measured - geometric)
@@ -735,14 +833,15 @@ class SerialLMCalibration(ResidualStage):
         """
         Return the identified arm's points (N, 3) in the measurement frame.
 
-        Beyond the trained range of a joint the training poses barely moved
-        (:data:`TRUSTED_COVERAGE`), the correction fades to the rigid fit's: such a joint
-        leaves combinations that no CV can check and that extrapolate badly.
+        They are deflected by the joint compliance where that stage was kept. Beyond the
+        trained range of a joint the training poses barely moved (:data:`TRUSTED_COVERAGE`),
+        the correction fades to the rigid fit's: such a joint leaves combinations that no CV
+        can check and that extrapolate badly.
         """
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
         return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
-                                               self.joint_range_))
+                                               self.joint_range_, self.compliance_))
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated points (N, 3): identified arm plus faded residual."""
@@ -790,6 +889,7 @@ class SerialLMCalibration(ResidualStage):
             'lm': {'rmse': fit.rmse, 'rmse_start': fit.rmse_start, 'noise_std': fit.noise_std,
                    'nfev': fit.nfev, 'message': fit.message, 'method': self.solver},
             'stage_cv': self.stage_cv_,
+            'compliance': None if self.compliance_ is None else self.compliance_.to_dict(),
             'joint_range': self.joint_range_.to_dict(),
             'outliers': {'rows': self.outliers_.tolist()},
             **self._residual_state(),
@@ -818,9 +918,16 @@ class SerialLMCalibration(ResidualStage):
                 Subspace(np.zeros((len(names), 0)), np.zeros(0), identifiability),
                 float(lm['noise_std']), float(lm['rmse_start']), float(lm['rmse']),
                 int(lm['nfev']), str(lm['message']))
-            model.stage_cv_ = {'rigid': float(state['stage_cv']['rigid']),
-                               'constant_errors': float(state['stage_cv']['constant_errors']),
-                               'kept': bool(state['stage_cv']['kept'])}
+            gate = state['stage_cv']
+            model.stage_cv_ = {'rigid': float(gate['rigid']),
+                               'constant_errors': float(gate['constant_errors']),
+                               'kept': bool(gate['kept']),
+                               # Files before the compliance stage have none.
+                               'compliance': gate.get('compliance'),
+                               'compliance_kept': bool(gate.get('compliance_kept', False))}
+            compliance = state.get('compliance')
+            model.compliance_ = None if compliance is None else \
+                JointCompliance.from_dict(model.nominal_arm_, compliance)
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
             model.joint_range_ = JointRange.from_dict(state.get('joint_range'),
                                                       kinematics.n_joints)

@@ -135,6 +135,9 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
     if has_residual_stage(chosen):
         notes.append(f"the {chosen.method} model's non-geometric correction (its residual "
                      'stage) cannot go into a URDF: the URDF has the geometric model only')
+    if getattr(chosen, 'compliance_', None) is not None:
+        notes.append(f"the {chosen.method} model's joint compliance under gravity cannot go "
+                     'into a URDF: the URDF has the unloaded geometry')
     joint_range = getattr(chosen, 'joint_range_', None)
     if joint_range is not None and joint_range.narrow.any():
         notes.append('the model fades its correction beyond the trained range of '
