@@ -77,7 +77,9 @@ def processes(tmp_path):
     for process, log in started:
         try:
             # Under load, DDS teardown of three participants can take some seconds.
-            assert process.wait(timeout=30) == 0, f'exit status {process.returncode}'
+            status = process.wait(timeout=30)
+            assert status == 0, f'{log.name}: exit status {status}; its end:\n' + \
+                Path(log.name).read_text(encoding='utf-8', errors='replace')[-3000:]
         finally:
             if process.poll() is None:
                 process.kill()   # never leave a process behind to load the next tests

@@ -35,6 +35,7 @@ rclpy's MultiThreadedExecutor was measured here delivering 384 of 900 joint stat
 300 Hz (214 with four threads); two single-threaded executors deliver all of them.
 """
 
+from collections import deque
 import json
 import os
 from pathlib import Path
@@ -192,7 +193,7 @@ class CalibratorNode(Node):
         self._next_publish_ns = None
         self._apply_parameters([])
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
-        self._stopping = False
+        self._report_outcomes = deque()   # (level, text) from the worker's answer thread
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -499,18 +500,24 @@ class CalibratorNode(Node):
                                      self._kinematics)
 
         def done(finished):
+            # This runs on the worker's answer thread, which may still run after a SIGINT
+            # shut the context down (and rcl's logging with it: logging then crashed the
+            # process, exit -11); the diagnostics timer logs it, on the node's executor.
             try:
-                self.get_logger().info(f'report written: {finished.result()}')
+                self._report_outcomes.append(('info', f'report written: {finished.result()}'))
             except WorkerDied:
-                if not self._stopping:
-                    self.get_logger().error('the HTML report was not written: the worker '
-                                            'process died')
+                self._report_outcomes.append(('error', 'the HTML report was not written: the '
+                                              'worker process died'))
             except (CalibRosError, OSError, ValueError) as err:
-                self.get_logger().error(f'the HTML report could not be written: {err}')
+                self._report_outcomes.append(('error', 'the HTML report could not be written: '
+                                              f'{err}'))
         future.add_done_callback(done)
 
     # -- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self):
+        while self._report_outcomes:
+            level, text = self._report_outcomes.popleft()
+            getattr(self.get_logger(), level)(text)
         status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
         status.level = DiagnosticStatus.OK if self._model is not None else DiagnosticStatus.WARN
         status.message = 'model active' if self._model is not None else 'no model yet'
@@ -530,10 +537,13 @@ class CalibratorNode(Node):
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
+    def interrupt_work(self):
+        """Stop the worker: a recalibration waiting on it is answered as failed, at once."""
+        self._worker.close(timeout=1.0)
+
     def destroy_node(self):
         """Stop the worker, destroy the solver node and close the sample store with the node."""
-        self._stopping = True   # a report still being written is given up, quietly
-        self._worker.close(timeout=1.0)
+        self.interrupt_work()
         self.solver_node.destroy_node()
         if self.inbox_node is not None:
             self.inbox_node.destroy_node()

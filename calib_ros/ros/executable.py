@@ -14,12 +14,18 @@
 
 """Running a node as an executable: init, build, spin, clean up (the demo_nodes_py shape)."""
 
+import faulthandler
 import signal
 import threading
 
 from calib_ros.core.errors import CalibRosError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+
+#: How long a companion executor's thread may take to stop after its shutdown (s): its
+#: callbacks are done by then, so only a loaded machine's scheduling delays it.
+COMPANION_STOP_S = 30.0
 
 
 def run_node(node_class, args=None) -> None:
@@ -30,6 +36,9 @@ def run_node(node_class, args=None) -> None:
     Nodes in its ``companion_nodes`` (the calibrator's solver) spin on executors of their own,
     each in its own thread, so a long callback there never stalls this node.
     """
+    # A crash in the middleware (a signal, not an exception) then leaves every thread's
+    # Python stack in the node's log, not only an exit status.
+    faulthandler.enable()
     rclpy.init(args=args)
     try:
         node = node_class()
@@ -63,9 +72,18 @@ def run_node(node_class, args=None) -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         for executor in executors:
             executor.shutdown()
+        # A callback still running on a companion (a recalibration waiting on its worker)
+        # is ended first, or the join below would wait for the solve.
+        getattr(node, 'interrupt_work', lambda: None)()
         for thread in threads:
-            thread.join(timeout=5.0)
-        node.destroy_node()
+            thread.join(timeout=COMPANION_STOP_S)
+        if any(thread.is_alive() for thread in threads):
+            # Destroying a node under an executor that still waits on it is a use after
+            # free in rcl: leave the nodes to the process's exit instead.
+            node.get_logger().error(f'a companion executor did not stop within '
+                                    f'{COMPANION_STOP_S:.0f} s; exiting without clean-up')
+        else:
+            node.destroy_node()
         rclpy.try_shutdown()
 
 
