@@ -224,15 +224,19 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
         encoding='utf-8')
 
 
-def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph):
-    # A terminal's Ctrl-C reaches every process of the group: the calibrator and its worker.
+@pytest.mark.parametrize('input_poll_hz', [0.0, 200.0])
+def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph,
+                                                                        input_poll_hz):
+    # A terminal's Ctrl-C reaches every process of the group: the calibrator and its worker
+    # (and, polled, the thread that takes the inputs).
     from test_ros_calibrator import _preload
     _preload(tmp_path / 'data')
     log_path = tmp_path / 'calibrator.log'
     with open(log_path, 'w', encoding='utf-8') as log:
         process = subprocess.Popen(
             [str(BIN / 'calibrator'), '--ros-args', '-p', f'data_dir:={tmp_path / "data"}',
-             '-p', 'elga_pop_size:=4000', '-p', 'elga_generations:=5000'],
+             '-p', 'elga_pop_size:=4000', '-p', 'elga_generations:=5000',
+             '-p', f'input_poll_hz:={input_poll_hz}'],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')

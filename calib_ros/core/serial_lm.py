@@ -292,10 +292,10 @@ class _Projection:
         self.basis, self.rank = None, 0
         if loads is None or not loads.terms:
             return
-        self.design = loads.design(joints, joint_jacobian(arm.position, joints))
-        scale = np.linalg.norm(self.design, axis=0)
+        design = loads.design(joints, joint_jacobian(arm.position, joints))
+        scale = np.linalg.norm(design, axis=0)
         scale[scale == 0] = 1.0
-        left, values, right = np.linalg.svd(self.design / scale, full_matrices=False)
+        left, values, right = np.linalg.svd(design / scale, full_matrices=False)
         keep = values > PROJECTION_TOLERANCE * values[0]
         self.basis, self.rank = left[:, keep], int(keep.sum())
         # The minimum-norm coefficients of a target, from the same decomposition.
