@@ -176,15 +176,14 @@ def _serial_least_squares_summary(model, warnings) -> list:
 
 
 def _compliance_lines(model) -> list:
-    """Return whether the joint compliance stage was kept, and its largest deflections."""
+    """Return whether the joint compliance stage was kept, and by which CV errors."""
     gate = model.stage_cv_
     if gate.get('compliance') is None or not gate['kept']:
-        return []
+        return []   # not asked for (--no-compliance), or no constant errors to sit on
     if model.compliance_ is None:
-        return ['joint compliance left out: ' + (
-            'disabled' if not model.compliance else
-            f'it did not beat the constant errors in pose-disjoint CV '
-            f'({gate["compliance"] * MM:.3f} mm against {gate["constant_errors"] * MM:.3f} mm)')]
+        return ['joint compliance left out: it did not beat the constant errors in '
+                f'pose-disjoint CV ({gate["compliance"] * MM:.3f} mm against '
+                f'{gate["constant_errors"] * MM:.3f} mm)']
     return [f'joint compliance kept: pose-disjoint CV RMSE {gate["compliance"] * MM:.3f} mm '
             f'(constant errors {gate["constant_errors"] * MM:.3f} mm); '
             f'{len(model.compliance_.terms)} load terms']

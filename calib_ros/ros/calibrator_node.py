@@ -500,9 +500,9 @@ class CalibratorNode(Node):
                                      self._kinematics)
 
         def done(finished):
-            # This runs on the worker's answer thread, which may still run after a SIGINT
-            # shut the context down (and rcl's logging with it: logging then crashed the
-            # process, exit -11); the diagnostics timer logs it, on the node's executor.
+            # This runs on the worker's answer thread, which may still run while a SIGINT
+            # shuts the context down, and rcl's logging with it; the diagnostics timer logs
+            # the outcome instead, on the node's executor, which has stopped by then.
             try:
                 self._report_outcomes.append(('info', f'report written: {finished.result()}'))
             except WorkerDied:
