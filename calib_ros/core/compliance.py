@@ -40,7 +40,8 @@ term.
 from calib_ros.core.poe import SerialArm
 import numpy as np
 
-#: Gravity's direction in the arm's base frame (REP 103: z up).
+#: Gravity's direction in the arm's base frame (REP 103: z up). A ceiling-mounted arm is the
+#: same model with the coefficients' signs flipped; a wall-mounted one needs its own.
 GRAVITY = np.array([0.0, 0.0, -1.0])
 #: The load components of a link: its mass, and its first moment along its frame's axes.
 COMPONENTS = ('m', 'mx', 'my', 'mz')
