@@ -503,11 +503,8 @@ class LMCalibration(ResidualStage):
         std = np.asarray(result['std'])
         covariance = np.asarray(result['correlation']) * np.outer(std, std)
         jacobian = self._extended.jacobian(joints, self.theta_)[:, :, free]
-        geometric = jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
-        variance = self._residual_variance(joints)
-        if variance is not None:   # a Gaussian process: its own sigma at each pose
-            return geometric + variance[:, :, None] * np.eye(3)
-        return geometric + np.eye(3) * self._unexplained_rmse(result['rmse']) ** 2 / 3.0
+        return self._with_unexplained(jacobian @ covariance @ np.swapaxes(jacobian, 1, 2),
+                                      joints, result['rmse'])
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated positions (N, 3): identified model plus faded residual."""

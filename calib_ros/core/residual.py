@@ -360,17 +360,20 @@ class ResidualStage:
         weight = range_weight(features, self.input_low_, self.input_high_)
         return geometric + weight[:, None] * self.relm_.predict_unchecked(features)
 
-    def _residual_variance(self, joints):
-        """Return the Gaussian process's predictive variance (N, 3) m^2, or None."""
-        process = getattr(self, 'gaussian_process_', None)
-        if process is None:
-            return None
-        return process.predict(joints, return_std=True)[1] ** 2
+    def _with_unexplained(self, geometric, joints, training_rmse) -> np.ndarray:
+        """
+        Return the covariance ``geometric`` (N, 3, 3) m^2 plus what no parameter explains.
 
-    def _unexplained_rmse(self, training_rmse) -> float:
-        """Return the error no parameter explains: the residual stage's CV RMSE, if any."""
+        A Gaussian process gives its own predictive variance at each pose; otherwise the
+        residual stage's CV RMSE (``training_rmse`` without one) is split evenly over the axes.
+        """
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            variance = process.predict(joints, return_std=True)[1] ** 2
+            return geometric + variance[:, :, None] * np.eye(3)
         chosen = min(self.residual_cv_, key=lambda row: row['cv_rmse'], default=None)
-        return chosen['cv_rmse'] if chosen else training_rmse
+        unexplained = chosen['cv_rmse'] if chosen else training_rmse
+        return geometric + np.eye(3) * unexplained ** 2 / 3.0
 
     def _residual_state(self) -> dict:
         """Return the residual stage's part of the model file."""

@@ -860,15 +860,10 @@ class SerialLMCalibration(ResidualStage):
         fit = self.constant_fit_
         if self.stage_cv_['kept']:
             rotation = self.base_.rotation
-            geometric = rotation @ fit.position_covariance(joints) @ rotation.T
-            unexplained = self._unexplained_rmse(fit.rmse)
-        else:
-            geometric = np.zeros((len(joints), 3, 3))
-            unexplained = self._unexplained_rmse(self.stage_cv_['rigid'])
-        variance = self._residual_variance(joints)
-        if variance is not None:   # a Gaussian process: its own sigma at each pose
-            return geometric + variance[:, :, None] * np.eye(3)
-        return geometric + np.eye(3) * unexplained ** 2 / 3.0
+            return self._with_unexplained(
+                rotation @ fit.position_covariance(joints) @ rotation.T, joints, fit.rmse)
+        return self._with_unexplained(np.zeros((len(joints), 3, 3)), joints,
+                                      self.stage_cv_['rigid'])
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""
