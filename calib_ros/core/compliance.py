@@ -61,18 +61,19 @@ def compliance_terms(arm: SerialArm) -> list:
 
 def load_features(arm: SerialArm, joints, terms) -> np.ndarray:
     """Return the unit moments ``f`` (N, len(terms)) of the module docstring."""
-    products = arm.running_products(joints)
-    axes = [products[j][:, :3, :3] @ arm.twists[j, 3:] for j in range(arm.n_joints)]
+    # All terms at once: the calibrator calls this for every joint state it corrects.
+    products = np.stack(arm.running_products(joints))   # (n + 1, N, 4, 4)
+    rotations, origins = products[..., :3, :3], products[..., :3, 3]
+    axes = np.einsum('jnab,jb->jna', rotations[:-1], arm.twists[:, 3:])
     # The axis point nearest the origin, w x v for a unit revolute twist (v = -w x a).
-    anchors = [products[j][:, :3, :3] @ np.cross(arm.twists[j, 3:], arm.twists[j, :3])
-               + products[j][:, :3, 3] for j in range(arm.n_joints)]
-    columns = []
-    for joint, link, component in terms:
-        motion = products[link]
-        arm_vector = motion[:, :3, 3] - anchors[joint] if component == 0 else \
-            motion[:, :3, component - 1]
-        columns.append(np.einsum('ni,ni->n', axes[joint], np.cross(arm_vector, GRAVITY)))
-    return np.stack(columns, axis=1)
+    anchors = np.einsum('jnab,jb->jna', rotations[:-1],
+                        np.cross(arm.twists[:, 3:], arm.twists[:, :3])) + origins[:-1]
+    joint, link, component = np.asarray(terms, dtype=int).reshape(-1, 3).T
+    # A mass: the lever from the joint's axis to the link's origin; a first moment: the
+    # link's own axis ``component - 1``.
+    vectors = np.where((component == 0)[:, None, None], origins[link] - anchors[joint],
+                       rotations[link, :, :, np.maximum(component - 1, 0)])
+    return np.einsum('tni,tni->nt', axes[joint], np.cross(vectors, GRAVITY))
 
 
 class JointCompliance:
@@ -101,18 +102,19 @@ class JointCompliance:
         if not self.terms:
             return np.zeros((3 * len(joints), 0))
         features = load_features(self.arm, joints, self.terms)
-        return np.stack([jacobian[:, :, joint] * features[:, [column]]
-                         for column, (joint, _, _) in enumerate(self.terms)], axis=2
-                        ).reshape(-1, len(self.terms))
+        return (jacobian[:, :, self._joints()] * features[:, None, :]).reshape(
+            -1, len(self.terms))
+
+    def _joints(self) -> np.ndarray:
+        """Return the joint each term turns (terms,)."""
+        return np.array([joint for joint, _, _ in self.terms], dtype=int)
 
     def delta(self, joints) -> np.ndarray:
         """Return dq (N, n) rad at the readings (zero for the joints without a term)."""
-        dq = np.zeros((len(joints), self.arm.n_joints))
-        if self.terms:
-            features = load_features(self.arm, joints, self.terms)
-            for column, (joint, _, _) in enumerate(self.terms):
-                dq[:, joint] += self.coef_[column] * features[:, column]
-        return dq
+        if not self.terms:
+            return np.zeros((len(joints), self.arm.n_joints))
+        turns = np.eye(self.arm.n_joints)[self._joints()]   # (terms, n): each term's joint
+        return (load_features(self.arm, joints, self.terms) * self.coef_) @ turns
 
     def names(self) -> list:
         """Return each term's name: ``c[joint_2|joint_3.mx]`` for the link joint_3 moves."""
