@@ -14,6 +14,7 @@
 
 """The joint compliance stage of lm: an arm that sags under its links' weights."""
 
+from dataclasses import replace
 import json
 from pathlib import Path
 
@@ -29,6 +30,12 @@ from scipy.spatial.transform import Rotation
 ROOT = Path(__file__).resolve().parents[1]
 IRB120 = ROOT / 'examples' / 'abb_irb120' / 'irb120.yaml'
 STEP = 1e-6
+
+
+def with_geometric_errors(arm, rng):
+    """Return ``arm`` with constant errors of about 1 mm and 1 mrad on every joint and the tool."""
+    twists, g_st0 = arm.with_errors(rng.normal(0.0, 1e-3, 6 * (arm.n_joints + 1)))
+    return replace(arm, twists=twists, g_st0=g_st0)
 
 
 def potential_energy(arm, joints, masses, centres):
@@ -61,9 +68,7 @@ def sagging_arm():
     masses = rng.uniform(1.0, 6.0, arm.n_joints)
     centres = rng.uniform(-0.15, 0.15, (arm.n_joints, 3))
     stiffness = rng.uniform(2e4, 6e4, arm.n_joints) / 9.81   # N m / rad, per kg of g
-    twists, g_st0 = arm.with_errors(rng.normal(0.0, 1e-3, 6 * (arm.n_joints + 1)))
-    truth = type(arm)(arm.name, arm.joint_names, arm.joint_types, twists, g_st0,
-                      arm.joint_limits)
+    truth = with_geometric_errors(arm, rng)
     low, high = arm.joint_limits.T
 
     def measure(n_poses, seed):
@@ -110,9 +115,7 @@ def test_the_compliance_stage_does_no_harm_where_the_arm_does_not_sag(sagging_ar
     """Geometry alone made the points: the stage is kept only where its CV beat them."""
     arm, _ = sagging_arm
     rng = np.random.default_rng(5)
-    twists, g_st0 = arm.with_errors(rng.normal(0.0, 1e-3, 6 * (arm.n_joints + 1)))
-    truth = type(arm)(arm.name, arm.joint_names, arm.joint_types, twists, g_st0,
-                      arm.joint_limits)
+    truth = with_geometric_errors(arm, rng)
     low, high = arm.joint_limits.T
     joints = rng.uniform(np.maximum(low, -2.0), np.minimum(high, 2.0), (40, arm.n_joints))
     points = truth.position(joints) + rng.normal(0.0, 5e-4, (40, 3))
