@@ -224,6 +224,55 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
         encoding='utf-8')
 
 
+@pytest.fixture(scope='module')
+def slow_signal_thread(tmp_path_factory):
+    """Return a preload library that makes rclpy's signal thread slow (slow_signal_thread.c)."""
+    library = tmp_path_factory.mktemp('preload') / 'slow_signal_thread.so'
+    subprocess.run(['gcc', '-shared', '-fPIC', '-o', str(library),
+                    str(Path(__file__).resolve().parent / 'slow_signal_thread.c'), '-ldl'],
+                   check=True)
+    return library
+
+
+def test_sigint_while_rclpy_is_still_handling_it_stops_cleanly(tmp_path, graph,
+                                                               slow_signal_thread):
+    # rclpy handles a signal on a thread of its own that triggers every executor's guard
+    # condition; made slow, it is still at it when the clean-up starts. Clean-ups that shut
+    # their executors down at once died of SIGSEGV here: the calibrator in its first run, the
+    # recorder in 3 of 5 (and the calibrator once in CI, unaided).
+    env = {**os.environ, 'LD_PRELOAD': str(slow_signal_thread)}
+    # The recorder starts once its topic has a publisher.
+    graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+    # Each calibrator in a namespace of its own: the last one's services may still be listed.
+    runs = {f'calibrator-{run}': [str(BIN / 'calibrator'), '--ros-args', '-r', f'__ns:=/run{run}',
+                                  '-p', f'data_dir:={tmp_path / "data"}',
+                                  '-p', 'input_poll_hz:=200.0']
+            for run in range(3)}
+    runs.update({f'record-{run}': [sys.executable, '-m', 'calib_ros', 'record', '--out',
+                                   str(tmp_path / f'bag{run}'), '--topics', 'joint_states']
+                 for run in range(3)})
+    for name, command in runs.items():
+        log_path = tmp_path / f'{name}.log'
+        with open(log_path, 'w', encoding='utf-8') as log:
+            process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
+            try:
+                if name.startswith('calibrator'):
+                    # Both executors spin: both nodes answer (with no samples, that they cannot).
+                    namespace = name.replace('calibrator-', '/run')
+                    for service in ('calibrator/capture', 'calibrator/recalibrate'):
+                        client = graph.helper.create_client(Trigger, f'{namespace}/{service}')
+                        assert graph.call(client, Trigger.Request()) is not None, service
+                else:
+                    assert graph.spin_until(
+                        lambda: 'recording' in log_path.read_text(encoding='utf-8'), 60.0)
+                process.send_signal(signal.SIGINT)
+                returncode = process.wait(timeout=30)
+            finally:
+                if process.poll() is None:
+                    process.kill()
+        assert returncode == 0, f'{name}: {log_path.read_text(encoding="utf-8")}'
+
+
 @pytest.mark.parametrize('input_poll_hz', [0.0, 200.0])
 def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph,
                                                                         input_poll_hz):

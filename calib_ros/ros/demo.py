@@ -43,6 +43,7 @@ from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
 from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.executable import stop_taking_signals
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
@@ -263,7 +264,7 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         interrupted = True
         return 130
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)   # stopping: a second Ctrl-C waits too
+        stop_taking_signals()   # stopping: a second Ctrl-C waits too
         node.destroy_node()
         rclpy.try_shutdown()
         _stop(processes.values(), interrupted)

@@ -21,6 +21,7 @@ import threading
 from calib_ros.core.errors import CalibRosError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import uninstall_signal_handlers
 
 
 #: How long a companion executor's thread may take to stop after its shutdown (s): its
@@ -67,9 +68,7 @@ def run_node(node_class, args=None) -> None:
         if node.context.ok():
             raise
     finally:
-        # Stopping now: a second Ctrl-C (a terminal's, then a supervisor's) must not cut the
-        # clean-up short with a traceback. It takes seconds at most.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        stop_taking_signals()
         for executor in executors:
             executor.shutdown()
         # A callback still running on a companion (a recalibration waiting on its worker)
@@ -85,6 +84,22 @@ def run_node(node_class, args=None) -> None:
         else:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def stop_taking_signals() -> None:
+    """
+    Ignore SIGINT from now on and wait until rclpy has finished handling the last signal.
+
+    Call it first in a clean-up, before any executor or node is shut down. A second Ctrl-C
+    (a terminal's, then a supervisor's) must not cut the clean-up short with a traceback, and
+    rclpy (Jazzy) handles a signal on a thread of its own that walks the executors' guard
+    conditions through raw pointers: an executor shut down meanwhile frees the one that
+    thread triggers next, and the process dies of SIGSEGV (test_ros_kill makes that thread
+    slow to show it). Uninstalling rclpy's handlers joins that thread; SIGTERM then has its
+    default action again, so a supervisor's SIGTERM ends a clean-up that hangs.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    uninstall_signal_handlers()
 
 
 def companions(node) -> tuple:

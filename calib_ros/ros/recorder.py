@@ -27,6 +27,7 @@ import time
 from calib_ros.bag_io import BagWriter, message_class
 from calib_ros.core.errors import CalibRosError
 from calib_ros.ros import qos
+from calib_ros.ros.executable import stop_taking_signals
 import rclpy
 
 
@@ -71,6 +72,7 @@ def record(out, topics, duration_s=None, discovery_timeout_s=10.0, stream=None) 
         finally:
             bag.close()
     finally:
+        stop_taking_signals()
         node.destroy_node()
         rclpy.try_shutdown()
     return counts
