@@ -122,14 +122,26 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
         assert min(report['reduction_pct']['rmse']) >= 78.0, report
         assert max(report['after']['maxe']) < 30.0, report
         # After the swap: a corrected pose for every joint state (the arm holds its last
-        # pose), closer to the truth than the nominal one.
+        # pose), closer to the truth than the nominal one. A loaded calibrator is still taking
+        # joint states from before the swap when it answers: the 160 joint states checked start
+        # at the first one it answered with a corrected pose, and none after it may lack one.
         first = len(joints)
-        graph.spin_until(lambda: len(joints) >= first + 200, 20.0)
-        window = joints[first + 20:first + 180]
-        stamps = [stamp_to_ns(m.header.stamp) for m in window]
+
+        def stamps_of(messages):
+            return [stamp_to_ns(m.header.stamp) for m in messages]
+
+        def window_after_swap():
+            answered = set(stamps_of(poses['corrected']))
+            later = stamps_of(joints[first:])
+            start = next((i for i, stamp in enumerate(later) if stamp in answered), len(later))
+            return joints[first + start:first + start + 160]
+        assert graph.spin_until(lambda: len(window_after_swap()) == 160, 60.0), \
+            'no corrected poses'
+        window = window_after_swap()
+        stamps = stamps_of(window)
 
         def answered(kind):
-            return {stamp_to_ns(m.header.stamp) for m in poses[kind]} >= set(stamps)
+            return set(stamps_of(poses[kind])) >= set(stamps)
         # A slow machine answers later: wait for the poses, not a fixed time.
         graph.spin_until(lambda: answered('corrected') and answered('nominal'), 30.0)
         corrected = {stamp_to_ns(m.header.stamp): m.pose.position for m in poses['corrected']}

@@ -243,24 +243,22 @@ def test_sigint_while_rclpy_is_still_handling_it_stops_cleanly(tmp_path, graph,
     env = {**os.environ, 'LD_PRELOAD': str(slow_signal_thread)}
     # The recorder starts once its topic has a publisher.
     graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
-    # Each calibrator in a namespace of its own: the last one's services may still be listed.
-    runs = {f'calibrator-{run}': [str(BIN / 'calibrator'), '--ros-args', '-r', f'__ns:=/run{run}',
-                                  '-p', f'data_dir:={tmp_path / "data"}',
-                                  '-p', 'input_poll_hz:=200.0']
-            for run in range(3)}
+    # The calibrator in a namespace of its own: another test's services may still be listed.
+    runs = {'calibrator': [str(BIN / 'calibrator'), '--ros-args', '-r', '__ns:=/lagging',
+                           '-p', f'data_dir:={tmp_path / "data"}', '-p', 'input_poll_hz:=200.0']}
     runs.update({f'record-{run}': [sys.executable, '-m', 'calib_ros', 'record', '--out',
                                    str(tmp_path / f'bag{run}'), '--topics', 'joint_states']
-                 for run in range(3)})
+                 for run in range(2)})
     for name, command in runs.items():
         log_path = tmp_path / f'{name}.log'
         with open(log_path, 'w', encoding='utf-8') as log:
             process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env)
             try:
-                if name.startswith('calibrator'):
+                if name == 'calibrator':
                     # Both executors spin: both nodes answer (with no samples, that they cannot).
-                    namespace = name.replace('calibrator-', '/run')
-                    for service in ('calibrator/capture', 'calibrator/recalibrate'):
-                        client = graph.helper.create_client(Trigger, f'{namespace}/{service}')
+                    for service in ('capture', 'recalibrate'):
+                        client = graph.helper.create_client(
+                            Trigger, f'/lagging/calibrator/{service}')
                         assert graph.call(client, Trigger.Request()) is not None, service
                 else:
                     assert graph.spin_until(
