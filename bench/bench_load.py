@@ -234,7 +234,8 @@ def run(args) -> dict:
         [str(Path(sys.executable).parent / 'calibrator'), '--ros-args', '-p',
          f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
          f'method:={args.method}', '-p', f'publish_rate_hz:={args.publish_rate}', '-p',
-         f'input_poll_hz:={args.poll}'],
+         f'input_poll_hz:={args.poll}', '-p',
+         f'input_thread:={str(not args.executor_inputs).lower()}'],
         stdout=log, stderr=subprocess.STDOUT)
     rclpy.init()
     probe = Probe()
@@ -278,6 +279,7 @@ def run(args) -> dict:
             'joint_rate_hz': args.joint_rate, 'point_rate_hz': args.point_rate,
             'duration_s': args.duration, 'method': args.method,
             'publish_rate_hz': args.publish_rate, 'input_poll_hz': args.poll,
+            'input_thread': not args.executor_inputs,
             'dwells_planned': count_dwells(n_poses, args.duration),
             'dwells_stored': probe.stored - stored_before,
             'calibrator_cpu_pct': 100.0 * (cpu_end - cpu_start) / wall,
@@ -307,6 +309,13 @@ def _call(client) -> tuple:
     return future.result().success, future.result().message
 
 
+def _inputs_mode(args) -> str:
+    """Return how the calibrator takes its inputs under ``args``."""
+    if args.poll:
+        return f'inputs polled at {args.poll:g} Hz'
+    return 'inputs through its executor' if args.executor_inputs else 'an input thread'
+
+
 def main(argv=None) -> int:
     """Run the bench and print its figures and verdicts (or one JSON line)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -317,6 +326,8 @@ def main(argv=None) -> int:
                         help="the calibrator's publish_rate_hz (0: every joint state)")
     parser.add_argument('--poll', type=float, default=0.0,
                         help="the calibrator's input_poll_hz (0: a wake-up per message)")
+    parser.add_argument('--executor-inputs', action='store_true',
+                        help="the calibrator's input_thread false: inputs through its executor")
     parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
                         help="the calibrator's method (lm*: a covariance per pose)")
     parser.add_argument('--json', action='store_true', help='print one JSON line')
@@ -327,7 +338,8 @@ def main(argv=None) -> int:
         return 0
     print(f'load: joint states {result["joint_rate_hz"]:g} Hz, tracker points '
           f'{result["point_rate_hz"]:g} Hz in dwells, {result["duration_s"]:g} s through the '
-          f'calibrator executable ({args.method}, publish_rate_hz {args.publish_rate:g})')
+          f'calibrator executable ({args.method}, publish_rate_hz {args.publish_rate:g}, '
+          f'{_inputs_mode(args)})')
     print(f'  dwells            {result["dwells_stored"]} stored of {result["dwells_planned"]} '
           'in the plan (target: all)')
     print(f'  CPU               {result["calibrator_cpu_pct"]:.0f} % of one core (target < 70)')

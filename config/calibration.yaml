@@ -56,7 +56,8 @@ calibrator:
     estimate_base: false          # points in the tracker's frame: fit the base-from-tracker too
     estimate_tool: false          # fit the target's offset on the flange too (adjoint-*, auto)
     publish_rate_hz: 50.0         # corrected/nominal poses per second; 0: for every joint state
-    input_poll_hz: 0.0            # take queued inputs at this rate (for 1 kHz controllers); 0: per message
+    input_thread: true            # inputs on a thread of their own (false: through the executor)
+    input_poll_hz: 0.0            # > 0: take queued inputs at this rate from the executor instead
     max_stamp_future_s: 60.0      # 0 disables: for a twin running faster than real time
     seed: 0
     elga_pop_size: 30

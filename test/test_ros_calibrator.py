@@ -84,10 +84,12 @@ class _Io:
         return {kv.key: kv.value for kv in status.values}
 
 
-@pytest.mark.parametrize('input_poll_hz', [0.0, 200.0])
-def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path, input_poll_hz):
-    # Per message, or polled from the inbox: the same samples and every pose.
-    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0, input_poll_hz=input_poll_hz)
+@pytest.mark.parametrize('inputs', [{}, {'input_thread': False}, {'input_poll_hz': 200.0}],
+                         ids=['input thread', 'executor', 'polled'])
+def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path, inputs):
+    # On the input thread, per message through the executor, or polled from the inbox by the
+    # executor: the same samples and every pose.
+    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0, **inputs)
     io = _Io(graph)
     assert io.matched()
     io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)

@@ -271,19 +271,19 @@ def test_sigint_while_rclpy_is_still_handling_it_stops_cleanly(tmp_path, graph,
         assert returncode == 0, f'{name}: {log_path.read_text(encoding="utf-8")}'
 
 
-@pytest.mark.parametrize('input_poll_hz', [0.0, 200.0])
-def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph,
-                                                                        input_poll_hz):
-    # A terminal's Ctrl-C reaches every process of the group: the calibrator and its worker
-    # (and, polled, the thread that takes the inputs).
+@pytest.mark.parametrize('inputs', [[], ['-p', 'input_thread:=false'],
+                                    ['-p', 'input_poll_hz:=200.0']],
+                         ids=['input thread', 'executor', 'polled'])
+def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path, graph, inputs):
+    # A terminal's Ctrl-C reaches every process of the group: the calibrator (with its input
+    # thread, or not) and its worker.
     from test_ros_calibrator import _preload
     _preload(tmp_path / 'data')
     log_path = tmp_path / 'calibrator.log'
     with open(log_path, 'w', encoding='utf-8') as log:
         process = subprocess.Popen(
             [str(BIN / 'calibrator'), '--ros-args', '-p', f'data_dir:={tmp_path / "data"}',
-             '-p', 'elga_pop_size:=4000', '-p', 'elga_generations:=5000',
-             '-p', f'input_poll_hz:={input_poll_hz}'],
+             '-p', 'elga_pop_size:=4000', '-p', 'elga_generations:=5000', *inputs],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')

@@ -22,7 +22,12 @@ callback takes whatever else has queued (:func:`take_queued`) and reads the lot
 (:func:`read_views`) with :mod:`calib_ros.ros.cdr`.
 """
 
+from contextlib import ExitStack
+import threading
+
 from calib_ros.ros.cdr import CdrError
+from rclpy.exceptions import InvalidHandle
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message
 
 #: Most messages taken from one subscription per callback: a burst is drained, but the other
@@ -64,3 +69,71 @@ def take_queued(subscription, limit) -> list:
                 break
             taken.append(info[0])
     return taken
+
+
+class WaitThread:
+    """
+    Call ``on_ready()`` from a thread of its own whenever one of ``subscriptions`` has data.
+
+    rclpy's executor rebuilds its wait set in Python from every entity of its nodes at each
+    wake-up: for 1 kHz joint states and 1 kHz tracker points that alone takes 80 % of a core.
+    This thread waits on a wait set of the subscriptions alone (rcl_wait, the GIL released):
+    15 % of a core for the same 2000 messages a second (bench/README.md). The subscriptions
+    must belong to a node that no executor spins, or both would take from them. An exception
+    of ``on_ready`` ends the thread; :attr:`error` holds it for the node to raise.
+    """
+
+    #: Longest wait (ns) before the thread looks again whether it is to stop.
+    WAIT_NS = 100_000_000
+
+    def __init__(self, node, subscriptions, on_ready, name):
+        self._subscriptions = tuple(subscriptions)
+        self._on_ready = on_ready
+        self._context = node.context
+        self._wake = node.create_guard_condition(lambda: None)   # only ever waited on here
+        self._stopping = threading.Event()
+        self.error = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        wait_set = _rclpy.WaitSet(len(self._subscriptions), 1, 0, 0, 0, 0,
+                                  self._context.handle)
+        try:
+            while self._wait(wait_set):
+                self._on_ready()
+        except Exception as err:   # noqa: B902 - whatever it is, the node raises it
+            self.error = err
+
+    def _wait(self, wait_set) -> bool:
+        """Wait until a subscription has data (True) or the thread is to stop (False)."""
+        while not self._stopping.is_set():
+            try:
+                with ExitStack() as in_use:
+                    for entity in (*self._subscriptions, self._wake):
+                        in_use.enter_context(entity.handle)
+                    in_use.enter_context(self._context.handle)
+                    wait_set.clear_entities()
+                    for subscription in self._subscriptions:
+                        wait_set.add_subscription(subscription.handle)
+                    wait_set.add_guard_condition(self._wake.handle)
+                    wait_set.wait(self.WAIT_NS)
+                    ready = wait_set.get_ready_entities('subscription')
+            except (InvalidHandle, RuntimeError):
+                # A SIGINT shuts the context down (rcl_wait fails, handles go): the end.
+                if self._context.ok() and not self._stopping.is_set():
+                    raise
+                return False
+            if ready:
+                return not self._stopping.is_set()
+        return False
+
+    def stop(self, timeout_s=5.0) -> bool:
+        """Stop the thread (a callback in progress finishes); return whether it has."""
+        self._stopping.set()
+        try:
+            self._wake.trigger()
+        except InvalidHandle:
+            pass   # the node is gone already: the thread sees _stopping within WAIT_NS
+        self._thread.join(timeout=timeout_s)
+        return not self._thread.is_alive()

@@ -40,6 +40,7 @@ import json
 import os
 from pathlib import Path
 import sys
+import threading
 import time
 
 from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
@@ -54,7 +55,7 @@ from calib_ros.core.registration import quaternions_xyzw
 from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
-from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
+from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
 from calib_ros.ros.cdr import JointStateReader, read_point_stamped
 from calib_ros.ros.conversions import (
     array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
@@ -132,10 +133,14 @@ class CalibratorNode(Node):
                 "node's clock (s); 0 disables (a twin faster than real time).", low=0.0,
                 high=1e9)
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
+        declare('input_thread', True, 'Take the joint states and points on a thread that '
+                "waits on their two subscriptions alone, not through the node's executor, "
+                'which rebuilds its wait set from all of the node at each message: at 1 kHz + '
+                '1 kHz inputs the wake-ups alone take 15 % of a core instead of 80 %; false: '
+                'through the executor (input_poll_hz > 0 overrides both).', read_only=True)
         declare('input_poll_hz', 0.0, 'Take the queued joint states and points at this rate '
-                "(this node's clock) instead of at each message: at 1 kHz inputs a message-driven "
-                'executor wakes 2000 times a second, a poll at 200 Hz costs a third of the CPU '
-                'and adds up to 1/input_poll_hz to the latency; 0: at each message.', low=0.0,
+                "(this node's clock) instead of at each message, from the node's executor: it "
+                'adds up to 1/input_poll_hz to the latency; 0: at each message.', low=0.0,
                 high=10000.0, read_only=True)
         declare('publish_rate_hz', 50.0, "Rate (this node's clock) of corrected_pose, "
                 'corrected_pose_cov and nominal_pose, each for the newest joint state; 0: one '
@@ -184,6 +189,9 @@ class CalibratorNode(Node):
         self.add_on_set_parameters_callback(self._params.validate)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
+        # The session (pairer, counts) is fed on the input thread and read or captured from
+        # the executor's callbacks: each holds this lock.
+        self._inputs_lock = threading.RLock()
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
                                            self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
@@ -213,23 +221,26 @@ class CalibratorNode(Node):
         self._joint_reader = JointStateReader()
         companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
         poll_hz = self.get_parameter('input_poll_hz').value
-        if poll_hz > 0:
-            # Polled: the subscriptions belong to a node that no executor spins, so a message
-            # does not wake this process; a timer takes what has queued.
+        threaded = poll_hz == 0 and self.get_parameter('input_thread').value
+        self.inbox_node, inputs, self._input_thread = None, self, None
+        if poll_hz > 0 or threaded:
+            # The subscriptions belong to a node that no executor spins, so a message does not
+            # wake this node's executor: a timer of it or the input thread takes what queued.
             self.inbox_node = Node(f'{self.get_name()}_inbox', namespace=self.get_namespace(),
                                    context=self.context, cli_args=companion_args,
                                    use_global_arguments=False, start_parameter_services=False)
             inputs = self.inbox_node
+        if poll_hz > 0:
             self.create_timer(1.0 / poll_hz, lambda: self._ingest([], []))
-        else:
-            self.inbox_node = None
-            inputs = self
         self._joint_sub = inputs.create_subscription(
             JointState, 'joint_states', lambda data: self._ingest([data], []),
             qos.SENSOR_INPUT, raw=True)
         self._point_sub = inputs.create_subscription(
             PointStamped, 'tracker/points', lambda data: self._ingest([], [data]),
             qos.SENSOR_INPUT, raw=True)
+        if threaded:
+            self._input_thread = WaitThread(self.inbox_node, (self._joint_sub, self._point_sub),
+                                            lambda: self._ingest([], []), 'calibrator-inputs')
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
@@ -260,11 +271,12 @@ class CalibratorNode(Node):
         return None
 
     def _apply_parameters(self, parameters):
-        if any(p.name in PAIRING_PARAMETERS for p in parameters):
-            self._session.pairer.config = self._pairing_config()
-        self._session.auto_capture = self.get_parameter('auto_capture').value
-        rate = self.get_parameter('publish_rate_hz').value
-        self._publish_period_ns = int(1e9 / rate) if rate > 0 else 0
+        with self._inputs_lock:
+            if any(p.name in PAIRING_PARAMETERS for p in parameters):
+                self._session.pairer.config = self._pairing_config()
+            self._session.auto_capture = self.get_parameter('auto_capture').value
+            rate = self.get_parameter('publish_rate_hz').value
+            self._publish_period_ns = int(1e9 / rate) if rate > 0 else 0
 
     def _method_settings(self) -> dict:
         get = self.get_parameter
@@ -316,6 +328,10 @@ class CalibratorNode(Node):
 
     def _ingest(self, joint_data, point_data):
         """Take what has queued on both inputs, check it as one batch, publish, pair it."""
+        with self._inputs_lock:
+            self._ingest_locked(joint_data, point_data)
+
+    def _ingest_locked(self, joint_data, point_data):
         joint_messages, undecodable = read_views(
             joint_data + take_queued(self._joint_sub, MAX_BATCH), self._joint_reader.read,
             JointState)
@@ -326,6 +342,8 @@ class CalibratorNode(Node):
             PointStamped)
         for _ in range(undecodable):
             self._reject('tracker/points', UNDECODABLE)
+        if not joint_messages and not point_messages:
+            return
         now_ns, max_future_s = self._stamp_check()
         robot = self._kinematics
         _, joint_stamps, joints, rejected = joint_states_to_arrays(
@@ -419,7 +437,8 @@ class CalibratorNode(Node):
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
         try:
-            sample_id, sample = self._session.capture()
+            with self._inputs_lock:
+                sample_id, sample = self._session.capture()
         except CaptureError as err:
             response.success, response.message = False, f'cannot capture: {err}'
             return response
@@ -515,6 +534,8 @@ class CalibratorNode(Node):
 
     # -- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self):
+        if self._input_thread is not None and self._input_thread.error is not None:
+            raise self._input_thread.error   # the input thread has stopped: so does the node
         while self._report_outcomes:
             level, text = self._report_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
@@ -524,21 +545,24 @@ class CalibratorNode(Node):
         age = '' if self._model_loaded_at is None else \
             f'{time.monotonic() - self._model_loaded_at:.1f}'
         session = self._session
-        values = {'samples_stored': str(len(session.store)), 'model_id': self._model_id,
-                  'model_age_s': age, 'dwelling_s': f'{session.pairer.dwelling_s:.2f}'}
-        values.update({f'received/{topic}': str(n)
-                       for topic, n in sorted(session.received.items())})
-        values.update({f'rejected/{reason}': str(n)
-                       for reason, n in sorted(session.rejected.items())})
-        values.update({f'pairing/{event}': str(n)
-                       for event, n in sorted(session.pairer.counts.items())})
+        with self._inputs_lock:
+            values = {'samples_stored': str(len(session.store)), 'model_id': self._model_id,
+                      'model_age_s': age, 'dwelling_s': f'{session.pairer.dwelling_s:.2f}'}
+            values.update({f'received/{topic}': str(n)
+                           for topic, n in sorted(session.received.items())})
+            values.update({f'rejected/{reason}': str(n)
+                           for reason, n in sorted(session.rejected.items())})
+            values.update({f'pairing/{event}': str(n)
+                           for event, n in sorted(session.pairer.counts.items())})
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
 
     def interrupt_work(self):
-        """Stop the worker: a recalibration waiting on it is answered as failed, at once."""
+        """Stop the input thread and the worker (a recalibration waiting on it fails at once)."""
+        if self._input_thread is not None and not self._input_thread.stop():
+            self.get_logger().error('the input thread did not stop')
         self._worker.close(timeout=1.0)
 
     def destroy_node(self):

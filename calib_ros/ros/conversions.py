@@ -99,6 +99,8 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
     of messages costs little more than one.
     """
     joint_names = tuple(joint_names)
+    if not messages:   # taken one message at a time, every other batch of a kind is empty
+        return _empty_batch(len(joint_names))
     orders, rejected, rows, stamps, values = {}, [], [], [], []
     for index, msg in enumerate(messages):
         names = tuple(msg.name)
@@ -138,6 +140,11 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
         rejected.append((rows[row], err))
     rejected.sort(key=lambda item: item[0])
     return np.array(rows, dtype=int)[keep], stamps[keep], values[keep], rejected
+
+
+def _empty_batch(width) -> tuple:
+    """Return what the batch converters return for no messages: no rows, stamps, values."""
+    return np.zeros(0, dtype=int), np.zeros(0, dtype=np.int64), np.zeros((0, width)), []
 
 
 def _bad_stamps(stamps, now_ns, max_future_s) -> np.ndarray:
@@ -183,6 +190,8 @@ def points_to_arrays(messages, frame_id: str, now_ns=None,
     As :func:`joint_states_to_arrays`. Rejected: another frame than ``frame_id``, values that
     are not finite or cannot be metres (beyond ``MAX_POSITION_M``: millimetres), bad stamps.
     """
+    if not messages:
+        return _empty_batch(3)
     rows, rejected, stamps, points = [], [], [], []
     for index, msg in enumerate(messages):
         if msg.header.frame_id != frame_id:

@@ -1,0 +1,84 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The input thread: it takes every message of its subscriptions, once, and stops when told."""
+
+from calib_ros.ros import qos
+from calib_ros.ros.batching import MAX_BATCH, take_queued, WaitThread
+from geometry_msgs.msg import PointStamped
+import rclpy
+from sensor_msgs.msg import JointState
+
+
+def _inbox():
+    """Return a node that no executor spins, with raw subscriptions to both inputs."""
+    node = rclpy.create_node('wait_thread_inbox')
+    subscriptions = [node.create_subscription(kind, topic, lambda data: None,
+                                              qos.SENSOR_INPUT, raw=True)
+                     for kind, topic in ((JointState, 'joint_states'),
+                                         (PointStamped, 'tracker/points'))]
+    return node, subscriptions
+
+
+def test_every_message_sent_is_taken_once_and_stop_ends_the_thread(graph):
+    node, subscriptions = _inbox()
+    taken = {'joint_states': 0, 'tracker/points': 0}
+
+    def on_ready():
+        for name, subscription in zip(taken, subscriptions):
+            taken[name] += len(take_queued(subscription, MAX_BATCH))
+    thread = WaitThread(node, subscriptions, on_ready, 'test-inputs')
+    try:
+        joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+        points = graph.helper.create_publisher(PointStamped, 'tracker/points',
+                                               qos.SENSOR_OUTPUT)
+        assert graph.spin_until(lambda: joints.get_subscription_count() > 0 and
+                                points.get_subscription_count() > 0, 20.0)
+        sent = {'joint_states': 0, 'tracker/points': 0}
+        for burst in range(20):
+            for _ in range(burst):   # bursts of 0..19, and single messages
+                joints.publish(JointState())
+                sent['joint_states'] += 1
+            points.publish(PointStamped())
+            sent['tracker/points'] += 1
+            graph.spin_until(lambda: False, 0.005)
+        assert graph.spin_until(lambda: taken == sent, 30.0), (taken, sent)
+        graph.spin_until(lambda: False, 0.2)
+        assert taken == sent   # none taken twice
+    finally:
+        assert thread.stop()
+        node.destroy_node()
+    assert thread.error is None
+
+
+def test_an_error_of_the_callback_ends_the_thread_and_is_kept_for_the_node(graph):
+    node, subscriptions = _inbox()
+    calls = []
+
+    def on_ready():
+        calls.append(take_queued(subscriptions[0], MAX_BATCH))
+        raise ValueError('a bug in the callback')
+    thread = WaitThread(node, subscriptions, on_ready, 'test-inputs')
+    try:
+        joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+        assert graph.spin_until(lambda: joints.get_subscription_count() > 0, 20.0)
+        joints.publish(JointState())
+        assert graph.spin_until(lambda: thread.error is not None, 30.0)
+        assert isinstance(thread.error, ValueError) and len(calls) == 1
+        joints.publish(JointState())
+        graph.spin_until(lambda: False, 0.3)
+        assert len(calls) == 1   # the thread has ended
+    finally:
+        assert thread.stop()
+        node.destroy_node()
