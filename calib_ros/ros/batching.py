@@ -17,9 +17,10 @@ Taking messages in batches: what has queued on a subscription, read from its raw
 
 rclpy's executor wakes up, builds its wait set and calls back once per message; at 1 kHz that
 alone costs as much as the rest of a message's work, and building each message as a Python
-object (85 us for a JointState) more. A node that must keep up subscribes raw, and each
-callback takes whatever else has queued (:func:`take_queued`) and reads the lot
-(:func:`read_views`) with :mod:`calib_ros.ros.cdr`.
+object (85 us for a JointState) more. A node that must keep up subscribes raw, takes whatever
+has queued (:func:`take_queued`) and reads the lot (:func:`read_views`) with
+:mod:`calib_ros.ros.cdr`, from a callback or, cheaper, from a :class:`WaitThread` that waits on
+its subscriptions alone.
 """
 
 from contextlib import ExitStack

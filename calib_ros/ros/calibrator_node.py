@@ -22,10 +22,12 @@ for every joint state), ``calibrator/report`` (std_msgs/String, JSON, transient 
 each recalibration and ``diagnostics``; serves ``calibrator/capture`` and
 ``calibrator/recalibrate`` (std_srvs/Trigger). See msg_docs/ for every interface.
 
-Every message is paired. A callback does not take one message: it drains what has queued up
-on both inputs (:mod:`calib_ros.ros.batching`), checks the batch at once with numpy, and feeds
-it to the pairing in stamp order. rclpy's executor costs about as much per wake-up as the
-rest of a message's work, so at 1 kHz the draining is what keeps up (bench/README.md).
+Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
+it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
+set at each message costs as much as the rest of the message's work; each time it drains what
+has queued up on both inputs (:mod:`calib_ros.ros.batching`), checks the batch at once with
+numpy, and feeds it to the pairing in stamp order, under the lock that the executor's
+callbacks (capture, diagnostics, parameters) take too (bench/README.md).
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
