@@ -546,16 +546,14 @@ class CalibratorNode(Node):
         status.message = 'model active' if self._model is not None else 'no model yet'
         age = '' if self._model_loaded_at is None else \
             f'{time.monotonic() - self._model_loaded_at:.1f}'
-        session = self._session
-        with self._inputs_lock:
-            values = {'samples_stored': str(len(session.store)), 'model_id': self._model_id,
-                      'model_age_s': age, 'dwelling_s': f'{session.pairer.dwelling_s:.2f}'}
-            values.update({f'received/{topic}': str(n)
-                           for topic, n in sorted(session.received.items())})
-            values.update({f'rejected/{reason}': str(n)
-                           for reason, n in sorted(session.rejected.items())})
-            values.update({f'pairing/{event}': str(n)
-                           for event, n in sorted(session.pairer.counts.items())})
+        with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
+            statistics = self._session.statistics()
+            dwelling_s = self._session.pairer.dwelling_s
+        values = {'samples_stored': str(statistics['samples_stored']), 'model_id': self._model_id,
+                  'model_age_s': age, 'dwelling_s': f'{dwelling_s:.2f}'}
+        for group in ('received', 'rejected', 'pairing'):
+            values.update({f'{group}/{name}': str(n)
+                           for name, n in sorted(statistics[group].items())})
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
