@@ -21,6 +21,8 @@ reader raises :class:`MessageRejected` with a short ``reason`` (counted in diagn
 message that says what was expected and what came.
 """
 
+import functools
+
 from builtin_interfaces.msg import Time
 from calib_ros.core.dataset import MAX_POSITION_M
 from calib_ros.core.errors import CalibRosError
@@ -70,8 +72,13 @@ def checked_stamp(stamp, now_ns=None, max_future_s=MAX_FUTURE_S) -> int:
     return stamp_ns
 
 
-def _joint_order(names, joint_names):
-    """Return the index of each of ``joint_names`` in a message's ``names``, or a rejection."""
+@functools.lru_cache(maxsize=64)
+def _joint_order(names: tuple, joint_names: tuple):
+    """
+    Return the index of each of ``joint_names`` in a message's ``names``, or a rejection.
+
+    Kept per pair of name tuples: a machine sends the same names in every message.
+    """
     if len(set(names)) != len(names):
         duplicates = sorted({name for name in names if names.count(name) > 1})
         return MessageRejected('duplicate_joint', f'joint names {duplicates} appear twice')
@@ -82,7 +89,9 @@ def _joint_order(names, joint_names):
     missing = [name for name in joint_names if name not in names]
     if missing:
         return MessageRejected('missing_joint', f'joints {missing} missing')
-    return np.array([names.index(name) for name in joint_names])
+    order = np.array([names.index(name) for name in joint_names])
+    order.flags.writeable = False   # shared by every message with these names
+    return order
 
 
 def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_ns=None,
@@ -101,12 +110,10 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
     joint_names = tuple(joint_names)
     if not messages:   # taken one message at a time, every other batch of a kind is empty
         return _empty_batch(len(joint_names))
-    orders, rejected, rows, stamps, values = {}, [], [], [], []
+    rejected, rows, stamps, values = [], [], [], []
     for index, msg in enumerate(messages):
         names = tuple(msg.name)
-        order = orders.get(names)
-        if order is None:
-            order = orders[names] = _joint_order(list(names), joint_names)
+        order = _joint_order(names, joint_names)
         if isinstance(order, MessageRejected):
             rejected.append((index, order))
             continue
@@ -120,19 +127,23 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
         values.append(positions[order])
     values = np.array(values, dtype=float).reshape(-1, len(joint_names))
     stamps = np.array(stamps, dtype=np.int64)
+    finite = np.isfinite(values)
+    outside = None if limits is None else outside_limits(np.where(finite, values, 0.0), limits)
+    bad_stamps = _bad_stamps(stamps, now_ns, max_future_s)
+    if finite.all() and not bad_stamps.size and (outside is None or not outside.any()):
+        return np.array(rows, dtype=int), stamps, values, rejected   # the usual batch
     problems = {}
-    for row in np.flatnonzero(~np.all(np.isfinite(values), axis=1)):
+    for row in np.flatnonzero(~np.all(finite, axis=1)):
         problems[row] = MessageRejected('not_finite', f'positions {values[row].tolist()} are '
                                                       'not all finite')
-    if limits is not None:
-        outside = outside_limits(np.where(np.isfinite(values), values, 0.0), limits)
+    if outside is not None:
         low, high = np.asarray(limits, dtype=float).T
         for row in np.flatnonzero(outside.any(axis=1)):
             i = int(np.flatnonzero(outside[row])[0])
             kind = kinds[i] if kinds else None
             problems.setdefault(row, MessageRejected('out_of_limits', limit_problem(
                 joint_names[i], float(values[row, i]), kind, low[i], high[i])))
-    for row in _bad_stamps(stamps, now_ns, max_future_s):
+    for row in bad_stamps:
         problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
     keep = np.ones(len(rows), dtype=bool)
     for row, err in problems.items():
@@ -203,15 +214,21 @@ def points_to_arrays(messages, frame_id: str, now_ns=None,
         points.append((msg.point.x, msg.point.y, msg.point.z))
     points = np.array(points, dtype=float).reshape(-1, 3)
     stamps = np.array(stamps, dtype=np.int64)
+    finite = np.isfinite(points)
+    too_far = np.max(np.abs(np.where(finite, points, 0.0)), axis=1, initial=0.0) > \
+        MAX_POSITION_M
+    bad_stamps = _bad_stamps(stamps, now_ns, max_future_s)
+    if finite.all() and not too_far.any() and not bad_stamps.size:
+        return np.array(rows, dtype=int), stamps, points, rejected   # the usual batch
     problems = {}
-    for row in np.flatnonzero(~np.all(np.isfinite(points), axis=1)):
+    for row in np.flatnonzero(~np.all(finite, axis=1)):
         problems[row] = MessageRejected('not_finite', f'point {points[row].tolist()} is not '
                                                       'finite')
-    for row in np.flatnonzero(np.max(np.abs(np.nan_to_num(points)), axis=1) > MAX_POSITION_M):
+    for row in np.flatnonzero(too_far):
         problems.setdefault(row, MessageRejected('not_metres', f'point {points[row].tolist()} '
                                                                f'is beyond {MAX_POSITION_M:g} '
                                                                'm: millimetres?'))
-    for row in _bad_stamps(stamps, now_ns, max_future_s):
+    for row in bad_stamps:
         problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
     keep = np.ones(len(rows), dtype=bool)
     for row, err in problems.items():
@@ -236,7 +253,6 @@ def array_to_point(stamp_ns: int, point, frame_id: str) -> PointStamped:
     msg.header.frame_id = frame_id
     msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
     return msg
-
 
 def pose_stamped(stamp_ns: int, position, quaternion, frame_id: str) -> PoseStamped:
     """Build a ``geometry_msgs/PoseStamped`` from a position (m) and a quaternion x, y, z, w."""
