@@ -61,7 +61,8 @@ from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on pur
 from calib_ros.ros.cdr import header_stamp_ns, stamp_into  # noqa: E402
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point, NS  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PointStamped, PoseStamped  # noqa: E402
+from geometry_msgs.msg import (  # noqa: E402
+    PointStamped, PoseStamped, PoseWithCovarianceStamped)
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -106,6 +107,14 @@ class Probe(Node):
         self.create_subscription(PoseStamped, 'calibrator/corrected_pose',
                                  lambda data, info: self._arrived(self.corrected, data, info),
                                  qos.SENSOR_INPUT, raw=True)
+        # The other two outputs are subscribed too, as a recording of the graph would: their
+        # deliveries are part of the calibrator's work.
+        self.other_poses = {'covariance': 0, 'nominal': 0}
+        for kind, topic, msg_type in (
+                ('covariance', 'calibrator/corrected_pose_cov', PoseWithCovarianceStamped),
+                ('nominal', 'calibrator/nominal_pose', PoseStamped)):
+            self.create_subscription(msg_type, topic, lambda data, kind=kind: self._count(kind),
+                                     qos.SENSOR_INPUT, raw=True)
         # The joint states' hop, polled: woken by each of 1000 messages a second, this process
         # would take a core from the calibrator; their reception times come with them anyway.
         self.inbox = Node('load_bench_inbox', context=self.context)
@@ -121,6 +130,10 @@ class Probe(Node):
         with sub.handle:
             while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
                 self._arrived(self.echo, *taken)
+
+    def _count(self, kind):
+        with self.lock:
+            self.other_poses[kind] += 1
 
     def _arrived(self, log, data, info):
         # The middleware's reception time, not this callback's: the probe's own executor
@@ -287,6 +300,8 @@ def run(args) -> dict:
             'hop_p50_ms': _percentile(hop, 50), 'hop_p99_ms': _percentile(hop, 99),
             'latency_to_hop_p99': _percentile(latency, 99) / _percentile(hop, 99),
             'corrected_poses': len(corrected), 'joint_states_received_here': len(echo),
+            'covariance_poses': probe.other_poses['covariance'],
+            'nominal_poses': probe.other_poses['nominal'],
             'longest_gap_ms': float(np.max(np.diff(arrivals)) / 1e6) if len(arrivals) > 1
             else float('nan'),
             'recalibration': recalibration,

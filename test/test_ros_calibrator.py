@@ -108,23 +108,26 @@ def test_poses_go_out_at_the_publish_rate_for_the_newest_joint_state(graph, tmp_
     _calibrator(graph, tmp_path, publish_rate_hz=20.0)
     io = _Io(graph)
     assert io.matched()
-    sent = []
+    good, bad = [], []
     started = time.monotonic()
     for step in range(400):
         stamp = (10 + step) * NS // 100
-        io.joints.publish(array_to_joint_state(stamp, np.full(6, 0.01 * (step % 7)),
-                                               JOINT_NAMES))
-        sent.append(stamp)
+        positions = np.full(6, 0.01 * (step % 7))
+        if step % 3 == 2:   # every third one beyond the boom swing's limit
+            positions[0] = 1.5
+        io.joints.publish(array_to_joint_state(stamp, positions, JOINT_NAMES))
+        (bad if step % 3 == 2 else good).append(stamp)
         graph.spin_until(lambda: False, 0.002)
-    assert graph.spin_until(lambda: io.diagnostics().get('received/joint_states') == '400',
-                            10.0), io.diagnostics()
+    counts = {'received/joint_states': str(len(good)),
+              'rejected/joint_states:out_of_limits': str(len(bad))}
+    assert graph.spin_until(lambda: counts.items() <= io.diagnostics().items(), 10.0), \
+        io.diagnostics()
     elapsed = time.monotonic() - started
     stamps = [stamp_to_ns(msg.header.stamp) for msg in io.received['nominal']]
     # Never faster than the rate (one per 50 ms of this node's clock, the first at once), each
-    # for a joint state that was sent, in order; and not starved: a pose every 50 ms at most
-    # a batch's worth late.
+    # for a joint state that was sent and passed its checks, in order; and not starved.
     assert 2 <= len(stamps) <= elapsed * 20.0 + 1, (len(stamps), elapsed)
-    assert set(stamps) <= set(sent) and stamps == sorted(stamps)
+    assert set(stamps) <= set(good) and stamps == sorted(stamps)
 
 
 def test_capture_answers_why_or_stores(graph, tmp_path):

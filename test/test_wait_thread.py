@@ -14,6 +14,9 @@
 
 """The input thread: it takes every message of its subscriptions, once, and stops when told."""
 
+import time
+
+
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, take_queued, WaitThread
 from geometry_msgs.msg import PointStamped
@@ -35,10 +38,10 @@ def test_every_message_sent_is_taken_once_and_stop_ends_the_thread(graph):
     node, subscriptions = _inbox()
     taken = {'joint_states': 0, 'tracker/points': 0}
 
-    def on_ready():
+    def on_wake():
         for name, subscription in zip(taken, subscriptions):
             taken[name] += len(take_queued(subscription, MAX_BATCH))
-    thread = WaitThread(node, subscriptions, on_ready, 'test-inputs')
+    thread = WaitThread(node, subscriptions, on_wake, 'test-inputs')
     try:
         joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
         points = graph.helper.create_publisher(PointStamped, 'tracker/points',
@@ -62,23 +65,40 @@ def test_every_message_sent_is_taken_once_and_stop_ends_the_thread(graph):
     assert thread.error is None
 
 
+def test_without_messages_the_callback_still_comes_every_wait_period(graph):
+    """What the calibrator keeps back it checks at these calls when the inputs go quiet."""
+    node, subscriptions = _inbox()
+    calls = []
+    thread = WaitThread(node, subscriptions, lambda: calls.append(time.monotonic()),
+                        'test-inputs')
+    try:
+        assert graph.spin_until(lambda: len(calls) >= 6, 30.0)
+    finally:
+        assert thread.stop()
+        node.destroy_node()
+    assert min(b - a for a, b in zip(calls, calls[1:])) >= 0.9 * WaitThread.WAIT_NS / 1e9
+    assert thread.error is None
+
+
 def test_an_error_of_the_callback_ends_the_thread_and_is_kept_for_the_node(graph):
     node, subscriptions = _inbox()
     calls = []
 
-    def on_ready():
+    def on_wake():
         calls.append(take_queued(subscriptions[0], MAX_BATCH))
-        raise ValueError('a bug in the callback')
-    thread = WaitThread(node, subscriptions, on_ready, 'test-inputs')
+        if calls[-1]:
+            raise ValueError('a bug in the callback')
+    thread = WaitThread(node, subscriptions, on_wake, 'test-inputs')
     try:
         joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
         assert graph.spin_until(lambda: joints.get_subscription_count() > 0, 20.0)
         joints.publish(JointState())
         assert graph.spin_until(lambda: thread.error is not None, 30.0)
-        assert isinstance(thread.error, ValueError) and len(calls) == 1
+        assert isinstance(thread.error, ValueError)
+        ended_after = len(calls)
         joints.publish(JointState())
         graph.spin_until(lambda: False, 0.3)
-        assert len(calls) == 1   # the thread has ended
+        assert len(calls) == ended_after   # the thread has ended
     finally:
         assert thread.stop()
         node.destroy_node()

@@ -74,22 +74,23 @@ def take_queued(subscription, limit) -> list:
 
 class WaitThread:
     """
-    Call ``on_ready()`` from a thread of its own whenever one of ``subscriptions`` has data.
+    Call ``on_wake()`` from a thread of its own when one of ``subscriptions`` has data.
 
-    rclpy's executor rebuilds its wait set in Python from every entity of its nodes at each
-    wake-up: for 1 kHz joint states and 1 kHz tracker points that alone takes 80 % of a core.
-    This thread waits on a wait set of the subscriptions alone (rcl_wait, the GIL released):
-    15 % of a core for the same 2000 messages a second (bench/README.md). The subscriptions
-    must belong to a node that no executor spins, or both would take from them. An exception
-    of ``on_ready`` ends the thread; :attr:`error` holds it for the node to raise.
+    And at least every WAIT_NS, so that what the callback keeps back is not kept long when the
+    messages stop. rclpy's executor rebuilds its wait set in Python from every entity of its
+    nodes at each wake-up: for 1 kHz joint states and 1 kHz tracker points that alone takes
+    80 % of a core. This thread waits on a wait set of the subscriptions alone (rcl_wait, the
+    GIL released): 15 % of a core for the same 2000 messages a second (bench/README.md). The
+    subscriptions must belong to a node that no executor spins, or both would take from them.
+    An exception of ``on_wake`` ends the thread; :attr:`error` holds it for the node to raise.
     """
 
-    #: Longest wait (ns) before the thread looks again whether it is to stop.
-    WAIT_NS = 100_000_000
+    #: Longest wait (ns) before ``on_wake`` is called and the thread looks whether to stop.
+    WAIT_NS = 50_000_000
 
-    def __init__(self, node, subscriptions, on_ready, name):
+    def __init__(self, node, subscriptions, on_wake, name):
         self._subscriptions = tuple(subscriptions)
-        self._on_ready = on_ready
+        self._on_wake = on_wake
         self._context = node.context
         self._wake = node.create_guard_condition(lambda: None)   # only ever waited on here
         self._stopping = threading.Event()
@@ -102,32 +103,30 @@ class WaitThread:
                                   self._context.handle)
         try:
             while self._wait(wait_set):
-                self._on_ready()
+                self._on_wake()
         except Exception as err:   # noqa: B902 - whatever it is, the node raises it
             self.error = err
 
     def _wait(self, wait_set) -> bool:
-        """Wait until a subscription has data (True) or the thread is to stop (False)."""
-        while not self._stopping.is_set():
-            try:
-                with ExitStack() as in_use:
-                    for entity in (*self._subscriptions, self._wake):
-                        in_use.enter_context(entity.handle)
-                    in_use.enter_context(self._context.handle)
-                    wait_set.clear_entities()
-                    for subscription in self._subscriptions:
-                        wait_set.add_subscription(subscription.handle)
-                    wait_set.add_guard_condition(self._wake.handle)
-                    wait_set.wait(self.WAIT_NS)
-                    ready = wait_set.get_ready_entities('subscription')
-            except (InvalidHandle, RuntimeError):
-                # A SIGINT shuts the context down (rcl_wait fails, handles go): the end.
-                if self._context.ok() and not self._stopping.is_set():
-                    raise
-                return False
-            if ready:
-                return not self._stopping.is_set()
-        return False
+        """Wait until a subscription has data or WAIT_NS pass (True), or the stop (False)."""
+        if self._stopping.is_set():
+            return False
+        try:
+            with ExitStack() as in_use:
+                for entity in (*self._subscriptions, self._wake):
+                    in_use.enter_context(entity.handle)
+                in_use.enter_context(self._context.handle)
+                wait_set.clear_entities()
+                for subscription in self._subscriptions:
+                    wait_set.add_subscription(subscription.handle)
+                wait_set.add_guard_condition(self._wake.handle)
+                wait_set.wait(self.WAIT_NS)
+        except (InvalidHandle, RuntimeError):
+            # A SIGINT shuts the context down (rcl_wait fails, handles go): the end.
+            if self._context.ok() and not self._stopping.is_set():
+                raise
+            return False
+        return not self._stopping.is_set()
 
     def stop(self, timeout_s=5.0) -> bool:
         """Stop the thread (a callback in progress finishes); return whether it has."""

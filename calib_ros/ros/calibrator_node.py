@@ -25,9 +25,11 @@ each recalibration and ``diagnostics``; serves ``calibrator/capture`` and
 Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
 it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
 set at each message costs as much as the rest of the message's work; each time it drains what
-has queued up on both inputs (:mod:`calib_ros.ros.batching`), checks the batch at once with
-numpy, and feeds it to the pairing in stamp order, under the lock that the executor's
-callbacks (capture, diagnostics, parameters) take too (bench/README.md).
+has queued up on both inputs (:mod:`calib_ros.ros.batching`) and publishes the poses of the
+newest joint state when they are due. The messages are checked at once with numpy and fed to
+the pairing in stamp order in batches, half-way between two poses, under the lock that the
+executor's callbacks (capture, diagnostics, parameters) take too (bench/README.md). The poses
+are written as CDR bytes (:class:`calib_ros.ros.cdr.PoseWriter`).
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
@@ -58,10 +60,10 @@ from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
-from calib_ros.ros.cdr import JointStateReader, read_point_stamped
+from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
 from calib_ros.ros.conversions import (
     array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
-    points_to_arrays, pose_stamped)
+    points_to_arrays)
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.worker import Worker, WorkerDied
@@ -79,6 +81,10 @@ PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_poin
                       'max_point_lag_s')
 #: A message whose bytes cannot be read as its type.
 UNDECODABLE = MessageRejected('undecodable', "the bytes do not decode as the topic's type")
+#: Longest an input message waits, read but not yet checked and paired (s).
+MAX_DEFER_S = 0.05
+#: Let another thread that is ready to run have this core first (no such call on Windows).
+_yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.core.campaign', 'calib_ros.report')
 
@@ -201,6 +207,10 @@ class CalibratorNode(Node):
         self._position_variance = np.zeros(3)
         self._publish_period_ns = 0
         self._next_publish_ns = None
+        # Input messages read but not yet checked and paired (joint states, points).
+        self._pending, self._pending_since = ([], []), None
+        # When (time.monotonic()) to check and pair them: half-way between poses at a rate.
+        self._pair_at = float('inf')
         self._apply_parameters([])
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
         self._report_outcomes = deque()   # (level, text) from the worker's answer thread
@@ -221,6 +231,7 @@ class CalibratorNode(Node):
                                                       qos.DIAGNOSTICS)
         # Raw: the bytes are read by calib_ros.ros.cdr, not built into rclpy messages.
         self._joint_reader = JointStateReader()
+        self._pose_writer = PoseWriter(self._frame_id)
         companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
         poll_hz = self.get_parameter('input_poll_hz').value
         threaded = poll_hz == 0 and self.get_parameter('input_thread').value
@@ -329,23 +340,77 @@ class CalibratorNode(Node):
                                   throttle_duration_sec=5.0)
 
     def _ingest(self, joint_data, point_data):
-        """Take what has queued on both inputs, check it as one batch, publish, pair it."""
-        with self._inputs_lock:
-            self._ingest_locked(joint_data, point_data)
+        """
+        Take what has queued on both inputs: publish the poses if due, pair in batches.
 
-    def _ingest_locked(self, joint_data, point_data):
-        joint_messages, undecodable = read_views(
-            joint_data + take_queued(self._joint_sub, MAX_BATCH), self._joint_reader.read,
-            JointState)
+        A pose is computed from the newest joint state alone, as soon as it is read. Checking
+        and pairing cost about as much for a batch as for one message, so the messages wait,
+        read, until half-way between two poses at ``publish_rate_hz`` (no pose waits for a
+        batch, and no pose's subscriber for this process's CPU), until the oldest has waited
+        MAX_DEFER_S or until MAX_BATCH have gathered: at 1 kHz + 1 kHz and 50 Hz, one batch of
+        about 40 messages instead of 40 batches of one.
+        """
+        with self._inputs_lock:
+            joint_views = self._read('joint_states', joint_data, self._joint_sub,
+                                     self._joint_reader.read, JointState)
+            if joint_views:
+                self._publish_newest(joint_views)
+            point_views = self._read('tracker/points', point_data, self._point_sub,
+                                     read_point_stamped, PointStamped)
+            pending_joints, pending_points = self._pending
+            pending_joints += joint_views
+            pending_points += point_views
+            if not pending_joints and not pending_points:
+                return
+            if self._pending_since is None:
+                self._pending_since = time.monotonic()
+            if self._pair_at <= time.monotonic() or self._pending_age() >= MAX_DEFER_S or \
+                    len(pending_joints) + len(pending_points) >= MAX_BATCH:
+                self._process_pending()
+
+    def _pending_age(self) -> float:
+        """Return how long (s) the oldest message read but not yet paired has waited."""
+        return 0.0 if self._pending_since is None else time.monotonic() - self._pending_since
+
+    def _read(self, topic, data, subscription, read, message_type) -> list:
+        """Return the views of ``data`` and of what queued on ``subscription``; count the bad."""
+        views, undecodable = read_views(data + take_queued(subscription, MAX_BATCH), read,
+                                        message_type)
         for _ in range(undecodable):
-            self._reject('joint_states', UNDECODABLE)
-        point_messages, undecodable = read_views(
-            point_data + take_queued(self._point_sub, MAX_BATCH), read_point_stamped,
-            PointStamped)
-        for _ in range(undecodable):
-            self._reject('tracker/points', UNDECODABLE)
+            self._reject(topic, UNDECODABLE)
+        return views
+
+    def _publish_newest(self, joint_views):
+        """
+        Publish the poses of the newest of ``joint_views`` if they are due (of each: rate 0).
+
+        A joint state that fails its checks has none; what it failed is counted when its
+        batch is checked.
+        """
+        now_ns, max_future_s = self._stamp_check()
+        if self._publish_period_ns:
+            if self._next_publish_ns is not None and now_ns < self._next_publish_ns:
+                return
+            joint_views = joint_views[-1:]
+        robot = self._kinematics
+        _, stamps, joints, _ = joint_states_to_arrays(
+            joint_views, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns,
+            max_future_s)
+        if not len(stamps):
+            return
+        self._next_publish_ns = now_ns + self._publish_period_ns
+        self._publish_poses(stamps, joints)
+        if self._publish_period_ns:
+            # Half-way to the next pose: the one just sent reaches its subscribers, whose
+            # processes may need this core, and the batch is done before the next is due.
+            self._pair_at = time.monotonic() + self._publish_period_ns / 2e9
+
+    def _process_pending(self):
+        """Check the messages read so far as one batch, count what fails, pair the rest."""
+        joint_messages, point_messages = self._pending
         if not joint_messages and not point_messages:
             return
+        self._pending, self._pending_since, self._pair_at = ([], []), None, float('inf')
         now_ns, max_future_s = self._stamp_check()
         robot = self._kinematics
         _, joint_stamps, joints, rejected = joint_states_to_arrays(
@@ -353,14 +418,12 @@ class CalibratorNode(Node):
             max_future_s)
         for _, err in rejected:
             self._reject('joint_states', err)
+        if len(joint_stamps):
+            self._last_joints = joints[-1]
         _, point_stamps, points, rejected = points_to_arrays(
             point_messages, self._frame_id, now_ns, max_future_s)
         for _, err in rejected:
             self._reject('tracker/points', err)
-        if len(joint_stamps):
-            # The poses first: their latency is the pose's, the pairing can wait a moment.
-            self._last_joints = joints[-1]
-            self._publish_poses(joint_stamps, joints)
         for stored in self._session.feed(joint_stamps, joints, point_stamps, points):
             self._log_sample(*stored)
 
@@ -394,14 +457,9 @@ class CalibratorNode(Node):
             f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
 
     def _publish_poses(self, stamps_ns, joints):
-        """Publish the poses of the newest joint state when they are due (or of every one)."""
-        if self._publish_period_ns:
-            now_ns = self.get_clock().now().nanoseconds
-            if self._next_publish_ns is not None and now_ns < self._next_publish_ns:
-                return
-            self._next_publish_ns = now_ns + self._publish_period_ns
-            stamps_ns, joints = stamps_ns[-1:], joints[-1:]
+        """Publish the corrected, covariance and nominal poses of these joint states."""
         model = self._model
+        writer = self._pose_writer
         # One pass over the chain gives both the orientation and the nominal position.
         transforms = self._kinematics.transform(joints)
         rotations, nominal = transforms[:, :3, :3], transforms[:, :3, 3]
@@ -413,17 +471,23 @@ class CalibratorNode(Node):
         quaternions = quaternions_xyzw(rotations)
         if model is not None:
             # The corrected pose first: it is the one a controller waits for.
-            corrected = [pose_stamped(stamp_ns, position, quaternion, self._frame_id)
-                         for stamp_ns, position, quaternion in zip(
-                             stamps_ns, model.predict(joints), quaternions)]
-            for pose in corrected:
-                self._corrected_pub.publish(pose)
-            for pose, covariance in zip(corrected, self._position_covariances(model, joints)):
-                self._corrected_cov_pub.publish(_with_covariance(pose, covariance))
+            corrected = model.predict(joints)
+            for stamp_ns, position, quaternion in zip(stamps_ns, corrected, quaternions):
+                self._corrected_pub.publish(writer.pose(stamp_ns, position, quaternion))
+            # A subscriber that the publish woke may be queued for this core: it goes first
+            # (without, one pose in ten reached the load bench's 0.7 ms or more later).
+            _yield_cpu()
+            covariances = np.zeros((len(joints), 6, 6))
+            covariances[:, :3, :3] = self._position_covariances(model, joints)
+            # Orientation is the nominal model's and is not estimated: the variance says so.
+            covariances[:, 3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
+            for stamp_ns, position, quaternion, covariance in zip(
+                    stamps_ns, corrected, quaternions, covariances):
+                self._corrected_cov_pub.publish(
+                    writer.pose_with_covariance(stamp_ns, position, quaternion, covariance))
             nominal = model.predict_nominal(joints)
         for stamp_ns, position, quaternion in zip(stamps_ns, nominal, quaternions):
-            self._nominal_pub.publish(pose_stamped(stamp_ns, position, quaternion,
-                                                   self._frame_id))
+            self._nominal_pub.publish(writer.pose(stamp_ns, position, quaternion))
 
     def _position_covariances(self, model, joints) -> np.ndarray:
         """
@@ -440,6 +504,7 @@ class CalibratorNode(Node):
     def _on_capture(self, request, response):
         try:
             with self._inputs_lock:
+                self._process_pending()   # the messages up to the call are the window's
                 sample_id, sample = self._session.capture()
         except CaptureError as err:
             response.success, response.message = False, f'cannot capture: {err}'
@@ -547,6 +612,8 @@ class CalibratorNode(Node):
         age = '' if self._model_loaded_at is None else \
             f'{time.monotonic() - self._model_loaded_at:.1f}'
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
+            if self._pending_age() >= MAX_DEFER_S:   # the inputs went quiet: nothing else will
+                self._process_pending()
             statistics = self._session.statistics()
             dwelling_s = self._session.pairer.dwelling_s
         values = {'samples_stored': str(statistics['samples_stored']), 'model_id': self._model_id,
@@ -573,22 +640,6 @@ class CalibratorNode(Node):
             self.inbox_node.destroy_node()
         self._session.close()
         return super().destroy_node()
-
-
-def _with_covariance(pose, position_covariance) -> PoseWithCovarianceStamped:
-    """
-    Return ``pose`` with its position covariance (row-major 6x6, m^2 and rad^2).
-
-    Orientation is the nominal model's and is not estimated: a variance of
-    ORIENTATION_UNKNOWN says so.
-    """
-    covariance = np.zeros((6, 6))
-    covariance[:3, :3] = position_covariance
-    covariance[3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
-    msg = PoseWithCovarianceStamped(header=pose.header)
-    msg.pose.pose = pose.pose
-    msg.pose.covariance = covariance.reshape(-1).tolist()
-    return msg
 
 
 def _variance_of(report) -> np.ndarray:

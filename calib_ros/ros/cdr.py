@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Reading the two input messages straight from their serialized (CDR) bytes.
+Reading the two input messages from, and writing the poses to, serialized (CDR) bytes.
 
 rclpy spends about 85 us turning one ``sensor_msgs/JointState`` into a Python message object
 (bench/README.md); at 1 kHz that alone is 8 % of a core. The calibrator subscribes raw and reads
@@ -26,6 +26,10 @@ The layout is plain CDR (XCDR1, what rmw_fastrtps writes), either byte order, as
 encapsulation header says; alignment counts from after that header. Anything else, or bytes
 that end too soon, raises :class:`CdrError`, and the caller falls back to rclpy's own
 deserializer for that message.
+
+The calibrator's outputs go the other way, for the same reason: building a ``PoseStamped``
+and having rclpy convert it costs 70 us, a :class:`PoseWriter`'s bytes 5 us, and a publisher
+takes them as they are. It writes little-endian plain CDR, as rmw_fastrtps does.
 """
 
 import struct
@@ -174,3 +178,37 @@ def read_point_stamped(data) -> PointStampedView:
     reader = _Reader(data)
     header = reader.header()
     return PointStampedView(header, _Point(*reader.unpack('d', 8, 3)))
+
+
+#: The encapsulation header of little-endian plain CDR.
+_LITTLE_ENDIAN = b'\x00\x01\x00\x00'
+
+
+class PoseWriter:
+    """
+    Writes ``geometry_msgs/PoseStamped`` and ``PoseWithCovarianceStamped`` as CDR bytes.
+
+    The frame is fixed per writer: its string and the padding after it, which puts the pose's
+    doubles on 8 bytes, are encoded once.
+    """
+
+    def __init__(self, frame_id: str):
+        text = frame_id.encode('utf-8') + b'\x00'
+        frame = struct.pack('<I', len(text)) + text
+        # After the 8 bytes of the stamp; alignment counts from the end of the encapsulation.
+        self._frame = frame + bytes(-(8 + len(frame)) % 8)
+
+    def _header(self, stamp_ns: int) -> bytes:
+        stamp_ns = int(stamp_ns)
+        return _LITTLE_ENDIAN + struct.pack('<iI', stamp_ns // 1_000_000_000,
+                                            stamp_ns % 1_000_000_000) + self._frame
+
+    def pose(self, stamp_ns: int, position, quaternion) -> bytes:
+        """Return a PoseStamped: ``position`` (3,) m, ``quaternion`` (4,) x, y, z, w."""
+        return self._header(stamp_ns) + np.concatenate(
+            [position, quaternion]).astype('<f8', copy=False).tobytes()
+
+    def pose_with_covariance(self, stamp_ns: int, position, quaternion, covariance) -> bytes:
+        """Return a PoseWithCovarianceStamped; ``covariance`` (6, 6), row-major on the wire."""
+        return self._header(stamp_ns) + np.concatenate(
+            [position, quaternion, np.ravel(covariance)]).astype('<f8', copy=False).tobytes()

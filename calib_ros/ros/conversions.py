@@ -27,7 +27,7 @@ from builtin_interfaces.msg import Time
 from calib_ros.core.dataset import MAX_POSITION_M
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.limits import limit_problem, outside_limits
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 
@@ -252,14 +252,4 @@ def array_to_point(stamp_ns: int, point, frame_id: str) -> PointStamped:
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
     msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
-    return msg
-
-def pose_stamped(stamp_ns: int, position, quaternion, frame_id: str) -> PoseStamped:
-    """Build a ``geometry_msgs/PoseStamped`` from a position (m) and a quaternion x, y, z, w."""
-    msg = PoseStamped()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.header.frame_id = frame_id
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
-    msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z, \
-        msg.pose.orientation.w = (float(v) for v in quaternion)
     return msg
