@@ -16,7 +16,7 @@
 
 from types import SimpleNamespace
 
-from calib_ros.core.dataset import Dataset, read_csv
+from calib_ros.core.dataset import Dataset, MAX_POSITION_M, read_csv
 from calib_ros.core.errors import DatasetError
 from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
 from calib_ros.ros.conversions import (
@@ -119,6 +119,7 @@ def test_any_point_converts_or_is_rejected(frame, x, y, z):
     try:
         stamp, point = point_to_array(msg, 'base_link')
     except MessageRejected as err:
-        assert err.reason in {'wrong_frame', 'not_finite'}
+        assert err.reason in {'wrong_frame', 'not_finite', 'not_metres'}
         return
     assert frame == 'base_link' and stamp == 5 and np.all(np.isfinite(point))
+    assert np.all(np.abs(point) <= MAX_POSITION_M)
