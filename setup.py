@@ -64,6 +64,7 @@ setup(
         ],
         'test': [
             'pytest>=7',
+            'pytest-xdist>=3.2',
             'hypothesis>=6',
             'pandas',
             'flake8>=6',

@@ -33,7 +33,11 @@ os.environ.setdefault('SCIPY_ARRAY_API', '1')
 # Every process of a test (and the nodes it starts) loads calib_ros's localhost discovery
 # profile: fast, reliable discovery on one busy host.
 localhost_environment()
-os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 100)))
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(1, 90)))
+# pytest-xdist's workers (gw0, gw1, ...) inherit the domain: each moves to one of its own.
+if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
+    os.environ['ROS_DOMAIN_ID'] = str(int(os.environ['ROS_DOMAIN_ID']) + 1 +
+                                      int(os.environ['PYTEST_XDIST_WORKER'][2:]))
 
 
 @pytest.fixture
