@@ -26,7 +26,9 @@ process over Fast DDS (the localhost profile, as the demo and the tests), and th
   when it was published, to the middleware's reception time of the pose here: one clock), and
   the baseline in the same run: the same joint states' bare DDS hop to this process's own
   subscriber, measured alike; their ratio;
-* the longest gap between corrected poses, and the recalibration's answer time beside it.
+* the longest gap between corrected poses, and the recalibration's answer time beside it;
+* with ``--stages`` (inputs on the input thread), where each corrected pose's time goes:
+  bench/stage_times.py runs as the calibrator and clocks each stage.
 
 The calibrator starts with 480 stored twin samples and a model fitted on them (``--method``,
 ELGA-RELM by default), so that corrected poses flow from the first joint state and the
@@ -243,13 +245,17 @@ def run(args) -> dict:
     scratch = Path(tempfile.mkdtemp(prefix='calib_ros_load_'))
     preload(scratch / 'data', twin)
     log = open(scratch / 'calibrator.log', 'w', encoding='utf-8')
+    executable = [sys.executable, str(Path(__file__).with_name('stage_times.py'))] \
+        if args.stages else [str(Path(sys.executable).parent / 'calibrator')]
+    stages_file = scratch / 'stages.json'
     calibrator = subprocess.Popen(
-        [str(Path(sys.executable).parent / 'calibrator'), '--ros-args', '-p',
-         f'data_dir:={scratch / "data"}', '-p', f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
+        [*executable, '--ros-args', '-p', f'data_dir:={scratch / "data"}', '-p',
+         f'dwell_s:={CALIBRATOR_DWELL_S}', '-p',
          f'method:={args.method}', '-p', f'publish_rate_hz:={args.publish_rate}', '-p',
          f'input_poll_hz:={args.poll}', '-p',
          f'input_thread:={str(not args.executor_inputs).lower()}'],
-        stdout=log, stderr=subprocess.STDOUT)
+        stdout=log, stderr=subprocess.STDOUT,
+        env={**os.environ, 'CALIB_ROS_STAGE_TIMES': str(stages_file)})
     rclpy.init()
     probe = Probe()
     executor = SingleThreadedExecutor()
@@ -288,7 +294,7 @@ def run(args) -> dict:
         latency = np.array([(arrival - stamp) / 1e6 for arrival, stamp in corrected])
         hop = np.array([(arrival - stamp) / 1e6 for arrival, stamp in echo])
         arrivals = np.sort([arrival for arrival, _ in corrected])
-        return {
+        result = {
             'joint_rate_hz': args.joint_rate, 'point_rate_hz': args.point_rate,
             'duration_s': args.duration, 'method': args.method,
             'publish_rate_hz': args.publish_rate, 'input_poll_hz': args.poll,
@@ -314,6 +320,36 @@ def run(args) -> dict:
         calibrator.send_signal(2)
         calibrator.wait(timeout=20)
         log.close()
+    if args.stages:   # written by the calibrator at its exit
+        result['stages_ms'] = stage_table(json.loads(stages_file.read_text(encoding='utf-8')),
+                                          {stamp: arrival for arrival, stamp in corrected})
+    return result
+
+
+#: The stages of a corrected pose, as (name, from, to) fields of bench/stage_times.py's rows
+#: ('arrived': the bench's reception of the pose).
+STAGES = (('hop to the calibrator', 'stamp', 'received'),
+          ('input thread wakes', 'received', 'woken'),
+          ('take and read', 'woken', 'checking'),
+          ('check', 'checking', 'computing'),
+          ('kinematics and model', 'computing', 'publishing'),
+          ('publish call', 'publishing', 'published'),
+          ('delivery to the bench', 'published', 'arrived'),
+          ('total', 'stamp', 'arrived'),
+          ('covariance and nominal poses (after)', 'published', 'others_done'))
+
+
+def stage_table(times, arrivals) -> dict:
+    """Return {stage: {p50, p90, p99}} ms over the poses that the bench received."""
+    index = {name: i for i, name in enumerate(times['fields'])}
+    rows = [row + [arrivals[row[0]]] for row in times['rows']
+            if row[0] in arrivals and all(row)]
+    index['arrived'] = len(times['fields'])
+    table = {'poses': len(rows)}
+    for name, start, end in STAGES:
+        spans = [(row[index[end]] - row[index[start]]) / 1e6 for row in rows]
+        table[name] = {f'p{q}': _percentile(spans, q) for q in (50, 90, 99)}
+    return table
 
 
 def _call(client) -> tuple:
@@ -345,6 +381,8 @@ def main(argv=None) -> int:
                         help="the calibrator's input_thread false: inputs through its executor")
     parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
                         help="the calibrator's method (lm*: a covariance per pose)")
+    parser.add_argument('--stages', action='store_true',
+                        help='time each stage of a pose (bench/stage_times.py as the calibrator)')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     args = parser.parse_args(argv)
     result = run(args)
@@ -369,6 +407,13 @@ def main(argv=None) -> int:
     memory = result['rss_mib']
     print(f'  memory (RSS)      start {memory["start"]:.1f} MiB, end {memory["end"]:.1f}, peak '
           f'{memory["peak"]:.1f}')
+    if args.stages:
+        stages = result['stages_ms']
+        print(f'  stages of a corrected pose (ms, {stages["poses"]} poses):')
+        for name, _, _ in STAGES:
+            row = stages[name]
+            print(f'    {name:38s} p50 {row["p50"]:6.3f}  p90 {row["p90"]:6.3f}  p99 '
+                  f'{row["p99"]:6.3f}')
     return 0
 
 

@@ -32,9 +32,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
     ('bench_auto.py', ['--repeats', '1'],
      ['calibrate --method lm', '--method auto', 'auto / lm =']),
-    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--json'],
+    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json'],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
-      '"hop_p99_ms"']),
+      '"hop_p99_ms"', '"kinematics and model"']),
 ])
 def test_bench_script_runs(script, arguments, expected):
     result = subprocess.run([sys.executable, str(BENCH / script), *arguments], cwd=BENCH,
