@@ -27,6 +27,7 @@ import os
 import time
 
 import calib_ros.ros.batching as batching
+from calib_ros.ros.batching import take_queued
 import calib_ros.ros.calibrator_node as calibrator_node
 from calib_ros.ros.cdr import header_stamp_ns
 import rclpy.publisher
@@ -57,18 +58,13 @@ def _wrap(owner, name, before=None, after=None):
 
 def _take_queued(subscription, limit):
     """:func:`batching.take_queued` that keeps the joint states' reception times."""
-    taken = []
-    joints = subscription.topic_name.endswith('joint_states')
-    with subscription.handle:
-        while len(taken) < limit:
-            info = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-            if info is None:
-                break
-            taken.append(info[0])
-            if joints:
-                _received[header_stamp_ns(info[0])] = info[1]['received_timestamp']
+    if not subscription.topic_name.endswith('joint_states'):
+        return take_queued(subscription, limit)
+    received = []
+    taken = take_queued(subscription, limit, received)
     if len(_received) > 5000:
         _received.clear()
+    _received.update(zip(map(header_stamp_ns, taken), received))
     return taken
 
 

@@ -55,12 +55,13 @@ def read_views(raw_messages, read, message_type) -> tuple:
     return views, undecodable
 
 
-def take_queued(subscription, limit) -> list:
+def take_queued(subscription, limit, received_ns=None) -> list:
     """
     Return up to ``limit`` messages already queued on ``subscription``, without waiting.
 
     The same take the executor makes for one message (rclpy's Subscription handle), repeated:
-    when the executor later finds the queue empty it skips the callback.
+    when the executor later finds the queue empty it skips the callback. ``received_ns``, a
+    list, gets each message's reception time by the middleware (ns, the system clock).
     """
     taken = []
     with subscription.handle:
@@ -69,6 +70,8 @@ def take_queued(subscription, limit) -> list:
             if info is None:
                 break
             taken.append(info[0])
+            if received_ns is not None:
+                received_ns.append(info[1]['received_timestamp'])
     return taken
 
 
