@@ -86,6 +86,20 @@ _LINKS = (
 )
 
 
+def _parameter_places() -> tuple:
+    """Return each parameter's link and axis: each moves one translation component of one link."""
+    places = [(k, axis) for k, link in enumerate(_LINKS)
+              for axis, index in enumerate(link.translation_params) if index >= 0]
+    indices = [_LINKS[k].translation_params[axis] for k, axis in places]
+    if sorted(indices) != list(range(len(PARAMETER_NAMES))):
+        raise AssertionError('every geometric parameter must move one component of one link')
+    order = np.argsort(indices)
+    return tuple(np.array([place[i] for i in order]) for place in zip(*places))
+
+
+#: Per parameter: the link whose translation it moves, and the axis (x, y, z) it moves.
+_PARAMETER_LINKS, _PARAMETER_AXES = _parameter_places()
+_SLIDING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.slide_axis)
 #: The links that turn with a revolute joint, and those joints.
 _TURNING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.joint >= 0 and
                        not link.slide_axis)
@@ -165,18 +179,20 @@ def _read_only(*arrays):
         array.flags.writeable = False
 
 
-@dataclass(frozen=True)
 class Frames:
     """
     Per-link frames of the chain for N poses, before the parameters are applied.
 
-    ``parent_rotations[k]`` (N, 3, 3) is the base-frame rotation of the frame that link ``k``'s
-    translation is expressed in; ``rotations[k]`` is the rotation after link ``k``. Rotations do
-    not depend on the geometric parameters.
+    ``chain`` (8, N, 3, 3) holds the base-frame rotations of the base and after each link;
+    ``parent_rotations[k]`` (N, 3, 3) is that of the frame link ``k``'s translation is
+    expressed in, ``rotations[k]`` the one after link ``k`` (both views of ``chain``).
+    Rotations do not depend on the geometric parameters.
     """
 
-    parent_rotations: tuple
-    rotations: tuple
+    __slots__ = ('chain', 'parent_rotations', 'rotations')
+
+    def __init__(self, chain):
+        self.chain, self.parent_rotations, self.rotations = chain, chain[:-1], chain[1:]
 
 
 class RoofBolterKinematics:
@@ -236,27 +252,26 @@ class RoofBolterKinematics:
         q = check_joints(joints)
         entry = self._small_pose_entry(q)
         if entry is None:
-            return self._compose_frames(q)
+            return Frames(self._compose_chain(q))
         if entry.frames is None:
-            frames = self._compose_frames(q)
-            _read_only(*frames.parent_rotations, *frames.rotations)
-            entry.frames = frames
+            chain = self._compose_chain(q)
+            chain.flags.writeable = False   # and so the views of it that Frames hands out
+            entry.frames = Frames(chain)
         return entry.frames
 
-    def _compose_frames(self, q) -> Frames:
+    @staticmethod
+    def _compose_chain(q) -> np.ndarray:
         # Every turning link's R_fixed @ Rz(theta) at once, from the premultiplied terms of
         # Rz: on one pose, half the time of composing them link by link.
         fixed, cos_term, sin_term = _TURN_TERMS
         theta = q[:, _TURN_JOINTS, np.newaxis, np.newaxis]
         turned = fixed + np.cos(theta) * cos_term + np.sin(theta) * sin_term
-        local = {k: turned[:, i] for i, k in enumerate(_TURNING_LINKS)}
-        rotation = np.broadcast_to(_I3, (q.shape[0], 3, 3))
-        parents, after = [], []
+        local = dict(zip(_TURNING_LINKS, turned.swapaxes(0, 1)))
+        chain = np.empty((len(_LINKS) + 1, q.shape[0], 3, 3))
+        chain[0] = _I3
         for k, link in enumerate(_LINKS):
-            parents.append(rotation)
-            rotation = rotation @ local.get(k, link.fixed_rotation)
-            after.append(rotation)
-        return Frames(tuple(parents), tuple(after))
+            np.matmul(chain[k], local.get(k, link.fixed_rotation), out=chain[k + 1])
+        return chain
 
     def _small_pose_entry(self, q) -> '_PoseEntry | None':
         """Return the kept entry of joints ``q`` (a new one if they changed), None if large."""
@@ -288,13 +303,15 @@ class RoofBolterKinematics:
         if entry is not None and entry.model is not None:
             return entry.model
         frames = self.frames(q) if frames is None else frames
-        design = np.zeros((q.shape[0], 3, len(PARAMETER_NAMES)))
+        # Parameter p moves its link's translation along one axis of the link's parent frame:
+        # its column of A is that column of the parent rotation.
+        parents = frames.parent_rotations
+        design = np.ascontiguousarray(
+            parents[_PARAMETER_LINKS, :, :, _PARAMETER_AXES].transpose(1, 2, 0))
         offset = np.zeros((q.shape[0], 3))
-        for k, link in enumerate(_LINKS):
-            parent = frames.parent_rotations[k]
-            design += parent @ self._selectors[k]
-            if link.slide_axis:
-                offset += (parent @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
+        for k in _SLIDING_LINKS:
+            link = _LINKS[k]
+            offset += (parents[k] @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
         if entry is not None:
             _read_only(design, offset)
             entry.model = (design, offset)
