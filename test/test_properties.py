@@ -18,9 +18,11 @@ from types import SimpleNamespace
 
 from calib_ros.core.dataset import Dataset, MAX_POSITION_M, read_csv
 from calib_ros.core.errors import DatasetError
-from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
+from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES, JOINT_TYPES
+from calib_ros.core.limits import accepted_bounds
 from calib_ros.ros.conversions import (
-    joint_state_to_array, MessageRejected, ns_to_stamp, point_to_array, stamp_to_ns)
+    joint_state_to_array, joint_states_to_arrays, MessageRejected, NS, ns_to_stamp,
+    point_to_array, stamp_to_ns)
 from calib_ros.ros.tracker_bridge import parse_tracker_line
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -103,6 +105,51 @@ def test_joint_order_does_not_matter(order, values):
     shuffled = [values[i] for i in order]
     _, result = joint_state_to_array(_joint_state(names, shuffled), JOINT_NAMES)
     assert list(result) == values
+
+
+NOW_NS = 1_700_000_000 * NS
+
+
+def _near_the_bounds(lowest, highest):
+    just_outside = [np.nextafter(lowest, -np.inf), np.nextafter(highest, np.inf)]
+    return st.one_of(st.sampled_from([lowest, highest, *just_outside]),
+                     st.floats(min_value=lowest - 0.1, max_value=highest + 0.1), anything)
+
+
+positions_near_the_bounds = st.tuples(*(
+    _near_the_bounds(lowest, highest) for lowest, highest in zip(*accepted_bounds(JOINT_LIMITS))))
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.one_of(st.permutations(JOINT_NAMES), st.lists(st.sampled_from([*JOINT_NAMES, 'drill']),
+                                                        max_size=7)),
+       positions_near_the_bounds, st.integers(min_value=4, max_value=7),
+       st.one_of(st.sampled_from([0, NOW_NS, NOW_NS + 60 * NS, NOW_NS + 60 * NS + 1]),
+                 st.integers(min_value=1, max_value=2**62)),
+       st.sampled_from([None, 0, NOW_NS]), st.sampled_from([0.0, 0.5, 60.0]))
+def test_a_joint_state_alone_is_judged_as_in_a_batch(names, positions, n_positions, stamp_ns,
+                                                     now_ns, max_future_s):
+    """
+    The converter's path for one message (a pose's) accepts exactly what the batch's does.
+
+    It may only ever accept too much: a message it turns down goes the batch's way, which
+    gives the reason.
+    """
+    positions = [positions[JOINT_NAMES.index(name)] if name in JOINT_NAMES else 0.0
+                 for name in names][:n_positions]
+    msg = _joint_state(list(names), positions, stamp_ns)
+    check = (JOINT_NAMES, JOINT_LIMITS, JOINT_TYPES, now_ns, max_future_s)
+    rows, stamps, values, rejected = joint_states_to_arrays([msg], *check)
+    batch_rows, batch_stamps, batch_values, batch_rejected = joint_states_to_arrays(
+        [msg, msg], *check)
+    assert len(rows) + len(rejected) == 1 and len(batch_rows) in (0, 2)
+    assert len(rows) == len(batch_rows) // 2
+    assert values.shape == (len(rows), 6) and stamps.dtype == np.int64
+    if len(rows):
+        assert rows.tolist() == [0] and stamps.tolist() == batch_stamps[:1].tolist()
+        assert values.tolist() == batch_values[:1].tolist()
+    else:
+        assert rejected[0][1].reason == batch_rejected[0][1].reason
 
 
 @settings(max_examples=200, deadline=None)

@@ -37,12 +37,18 @@ UNIT_SLIPS = {'revolute': (np.pi / 180.0, 'looks like degrees, expected radians'
               'prismatic': (1e-3, 'looks like millimetres, expected metres')}
 
 
+def accepted_bounds(limits, margin=LIMIT_MARGIN) -> tuple:
+    """Return (lowest, highest) accepted values (n,) of joints with ``limits`` (n, 2)."""
+    low, high = np.asarray(limits, dtype=float).T
+    slack = margin * (high - low)
+    return low - slack, high + slack
+
+
 def outside_limits(values, limits, margin=LIMIT_MARGIN) -> np.ndarray:
     """Return a mask (like ``values`` (..., n)) of the values outside ``limits`` (n, 2)."""
     values = np.asarray(values, dtype=float)
-    low, high = np.asarray(limits, dtype=float).T
-    slack = margin * (high - low)
-    return (values < low - slack) | (values > high + slack)
+    lowest, highest = accepted_bounds(limits, margin)
+    return (values < lowest) | (values > highest)
 
 
 def unit_hint(value, kind, low, high) -> str:

@@ -22,18 +22,17 @@ message that says what was expected and what came.
 """
 
 import functools
+import math
 
 from builtin_interfaces.msg import Time
 from calib_ros.core.dataset import MAX_POSITION_M
 from calib_ros.core.errors import CalibRosError
-from calib_ros.core.limits import limit_problem, outside_limits
+from calib_ros.core.limits import accepted_bounds, limit_problem, outside_limits
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 
 NS = 1_000_000_000
-#: A joint reading may pass its limits by this share of the range (sensor offsets, overshoot).
-LIMIT_MARGIN = 0.02
 #: How far (s) a stamp may be ahead of the receiver's clock by default (unsynchronized PCs).
 MAX_FUTURE_S = 60.0
 
@@ -110,6 +109,12 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
     joint_names = tuple(joint_names)
     if not messages:   # taken one message at a time, every other batch of a kind is empty
         return _empty_batch(len(joint_names))
+    if len(messages) == 1:
+        # The newest joint state of a pose: plain floats, a fifth of the batch's numpy calls;
+        # a message that fails goes through the batch, which says why.
+        accepted = _accepted_alone(messages[0], joint_names, limits, now_ns, max_future_s)
+        if accepted is not None:
+            return accepted
     rejected, rows, stamps, values = [], [], [], []
     for index, msg in enumerate(messages):
         names = tuple(msg.name)
@@ -151,6 +156,37 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
         rejected.append((rows[row], err))
     rejected.sort(key=lambda item: item[0])
     return np.array(rows, dtype=int)[keep], stamps[keep], values[keep], rejected
+
+
+def _accepted_alone(msg, joint_names, limits, now_ns, max_future_s) -> 'tuple | None':
+    """Return the batch's answer for one message that passes every check; None if it fails."""
+    order = _joint_order(tuple(msg.name), joint_names)
+    if isinstance(order, MessageRejected) or len(msg.position) != len(msg.name):
+        return None
+    stamp_ns = stamp_to_ns(msg.header.stamp)
+    if stamp_ns == 0 or (now_ns and max_future_s and stamp_ns - now_ns > max_future_s * NS):
+        return None
+    values = np.asarray(msg.position, dtype=float)[order]
+    if limits is None:
+        accepted = all(map(math.isfinite, values.tolist()))
+    else:
+        # NaN compares false and infinities lie outside: no finite check apart.
+        accepted = all(lowest <= value <= highest for value, (lowest, highest) in
+                       zip(values.tolist(), _bounds_of(np.asarray(limits, dtype=float))))
+    if not accepted:
+        return None
+    return np.zeros(1, dtype=int), np.array([stamp_ns], dtype=np.int64), values[np.newaxis], []
+
+
+def _bounds_of(limits) -> tuple:
+    """Return :func:`accepted_bounds` of ``limits`` as (lowest, highest) floats per joint."""
+    return _bounds_cached(limits.tobytes(), limits.shape)
+
+
+@functools.lru_cache(maxsize=16)
+def _bounds_cached(limit_bytes: bytes, shape: tuple) -> tuple:
+    lowest, highest = accepted_bounds(np.frombuffer(limit_bytes).reshape(shape))
+    return tuple(zip(lowest.tolist(), highest.tolist()))
 
 
 def _empty_batch(width) -> tuple:
