@@ -340,15 +340,24 @@ STAGES = (('hop to the calibrator', 'stamp', 'received'),
 
 
 def stage_table(times, arrivals) -> dict:
-    """Return {stage: {p50, p90, p99}} ms over the poses that the bench received."""
+    """
+    Return {stage: {p50, p90, p99, tail}} ms over the poses that the bench received.
+
+    ``tail`` is the stage's mean over the slowest poses (total at or above its p99): where the
+    latency's p99 comes from.
+    """
     index = {name: i for i, name in enumerate(times['fields'])}
-    rows = [row + [arrivals[row[0]]] for row in times['rows']
-            if row[0] in arrivals and all(row)]
     index['arrived'] = len(times['fields'])
+    rows = np.array([row + [arrivals[row[0]]] for row in times['rows']
+                     if row[0] in arrivals and all(row)], dtype=np.int64).reshape(-1, len(index))
+    spans = {name: (rows[:, index[end]] - rows[:, index[start]]) / 1e6
+             for name, start, end in STAGES}
+    slowest = spans['total'] >= _percentile(spans['total'], 99)
     table = {'poses': len(rows)}
-    for name, start, end in STAGES:
-        spans = [(row[index[end]] - row[index[start]]) / 1e6 for row in rows]
-        table[name] = {f'p{q}': _percentile(spans, q) for q in (50, 90, 99)}
+    for name, _, _ in STAGES:
+        table[name] = {f'p{q}': _percentile(spans[name], q) for q in (50, 90, 99)}
+        table[name]['tail'] = float(spans[name][slowest].mean()) if slowest.any() \
+            else float('nan')
     return table
 
 
@@ -409,11 +418,12 @@ def main(argv=None) -> int:
           f'{memory["peak"]:.1f}')
     if args.stages:
         stages = result['stages_ms']
-        print(f'  stages of a corrected pose (ms, {stages["poses"]} poses):')
+        print(f'  stages of a corrected pose (ms, {stages["poses"]} poses; tail: the mean '
+              'over the poses whose total is at or above its p99):')
         for name, _, _ in STAGES:
             row = stages[name]
             print(f'    {name:38s} p50 {row["p50"]:6.3f}  p90 {row["p90"]:6.3f}  p99 '
-                  f'{row["p99"]:6.3f}')
+                  f'{row["p99"]:6.3f}  tail {row["tail"]:6.3f}')
     return 0
 
 
