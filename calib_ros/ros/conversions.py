@@ -170,9 +170,12 @@ def _accepted_alone(msg, joint_names, limits, now_ns, max_future_s) -> 'tuple | 
     if limits is None:
         accepted = all(map(math.isfinite, values.tolist()))
     else:
-        # NaN compares false and infinities lie outside: no finite check apart.
-        accepted = all(lowest <= value <= highest for value, (lowest, highest) in
-                       zip(values.tolist(), _bounds_of(np.asarray(limits, dtype=float))))
+        bounds = _bounds_of(np.asarray(limits, dtype=float))
+        # NaN compares false and infinities lie outside: no finite check apart. Limits of
+        # another width go the batch's way, which refuses them.
+        accepted = len(bounds) == len(values) and all(
+            lowest <= value <= highest
+            for value, (lowest, highest) in zip(values.tolist(), bounds))
     if not accepted:
         return None
     return np.zeros(1, dtype=int), np.array([stamp_ns], dtype=np.int64), values[np.newaxis], []
