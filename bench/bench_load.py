@@ -42,6 +42,7 @@ import multiprocessing
 import os
 from pathlib import Path
 import random
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -313,6 +314,9 @@ def run(args) -> dict:
             'recalibration': recalibration,
             'rss_mib': {'start': rss_start, 'end': rss_end, 'peak': max(rss + [rss_end])},
         }
+    except BaseException:
+        print(f"bench_load: the calibrator's log and data are kept in {scratch}", file=sys.stderr)
+        raise
     finally:
         executor.shutdown()
         probe.destroy_node()
@@ -323,6 +327,7 @@ def run(args) -> dict:
     if args.stages:   # written by the calibrator at its exit
         result['stages_ms'] = stage_table(json.loads(stages_file.read_text(encoding='utf-8')),
                                           {stamp: arrival for arrival, stamp in corrected})
+    shutil.rmtree(scratch)   # its store and reports: 480 samples and a model per run
     return result
 
 
