@@ -14,6 +14,7 @@
 
 """Property-based tests of the parsers and converters: any input gives a value or our error."""
 
+import traceback
 from types import SimpleNamespace
 
 from calib_ros.core.dataset import Dataset, MAX_POSITION_M, read_csv
@@ -105,6 +106,20 @@ def test_joint_order_does_not_matter(order, values):
     shuffled = [values[i] for i in order]
     _, result = joint_state_to_array(_joint_state(names, shuffled), JOINT_NAMES)
     assert list(result) == values
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.sampled_from([['boom_swing'], [*JOINT_NAMES, 'drill'], [*JOINT_NAMES, JOINT_NAMES[0]]]))
+def test_every_rejected_joint_state_gets_an_error_of_its_own(names):
+    """A machine that keeps sending bad names does not grow one error's traceback forever."""
+    errors = []
+    for _ in range(3):
+        try:
+            joint_state_to_array(_joint_state(names, [0.0] * len(names)), JOINT_NAMES)
+        except MessageRejected as err:
+            errors.append(err)
+    assert len(errors) == 3 and len({id(err) for err in errors}) == 3
+    assert len({len(traceback.extract_tb(err.__traceback__)) for err in errors}) == 1
 
 
 NOW_NS = 1_700_000_000 * NS

@@ -74,20 +74,21 @@ def checked_stamp(stamp, now_ns=None, max_future_s=MAX_FUTURE_S) -> int:
 @functools.lru_cache(maxsize=64)
 def _joint_order(names: tuple, joint_names: tuple):
     """
-    Return the index of each of ``joint_names`` in a message's ``names``, or a rejection.
+    Return the index of each of ``joint_names`` in a message's ``names``, or why not.
 
-    Kept per pair of name tuples: a machine sends the same names in every message.
+    Kept per pair of name tuples: a machine sends the same names in every message. Why not is
+    a (reason, detail) pair, not an error: a kept error raised for every message would keep
+    the frames of every raise in its traceback.
     """
     if len(set(names)) != len(names):
         duplicates = sorted({name for name in names if names.count(name) > 1})
-        return MessageRejected('duplicate_joint', f'joint names {duplicates} appear twice')
+        return 'duplicate_joint', f'joint names {duplicates} appear twice'
     unknown = [name for name in names if name not in joint_names]
     if unknown:
-        return MessageRejected('unknown_joint', f'unknown joints {unknown}; expected '
-                                                f'{list(joint_names)}')
+        return 'unknown_joint', f'unknown joints {unknown}; expected {list(joint_names)}'
     missing = [name for name in joint_names if name not in names]
     if missing:
-        return MessageRejected('missing_joint', f'joints {missing} missing')
+        return 'missing_joint', f'joints {missing} missing'
     order = np.array([names.index(name) for name in joint_names])
     order.flags.writeable = False   # shared by every message with these names
     return order
@@ -119,8 +120,8 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
     for index, msg in enumerate(messages):
         names = tuple(msg.name)
         order = _joint_order(names, joint_names)
-        if isinstance(order, MessageRejected):
-            rejected.append((index, order))
+        if isinstance(order, tuple):
+            rejected.append((index, MessageRejected(*order)))
             continue
         positions = np.asarray(msg.position, dtype=float)
         if len(positions) != len(names):
@@ -161,7 +162,7 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
 def _accepted_alone(msg, joint_names, limits, now_ns, max_future_s) -> 'tuple | None':
     """Return the batch's answer for one message that passes every check; None if it fails."""
     order = _joint_order(tuple(msg.name), joint_names)
-    if isinstance(order, MessageRejected) or len(msg.position) != len(msg.name):
+    if isinstance(order, tuple) or len(msg.position) != len(msg.name):
         return None
     stamp_ns = stamp_to_ns(msg.header.stamp)
     if stamp_ns == 0 or (now_ns and max_future_s and stamp_ns - now_ns > max_future_s * NS):
