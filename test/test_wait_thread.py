@@ -16,7 +16,6 @@
 
 import time
 
-
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, take_queued, WaitThread
 from geometry_msgs.msg import PointStamped

@@ -88,13 +88,17 @@ _LINKS = (
 
 def _parameter_places() -> tuple:
     """Return each parameter's link and axis: each moves one translation component of one link."""
-    places = [(k, axis) for k, link in enumerate(_LINKS)
-              for axis, index in enumerate(link.translation_params) if index >= 0]
-    indices = [_LINKS[k].translation_params[axis] for k, axis in places]
-    if sorted(indices) != list(range(len(PARAMETER_NAMES))):
-        raise AssertionError('every geometric parameter must move one component of one link')
-    order = np.argsort(indices)
-    return tuple(np.array([place[i] for i in order]) for place in zip(*places))
+    links = np.full(len(PARAMETER_NAMES), -1)
+    axes = np.full(len(PARAMETER_NAMES), -1)
+    for k, link in enumerate(_LINKS):
+        for axis, index in enumerate(link.translation_params):
+            if index >= 0:
+                if links[index] >= 0:
+                    raise AssertionError(f'parameter {PARAMETER_NAMES[index]} moves two links')
+                links[index], axes[index] = k, axis
+    if (links < 0).any():
+        raise AssertionError('every geometric parameter must move one link')
+    return links, axes
 
 
 #: Per parameter: the link whose translation it moves, and the axis (x, y, z) it moves.
@@ -183,16 +187,16 @@ class Frames:
     """
     Per-link frames of the chain for N poses, before the parameters are applied.
 
-    ``chain`` (8, N, 3, 3) holds the base-frame rotations of the base and after each link;
+    Made of ``chain`` (8, N, 3, 3), the base-frame rotations of the base and after each link:
     ``parent_rotations[k]`` (N, 3, 3) is that of the frame link ``k``'s translation is
     expressed in, ``rotations[k]`` the one after link ``k`` (both views of ``chain``).
     Rotations do not depend on the geometric parameters.
     """
 
-    __slots__ = ('chain', 'parent_rotations', 'rotations')
+    __slots__ = ('parent_rotations', 'rotations')
 
     def __init__(self, chain):
-        self.chain, self.parent_rotations, self.rotations = chain, chain[:-1], chain[1:]
+        self.parent_rotations, self.rotations = chain[:-1], chain[1:]
 
 
 class RoofBolterKinematics:
