@@ -46,13 +46,15 @@ img { max-width: 100%; }
 
 
 def _save(figure, path) -> str:
-    figure.tight_layout()
+    # Each figure sets its margins itself: tight_layout draws every figure twice (about 40 %
+    # of the report's time), and the report is written beside the live path.
     figure.savefig(path)
     return path.name
 
 
 def _axis_errors_figure(before, after, path):
     figure = Figure(figsize=(9, 6.5), dpi=100)
+    figure.subplots_adjust(left=0.09, right=0.98, bottom=0.08, top=0.93, hspace=0.25)
     for index, axis_name in enumerate(AXES):
         axes = figure.add_subplot(3, 1, index + 1)
         axes.plot(before[:, index], 'o-', color='tab:red', markersize=3, label='before')
@@ -69,6 +71,7 @@ def _axis_errors_figure(before, after, path):
 
 def _histogram_figure(before, after, path):
     figure = Figure(figsize=(9, 3.5), dpi=100)
+    figure.subplots_adjust(left=0.08, right=0.98, bottom=0.15, top=0.9, wspace=0.22)
     for index, (label, values, colour) in enumerate((('before', before, 'tab:red'),
                                                      ('after', after, 'tab:green'))):
         axes = figure.add_subplot(1, 2, index + 1)
@@ -81,6 +84,7 @@ def _histogram_figure(before, after, path):
 
 def _vectors_figure(points, errors_mm, path):
     figure = Figure(figsize=(7, 6), dpi=100)
+    figure.subplots_adjust(left=0.02, right=0.95, bottom=0.03, top=0.95)
     axes = figure.add_subplot(projection='3d')
     length = np.linalg.norm(errors_mm, axis=1)
     # Arrows magnified so the longest is a tenth of the point cloud's extent (m per mm).
@@ -98,6 +102,7 @@ def _vectors_figure(points, errors_mm, path):
 
 def _convergence_figure(history, path):
     figure = Figure(figsize=(7, 3.5), dpi=100)
+    figure.subplots_adjust(left=0.12, right=0.97, bottom=0.15, top=0.9)
     axes = figure.add_subplot()
     for key, label in (('global_optimal', 'best so far'), ('optimal', 'generation best'),
                        ('average', 'generation mean')):
@@ -116,6 +121,10 @@ def _joint_correction_figure(correction, robot, path):
     columns = 3 if n_joints > 4 else n_joints
     rows = -(-n_joints // columns)
     figure = Figure(figsize=(3.2 * columns, 2.6 * rows), dpi=100)
+    # Margins in inches, so that they hold for any number of joints.
+    width, height = figure.get_size_inches()
+    figure.subplots_adjust(left=0.65 / width, right=1 - 0.15 / width, bottom=0.55 / height,
+                           top=1 - 0.45 / height, wspace=0.45, hspace=0.55)
     readings = np.linspace(correction.low, correction.high, 200)
     delta = correction.delta(readings) * MM
     for index, (name, kind) in enumerate(zip(robot.joint_names, robot.joint_types)):
