@@ -22,8 +22,8 @@ from calib_ros.core.errors import DatasetError
 from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES, JOINT_TYPES
 from calib_ros.core.limits import accepted_bounds
 from calib_ros.ros.conversions import (
-    joint_state_to_array, joint_states_to_arrays, MessageRejected, NS, ns_to_stamp,
-    point_to_array, stamp_to_ns)
+    checked_stamp, joint_state_to_array, joint_states_to_arrays, MessageRejected, NS,
+    ns_to_stamp, point_to_array, points_to_arrays, stamp_to_ns)
 from calib_ros.ros.tracker_bridge import parse_tracker_line
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -165,6 +165,28 @@ def test_a_joint_state_alone_is_judged_as_in_a_batch(names, positions, n_positio
         assert values.tolist() == batch_values[:1].tolist()
     else:
         assert rejected[0][1].reason == batch_rejected[0][1].reason
+
+
+stamps_near_the_future_limit = st.one_of(
+    st.sampled_from([0, NOW_NS, NOW_NS + 60 * NS, NOW_NS + 60 * NS + 1, NOW_NS + NS // 2,
+                     NOW_NS + NS // 2 + 1]),
+    st.integers(min_value=1, max_value=2**62))
+
+
+@settings(max_examples=300, deadline=None)
+@given(stamps_near_the_future_limit, st.sampled_from([None, 0, NOW_NS]),
+       st.sampled_from([0.0, 0.5, 60.0]))
+def test_one_stamp_is_judged_as_in_a_batch(stamp_ns, now_ns, max_future_s):
+    """checked_stamp (one message) and the batch converters refuse the same stamps."""
+    point = SimpleNamespace(header=SimpleNamespace(stamp=ns_to_stamp(stamp_ns), frame_id='base'),
+                            point=SimpleNamespace(x=0.0, y=0.0, z=0.0))
+    _, _, _, rejected = points_to_arrays([point, point], 'base', now_ns, max_future_s)
+    try:
+        assert checked_stamp(point.header.stamp, now_ns, max_future_s) == stamp_ns
+        alone = None
+    except MessageRejected as err:
+        alone = err.reason
+    assert [err.reason for _, err in rejected] == ([] if alone is None else [alone, alone])
 
 
 @settings(max_examples=200, deadline=None)

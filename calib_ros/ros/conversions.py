@@ -66,7 +66,7 @@ def checked_stamp(stamp, now_ns=None, max_future_s=MAX_FUTURE_S) -> int:
     to count, since only the stream's order tells.
     """
     stamp_ns = stamp_to_ns(stamp)
-    if _bad_stamps(np.array([stamp_ns]), now_ns, max_future_s).size:
+    if _stamp_is_bad(stamp_ns, now_ns, max_future_s):
         raise _stamp_rejection(stamp_ns, now_ns, max_future_s)
     return stamp_ns
 
@@ -165,7 +165,7 @@ def _accepted_alone(msg, joint_names, limits, now_ns, max_future_s) -> 'tuple | 
     if isinstance(order, tuple) or len(msg.position) != len(msg.name):
         return None
     stamp_ns = stamp_to_ns(msg.header.stamp)
-    if stamp_ns == 0 or (now_ns and max_future_s and stamp_ns - now_ns > max_future_s * NS):
+    if _stamp_is_bad(stamp_ns, now_ns, max_future_s):
         return None
     values = np.asarray(msg.position, dtype=float)[order]
     if limits is None:
@@ -196,6 +196,12 @@ def _bounds_cached(limit_bytes: bytes, shape: tuple) -> tuple:
 def _empty_batch(width) -> tuple:
     """Return what the batch converters return for no messages: no rows, stamps, values."""
     return np.zeros(0, dtype=int), np.zeros(0, dtype=np.int64), np.zeros((0, width)), []
+
+
+def _stamp_is_bad(stamp_ns, now_ns, max_future_s) -> bool:
+    """Return whether one stamp (ns) is unset or too far ahead: :func:`_bad_stamps` of one."""
+    return stamp_ns == 0 or bool(now_ns and max_future_s and
+                                 stamp_ns - now_ns > max_future_s * NS)
 
 
 def _bad_stamps(stamps, now_ns, max_future_s) -> np.ndarray:
