@@ -17,6 +17,7 @@
 from calib_ros.core.errors import ShapeError
 from calib_ros.core.kinematics import (
     DESIGN_PARAMETERS, JOINT_LIMITS, JOINT_NAMES, PARAMETER_NAMES, RoofBolterKinematics)
+from hypothesis import given, settings, strategies as st
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -64,6 +65,40 @@ def test_full_pose_matches_appendix_a(poses):
     transforms = kinematics.transform(poses, params)
     for q, transform in zip(poses, transforms):
         assert_allclose(transform, appendix_a(params, q), atol=1e-12)
+
+
+def test_one_pose_at_a_time_matches_appendix_a(poses):
+    # One pose takes a path of its own (plain floats): checked against the paper's product too.
+    kinematics = RoofBolterKinematics()
+    rng = np.random.default_rng(5)
+    for q in np.vstack([poses, rng.uniform(-4.0, 4.0, (25, 6))]):
+        params = DESIGN_PARAMETERS + rng.normal(0, 0.05, 11)
+        expected = appendix_a(params, q)
+        assert_allclose(kinematics.transform(q, params)[0], expected, atol=1e-12)
+        assert_allclose(kinematics.position(q[np.newaxis], params)[0], expected[:3, 3],
+                        atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(joints=st.lists(st.one_of(st.floats(-50.0, 50.0), st.sampled_from(
+           [0.0, -0.0, np.pi, np.nan, np.inf, -np.inf])), min_size=6, max_size=6),
+       shift=st.floats(-1.0, 1.0))
+def test_one_pose_is_computed_as_in_a_batch(joints, shift):
+    # Any joints, in the limits or far out, finite or not: the one-pose path gives the row
+    # of the batch (NaN where the batch gives NaN, never an error of its own).
+    kinematics = RoofBolterKinematics()
+    params = DESIGN_PARAMETERS + shift * np.linspace(-0.1, 0.1, 11)
+    q = np.array([joints])
+    batch = np.vstack([q, np.zeros((1, 6))])
+    with np.errstate(invalid='ignore'):
+        expected_transform = kinematics.transform(batch, params)[:1]
+        expected_position = kinematics.position(batch, params)[:1]
+        transform, position = kinematics.transform(q, params), kinematics.position(q, params)
+        # Asked again, the kept pose answers alike (the calibrator asks three times a pose).
+        again, expected_again = kinematics.position(q), kinematics.position(batch)[:1]
+    assert_allclose(transform, expected_transform, rtol=1e-12, atol=1e-12)
+    assert_allclose(position, expected_position, rtol=1e-12, atol=1e-12)
+    assert_allclose(again, expected_again, rtol=1e-12, atol=1e-12)
 
 
 def test_zero_pose_geometry():

@@ -14,7 +14,7 @@
 
 """RELM: a scikit-learn estimator that solves Eq. 10 and Eq. 11 exactly."""
 
-from calib_ros.core.relm import RELMRegressor
+from calib_ros.core.relm import ACTIVATIONS, RELMRegressor
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -102,3 +102,32 @@ def test_bad_hyperparameters_are_refused_at_fit(kwargs, message):
     X, y = _problem()
     with pytest.raises(ValueError, match=message):
         RELMRegressor(**kwargs).fit(X, y)
+
+
+@pytest.mark.parametrize('activation', ACTIVATIONS)
+@pytest.mark.parametrize('single_output', [False, True])
+def test_one_row_is_predicted_as_in_a_batch(activation, single_output):
+    # A corrected pose asks for one row (sigmoid and tanh take folded weights for it), the
+    # evaluations for many: the same answers, whatever the activation and target shape.
+    X, y = _problem(n=80)
+    y = y[:, 0] if single_output else y
+    model = RELMRegressor(n_hidden=60, activation=activation, random_state=0).fit(X, y)
+    batch = model.predict_unchecked(X)
+    for row in range(0, len(X), 7):
+        one = model.predict_unchecked(X[row:row + 1])
+        assert one.shape == batch[row:row + 1].shape
+        assert_allclose(one, batch[row:row + 1], rtol=1e-12, atol=1e-13)
+
+
+def test_one_row_follows_a_refit_and_a_new_activation():
+    # Whatever is kept for one row must not outlive the weights or the activation it was made of.
+    X, y = _problem(n=80)
+    model = RELMRegressor(n_hidden=60, random_state=0).fit(X, y)
+    model.predict_unchecked(X[:1])
+    for change in ({'random_state': 1}, {'alpha': 1e-3}, {'activation': 'tanh'}):
+        model.set_params(**change).fit(X, y)
+        assert_allclose(model.predict_unchecked(X[:1]), model.predict_unchecked(X)[:1],
+                        rtol=1e-12, atol=1e-13)
+    model.set_params(activation='sigmoid')   # the same weights, a different activation
+    assert_allclose(model.predict_unchecked(X[:1]), model._hidden(X[:1]) @ model.beta_,
+                    rtol=1e-12, atol=1e-13)

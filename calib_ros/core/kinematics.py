@@ -29,6 +29,7 @@ Units are SI throughout: metres and radians.
 """
 
 from dataclasses import dataclass
+import math
 
 from calib_ros.core.errors import ShapeError
 import numpy as np
@@ -115,6 +116,71 @@ _TURN_TERMS = tuple(
                  np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])))
 
 
+#: Per link, per column of its fixed rotation: the (row, value) of its nonzero entries, so that
+#: ``R @ R_fixed`` on plain floats adds up only those columns of ``R`` (one each: they are
+#: signed permutations).
+_FIXED_COLUMNS = tuple(
+    tuple(tuple((i, float(link.fixed_rotation[i, j])) for i in range(3)
+                if link.fixed_rotation[i, j] != 0.0) for j in range(3))
+    for link in _LINKS)
+#: Per link, the joint whose Rz(theta) follows its fixed rotation, or -1.
+_TURN_OF_LINK = tuple(link.joint if k in _TURNING_LINKS else -1 for k, link in enumerate(_LINKS))
+#: Per parameter, as plain ints: (link, axis) of :data:`_PARAMETER_LINKS`, ``_PARAMETER_AXES``.
+_PARAMETER_PLACES = tuple(zip(_PARAMETER_LINKS.tolist(), _PARAMETER_AXES.tolist()))
+
+
+def _scaled(column, factor) -> tuple:
+    return column if factor == 1.0 else \
+        (factor * column[0], factor * column[1], factor * column[2])
+
+
+def _one_pose(q) -> tuple:
+    """
+    Return one pose's A (its columns) and b of :meth:`position_model`, and R's columns.
+
+    ``q`` is a list of six finite floats. Plain floats: on one pose, a quarter of the time of
+    the array code, which a corrected pose waits for; the property tests hold both to the
+    same answers.
+    """
+    columns = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    parents = []
+    for fixed, turn in zip(_FIXED_COLUMNS, _TURN_OF_LINK):
+        parents.append(columns)
+        turned = []
+        for terms in fixed:
+            if len(terms) == 1:
+                ((row, value),) = terms
+                turned.append(_scaled(columns[row], value))
+            else:
+                turned.append(tuple(sum(value * columns[row][axis] for row, value in terms)
+                                    for axis in range(3)))
+        if turn >= 0:
+            # R @ Rz(theta): the first two columns turn, the third stays.
+            c, s = math.cos(q[turn]), math.sin(q[turn])
+            x, y, z = turned
+            turned = ((c * x[0] + s * y[0], c * x[1] + s * y[1], c * x[2] + s * y[2]),
+                      (c * y[0] - s * x[0], c * y[1] - s * x[1], c * y[2] - s * x[2]), z)
+        columns = tuple(turned)
+    design = tuple(parents[k][axis] for k, axis in _PARAMETER_PLACES)
+    offset = [0.0, 0.0, 0.0]
+    for k in _SLIDING_LINKS:
+        link = _LINKS[k]
+        for axis, weight in enumerate(link.slide_axis):
+            if weight:
+                step = _scaled(parents[k][axis], weight * q[link.joint])
+                offset = [total + part for total, part in zip(offset, step)]
+    return design, tuple(offset), columns
+
+
+def _position_of_one(pose, params) -> list:
+    """Return the position [x, y, z] of :func:`_one_pose`'s ``pose`` for 11 float params."""
+    design, offset, _ = pose
+    x, y, z = offset
+    for value, (ax, ay, az) in zip(params, design):
+        x, y, z = x + value * ax, y + value * ay, z + value * az
+    return [x, y, z]
+
+
 def check_joints(joints, n_joints: int = len(JOINT_NAMES)) -> np.ndarray:
     """Return ``joints`` as a float (N, n_joints) array; raise :class:`ShapeError` if not."""
     array = np.asarray(joints, dtype=float)
@@ -172,10 +238,10 @@ def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
 class _PoseEntry:
     """What the kinematics kept of the last few poses: frames and position model, if made."""
 
-    __slots__ = ('key', 'frames', 'model')
+    __slots__ = ('key', 'frames', 'model', 'one')
 
     def __init__(self, key):
-        self.key, self.frames, self.model = key, None, None
+        self.key, self.frames, self.model, self.one = key, None, None, None
 
 
 def _read_only(*arrays):
@@ -288,6 +354,18 @@ class RoofBolterKinematics:
             entry = self._pose_cache = _PoseEntry(key)
         return entry
 
+    def _single_pose(self, q) -> 'tuple | None':
+        """Return :func:`_one_pose` of (N, 6) ``q`` if N is 1 and q is finite (kept); else None."""
+        if len(q) != 1:
+            return None
+        row = q[0].tolist()
+        if not all(map(math.isfinite, row)):
+            return None   # the arrays give NaN where math.cos of an infinity raises
+        entry = self._small_pose_entry(q)
+        if entry.one is None:
+            entry.one = _one_pose(row)
+        return entry.one
+
     def position_model(self, joints, frames=None):
         """
         Return ``(A, b)`` with ``position = A @ params + b``.
@@ -328,7 +406,11 @@ class RoofBolterKinematics:
         ``params`` of shape (11,) gives an (N, 3) result; (M, 11) gives (M, N, 3).
         """
         params = self.design_parameters if params is None else check_parameters(params)
-        design, offset = self.position_model(joints)
+        q = check_joints(joints)
+        pose = self._single_pose(q) if params.ndim == 1 else None
+        if pose is not None:
+            return np.array([_position_of_one(pose, params.tolist())])
+        design, offset = self.position_model(q)
         if params.ndim == 1:
             return design @ params + offset
         return np.einsum('nij,mj->mni', design, params) + offset
@@ -343,6 +425,11 @@ class RoofBolterKinematics:
         if params.ndim != 1:
             raise ShapeError('transform: params must have shape (11,)')
         q = check_joints(joints)
+        pose = self._single_pose(q)
+        if pose is not None:
+            (rx, ry, rz), (x, y, z) = pose[2], _position_of_one(pose, params.tolist())
+            return np.array([[[rx[0], ry[0], rz[0], x], [rx[1], ry[1], rz[1], y],
+                              [rx[2], ry[2], rz[2], z], [0.0, 0.0, 0.0, 1.0]]])
         frames = self.frames(q)
         design, offset = self.position_model(q, frames)
         out = np.zeros((q.shape[0], 4, 4))

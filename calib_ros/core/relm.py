@@ -27,6 +27,7 @@ saturate the sigmoid.
 """
 
 import numbers
+import operator
 
 from calib_ros.core.errors import ModelFileError
 import numpy as np
@@ -185,7 +186,32 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         (0.5 ms a call on the 2-core machine): the calibration models call this once per
         corrected pose, on the features they built themselves.
         """
+        if len(X) == 1 and self.activation in ('sigmoid', 'tanh'):
+            constant, weights, biases, beta = self._folded()
+            return (constant + np.tanh(X[0] @ weights + biases) @ beta)[np.newaxis]
         return self._hidden(X) @ self.beta_
+
+    def _folded(self) -> tuple:
+        """
+        Return (c, W, b, beta) with which a row's prediction is ``c + tanh(x @ W + b) @ beta``.
+
+        The input standardization goes into W and b, and for 'sigmoid', ``(1 + tanh(z / 2))
+        / 2``, the halves too: five array operations for one row instead of nine (a corrected
+        pose waits for them). Kept while the fitted arrays and the activation are the same.
+        """
+        fitted = (self.activation, self.input_mean_, self.input_scale_, self.input_weights_,
+                  self.biases_, self.beta_)
+        kept = getattr(self, '_folded_weights', None)
+        if kept is None or any(map(operator.is_not, fitted, kept[0])):
+            weights = self.input_weights_ / self.input_scale_[:, np.newaxis]
+            biases = self.biases_ - (self.input_mean_ / self.input_scale_) @ self.input_weights_
+            if self.activation == 'sigmoid':
+                folded = (0.5 * self.beta_.sum(axis=0), 0.5 * weights, 0.5 * biases,
+                          0.5 * self.beta_)
+            else:
+                folded = (np.zeros(self.beta_.shape[1:]), weights, biases, self.beta_)
+            kept = self._folded_weights = (fitted, folded)
+        return kept[1]
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

@@ -202,8 +202,13 @@ def _ridge_solutions(gram, moment, n_rows, alphas) -> list:
 
 def relm_features(geometric, joints, inputs) -> np.ndarray:
     """Return a residual RELM's inputs: the geometric position, the joints, or both."""
-    return {'position': lambda: geometric, 'joints': lambda: joints,
-            'position+joints': lambda: np.hstack([geometric, joints])}[inputs]()
+    if inputs == 'position':
+        return geometric
+    if inputs == 'joints':
+        return joints
+    if inputs == 'position+joints':
+        return np.concatenate((geometric, joints), axis=1)
+    raise KeyError(inputs)
 
 
 def relm_width(inputs, n_joints) -> int:
