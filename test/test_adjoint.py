@@ -216,9 +216,12 @@ def test_the_regressions_fade_out_beyond_the_trained_range(campaign):
     assert np.allclose(model.predict(beyond), model.predict_geometric(beyond))
 
 
-def test_error_parameters_are_each_regression_s_own_prediction(campaign):
+@pytest.mark.parametrize('features', ['powers', 'polynomial'])
+def test_error_parameters_are_each_regression_s_own_prediction(campaign, features):
+    # scikit-learn's own pipeline and predict as the oracle of the model's shortcut past them.
     twin, joints, measured = campaign
-    model = AdjointCalibration(twin.nominal, 'lasso', identify_constant=False, seed=0)
+    model = AdjointCalibration(twin.nominal, 'lasso', identify_constant=False, seed=0,
+                               features=features)
     model.fit(joints[:60], measured[:60])
     modelled = [column for column, regressor in enumerate(model.regressors_)
                 if regressor is not None]
@@ -229,6 +232,9 @@ def test_error_parameters_are_each_regression_s_own_prediction(campaign):
         expected[:, column] = model.regressors_[column].predict(x)
     expected *= model.residual_weight(joints[60:70])[:, None]   # faded beyond the range
     assert np.allclose(model.error_parameters(joints[60:70]), expected, rtol=1e-12, atol=1e-15)
+    for row in range(60, 70):   # one joint state at a time, as the calibrator asks
+        assert np.allclose(model.error_parameters(joints[row:row + 1]), expected[row - 60],
+                           rtol=1e-12, atol=1e-15)
 
 
 def test_inputs_chosen_by_pose_disjoint_cv(tmp_path):

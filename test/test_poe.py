@@ -17,11 +17,12 @@
 from calib_ros.core.errors import ConfigError, ShapeError
 from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
 from calib_ros.core.poe import (
-    _pose_deviation, adjoint, iiwa7_arm, minimum_norm_errors, roof_bolter_arm, SerialArm,
-    twist_exp)
+    _pose_deviation, adjoint, hat, iiwa7_arm, minimum_norm_errors, roof_bolter_arm, SerialArm,
+    twist_exp, twist_exps)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
 
@@ -50,6 +51,41 @@ def test_twist_exponential_is_rodrigues_and_conjugates():
     h = twist_exp([0.1, -0.3, 0.2, 0.05, 0.02, -0.04], [1.0])[0]
     assert_allclose(twist_exp(adjoint(h) @ twist, [0.7])[0],
                     h @ twist_exp(twist, [0.7])[0] @ np.linalg.inv(h), atol=1e-12)
+
+
+def test_all_joints_exponentials_are_the_matrix_exponential():
+    # Any twists at once (unit, long, tiny and zero w; v of any length), scipy's expm the oracle.
+    rng = np.random.default_rng(11)
+    twists = rng.normal(0.0, 1.0, (8, 6))
+    twists[1, 3:] = 0.0
+    twists[2, 3:] *= 1e-14
+    twists[3, 3:] *= 5.0
+    twists[4, 3:] /= np.linalg.norm(twists[4, 3:])
+    angles = rng.uniform(-4.0, 4.0, (5, 8))
+    exponentials = twist_exps(twists, angles)
+    assert exponentials.shape == (8, 5, 4, 4)
+    for i, twist in enumerate(twists):
+        matrix = np.zeros((4, 4))
+        matrix[:3, :3], matrix[:3, 3] = hat(twist[3:]), twist[:3]
+        for n, angle in enumerate(angles[:, i]):
+            assert_allclose(exponentials[i, n], expm(matrix * angle), atol=1e-11)
+
+
+@pytest.mark.parametrize('make_arm', [roof_bolter_arm, iiwa7_arm])
+def test_one_pose_is_computed_as_in_a_batch_and_follows_new_twists(make_arm):
+    arm = make_arm()
+    rng = np.random.default_rng(12)
+    q = rng.uniform(arm.joint_limits[:, 0], arm.joint_limits[:, 1], (6, arm.n_joints))
+    position, jacobian = arm.position_and_error_jacobian(q)
+    for row in range(len(q)):
+        one_position, one_jacobian = arm.position_and_error_jacobian(q[row:row + 1])
+        assert_allclose(one_position[0], position[row], rtol=1e-12, atol=1e-14)
+        assert_allclose(one_jacobian[0], jacobian[row], rtol=1e-12, atol=1e-14)
+    # What the arm keeps of its twists must not outlive them.
+    other = make_arm()
+    other.twists = other.with_errors(rng.normal(0.0, 0.01, 6 * (arm.n_joints + 1)))[0]
+    arm.twists = other.twists.copy()
+    assert_allclose(arm.transform(q), other.transform(q), rtol=1e-12, atol=1e-14)
 
 
 def test_iiwa_nominal_geometry():

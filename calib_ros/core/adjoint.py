@@ -260,7 +260,7 @@ class AdjointCalibration:
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
         inputs = self._regression_inputs(joints)
-        x = self.feature_pipeline_.transform(inputs)
+        x = self._features(inputs)
         out = np.zeros((joints.shape[0], len(self.regressors_)))
         columns = [column for column, regressor in enumerate(self.regressors_)
                    if regressor is not None]
@@ -272,6 +272,18 @@ class AdjointCalibration:
             out[:, columns] = x @ coef + intercept
         # Polynomials extrapolate wildly: the correction fades out beyond the trained range.
         return out * range_weight(inputs, self.input_low_, self.input_high_)[:, None]
+
+    def _features(self, inputs) -> np.ndarray:
+        """
+        Return ``feature_pipeline_.transform(inputs)`` for float inputs this class made.
+
+        The same operations less scikit-learn's checks of the input at each of the two
+        steps, which cost 0.4 ms a call: a corrected pose makes one.
+        """
+        expand, scaler = self.feature_pipeline_[0], self.feature_pipeline_[-1]
+        expanded = expand.transform(inputs) if self.features == 'polynomial' else \
+            power_features(inputs, self.degree)
+        return (expanded - scaler.mean_) / scaler.scale_
 
     def residual_weight(self, joints) -> np.ndarray:
         """Return the weight (N,) of the regressions' correction: 1 inside the trained range."""

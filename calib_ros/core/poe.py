@@ -51,27 +51,45 @@ def twist_exp(twist, angle) -> np.ndarray:
 
     The rotation part ``w`` may be any vector (an error twist); a unit ``w`` is a joint.
     """
-    twist = np.asarray(twist, dtype=float)
     angle = np.asarray(angle, dtype=float).reshape(-1)
-    v, w = twist[:3], twist[3:]
-    out = np.zeros((angle.size, 4, 4))
-    out[:, 3, 3] = 1.0
-    norm = np.linalg.norm(w)
-    if norm < 1e-12:
-        out[:, :3, :3] = np.eye(3)
-        out[:, :3, 3] = np.outer(angle, v)
-        return out
-    # Rodrigues with the rotation angle t = |w| * angle and the unit axis k = w / |w|.
-    k, t = w / norm, angle * norm
-    K = hat(k)
-    s, c = np.sin(t)[:, None, None], (1.0 - np.cos(t))[:, None, None]
-    out[:, :3, :3] = np.eye(3) + s * K + c * (K @ K)
+    return twist_exps(np.asarray(twist, dtype=float)[np.newaxis], angle[:, np.newaxis])[0]
+
+
+def twist_exps(twists, angles, terms=None) -> np.ndarray:
+    """
+    Return ``exp(hat(xi_i) * angle_ni)`` (n, N, 4, 4) for twists (n, 6) and angles (N, n).
+
+    All of an arm's joints at once: on one pose, a sixth of the array calls of one
+    :func:`twist_exp` per joint. A twist whose ``w`` is below 1e-12 is a pure translation.
+    ``terms``: :func:`twist_terms` of ``twists``, made once for an arm.
+    """
+    scale, K, KK, v_unit, Kv, KKv = twist_terms(twists) if terms is None else terms
+    t = (np.asarray(angles, dtype=float) * scale).T[:, :, np.newaxis, np.newaxis]  # (n, N, 1, 1)
+    s, c = np.sin(t), 1.0 - np.cos(t)
+    out = np.zeros(t.shape[:2] + (4, 4))
+    out[..., 3, 3] = 1.0
+    out[..., :3, :3] = np.eye(3) + s * K + c * KK
     # Translation: (I t + (1 - cos t) K + (t - sin t) K^2) v / |w|  (Murray et al., Eq. 2.36).
-    v_unit = v / norm
-    translation = (t[:, None] * v_unit + c[:, :, 0] * (K @ v_unit)
-                   + (t - np.sin(t))[:, None] * (K @ K @ v_unit))
-    out[:, :3, 3] = translation
+    out[..., :3, 3] = (t * v_unit + c * Kv + (t - s) * KKv)[..., 0]
     return out
+
+
+def twist_terms(twists) -> tuple:
+    """
+    Return what :func:`twist_exps` needs of twists (n, 6) whatever the angles.
+
+    Rodrigues with the rotation angle t = |w| * angle and the unit axis k = w / |w|; with k = 0
+    and |w| taken as 1 the same formulas give a translation v * angle (a prismatic joint).
+    """
+    twists = np.asarray(twists, dtype=float)
+    v, w = twists[:, :3], twists[:, 3:]
+    norm = np.linalg.norm(w, axis=1)
+    turning = norm >= 1e-12
+    scale = np.where(turning, norm, 1.0)
+    K = hat(np.where(turning[:, np.newaxis], w / scale[:, np.newaxis], 0.0))[:, np.newaxis]
+    KK = K @ K
+    v_unit = (v / scale[:, np.newaxis])[:, np.newaxis, :, np.newaxis]   # (n, 1, 3, 1)
+    return scale, K, KK, v_unit, K @ v_unit, KK @ v_unit
 
 
 def joint_twist(kind, axis, point=None) -> np.ndarray:
@@ -129,6 +147,13 @@ class SerialArm:
         """Return the number of joints."""
         return len(self.joint_names)
 
+    def _own_twist_terms(self) -> tuple:
+        """Return :func:`twist_terms` of this arm's twists, kept while they are the same array."""
+        kept = getattr(self, '_kept_terms', None)
+        if kept is None or kept[0] is not self.twists:
+            kept = self._kept_terms = (self.twists, twist_terms(self.twists))
+        return kept[1]
+
     def running_products(self, joints, twists=None):
         """Return the running products P_0 = I, P_i = exp(xi_1 q_1)...exp(xi_i q_i)."""
         return self._products_and_exponentials(joints, twists)[0]
@@ -136,8 +161,10 @@ class SerialArm:
     def _products_and_exponentials(self, joints, twists=None) -> tuple:
         """Return the running products and the joints' exponentials exp(xi_i q_i)."""
         q = check_joints(joints, self.n_joints)
-        twists = self.twists if twists is None else twists
-        exponentials = [twist_exp(twists[i], q[:, i]) for i in range(self.n_joints)]
+        if twists is None:
+            exponentials = twist_exps(self.twists, q, self._own_twist_terms())
+        else:
+            exponentials = twist_exps(twists, q)
         products = [np.broadcast_to(np.eye(4), (q.shape[0], 4, 4))]
         for exponential in exponentials:
             products.append(products[-1] @ exponential)
@@ -172,11 +199,12 @@ class SerialArm:
         """Return the tool poses (N, 4, 4) and J_H, from one pass over the chain."""
         products, exponentials = self._products_and_exponentials(joints)
         n = self.n_joints
-        jac = np.zeros((products[0].shape[0], 6, 6 * (n + 1)))
-        for i in range(n):
-            jac[:, :, 6 * i:6 * i + 6] = adjoint(products[i]) @ (
-                np.eye(6) - adjoint(exponentials[i]))
-        jac[:, :, 6 * n:] = adjoint(products[n])
+        n_poses = products[0].shape[0]
+        ad_products = adjoint(np.stack(products))   # (n + 1, N, 6, 6), all at once
+        blocks = np.concatenate([ad_products[:n] @ (np.eye(6) - adjoint(exponentials)),
+                                 ad_products[n:]])
+        # Block i of (n + 1, N, 6, 6) becomes columns 6 i .. 6 i + 5 of (N, 6, 6 (n + 1)).
+        jac = blocks.transpose(1, 2, 0, 3).reshape(n_poses, 6, 6 * (n + 1))
         return products[n] @ self.g_st0, jac
 
     def position_error_jacobian(self, joints) -> np.ndarray:
