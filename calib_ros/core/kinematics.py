@@ -116,13 +116,20 @@ _TURN_TERMS = tuple(
                  np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])))
 
 
-#: Per link, per column of its fixed rotation: the (row, value) of its nonzero entries, so that
-#: ``R @ R_fixed`` on plain floats adds up only those columns of ``R`` (one each: they are
-#: signed permutations).
-_FIXED_COLUMNS = tuple(
-    tuple(tuple((i, float(link.fixed_rotation[i, j])) for i in range(3)
-                if link.fixed_rotation[i, j] != 0.0) for j in range(3))
-    for link in _LINKS)
+def _signed_permutation_columns(rotation) -> tuple:
+    """Return, per column of a signed permutation matrix, the (row, sign) of its one entry."""
+    columns = []
+    for column in np.asarray(rotation).T:
+        (rows,) = np.nonzero(column)
+        if len(rows) != 1 or abs(column[rows[0]]) != 1.0:
+            raise AssertionError(f'fixed rotation {rotation.tolist()} is not a signed permutation')
+        columns.append((int(rows[0]), float(column[rows[0]])))
+    return tuple(columns)
+
+
+#: Per link, per column of its fixed rotation: the (row, sign) of its one entry, so that
+#: ``R @ R_fixed`` on plain floats picks (and negates) columns of ``R``.
+_FIXED_COLUMNS = tuple(_signed_permutation_columns(link.fixed_rotation) for link in _LINKS)
 #: Per link, the joint whose Rz(theta) follows its fixed rotation, or -1.
 _TURN_OF_LINK = tuple(link.joint if k in _TURNING_LINKS else -1 for k, link in enumerate(_LINKS))
 #: Per parameter, as plain ints: (link, axis) of :data:`_PARAMETER_LINKS`, ``_PARAMETER_AXES``.
@@ -146,14 +153,7 @@ def _one_pose(q) -> tuple:
     parents = []
     for fixed, turn in zip(_FIXED_COLUMNS, _TURN_OF_LINK):
         parents.append(columns)
-        turned = []
-        for terms in fixed:
-            if len(terms) == 1:
-                ((row, value),) = terms
-                turned.append(_scaled(columns[row], value))
-            else:
-                turned.append(tuple(sum(value * columns[row][axis] for row, value in terms)
-                                    for axis in range(3)))
+        turned = [_scaled(columns[row], sign) for row, sign in fixed]
         if turn >= 0:
             # R @ Rz(theta): the first two columns turn, the third stays.
             c, s = math.cos(q[turn]), math.sin(q[turn])
