@@ -281,8 +281,8 @@ class AdjointCalibration:
         steps, which cost 0.4 ms a call: a corrected pose makes one.
         """
         expand, scaler = self.feature_pipeline_[0], self.feature_pipeline_[-1]
-        expanded = expand.transform(inputs) if self.features == 'polynomial' else \
-            power_features(inputs, self.degree)
+        expanded = expand.func(inputs, **expand.kw_args) \
+            if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
         return (expanded - scaler.mean_) / scaler.scale_
 
     def residual_weight(self, joints) -> np.ndarray:
