@@ -28,7 +28,9 @@ process over Fast DDS (the localhost profile, as the demo and the tests), and th
   subscriber, measured alike; their ratio;
 * the longest gap between corrected poses, and the recalibration's answer time beside it;
 * with ``--stages`` (inputs on the input thread), where each corrected pose's time goes:
-  bench/stage_times.py runs as the calibrator and clocks each stage.
+  bench/stage_times.py runs as the calibrator and clocks each stage;
+* with ``--floor``, the floor under that latency: bench/floor_calibrator.py runs as the
+  calibrator, the same node with a fixed pose instead of its kinematics and model.
 
 The calibrator starts with 480 stored twin samples and a model fitted on them (``--method``,
 ELGA-RELM by default), so that corrected poses flow from the first joint state and the
@@ -246,8 +248,9 @@ def run(args) -> dict:
     scratch = Path(tempfile.mkdtemp(prefix='calib_ros_load_'))
     preload(scratch / 'data', twin)
     log = open(scratch / 'calibrator.log', 'w', encoding='utf-8')
-    executable = [sys.executable, str(Path(__file__).with_name('stage_times.py'))] \
-        if args.stages else [str(Path(sys.executable).parent / 'calibrator')]
+    wrapper = 'stage_times.py' if args.stages else 'floor_calibrator.py' if args.floor else None
+    executable = [sys.executable, str(Path(__file__).with_name(wrapper))] if wrapper \
+        else [str(Path(sys.executable).parent / 'calibrator')]
     stages_file = scratch / 'stages.json'
     calibrator = subprocess.Popen(
         [*executable, '--ros-args', '-p', f'data_dir:={scratch / "data"}', '-p',
@@ -299,7 +302,7 @@ def run(args) -> dict:
             'joint_rate_hz': args.joint_rate, 'point_rate_hz': args.point_rate,
             'duration_s': args.duration, 'method': args.method,
             'publish_rate_hz': args.publish_rate, 'input_poll_hz': args.poll,
-            'input_thread': not args.executor_inputs,
+            'input_thread': not args.executor_inputs, 'pose_work': not args.floor,
             'dwells_planned': count_dwells(n_poses, args.duration),
             'dwells_stored': probe.stored - stored_before,
             'calibrator_cpu_pct': 100.0 * (cpu_end - cpu_start) / wall,
@@ -374,6 +377,11 @@ def _call(client) -> tuple:
     return future.result().success, future.result().message
 
 
+def _pose_mode(args) -> str:
+    """Return what the calibrator computes for a pose under ``args``."""
+    return f'a fixed pose, not {args.method}: the floor' if args.floor else args.method
+
+
 def _inputs_mode(args) -> str:
     """Return how the calibrator takes its inputs under ``args``."""
     if args.poll:
@@ -395,8 +403,12 @@ def main(argv=None) -> int:
                         help="the calibrator's input_thread false: inputs through its executor")
     parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
                         help="the calibrator's method (lm*: a covariance per pose)")
-    parser.add_argument('--stages', action='store_true',
-                        help='time each stage of a pose (bench/stage_times.py as the calibrator)')
+    calibrator = parser.add_mutually_exclusive_group()
+    calibrator.add_argument('--stages', action='store_true', help='time each stage of a pose '
+                            '(bench/stage_times.py as the calibrator)')
+    calibrator.add_argument('--floor', action='store_true', help='a fixed pose instead of the '
+                            "kinematics and the model: the latency's floor "
+                            '(bench/floor_calibrator.py as the calibrator)')
     parser.add_argument('--json', action='store_true', help='print one JSON line')
     args = parser.parse_args(argv)
     result = run(args)
@@ -405,7 +417,7 @@ def main(argv=None) -> int:
         return 0
     print(f'load: joint states {result["joint_rate_hz"]:g} Hz, tracker points '
           f'{result["point_rate_hz"]:g} Hz in dwells, {result["duration_s"]:g} s through the '
-          f'calibrator executable ({args.method}, publish_rate_hz {args.publish_rate:g}, '
+          f'calibrator executable ({_pose_mode(args)}, publish_rate_hz {args.publish_rate:g}, '
           f'{_inputs_mode(args)})')
     print(f'  dwells            {result["dwells_stored"]} stored of {result["dwells_planned"]} '
           'in the plan (target: all)')

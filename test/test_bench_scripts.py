@@ -14,6 +14,7 @@
 
 """The benchmark scripts run and print their verdicts (their timings are not asserted)."""
 
+import json
 from pathlib import Path
 import subprocess
 import sys
@@ -42,3 +43,24 @@ def test_bench_script_runs(script, arguments, expected):
     assert result.returncode == 0, result.stderr
     for text in expected:
         assert text in result.stdout
+
+
+def test_bench_load_floor_replaces_the_pose_alone():
+    """``--floor``: the node sends fixed corrected poses, and no pose that needs the model."""
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_load.py'), '--duration', '6',
+                             '--method', 'lm', '--floor', '--json'], cwd=BENCH,
+                            capture_output=True, text=True, check=False, timeout=300)
+    assert result.returncode == 0, result.stderr
+    line = json.loads(result.stdout.splitlines()[-1])
+    assert line['pose_work'] is False
+    assert line['corrected_poses'] > 0
+    assert line['covariance_poses'] == line['nominal_poses'] == 0
+    assert line['dwells_stored'] > 0   # pairing and the store run as in the calibrator
+
+
+def test_bench_load_refuses_two_calibrators():
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_load.py'), '--stages',
+                             '--floor'], capture_output=True, text=True, check=False,
+                            timeout=60)
+    assert result.returncode == 2
+    assert 'not allowed with argument' in result.stderr

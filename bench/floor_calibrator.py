@@ -1,0 +1,40 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The calibrator executable without a pose's kinematics and model (``bench_load.py --floor``).
+
+The rest of the node runs as it is: the input thread's wake-ups, the takes and reads, the
+check of the newest joint state, ``publish_rate_hz``, the pairing and the store. Only
+``_publish_poses`` is replaced: it sends one fixed corrected pose per due joint state, with
+that joint state's stamp, and no covariance or nominal pose. Its latency is the floor under
+the calibrator's: two DDS hops and the path of a Python node, with no work for the pose.
+"""
+
+import calib_ros.ros.calibrator_node as calibrator_node
+import numpy as np
+
+POSITION = np.zeros(3)
+QUATERNION = np.array([0.0, 0.0, 0.0, 1.0])   # x, y, z, w
+
+
+def _publish_fixed_poses(node, stamps_ns, _joints):
+    for stamp_ns in stamps_ns:
+        node._corrected_pub.publish(node._pose_writer.pose(stamp_ns, POSITION, QUATERNION))
+
+
+calibrator_node.CalibratorNode._publish_poses = _publish_fixed_poses
+
+if __name__ == '__main__':
+    calibrator_node.main()
