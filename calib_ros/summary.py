@@ -68,21 +68,22 @@ def outlier_rows(model) -> np.ndarray:
 
 
 def _ranking_entry(row) -> str:
-    """Return one candidate of an ``auto`` ranking as text: its CV RMSE, or why it has none."""
-    if row['cv_rmse'] is not None:
-        return f'{row["method"]} {row["cv_rmse"] * MM:.2f}'
-    if 'cv_rmse_partial' in row:
-        return (f'{row["method"]} {row["cv_rmse_partial"] * MM:.2f} on {row["folds"]} folds '
-                '(left the race)')
-    return f'{row["method"]} failed'
+    """Return one candidate of an ``auto`` ranking as text: its CV RMSE and why it stopped."""
+    cv = row['cv_rmse'] if row['cv_rmse'] is not None else row.get('cv_rmse_partial')
+    figure = f'{cv * MM:.3f} mm on {row["folds"]} folds' if cv is not None else 'no CV'
+    # Files before the paired race have no reason: a partial CV left the race, else failed.
+    stopped = row.get('stopped') or ('left the race' if 'cv_rmse_partial' in row else
+                                     row.get('error', ''))
+    return f'  {row["method"]}: {figure}; {stopped}'
 
 
 def model_summary(model, warnings=True) -> list:
     """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
     lines = []
     if hasattr(model, 'ranking_'):
-        lines.append('auto: pose-disjoint CV RMSE of each method (mm): ' + ', '.join(
-            _ranking_entry(row) for row in model.ranking_) + f'; chosen {model.chosen_label_}')
+        lines.append('auto: pose-disjoint CV RMSE of each method, best first:')
+        lines.extend(_ranking_entry(row) for row in model.ranking_)
+        lines.append(f'auto: chosen {model.chosen_label_}')
         if model.note_:
             lines.append(f'auto: {model.note_}')
     model = chosen_method(model)
@@ -136,11 +137,18 @@ def _identifiability_lines(identifiability, stage_cv, warnings) -> list:
     lines = [f'constant errors: {identifiability.rank} of {identifiability.n_parameters} '
              f'combinations identified (condition number {identifiability.condition_number:.3g})'
              f'; {len(held)} held at nominal: ' + '; '.join(held)]
+    prior = stage_cv.get('prior_std')
+    how = ('the combinations above the noise' if prior is None else
+           f'every error under a prior of sigma {prior * MM:g} mm / mrad')
     lines.append('constant errors ' + (
-        f'kept: pose-disjoint CV RMSE {stage_cv["constant_errors"] * MM:.3f} mm, rigid fit '
-        f'{stage_cv["rigid"] * MM:.3f} mm' if stage_cv['kept'] else
-        f'left out: they did not beat the rigid fit in pose-disjoint CV '
+        f'kept ({how}): leave-one-pose-out CV RMSE {stage_cv["constant_errors"] * MM:.3f} mm, '
+        f'rigid fit {stage_cv["rigid"] * MM:.3f} mm' if stage_cv['kept'] else
+        f'left out: they did not beat the rigid fit in leave-one-pose-out CV '
         f'({stage_cv["constant_errors"] * MM:.3f} mm against {stage_cv["rigid"] * MM:.3f} mm)'))
+    if len(stage_cv.get('prior_cv', ())) > 1:
+        lines.append('constant errors by prior (leave-one-pose-out CV RMSE, mm): ' + ', '.join(
+            f'{"none" if row["prior_std"] is None else format(row["prior_std"] * MM, "g")} '
+            f'{row["cv_rmse"] * MM:.3f}' for row in stage_cv['prior_cv']))
     if warnings:
         lines.extend(f'warning: {text}' for text in identifiability.warnings)
     return lines
@@ -180,12 +188,14 @@ def _compliance_lines(model) -> list:
     gate = model.stage_cv_
     if gate.get('compliance') is None or not gate['kept']:
         return []   # not asked for (--no-compliance), or no constant errors to sit on
+    # Files before the same-fold comparison compared with the constant errors' own CV.
+    without = gate.get('compliance_without', gate['constant_errors'])
     if model.compliance_ is None:
         return ['joint compliance left out: it did not beat the constant errors in '
                 f'pose-disjoint CV ({gate["compliance"] * MM:.3f} mm against '
-                f'{gate["constant_errors"] * MM:.3f} mm)']
+                f'{without * MM:.3f} mm on the same folds)']
     return [f'joint compliance kept: pose-disjoint CV RMSE {gate["compliance"] * MM:.3f} mm '
-            f'(constant errors {gate["constant_errors"] * MM:.3f} mm); '
+            f'(constant errors {without * MM:.3f} mm on the same folds); '
             f'{len(model.compliance_.terms)} load terms']
 
 
@@ -210,10 +220,15 @@ def _adjoint_summary(model) -> str:
     modelled = sum(regressor is not None for regressor in model.regressors_)
     r2 = [value for value in model.r2_ if value is not None]
     cv = model.regression_cv_
-    verdict = (f'kept: pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with them, '
-               f'{cv["without"] * MM:.3f} mm without' if cv['kept'] else
-               f'left out: they did not beat the constant errors in pose-disjoint CV '
-               f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without)')
+    if cv['with'] is None:
+        verdict = f'left out: {cv.get("note", "no out-of-fold CV")}'
+    elif cv['kept']:
+        verdict = (f'kept: out-of-fold pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with '
+                   f'them, {cv["without"] * MM:.3f} mm without, on the same folds')
+    else:
+        verdict = (f'left out: they were not clearly better in out-of-fold pose-disjoint CV '
+                   f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without, '
+                   'on the same folds)')
     inputs = model.inputs_ + (' (by pose-disjoint CV: ' + ', '.join(
         f'{row["inputs"]} {row["cv_rmse"] * MM:.3f} mm' for row in model.input_cv_) + ')'
         if len(model.input_cv_) > 1 else '')

@@ -131,3 +131,17 @@ def test_least_squares_and_auto_on_the_normal_split(split, base_and_target_only)
     # without its joint compliance stage); the arm's sag under its links' weights is the rest.
     assert _held_out_rms('lm', train, test) <= 0.5
     assert _held_out_rms('auto', train, test) <= 0.5
+
+
+def test_least_squares_on_37_pose_campaigns_is_near_the_best_and_never_above_rigid(split):
+    """Issue 27: 10 random 37-pose training sets, the other 945 poses held out."""
+    dataset = read_csv(split[0] / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
+    rng = np.random.default_rng(2026)
+    for index in range(10):
+        rows = rng.choice(len(dataset), 37, replace=False)
+        train = dataset.subset(rows)
+        test = dataset.subset(np.setdiff1d(np.arange(len(dataset)), rows))
+        held_out = {method: _held_out_rms(method, train, test)
+                    for method in ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'adjoint-lasso')}
+        assert held_out['lm'] <= held_out['rigid'], (index, held_out)
+        assert held_out['lm'] <= 1.05 * min(held_out.values()), (index, held_out)

@@ -27,9 +27,11 @@ from calib_ros.core.campaign import recalibrate
 from calib_ros.core.dataset import Dataset
 from calib_ros.core.methods import make_method
 from calib_ros.core.model_io import model_document, model_from_document
-from calib_ros.core.poe import with_tool_offset
+from calib_ros.core.poe import twist_exp, with_tool_offset
 from calib_ros.core.robot import arm_from_description
-from calib_ros.core.serial_lm import error_names, fit_base_and_tool, fit_constant_errors
+from calib_ros.core.serial_lm import (
+    clearly_better, error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors,
+    PRIOR_STDS, rigid_directions)
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -89,7 +91,12 @@ CASES = 200
 
 @pytest.mark.parametrize('chunk', range(4))
 def test_the_training_error_never_rises_above_the_rigid_fit(chunk):
-    """Property of item 1 on 200 random cases: step control from the rigid fit."""
+    """
+    Property of item 1 on 200 random cases: step control from the rigid fit.
+
+    It holds under any prior too (each case draws one, or none), with the base and the
+    tool free of it.
+    """
     for case in range(chunk * CASES // 4, (chunk + 1) * CASES // 4):
         rng = np.random.default_rng(1000 + case)
         arm = random_dh_arm(rng)
@@ -98,8 +105,10 @@ def test_the_training_error_never_rises_above_the_rigid_fit(chunk):
         joints = random_poses(rng, arm, n_poses, degenerate)
         measured = measure(rng, arm, joints, noise=float(rng.choice([0.0, 1e-4, 5e-4])))
         base, tool, rigid_rms = fit_base_and_tool(arm, joints, measured)
+        prior_std = PRIOR_STDS[int(rng.integers(len(PRIOR_STDS)))]
         fit = fit_constant_errors(with_tool_offset(arm, tool), joints,
-                                  base.inverse().apply(measured))
+                                  base.inverse().apply(measured), prior_std=prior_std,
+                                  flat_prior=('base', 'tool'))
         assert fit.rmse_start == pytest.approx(rigid_rms, rel=1e-9, abs=1e-12), case
         assert fit.rmse <= rigid_rms * (1 + 1e-9) + 1e-12, (case, degenerate)
         assert np.all(np.isfinite(fit.errors)) and np.all(np.isfinite(fit.std)), case
@@ -221,3 +230,93 @@ def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
     report = result.report
     assert report['after']['rmse_total'] > report['rigid_after']['rmse_total']
     assert report['better_than_rigid'] is False
+
+
+def _leave_one_pose_out_by_refits(columns, penalty, target, groups):
+    """Refit without each pose and predict it: the definition."""
+    squared = []
+    rows = np.repeat(groups, 3)
+    for pose in np.unique(groups):
+        kept = rows != pose
+        weights = np.linalg.lstsq(np.vstack([columns[kept], np.linalg.cholesky(
+            penalty + 1e-300 * np.eye(len(penalty))).T]), np.concatenate(
+            [target[kept], np.zeros(len(penalty))]), rcond=None)[0]
+        squared.append(float(np.sum((target[~kept] - columns[~kept] @ weights) ** 2)))
+    return np.array(squared)
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_leave_one_pose_out_errors_are_those_of_refitting_without_each_pose(seed):
+    rng = np.random.default_rng(seed)
+    n_poses, k = int(rng.integers(6, 20)), int(rng.integers(2, 9))
+    groups = np.repeat(np.arange(n_poses), rng.integers(1, 4, n_poses))
+    columns = rng.normal(size=(3 * len(groups), k))
+    target = columns @ rng.normal(size=k) + rng.normal(0, 0.3, 3 * len(groups))
+    # Some columns free, the others under a random positive definite penalty.
+    factor = rng.normal(size=(k, k)) * (rng.random(k) < 0.6)
+    penalty = factor @ factor.T + np.diag(rng.random(k) < 0.6) * 0.5
+    penalty += 1e-9 * np.eye(k)
+    weights = np.linalg.solve(columns.T @ columns + penalty, columns.T @ target)
+    fitted = pose_loo_errors(columns, penalty, target - columns @ weights, groups)
+    expected = _leave_one_pose_out_by_refits(columns, penalty, target, groups)
+    assert np.allclose(fitted, expected, rtol=1e-6, atol=1e-12)
+
+
+def test_one_pose_alone_never_makes_a_candidate_clearly_better():
+    reference = np.ones(37)
+    candidate = reference.copy()
+    candidate[5] = -100.0       # one pose far better, the rest the same
+    assert not clearly_better(candidate, reference)
+    rng = np.random.default_rng(0)
+    better = reference - 0.1 + rng.normal(0, 0.05, 37)    # every pose a little better
+    assert clearly_better(better, reference) and not clearly_better(reference, better)
+    assert not clearly_better(reference[:2] - 1.0, reference[:2])    # two are too few
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_the_rigid_directions_move_the_base_and_the_target_and_nothing_else(seed):
+    rng = np.random.default_rng(seed)
+    arm = with_tool_offset(random_dh_arm(rng), rng.uniform(-0.2, 0.2, 3))
+    joints = random_poses(rng, arm, 30, 'none')
+    base, tool = rigid_directions(arm, ('base',)), rigid_directions(arm, ('tool',))
+    xi = rng.normal(0.0, 1e-3, 6)
+    twists, g_st0 = arm.with_errors(base @ xi)
+    moved = np.einsum('ij,njk->nik', twist_exp(xi, 1.0)[0], arm.transform(joints))
+    assert np.allclose(arm.transform(joints, twists, g_st0), moved, atol=1e-12)
+    offset = rng.normal(0.0, 1e-3, 3)
+    twists, g_st0 = arm.with_errors(tool @ offset)
+    poses = arm.transform(joints)
+    shifted = poses[:, :3, 3] + poses[:, :3, :3] @ offset
+    assert np.allclose(arm.transform(joints, twists, g_st0)[:, :3, 3], shifted, atol=1e-8)
+
+
+def test_a_weak_prior_is_what_the_poses_cannot_tell_and_nothing_else():
+    """Well-posed data: a weak prior changes nothing measurable; a strong one shrinks."""
+    rng = np.random.default_rng(11)
+    arm = random_dh_arm(rng, n_joints=6)
+    joints = random_poses(rng, arm, 80, 'none')
+    measured = measure(rng, arm, joints, noise=1e-5)
+    base, tool, _ = fit_base_and_tool(arm, joints, measured)
+    nominal, local = with_tool_offset(arm, tool), base.inverse().apply(measured)
+    free = fit_constant_errors(nominal, joints, local)
+    weak = fit_constant_errors(nominal, joints, local, prior_std=1e-1,
+                               flat_prior=('base', 'tool'))
+    strong = fit_constant_errors(nominal, joints, local, prior_std=1e-5,
+                                 flat_prior=('base', 'tool'))
+    assert weak.rmse == pytest.approx(free.rmse, rel=0.05)
+    assert strong.rmse > 3 * free.rmse
+
+
+def test_the_stage_gate_chooses_the_prior_by_poses_it_left_out():
+    rng = np.random.default_rng(2)
+    arm = random_dh_arm(rng, n_joints=6)
+    joints = random_poses(rng, arm, 40, 'none')
+    measured = measure(rng, arm, joints, noise=2e-4)
+    model = make_method('lm', arm, seed=0, estimate_base=True, estimate_tool=True,
+                        compliance=False).fit(joints, measured)
+    gate = model.stage_cv_
+    assert [row['prior_std'] for row in gate['prior_cv']] == list(PRIOR_STDS)
+    chosen = [row['cv_rmse'] for row in gate['prior_cv']
+              if row['prior_std'] == gate['prior_std']]
+    assert chosen == [gate['constant_errors']] and gate['kept']
+    assert gate['constant_errors'] < gate['rigid']

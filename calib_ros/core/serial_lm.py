@@ -52,7 +52,7 @@ from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError,
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.lm import flag_outliers, Identifiability, LOSSES
-from calib_ros.core.poe import hat, SerialArm, with_tool_offset
+from calib_ros.core.poe import adjoint, hat, SerialArm, with_tool_offset
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 from calib_ros.core.residual import joint_jacobian, ResidualStage
 import numpy as np
@@ -75,9 +75,18 @@ STRUCTURAL_TOLERANCE = 1e-9
 #: Singular values of the compliance's column-scaled design below this share of the
 #: largest are left out of its projection: load terms along one link are nearly collinear.
 PROJECTION_TOLERANCE = 1e-6
+#: The least noise per coordinate (m) that a prior's weight is made of: a fine laser
+#: tracker's. A few poses that every error explains exactly give a noise estimate of zero,
+#: and with it a prior of no weight.
+NOISE_FLOOR = 1e-5
 #: The identified combinations may move at most this many PRIOR_SCALEs (trust region only).
 BOUND_SCALES = 50.0
 SOLVERS = ('trf', 'lm')
+#: A pass stops after this many evaluations per combination (and one): a well-posed pass
+#: converges in a few, and one that crawls along a nearly flat valley (a few poses, many
+#: combinations) gains nothing measurable from the rest. Each step lowers the cost, so the
+#: training error never rises for stopping early.
+MAX_EVALUATIONS = 10
 #: How many components of an unidentifiable combination are named (the largest).
 NAMED_COMPONENTS = 3
 
@@ -146,12 +155,14 @@ class Subspace:
         return self.basis.shape[1]
 
 
-def identifiable_subspace(jacobian, names, noise_std, free=None) -> Subspace:
+def identifiable_subspace(jacobian, names, noise_std, free=None, shrunk=False) -> Subspace:
     """
     Return the combinations of ``jacobian``'s (rows, p) parameters that the data identify.
 
     ``noise_std`` (m) is the measurements' noise per coordinate; ``free`` (p,) bool masks
     the parameters that may change (the others are held, as the structurally invisible ones).
+    With ``shrunk`` the basis also holds the combinations below the noise, for a fit whose
+    prior shrinks them toward nominal; the identifiability still names them.
     """
     n_params = jacobian.shape[1]
     free = np.ones(n_params, dtype=bool) if free is None else np.asarray(free, dtype=bool)
@@ -162,14 +173,16 @@ def identifiable_subspace(jacobian, names, noise_std, free=None) -> Subspace:
     structural = singular <= STRUCTURAL_TOLERANCE * singular[0]
     below_noise = ~structural & (singular < NOISE_MARGIN * noise_std)
     keep = ~structural & ~below_noise
-    basis = np.zeros((n_params, int(keep.sum())))
-    basis[columns] = PRIOR_SCALE * vt[keep].T
+    in_basis = ~structural if shrunk else keep
+    basis = np.zeros((n_params, int(in_basis.sum())))
+    basis[columns] = PRIOR_SCALE * vt[in_basis].T
     described = [describe_combination(vt[k], [names[i] for i in columns])
                  for k in np.flatnonzero(~keep)]
     warnings = [
         f'{describe_combination(vt[k], [names[i] for i in columns])} cannot be identified '
         f'above the noise at these poses (sigma {noise_std / singular[k] / PRIOR_SCALE:.2g} '
-        f'of its prior size); it stays at nominal' for k in np.flatnonzero(below_noise)]
+        f'of its prior size); ' + ('the prior shrinks it toward nominal' if shrunk else
+                                   'it stays at nominal') for k in np.flatnonzero(below_noise)]
     kept = singular[keep]
     condition = float(kept[0] / kept[-1]) if kept.size else float('inf')
     if kept.size and condition > 1e4:
@@ -197,6 +210,7 @@ class ConstantErrorFit:
     nfev: int
     message: str
     compliance: JointCompliance = None  # identified with the errors, if asked for
+    prior_noise: float = None   # m per coordinate: the first noise estimate, the prior's
 
     def position_covariance(self, joints) -> np.ndarray:
         """Return the identified arm's position covariance (N, 3, 3) m^2 from the errors'."""
@@ -211,12 +225,20 @@ def _rms_distance(residual) -> float:
 
 def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=(),
                         solver='trf', loss='linear', f_scale=1e-3,
-                        compliance=False) -> ConstantErrorFit:
+                        compliance=False, prior_std=None, flat_prior=()) -> ConstantErrorFit:
     """
     Identify the constant Adjoint errors of ``arm`` from ``points`` (N, 3) in its frame.
 
     ``fixed`` names errors (:func:`error_names`) held at zero. ``noise_std`` (m per
     coordinate) sets the identifiability threshold; None estimates it (module docstring).
+    ``prior_std`` None identifies the combinations above that threshold and holds the others
+    at nominal. A number (m for the translations, rad for the rotations) is the standard
+    deviation of a Gaussian prior on every error instead: the fit is the MAP estimate over
+    all the combinations that positions can see, ``|r|^2 + (noise / prior_std)^2 |errors|^2``
+    with ``noise`` the first estimate's, so that the weakly seen ones are shrunk toward
+    nominal rather than cut (Tikhonov). The frames that ``flat_prior`` names ('base',
+    'tool': those the rigid fit placed) move freely: the prior is on what the errors do
+    beyond moving them (:func:`rigid_directions`).
     A robust ``loss`` (trust region only) down-weights residuals beyond ``f_scale`` (m).
     With ``compliance``, the joints' compliance under gravity (:mod:`compliance
     <calib_ros.core.compliance>`) is identified with them: it is linear, so each pass
@@ -241,6 +263,9 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
     estimated = noise_std is None
     noise = _linearized_noise(arm, joints, start_residual, free, projection) if estimated \
         else float(noise_std)
+    prior_noise = noise
+    prior = None if prior_std is None else _Prior(
+        _Prior.weight_of(noise, prior_std), _beyond(rigid_directions(arm, flat_prior)))
     solution, solved, nfev = None, None, 0
     before = 0.5 * float(start_residual @ start_residual)
     for _ in range(MAX_PASSES):
@@ -249,9 +274,11 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         # leave second-order errors (micrometres per mrad squared) unreachable.
         jacobian = projection.apply(current.position_error_jacobian(joints)
                                     .reshape(-1, len(names)))
-        subspace = identifiable_subspace(jacobian, names, noise, free)
+        subspace = identifiable_subspace(jacobian, names, noise, free, prior is not None)
+        if prior is not None:
+            prior = replace(prior, errors=errors)
         passed, z = _solve(current, joints, points, subspace.basis, np.zeros(subspace.rank),
-                           solver, loss, f_scale, projection)
+                           solver, loss, f_scale, projection, prior)
         if passed is None:
             break
         step = subspace.basis @ z
@@ -260,7 +287,7 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         solution, solved = passed, subspace
         if estimated:
             # The noise from the calibrated residual, its degrees of freedom counted.
-            noise = float(np.sqrt(np.sum(passed.fun ** 2) / max(
+            noise = float(np.sqrt(np.sum(passed.fun[:points.size] ** 2) / max(
                 points.size - subspace.rank - projection.rank, 1)))
         nfev += int(passed.nfev)
         if passed.cost >= (1.0 - PASS_GAIN) * before:
@@ -277,7 +304,8 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
                                          projection.rank)
     return ConstantErrorFit(current, errors, std, correlation, solved, noise, rmse_start,
                             _rms_distance(residual), nfev, 'no identifiable combination'
-                            if solution is None else str(solution.message), loads)
+                            if solution is None else str(solution.message), loads,
+                            prior_noise)
 
 
 class _Projection:
@@ -309,6 +337,8 @@ class _Projection:
 
     def coefficients(self, target) -> np.ndarray:
         """Return the compliances whose deflection best explains ``target`` (3N,)."""
+        if self.basis is None:
+            return np.zeros(0)
         return self._solver @ (self.basis.T @ target)
 
 
@@ -326,20 +356,73 @@ def _linearized_noise(arm, joints, residual, free, projection) -> float:
     return float(np.sqrt(np.sum(left ** 2) / max(len(residual) - rank - projection.rank, 1)))
 
 
-def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection) -> tuple:
+def rigid_directions(arm: SerialArm, frames=('base', 'tool')) -> np.ndarray:
+    """
+    Return the Adjoint errors (6 (n + 1), k) that move ``frames`` of ``arm`` rigidly.
+
+    A base motion ``exp(xi)`` is the same error ``xi`` on every twist and on the tool frame;
+    a target offset ``t`` in the tool frame is the tool frame's error ``Ad(g_st0) (t, 0)``.
+    """
+    unknown = sorted(set(frames) - {'base', 'tool'})
+    if unknown:
+        raise ConfigError(f"flat_prior: expected 'base' and/or 'tool', got {unknown}")
+    n = arm.n_joints
+    columns = []
+    if 'base' in frames:
+        columns.append(np.tile(np.eye(6), (n + 1, 1)))
+    if 'tool' in frames:
+        tool = np.zeros((6 * (n + 1), 3))
+        tool[6 * n:] = adjoint(arm.g_st0)[:, :3]
+        columns.append(tool)
+    return np.hstack(columns) if columns else np.zeros((6 * (n + 1), 0))
+
+
+def _beyond(directions) -> np.ndarray:
+    """Return the projector (p, p) onto what is orthogonal to ``directions`` (p, k)."""
+    if directions.shape[1] == 0:
+        return np.eye(directions.shape[0])
+    basis, _ = np.linalg.qr(directions)
+    return np.eye(directions.shape[0]) - basis @ basis.T
+
+
+@dataclass(frozen=True)
+class _Prior:
+    """The Gaussian prior's rows: ``weight * beyond @ (errors + basis @ z)``."""
+
+    weight: float               # the noise over the prior's standard deviation (m / m or rad)
+    beyond: np.ndarray          # (p, p) projector: the part of the errors the prior is on
+    errors: np.ndarray = None   # (p,) the errors of the passes before this one
+
+    @staticmethod
+    def weight_of(noise, prior_std) -> float:
+        """Return the rows' weight: noise (m per coordinate, at least NOISE_FLOOR) / sigma."""
+        return max(float(noise), NOISE_FLOOR) / float(prior_std)
+
+
+def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
+           prior=None) -> tuple:
     """Run least_squares over the combinations ``basis`` from ``z0``: (solution, z)."""
     if basis.shape[1] == 0:
         return None, z0
-    if points.size <= basis.shape[1] + projection.rank and solver == 'lm':
-        raise CalibrationError(f'{len(points)} points cannot identify {basis.shape[1]} '
-                               'combinations with Levenberg-Marquardt')
+    if prior is not None and loss == 'linear':
+        # The prior bounds every combination, as the trust region's bounds would, and its
+        # rows make the problem overdetermined: MINPACK's Levenberg-Marquardt, which needs
+        # far fewer evaluations than the bounded trust region on a nearly flat one.
+        solver = 'lm'
+    elif points.size <= basis.shape[1] + projection.rank:
+        # MINPACK needs more residuals than unknowns; the bounded trust region does not.
+        solver = 'trf'
 
     def current(z):
         twists, g_st0 = arm.with_errors(basis @ z)
         return replace(arm, twists=twists, g_st0=g_st0)
 
     def residuals(z):
-        return projection.apply((current(z).position(joints) - points).reshape(-1))
+        fitted = projection.apply((current(z).position(joints) - points).reshape(-1))
+        if prior is None:
+            return fitted
+        return np.concatenate([fitted, prior.weight * (prior.beyond @ (prior.errors
+                                                                       + basis @ z))])
 
     def jacobian(z):
         # The error Jacobian at the current arm is for errors composed on top of it; the
@@ -349,14 +432,18 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection) ->
         for index, eta in enumerate(errors):
             block = slice(6 * index, 6 * index + 6)
             composed[block, block] = _left_jacobian(eta)
-        return projection.apply(current(z).position_error_jacobian(joints)
-                                .reshape(-1, basis.shape[0]) @ composed @ basis)
+        fitted = projection.apply(current(z).position_error_jacobian(joints)
+                                  .reshape(-1, basis.shape[0]) @ composed @ basis)
+        if prior is None:
+            return fitted
+        return np.vstack([fitted, prior.weight * (prior.beyond @ basis)])
 
     kwargs = {} if solver == 'lm' else {
         'bounds': (np.full(z0.size, -BOUND_SCALES), np.full(z0.size, BOUND_SCALES)),
         'loss': loss, 'f_scale': f_scale}
     solution = least_squares(residuals, np.clip(z0, -BOUND_SCALES, BOUND_SCALES),
-                             jac=jacobian, method=solver, **kwargs)
+                             jac=jacobian, method=solver,
+                             max_nfev=MAX_EVALUATIONS * (z0.size + 1), **kwargs)
     return solution, solution.x
 
 
@@ -428,46 +515,157 @@ def cv_by_stage(fit_stages, joints, measured, folds) -> list:
 
 
 def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool,
-                      compliance=False, **fit_settings) -> dict:
+                      compliance=False, prior_stds=None, **fit_settings) -> dict:
     """
-    Return the pose-disjoint CV RMS distance (m) of each stage, bottom first.
+    Choose the constant errors' prior and gate the stages by pose-disjoint CV.
 
-    The stages: the rigid fit, the constant errors, and with ``compliance`` the constant
-    errors and the joint compliance identified together. Each fold fits the stages on its
-    training poses, as :class:`SerialLMCalibration` does on all of them; ``kept`` says
-    whether the constant errors beat the rigid fit, and ``compliance_kept`` whether the
-    compliance beat those kept constant errors.
+    The constant errors' stage is chosen by leave-one-pose-out CV (:func:`pose_loo_errors`,
+    the problem linearized at each candidate's fit on all the poses: exact for a linear
+    model, and leaving one pose out moves the fit little) among the rigid fit (``rigid``),
+    the combinations above the noise alone (prior None) and each prior of ``prior_stds``
+    (default :data:`PRIOR_STDS`; see :func:`fit_constant_errors`). A prior replaces the
+    combinations alone only where it is better pose by pose (:func:`clearly_better`), since
+    on a few dozen poses one ill-predicted pose moves a CV figure more than the prior's
+    choice does; ``prior_cv`` holds each one's figure. ``kept`` says whether the chosen
+    constant errors beat the rigid fit. With ``compliance``, the constant errors and the
+    joint compliance identified together under that prior are compared with the constant
+    errors alone on ``folds``, the same folds for both (``compliance`` and
+    ``compliance_without``; ``compliance_kept``).
     """
-    def fit_stages(train_joints, train_measured):
-        base, tool, _ = fit_base_and_tool(arm, train_joints, train_measured, estimate_base,
-                                          estimate_tool)
-        nominal = with_tool_offset(arm, tool)
-        local = base.inverse().apply(train_measured)
-        fit = constant_fit(nominal, train_joints, local, fit_settings)
-        predictors = [lambda q: base.apply(nominal.position(q)),
-                      lambda q: base.apply(fit.arm.position(q))]
-        if compliance:
-            loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True)
-            predictors.append(lambda q: base.apply(loaded.arm.position(
-                q + loaded.compliance.delta(q))))
-        return predictors
+    prior_stds = PRIOR_STDS[1:] if prior_stds is None else tuple(prior_stds)
+    prior_stds = tuple(std for std in prior_stds if std is not None)
+    base, tool, _ = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
+    nominal = with_tool_offset(arm, tool)
+    local = base.inverse().apply(measured)
+    groups = group_poses(joints)
+    free = np.array([name not in fit_settings.get('fixed', ()) for name in error_names(arm)])
 
-    rigid, constant, *loaded = cv_by_stage(fit_stages, joints, measured, folds)
-    gate = {'rigid': rigid, 'constant_errors': constant, 'kept': constant < rigid}
+    flat = placed_frames(estimate_base, estimate_tool)
+    beyond = _beyond(rigid_directions(nominal, flat))[np.ix_(free, free)]
+
+    def loo_of(fitted_arm, noise=None, prior_std=None):
+        """Each pose's squared LOO error around ``fitted_arm``: rigid, None or a prior."""
+        residual = (local - fitted_arm.position(joints)).reshape(-1)
+        if noise is None:
+            rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
+            return pose_loo_errors(rigid, np.zeros((rigid.shape[1],) * 2), residual, groups)
+        errors = fitted_arm.position_error_jacobian(joints).reshape(residual.size, -1)[:, free]
+        if prior_std is None:
+            rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
+            errors = np.hstack([rigid, errors @ identifiable_subspace(
+                errors, [''] * errors.shape[1], noise).basis])
+            return pose_loo_errors(errors, np.zeros((errors.shape[1],) * 2), residual, groups)
+        return pose_loo_errors(errors, _Prior.weight_of(noise, prior_std) ** 2 * beyond,
+                               residual, groups)
+
+    fits = {std: constant_fit(nominal, joints, local, fit_settings, prior_std=std,
+                              flat_prior=flat) for std in (None, *prior_stds)}
+    loo = {'rigid': loo_of(nominal)}
+    for std, fit in fits.items():
+        loo[std] = loo_of(fit.arm, fits[None].prior_noise, std)
+
+    def rms(squared):
+        return float(np.sqrt(np.sum(squared) / len(joints)))
+
+    chosen = None
+    for std in prior_stds:
+        if clearly_better(loo[std], loo[None]) and rms(loo[std]) < rms(loo[chosen]):
+            chosen = std
+    gate = {'rigid': rms(loo['rigid']), 'constant_errors': rms(loo[chosen]),
+            'prior_std': chosen, 'kept': rms(loo[chosen]) < rms(loo['rigid']),
+            'prior_cv': [{'prior_std': std, 'cv_rmse': rms(loo[std])}
+                         for std in (None, *prior_stds)]}
     if compliance:
-        gate.update(compliance=loaded[0], compliance_kept=constant < rigid and
-                    loaded[0] < constant)
+        def fit_stages(train_joints, train_measured):
+            base, tool, _ = fit_base_and_tool(arm, train_joints, train_measured,
+                                              estimate_base, estimate_tool)
+            nominal = with_tool_offset(arm, tool)
+            local = base.inverse().apply(train_measured)
+            fit = constant_fit(nominal, train_joints, local, fit_settings, prior_std=chosen,
+                               flat_prior=flat)
+            loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True,
+                                  prior_std=chosen, flat_prior=flat)
+            return [lambda q: base.apply(fit.arm.position(q)),
+                    lambda q: base.apply(loaded.arm.position(q + loaded.compliance.delta(q)))]
+
+        without, loaded_cv = cv_by_stage(fit_stages, joints, measured, folds)
+        gate.update(compliance=loaded_cv, compliance_without=without,
+                    compliance_kept=gate['kept'] and loaded_cv < without)
     return gate
 
 
-def constant_fit(nominal, joints, local, fit_settings, compliance=False) -> ConstantErrorFit:
+def _rigid_jacobian(nominal, joints, estimate_base, estimate_tool) -> np.ndarray:
+    """Return the rigid fit's position Jacobian (3N, k): base translation, rotation, tool."""
+    poses = nominal.transform(joints)
+    points = poses[:, :3, 3]
+    blocks = []
+    if estimate_base:
+        blocks += [np.broadcast_to(np.eye(3), (len(joints), 3, 3)),
+                   -np.stack([hat(point) for point in points])]
+    if estimate_tool:
+        blocks.append(poses[:, :3, :3])
+    if not blocks:
+        return np.zeros((3 * len(joints), 0))
+    return np.concatenate(blocks, axis=2).reshape(3 * len(joints), -1)
+
+
+def pose_loo_errors(columns, penalty, residual, groups) -> np.ndarray:
+    """
+    Return each pose's squared leave-one-pose-out error (n_poses,) of a linear fit.
+
+    The fit is ``residual (3N,) ~ columns (3N, k) @ x`` with the Tikhonov penalty
+    ``x^T penalty x`` (penalty (k, k), positive semi-definite: zeros leave a column free), and
+    ``residual`` is what that fit leaves; ``groups`` (N,) labels the samples' poses. For a
+    linear model the error at a pose left out is exact from the fit on all of them:
+    ``(I - H_pp)^-1 (r - H r)_p`` with H the hat matrix, whose blocks at the pose alone are
+    formed. A pose that alone decides a combination (H_pp's eigenvalue 1) cannot be predicted
+    without it: its error is the residual's norm over what is left, at least.
+    """
+    gram = columns.T @ columns + penalty
+    inverse = np.linalg.pinv(gram, rcond=STRUCTURAL_TOLERANCE, hermitian=True)
+    left = residual
+    coordinates = np.repeat(groups, 3)
+    squared = []
+    for pose in np.unique(groups):
+        rows = np.flatnonzero(coordinates == pose)
+        block = columns[rows]
+        leverage = np.eye(rows.size) - block @ inverse @ block.T
+        squared.append(float(np.sum(np.linalg.lstsq(leverage, left[rows], rcond=1e-9)[0] ** 2)))
+    return np.array(squared)
+
+
+#: A candidate is clearly better than a reference when the paired t statistic of their
+#: per-pose (or per-fold) squared errors is below minus this: about a 2.5 % chance that a
+#: candidate no better on average is taken, and one pose alone (t of about -1) never is.
+CLEARLY_BETTER_T = 2.0
+
+
+def clearly_better(candidate, reference, threshold=CLEARLY_BETTER_T) -> bool:
+    """Return whether paired errors ``candidate`` (k,) are lower than ``reference``'s."""
+    difference = np.asarray(candidate, dtype=float) - np.asarray(reference, dtype=float)
+    if difference.size < 3:
+        return False
+    spread = float(np.std(difference, ddof=1))
+    if spread == 0.0:
+        return bool(np.mean(difference) < 0.0)
+    return bool(float(np.mean(difference)) / (spread / np.sqrt(difference.size)) < -threshold)
+
+
+def constant_fit(nominal, joints, local, fit_settings, compliance=False,
+                 prior_std=None, flat_prior=()) -> ConstantErrorFit:
     """Return :func:`fit_constant_errors`, memoized: lm and Method B share these fits."""
     return memoized(lambda: fit_constant_errors(nominal, joints, local, compliance=compliance,
+                                                prior_std=prior_std, flat_prior=flat_prior,
                                                 **fit_settings),
                     'constant', nominal.twists, nominal.g_st0, joints, local,
-                    (sorted(fit_settings.items()), compliance))
+                    (sorted(fit_settings.items()), compliance, prior_std, flat_prior))
 
 
+#: The priors that the constant errors' stage CV chooses among (:func:`fit_constant_errors`):
+#: None identifies the combinations above the noise alone; a number is a Gaussian prior's
+#: standard deviation (m and rad) on every error, from what a machined and assembled arm may
+#: be off by (a few mm and mrad) down to what a well-calibrated one is (0.1 mm and mrad).
+PRIOR_STDS = (None, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)
 #: Folds of the constant errors' stage gate (fewer where there are fewer poses).
 STAGE_FOLDS = 3
 #: How many results :func:`memoized` keeps (auto asks for each one many times).
@@ -494,11 +692,12 @@ class Stages:
 
 
 def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                  compliance=False, **fit_settings) -> Stages:
+                  compliance=False, prior_stds=None, **fit_settings) -> Stages:
     """
     Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
 
-    With ``compliance``, the constant errors with the joint compliance too. Memoized on the
+    With ``compliance``, the constant errors with the joint compliance too. ``prior_stds``:
+    the priors the gate chooses from, besides none (default :data:`PRIOR_STDS`). Memoized on the
     arrays and settings: ``auto`` fits the same stages for each of its least-squares and
     Adjoint candidates on a fold, and they are the same fits.
     """
@@ -508,11 +707,13 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings = {'noise_std': None, 'fixed': (), 'solver': 'trf', 'loss': 'linear',
                     **fit_settings}
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
+    prior_stds = PRIOR_STDS[1:] if prior_stds is None else tuple(prior_stds)
     return memoized(
         lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                            compliance, fit_settings),
+                            compliance, prior_stds, fit_settings),
         'stages', arm.twists, arm.g_st0, joints, measured,
-        (estimate_base, estimate_tool, seed, compliance, sorted(fit_settings.items())))
+        (estimate_base, estimate_tool, seed, compliance, prior_stds,
+         sorted(fit_settings.items())))
 
 
 def memoized(compute, *key):
@@ -539,7 +740,7 @@ def memoized(compute, *key):
 
 
 def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
-                fit_settings):
+                prior_stds, fit_settings):
     base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
     nominal = with_tool_offset(arm, tool)
     local = base.inverse().apply(measured)
@@ -547,10 +748,25 @@ def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compl
     if n_folds < 2:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, joints, measured, pose_folds(joints, n_folds, seed),
-                                 estimate_base, estimate_tool, compliance, **fit_settings)
-    return Stages(base, tool, rms, nominal, constant_fit(nominal, joints, local, fit_settings),
-                  stage_cv, constant_fit(nominal, joints, local, fit_settings, True)
-                  if compliance else None)
+                                 estimate_base, estimate_tool, compliance, prior_stds,
+                                 **fit_settings)
+    prior = {'prior_std': stage_cv['prior_std'],
+             'flat_prior': placed_frames(estimate_base, estimate_tool)}
+    constant = constant_fit(nominal, joints, local, fit_settings, **prior)
+    loaded = None
+    if compliance:
+        loaded = constant_fit(nominal, joints, local, fit_settings, True, **prior)
+        # The compliance is solved from a projection, linear in it: a deflection too large
+        # for that (the poses cannot tell it from the errors) trains worse than none.
+        stage_cv = {**stage_cv, 'compliance_kept': stage_cv['compliance_kept']
+                    and loaded.rmse <= constant.rmse}
+    return Stages(base, tool, rms, nominal, constant, stage_cv, loaded)
+
+
+def placed_frames(estimate_base, estimate_tool) -> tuple:
+    """Return the frames that the rigid fit places ('base', 'tool'): free of the prior."""
+    return tuple(frame for frame, placed in (('base', estimate_base), ('tool', estimate_tool))
+                 if placed)
 
 
 #: A joint the training poses move over less than this share of its limits: beyond its
@@ -795,9 +1011,10 @@ class SerialLMCalibration(ResidualStage):
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (len(joints), 3):
             raise ShapeError(f'measured: expected ({len(joints)}, 3), got {measured.shape}')
-        if len(joints) < 2 * self.cv_folds:
-            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples '
-                                   f'({self.cv_folds}-fold cross-validation), got {len(joints)}')
+        # The stage gate's leave-one-pose-out CV needs two poses; a residual stage that its
+        # folds are too few for is not a candidate (ResidualStage), not an error.
+        if len(joints) < 3:
+            raise CalibrationError(f'{self.method} needs at least 3 samples, got {len(joints)}')
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
@@ -917,9 +1134,15 @@ class SerialLMCalibration(ResidualStage):
             model.stage_cv_ = {'rigid': float(gate['rigid']),
                                'constant_errors': float(gate['constant_errors']),
                                'kept': bool(gate['kept']),
+                               # Files before the prior's choice identified the
+                               # combinations above the noise alone.
+                               'prior_std': gate.get('prior_std'),
+                               'prior_cv': gate.get('prior_cv', []),
                                # Files before the compliance stage have none.
                                'compliance': gate.get('compliance'),
                                'compliance_kept': bool(gate.get('compliance_kept', False))}
+            if 'compliance_without' in gate:
+                model.stage_cv_['compliance_without'] = float(gate['compliance_without'])
             compliance = state.get('compliance')
             model.compliance_ = None if compliance is None else \
                 JointCompliance.from_dict(model.nominal_arm_, compliance)
