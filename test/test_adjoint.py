@@ -155,8 +155,8 @@ def test_settings_and_sample_count_are_checked():
     with pytest.raises(ConfigError, match='degree in 1..5'):
         AdjointCalibration(degree=0)
     model = AdjointCalibration(iiwa7_arm(), 'ridge')
-    with pytest.raises(CalibrationError, match='at least 10 samples'):
-        model.fit(np.zeros((9, 7)), np.zeros((9, 3)))
+    with pytest.raises(CalibrationError, match='at least 3 samples, got 2'):
+        model.fit(np.zeros((2, 7)), np.zeros((2, 3)))
     with pytest.raises(CalibrationError, match='not fitted'):
         model.predict(np.zeros((1, 7)))
     with pytest.raises(ConfigError, match='models the roof bolter of Appendix A only'):
@@ -196,12 +196,27 @@ def test_regressions_that_do_not_beat_the_constant_errors_in_cv_are_left_out():
     model = AdjointCalibration(rigid.nominal, 'ridge', seed=0).fit(joints[:60], measured[:60])
     # Nothing is left but noise: the CV says so, and the model is the identified arm alone.
     assert not model.regression_cv_['kept']
-    assert model.regression_cv_['with'] >= model.regression_cv_['without']
+    # Both figures are out of fold: the one without the regressions is not the identified
+    # arm's training error (it was, and a hair below it made the regressions look useful).
+    training = np.sqrt(np.mean(np.sum((model.predict_geometric(joints[:60])
+                                       - measured[:60]) ** 2, axis=1)))
+    assert model.regression_cv_['without'] > 1.05 * training
     assert all(regressor is None for regressor in model.regressors_)
     assert np.array_equal(model.predict(joints[60:]), model.predict_geometric(joints[60:]))
     # As the paper runs it (no constant stage) the regressions are all there is, and help.
     paper = AdjointCalibration(rigid.nominal, 'ridge', identify_constant=False, seed=0)
     assert paper.fit(joints[:60], measured[:60]).regression_cv_['kept']
+
+
+def test_too_few_poses_for_the_regressions_leave_them_out_not_the_fit():
+    twin = ArmTwin(ArmTwinConfig(n_poses=4, seed=2, **TRACKER))
+    joints, measured = twin.experiment()
+    joints, measured = np.repeat(joints, 3, axis=0), np.repeat(measured, 3, axis=0)
+    model = AdjointCalibration(twin.nominal, 'lasso', estimate_base=True, seed=0).fit(
+        joints, measured)
+    assert 'too few poses for the regressions' in model.regression_cv_['note']
+    assert all(regressor is None for regressor in model.regressors_)
+    assert np.array_equal(model.predict(joints), model.predict_geometric(joints))
 
 
 def test_the_regressions_fade_out_beyond_the_trained_range(campaign):

@@ -34,15 +34,16 @@ Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tr
 Prediction adds the modelled parameters to the identified arm at first order.
 """
 
+from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.lm import Identifiability
-from calib_ros.core.penalized import fit_penalized
+from calib_ros.core.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset
 from calib_ros.core.serial_lm import (
-    check_nominal, faded_position, fit_base_and_tool, fitted_stages, JointRange,
-    narrow_joint_range, pose_folds, read_base_state, stored_arm, stored_array)
+    check_nominal, clearly_better, faded_position, fit_base_and_tool, fitted_stages,
+    JointRange, narrow_joint_range, pose_folds, read_base_state, stored_arm, stored_array)
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.metrics import r2_score
@@ -167,18 +168,23 @@ class AdjointCalibration:
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (joints.shape[0], 3):
             raise ShapeError(f'measured: expected ({joints.shape[0]}, 3), got {measured.shape}')
-        if joints.shape[0] < 2 * self.cv_folds:
-            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples '
-                                   f'({self.cv_folds}-fold cross-validation), got '
+        if joints.shape[0] < 3:
+            raise CalibrationError(f'{self.method} needs at least 3 samples, got '
                                    f'{joints.shape[0]}')
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         # Folds of whole poses: a pose measured in several passes must not be in both parts.
-        folds = pose_folds(joints, self.cv_folds, self.seed)
+        # Too few poses for them leave the regressions out (the stages below them stay).
+        try:
+            folds = pose_folds(joints, self.cv_folds, self.seed)
+        except CalibrationError as err:
+            folds, too_few = None, str(err)
         if self.identify_constant:
             # The constant errors are kept only if they beat the rigid fit on unseen poses.
             stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
-                                   self.estimate_tool, self.seed)
+                                   self.estimate_tool, self.seed,
+                                   prior_stds=None if self._held is None else
+                                   (self._held['prior_std'],))
             self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
                 stages.base_tool_rms
             self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
@@ -201,45 +207,106 @@ class AdjointCalibration:
         best = min(fitted, key=lambda result: result['regression_cv_']['with'])
         for name, value in best.items():
             setattr(self, name, value)
-        if not self.regression_cv_['kept']:
+        if folds is None:
+            self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
+                                   'note': f'too few poses for the regressions: {too_few}'}
+        elif self._held is None:
+            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds)
+        if not self.regression_cv_['kept'] and self._held is None:
             # The regressions do not beat the constant errors on unseen poses: left out.
             self.regressors_ = [None] * errors.shape[1]
         return self
+
+    #: What the fits inside :meth:`_out_of_fold_cv` take from the fit on all the poses
+    #: (its prior and its penalties) instead of choosing them again; None for that fit.
+    _held = None
+
+    def _out_of_fold_cv(self, joints, measured, folds) -> dict:
+        """
+        Return the CV RMS distance (m) with and without the regressions, out of fold.
+
+        Each fold fits the method again on its training poses (the rigid fit, the constant
+        errors and the regressions, with the inputs, the prior and the penalties chosen on
+        all the poses) and predicts its test poses with and without the regressions: both
+        figures are of unseen poses, on the same folds. The regressions are kept only where
+        they are better pose by pose (:func:`~calib_ros.core.serial_lm.clearly_better`): on
+        noise alone a penalty that all but zeroes them still wins by a hair. A fold too
+        small for the method leaves the regressions out, said in ``note``.
+        """
+        with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
+        settings = {**self.settings(), 'inputs': self.inputs_}
+        held = {'prior_std': None if self.stage_cv_ is None else self.stage_cv_['prior_std'],
+                'penalties': self.penalties_}
+        for train, test in folds:
+            inner = AdjointCalibration(self.arm, seed=self.seed, **settings)
+            inner._held = held
+            try:
+                inner.fit(joints[train], measured[train])
+            except CalibrationError as err:
+                return {'with': None, 'without': None, 'kept': False,
+                        'note': f'a CV fold cannot fit the regressions: {err}'}
+            with_squared[test] = np.sum((inner.predict(joints[test]) - measured[test]) ** 2,
+                                        axis=1)
+            without_squared[test] = np.sum((inner.predict_geometric(joints[test])
+                                            - measured[test]) ** 2, axis=1)
+        poses = group_poses(joints)
+        by_pose = [np.bincount(poses, weights=squared)
+                   for squared in (with_squared, without_squared)]
+        return {'with': float(np.sqrt(np.mean(with_squared))),
+                'without': float(np.sqrt(np.mean(without_squared))),
+                'kept': clearly_better(*by_pose)}
 
     def _fit_regressions(self, inputs_name, joints, local, errors, folds) -> dict:
         """Fit the regressions on one input set; return the fitted attributes by name."""
         pipeline = _feature_pipeline(self.features, self.degree)
         inputs = self._regression_inputs(joints, inputs_name)
         x = pipeline.fit_transform(inputs)
-        modelled = np.flatnonzero(np.std(errors, axis=0) >= MIN_TARGET_STD)
+        varying = np.std(errors, axis=0) >= MIN_TARGET_STD
+        if folds is None:
+            varying[:] = False
+        elif self._held is not None:
+            # A fold of the out-of-fold CV models what the fit on all the poses modelled.
+            varying &= np.array([penalty is not None for penalty in self._held['penalties']])
+        modelled = np.flatnonzero(varying)
         # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
         # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
         scales = np.std(errors[:, modelled], axis=0)
-        fit = fit_penalized(self.regression, x, errors[:, modelled] / scales, folds,
-                            self.n_alphas, self.l1_ratios, self.tol)
-        regressors = [None] * errors.shape[1]
-        r2 = [None] * errors.shape[1]
+        regressors, r2, penalties = ([None] * errors.shape[1] for _ in range(3))
+        held_out = np.zeros_like(errors)
+        unconverged = 0
+        if modelled.size and self._held is None:
+            fit = fit_penalized(self.regression, x, errors[:, modelled] / scales, folds,
+                                self.n_alphas, self.l1_ratios, self.tol)
+            held_out[:, modelled] = fit.cv_predictions * scales
+        elif modelled.size:
+            fit = fit_fixed_penalties(self.regression, x, errors[:, modelled] / scales,
+                                      [self._held['penalties'][column] for column in modelled],
+                                      self.tol)
+        # With nothing modelled, the identified arm explains every pose: nothing to regress.
         for index, (column, scale) in enumerate(zip(modelled, scales)):
             # The plain model with the chosen penalty is what the model file stores.
             model = _linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
                                   fit.coef[index] * scale, fit.intercept[index] * scale)
             regressors[column] = model
+            penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
             r2[column] = float(r2_score(errors[:, column], model.predict(x)))
+        if modelled.size:
+            unconverged = fit.unconverged
         # The CV of the regressions: each pose corrected by the fold that held it out.
-        held_out = np.zeros_like(errors)
-        held_out[:, modelled] = fit.cv_predictions * scales
         return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
                 'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
-                'unconverged_fits_': fit.unconverged, 'regressors_': regressors, 'r2_': r2,
+                'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
+                'penalties_': penalties,
                 'regression_cv_': self._regression_cv(joints, local, held_out)}
 
     def _regression_cv(self, joints, local, held_out) -> dict:
         """
-        Return the CV position RMSE (m) of the identified arm with and without the regressions.
+        Return the position RMSE (m) of the identified arm with and without the regressions.
 
         ``held_out`` (N, 6 (n + 1)) are the error parameters of each pose as predicted by the
-        fold that did not train on it; the regressions are kept only if they beat no
-        correction.
+        fold that did not train on it, on the arm identified from all the poses: what
+        chooses the regressions' inputs. Whether the regressions are kept is decided out of
+        fold (:meth:`_out_of_fold_cv`).
         """
         jacobian = self.identified_arm_.position_error_jacobian(joints)
         residual = local - self.identified_arm_.position(joints)
@@ -397,9 +464,12 @@ class AdjointCalibration:
                 stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
             model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
             model.unconverged_fits_ = int(state['unconverged_fits'])
-            model.regression_cv_ = {'with': float(state['regression_cv']['with']),
-                                    'without': float(state['regression_cv']['without']),
-                                    'kept': bool(state['regression_cv']['kept'])}
+            cv = state['regression_cv']
+            model.regression_cv_ = {'with': None if cv['with'] is None else float(cv['with']),
+                                    'without': None if cv['without'] is None else
+                                    float(cv['without']), 'kept': bool(cv['kept'])}
+            if 'note' in cv:
+                model.regression_cv_['note'] = str(cv['note'])
         except ModelFileError:
             raise
         except (KeyError, TypeError, ValueError, ConfigError) as err:

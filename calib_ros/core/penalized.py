@@ -52,6 +52,7 @@ class PenalizedFit:
     coef: np.ndarray           # (K, F)
     intercept: np.ndarray      # (K,)
     cv_predictions: np.ndarray  # (N, K): each sample predicted by the fold that held it out
+    #                             (None for fit_fixed_penalties, which has no folds)
     unconverged: int           # coordinate-descent fits that hit max_iter
 
 
@@ -108,22 +109,37 @@ def _enet_path(x, y, l1_ratio, alphas, tol, max_iter, x_test=None, y_test=None):
     return coefs, y_mean - coefs @ x_mean
 
 
-def _lasso_path(x, y, alphas):
+def _lasso_path(x, y, alphas, tol=1e-3, max_iter=5000):
     """
     Return (coef (A, F), intercept (A,)) of LASSO at ``alphas``, exact, by LARS.
 
     The LASSO path is piecewise linear in the penalty: ``lars_path`` finds its breakpoints
     in a few steps per feature, and the weights at any penalty are interpolated between
     them, with no iterative solver to converge (scikit-learn's LassoLars objective is
-    Lasso's).
+    Lasso's). Constant columns carry no weight and are left out of it. Where LARS breaks
+    down all the same (its equiangular step on nearly collinear columns of a few samples),
+    the path is coordinate descent's (:func:`_enet_path` with an l1_ratio of 1).
     """
     x_mean, y_mean = x.mean(axis=0), y.mean()
-    breaks, _, path = lars_path(x - x_mean, y - y_mean, method='lasso',
-                                alpha_min=float(np.min(alphas)))
-    # Increasing penalties for np.interp; beyond the largest breakpoint every weight is 0.
-    order = np.argsort(breaks)
-    coefs = np.column_stack([np.interp(alphas, breaks[order], path[feature, order],
-                                       right=0.0) for feature in range(x.shape[1])])
+    varying = np.ptp(x, axis=0) > 0
+    coefs = np.zeros((len(alphas), x.shape[1]))
+    if not varying.any():
+        return coefs, np.full(len(alphas), y_mean)
+    try:
+        with warnings.catch_warnings():
+            # LARS's own notes on degenerate steps: the fallback below handles what fails.
+            warnings.simplefilter('ignore', ConvergenceWarning)
+            breaks, _, path = lars_path(x[:, varying] - x_mean[varying], y - y_mean,
+                                        method='lasso', alpha_min=float(np.min(alphas)))
+        # Increasing penalties for np.interp; beyond the largest breakpoint every weight is 0.
+        order = np.argsort(breaks)
+        coefs[:, varying] = np.column_stack([
+            np.interp(alphas, breaks[order], path[feature, order], right=0.0)
+            for feature in range(int(varying.sum()))])
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+        coefs[:, varying] = _enet_path(x[:, varying], y, 1.0, alphas, tol, max_iter)[0]
+    if not np.all(np.isfinite(coefs)):
+        coefs[:, varying] = _enet_path(x[:, varying], y, 1.0, alphas, tol, max_iter)[0]
     return coefs, y_mean - coefs @ x_mean
 
 
@@ -161,7 +177,7 @@ def fit_penalized(regression, x, targets, folds, n_alphas=30, l1_ratios=(1.0,), 
                 for column in range(k):
                     if regression == 'lasso':
                         coef, intercept = _lasso_path(x[train], targets[train, column],
-                                                      grids[li, column])
+                                                      grids[li, column], tol, max_iter)
                     else:
                         coef, intercept = _enet_path(x[train], targets[train, column], ratio,
                                                      grids[li, column], tol, max_iter, x[test],
@@ -175,22 +191,44 @@ def fit_penalized(regression, x, targets, folds, n_alphas=30, l1_ratios=(1.0,), 
     columns = np.arange(k)
     alpha = grids[best_ratio, columns, best_alpha]
     cv_predictions = held_out[best_ratio, best_alpha, :, columns].T
+    # The path down to the chosen penalty, warm-started as in the folds.
+    warm = [grids[best_ratio[column], column, :best_alpha[column] + 1] for column in columns] \
+        if regression == 'elasticnet' else None
+    final = fit_fixed_penalties(regression, x, targets,
+                                list(zip(alpha, np.asarray(ratios)[best_ratio])), tol, max_iter,
+                                warm)
+    return PenalizedFit(alpha, np.asarray(ratios)[best_ratio], final.coef, final.intercept,
+                        cv_predictions, unconverged + final.unconverged)
+
+
+def fit_fixed_penalties(regression, x, targets, penalties, tol=1e-3, max_iter=5000,
+                        warm_paths=None) -> PenalizedFit:
+    """
+    Fit ``regression`` to every column of ``targets`` at the given penalties, without CV.
+
+    ``penalties`` holds one (alpha, l1_ratio) per column, as :func:`fit_penalized` chooses
+    them; Elastic Net's coordinate descent is warm-started down each column's
+    ``warm_paths`` (ending at its penalty) where given. There are no held-out predictions
+    (``cv_predictions`` is None).
+    """
+    k = targets.shape[1]
+    alpha = np.array([penalty[0] for penalty in penalties], dtype=float)
+    l1_ratio = np.array([penalty[1] for penalty in penalties], dtype=float)
     coef, intercept = np.zeros((k, x.shape[1])), np.zeros(k)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter('always', ConvergenceWarning)
-        for column in columns:
+        for column in range(k):
             if regression == 'ridge':
                 path, offsets = _ridge_path(x, targets[:, column:column + 1], alpha[column:][:1])
                 coef[column], intercept[column] = path[0, :, 0], offsets[0, 0]
             elif regression == 'lasso':
-                path, offsets = _lasso_path(x, targets[:, column], alpha[column:][:1])
+                path, offsets = _lasso_path(x, targets[:, column], alpha[column:][:1], tol,
+                                            max_iter)
                 coef[column], intercept[column] = path[0], offsets[0]
             else:
-                # The path down to the chosen penalty, warm-started as in the folds.
-                grid = grids[best_ratio[column], column, :best_alpha[column] + 1]
-                path, offsets = _enet_path(x, targets[:, column], ratios[best_ratio[column]],
-                                           grid, tol, max_iter)
+                grid = alpha[column:][:1] if warm_paths is None else warm_paths[column]
+                path, offsets = _enet_path(x, targets[:, column], l1_ratio[column], grid, tol,
+                                           max_iter)
                 coef[column], intercept[column] = path[-1], offsets[-1]
-        unconverged += sum(issubclass(w.category, ConvergenceWarning) for w in caught)
-    return PenalizedFit(alpha, np.asarray(ratios)[best_ratio], coef, intercept, cv_predictions,
-                        unconverged)
+    unconverged = sum(issubclass(w.category, ConvergenceWarning) for w in caught)
+    return PenalizedFit(alpha, l1_ratio, coef, intercept, None, unconverged)
