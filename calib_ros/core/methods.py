@@ -34,7 +34,8 @@ import multiprocessing
 from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
-from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.core.errors import (
+    CalibrationError, CalibRosError, ConfigError, ModelFileError, ShapeError)
 from calib_ros.core.kinematics import check_joints, RoofBolterKinematics
 from calib_ros.core.lm import (
     BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, flag_outliers, Identifiability, LOSSES,
@@ -44,7 +45,8 @@ from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.core.residual import relm_features, relm_width, ResidualStage
 from calib_ros.core.serial_lm import (
-    cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
+    clearly_better, cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration,
+    STAGE_FOLDS)
 import numpy as np
 from sklearn.model_selection import GroupKFold
 
@@ -666,8 +668,8 @@ METHOD_CLASSES = {'rigid': _RigidFile, 'elga': ElgaRelmCalibration,
 AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
                    'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-lasso:cv_folds=2',
                    'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
-#: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` may be
-#: after two folds and stay in the race.
+#: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` must be,
+#: besides clearly worse fold by fold, to leave the race (from its third fold on).
 RACE_MARGIN = 1.05
 
 
@@ -684,14 +686,28 @@ def _candidate(label) -> tuple:
     return name, settings
 
 
+def _why(error) -> str:
+    """Return why a candidate failed: a CalibRosError's message, else the exception's too."""
+    return str(error) if isinstance(error, CalibRosError) else \
+        f'{type(error).__name__}: {error}'
+
+
 def _fold_error(job) -> tuple:
-    """Fit an ``auto`` candidate on one fold; return (squared error on its test part, None)."""
+    """
+    Fit an ``auto`` candidate on one fold; return (squared error on its test part, None).
+
+    A candidate that cannot be fitted on the fold returns (None, why): a CalibRosError's
+    message, or the type and text of any other exception, so that one candidate's failure
+    takes only that candidate out of the ranking.
+    """
     auto, label, joints, measured, train, test = job
     try:
-        model = auto._make(label).fit(joints[train], measured[train])
-    except CalibrationError as err:
-        return None, str(err)
-    return float(np.sum((model.predict(joints[test]) - measured[test]) ** 2)), None
+        predicted = auto._make(label).fit(joints[train], measured[train]).predict(joints[test])
+    except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
+        return None, _why(err)
+    if not np.all(np.isfinite(predicted)):
+        return None, 'it predicted non-finite points'
+    return float(np.sum((predicted - measured[test]) ** 2)), None
 
 
 @contextmanager
@@ -710,6 +726,110 @@ def _fold_pool(n_jobs, n_candidates):
         yield lambda function, jobs: pool.map(function, jobs, chunksize=1)
 
 
+class _Race:
+    """
+    The folds' squared errors of ``auto``'s candidates, and which of them still run.
+
+    A candidate leaves the race only when it is clearly worse than the leader, the one of
+    the lowest mean error over the folds they both ran: by :func:`clearly_better` on the
+    per-fold mean squared errors, and by more than :data:`RACE_MARGIN`.
+    """
+
+    def __init__(self, labels, fold_sizes):
+        self.labels = list(labels)
+        self.sizes = np.asarray(fold_sizes, dtype=float)
+        self.sse = {label: {} for label in labels}     # label -> {fold: squared error}
+        self.failed = {}                                # label -> (fold, why)
+        self.dropped = {}                               # label -> why
+
+    def record(self, label, fold, sse, error):
+        """Record one fold's result of a candidate: its squared error, or why it failed."""
+        if error is not None:
+            self.failed[label] = (fold, error)
+        else:
+            self.sse[label][fold] = sse
+
+    def running(self) -> list:
+        """Return the candidates neither failed nor dropped."""
+        return [label for label in self.labels
+                if label not in self.failed and label not in self.dropped]
+
+    def needs(self, label, fold) -> bool:
+        """Return whether ``label`` runs and has no result on ``fold`` yet."""
+        return label in self.running() and fold not in self.sse[label]
+
+    def _mse(self, label, folds) -> np.ndarray:
+        return np.array([self.sse[label][fold] / self.sizes[fold] for fold in folds])
+
+    def _cv(self, label, folds=None) -> float:
+        folds = sorted(self.sse[label]) if folds is None else folds
+        return float(np.sqrt(sum(self.sse[label][fold] for fold in folds)
+                             / self.sizes[list(folds)].sum()))
+
+    def drop_the_clearly_worse(self, n_folds):
+        """After ``n_folds`` folds, take out each candidate clearly worse than the leader."""
+        folds = list(range(n_folds))
+        running = [label for label in self.running() if len(self.sse[label]) == n_folds]
+        if len(running) < 2:
+            return
+        leader = min(running, key=lambda label: self._cv(label, folds))
+        for label in running:
+            margin = RACE_MARGIN * self._cv(leader, folds)
+            if label == leader or self._cv(label, folds) <= margin:
+                continue
+            if clearly_better(self._mse(leader, folds), self._mse(label, folds)):
+                self.dropped[label] = (
+                    f'dropped after {n_folds} folds: clearly worse than {leader} on them '
+                    f'(CV {self._cv(label, folds) * 1e3:.3f} mm against '
+                    f'{self._cv(leader, folds) * 1e3:.3f} mm, paired over the folds)')
+
+    def _complete(self) -> list:
+        return [label for label in self.running() if len(self.sse[label]) == len(self.sizes)]
+
+    def resumable(self) -> list:
+        """
+        Take back into the race each dropped candidate that may beat the choice after all.
+
+        That is one better than the choice on the folds they share, or better on its own
+        folds than the choice on all of them: the leader it was dropped against may have
+        fallen behind on the folds after.
+        """
+        complete = self._complete()
+        if not complete:
+            return []
+        chosen = min(complete, key=self._cv)
+        resumed = [label for label in self.dropped
+                   if self._cv(label) < max(self._cv(chosen, sorted(self.sse[label])),
+                                            self._cv(chosen))]
+        for label in resumed:
+            del self.dropped[label]
+        return resumed
+
+    def ranking(self) -> list:
+        """Return a row per candidate, best first: its CV over the folds it ran, and why."""
+        rows = []
+        for label in self.labels:
+            done = len(self.sse[label])
+            folds = sorted(self.sse[label])
+            row = {'method': label, 'cv_rmse': None, 'folds': done,
+                   'fold_samples': [int(self.sizes[fold]) for fold in folds],
+                   'fold_rmse': [float(np.sqrt(self.sse[label][fold] / self.sizes[fold]))
+                                 for fold in folds]}
+            if label in self.failed:
+                fold, why = self.failed[label]
+                row.update(error=why, stopped=f'failed in fold {fold + 1}: {why}')
+                if done:
+                    row['cv_rmse_partial'] = self._cv(label)
+            elif label in self.dropped:
+                row.update(cv_rmse_partial=self._cv(label), stopped=self.dropped[label])
+            else:
+                row.update(cv_rmse=self._cv(label), stopped=f'ran all {done} folds')
+            rows.append(row)
+        rows.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0,
+                                   -row['folds'], row.get('cv_rmse_partial', 0.0)))
+        return rows
+
+
 class AutoCalibration:
     """
     Method ``auto``: every applicable method, ranked by pose-disjoint cross-validation.
@@ -719,13 +839,17 @@ class AutoCalibration:
     training samples and is what this object predicts with and saves (its own method name);
     ``ranking_`` lists every candidate's CV RMSE (m).
 
-    The candidates race through the folds together: after the second fold and each one after
-    it, a candidate whose RMSE over the folds so far is more than :data:`RACE_MARGIN` times
-    the leader's over the same folds is stopped (its row gives ``cv_rmse_partial`` over its
-    ``folds``). A method 5 % worse on two or more folds of the same poses does not win on
-    the rest, and one that fails a fold is out (its ``error``). With ``n_jobs`` > 1 the
-    candidates of a fold are fitted in that many forked processes (the same ranking; for a
-    process with no other threads, such as the command line).
+    The candidates race through the folds together (:class:`_Race`): after the third fold
+    and each one after it but the last, a candidate clearly worse than the leader on the
+    folds so far (a paired test over the folds, and :data:`RACE_MARGIN`) is stopped; its row
+    gives ``cv_rmse_partial`` over its ``folds``. The choice is by the whole CV among the
+    candidates that ran every fold, and a stopped candidate that is better than the choice
+    on the folds they share (or on its folds than the choice on all) runs the rest of its
+    folds, until none is. A candidate that
+    fails a fold, by any exception, is out (its ``error``); each row says in ``stopped``
+    why it has the folds it has. With ``n_jobs`` > 1 the candidates of a fold are fitted in
+    that many forked processes (the same ranking; for a process with no other threads,
+    such as the command line).
     """
 
     def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5, pose_tolerance=0.02,
@@ -786,49 +910,49 @@ class AutoCalibration:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
         folds = list(GroupKFold(n_splits).split(joints, groups=groups))
         labels = self._applicable()
-        fold_sse = {label: [] for label in labels}
-        failures = {}
-        racing = list(labels)
+        race = _Race(labels, [len(test) for _, test in folds])
         with _fold_pool(self.n_jobs, len(labels)) as pool:
-            for index, (train, test) in enumerate(folds):
-                jobs = [(self, label, joints, measured, train, test) for label in racing]
-                for label, (sse, error) in zip(racing, pool(_fold_error, jobs)):
-                    if error is not None:
-                        failures[label] = error
-                    else:
-                        fold_sse[label].append(sse)
-                racing = [label for label in racing if label not in failures]
-                if 1 <= index < len(folds) - 1 and racing:
-                    # Racing: the leader's squared error on the folds so far against each one's.
-                    leader = min(sum(fold_sse[label]) for label in racing)
-                    racing = [label for label in racing
-                              if sum(fold_sse[label]) <= RACE_MARGIN ** 2 * leader]
-        tested = np.cumsum([len(test) for _, test in folds])
-        self.ranking_ = []
-        for label in labels:
-            done = len(fold_sse[label])
-            if label in failures:
-                row = {'method': label, 'cv_rmse': None, 'error': failures[label]}
-            elif done == len(folds):
-                row = {'method': label, 'cv_rmse': float(np.sqrt(sum(fold_sse[label])
-                                                                 / tested[-1]))}
-            else:
-                row = {'method': label, 'cv_rmse': None, 'folds': done,
-                       'cv_rmse_partial': float(np.sqrt(sum(fold_sse[label])
-                                                        / tested[done - 1]))}
-            self.ranking_.append(row)
+            def run(fold, names):
+                train, test = folds[fold]
+                jobs = [(self, label, joints, measured, train, test) for label in names]
+                for label, result in zip(names, pool(_fold_error, jobs)):
+                    race.record(label, fold, *result)
+
+            for fold in range(len(folds)):
+                run(fold, race.running())
+                if 2 <= fold < len(folds) - 1:
+                    race.drop_the_clearly_worse(fold + 1)
+            # A candidate dropped early that is better than the choice on the folds they
+            # share runs the rest of its folds, and the choice is made again.
+            while (resumed := race.resumable()):
+                for fold in range(len(folds)):
+                    pending = [label for label in resumed if race.needs(label, fold)]
+                    if pending:
+                        run(fold, pending)
+        self.ranking_ = race.ranking()
+        self.chosen_, self.chosen_label_ = None, None
+        failures = {}
+        for row in self.ranking_:
+            if row['cv_rmse'] is None:
+                continue
+            try:
+                self.chosen_ = self._make(row['method']).fit(joints, measured)
+            except Exception as err:  # noqa: B902 - the next candidate is tried, said why
+                failures[row['method']] = _why(err)
+                continue
+            self.chosen_label_ = row['method']
+            break
+        if self.chosen_ is None:
+            raise CalibrationError('auto: no candidate could be fitted: ' + '; '.join(
+                f'{row["method"]}: {row["stopped"]}' for row in self.ranking_) + ''.join(
+                f'; {label} on all the samples: {why}' for label, why in failures.items()))
+        for row in self.ranking_:
+            if row['method'] in failures:
+                row['stopped'] += f'; failed on all the samples: {failures[row["method"]]}'
         scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
-        if not scored:
-            raise CalibrationError(f'auto: no candidate could be fitted: {self.ranking_}')
-        self.ranking_.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0,
-                                            -row.get('folds', 0),
-                                            row.get('cv_rmse_partial', 0.0)))
-        best = self.ranking_[0]['method']
-        self.chosen_label_ = best
         self.note_ = ('no candidate beat the rigid fit in pose-disjoint CV: auto returns the '
-                      'rigid fit' if _candidate(best)[0] == 'rigid' and len(scored) > 1
-                      else None)
-        self.chosen_ = self._make(best).fit(joints, measured)
+                      'rigid fit' if _candidate(self.chosen_label_)[0] == 'rigid'
+                      and len(scored) > 1 else None)
         return self
 
     def predict(self, joints) -> np.ndarray:

@@ -1,0 +1,128 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""auto: a candidate that fails is ranked out with its reason, and the race is by the whole CV."""
+
+from calib_ros.core import methods
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.core.errors import CalibrationError
+from calib_ros.core.methods import _Race, AutoCalibration, RigidCalibration
+from calib_ros.core.poe import iiwa7_arm
+from calib_ros.summary import model_summary
+import numpy as np
+import pytest
+
+
+class _BrokenInFold(RigidCalibration):
+    """The rigid fit, but failing as a bug would on training sets of fewer than 20 poses."""
+
+    def fit(self, joints, measured):
+        if len(joints) < 20:
+            raise IndexError('index 0 is out of bounds for axis 1 with size 0')
+        return super().fit(joints, measured)
+
+
+@pytest.fixture(scope='module')
+def campaign():
+    twin = ArmTwin(ArmTwinConfig(n_poses=30, seed=4, tracker_rotation=(0.1, 0.0, 0.5),
+                                 tracker_translation=(1.0, 0.5, 0.2)))
+    return twin.nominal, *twin.experiment()
+
+
+def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its_reason(
+        campaign, monkeypatch):
+    arm, joints, measured = campaign
+    monkeypatch.setitem(methods.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(
+        robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
+    auto = AutoCalibration(arm, candidates=('broken', 'rigid', 'adjoint-ridge'),
+                           estimate_base=True, estimate_tool=True, seed=0, cv_folds=3)
+    auto.fit(joints[:24], measured[:24])
+    rows = {row['method']: row for row in auto.ranking_}
+    assert rows['broken']['cv_rmse'] is None
+    assert rows['broken']['stopped'] == ('failed in fold 1: IndexError: index 0 is out of '
+                                         'bounds for axis 1 with size 0')
+    assert auto.chosen_label_ == 'adjoint-ridge'
+    text = '\n'.join(model_summary(auto))
+    assert 'broken: no CV; failed in fold 1: IndexError' in text
+
+
+def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch):
+    arm, joints, measured = campaign
+    monkeypatch.setitem(methods.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(robot))
+    auto = AutoCalibration(arm, candidates=('broken',), seed=0, cv_folds=3)
+    with pytest.raises(CalibrationError, match='broken: failed in fold 1: IndexError'):
+        auto.fit(joints[:24], measured[:24])
+
+
+def _race(errors_by_label):
+    """Run a race on per-fold squared errors (equal folds of 10 samples) as auto does."""
+    n_folds = len(next(iter(errors_by_label.values())))
+    race = _Race(list(errors_by_label), [10] * n_folds)
+    for fold in range(n_folds):
+        for label in race.running():
+            race.record(label, fold, errors_by_label[label][fold], None)
+        if 2 <= fold < n_folds - 1:
+            race.drop_the_clearly_worse(fold + 1)
+    while (resumed := race.resumable()):
+        for fold in range(n_folds):
+            for label in resumed:
+                if race.needs(label, fold):
+                    race.record(label, fold, errors_by_label[label][fold], None)
+    return race.ranking()
+
+
+def test_a_candidate_worse_by_chance_on_two_folds_stays_in_the_race():
+    ranking = _race({'a': [1.0, 1.0, 5.0, 5.0, 5.0], 'b': [3.0, 3.0, 1.0, 1.0, 1.0]})
+    assert [row['method'] for row in ranking] == ['b', 'a']
+    assert all(row['cv_rmse'] is not None for row in ranking)
+
+
+def test_only_the_clearly_worse_leave_and_the_choice_is_by_the_whole_cv():
+    ranking = _race({'good': [1.0, 1.1, 0.9, 1.0, 1.0],
+                     'bad': [2.0, 2.3, 1.9, 5.0, 5.0],
+                     'noisy': [0.5, 3.0, 1.0, 1.0, 1.0]})
+    rows = {row['method']: row for row in ranking}
+    assert ranking[0]['method'] == 'good' and rows['bad']['folds'] == 3
+    assert rows['bad']['stopped'].startswith('dropped after 3 folds: clearly worse than good')
+    assert rows['noisy']['cv_rmse'] is not None     # worse on one fold only: not clearly
+
+
+def test_a_dropped_candidate_better_than_the_choice_where_they_overlap_runs_again():
+    # 'late' leads on three folds and falls apart on the last two; 'steady' is dropped after
+    # three folds against it, but is better than the choice ('late' falls apart) on them.
+    late = [1.0, 1.0, 1.0, 30.0, 30.0]
+    steady = [1.5, 1.6, 1.5, 1.5, 1.6]
+    also = [2.0, 2.1, 2.0, 2.0, 2.1]
+    ranking = _race({'late': late, 'steady': steady, 'also': also})
+    assert ranking[0]['method'] == 'steady' and ranking[0]['folds'] == 5
+
+
+def test_no_dropped_candidate_beats_the_choice_on_the_folds_they_share():
+    twin = ArmTwin(ArmTwinConfig(n_poses=60, seed=1))
+    joints, measured = twin.experiment()
+    auto = AutoCalibration(iiwa7_arm(), seed=0).fit(joints, measured)
+    chosen = auto.ranking_[0]
+    assert chosen['method'] == auto.chosen_label_ and chosen['folds'] == 5
+    for row in auto.ranking_[1:]:
+        assert 'stopped' in row
+        if row['cv_rmse'] is None and 'cv_rmse_partial' in row:
+            assert row['stopped'].startswith('dropped after')
+            shared = len(row['fold_rmse'])
+            samples = np.array(row['fold_samples'])
+
+            def cv(fold_rmse):
+                return np.sqrt(np.sum(samples * np.square(fold_rmse[:shared])) / samples.sum())
+
+            assert cv(row['fold_rmse']) == pytest.approx(row['cv_rmse_partial'])
+            assert cv(row['fold_rmse']) >= cv(chosen['fold_rmse'])
