@@ -164,7 +164,9 @@ def cmd_calibrate(args) -> int:
             print(f'refitted on the other {len(dataset)} samples')
     training = evaluate_model(model, dataset)
     save_model(model_document(model, dataset, training), args.out)
-    print(f'{args.method} for {robot.name}: {len(dataset)} training samples, seed {model.seed} '
+    # The rigid fit draws nothing: a seed it did not use is not printed.
+    seed = '' if model.seed is None else f', seed {model.seed}'
+    print(f'{args.method} for {robot.name}: {len(dataset)} training samples{seed} '
           f'-> {args.out}')
     for text in coverage_warnings(dataset.joints, robot.joint_names, robot.joint_types,
                                   robot.joint_limits):

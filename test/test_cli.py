@@ -201,7 +201,15 @@ def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path,
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'adjoint-ridge', '--estimate-base', '--estimate-tool',
                  *common]) == 0
-    assert 'base+target fit RMS' in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert 'base+target fit RMS' in out and ', seed ' in out
+    # The regressions' verdict compares two out-of-fold figures on the same folds.
+    assert 'out-of-fold pose-disjoint CV' in out and 'on the same folds' in out
+    # The rigid fit draws nothing at random: no seed is printed for it (it said 'seed None').
+    assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out',
+                 str(tmp_path / 'rigid.json'), '--method', 'rigid', '--seed', '0',
+                 '--estimate-base', '--estimate-tool', *common]) == 0
+    assert 'seed' not in capsys.readouterr().out.splitlines()[0]
     assert main(['evaluate', '--model', str(model), '--data', str(tmp_path / 'test.csv'),
                  *common]) == 0
     out = capsys.readouterr().out
