@@ -11,16 +11,19 @@
   <maintainer email="maintainers@calib-ros.invalid">calib_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Only keys that rosdep resolves for ubuntu:noble (test_rosdep checks them with the real
+       rosdep against the rosdep database and the Jazzy distribution). threadpoolctl comes with
+       python3-sklearn, which depends on it. -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-threadpoolctl</exec_depend>
   <exec_depend>python3-can</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- The bag libraries, from pip: rosbags, and mcap (with zstandard) under mcap-ros2-support. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <!-- rosbags and mcap are pip packages (pip install rosbags mcap); no rosdep key is assumed. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -41,7 +44,8 @@
   <test_depend>python3-pytest-xdist</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-pandas</test_depend>
-  <test_depend>python3-deap</test_depend>
+  <!-- bench_elga's DEAP baseline, which test_bench_scripts runs. -->
+  <test_depend>python-deap-pip</test_depend>
   <test_depend>python3-colcon-common-extensions</test_depend>
 
   <export>

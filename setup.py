@@ -83,6 +83,8 @@ setup(
             'deap>=1.4',
             # test_colcon_build builds the package as a ROS 2 machine would.
             'colcon-common-extensions',
+            # test_rosdep resolves package.xml as `rosdep install` does on a ROS 2 machine.
+            'rosdep',
         ],
     },
     zip_safe=True,
