@@ -29,8 +29,9 @@ from calib_ros.core.methods import make_method
 from calib_ros.core.model_io import model_document, model_from_document
 from calib_ros.core.poe import twist_exp, with_tool_offset
 from calib_ros.core.robot import arm_from_description
+from calib_ros.core.selection import clearly_better
 from calib_ros.core.serial_lm import (
-    clearly_better, error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors,
+    error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors,
     PRIOR_STDS, rigid_directions)
 import numpy as np
 import pytest

@@ -41,8 +41,9 @@ from calib_ros.core.kinematics import check_joints
 from calib_ros.core.lm import Identifiability
 from calib_ros.core.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset
+from calib_ros.core.selection import clearly_better
 from calib_ros.core.serial_lm import (
-    check_nominal, clearly_better, faded_position, fit_base_and_tool, fitted_stages,
+    check_nominal, faded_position, fit_base_and_tool, fitted_stages,
     JointRange, narrow_joint_range, pose_folds, read_base_state, stored_arm, stored_array)
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge

@@ -44,9 +44,9 @@ from calib_ros.core.metrics import evaluation
 from calib_ros.core.poe import roof_bolter_arm, SerialArm
 from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.core.residual import relm_features, relm_width, ResidualStage
+from calib_ros.core.selection import clearly_better
 from calib_ros.core.serial_lm import (
-    clearly_better, cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration,
-    STAGE_FOLDS)
+    cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
 import numpy as np
 from sklearn.model_selection import GroupKFold
 

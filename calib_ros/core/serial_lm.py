@@ -55,6 +55,7 @@ from calib_ros.core.lm import flag_outliers, Identifiability, LOSSES
 from calib_ros.core.poe import adjoint, hat, SerialArm, with_tool_offset
 from calib_ros.core.registration import fit_rigid_transform, RigidTransform
 from calib_ros.core.residual import joint_jacobian, ResidualStage
+from calib_ros.core.selection import clearly_better
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -632,23 +633,6 @@ def pose_loo_errors(columns, penalty, residual, groups) -> np.ndarray:
         leverage = np.eye(rows.size) - block @ inverse @ block.T
         squared.append(float(np.sum(np.linalg.lstsq(leverage, left[rows], rcond=1e-9)[0] ** 2)))
     return np.array(squared)
-
-
-#: A candidate is clearly better than a reference when the paired t statistic of their
-#: per-pose (or per-fold) squared errors is below minus this: about a 2.5 % chance that a
-#: candidate no better on average is taken, and one pose alone (t of about -1) never is.
-CLEARLY_BETTER_T = 2.0
-
-
-def clearly_better(candidate, reference, threshold=CLEARLY_BETTER_T) -> bool:
-    """Return whether paired errors ``candidate`` (k,) are lower than ``reference``'s."""
-    difference = np.asarray(candidate, dtype=float) - np.asarray(reference, dtype=float)
-    if difference.size < 3:
-        return False
-    spread = float(np.std(difference, ddof=1))
-    if spread == 0.0:
-        return bool(np.mean(difference) < 0.0)
-    return bool(float(np.mean(difference)) / (spread / np.sqrt(difference.size)) < -threshold)
 
 
 def constant_fit(nominal, joints, local, fit_settings, compliance=False,
