@@ -1,0 +1,164 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Small real campaigns: held-out accuracy of every method trained on 37 poses.
+
+* The ABB IRB120 + FARO data of ``../shared/data/abb-irb120-faro`` (SMR 1, 982 poses):
+  ``--sets`` random 37-pose training sets, each tested on the other 945 poses. The baseline
+  of each set is the best method on it: ``lm / best`` and ``lm / rigid`` are printed.
+* The 8-joint twin (``examples/torso_arm``: a prismatic torso lift and 7 revolute joints,
+  mm and mrad of geometric error, 0.1 mm tracker noise): ``--seeds`` twins, 37 training
+  poses, 600 fresh test poses; each method against the twin's noise floor.
+
+``--ranking`` also prints auto's ranking on the first IRB120 set and the first twin.
+``--json FILE`` writes the figures with the commit, the date and the machine.
+"""
+
+import argparse
+from datetime import datetime, timezone
+import json
+from pathlib import Path
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.core.dataset import read_csv
+from calib_ros.core.methods import make_method
+from calib_ros.core.robot import load_robot
+from calib_ros.summary import model_summary
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+IRB120 = ROOT / 'examples' / 'abb_irb120'
+DATA = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro'
+TORSO_ARM = ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf'
+METHODS = ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet',
+           'auto')
+TWIN = {'error_translation': 1e-3, 'error_rotation': 2e-3, 'tracker_noise': 1e-4,
+        'tracker_rotation': (0.01, -0.02, 0.5), 'tracker_translation': (1.5, -0.3, 0.2),
+        'tool_offset': (0.02, 0.01, -0.01)}
+N_TRAIN = 37
+
+
+def held_out(method, robot, seed, train, measured, test, truth):
+    """Fit ``method`` and return (held-out RMS distance mm, fit seconds, the model)."""
+    settings = {'n_jobs': 2} if method == 'auto' else {}
+    start = time.perf_counter()
+    model = make_method(method, robot, seed=seed, estimate_base=True, estimate_tool=True,
+                        **settings).fit(train, measured)
+    seconds = time.perf_counter() - start
+    rms = float(np.sqrt(np.mean(np.sum((model.predict(test) - truth) ** 2, axis=1)))) * 1e3
+    return rms, seconds, model
+
+
+def irb120_sets(n_sets, methods, ranking):
+    """Return one row per 37-pose IRB120 training set: each method's held-out RMS (mm)."""
+    robot = load_robot(IRB120 / 'irb120.yaml')
+    with tempfile.TemporaryDirectory() as scratch:
+        csv = Path(scratch) / 'all.csv'
+        subprocess.run([sys.executable, str(IRB120 / 'convert.py'), '--data', str(DATA),
+                        '--smr', '1', '--out', str(csv)], check=True, capture_output=True)
+        dataset = read_csv(csv, robot)
+    rng = np.random.default_rng(2026)
+    rows = []
+    for index in range(n_sets):
+        chosen = rng.choice(len(dataset), N_TRAIN, replace=False)
+        train = dataset.subset(chosen)
+        test = dataset.subset(np.setdiff1d(np.arange(len(dataset)), chosen))
+        row = {'set': index}
+        for method in methods:
+            row[method], row[f'{method} s'], model = held_out(
+                method, robot, index, train.joints, train.positions, test.joints,
+                test.positions)
+            if method == 'auto':
+                row['auto chose'] = model.chosen_label_
+                if ranking and index == 0:
+                    print('auto on IRB120 set 0:\n' + '\n'.join(model_summary(model, False)))
+        rows.append(row)
+        print(' '.join(f'{key} {value:.3f}' if isinstance(value, float) else f'{key} {value}'
+                       for key, value in row.items() if not key.endswith(' s')), flush=True)
+    return rows
+
+
+def torso_arm_twins(n_seeds, methods, ranking):
+    """Return one row per 8-joint twin: each method's held-out RMS (mm) and the floor."""
+    robot = load_robot(TORSO_ARM)
+    rows = []
+    for seed in range(n_seeds):
+        twin = ArmTwin(ArmTwinConfig.for_arm(robot, seed=seed, **TWIN))
+        rng = np.random.default_rng(100 + seed)
+        train, test = twin.plan_poses(N_TRAIN, rng), twin.plan_poses(600, rng)
+        measured, truth = twin.measure(train, rng), twin.measure(test, rng)
+        row = {'seed': seed, 'floor': float(np.sqrt(3) * twin.config.tracker_noise * 1e3)}
+        for method in methods:
+            row[method], row[f'{method} s'], model = held_out(method, robot, seed, train,
+                                                              measured, test, truth)
+            if method == 'auto':
+                row['auto chose'] = model.chosen_label_
+                if ranking and seed == 0:
+                    print('auto on the 8-joint twin, seed 0:\n'
+                          + '\n'.join(model_summary(model, False)))
+        rows.append(row)
+        print(' '.join(f'{key} {value:.3f}' if isinstance(value, float) else f'{key} {value}'
+                       for key, value in row.items() if not key.endswith(' s')), flush=True)
+    return rows
+
+
+def _mean(rows, key):
+    return float(np.mean([row[key] for row in rows]))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--sets', type=int, default=10, help='IRB120 37-pose training sets')
+    parser.add_argument('--seeds', type=int, default=5, help='8-joint twins')
+    parser.add_argument('--methods', default=','.join(METHODS))
+    parser.add_argument('--ranking', action='store_true', help="print auto's ranking")
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
+    methods = tuple(args.methods.split(','))
+    results = {'commit': subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=ROOT, text=True,
+                                        capture_output=True).stdout.strip(),
+               'date': datetime.now(timezone.utc).isoformat(timespec='seconds'),
+               'machine': f'{platform.node()} {platform.machine()} {platform.processor()}',
+               'n_train': N_TRAIN}
+    if args.sets and DATA.exists():
+        rows = irb120_sets(args.sets, methods, args.ranking)
+        results['irb120'] = rows
+        print('IRB120, 37 poses, mean held-out RMS (mm): ' + ', '.join(
+            f'{method} {_mean(rows, method):.3f}' for method in methods))
+        if 'lm' in methods:
+            worst = max(row['lm'] / min(row[m] for m in methods) for row in rows)
+            above = max(row['lm'] / row['rigid'] for row in rows) if 'rigid' in methods \
+                else float('nan')
+            print(f'lm / best method: at most {worst:.3f}; lm / rigid: at most {above:.3f}')
+    elif args.sets:
+        print(f'{DATA} absent: the IRB120 sets are skipped')
+    if args.seeds:
+        rows = torso_arm_twins(args.seeds, methods, args.ranking)
+        results['torso_arm'] = rows
+        print('8-joint twin, 37 poses, mean held-out RMS / noise floor: ' + ', '.join(
+            f'{method} {np.mean([row[method] / row["floor"] for row in rows]):.3f}x'
+            for method in methods))
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
