@@ -30,13 +30,18 @@ does not matter, and what the poses can identify is decided on the combinations:
   ``1 / NOISE_MARGIN`` of that size; the others stay at nominal and are named. ``noise`` is
   the measurements' per-coordinate noise: given, or estimated from a residual, first the
   linearized fit's of every error, then each pass's.
+* **Prior.** Or every combination positions can see is fitted under a Gaussian prior on
+  the errors (MAP, Tikhonov), the base and the target free of it; the stage gate
+  (:func:`constant_stage_cv`) chooses between the two, and the prior's scale, by
+  leave-one-pose-out CV.
 * **Passes.** Each pass re-linearizes at the arm the last one ended with (the combinations
   positions cannot see turn with the arm), until the cost falls by less than ``PASS_GAIN``.
 * **Step control.** scipy's ``least_squares`` (trust region reflective, or MINPACK's
   Levenberg-Marquardt) starts at the rigid fit and accepts a step only where the cost falls,
   so the training error never ends above the rigid fit's.
-* **Uncertainty.** ``s^2 (J^T J)^-1`` in the identified combinations, mapped back to each
-  error parameter: its sigma and the correlations.
+* **Uncertainty.** ``s^2 (J^T J)^-1`` in the identified combinations (with the prior's
+  rows in J: the posterior's), mapped back to each error parameter: its sigma and the
+  correlations.
 * **Compliance.** Optionally the joints' compliance under gravity
   (:mod:`calib_ros.core.compliance`) is identified with the errors; it is linear, so each
   pass projects it out (variable projection) and it is solved from the pass's end.
@@ -650,7 +655,8 @@ def constant_fit(nominal, joints, local, fit_settings, compliance=False,
 #: standard deviation (m and rad) on every error, from what a machined and assembled arm may
 #: be off by (a few mm and mrad) down to what a well-calibrated one is (0.1 mm and mrad).
 PRIOR_STDS = (None, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)
-#: Folds of the constant errors' stage gate (fewer where there are fewer poses).
+#: Folds of the stage gates that refit on each fold: the compliance's here, and those of
+#: ELGA and the roof bolter's least squares (fewer where there are fewer poses).
 STAGE_FOLDS = 3
 #: How many results :func:`memoized` keeps (auto asks for each one many times).
 STAGE_CACHE_SIZE = 128
