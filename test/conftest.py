@@ -27,6 +27,12 @@ import pytest
 # scikit-learn's estimator checks include an array-API check that needs SciPy's array API
 # mode, which must be switched on before SciPy is first imported.
 os.environ.setdefault('SCIPY_ARRAY_API', '1')
+# One BLAS thread a process: the suite runs a pytest-xdist worker per core, and two BLAS
+# threads in each on the small matrices here spin against each other (as the command line
+# and the calibrator's worker also limit it). Set before numpy loads, for the workers and
+# every process they start.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+os.environ.setdefault('OMP_NUM_THREADS', '1')
 
 # ROS tests talk over Fast DDS on this machine only, in a domain of their own, so that two
 # suites (or a demo) running at once do not hear each other. Child processes inherit both.

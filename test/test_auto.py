@@ -111,7 +111,9 @@ def test_a_dropped_candidate_better_than_the_choice_where_they_overlap_runs_agai
 def test_no_dropped_candidate_beats_the_choice_on_the_folds_they_share():
     twin = ArmTwin(ArmTwinConfig(n_poses=60, seed=1))
     joints, measured = twin.experiment()
-    auto = AutoCalibration(iiwa7_arm(), seed=0).fit(joints, measured)
+    auto = AutoCalibration(iiwa7_arm(), candidates=('rigid', 'lm', 'adjoint-ridge',
+                                                    'adjoint-ridge:degree=3'), seed=0)
+    auto.fit(joints, measured)
     chosen = auto.ranking_[0]
     assert chosen['method'] == auto.chosen_label_ and chosen['folds'] == 5
     for row in auto.ranking_[1:]:

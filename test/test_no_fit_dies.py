@@ -34,10 +34,14 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-#: Cases, and how many of them go to auto (each of its fits is a whole CV of the others).
+#: Cases, and how many of them go to auto: every AUTO_EVERY-th, spread over the chunks.
 CASES = 320
-AUTO_EVERY = 16
+AUTO_EVERY = 17
 CHUNKS = 16
+#: auto's candidates here: each method is drawn on its own in the other cases, so auto is
+#: tested for what is its own (folds, the race, a failing candidate ranked out) on a few
+#: of them, at a fraction of the cost of all nine.
+AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-lasso:cv_folds=2')
 DEGENERATE = ('none', 'frozen', 'narrow', 'clustered', 'one_joint', 'repeated')
 
 
@@ -123,7 +127,7 @@ def fit_case(case):
     measured = measure(rng, arm, joints, estimate_base or rng.random() < 0.2)
     others = [name for name in applicable_methods(arm) if name != 'auto']
     method = 'auto' if case % AUTO_EVERY == 0 else others[case % len(others)]
-    settings = {'cv_folds': 3, 'n_jobs': 1} if method == 'auto' else {}
+    settings = {'cv_folds': 3, 'candidates': AUTO_CANDIDATES} if method == 'auto' else {}
     where = (f'case {case}: {method} on a {arm.n_joints}-joint {arm.name} arm, {n_poses} '
              f'poses ({kind}), estimate_base {estimate_base}, estimate_tool {estimate_tool}')
     try:
