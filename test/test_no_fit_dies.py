@@ -33,6 +33,7 @@ from calib_ros.core.robot import arm_from_description, urdf_string_to_arm
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from test_serial_lm import random_poses as serial_arm_poses
 
 #: Cases, and how many of them go to auto: every AUTO_EVERY-th, spread over the chunks.
 CASES = 320
@@ -78,15 +79,12 @@ def random_arm(rng):
 
 def random_poses(rng, arm, n_poses, kind):
     """Return ``n_poses`` joint readings within the limits, degenerate as ``kind`` says."""
+    if kind in ('none', 'frozen', 'narrow'):
+        return serial_arm_poses(rng, arm, n_poses, kind)
     low, high = arm.joint_limits.T
     joints = rng.uniform(low, high, size=(n_poses, arm.n_joints))
     one = int(rng.integers(arm.n_joints))
-    if kind == 'frozen':
-        joints[:, one] = rng.uniform(low[one], high[one])
-    elif kind == 'narrow':
-        joints[:, one] = rng.uniform(low[one], high[one]) + rng.uniform(
-            -0.0125, 0.0125, n_poses) * (high[one] - low[one])
-    elif kind == 'clustered':
+    if kind == 'clustered':
         centres = rng.uniform(low, high, size=(int(rng.integers(2, 5)), arm.n_joints))
         joints = np.clip(centres[rng.integers(len(centres), size=n_poses)]
                          + rng.normal(0, 0.03, joints.shape) * (high - low), low, high)
