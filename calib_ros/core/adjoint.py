@@ -230,7 +230,7 @@ class AdjointCalibration:
         errors and the regressions, with the inputs, the prior and the penalties chosen on
         all the poses) and predicts its test poses with and without the regressions: both
         figures are of unseen poses, on the same folds. The regressions are kept only where
-        they are better pose by pose (:func:`~calib_ros.core.serial_lm.clearly_better`): on
+        they are better pose by pose (:func:`~calib_ros.core.selection.clearly_better`): on
         noise alone a penalty that all but zeroes them still wins by a hair. A fold too
         small for the method leaves the regressions out, said in ``note``.
         """

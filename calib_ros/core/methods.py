@@ -773,8 +773,8 @@ class _Race:
         if len(running) < 2:
             return
         leader = min(running, key=lambda label: self._cv(label, folds))
+        margin = RACE_MARGIN * self._cv(leader, folds)
         for label in running:
-            margin = RACE_MARGIN * self._cv(leader, folds)
             if label == leader or self._cv(label, folds) <= margin:
                 continue
             if clearly_better(self._mse(leader, folds), self._mse(label, folds)):

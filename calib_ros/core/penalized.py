@@ -123,23 +123,24 @@ def _lasso_path(x, y, alphas, tol=1e-3, max_iter=5000):
     x_mean, y_mean = x.mean(axis=0), y.mean()
     varying = np.ptp(x, axis=0) > 0
     coefs = np.zeros((len(alphas), x.shape[1]))
-    if not varying.any():
-        return coefs, np.full(len(alphas), y_mean)
-    try:
-        with warnings.catch_warnings():
-            # LARS's own notes on degenerate steps: the fallback below handles what fails.
-            warnings.simplefilter('ignore', ConvergenceWarning)
-            breaks, _, path = lars_path(x[:, varying] - x_mean[varying], y - y_mean,
-                                        method='lasso', alpha_min=float(np.min(alphas)))
-        # Increasing penalties for np.interp; beyond the largest breakpoint every weight is 0.
-        order = np.argsort(breaks)
-        coefs[:, varying] = np.column_stack([
-            np.interp(alphas, breaks[order], path[feature, order], right=0.0)
-            for feature in range(int(varying.sum()))])
-    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-        coefs[:, varying] = _enet_path(x[:, varying], y, 1.0, alphas, tol, max_iter)[0]
-    if not np.all(np.isfinite(coefs)):
-        coefs[:, varying] = _enet_path(x[:, varying], y, 1.0, alphas, tol, max_iter)[0]
+    if varying.any():
+        try:
+            with warnings.catch_warnings():
+                # LARS's own notes on degenerate steps: what fails is caught below.
+                warnings.simplefilter('ignore', ConvergenceWarning)
+                breaks, _, path = lars_path(x[:, varying] - x_mean[varying], y - y_mean,
+                                            method='lasso', alpha_min=float(np.min(alphas)))
+            # Increasing penalties for np.interp; beyond the largest breakpoint every
+            # weight is 0.
+            order = np.argsort(breaks)
+            coefs[:, varying] = np.column_stack([
+                np.interp(alphas, breaks[order], path[feature, order], right=0.0)
+                for feature in range(int(varying.sum()))])
+            broke_down = not np.all(np.isfinite(coefs))
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            broke_down = True
+        if broke_down:
+            coefs[:, varying] = _enet_path(x[:, varying], y, 1.0, alphas, tol, max_iter)[0]
     return coefs, y_mean - coefs @ x_mean
 
 

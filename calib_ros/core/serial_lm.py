@@ -520,16 +520,19 @@ def cv_by_stage(fit_stages, joints, measured, folds) -> list:
     return [float(np.sqrt(value / n_tested)) for value in squared]
 
 
-def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool,
-                      compliance=False, prior_stds=None, **fit_settings) -> dict:
+def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
+                      estimate_tool, compliance, prior_stds, **fit_settings) -> dict:
     """
     Choose the constant errors' prior and gate the stages by pose-disjoint CV.
+
+    ``nominal`` and ``local`` are the rigid fit's on all of ``joints`` (:func:`placed`): the
+    arm with the target offset, and the points in its base frame.
 
     The constant errors' stage is chosen by leave-one-pose-out CV (:func:`pose_loo_errors`,
     the problem linearized at each candidate's fit on all the poses: exact for a linear
     model, and leaving one pose out moves the fit little) among the rigid fit (``rigid``),
     the combinations above the noise alone (prior None) and each prior of ``prior_stds``
-    (default :data:`PRIOR_STDS`; see :func:`fit_constant_errors`). A prior replaces the
+    (numbers; see :func:`fit_constant_errors`). A prior replaces the
     combinations alone only where it is better pose by pose (:func:`clearly_better`), since
     on a few dozen poses one ill-predicted pose moves a CV figure more than the prior's
     choice does; ``prior_cv`` holds each one's figure. ``kept`` says whether the chosen
@@ -538,11 +541,6 @@ def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool
     errors alone on ``folds``, the same folds for both (``compliance`` and
     ``compliance_without``; ``compliance_kept``).
     """
-    prior_stds = PRIOR_STDS[1:] if prior_stds is None else tuple(prior_stds)
-    prior_stds = tuple(std for std in prior_stds if std is not None)
-    base, tool, _ = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
-    nominal = with_tool_offset(arm, tool)
-    local = base.inverse().apply(measured)
     groups = group_poses(joints)
     free = np.array([name not in fit_settings.get('fixed', ()) for name in error_names(arm)])
 
@@ -583,10 +581,8 @@ def constant_stage_cv(arm, joints, measured, folds, estimate_base, estimate_tool
                          for std in (None, *prior_stds)]}
     if compliance:
         def fit_stages(train_joints, train_measured):
-            base, tool, _ = fit_base_and_tool(arm, train_joints, train_measured,
-                                              estimate_base, estimate_tool)
-            nominal = with_tool_offset(arm, tool)
-            local = base.inverse().apply(train_measured)
+            base, _, _, nominal, local = placed(arm, train_joints, train_measured,
+                                                estimate_base, estimate_tool)
             fit = constant_fit(nominal, train_joints, local, fit_settings, prior_std=chosen,
                                flat_prior=flat)
             loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True,
@@ -623,20 +619,20 @@ def pose_loo_errors(columns, penalty, residual, groups) -> np.ndarray:
     ``x^T penalty x`` (penalty (k, k), positive semi-definite: zeros leave a column free), and
     ``residual`` is what that fit leaves; ``groups`` (N,) labels the samples' poses. For a
     linear model the error at a pose left out is exact from the fit on all of them:
-    ``(I - H_pp)^-1 (r - H r)_p`` with H the hat matrix, whose blocks at the pose alone are
-    formed. A pose that alone decides a combination (H_pp's eigenvalue 1) cannot be predicted
-    without it: its error is the residual's norm over what is left, at least.
+    ``(I - H_pp)^-1 r_p`` with r that residual and H the hat matrix, whose blocks at the pose
+    alone are formed. A pose that alone decides a combination (H_pp's eigenvalue 1) cannot
+    be predicted without it: its error is the residual's norm over what is left, at least.
     """
     gram = columns.T @ columns + penalty
     inverse = np.linalg.pinv(gram, rcond=STRUCTURAL_TOLERANCE, hermitian=True)
-    left = residual
     coordinates = np.repeat(groups, 3)
     squared = []
     for pose in np.unique(groups):
         rows = np.flatnonzero(coordinates == pose)
         block = columns[rows]
         leverage = np.eye(rows.size) - block @ inverse @ block.T
-        squared.append(float(np.sum(np.linalg.lstsq(leverage, left[rows], rcond=1e-9)[0] ** 2)))
+        squared.append(float(np.sum(np.linalg.lstsq(leverage, residual[rows],
+                                                    rcond=1e-9)[0] ** 2)))
     return np.array(squared)
 
 
@@ -687,7 +683,8 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
 
     With ``compliance``, the constant errors with the joint compliance too. ``prior_stds``:
-    the priors the gate chooses from, besides none (default :data:`PRIOR_STDS`). Memoized on the
+    the priors the gate chooses from besides none (default :data:`PRIOR_STDS`; a None in it
+    is that none). Memoized on the
     arrays and settings: ``auto`` fits the same stages for each of its least-squares and
     Adjoint candidates on a fold, and they are the same fits.
     """
@@ -697,7 +694,8 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings = {'noise_std': None, 'fixed': (), 'solver': 'trf', 'loss': 'linear',
                     **fit_settings}
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
-    prior_stds = PRIOR_STDS[1:] if prior_stds is None else tuple(prior_stds)
+    prior_stds = tuple(std for std in (PRIOR_STDS if prior_stds is None else prior_stds)
+                       if std is not None)
     return memoized(
         lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
                             compliance, prior_stds, fit_settings),
@@ -731,15 +729,14 @@ def memoized(compute, *key):
 
 def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
                 prior_stds, fit_settings):
-    base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
-    nominal = with_tool_offset(arm, tool)
-    local = base.inverse().apply(measured)
+    base, tool, rms, nominal, local = placed(arm, joints, measured, estimate_base,
+                                             estimate_tool)
     n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
     if n_folds < 2:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
-    stage_cv = constant_stage_cv(arm, joints, measured, pose_folds(joints, n_folds, seed),
-                                 estimate_base, estimate_tool, compliance, prior_stds,
-                                 **fit_settings)
+    stage_cv = constant_stage_cv(arm, nominal, local, joints, measured,
+                                 pose_folds(joints, n_folds, seed), estimate_base,
+                                 estimate_tool, compliance, prior_stds, **fit_settings)
     prior = {'prior_std': stage_cv['prior_std'],
              'flat_prior': placed_frames(estimate_base, estimate_tool)}
     constant = constant_fit(nominal, joints, local, fit_settings, **prior)
@@ -751,6 +748,17 @@ def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compl
         stage_cv = {**stage_cv, 'compliance_kept': stage_cv['compliance_kept']
                     and loaded.rmse <= constant.rmse}
     return Stages(base, tool, rms, nominal, constant, stage_cv, loaded)
+
+
+def placed(arm, joints, measured, estimate_base, estimate_tool) -> tuple:
+    """
+    Return the rigid fit of ``measured``: (base, tool, rms, nominal, local).
+
+    As :func:`fit_base_and_tool`, with ``nominal`` the arm with the target offset and
+    ``local`` the points in its base frame: where the constant errors are fitted.
+    """
+    base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
+    return base, tool, rms, with_tool_offset(arm, tool), base.inverse().apply(measured)
 
 
 def placed_frames(estimate_base, estimate_tool) -> tuple:
