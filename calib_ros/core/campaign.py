@@ -25,6 +25,7 @@ from pathlib import Path
 
 from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses
 from calib_ros.core.errors import CalibrationError
+from calib_ros.core.health import pose_errors
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.methods import evaluate_model, identifiability_of, LM_METHODS, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
@@ -93,6 +94,9 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     training = evaluate_model(model, train)
     held_out = evaluate_model(model, test)
     document = model_document(model, train, {**training, 'split': 'pose'})
+    # What the model's checks in operation are compared with (calib_ros.core.health).
+    document['validation'] = {'split': 'pose', 'pose_errors_m': pose_errors(
+        test.positions - model.predict(test.joints), labels[test_rows]).tolist()}
     model_id = model_id_of(document)
     report = {**held_out, 'split': 'pose', 'method': method, 'model_id': model_id,
               'n_samples': len(dataset), 'n_train': len(train), 'n_test': len(test),

@@ -18,6 +18,11 @@ The sample store: every paired sample, durable once :meth:`SampleStore.append` r
 SQLite in WAL mode with ``synchronous=FULL``: a sample whose append returned survives a crash
 or a SIGKILL of the process. The store keeps the raw window stamps, the counts and the source
 of each sample and exports to the dataset CSV contract.
+
+It also keeps the model-health history (:mod:`calib_ros.core.health`): which model was
+activated after which sample, and each later sample's check error against that model, so that
+the history survives a restart. The two tables came after schema version 1 and are created
+where missing: a store written before them opens as it is.
 """
 
 from pathlib import Path
@@ -54,6 +59,13 @@ class SampleStore:
             ' stamp_end_ns INTEGER NOT NULL, joints TEXT NOT NULL, x REAL NOT NULL,'
             ' y REAL NOT NULL, z REAL NOT NULL, n_joint_states INTEGER NOT NULL,'
             ' n_points INTEGER NOT NULL, source TEXT NOT NULL, point_spread REAL NOT NULL)')
+        self._db.execute(
+            'CREATE TABLE IF NOT EXISTS activations (model_id TEXT PRIMARY KEY,'
+            ' after_sample_id INTEGER NOT NULL)')
+        self._db.execute(
+            'CREATE TABLE IF NOT EXISTS checks (model_id TEXT NOT NULL,'
+            ' sample_id INTEGER NOT NULL, ex REAL NOT NULL, ey REAL NOT NULL, ez REAL NOT NULL,'
+            ' verdict TEXT NOT NULL, PRIMARY KEY (model_id, sample_id))')
         self._check_meta()
 
     def _check_meta(self):
@@ -98,6 +110,63 @@ class SampleStore:
             np.zeros((0, len(self.joint_names)))
         positions = np.array([r[3:6] for r in rows], dtype=float) if n else np.zeros((0, 3))
         return Dataset(stamps, joints, positions, self.joint_names, self.joint_types)
+
+    def activate(self, model_id: str) -> int:
+        """
+        Note that ``model_id`` is active from now on; return the last sample id before it.
+
+        The samples stored after that id are the model's checks. A model activated before
+        (a restart that loads it) keeps the history it has.
+        """
+        with self._lock:
+            self._db.execute(
+                'INSERT OR IGNORE INTO activations (model_id, after_sample_id)'
+                ' SELECT ?, COALESCE(MAX(id), 0) FROM samples', (model_id,))
+            return int(self._db.execute('SELECT after_sample_id FROM activations WHERE'
+                                        ' model_id = ?', (model_id,)).fetchone()[0])
+
+    def unchecked(self, model_id: str) -> tuple:
+        """Return (ids, joints, positions) of the active ``model_id``'s samples not checked."""
+        with self._lock:
+            rows = self._db.execute(
+                'SELECT s.id, s.joints, s.x, s.y, s.z FROM samples s JOIN activations a'
+                ' ON a.model_id = ? WHERE s.id > a.after_sample_id AND s.id > COALESCE('
+                ' (SELECT MAX(sample_id) FROM checks WHERE model_id = ?), 0) ORDER BY s.id',
+                (model_id, model_id)).fetchall()
+        return self._columns(rows)
+
+    def add_checks(self, model_id: str, sample_ids, errors, verdicts) -> None:
+        """Store the check errors (M, 3) m of ``sample_ids`` and the verdict after each."""
+        rows = [(model_id, int(i), *(float(v) for v in error), verdict)
+                for i, error, verdict in zip(sample_ids, errors, verdicts)]
+        with self._lock:
+            # One transaction: a crash leaves all of the batch or none (autocommit otherwise).
+            self._db.execute('BEGIN')
+            try:
+                self._db.executemany('INSERT INTO checks VALUES (?, ?, ?, ?, ?, ?)', rows)
+            except sqlite3.Error:
+                self._db.execute('ROLLBACK')
+                raise
+            self._db.execute('COMMIT')
+
+    def checks(self, model_id: str) -> tuple:
+        """Return (ids, joints, positions, errors, verdicts) of ``model_id``'s checks, in order."""
+        with self._lock:
+            rows = self._db.execute(
+                'SELECT s.id, s.joints, s.x, s.y, s.z, c.ex, c.ey, c.ez, c.verdict FROM checks c'
+                ' JOIN samples s ON s.id = c.sample_id WHERE c.model_id = ? ORDER BY s.id',
+                (model_id,)).fetchall()
+        ids, joints, positions = self._columns(rows)
+        errors = np.array([r[5:8] for r in rows], dtype=float).reshape(-1, 3)
+        return ids, joints, positions, errors, [r[8] for r in rows]
+
+    def _columns(self, rows) -> tuple:
+        """Return (ids, joints, positions) of rows that start (id, joints, x, y, z)."""
+        ids = np.array([r[0] for r in rows], dtype=np.int64)
+        joints = np.array([[float(v) for v in r[1].split(',')] for r in rows]).reshape(
+            len(rows), len(self.joint_names))
+        positions = np.array([r[2:5] for r in rows], dtype=float).reshape(-1, 3)
+        return ids, joints, positions
 
     def export_csv(self, path) -> int:
         """Write the samples in the dataset CSV contract; return how many."""

@@ -23,6 +23,7 @@ from collections import Counter
 from pathlib import Path
 
 from calib_ros.core.campaign import recalibrate
+from calib_ros.core.health import assess, HealthConfig, verdicts_along
 from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.pairing import PairingConfig, SamplePairer
 from calib_ros.core.sample_store import SampleStore
@@ -93,6 +94,23 @@ class CalibrationSession:
     def recalibrate(self, **kwargs):
         """Recalibrate on every stored sample; the arguments are those of campaign.recalibrate."""
         return recalibrate(self.store.dataset(), robot=self.kinematics, **kwargs)
+
+    def check(self, model, model_id: str, reference, config: HealthConfig = HealthConfig()):
+        """
+        Check ``model`` on the samples stored since it was activated; return the verdict.
+
+        Each sample not yet checked gets its error (measured - predicted) and the verdict
+        after it, both stored; ``reference`` is the model's held-out pose errors (K, 3) m.
+        """
+        ids, joints, positions = self.store.unchecked(model_id)
+        history = self.store.checks(model_id)
+        if len(ids):
+            errors = np.concatenate([history[3], positions - model.predict(joints)])
+            verdicts = verdicts_along(reference, errors, config, previous=history[4])
+            self.store.add_checks(model_id, ids, errors[len(history[0]):], verdicts)
+            history = self.store.checks(model_id)
+        check_ids, check_joints, _, errors, verdicts = history
+        return assess(reference, errors, check_ids, check_joints, config, verdicts[:-1])
 
     def statistics(self) -> dict:
         """Return what the session has seen: messages, rejections, pairing events, samples."""
