@@ -40,7 +40,8 @@ setup(
         # The discovery profile is package data (the demo and the tests load it from there)
         # and is installed beside the parameter files for the launch file.
         ('share/' + package_name + '/config',
-         glob('config/*.yaml') + ['calib_ros/data/fastdds_localhost.xml']),
+         glob('config/*.yaml') + glob('config/*.rviz') +
+         ['calib_ros/data/fastdds_localhost.xml']),
     ],
     python_requires='>=3.10',
     install_requires=[

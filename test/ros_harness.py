@@ -17,6 +17,7 @@
 import time
 
 from calib_ros.ros.executable import companions
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -117,3 +118,95 @@ class CalibratorWatch:
         """Return whether joint_state_node has said its plan is done."""
         import json
         return bool(self.progress) and json.loads(self.progress[-1].data)['done']
+
+
+class KnockedRun:
+    """
+    A live twin calibrated, then checked as calibrated and after a knock (model health).
+
+    ``start(name, **parameters)`` starts an installed executable (the ``processes`` fixture,
+    or the health bench's own). The calibrator pairs and stores ``poses`` x ``repeats`` dwells
+    of the twin's plan and recalibrates with ``method``; then the arm visits fresh poses, and
+    after ``checks`` checks of the model the tracker bridge's twin is knocked (``knock``, added
+    to the joint readings it moves to: no other node is told) for ``checks`` more. Which
+    checks came after the knock is read from the stored points: each is nearer the knocked
+    twin's position or the unchanged one's, by far more than the noise.
+    """
+
+    def __init__(self, graph, start, data_dir, robot, method, seed, knock, poses=40,
+                 repeats=2, checks=30, **calibrator_parameters):
+        from calib_ros.core.protocol import make_twin
+        from calib_ros.core.robot import load_robot
+        self.graph, self.data_dir, self.checks_each = graph, data_dir, checks
+        self.knock = np.asarray(knock, dtype=float)
+        self.robot = load_robot(robot)
+        self.twin = make_twin(self.robot, seed)
+        self.watch = CalibratorWatch(graph)
+        # At 30x the default half second of stamps that points may lag is 17 ms of wall
+        # time: the lag in wall time, as on the machine.
+        self.calibrator = start('calibrator', data_dir=data_dir, method=method, robot=robot,
+                                seed=seed, max_stamp_future_s=0.0, max_point_lag_s=15.0,
+                                **calibrator_parameters)
+        start('tracker_bridge', wait_for_subscribers=1, robot=robot, seed=seed)
+        start('joint_state_node', n_poses=poses, repeats=repeats, real_time_factor=30.0,
+              rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold',
+              robot=robot, seed=seed)
+        self.visits = poses * repeats
+
+    def calibrate(self):
+        """Wait for every dwell of the plan to be stored; recalibrate; return the answer."""
+        from std_srvs.srv import Trigger
+        graph, watch = self.graph, self.watch
+        assert graph.spin_until(watch.plan_done, 180.0), 'the plan did not finish'
+        assert graph.spin_until(lambda: watch.stored() >= self.visits, 60.0), watch.values()
+        client = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
+        answer = graph.call(client, Trigger.Request(), timeout_s=300.0)
+        assert answer is not None, 'calibrator/recalibrate did not answer'
+        return answer
+
+    def check_and_knock(self, model_id):
+        """Dwell at fresh poses: ``checks`` checks, the knock, ``checks`` knocked checks."""
+        from calib_ros.core.sample_store import SampleStore
+        store = SampleStore(self.data_dir / 'samples.sqlite3', self.robot.joint_names,
+                            self.robot.joint_types)
+        try:
+            def checked(count):
+                return lambda: len(store.checks(model_id)[0]) >= count
+            self.graph.set_parameters('joint_state_node', after_plan='fresh')
+            assert self.graph.spin_until(checked(self.checks_each), 180.0), 'no checks'
+            self.graph.set_parameters('tracker_bridge', twin_knock=self.knock.tolist())
+            # A dwell under way at the knock may be stored too: a few more than asked.
+            assert self.graph.spin_until(checked(2 * self.checks_each + 3), 180.0)
+            self.graph.set_parameters('joint_state_node', after_plan='hold')
+            ids, joints, positions, errors, verdicts = store.checks(model_id)
+        finally:
+            store.close()
+        unchanged = self.twin.expected_from_readings(joints)
+        knocked = self.twin.expected_from_readings(joints + self.knock)
+        after = np.linalg.norm(positions - knocked, axis=1) < \
+            np.linalg.norm(positions - unchanged, axis=1)
+        return KnockedChecks(ids, errors, verdicts, after)
+
+
+class KnockedChecks:
+    """The checks of a :class:`KnockedRun`: which came after the knock, and the verdicts."""
+
+    def __init__(self, ids, errors, verdicts, after):
+        self.ids, self.errors, self.verdicts, self.after = ids, errors, list(verdicts), after
+        # The knock is set once: every check after the first knocked one is knocked too.
+        self.first_knocked = int(np.argmax(after)) if after.any() else len(after)
+
+    def before(self) -> list:
+        """Return the verdicts of the checks before the knock."""
+        return self.verdicts[:self.first_knocked]
+
+    def since(self) -> list:
+        """Return the verdicts of the checks since the knock."""
+        return self.verdicts[self.first_knocked:]
+
+    def dwells_to(self, verdicts) -> int:
+        """Return how many knocked checks it took to the first of ``verdicts`` (0: never)."""
+        for count, verdict in enumerate(self.since(), start=1):
+            if verdict in verdicts:
+                return count
+        return 0

@@ -252,6 +252,27 @@ def test_config_file_and_docs_name_only_real_parameters(graph, tmp_path):
                 assert not missing, (name, parameter, missing)
 
 
+def test_the_rviz_config_shows_what_the_calibrator_publishes_as_it_publishes_it(
+        graph, tmp_path):
+    config = yaml.safe_load((ROOT / 'config' / 'calibration.rviz').read_text(encoding='utf-8'))
+    node = graph.add(CalibratorNode(parameter_overrides=_params(data_dir=str(tmp_path))))
+    manager = config['Visualization Manager']
+    assert manager['Global Options']['Fixed Frame'] == node.get_parameter('frame_id').value
+    displays = [d for d in manager['Displays'] if 'Topic' in d]
+    assert {d['Class'] for d in displays} == {'rviz_default_plugins/MarkerArray',
+                                              'rviz_default_plugins/Pose'}
+    durability = {'Transient Local': 'TRANSIENT_LOCAL', 'Volatile': 'VOLATILE'}
+    for display in displays:
+        topic = display['Topic']
+        published = node.get_publishers_info_by_topic(topic['Value'])
+        assert published, f'nothing publishes {topic["Value"]}'
+        profile = published[0].qos_profile
+        assert profile.durability.name == durability[topic['Durability Policy']], topic
+        assert profile.reliability.name == topic['Reliability Policy'].upper(), topic
+    markers = next(d for d in displays if d['Class'].endswith('MarkerArray'))
+    assert set(markers['Namespaces']) == {'measured', 'predicted', 'residuals', 'checks'}
+
+
 @pytest.mark.parametrize('joint, value, hint', [
     ('boom_extension', 800.0, 'looks like millimetres, expected metres'),
     ('boom_swing', 20.0, 'looks like degrees, expected radians'),

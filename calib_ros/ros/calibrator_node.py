@@ -19,8 +19,13 @@ Subscribes ``joint_states`` (sensor_msgs/JointState) and ``tracker/points``
 (geometry_msgs/PointStamped); publishes ``calibrator/corrected_pose``,
 ``calibrator/corrected_pose_cov`` and ``calibrator/nominal_pose`` at ``publish_rate_hz`` (or
 for every joint state), ``calibrator/report`` (std_msgs/String, JSON, transient local) after
-each recalibration and ``diagnostics``; serves ``calibrator/capture`` and
-``calibrator/recalibrate`` (std_srvs/Trigger). See msg_docs/ for every interface.
+each recalibration, ``calibrator/markers`` (visualization_msgs/MarkerArray, transient local)
+and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` and
+``calibrator/verify`` (std_srvs/Trigger). See msg_docs/ for every interface.
+
+Every sample stored after a model is activated is a check of it (:mod:`calib_ros.core.health`):
+its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
+``calibrator/verify``'s answer.
 
 Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
 it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
@@ -52,6 +57,7 @@ from calib_ros.core.campaign import (
     model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
+from calib_ros.core.health import HealthConfig, HealthVerdict
 from calib_ros.core.methods import check_method, LM_METHODS, METHODS, RELM_INPUTS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
@@ -65,6 +71,7 @@ from calib_ros.ros.conversions import (
     array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
     points_to_arrays)
 from calib_ros.ros.executable import run_node
+from calib_ros.ros.markers import build_markers
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.worker import Worker, WorkerDied
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -74,6 +81,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 #: The orientation variance (rad^2) of corrected poses: not estimated (positions only).
 ORIENTATION_UNKNOWN = 1e6
@@ -87,6 +95,11 @@ MAX_DEFER_S = 0.05
 _yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.core.campaign', 'calib_ros.report')
+HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
+                     'health_warn_alpha': 'warn_alpha', 'health_error_alpha': 'error_alpha'}
+#: The diagnostics level of each health level.
+DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
+                     'error': DiagnosticStatus.ERROR}
 
 
 def companion_arguments(argv) -> list:
@@ -194,6 +207,24 @@ class CalibratorNode(Node):
         declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
         declare('pose_tolerance', 0.02, 'Readings within this (rad or m) are one pose.',
                 low=1e-6, high=1.0)
+        defaults = HealthConfig()
+        declare('health_window', defaults.window, 'Model health: the latest checks tested '
+                'against the held-out errors (more where the held-out poses are too few for '
+                'an ERROR to be possible); short, so that the verdict turns soon after a '
+                'change.', low=1, high=1000)
+        declare('health_min_checks', defaults.min_checks, 'Model health: fewest checks '
+                'tested.', low=1, high=1000)
+        declare('health_warn_alpha', defaults.warn_alpha, 'Model health: false-alarm '
+                'probability of WARN "drifting" per test on an unchanged arm (the p-value '
+                'threshold of the rank test).', low=1e-12, high=0.5)
+        declare('health_error_alpha', defaults.error_alpha, 'Model health: false-alarm '
+                'probability of ERROR "no longer holds" per test on an unchanged arm.',
+                low=1e-12, high=0.5)
+        declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
+                'calibrator/markers while checks come in (it is refreshed at each '
+                'recalibration too).', low=0.1, high=3600.0)
+        declare('markers_residual_scale', 10.0, 'calibrator/markers: how many times longer '
+                'a residual line is drawn than the residual.', low=0.001, high=1e6)
         self.add_on_set_parameters_callback(self._params.validate)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -204,6 +235,12 @@ class CalibratorNode(Node):
                                            self.get_parameter('auto_capture').value)
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._model_document = None
+        # The active model's held-out pose errors and its latest verdict; the lock orders an
+        # activation (the solver's thread) against a check (the executor's).
+        self._health_lock = threading.Lock()
+        self._health_reference = None
+        self._health = None
+        self._markers_due = float('inf')
         self._position_variance = np.zeros(3)
         self._publish_period_ns = 0
         self._next_publish_ns = None
@@ -214,6 +251,7 @@ class CalibratorNode(Node):
         self._apply_parameters([])
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
         self._report_outcomes = deque()   # (level, text) from the worker's answer thread
+        self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -255,6 +293,7 @@ class CalibratorNode(Node):
             self._input_thread = WaitThread(self.inbox_node, (self._joint_sub, self._point_sub),
                                             lambda: self._ingest([], []), 'calibrator-inputs')
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
+        self.create_service(Trigger, 'calibrator/verify', self._on_verify)
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
         # resolves alike, but not a rename of the node (launch renames every node of a process).
@@ -326,12 +365,58 @@ class CalibratorNode(Node):
                 self.get_logger().error(f'not using the model file: {err}')
                 continue
             model_id = model_id_of(document)
-            self._model, self._model_id, self._model_document = model, model_id, document
             # Until a recalibration reports held-out errors, the training errors stand in.
             self._position_variance = _variance_of(document.get('training'))
-            self._model_loaded_at = time.monotonic()
+            self._activate(model, model_id, document)
             self.get_logger().info(f'loaded model {model_id} from {path}')
             return
+        self._publish_markers()
+
+    def _activate(self, model, model_id, document):
+        """Make ``model`` the active one: its checks start (or go on) from here."""
+        reference = (document.get('validation') or {}).get('pose_errors_m')
+        with self._health_lock:
+            self._model, self._model_id, self._model_document = model, model_id, document
+            self._model_loaded_at = time.monotonic()
+            self._health_reference = None if not reference else np.asarray(reference, float)
+            self._session.store.activate(model_id)
+            self._health = self._session.check(model, model_id, self._health_reference,
+                                               self._health_config())
+        self._publish_markers()
+
+    def _health_config(self) -> HealthConfig:
+        values = {field: self.get_parameter(name).value
+                  for name, field in HEALTH_PARAMETERS.items()}
+        # A window below the fewest checks tested would never test: the window gives way.
+        values['window'] = max(values['window'], values['min_checks'])
+        return HealthConfig(**values, max_window=max(HealthConfig.max_window,
+                                                     values['window']))
+
+    def _check_model(self) -> bool:
+        """Check the active model on the samples stored since; return whether any were new."""
+        with self._health_lock:
+            if self._model is None:
+                return False
+            before = None if self._health is None else self._health.checks
+            self._health = self._session.check(self._model, self._model_id,
+                                               self._health_reference, self._health_config())
+            return self._health.checks != before
+
+    def _publish_markers(self):
+        """Publish calibrator/markers: the stored samples, and the active model's view."""
+        self._markers_due = float('inf')
+        dataset = self._session.store.dataset()
+        header = PointStamped().header
+        header.frame_id = self._frame_id
+        header.stamp = self.get_clock().now().to_msg()
+        with self._health_lock:
+            model, model_id = self._model, self._model_id
+            predicted = None if model is None else model.predict(dataset.joints)
+            _, _, check_points, _, verdicts = self._session.store.checks(model_id) if \
+                model is not None else (None, None, None, None, ())
+        self._markers_pub.publish(build_markers(
+            header, dataset.positions, predicted,
+            self.get_parameter('markers_residual_scale').value, check_points, verdicts))
 
     # -- inputs ----------------------------------------------------------------------------------
     def _reject(self, topic, err: MessageRejected):
@@ -567,9 +652,8 @@ class CalibratorNode(Node):
             response.message = f'recalibration failed: {err}'
             self.get_logger().error(response.message)
             return response
-        self._model, self._model_id, self._model_document = model, model_id, document
         self._position_variance = _variance_of(report)
-        self._model_loaded_at = time.monotonic()
+        self._activate(model, model_id, document)
         text = json.dumps(report)
         self._report_pub.publish(String(data=text))
         after = report['after']['rmse']
@@ -607,8 +691,17 @@ class CalibratorNode(Node):
             level, text = self._report_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
         status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
-        status.level = DiagnosticStatus.OK if self._model is not None else DiagnosticStatus.WARN
-        status.message = 'model active' if self._model is not None else 'no model yet'
+        if self._check_model():   # new checks: the markers show them within a period
+            self._markers_due = min(self._markers_due, time.monotonic() +
+                                    self.get_parameter('markers_period_s').value)
+        if time.monotonic() >= self._markers_due:
+            self._publish_markers()
+        health = self._health
+        if health is None:
+            status.level, status.message = DiagnosticStatus.WARN, 'no model yet'
+        else:
+            status.level = DIAGNOSTIC_LEVELS[health.level]
+            status.message = health.verdict
         age = '' if self._model_loaded_at is None else \
             f'{time.monotonic() - self._model_loaded_at:.1f}'
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
@@ -618,6 +711,8 @@ class CalibratorNode(Node):
             dwelling_s = self._session.pairer.dwelling_s
         values = {'samples_stored': str(statistics['samples_stored']), 'model_id': self._model_id,
                   'model_age_s': age, 'dwelling_s': f'{dwelling_s:.2f}'}
+        if health is not None:
+            values.update(_health_values(health))
         for group in ('received', 'rejected', 'pairing'):
             values.update({f'{group}/{name}': str(n)
                            for name, n in sorted(statistics[group].items())})
@@ -625,6 +720,19 @@ class CalibratorNode(Node):
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
+
+    def _on_verify(self, request, response):
+        """Answer with the active model's health verdict as JSON (checks up to the call)."""
+        with self._inputs_lock:
+            self._process_pending()   # the samples up to the call are checked
+        self._check_model()
+        health = self._health
+        if health is None:
+            response.success, response.message = False, 'no model yet: recalibrate first'
+            return response
+        response.success = True
+        response.message = json.dumps({'model_id': self._model_id, **health.to_dict()})
+        return response
 
     def interrupt_work(self):
         """Stop the input thread and the worker (a recalibration waiting on it fails at once)."""
@@ -640,6 +748,16 @@ class CalibratorNode(Node):
             self.inbox_node.destroy_node()
         self._session.close()
         return super().destroy_node()
+
+
+def _health_values(health: HealthVerdict) -> dict:
+    """Return the diagnostics key-values of a health verdict (mm)."""
+    def text(value, form='.2f'):
+        return '' if not np.isfinite(value) else format(value, form)
+    return {'health/verdict': health.verdict, 'health/checks': str(health.checks),
+            'health/window': str(health.window), 'health/rms_mm': text(health.rms_mm),
+            'health/expected_rms_mm': text(health.expected_rms_mm),
+            'health/p_value': text(health.p_value, '.3g')}
 
 
 def _variance_of(report) -> np.ndarray:

@@ -22,7 +22,8 @@ Every point goes through the tracker-to-base transform of Eq. 12 (parameters
 * ``twin`` (default): a laser tracker on the digital twin of ``robot`` (the roof bolter's, or a
   serial arm's), measuring its true end point for the joint states it hears on
   ``joint_states`` (backlash and tracker noise included), at most ``rate_hz`` points per
-  second of machine time;
+  second of machine time; ``twin_knock`` changes the twin's true arm while it runs (a joint
+  sensor re-mounted, a link bent), which no other node is told of;
 * ``tcp``: a tracker application's line stream (``x,y,z`` or ``t,x,y,z``, ``units`` m or mm),
   reconnecting after a drop;
 * ``csv``: a file with the columns ``stamp,x,y,z`` (tracker frame), at its recorded spacing.
@@ -89,6 +90,10 @@ class TrackerBridge(Node):
                 read_only=True)
         declare('twin_config', '', 'Twin YAML file (empty: the default twin of the robot).',
                 read_only=True)
+        declare('twin_knock', [0.0] * self._robot.n_joints, 'Twin: added to each joint '
+                'reading (rad or m, in joint order) before the twin moves to it: a sensor '
+                're-mounted or a link knocked since the calibration; settable at run time.',
+                check=self._knock_refusal)
         self._rate_hz = declare('rate_hz', 20.0, 'Twin: points per second of machine time.',
                                 low=0.1, high=100000.0, read_only=True)
         declare('wait_for_subscribers', 0, 'Twin: listen to joint_states only once '
@@ -115,6 +120,14 @@ class TrackerBridge(Node):
                                                 qos.SENSOR_OUTPUT)
         self._stop = threading.Event()
         {'twin': self._start_twin, 'tcp': self._start_tcp, 'csv': self._start_csv}[source]()
+
+    def _knock_refusal(self, offsets):
+        """Return why ``offsets`` cannot be the twin's knock, or None."""
+        values = np.asarray(offsets, dtype=float)
+        if values.shape != (self._robot.n_joints,) or not np.all(np.isfinite(values)):
+            return (f'twin_knock: expected {self._robot.n_joints} finite offsets (joints '
+                    f'{", ".join(self._robot.joint_names)}), got {list(offsets)}')
+        return None
 
     def _get(self, name):
         return self.get_parameter(name).value
@@ -161,7 +174,8 @@ class TrackerBridge(Node):
         if not len(stamps):
             return
         # The tracker follows the arm even between points, for the backlash it has seen.
-        measured = self._tracker.measure_sequence(readings)
+        measured = self._tracker.measure_sequence(
+            readings + np.asarray(self._get('twin_knock'), dtype=float))
         for stamp_ns, point in zip(stamps, measured):
             if self._last_point_ns is not None and \
                     stamp_ns - self._last_point_ns < NS / self._rate_hz - 1:

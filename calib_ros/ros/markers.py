@@ -1,0 +1,106 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The calibrator's RViz markers (``calibrator/markers``, visualization_msgs/MarkerArray).
+
+One array holds the whole picture, so a late subscriber (transient local) gets all of it: a
+DELETEALL, then one marker per layer that has points, each in the points' frame (namespaces
+below). A residual's colour goes from green (0) to red (3 x the residuals' RMS and beyond),
+the check dwells' colour is the verdict after each (green holds, yellow drifting, red no
+longer holds).
+"""
+
+from calib_ros.core.health import LEVELS
+from geometry_msgs.msg import Point
+import numpy as np
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+#: The namespaces, in the array's order after the DELETEALL.
+MEASURED, PREDICTED, RESIDUALS, CHECKS = 'measured', 'predicted', 'residuals', 'checks'
+#: Sphere diameters (m) of the measured points, the predictions and the check dwells, and the
+#: residual lines' width (m): sized for a roof bolter's few-metre workspace.
+SIZES = {MEASURED: 0.02, PREDICTED: 0.015, CHECKS: 0.03, RESIDUALS: 0.004}
+LEVEL_COLOURS = {'ok': (0.1, 0.8, 0.1), 'warn': (1.0, 0.8, 0.0), 'error': (0.9, 0.1, 0.1)}
+#: A residual this many times the residuals' RMS (and beyond) is drawn red.
+RED_AT_RMS = 3.0
+
+
+def residual_redness(magnitudes) -> np.ndarray:
+    """Return each residual's red share, 0 (none) to 1 (``RED_AT_RMS`` x RMS and beyond)."""
+    magnitudes = np.asarray(magnitudes, dtype=float)
+    rms = np.sqrt(np.mean(np.square(magnitudes))) if len(magnitudes) else 0.0
+    if rms == 0.0:
+        return np.zeros(len(magnitudes))
+    return np.clip(magnitudes / (RED_AT_RMS * rms), 0.0, 1.0)
+
+
+def build_markers(header, measured, predicted=None, residual_scale=10.0, check_points=None,
+                  check_verdicts=()) -> MarkerArray:
+    """
+    Return the marker array of the stored samples and, with a model, its view of them.
+
+    ``measured`` (N, 3) m: the stored samples' tracker points; ``predicted`` (N, 3) m: the
+    model's positions for their readings (None: no model); the residual lines go from the
+    prediction towards the measurement, ``residual_scale`` times as long as the residual.
+    ``check_points`` (M, 3) m and ``check_verdicts`` (M verdicts): the check dwells since the
+    model's activation.
+    """
+    array = MarkerArray()
+    clear = Marker(header=header, action=Marker.DELETEALL)
+    array.markers.append(clear)
+    measured = np.asarray(measured, dtype=float).reshape(-1, 3)
+    _add(array, header, MEASURED, Marker.SPHERE_LIST, measured, [(0.2, 0.4, 1.0)] * len(measured))
+    if predicted is not None:
+        predicted = np.asarray(predicted, dtype=float).reshape(-1, 3)
+        _add(array, header, PREDICTED, Marker.SPHERE_LIST, predicted,
+             [(0.85, 0.85, 0.85)] * len(predicted))
+        residuals = measured - predicted
+        redness = residual_redness(np.linalg.norm(residuals, axis=1))
+        ends = predicted + residual_scale * residuals
+        colours = [(r, 1.0 - r, 0.0) for r in redness]
+        _add(array, header, RESIDUALS, Marker.LINE_LIST,
+             np.stack([predicted, ends], axis=1).reshape(-1, 3),
+             [colour for colour in colours for _ in range(2)])
+    if check_points is not None and len(check_points):
+        _add(array, header, CHECKS, Marker.SPHERE_LIST, check_points,
+             [LEVEL_COLOURS[LEVELS[verdict]] for verdict in check_verdicts])
+    return array
+
+
+def _add(array, header, namespace, marker_type, points, colours):
+    if not len(points):
+        return
+    size = SIZES[namespace]
+    marker = Marker(header=header, ns=namespace, id=0, type=marker_type, action=Marker.ADD)
+    marker.pose.orientation.w = 1.0
+    marker.scale.x = marker.scale.y = marker.scale.z = size
+    marker.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+    marker.points = [Point(x=float(x), y=float(y), z=float(z)) for x, y, z in points]
+    marker.colors = [ColorRGBA(r=float(r), g=float(g), b=float(b), a=1.0)
+                     for r, g, b in colours]
+    array.markers.append(marker)
+
+
+def marker_layers(array) -> dict:
+    """Return {namespace: (points (n, 3), colours (n, 4))} of a received marker array."""
+    layers = {}
+    for marker in array.markers:
+        if marker.action != Marker.ADD:
+            continue
+        points = np.array([(p.x, p.y, p.z) for p in marker.points]).reshape(-1, 3)
+        colours = np.array([(c.r, c.g, c.b, c.a) for c in marker.colors]).reshape(-1, 4)
+        layers[marker.ns] = (points, colours)
+    return layers
