@@ -46,6 +46,89 @@ if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
                                       int(os.environ['PYTEST_XDIST_WORKER'][2:]))
 
 
+#: The suite's tiers, as pytest markers. ``./scripts/test --fast`` (and ``colcon test``) runs
+#: the tests in none of FAST_EXCLUDES: no process, no middleware, no build, in about a minute.
+TIERS = {
+    'ros': 'talks over the ROS 2 middleware in this process (rclpy)',
+    'process': 'starts processes: nodes, the command line, a worker, a converter',
+    'build': 'builds or installs the package (colcon, rosdep)',
+    'bench': 'runs the benchmark scripts',
+    'data': 'reads the shared data beside the checkout (../shared)',
+    'sweep': 'a wide property sweep over random arms and pose sets',
+}
+FAST_EXCLUDES = ('ros', 'process', 'build', 'bench', 'sweep')
+#: The tiers of every test in a module; the fixtures add theirs (``graph``: ros,
+#: ``processes``: process), and a test may carry its own marker.
+MODULE_TIERS = {
+    'test_bags': ('ros', 'process'),
+    'test_bench_scripts': ('bench', 'process'),
+    'test_colcon_build': ('build', 'process'),
+    'test_fuzz_bags': ('process',),
+    'test_irb120_example': ('data',),
+    'test_no_fit_dies': ('sweep',),
+    'test_paper_headline': ('data',),
+    'test_ros2_launch': ('ros', 'process', 'build'),
+    'test_ros_kill': ('ros', 'process'),
+    'test_rosdep': ('build', 'process', 'data'),
+    'test_wait_thread': ('ros',),
+}
+FIXTURE_TIERS = {'graph': 'ros', 'processes': 'process'}
+
+
+def pytest_addoption(parser):
+    """Add ``--fast``: the fast tier only."""
+    parser.addoption('--fast', action='store_true', help='run only the tests in none of the '
+                     f'tiers {", ".join(FAST_EXCLUDES)} (no process, no middleware)')
+
+
+def pytest_configure(config):
+    """Declare the tiers; select the fast tier for ``--fast`` and under ``colcon test``."""
+    for name, meaning in TIERS.items():
+        config.addinivalue_line('markers', f'{name}: {meaning}')
+    # colcon runs pytest with COLCON=1 from an install space, where the executables that
+    # the process tier starts are not on this interpreter's path.
+    if config.getoption('fast') or (os.environ.get('COLCON') and not config.option.markexpr):
+        config.option.markexpr = fast_expression()
+    if config.option.markexpr == fast_expression():
+        os.environ['CALIB_ROS_TEST_TIER'] = 'fast'
+
+
+def fast_expression() -> str:
+    """Return the marker expression of the fast tier."""
+    return 'not (' + ' or '.join(FAST_EXCLUDES) + ')'
+
+
+def pytest_collection_modifyitems(items):
+    """Mark each test with its module's tiers and its fixtures'."""
+    for item in items:
+        tiers = set(MODULE_TIERS.get(item.module.__name__.rsplit('.', 1)[-1], ()))
+        tiers |= {tier for name, tier in FIXTURE_TIERS.items() if name in item.fixturenames}
+        for tier in sorted(tiers):
+            item.add_marker(getattr(pytest.mark, tier))
+
+
+@pytest.fixture(autouse=True)
+def _fast_tier_starts_no_process(monkeypatch):
+    """In the fast tier, a test that starts a process or rclpy fails, naming its tier."""
+    if os.environ.get('CALIB_ROS_TEST_TIER') != 'fast':
+        return
+    popen = subprocess.Popen.__init__
+
+    def refuse(self, args, *rest, **options):
+        command = args if isinstance(args, (list, tuple)) else [args]
+        if Path(str(command[0])).name != 'git':   # the lint tests list the files with git
+            raise AssertionError(f'the fast tier started {command[:3]}: mark the test '
+                                 '`process`')
+        popen(self, args, *rest, **options)
+    monkeypatch.setattr(subprocess.Popen, '__init__', refuse)
+    try:
+        import rclpy
+    except ImportError:
+        return
+    monkeypatch.setattr(rclpy, 'init', lambda *a, **k: (_ for _ in ()).throw(
+        AssertionError('the fast tier started rclpy: mark the test `ros`')))
+
+
 @pytest.fixture
 def graph():
     """Return an rclpy context's :class:`ros_harness.Graph`, shut down after the test."""

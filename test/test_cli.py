@@ -126,6 +126,7 @@ def test_user_errors_exit_2_with_one_line(tmp_path, capsys):
     assert "--tables: unknown ['9']" in capsys.readouterr().err
 
 
+@pytest.mark.process
 def test_module_entry_point():
     result = subprocess.run([sys.executable, '-m', 'calib_ros', '--help'], cwd=ROOT,
                             capture_output=True, text=True, check=False)
@@ -157,6 +158,7 @@ def test_register_writes_tracker_bridge_parameters(tmp_path, capsys):
     assert Rotation.from_quat(quaternion).approx_equal(rotation, atol=1e-9)
 
 
+@pytest.mark.process
 def test_demo_runs_the_live_graph(tmp_path):
     result = subprocess.run(
         [sys.executable, '-m', 'calib_ros', 'demo', '--poses', '20', '--repeats', '3',

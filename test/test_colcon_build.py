@@ -12,11 +12,12 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``colcon build`` installs what ``ros2 run`` and ``ros2 launch`` need."""
+"""``colcon build`` installs what ``ros2 run`` and ``ros2 launch`` need; ``colcon test`` runs."""
 
 import ast
 import os
 from pathlib import Path
+import re
 import shutil
 import subprocess
 import sys
@@ -72,3 +73,25 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
         env={**os.environ, 'PYTHONPATH': str(site)})
     assert probe.returncode == 0, probe.stderr
     assert probe.stdout.strip().startswith(str(site))
+
+    # colcon test runs the fast tier (test/conftest.py) from the package: here a part of it,
+    # the lint tests and one module, for the suite's time (the README says what all of it
+    # runs). Its results are colcon's own, read with colcon test-result.
+    selected = 'flake8 or pep257 or copyright or test_health'
+    result = subprocess.run(
+        [str(colcon), 'test', '--base-paths', str(tmp_path / 'src'),
+         '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
+         '--packages-select', 'calib_ros', '--pytest-args', '-k', selected, '-p',
+         'no:randomly'],
+        cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    results = subprocess.run(
+        [str(colcon), 'test-result', '--test-result-base', str(tmp_path / 'build'),
+         '--verbose'], cwd=tmp_path, capture_output=True, text=True, env=env, check=False)
+    assert results.returncode == 0, results.stdout + results.stderr
+    summary = results.stdout.strip().splitlines()[-1]
+    tests, errors, failures, skipped = (int(n) for n in re.findall(r'(\d+) \w+', summary))
+    assert errors == failures == 0 and tests - skipped >= 30, results.stdout
+    # The fast tier's selection: the live test of model health is not among them.
+    report = (tmp_path / 'build' / 'calib_ros' / 'pytest.xml').read_text(encoding='utf-8')
+    assert 'test_ros_health' not in report and 'test_health' in report

@@ -18,6 +18,8 @@ from pathlib import Path
 import subprocess
 import sys
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 PROBE = r"""
@@ -26,7 +28,8 @@ import importlib, pkgutil, sys
 class NoRos:
     def find_spec(self, name, path=None, target=None):
         if name.split('.')[0] in {'rclpy', 'rosidl_runtime_py', 'std_msgs', 'sensor_msgs',
-                                  'geometry_msgs', 'std_srvs', 'diagnostic_msgs'}:
+                                  'geometry_msgs', 'std_srvs', 'diagnostic_msgs',
+                                  'visualization_msgs'}:
             raise ImportError(f'{name} is blocked: the core must not import ROS')
         return None
 
@@ -40,6 +43,7 @@ print('ok', len(list(pkgutil.walk_packages(calib_ros.core.__path__))))
 """
 
 
+@pytest.mark.process
 def test_core_imports_without_ros():
     result = subprocess.run([sys.executable, '-c', PROBE], cwd=ROOT, capture_output=True,
                             text=True, check=False)

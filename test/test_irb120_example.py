@@ -14,10 +14,9 @@
 
 """Real data: the ABB IRB120 + FARO example, converted and calibrated through the CLI."""
 
+import importlib.util
 import json
 from pathlib import Path
-import subprocess
-import sys
 
 from calib_ros.cli import main
 from calib_ros.core.dataset import read_csv
@@ -34,12 +33,20 @@ pytestmark = pytest.mark.skipif(not DATA.exists(),
                                 reason=f'{DATA} absent: ../shared is not checked out')
 
 
+def _converter():
+    """Return examples/abb_irb120/convert.py as a module (its main() is the script's)."""
+    spec = importlib.util.spec_from_file_location('irb120_convert', EXAMPLE / 'convert.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope='module')
 def split(tmp_path_factory):
     """Convert SMR 1 (982 poses) and split it: even rows train, odd rows test."""
     out = tmp_path_factory.mktemp('irb120')
-    subprocess.run([sys.executable, str(EXAMPLE / 'convert.py'), '--data', str(DATA),
-                    '--smr', '1', '--out', str(out / 'all.csv')], check=True)
+    assert _converter().main(['--data', str(DATA), '--smr', '1', '--out',
+                              str(out / 'all.csv')]) == 0
     dataset = read_csv(out / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
     assert len(dataset) == 982
     rows = np.arange(len(dataset))
@@ -86,11 +93,9 @@ def test_method_b_beats_the_base_and_target_fit_on_held_out_poses(
     assert abs(np.linalg.norm(document['model']['tool']) - 0.1184) < 0.002
 
 
-def test_converter_refuses_a_missing_directory(tmp_path):
-    result = subprocess.run([sys.executable, str(EXAMPLE / 'convert.py'), '--data',
-                             str(tmp_path), '--out', str(tmp_path / 'x.csv')],
-                            capture_output=True, text=True)
-    assert result.returncode == 2 and 'cannot read' in result.stderr
+def test_converter_refuses_a_missing_directory(tmp_path, capsys):
+    assert _converter().main(['--data', str(tmp_path), '--out', str(tmp_path / 'x.csv')]) == 2
+    assert 'cannot read' in capsys.readouterr().err
 
 
 def _held_out_rms(method, train, test):
