@@ -76,9 +76,11 @@ FIXTURE_TIERS = {'graph': 'ros', 'processes': 'process'}
 
 
 def pytest_addoption(parser):
-    """Add ``--fast``: the fast tier only."""
+    """Add ``--fast`` (the fast tier only) and ``--slow`` (all the others)."""
     parser.addoption('--fast', action='store_true', help='run only the tests in none of the '
                      f'tiers {", ".join(FAST_EXCLUDES)} (no process, no middleware)')
+    parser.addoption('--slow', action='store_true', help='run only the tests that --fast '
+                     'leaves out')
 
 
 def pytest_configure(config):
@@ -89,6 +91,8 @@ def pytest_configure(config):
     # the process tier starts are not on this interpreter's path.
     if config.getoption('fast') or (os.environ.get('COLCON') and not config.option.markexpr):
         config.option.markexpr = fast_expression()
+    elif config.getoption('slow'):
+        config.option.markexpr = ' or '.join(FAST_EXCLUDES)
     if config.option.markexpr == fast_expression():
         os.environ['CALIB_ROS_TEST_TIER'] = 'fast'
 
