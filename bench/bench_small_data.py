@@ -27,10 +27,8 @@ Small real campaigns: held-out accuracy of every method trained on 37 poses.
 """
 
 import argparse
-from datetime import datetime, timezone
 import json
 from pathlib import Path
-import platform
 import subprocess
 import sys
 import tempfile
@@ -41,6 +39,7 @@ from calib_ros.core.dataset import read_csv
 from calib_ros.core.methods import make_method
 from calib_ros.core.robot import load_robot
 from calib_ros.summary import model_summary
+from common import run_record
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,11 +131,7 @@ def main(argv=None) -> int:
     parser.add_argument('--json', type=Path, help='write the figures to this file')
     args = parser.parse_args(argv)
     methods = tuple(args.methods.split(','))
-    results = {'commit': subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=ROOT, text=True,
-                                        capture_output=True).stdout.strip(),
-               'date': datetime.now(timezone.utc).isoformat(timespec='seconds'),
-               'machine': f'{platform.node()} {platform.machine()} {platform.processor()}',
-               'n_train': N_TRAIN}
+    results = run_record(n_train=N_TRAIN)
     if args.sets and DATA.exists():
         rows = irb120_sets(args.sets, methods, args.ranking)
         results['irb120'] = rows

@@ -14,7 +14,11 @@
 
 """Shared helpers of the benchmarks: the paper's problem on the twin and a timer."""
 
+from datetime import datetime, timezone
+from pathlib import Path
+import platform
 import statistics
+import subprocess
 import time
 
 from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective
@@ -38,6 +42,15 @@ def residual_problem(seed=0):
     p_train, p_test = elga.predict_geometric(train.readings), elga.predict_geometric(
         test.readings)
     return p_train, train.measured - p_train, p_test, test.measured - p_test
+
+
+def run_record(**figures) -> dict:
+    """Return a results file's head (the commit, the date, the machine) with ``figures``."""
+    commit = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=Path(__file__).parent,
+                            text=True, capture_output=True).stdout.strip()
+    return {'commit': commit, 'date': datetime.now(timezone.utc).isoformat(timespec='seconds'),
+            'machine': f'{platform.node()} {platform.machine()} {platform.processor()}',
+            **figures}
 
 
 def median_seconds(function, repeats):

@@ -54,3 +54,37 @@ def distance_histograms(distances: dict, out_dir) -> list:
         figure.savefig(path)
         written.append(path)
     return written
+
+
+def marker_picture(layers: dict, path, title='calibrator/markers') -> Path:
+    """
+    Write a 3-D view of the calibrator's RViz markers, as RViz draws them, to ``path`` (PNG).
+
+    ``layers``: {namespace: (points (n, 3) m, colours (n, 4) RGBA)}, as
+    :func:`calib_ros.ros.markers.marker_layers` reads a received marker array.
+    """
+    figure = Figure(figsize=(7.0, 6.0), dpi=110)
+    axes = figure.add_subplot(projection='3d')
+    styles = {'measured': ('o', 14, 'stored samples, measured'),
+              'predicted': ('.', 10, "the model's predictions"),
+              'checks': ('D', 30, 'check dwells (colour: verdict)')}
+    for name, (marker, size, label) in styles.items():
+        if name in layers:
+            points, colours = layers[name]
+            axes.scatter(*points.T, c=colours, marker=marker, s=size, label=label,
+                         depthshade=False)
+    if 'residuals' in layers:
+        points, colours = layers['residuals']
+        for start, end, colour in zip(points[0::2], points[1::2], colours[0::2]):
+            axes.plot(*np.stack([start, end]).T, color=colour, linewidth=1.0)
+        axes.plot([], [], color='tab:red', label='residuals, scaled (green 0 .. red 3x RMS)')
+    axes.set_xlabel('x (m)')
+    axes.set_ylabel('y (m)')
+    axes.set_zlabel('z (m)')
+    axes.set_title(title)
+    axes.legend(loc='upper left', fontsize='small')
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path)
+    return path

@@ -21,7 +21,9 @@ paper's protocol, faster than real time), ``tracker_bridge`` (a tracker on the t
 campaign's progress and how many of its dwells the calibrator stored, calls
 ``calibrator/recalibrate`` through an rclpy client, prints the held-out metrics, and then
 switches the twin to fresh poses (``after_plan``, as ``ros2 param set`` would) to show live
-nominal-vs-corrected errors at poses the calibration has never seen. It fails (exit 1),
+nominal-vs-corrected errors at poses the calibration has never seen. Those dwells are checks of
+the new model: it prints the model's health (``calibrator/verify``) and draws the RViz markers
+it received (``calibrator/markers``) to ``markers.png`` beside the logs. It fails (exit 1),
 saying why, when the recalibration fails or no fresh pose could be measured.
 """
 
@@ -44,6 +46,7 @@ from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
 from calib_ros.ros.discovery import localhost_environment
 from calib_ros.ros.executable import stop_taking_signals
+from calib_ros.ros.markers import marker_layers
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
@@ -54,6 +57,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 #: The calibrator's pose rate in the demo: a fresh dwell lasts 50 ms of wall time at 30x.
 DEMO_PUBLISH_RATE_HZ = 100.0
@@ -88,6 +92,10 @@ class _Watcher:
         node.create_subscription(String, 'joint_state_node/progress', self._on_progress,
                                  qos.LATCHED)
         self.client = node.create_client(Trigger, 'calibrator/recalibrate')
+        self.verify = node.create_client(Trigger, 'calibrator/verify')
+        self.markers = []
+        node.create_subscription(MarkerArray, 'calibrator/markers', self.markers.append,
+                                 qos.LATCHED)
 
     def watch_fresh_poses(self):
         """Start listening to the readings, points and poses (not needed before: less load)."""
@@ -250,6 +258,8 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         report = json.loads(response.message)
         _print_report(report, say)
         status = _live_errors(node, watcher, fresh_poses, say)
+        if status == 0:
+            status = _health(node, watcher, workdir, say)
         # The calibrator writes the HTML report after its answer; it is done by now, or soon.
         page = Path(report['report_html'])
         if _spin_until(node, page.exists, 60.0):
@@ -323,6 +333,34 @@ def _live_errors(node, watcher, fresh_poses, say) -> int:
     nominal = np.mean([np.linalg.norm(r['nominal']) for r in rows]) * 1e3
     corrected = np.mean([np.linalg.norm(r['corrected']) for r in rows]) * 1e3
     say(f'  mean distance error: nominal {nominal:.2f} mm -> corrected {corrected:.2f} mm')
+    return 0
+
+
+def _health(node, watcher, workdir, say) -> int:
+    """Print the model's health after the fresh dwells; draw the markers; 1 on no answer."""
+    # The fresh dwells are checks once the calibrator's diagnostics have seen them (1 Hz).
+    _spin_until(node, lambda: False, 1.5)
+    future = watcher.verify.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=20.0)
+    response = future.result()
+    if response is None or not response.success:
+        say(f'calibrator/verify: {response.message if response else "no answer"}')
+        return 1
+    health = json.loads(response.message)
+    expected = health['expected_rms_mm']
+    say(f'model health (calibrator/verify): {health["verdict"]} after {health["checks"]} '
+        f'check dwells, RMS {health["rms_mm"] or float("nan"):.2f} mm against '
+        f'{expected or float("nan"):.2f} mm on the held-out poses')
+    # The markers are refreshed at most every markers_period_s: the newest with every check.
+    _spin_until(node, lambda: watcher.markers and len(marker_layers(watcher.markers[-1]).get(
+        'checks', ((),))[0]) >= health['checks'], 15.0)
+    if watcher.markers:
+        from calib_ros.plots import marker_picture   # matplotlib: only at the end
+        layers = marker_layers(watcher.markers[-1])
+        path = marker_picture(layers, workdir / 'markers.png', title=(
+            f'calibrator/markers: {len(layers["measured"][0])} samples, '
+            f'{len(layers.get("checks", ((),))[0])} of them checks of the model'))
+        say(f'RViz markers (config/calibration.rviz shows them live) drawn: {path}')
     return 0
 
 

@@ -1,0 +1,186 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Model health bench: knocked twins, live over DDS, over seeds.
+
+For each twin and seed, the three executables run as processes (test/ros_harness.KnockedRun,
+as test_ros_health.py): the calibrator stores the twin's plan and recalibrates; then the arm
+visits fresh poses, ``--checks`` checks of the model as calibrated, a knock of the twin's true
+arm that no node is told of (a joint sensor's zero shifted), and ``--checks`` checks after it.
+It prints, per twin, seed by seed: the dwells after the knock to the first WARN ("drifting")
+and to the first ERROR ("no longer holds"), and the false alarms (WARN or ERROR) among the
+checks before it, on the twin as calibrated; ``--json FILE`` writes them with the commit, the
+date and the machine.
+
+Twins: the roof bolter with ELGA-RELM (the mast pitch zero shifted by ``--bolter-knock``
+rad) and the iiwa with Method B, adjoint-ridge (joint A2 by ``--iiwa-knock`` rad).
+
+``--offline-seeds N`` adds the false alarms on many more unchanged roof bolters, without DDS:
+the core alone (the twin's campaign of ``--poses`` x ``--offline-repeats``, the
+recalibration, 60 fresh dwells checked) over N seeds.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import tempfile
+
+from calib_ros.core.campaign import recalibrate
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.ros.discovery import localhost_environment
+from common import run_record
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))
+from ros_harness import Graph, KnockedRun  # noqa: E402, I100 (test/ is on the path above)
+
+ALARMS = {DRIFTING, NO_LONGER_HOLDS}
+
+
+class Processes:
+    """Start installed executables with ROS parameters; stop them all with SIGINT."""
+
+    def __init__(self, log_dir):
+        self.log_dir, self.started = Path(log_dir), []
+
+    def __call__(self, name, **parameters):
+        command = [str(Path(sys.executable).parent / name), '--ros-args']
+        for key, value in parameters.items():
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            command += ['-p', f'{key}:={text}']
+        log = open(self.log_dir / f'{name}.log', 'w', encoding='utf-8')
+        self.started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT),
+                             log))
+
+    def stop(self):
+        for process, _ in self.started:
+            process.send_signal(signal.SIGINT)
+        for process, log in self.started:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+            log.close()
+
+
+def knocked_run(robot, method, knock, seed, checks, poses, repeats) -> dict:
+    """Run one knocked twin; return its figures."""
+    import rclpy
+    with tempfile.TemporaryDirectory() as directory:
+        rclpy.init()
+        graph, processes = Graph(), Processes(directory)
+        try:
+            run = KnockedRun(graph, processes, Path(directory) / 'data', robot, method, seed,
+                             knock, poses=poses, repeats=repeats, checks=checks)
+            answer = run.calibrate()
+            if not answer.success:
+                raise RuntimeError(f'{robot} seed {seed}: {answer.message}')
+            report = json.loads(answer.message)
+            result = run.check_and_knock(report['model_id'])
+        finally:
+            processes.stop()
+            graph.close()
+            rclpy.shutdown()
+    before = result.before()
+    return {'seed': seed, 'held_out_rmse_mm': report['after']['rmse_total'],
+            'n_test_poses': report['n_test_poses'], 'checks_before': len(before),
+            'checks_after': len(result.since()),
+            'false_alarms': sum(v in ALARMS for v in before),
+            'dwells_to_warn': result.dwells_to(ALARMS),
+            'dwells_to_error': result.dwells_to({NO_LONGER_HOLDS}),
+            'verdicts': result.verdicts, 'knocked': result.after.tolist()}
+
+
+def offline_false_alarms(seeds, poses, repeats, fresh=60) -> dict:
+    """Return the false alarms of ``seeds`` unchanged roof bolters, checked by the core alone."""
+    rows = []
+    for seed in range(seeds):
+        twin = RoofBolterTwin(TwinConfig(seed=seed))
+        rng = np.random.default_rng(seed)
+        campaign = twin.acquire(twin.plan_poses(poses, rng), repeats, rng)
+        robot = twin.kinematics
+        result = recalibrate(Dataset(campaign.stamps, campaign.readings, campaign.measured,
+                                     robot.joint_names, robot.joint_types),
+                             'elga-relm', seed=seed, robot=robot)
+        # Fresh poses as joint_state_node's after_plan fresh visits them: plans of 10.
+        checks = twin.acquire(np.vstack([twin.plan_poses(10, rng) for _ in range(fresh // 10)]),
+                              1, rng)
+        errors = checks.measured - result.model.predict(checks.readings)
+        verdicts = verdicts_along(result.document['validation']['pose_errors_m'], errors)
+        tested = [v for v in verdicts if v != UNCHECKED]
+        rows.append({'seed': seed, 'tests': len(tested),
+                     'alarms': sum(v in ALARMS for v in tested)})
+    tests, alarms = sum(r['tests'] for r in rows), sum(r['alarms'] for r in rows)
+    runs = sum(r['alarms'] > 0 for r in rows)
+    print(f'offline, {seeds} unchanged roof bolters ({poses} poses x {repeats}, {fresh} fresh '
+          f'dwells each): WARN or ERROR in {alarms} of {tests} tests '
+          f'({alarms / max(tests, 1):.2%}), in {runs} of {seeds} runs')
+    return {'poses': poses, 'repeats': repeats, 'fresh': fresh, 'tests': tests,
+            'alarms': alarms, 'runs_with_alarm': runs, 'runs': rows}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seeds', type=int, default=5)
+    parser.add_argument('--checks', type=int, default=30, help='checks before and after')
+    parser.add_argument('--poses', type=int, default=80, help="the plan's poses")
+    parser.add_argument('--repeats', type=int, default=1, help="the plan's passes")
+    parser.add_argument('--bolter-knock', type=float, default=0.005)
+    parser.add_argument('--iiwa-knock', type=float, default=0.002)
+    parser.add_argument('--twins', default='roof_bolter,iiwa')
+    parser.add_argument('--offline-seeds', type=int, default=0)
+    parser.add_argument('--offline-repeats', type=int, default=6)
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
+    localhost_environment()
+    os.environ.setdefault('ROS_DOMAIN_ID', '77')
+    os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+    twins = {'roof_bolter': ('roof_bolter', 'elga-relm', [0, 0, 0, args.bolter_knock, 0, 0]),
+             'iiwa': ('kuka_lbr_iiwa_7_r800', 'adjoint-ridge',
+                      [0, args.iiwa_knock, 0, 0, 0, 0, 0])}
+    results = run_record(checks=args.checks, poses=args.poses, repeats=args.repeats)
+    for name in filter(None, args.twins.split(',')):
+        robot, method, knock = twins[name]
+        rows = []
+        print(f'{name}, {method}, knock {knock} (rad or m): {args.poses} poses x '
+              f'{args.repeats}, {args.checks} checks before and after')
+        print('seed  held-out RMSE mm  test poses  false alarms / checks before  '
+              'dwells to WARN  to ERROR')
+        for seed in range(args.seeds):
+            row = knocked_run(robot, method, knock, seed, args.checks, args.poses,
+                              args.repeats)
+            rows.append(row)
+            warn, error = row['dwells_to_warn'] or 'never', row['dwells_to_error'] or 'never'
+            print(f'{seed:4d}  {row["held_out_rmse_mm"]:16.2f}  {row["n_test_poses"]:10d}  '
+                  f'{row["false_alarms"]:12d} / {row["checks_before"]:<14d}  {warn:>14}  '
+                  f'{error:>8}', flush=True)
+        results[name] = {'method': method, 'knock': knock, 'runs': rows}
+    if args.offline_seeds:
+        results['offline'] = offline_false_alarms(args.offline_seeds, args.poses,
+                                                  args.offline_repeats)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
