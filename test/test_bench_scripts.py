@@ -33,6 +33,11 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
     ('bench_auto.py', ['--repeats', '1'],
      ['calibrate --method lm', '--method auto', 'auto / lm =']),
+    # Its live part is test_ros_health's (the same ros_harness.KnockedRun).
+    ('bench_health.py', ['--twins', '', '--offline-seeds', '2', '--poses', '40',
+                         '--offline-repeats', '2'],
+     ['offline, 2 unchanged roof bolters (40 poses x 2, 60 fresh dwells each): WARN or ERROR',
+      'tests']),
     ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json'],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
       '"hop_p99_ms"', '"kinematics and model"']),

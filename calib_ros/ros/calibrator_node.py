@@ -48,6 +48,7 @@ from collections import deque
 import json
 import os
 from pathlib import Path
+import sqlite3
 import sys
 import threading
 import time
@@ -223,8 +224,9 @@ class CalibratorNode(Node):
         declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
                 'calibrator/markers while checks come in (it is refreshed at each '
                 'recalibration too).', low=0.1, high=3600.0)
-        declare('markers_residual_scale', 10.0, 'calibrator/markers: how many times longer '
-                'a residual line is drawn than the residual.', low=0.001, high=1e6)
+        declare('markers_residual_scale', 0.0, 'calibrator/markers: how many times longer '
+                'a residual line is drawn than the residual (0: so that the RMS residual is '
+                "drawn as 5 % of the points' extent).", low=0.0, high=1e6)
         self.add_on_set_parameters_callback(self._params.validate)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -398,8 +400,14 @@ class CalibratorNode(Node):
             if self._model is None:
                 return False
             before = None if self._health is None else self._health.checks
-            self._health = self._session.check(self._model, self._model_id,
-                                               self._health_reference, self._health_config())
+            try:
+                self._health = self._session.check(self._model, self._model_id,
+                                                   self._health_reference, self._health_config())
+            except (sqlite3.Error, OSError, CalibRosError) as err:
+                # The checks wait in the store: the next tick takes them up again.
+                self.get_logger().error(f'model health: the checks could not be stored: {err}',
+                                        throttle_duration_sec=10.0)
+                return False
             return self._health.checks != before
 
     def _publish_markers(self):

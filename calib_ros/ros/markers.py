@@ -36,6 +36,16 @@ SIZES = {MEASURED: 0.02, PREDICTED: 0.015, CHECKS: 0.03, RESIDUALS: 0.004}
 LEVEL_COLOURS = {'ok': (0.1, 0.8, 0.1), 'warn': (1.0, 0.8, 0.0), 'error': (0.9, 0.1, 0.1)}
 #: A residual this many times the residuals' RMS (and beyond) is drawn red.
 RED_AT_RMS = 3.0
+#: The automatic residual scale draws the residuals' RMS as this share of the points' extent:
+#: millimetres made visible beside metres, whatever the arm's size.
+RMS_SHARE_OF_EXTENT = 0.05
+
+
+def residual_scale(measured, residuals) -> float:
+    """Return the automatic scale of the residual lines (1 where there is nothing to scale)."""
+    rms = np.sqrt(np.mean(np.sum(np.square(residuals), axis=1))) if len(residuals) else 0.0
+    extent = float(np.max(np.ptp(measured, axis=0))) if len(measured) > 1 else 0.0
+    return RMS_SHARE_OF_EXTENT * extent / rms if rms > 0 and extent > 0 else 1.0
 
 
 def residual_redness(magnitudes) -> np.ndarray:
@@ -47,14 +57,15 @@ def residual_redness(magnitudes) -> np.ndarray:
     return np.clip(magnitudes / (RED_AT_RMS * rms), 0.0, 1.0)
 
 
-def build_markers(header, measured, predicted=None, residual_scale=10.0, check_points=None,
+def build_markers(header, measured, predicted=None, scale=0.0, check_points=None,
                   check_verdicts=()) -> MarkerArray:
     """
     Return the marker array of the stored samples and, with a model, its view of them.
 
     ``measured`` (N, 3) m: the stored samples' tracker points; ``predicted`` (N, 3) m: the
     model's positions for their readings (None: no model); the residual lines go from the
-    prediction towards the measurement, ``residual_scale`` times as long as the residual.
+    prediction towards the measurement, ``scale`` times as long as the residual (0: the
+    residuals' RMS drawn as RMS_SHARE_OF_EXTENT of the points' extent).
     ``check_points`` (M, 3) m and ``check_verdicts`` (M verdicts): the check dwells since the
     model's activation.
     """
@@ -69,7 +80,7 @@ def build_markers(header, measured, predicted=None, residual_scale=10.0, check_p
              [(0.85, 0.85, 0.85)] * len(predicted))
         residuals = measured - predicted
         redness = residual_redness(np.linalg.norm(residuals, axis=1))
-        ends = predicted + residual_scale * residuals
+        ends = predicted + (scale or residual_scale(measured, residuals)) * residuals
         colours = [(r, 1.0 - r, 0.0) for r in redness]
         _add(array, header, RESIDUALS, Marker.LINE_LIST,
              np.stack([predicted, ends], axis=1).reshape(-1, 3),
