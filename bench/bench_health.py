@@ -29,7 +29,9 @@ rad) and the iiwa with Method B, adjoint-ridge (joint A2 by ``--iiwa-knock`` rad
 
 ``--offline-seeds N`` adds the false alarms on many more unchanged roof bolters, without DDS:
 the core alone (the twin's campaign of ``--poses`` x ``--offline-repeats``, the
-recalibration, 60 fresh dwells checked) over N seeds.
+recalibration, 60 fresh dwells checked) over N seeds, and the ratio of the checks' RMS to the
+reference's; ``--offline-pose-means`` takes the mean of each held-out pose's repeats as the
+reference instead of one dwell, to show why it is not.
 """
 
 import argparse
@@ -42,7 +44,7 @@ import sys
 import tempfile
 
 from calib_ros.core.campaign import recalibrate
-from calib_ros.core.dataset import Dataset
+from calib_ros.core.dataset import Dataset, group_poses
 from calib_ros.core.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
 from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 from calib_ros.ros.discovery import localhost_environment
@@ -54,6 +56,8 @@ sys.path.insert(0, str(ROOT / 'test'))
 from ros_harness import Graph, KnockedRun  # noqa: E402, I100 (test/ is on the path above)
 
 ALARMS = {DRIFTING, NO_LONGER_HOLDS}
+#: The calibrator's default pose_tolerance: readings within it are one pose.
+POSE_TOLERANCE = 0.02
 
 
 class Processes:
@@ -110,7 +114,7 @@ def knocked_run(robot, method, knock, seed, checks, poses, repeats) -> dict:
             'verdicts': result.verdicts, 'knocked': result.after.tolist()}
 
 
-def offline_false_alarms(seeds, poses, repeats, fresh=60) -> dict:
+def offline_false_alarms(seeds, poses, repeats, pose_means=False, fresh=60) -> dict:
     """Return the false alarms of ``seeds`` unchanged roof bolters, checked by the core alone."""
     rows = []
     for seed in range(seeds):
@@ -125,17 +129,30 @@ def offline_false_alarms(seeds, poses, repeats, fresh=60) -> dict:
         checks = twin.acquire(np.vstack([twin.plan_poses(10, rng) for _ in range(fresh // 10)]),
                               1, rng)
         errors = checks.measured - result.model.predict(checks.readings)
-        verdicts = verdicts_along(result.document['validation']['pose_errors_m'], errors)
+        reference = np.array(result.document['validation']['pose_errors_m'])
+        if pose_means:
+            test = result.test
+            labels = group_poses(test.joints, POSE_TOLERANCE)
+            held_out = test.positions - result.model.predict(test.joints)
+            reference = np.array([held_out[labels == pose].mean(axis=0)
+                                  for pose in np.unique(labels)])
+        verdicts = verdicts_along(reference, errors)
         tested = [v for v in verdicts if v != UNCHECKED]
         rows.append({'seed': seed, 'tests': len(tested),
-                     'alarms': sum(v in ALARMS for v in tested)})
+                     'alarms': sum(v in ALARMS for v in tested),
+                     'rms_ratio': float(np.sqrt(np.mean(np.sum(errors ** 2, axis=1)) /
+                                                np.mean(np.sum(reference ** 2, axis=1))))})
     tests, alarms = sum(r['tests'] for r in rows), sum(r['alarms'] for r in rows)
     runs = sum(r['alarms'] > 0 for r in rows)
+    ratio = float(np.median([r['rms_ratio'] for r in rows]))
+    reference = 'the mean of each held-out pose' if pose_means else 'one dwell per held-out pose'
     print(f'offline, {seeds} unchanged roof bolters ({poses} poses x {repeats}, {fresh} fresh '
           f'dwells each): WARN or ERROR in {alarms} of {tests} tests '
-          f'({alarms / max(tests, 1):.2%}), in {runs} of {seeds} runs')
-    return {'poses': poses, 'repeats': repeats, 'fresh': fresh, 'tests': tests,
-            'alarms': alarms, 'runs_with_alarm': runs, 'runs': rows}
+          f'({alarms / max(tests, 1):.2%}), in {runs} of {seeds} runs; the reference '
+          f'({reference}): checks RMS / reference RMS median {ratio:.2f}')
+    return {'poses': poses, 'repeats': repeats, 'fresh': fresh, 'pose_means': pose_means,
+            'tests': tests, 'alarms': alarms, 'runs_with_alarm': runs,
+            'median_rms_ratio': ratio, 'runs': rows}
 
 
 def main(argv=None) -> int:
@@ -149,6 +166,7 @@ def main(argv=None) -> int:
     parser.add_argument('--twins', default='roof_bolter,iiwa')
     parser.add_argument('--offline-seeds', type=int, default=0)
     parser.add_argument('--offline-repeats', type=int, default=6)
+    parser.add_argument('--offline-pose-means', action='store_true')
     parser.add_argument('--json', type=Path, help='write the figures to this file')
     args = parser.parse_args(argv)
     localhost_environment()
@@ -176,7 +194,7 @@ def main(argv=None) -> int:
         results[name] = {'method': method, 'knock': knock, 'runs': rows}
     if args.offline_seeds:
         results['offline'] = offline_false_alarms(args.offline_seeds, args.poses,
-                                                  args.offline_repeats)
+                                                  args.offline_repeats, args.offline_pose_means)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
     return 0

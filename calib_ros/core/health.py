@@ -95,9 +95,9 @@ def pose_errors(errors, labels) -> np.ndarray:
     Return the error vector (K, 3) of the first sample of each of the K poses in ``labels``.
 
     A check is one dwell, so the reference is one dwell per pose: the mean of a pose's repeats
-    would be smaller than a dwell's error (the repeats' backlash and noise average out; 1.5
-    times smaller over a campaign of six passes, bench/README.md), and two repeats of one pose
-    are not independent draws.
+    is smaller than a dwell's error (the repeats' backlash and noise average out, and the
+    checks would be ranked against too small a reference: bench/README.md, Model health), and
+    two repeats of one pose are not independent draws.
     """
     errors = np.asarray(errors, dtype=float).reshape(-1, 3)
     _, first = np.unique(np.asarray(labels), return_index=True)
