@@ -543,7 +543,7 @@ def cmd_demo(args) -> int:
     # Imported here: every other command runs without ROS installed.
     from calib_ros.ros.demo import run_demo
     return run_demo(args.real_time_factor, args.poses, args.repeats, args.fresh, args.out,
-                    robot=args.robot, method=args.method)
+                    robot=args.robot, method=args.method, guided=args.guided)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -744,6 +744,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--poses', type=int, default=80, help='poses of the campaign')
     demo.add_argument('--repeats', type=int, default=6, help='passes over the poses')
     demo.add_argument('--fresh', type=int, default=5, help='fresh poses shown at the end')
+    demo.add_argument('--guided', action='store_true', help='the campaign follows the '
+                      "calibrator's next poses (at most --poses) until it says enough")
     demo.add_argument('--out', help='directory for the node logs and data (default: temp)')
     demo.add_argument('--method', default=None, choices=sorted(METHODS),
                       help="the calibrator's method (default: elga-relm for the roof bolter, "

@@ -175,8 +175,9 @@ class KnockedRun:
             self.graph.set_parameters('joint_state_node', after_plan='fresh')
             assert self.graph.spin_until(checked(self.checks_each), 180.0), 'no checks'
             self.graph.set_parameters('tracker_bridge', twin_knock=self.knock.tolist())
-            # A dwell under way at the knock may be stored too: a few more than asked.
-            assert self.graph.spin_until(checked(2 * self.checks_each + 3), 180.0)
+            # A dwell under way at the knock may be stored as it was: a few more than asked.
+            at_knock = len(store.checks(model_id)[0])
+            assert self.graph.spin_until(checked(at_knock + self.checks_each + 2), 180.0)
             self.graph.set_parameters('joint_state_node', after_plan='hold')
             ids, joints, positions, errors, verdicts = store.checks(model_id)
         finally:

@@ -30,6 +30,18 @@ import numpy as np
 
 def parameter_jacobians(robot, joints) -> tuple:
     """Return (Jacobians (N, 3, p) of the identifiable parameters, their names)."""
+    jacobians, names, _ = identifiable_jacobians(robot, joints)
+    return jacobians, names
+
+
+def identifiable_jacobians(robot, joints, columns=None) -> tuple:
+    """
+    Return (Jacobians (N, 3, p), names, columns) of the parameters ``joints`` can identify.
+
+    The parameters are a serial arm's Adjoint errors, or the roof bolter's identified set of
+    Appendix A; ``columns`` (as returned before) takes those parameters instead of judging
+    them again at ``joints``.
+    """
     if isinstance(robot, SerialArm):
         full = robot.position_error_jacobian(joints)
         names = [f'{kind}{axis}_{index + 1}' for index in range(robot.n_joints + 1)
@@ -39,9 +51,10 @@ def parameter_jacobians(robot, joints) -> tuple:
         mask = [name in DEFAULT_IDENTIFIED for name in model.names]
         full = model.jacobian(joints, model.design)[:, :, mask]
         names = [name for name, keep in zip(model.names, mask) if keep]
-    analysis = identifiability(full.reshape(-1, full.shape[2]), names)
-    keep = [i for i, name in enumerate(names) if name not in analysis.unidentifiable]
-    return full[:, :, keep], [names[i] for i in keep]
+    if columns is None:
+        analysis = identifiability(full.reshape(-1, full.shape[2]), names)
+        columns = [i for i, name in enumerate(names) if name not in analysis.unidentifiable]
+    return full[:, :, columns], [names[i] for i in columns], list(columns)
 
 
 def design_quality(jacobians) -> dict:

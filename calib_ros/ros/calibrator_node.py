@@ -23,6 +23,11 @@ each recalibration, ``calibrator/markers`` (visualization_msgs/MarkerArray, tran
 and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` and
 ``calibrator/verify`` (std_srvs/Trigger). See msg_docs/ for every interface.
 
+It guides the campaign (:mod:`calib_ros.core.guidance`): after each stored sample it publishes
+the pose that would tell most now on ``calibrator/next_pose`` (sensor_msgs/JointState) and
+the campaign's status on ``calibrator/campaign`` (std_msgs/String, JSON), both transient
+local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them.
+
 Every sample stored after a model is activated is a check of it (:mod:`calib_ros.core.health`):
 its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
 ``calibrator/verify``'s answer.
@@ -57,7 +62,9 @@ from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
 from calib_ros.core.campaign import (
     model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
+from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
+from calib_ros.core.guidance import CampaignGuide, GuidanceConfig
 from calib_ros.core.health import HealthConfig, HealthVerdict
 from calib_ros.core.methods import check_method, LM_METHODS, METHODS, RELM_INPUTS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
@@ -98,6 +105,10 @@ _yield_cpu = getattr(os, 'sched_yield', lambda: None)
 WORKER_PRELOAD = ('calib_ros.core.campaign', 'calib_ros.report')
 HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
                      'health_warn_alpha': 'warn_alpha', 'health_error_alpha': 'error_alpha'}
+#: Without a model's held-out errors, the error per axis the guidance assumes (m).
+PLAN_NOISE_DEFAULT_M = 1e-3
+#: How often (s) the guidance looks whether a sample was stored since it last planned.
+PLAN_CHECK_S = 0.25
 #: The diagnostics level of each health level.
 DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
                      'error': DiagnosticStatus.ERROR}
@@ -221,6 +232,22 @@ class CalibratorNode(Node):
         declare('health_error_alpha', defaults.error_alpha, 'Model health: false-alarm '
                 'probability of ERROR "no longer holds" per test on an unchanged arm.',
                 low=1e-12, high=0.5)
+        guidance = GuidanceConfig()
+        declare('plan_margin', guidance.margin, 'Campaign guidance: the share of each '
+                "joint's range that the next pose keeps clear of its limits.", low=0.0,
+                high=0.49, read_only=True)
+        declare('plan_candidates', guidance.n_candidates, 'Campaign guidance: random '
+                'candidate poses within the limits (drawn once, with seed).', low=1,
+                high=1000000, read_only=True)
+        declare('plan_prior_std', guidance.prior_std, 'Campaign guidance: what the geometric '
+                'parameters may be off by before any pose (m or rad).', low=1e-9, high=10.0)
+        declare('plan_noise_m', 0.0, 'Campaign guidance: the error per axis that a model of '
+                "the parameters leaves (m); 0: the active model's held-out RMSE per axis, "
+                'else 1 mm.', low=0.0, high=1.0)
+        declare('plan_enough_fraction', guidance.enough_fraction, 'Campaign guidance: '
+                '"enough" once the next pose would cut the predicted held-out error by less '
+                'than this share of it (further poses mostly re-measure the noise).',
+                low=1e-6, high=0.99)
         declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
                 'calibrator/markers while checks come in (it is refreshed at each '
                 'recalibration too).', low=0.1, high=3600.0)
@@ -254,6 +281,11 @@ class CalibratorNode(Node):
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
         self._report_outcomes = deque()   # (level, text) from the worker's answer thread
         self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
+        self._next_pose_pub = self.create_publisher(JointState, 'calibrator/next_pose',
+                                                    qos.LATCHED)
+        self._campaign_pub = self.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
+        self._guide = CampaignGuide(self._kinematics, self._guidance_config())
+        self._campaign, self._planned_at = None, None
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -296,6 +328,8 @@ class CalibratorNode(Node):
                                             lambda: self._ingest([], []), 'calibrator-inputs')
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_service(Trigger, 'calibrator/verify', self._on_verify)
+        self.create_service(Trigger, 'calibrator/plan_next', self._on_plan_next)
+        self.create_timer(PLAN_CHECK_S, self._plan_if_stored)
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
         # resolves alike, but not a rename of the node (launch renames every node of a process).
@@ -409,6 +443,50 @@ class CalibratorNode(Node):
                                         throttle_duration_sec=10.0)
                 return False
             return self._health.checks != before
+
+    def _guidance_config(self) -> GuidanceConfig:
+        get = self.get_parameter
+        noise = get('plan_noise_m').value or (
+            float(np.sqrt(np.mean(self._position_variance)))
+            if np.any(self._position_variance > 0) else PLAN_NOISE_DEFAULT_M)
+        return GuidanceConfig(prior_std=get('plan_prior_std').value, noise_std=noise,
+                              margin=get('plan_margin').value,
+                              n_candidates=get('plan_candidates').value,
+                              enough_fraction=get('plan_enough_fraction').value,
+                              min_poses=get('min_samples').value, seed=get('seed').value)
+
+    def _plan_if_stored(self):
+        """Plan the next pose if a sample was stored (or the guidance changed) since."""
+        config = self._guidance_config()
+        key = (len(self._session.store), config)
+        if key != self._planned_at:
+            self._plan(config)
+            self._planned_at = key
+
+    def _plan(self, config) -> dict:
+        """Plan the next pose on the stored samples; publish it and the campaign's status."""
+        self._guide.config = config
+        joints = self._session.store.dataset().joints
+        poses = len(np.unique(group_poses(joints, self.get_parameter('pose_tolerance').value))) \
+            if len(joints) else 0
+        guidance = self._guide.guide(joints, poses)
+        campaign = {'samples': len(joints), **guidance.to_dict(self._kinematics.joint_names),
+                    'noise_mm': config.noise_std * 1e3,
+                    'enough_fraction': config.enough_fraction}
+        self._campaign = campaign
+        # The status first: a guided source that hears "enough" takes no further pose.
+        self._campaign_pub.publish(String(data=json.dumps(campaign)))
+        self._next_pose_pub.publish(array_to_joint_state(
+            self.get_clock().now().nanoseconds, guidance.joints, self._kinematics.joint_names))
+        return campaign
+
+    def _on_plan_next(self, request, response):
+        """Answer with the next pose, its expected gain and the predicted error, as JSON."""
+        with self._inputs_lock:
+            self._process_pending()   # the samples up to the call count
+        response.success = True
+        response.message = json.dumps(self._plan(self._guidance_config()))
+        return response
 
     def _publish_markers(self):
         """Publish calibrator/markers: the stored samples, and the active model's view."""
@@ -721,6 +799,12 @@ class CalibratorNode(Node):
                   'model_age_s': age, 'dwelling_s': f'{dwelling_s:.2f}'}
         if health is not None:
             values.update(_health_values(health))
+        if self._campaign is not None:
+            values.update({'campaign': 'enough' if self._campaign['enough'] else 'continue',
+                           'campaign/predicted_rmse_mm':
+                               f'{self._campaign["predicted_rmse_mm"]:.2f}',
+                           'campaign/predicted_rmse_after_mm':
+                               f'{self._campaign["predicted_rmse_after_mm"]:.2f}'})
         for group in ('received', 'rejected', 'pairing'):
             values.update({f'{group}/{name}': str(n)
                            for name, n in sorted(statistics[group].items())})

@@ -170,12 +170,13 @@ def _spin_until(node, condition, timeout_s, tick=None):
 
 
 def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=None,
-             stream=sys.stdout, robot='roof_bolter', method=None) -> int:
+             stream=sys.stdout, robot='roof_bolter', method=None, guided=False) -> int:
     """
     Run the demo on ``robot``'s twin; return 0 on success, 1 on a failure it explains.
 
     ``method`` defaults to elga-relm for a roof bolter and adjoint-ridge for another arm. Node
-    logs go to ``out`` (default: a temporary directory).
+    logs go to ``out`` (default: a temporary directory). ``guided``: the campaign follows the
+    calibrator's next poses, at most ``n_poses``, until it says enough.
     """
     def say(text):
         print(text, file=stream, flush=True)
@@ -202,14 +203,17 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         'joint_state_node': node_command('joint_state_node', {
             'n_poses': n_poses, 'repeats': repeats, 'real_time_factor': real_time_factor,
             'rate_hz': 10.0, 'wait_for_subscribers': 2, 'start_delay_s': 0.5,
-            'after_plan': 'hold', 'robot': robot}),
+            'after_plan': 'hold', 'robot': robot,
+            **({'plan': 'guided', 'repeats': 1} if guided else {})}),
     }
     visit_s = 4.0
-    n_visits = n_poses * repeats
+    n_visits = n_poses * (1 if guided else repeats)
     plan_wall_s = n_visits * visit_s / real_time_factor
-    say(f'calib_ros demo: {n_poses} poses x {repeats} passes on the digital twin of '
-        f'{description.name} at {real_time_factor:g}x real time (about {plan_wall_s:.0f} s), '
-        f'method {method}; logs in {workdir}')
+    campaign = f'up to {n_poses} guided poses (calibrator/next_pose)' if guided else \
+        f'{n_poses} poses x {repeats} passes'
+    say(f'calib_ros demo: {campaign} on the digital twin of {description.name} at '
+        f'{real_time_factor:g}x real time (about {plan_wall_s:.0f} s), method {method}; logs '
+        f'in {workdir}')
     processes = {}
     interrupted = False
     rclpy.init()
@@ -238,7 +242,9 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
                 f'{workdir}')
             return 1
         # The arm holds its last pose now: what is stored is the campaign's, once its last
-        # samples are in (the last dwell's diagnostics arrive within a second or two).
+        # samples are in (the last dwell's diagnostics arrive within a second or two). A
+        # guided campaign may have ended early, where the calibrator said enough.
+        n_visits = watcher.progress.get('n_visits', n_visits)
         _spin_until(node, lambda: watcher.samples_stored >= n_visits, SETTLE_S, show_progress)
         stored = watcher.samples_stored
         say(f'  campaign over in {time.monotonic() - started:.0f} s: {stored} of {n_visits} '

@@ -21,7 +21,10 @@ Sources (parameter ``source``):
   arm's) through a pose plan, move, settle, dwell, next (the paper's 80 poses x 6 passes, or
   ``plan_file``), sampled at ``rate_hz`` of simulated
   time and run ``real_time_factor`` times faster than real time. ``after_plan`` says what
-  follows: stop publishing, hold the last pose, or visit fresh poses for ever.
+  follows: stop publishing, hold the last pose, or visit fresh poses for ever. With ``plan``
+  ``guided`` the plan is the calibrator's guidance instead: ``n_poses`` visits, each to the
+  newest ``calibrator/next_pose`` once the last dwell is over (holding the pose until a newer
+  one comes), or fewer where ``calibrator/campaign`` says "enough" first (``stop_when_enough``).
 * ``csv``: the joint columns of a CSV with a ``stamp`` column, at their recorded spacing.
 * ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...); a decoded
   value outside the robot's limits is not published (the rule of :mod:`calib_ros.core.limits`,
@@ -43,7 +46,7 @@ from calib_ros.core.dataset import read_joint_columns
 from calib_ros.core.limits import first_limit_problem
 from calib_ros.core.protocol import make_twin, MotionConfig, PlanRunner
 from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_joint_state
+from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array, MessageRejected
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 import numpy as np
@@ -76,6 +79,12 @@ class JointStateNode(Node):
                 read_only=True)
         declare('plan_file', '', 'CSV of poses (header: the joint names) instead of a '
                 'generated plan.', read_only=True)
+        declare('plan', 'protocol', 'Twin: protocol (the generated plan or plan_file, '
+                'repeats passes) or guided (n_poses visits to calibrator/next_pose, each the '
+                'newest once the last dwell is over).', choices=['protocol', 'guided'],
+                read_only=True)
+        declare('stop_when_enough', True, 'Guided: end the plan where calibrator/campaign '
+                'says enough, before n_poses.')
         declare('move_s', 2.0, 'Seconds of one move.', low=0.01, read_only=True)
         declare('settle_s', 0.5, 'Seconds of settling after a move.', low=0.0, read_only=True)
         declare('dwell_s', 1.5, 'Seconds of dwell at each pose.', low=0.01, read_only=True)
@@ -125,6 +134,11 @@ class JointStateNode(Node):
                                     self._get('dwell_s'))
         self._plan_rng = np.random.default_rng(self._get('seed'))
         plan_file = self._get('plan_file')
+        self._guided = self._get('plan') == 'guided'
+        self._target, self._visited_target, self._guided_visits = None, None, 0
+        if self._guided:
+            self._start_guided()
+            return
         if plan_file:
             _, poses = read_joint_columns(plan_file, self._robot, stamped=False)
             self.get_logger().info(f'plan: {len(poses)} poses from {Path(plan_file).resolve()}')
@@ -143,6 +157,60 @@ class JointStateNode(Node):
         self._matched_ns = None
         self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
 
+    def _start_guided(self):
+        """Follow calibrator/next_pose: the plan is made one pose at a time."""
+        self._runner, self._plan_done, self._sim_s, self._last_visit = None, False, 0.0, -1
+        self._enough = False
+        self.create_subscription(JointState, 'calibrator/next_pose', self._on_next_pose,
+                                 qos.LATCHED)
+        self.create_subscription(String, 'calibrator/campaign', self._on_campaign, qos.LATCHED)
+        n_poses = self._get('n_poses')
+        self.get_logger().info(f'twin source: guided, {n_poses} visits to calibrator/next_pose '
+                               f'at {self._rate_hz:g} Hz, {self._speed:g}x real time')
+        self._progress(visit=0, n_visits=n_poses, phase='move', done=False)
+        self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
+        self._matched_ns = None
+        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+
+    def _on_next_pose(self, msg):
+        """Keep the newest guided pose, if it names every joint within its limits."""
+        robot = self._robot
+        try:
+            stamp_ns, joints = joint_state_to_array(msg, robot.joint_names, robot.joint_limits,
+                                                    robot.joint_types)
+        except MessageRejected as err:
+            self.counts[f'next_pose_rejected:{err.reason}'] += 1
+            self.get_logger().warning(f'calibrator/next_pose refused: {err}')
+            return
+        self._target = (stamp_ns, joints)
+
+    def _on_campaign(self, msg):
+        try:
+            self._enough = bool(json.loads(msg.data)['enough'])
+        except (ValueError, KeyError, TypeError):
+            self.counts['campaign_unreadable'] += 1
+
+    def _guided_limit(self) -> int:
+        """Return how many guided visits the plan has: fewer once the campaign has enough."""
+        if self._enough and self._get('stop_when_enough') and self._guided_visits:
+            return self._guided_visits
+        return self._get('n_poses')
+
+    def _next_guided_visit(self) -> bool:
+        """Move to a newer guided pose once the last dwell is over; return whether there is one."""
+        runner = self._runner
+        over = runner is None or self._sim_s >= runner.end_s
+        if over and self._target is not None and self._target[0] != self._visited_target \
+                and self._guided_visits < self._guided_limit():
+            home = None if runner is None else runner.state_at(self._sim_s)[0]
+            self._runner = PlanRunner(self._twin, self._target[1][None], 1, self._motion,
+                                      self._plan_rng, home=home, start_s=self._sim_s)
+            self._visited_target = self._target[0]
+            self._guided_visits += 1
+            self._progress(visit=self._guided_visits, n_visits=self._get('n_poses'),
+                           phase='move', done=False)
+        return self._runner is not None
+
     def _tick_twin(self):
         if self._waiting:
             wanted = self._get('wait_for_subscribers')
@@ -157,13 +225,18 @@ class JointStateNode(Node):
             self._waiting = False
             self._start_ns = now_ns
             self.get_logger().info('starting the plan')
+        if self._guided and not self._next_guided_visit():
+            return   # no guided pose yet: nothing to publish
         actual, phase, visit = self._runner.state_at(self._sim_s)
+        if self._guided and phase == 'done' and self._guided_visits < self._guided_limit():
+            phase = 'hold'   # until the next guided pose
         if phase == 'done':
             after = self._get('after_plan')
             if not self._plan_done:
                 self._plan_done = True
-                self._progress(visit=self._runner.n_visits, n_visits=self._runner.n_visits,
-                               phase='done', done=True, after_plan=after)
+                visits = self._guided_visits if self._guided else self._runner.n_visits
+                self._progress(visit=visits, n_visits=visits, phase='done', done=True,
+                               after_plan=after)
                 self.get_logger().info(f'plan done after {self._published} joint states; '
                                        f'after_plan: {after}')
             if after == 'stop':
@@ -174,7 +247,7 @@ class JointStateNode(Node):
                 self._runner = PlanRunner(self._twin, poses, 1, self._motion, self._plan_rng,
                                           home=actual, start_s=self._sim_s)
                 actual, phase, visit = self._runner.state_at(self._sim_s)
-        elif visit != self._last_visit and not self._plan_done:
+        elif visit != self._last_visit and not self._plan_done and not self._guided:
             self._last_visit = visit
             self._progress(visit=visit, n_visits=self._runner.n_visits, phase=phase,
                            done=False)

@@ -1,0 +1,181 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A campaign that guides itself: the next pose that tells most, and when to stop.
+
+The geometric parameters that a calibration identifies (the roof bolter's of Appendix A and
+its sensor offsets, a serial arm's Adjoint errors; :func:`calib_ros.core.planning.
+parameter_jacobians`) have a Gaussian prior of ``prior_std`` (m or rad) and are measured
+through the position Jacobian at the nominal geometry with noise ``noise_std`` (m per axis:
+what a model of them leaves, sensor noise, backlash and unmodelled errors). The stored poses'
+information ``M = P^-1 + sum J_i^T J_i / noise^2`` gives the parameters' posterior covariance
+``M^-1``. The next pose is the candidate, within the joint limits less a margin, that most
+increases ``log det M`` (D-optimality conditioned on what is stored, as ``plan-poses`` is
+offline) and is not a pose already stored: D-optimality alone returns to the same extreme poses,
+where a repeat re-measures the same errors and a model of the residual errors learns nothing
+new. Its expected gain is that increase (nats). The predicted held-out error is the RMS
+distance error over the candidates, a fresh pose drawn like them:
+``sqrt(3 noise^2 + mean tr(J M^-1 J^T))``, now and after the next pose.
+
+The stopping rule says "enough" once one more pose would cut the predicted error by less than
+``enough_fraction`` of it, and at least ``min_poses`` poses are stored (the recalibration's
+minimum): the parameters are then known well below the noise they are measured with, and
+further poses mostly re-measure the noise. Methods without a Jacobian (RELM, regressions) are
+planned for the geometric stage they build on.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.core.errors import ConfigError
+from calib_ros.core.planning import identifiable_jacobians
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """
+    The guidance's settings.
+
+    ``prior_std``: what the parameters may be off by before any pose (m or rad; the same
+    scale as the least-squares stage's widest prior). ``noise_std``: the error per axis that
+    a model of them leaves (m). ``margin``: the share of each joint's range kept clear of its
+    limits (a hydraulic arm is not driven into its end stops). ``n_candidates``: random
+    candidate poses, drawn once. ``spacing``: a candidate within this share of every joint's
+    range of a stored pose counts as that pose. ``enough_fraction``: "enough" once the next
+    pose's predicted cut of the held-out error is below this share of it. ``min_poses``:
+    "enough" needs at least this many (the fewest samples a recalibration accepts).
+    """
+
+    prior_std: float = 1e-2
+    noise_std: float = 1e-3
+    margin: float = 0.05
+    n_candidates: int = 2000
+    spacing: float = 0.1
+    enough_fraction: float = 0.01
+    min_poses: int = 30
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (self.prior_std > 0 and self.noise_std > 0):
+            raise ConfigError('guidance: prior_std and noise_std must be > 0')
+        if not 0 <= self.spacing < 1:
+            raise ConfigError(f'guidance: spacing must be in [0, 1), got {self.spacing}')
+        if not 0 <= self.margin < 0.5:
+            raise ConfigError(f'guidance: margin must be in [0, 0.5), got {self.margin}')
+        if self.n_candidates < 1 or self.min_poses < 0 or not 0 < self.enough_fraction < 1:
+            raise ConfigError('guidance: n_candidates >= 1, min_poses >= 0 and '
+                              '0 < enough_fraction < 1 needed')
+
+
+@dataclass
+class Guidance:
+    """The next pose, what it is expected to tell, and whether the campaign has enough."""
+
+    joints: np.ndarray
+    gain: float
+    predicted_error_m: float
+    predicted_error_after_m: float
+    parameter_stds: dict
+    parameter_stds_after: dict
+    n_poses: int
+    enough: bool
+
+    def to_dict(self, joint_names) -> dict:
+        """Return the guidance as plain data (mm for the errors, SI for the joints)."""
+        return {'next_pose': dict(zip(joint_names, (float(v) for v in self.joints))),
+                'expected_gain_nats': float(self.gain),
+                'predicted_rmse_mm': float(self.predicted_error_m * 1e3),
+                'predicted_rmse_after_mm': float(self.predicted_error_after_m * 1e3),
+                'poses': self.n_poses, 'enough': self.enough,
+                'parameter_stds': self.parameter_stds,
+                'parameter_stds_after': self.parameter_stds_after}
+
+
+class CampaignGuide:
+    """Plans the next pose of ``robot`` from the poses stored so far (arrays in, arrays out)."""
+
+    def __init__(self, robot, config: GuidanceConfig = GuidanceConfig()):
+        self.robot, self.config = robot, config
+        limits = np.asarray(robot.joint_limits, dtype=float)
+        span = limits[:, 1] - limits[:, 0]
+        self.low = limits[:, 0] + config.margin * span
+        self.high = limits[:, 1] - config.margin * span
+        rng = np.random.default_rng(config.seed)
+        self.candidates = rng.uniform(self.low, self.high, (config.n_candidates, len(span)))
+        # The parameters that the workspace can identify, and the candidates' Jacobians.
+        self._jacobians, self.names, self._columns = identifiable_jacobians(
+            robot, self.candidates)
+
+    def jacobians(self, joints) -> np.ndarray:
+        """Return the Jacobians (N, 3, p) of the identifiable parameters at ``joints``."""
+        return identifiable_jacobians(self.robot, joints, self._columns)[0]
+
+    def information(self, joints) -> np.ndarray:
+        """Return the information matrix (p, p) of the prior and the poses ``joints``."""
+        p = len(self.names)
+        information = np.eye(p) / self.config.prior_std ** 2
+        if len(joints):
+            stacked = self.jacobians(np.atleast_2d(joints)).reshape(-1, p)
+            information += stacked.T @ stacked / self.config.noise_std ** 2
+        return information
+
+    def predicted_error(self, covariance) -> float:
+        """Return the predicted RMS distance error (m) at a fresh pose, given ``covariance``."""
+        spread = np.einsum('nij,jk,nik->n', self._jacobians, covariance, self._jacobians)
+        return float(np.sqrt(3 * self.config.noise_std ** 2 + np.mean(spread)))
+
+    def guide(self, stored_joints, n_poses=None) -> Guidance:
+        """
+        Return the next pose after ``stored_joints`` (N, n), its gain and the predictions.
+
+        ``n_poses``: how many distinct poses the stored samples hold (default: N).
+        """
+        stored = np.asarray(stored_joints, dtype=float).reshape(-1, len(self.low))
+        information = self.information(stored)
+        covariance = np.linalg.inv(information)
+        noise = self.config.noise_std
+        # log det(M + J^T J / s^2) - log det M = log det(I + J M^-1 J^T / s^2), per candidate.
+        gains = np.linalg.slogdet(np.eye(3) + np.einsum(
+            'nij,jk,nlk->nil', self._jacobians, covariance, self._jacobians) / noise ** 2)[1]
+        if len(stored):
+            span = self.high - self.low
+            near = np.all(np.abs(self.candidates[:, None, :] - stored[None, :, :]) <
+                          self.config.spacing * span, axis=2).any(axis=1)
+            if not near.all():   # every candidate stored already: the best of them again
+                gains = np.where(near, -np.inf, gains)
+        best = int(np.argmax(gains))
+        chosen = self._jacobians[best]
+        after = np.linalg.inv(information + chosen.T @ chosen / noise ** 2)
+        now_error, after_error = self.predicted_error(covariance), self.predicted_error(after)
+        n_poses = len(stored) if n_poses is None else int(n_poses)
+        return Guidance(
+            joints=self.candidates[best].copy(), gain=float(gains[best]),
+            predicted_error_m=now_error, predicted_error_after_m=after_error,
+            parameter_stds=self._stds(covariance), parameter_stds_after=self._stds(after),
+            n_poses=n_poses, enough=bool(
+                n_poses >= self.config.min_poses and
+                now_error - after_error < self.config.enough_fraction * now_error))
+
+    def _stds(self, covariance) -> dict:
+        return {name: float(np.sqrt(max(covariance[i, i], 0.0)))
+                for i, name in enumerate(self.names)}
+
+
+def guided_plan(guide: CampaignGuide, n_poses, start=()) -> np.ndarray:
+    """Return ``n_poses`` poses chosen one after another, each conditioned on those before."""
+    chosen = [np.asarray(pose, dtype=float) for pose in start]
+    for _ in range(n_poses):
+        chosen.append(guide.guide(np.array(chosen)).joints)
+    return np.array(chosen[len(start):])

@@ -1,0 +1,105 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The campaign's guidance: the next pose, its gain, the predicted error, the stopping rule."""
+
+from pathlib import Path
+
+from calib_ros.core.errors import ConfigError
+from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
+from calib_ros.core.planning import design_quality
+from calib_ros.core.robot import load_robot
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ['roof_bolter', 'kuka_lbr_iiwa_7_r800',
+          str(ROOT / 'examples' / 'abb_irb120' / 'irb120.yaml'),
+          str(ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf')]
+
+
+@pytest.fixture(scope='module', params=ROBOTS, ids=lambda source: Path(source).stem)
+def guide(request):
+    return CampaignGuide(load_robot(request.param), GuidanceConfig(n_candidates=500))
+
+
+def test_every_pose_is_within_the_limits_less_the_margin(guide):
+    plan = guided_plan(guide, 12)
+    limits = np.asarray(guide.robot.joint_limits)
+    span = limits[:, 1] - limits[:, 0]
+    assert np.all(plan >= limits[:, 0] + 0.05 * span - 1e-12)
+    assert np.all(plan <= limits[:, 1] - 0.05 * span + 1e-12)
+
+
+def test_the_predicted_error_never_rises_and_each_pose_is_a_new_one(guide):
+    stored = []
+    previous = np.inf
+    for _ in range(15):
+        guidance = guide.guide(np.array(stored))
+        assert guidance.predicted_error_after_m <= guidance.predicted_error_m <= previous
+        assert guidance.gain > 0
+        if stored:   # not a pose already stored (within the spacing of every joint's range)
+            span = guide.high - guide.low
+            assert not np.any(np.all(np.abs(np.array(stored) - guidance.joints) <
+                                     0.1 * span, axis=1))
+        previous = guidance.predicted_error_m
+        stored.append(guidance.joints)
+    # The parameters' spread only shrinks.
+    first, last = guide.guide(np.zeros((0, len(guide.low)))), guide.guide(np.array(stored))
+    assert all(last.parameter_stds[name] <= first.parameter_stds[name] for name in guide.names)
+
+
+def test_the_guided_plan_tells_more_than_random_poses_of_the_same_count(guide):
+    plan = guided_plan(guide, 20)
+    rng = np.random.default_rng(0)
+    randoms = [design_quality(guide.jacobians(rng.uniform(guide.low, guide.high,
+                                                          (20, len(guide.low)))))['log_det']
+               for _ in range(10)]
+    assert design_quality(guide.jacobians(plan))['log_det'] > max(randoms)
+
+
+def test_the_next_pose_is_conditioned_on_what_is_stored(guide):
+    empty = guide.guide(np.zeros((0, len(guide.low))))
+    after = guide.guide(empty.joints[None])
+    # The pose just stored would tell less now than it did; the one chosen tells at most as
+    # much as the first did.
+    information = guide.information(empty.joints[None])
+    jacobian = guide.jacobians(empty.joints[None])[0]
+    again = np.linalg.slogdet(np.eye(3) + jacobian @ np.linalg.inv(information) @ jacobian.T /
+                              guide.config.noise_std ** 2)[1]
+    assert again < empty.gain and after.gain <= empty.gain
+
+
+def test_enough_needs_the_fewest_poses_and_a_small_gain():
+    robot = load_robot('roof_bolter')
+    guide = CampaignGuide(robot, GuidanceConfig(n_candidates=500, min_poses=10))
+    plan = guided_plan(guide, 40)
+    verdicts = [guide.guide(plan[:n]) for n in range(41)]
+    assert not any(v.enough for v in verdicts[:10])
+    assert verdicts[-1].enough
+    first = next(n for n, v in enumerate(verdicts) if v.enough)
+    gain = verdicts[first].predicted_error_m - verdicts[first].predicted_error_after_m
+    assert gain < 0.01 * verdicts[first].predicted_error_m
+    document = verdicts[first].to_dict(robot.joint_names)
+    assert set(document['next_pose']) == set(robot.joint_names)
+    assert document['poses'] == first and document['enough'] is True
+    assert document['predicted_rmse_after_mm'] <= document['predicted_rmse_mm']
+
+
+@pytest.mark.parametrize('bad', [{'prior_std': 0.0}, {'noise_std': -1.0}, {'margin': 0.5},
+                                 {'n_candidates': 0}, {'enough_fraction': 1.0},
+                                 {'spacing': 1.0}, {'min_poses': -1}])
+def test_settings_that_cannot_work_are_refused(bad):
+    with pytest.raises(ConfigError):
+        GuidanceConfig(**bad)

@@ -1,0 +1,83 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""A guided campaign live over DDS: joint_state_node follows calibrator/next_pose."""
+
+import json
+
+from calib_ros.core.robot import load_robot
+from calib_ros.core.sample_store import SampleStore
+from calib_ros.ros import qos
+import numpy as np
+from ros_harness import CalibratorWatch
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+#: How far (rad or m) the twin's hydraulic positioning may land from a commanded pose.
+POSITIONING = 0.02
+
+
+def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
+        tmp_path, graph, processes):
+    robot = load_robot('roof_bolter')
+    watch = CalibratorWatch(graph)
+    proposed, campaign = [], []
+    graph.helper.create_subscription(JointState, 'calibrator/next_pose', proposed.append,
+                                     qos.LATCHED)
+    graph.helper.create_subscription(String, 'calibrator/campaign',
+                                     lambda msg: campaign.append(json.loads(msg.data)),
+                                     qos.LATCHED)
+    processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
+              max_point_lag_s=15.0, min_samples=10)
+    processes('tracker_bridge', wait_for_subscribers=1)
+    processes('joint_state_node', plan='guided', n_poses=16, real_time_factor=30.0,
+              rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold')
+    assert graph.spin_until(watch.plan_done, 120.0), 'the guided plan did not finish'
+    visits = json.loads(watch.progress[-1].data)['n_visits']
+    # The calibrator says enough after 10 poses at the earliest (min_samples), at the latest
+    # after the 16 asked for.
+    assert 10 <= visits <= 16
+    assert graph.spin_until(lambda: watch.stored() >= visits, 30.0), watch.values()
+    graph.spin_until(lambda: False, 2.0)   # nothing more comes while the arm holds
+    assert watch.stored() == visits
+    assert graph.spin_until(lambda: campaign and campaign[-1]['samples'] == visits, 10.0)
+
+    store = SampleStore(tmp_path / 'data' / 'samples.sqlite3', robot.joint_names,
+                        robot.joint_types)
+    stored = store.dataset().joints
+    store.close()
+    limits = np.asarray(robot.joint_limits)
+    assert np.all(stored >= limits[:, 0]) and np.all(stored <= limits[:, 1])
+    # Each stored pose is one the calibrator proposed, as the twin's positioning reached it,
+    # and no two are the same pose.
+    targets = np.array([[msg.position[msg.name.index(name)] for name in robot.joint_names]
+                        for msg in proposed])
+    nearest = np.min(np.max(np.abs(stored[:, None, :] - targets[None]), axis=2), axis=1)
+    assert np.all(nearest < POSITIONING), nearest
+    assert len({tuple(np.round(row, 2)) for row in stored}) == visits
+    # The predicted held-out error falls with each stored pose, and the stopping rule was
+    # said where the campaign ended (or the 16 poses ran out first).
+    predicted = [c['predicted_rmse_mm'] for c in campaign]
+    assert all(b <= a + 1e-9 for a, b in zip(predicted, predicted[1:]))
+    assert campaign[-1]['enough'] or visits == 16
+    assert watch.values()['campaign'] == ('enough' if campaign[-1]['enough'] else 'continue')
+    # calibrator/plan_next answers with the same guidance.
+    client = graph.helper.create_client(Trigger, 'calibrator/plan_next')
+    answer = graph.call(client, Trigger.Request())
+    assert answer.success
+    plan = json.loads(answer.message)
+    assert plan['samples'] == visits and plan['poses'] == visits
+    np.testing.assert_allclose([plan['next_pose'][name] for name in robot.joint_names],
+                               targets[-1], atol=1e-12)
