@@ -18,7 +18,6 @@ from pathlib import Path
 
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
-from calib_ros.core.planning import design_quality
 from calib_ros.core.robot import load_robot
 import numpy as np
 import pytest
@@ -60,13 +59,37 @@ def test_the_predicted_error_never_rises_and_each_pose_is_a_new_one(guide):
     assert all(last.parameter_stds[name] <= first.parameter_stds[name] for name in guide.names)
 
 
-def test_the_guided_plan_tells_more_than_random_poses_of_the_same_count(guide):
-    plan = guided_plan(guide, 20)
+def test_each_criterion_picks_its_best_candidate_and_beats_random_poses(guide):
+    robot = guide.robot
+    d_guide = CampaignGuide(robot, GuidanceConfig(criterion='d-optimal', n_candidates=500))
+    stored = guided_plan(guide, 5)
+    information = guide.information(stored)
+
+    def predicted_after(pose):
+        jacobian = guide.jacobians(pose[None])[0]
+        return guide.predicted_error(np.linalg.inv(
+            information + jacobian.T @ jacobian / guide.config.noise_std ** 2))
+
+    def log_det(poses):   # of the information with the prior, as the guidance counts it
+        return np.linalg.slogdet(guide.information(poses))[1]
+    # One step: I-optimal cuts the predicted error most, D-optimal adds the most information,
+    # of every candidate that is not a stored pose.
+    i_next, d_next = guide.guide(stored), d_guide.guide(stored)
+    span = guide.high - guide.low
+    new = ~np.all(np.abs(guide.candidates[:, None] - stored[None]) < 0.1 * span, axis=2).any(1)
+    others = guide.candidates[new][::10]
+    assert predicted_after(i_next.joints) <= min(predicted_after(pose) for pose in others) + 1e-15
+    assert log_det(np.vstack([stored, d_next.joints])) >= max(
+        log_det(np.vstack([stored, pose])) for pose in others) - 1e-9
+    assert d_next.gain >= i_next.gain - 1e-12
+    # And over a campaign of 20, each beats random poses on its own terms.
     rng = np.random.default_rng(0)
-    randoms = [design_quality(guide.jacobians(rng.uniform(guide.low, guide.high,
-                                                          (20, len(guide.low)))))['log_det']
-               for _ in range(10)]
-    assert design_quality(guide.jacobians(plan))['log_det'] > max(randoms)
+    randoms = [rng.uniform(guide.low, guide.high, (20, len(guide.low))) for _ in range(10)]
+
+    def predicted(poses):
+        return guide.predicted_error(np.linalg.inv(guide.information(poses)))
+    assert log_det(guided_plan(d_guide, 20)) > max(log_det(poses) for poses in randoms)
+    assert predicted(guided_plan(guide, 20)) < min(predicted(poses) for poses in randoms)
 
 
 def test_the_next_pose_is_conditioned_on_what_is_stored(guide):
@@ -99,7 +122,8 @@ def test_enough_needs_the_fewest_poses_and_a_small_gain():
 
 @pytest.mark.parametrize('bad', [{'prior_std': 0.0}, {'noise_std': -1.0}, {'margin': 0.5},
                                  {'n_candidates': 0}, {'enough_fraction': 1.0},
-                                 {'spacing': 1.0}, {'min_poses': -1}])
+                                 {'spacing': 1.0}, {'min_poses': -1},
+                                 {'criterion': 'e-optimal'}])
 def test_settings_that_cannot_work_are_refused(bad):
     with pytest.raises(ConfigError):
         GuidanceConfig(**bad)

@@ -21,13 +21,22 @@ parameter_jacobians`) have a Gaussian prior of ``prior_std`` (m or rad) and are 
 through the position Jacobian at the nominal geometry with noise ``noise_std`` (m per axis:
 what a model of them leaves, sensor noise, backlash and unmodelled errors). The stored poses'
 information ``M = P^-1 + sum J_i^T J_i / noise^2`` gives the parameters' posterior covariance
-``M^-1``. The next pose is the candidate, within the joint limits less a margin, that most
-increases ``log det M`` (D-optimality conditioned on what is stored, as ``plan-poses`` is
-offline) and is not a pose already stored: D-optimality alone returns to the same extreme poses,
-where a repeat re-measures the same errors and a model of the residual errors learns nothing
-new. Its expected gain is that increase (nats). The predicted held-out error is the RMS
-distance error over the candidates, a fresh pose drawn like them:
-``sqrt(3 noise^2 + mean tr(J M^-1 J^T))``, now and after the next pose.
+``M^-1``. The predicted held-out error is the RMS distance error over the candidates (poses
+within the joint limits less a margin, or where the machine works), a fresh pose drawn like
+them: ``sqrt(3 noise^2 + mean tr(J M^-1 J^T))``. The next pose is the candidate, not a pose
+already stored, that
+
+* ``i-optimal`` (the default): most cuts that predicted error, the mean prediction variance
+  over the candidates (I-optimality, conditioned on what is stored);
+* ``d-optimal``: most increases ``log det M`` (D-optimality conditioned on what is stored, as
+  ``plan-poses`` is offline).
+
+D-optimality spends its poses on the extremes that pin the parameters down; the poses where
+the machine works are what the held-out error is measured on, and on the twins the
+I-optimal campaigns reached the fixed plans' error with fewer poses (bench/README.md, Guided
+campaigns). A pose already stored is never proposed again: a repeat re-measures the same errors,
+and a model of the residual errors learns nothing new from it. The expected gain is the
+increase of ``log det M`` that the next pose brings (nats), whichever the criterion.
 
 The stopping rule says "enough" once one more pose would cut the predicted error by less than
 ``enough_fraction`` of it, and at least ``min_poses`` poses are stored (the recalibration's
@@ -42,13 +51,17 @@ from calib_ros.core.errors import ConfigError
 from calib_ros.core.planning import identifiable_jacobians
 import numpy as np
 
+#: The criteria of the next pose.
+CRITERIA = ('i-optimal', 'd-optimal')
+
 
 @dataclass(frozen=True)
 class GuidanceConfig:
     """
     The guidance's settings.
 
-    ``prior_std``: what the parameters may be off by before any pose (m or rad; the same
+    ``criterion``: ``i-optimal`` or ``d-optimal`` (above). ``prior_std``: what the
+    parameters may be off by before any pose (m or rad; the same
     scale as the least-squares stage's widest prior). ``noise_std``: the error per axis that
     a model of them leaves (m). ``margin``: the share of each joint's range kept clear of its
     limits (a hydraulic arm is not driven into its end stops). ``n_candidates``: random
@@ -58,6 +71,7 @@ class GuidanceConfig:
     "enough" needs at least this many (the fewest samples a recalibration accepts).
     """
 
+    criterion: str = 'i-optimal'
     prior_std: float = 1e-2
     noise_std: float = 1e-3
     margin: float = 0.05
@@ -68,6 +82,9 @@ class GuidanceConfig:
     seed: int = 0
 
     def __post_init__(self):
+        if self.criterion not in CRITERIA:
+            raise ConfigError(f'guidance: criterion must be one of {list(CRITERIA)}, got '
+                              f'{self.criterion!r}')
         if not (self.prior_std > 0 and self.noise_std > 0):
             raise ConfigError('guidance: prior_std and noise_std must be > 0')
         if not 0 <= self.spacing < 1:
@@ -104,16 +121,23 @@ class Guidance:
 
 
 class CampaignGuide:
-    """Plans the next pose of ``robot`` from the poses stored so far (arrays in, arrays out)."""
+    """
+    Plans the next pose of ``robot`` from the poses stored so far (arrays in, arrays out).
 
-    def __init__(self, robot, config: GuidanceConfig = GuidanceConfig()):
+    The candidates are ``n_candidates`` random poses within the joint limits less the margin,
+    or ``candidates`` (N, n) where the machine works (a box, a region of interest).
+    """
+
+    def __init__(self, robot, config: GuidanceConfig = GuidanceConfig(), candidates=None):
         self.robot, self.config = robot, config
         limits = np.asarray(robot.joint_limits, dtype=float)
         span = limits[:, 1] - limits[:, 0]
-        self.low = limits[:, 0] + config.margin * span
-        self.high = limits[:, 1] - config.margin * span
-        rng = np.random.default_rng(config.seed)
-        self.candidates = rng.uniform(self.low, self.high, (config.n_candidates, len(span)))
+        if candidates is None:
+            low, high = limits[:, 0] + config.margin * span, limits[:, 1] - config.margin * span
+            rng = np.random.default_rng(config.seed)
+            candidates = rng.uniform(low, high, (config.n_candidates, len(span)))
+        self.candidates = np.asarray(candidates, dtype=float).reshape(-1, len(span))
+        self.low, self.high = self.candidates.min(axis=0), self.candidates.max(axis=0)
         # The parameters that the workspace can identify, and the candidates' Jacobians.
         self._jacobians, self.names, self._columns = identifiable_jacobians(
             robot, self.candidates)
@@ -146,16 +170,26 @@ class CampaignGuide:
         information = self.information(stored)
         covariance = np.linalg.inv(information)
         noise = self.config.noise_std
-        # log det(M + J^T J / s^2) - log det M = log det(I + J M^-1 J^T / s^2), per candidate.
-        gains = np.linalg.slogdet(np.eye(3) + np.einsum(
-            'nij,jk,nlk->nil', self._jacobians, covariance, self._jacobians) / noise ** 2)[1]
+        jacobians = self._jacobians
+        spread = np.einsum('nij,jk->nik', jacobians, covariance)   # J C, per candidate
+        innovation = np.einsum('nik,nlk->nil', spread, jacobians) + noise ** 2 * np.eye(3)
+        # log det(M + J^T J / s^2) - log det M = log det(I + J C J^T / s^2), per candidate.
+        gains = np.linalg.slogdet(innovation / noise ** 2)[1]
+        if self.config.criterion == 'd-optimal':
+            scores = gains
+        else:
+            # Adding pose k cuts mean_c tr(J_c C J_c^T) by tr(S_k^-1 J_k C G C J_k^T), with S_k
+            # its innovation covariance and G the candidates' mean J^T J (rank-3 update).
+            mean_information = np.einsum('nij,nik->jk', jacobians, jacobians) / len(jacobians)
+            cut = np.einsum('nij,jk,nlk->nil', spread, mean_information, spread)
+            scores = np.einsum('nij,nji->n', np.linalg.inv(innovation), cut)
         if len(stored):
             span = self.high - self.low
             near = np.all(np.abs(self.candidates[:, None, :] - stored[None, :, :]) <
                           self.config.spacing * span, axis=2).any(axis=1)
             if not near.all():   # every candidate stored already: the best of them again
-                gains = np.where(near, -np.inf, gains)
-        best = int(np.argmax(gains))
+                scores = np.where(near, -np.inf, scores)
+        best = int(np.argmax(scores))
         chosen = self._jacobians[best]
         after = np.linalg.inv(information + chosen.T @ chosen / noise ** 2)
         now_error, after_error = self.predicted_error(covariance), self.predicted_error(after)

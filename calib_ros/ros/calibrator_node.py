@@ -64,7 +64,7 @@ from calib_ros.core.campaign import (
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
-from calib_ros.core.guidance import CampaignGuide, GuidanceConfig
+from calib_ros.core.guidance import CampaignGuide, CRITERIA, GuidanceConfig
 from calib_ros.core.health import HealthConfig, HealthVerdict
 from calib_ros.core.methods import check_method, LM_METHODS, METHODS, RELM_INPUTS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
@@ -233,6 +233,10 @@ class CalibratorNode(Node):
                 'probability of ERROR "no longer holds" per test on an unchanged arm.',
                 low=1e-12, high=0.5)
         guidance = GuidanceConfig()
+        declare('plan_criterion', guidance.criterion, 'Campaign guidance: the next pose is '
+                'the one that most cuts the predicted held-out error (i-optimal) or most '
+                "increases the information's log-determinant (d-optimal).",
+                choices=list(CRITERIA))
         declare('plan_margin', guidance.margin, 'Campaign guidance: the share of each '
                 "joint's range that the next pose keeps clear of its limits.", low=0.0,
                 high=0.49, read_only=True)
@@ -449,7 +453,8 @@ class CalibratorNode(Node):
         noise = get('plan_noise_m').value or (
             float(np.sqrt(np.mean(self._position_variance)))
             if np.any(self._position_variance > 0) else PLAN_NOISE_DEFAULT_M)
-        return GuidanceConfig(prior_std=get('plan_prior_std').value, noise_std=noise,
+        return GuidanceConfig(criterion=get('plan_criterion').value,
+                              prior_std=get('plan_prior_std').value, noise_std=noise,
                               margin=get('plan_margin').value,
                               n_candidates=get('plan_candidates').value,
                               enough_fraction=get('plan_enough_fraction').value,

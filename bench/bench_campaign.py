@@ -1,0 +1,187 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Campaign bench: how many poses each plan needs, guided against the fixed plans, over seeds.
+
+For each twin and method, with the core alone (no DDS), five plans of 80 poses, each measured
+once on the same twin: ``guided`` (calib_ros.core.guidance, each pose conditioned on those
+before, as the calibrator plans them: I-optimal), ``guided-d`` (the same, D-optimal),
+``d-optimal`` (``plan-poses``: greedy D-optimal
+offline, in its order of choice), ``paper`` (the roof bolter's Latin hypercube over the twin's
+workspace; for a serial arm its twin's random poses, the Adjoint paper's protocol) and
+``random`` (uniform), all within the ranges of the twin's own plans (where the machine works).
+Each plan's first n poses are fitted (n in ``--sizes``) and tested on 300 fresh poses of the
+twin's own plan distribution. It prints per twin and method, seed
+by seed, the poses each plan needs to come within 10 % of the paper plan's 80-pose held-out
+error, the guided campaign's joint travel to there (each joint's moves in shares of its
+range, summed) against the paper plan's, and where the stopping rule said "enough"; ``--json``
+writes the figures with the commit, the date and the machine.
+"""
+
+import argparse
+import json
+from pathlib import Path
+import sys
+
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.core.errors import CalibRosError
+from calib_ros.core.guidance import CampaignGuide, GuidanceConfig
+from calib_ros.core.methods import make_method
+from calib_ros.core.robot import load_robot
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from common import run_record
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CASES = {
+    'roof_bolter/elga-relm': ('roof_bolter', 'elga-relm'),
+    'roof_bolter/lm-relm': ('roof_bolter', 'lm-relm'),
+    'iiwa/adjoint-ridge': ('kuka_lbr_iiwa_7_r800', 'adjoint-ridge'),
+    'irb120/lm': (str(ROOT / 'examples' / 'abb_irb120' / 'irb120.yaml'), 'lm'),
+}
+PLANS = ('guided', 'guided-d', 'd-optimal', 'paper', 'random')
+N_POSES = 80
+N_TEST = 300
+CANDIDATES = 2000
+#: Within this share above the paper plan's 80-pose error counts as there.
+WITHIN = 0.10
+
+
+class Twin:
+    """The twin of a robot as a bench needs it: plan poses, measure them once in order."""
+
+    def __init__(self, robot, seed):
+        self.robot = robot
+        if robot.name == 'roof_bolter':
+            self.twin = RoofBolterTwin(TwinConfig(seed=seed))
+        else:
+            self.twin = ArmTwin(ArmTwinConfig.for_arm(robot, seed=seed))
+        self.rng = np.random.default_rng(1000 + seed)
+
+    def paper_plan(self, n):
+        return self.twin.plan_poses(n, self.rng)
+
+    def measure(self, poses):
+        """Return (readings, measured points) of ``poses`` visited once in this order."""
+        if isinstance(self.twin, RoofBolterTwin):
+            samples = self.twin.acquire(poses, 1, self.rng)
+            order = np.argsort(samples.pose_index, kind='stable')
+            return samples.readings[order], samples.measured[order]
+        return poses, self.twin.measure(poses, self.rng)
+
+
+def random_plan(twin, robot, n):
+    """Return ``n`` poses drawn at random where the twin works (not the paper's design)."""
+    if isinstance(twin.twin, RoofBolterTwin):   # its paper plan is a Latin hypercube
+        box = np.asarray(twin.twin.config.workspace, dtype=float)
+        return twin.rng.uniform(box[:, 0], box[:, 1], (n, robot.n_joints))
+    return twin.paper_plan(n)   # the Adjoint paper's plan is random poses in the box
+
+
+def d_optimal(guide, n):
+    """Return ``plan-poses``' greedy D-optimal order of ``n`` of the guide's candidates."""
+    jacobians = guide.jacobians(guide.candidates)
+    scaled = jacobians / np.sqrt(np.sum(jacobians ** 2, axis=(0, 1)) / len(jacobians))
+    information, chosen = 1e-6 * np.eye(scaled.shape[2]), []
+    for _ in range(n):
+        gains = np.linalg.slogdet(np.eye(3) + np.einsum(
+            'nij,jk,nlk->nil', scaled, np.linalg.inv(information), scaled))[1]
+        gains[chosen] = -np.inf
+        chosen.append(int(np.argmax(gains)))
+        information += scaled[chosen[-1]].T @ scaled[chosen[-1]]
+    return guide.candidates[chosen]
+
+
+def travel(poses, ranges) -> float:
+    """Return the joint travel of visiting ``poses`` in order: moves in shares of each range."""
+    span = ranges[:, 1] - ranges[:, 0]
+    return float(np.sum(np.abs(np.diff(poses, axis=0)) / span))
+
+
+def run_case(name, source, method, seed, sizes) -> dict:
+    robot = load_robot(source)
+    twin = Twin(robot, seed)
+    # Every plan where the machine works: the poses the twin's own plans are drawn from, so
+    # the roof bolter's workspace box and a serial arm's target box (and its held-out poses).
+    guide = CampaignGuide(robot, GuidanceConfig(seed=seed), twin.paper_plan(CANDIDATES))
+    ranges = np.c_[guide.low, guide.high]
+    plans = {'paper': twin.paper_plan(N_POSES), 'random': random_plan(twin, robot, N_POSES),
+             'd-optimal': d_optimal(guide, N_POSES)}
+    enough_at = None
+    candidates = guide.candidates
+    for plan, criterion in (('guided', 'i-optimal'), ('guided-d', 'd-optimal')):
+        guide = CampaignGuide(robot, GuidanceConfig(criterion=criterion, seed=seed), candidates)
+        poses, enough = [], None
+        for n in range(N_POSES):
+            guidance = guide.guide(np.array(poses))
+            if guidance.enough and enough is None:
+                enough = n
+            poses.append(guidance.joints)
+        plans[plan] = np.array(poses)
+        enough_at = enough if plan == 'guided' else enough_at
+    test_readings, test_measured = twin.measure(twin.paper_plan(N_TEST))
+    errors = {}
+    for plan, poses in plans.items():
+        readings, measured = twin.measure(poses)
+        errors[plan] = {}
+        for n in sizes:
+            try:
+                model = make_method(method, robot, seed=seed).fit(readings[:n], measured[:n])
+            except CalibRosError:   # too few poses for the method: no result at this size
+                errors[plan][n] = float('inf')
+                continue
+            residual = model.predict(test_readings) - test_measured
+            errors[plan][n] = float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
+    target = (1.0 + WITHIN) * errors['paper'][N_POSES]
+    needed = {plan: next((n for n in sizes if errors[plan][n] <= target), None)
+              for plan in plans}
+    row = {'seed': seed, 'target_mm': target, 'errors_mm': errors, 'poses_needed': needed,
+           'enough_at': enough_at,
+           'travel': {plan: travel(plans[plan][:needed[plan] or N_POSES], ranges)
+                      for plan in plans}}
+    print(f'{name} seed {seed}: within 10 % of {target:.2f} mm: ' + ', '.join(
+        f'{plan} {needed[plan] or ">80"}' for plan in PLANS) +
+        f'; guided travel {row["travel"]["guided"]:.1f} ranges, paper '
+        f'{row["travel"]["paper"]:.1f}; enough at {enough_at}', flush=True)
+    return row
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--seeds', type=int, default=5)
+    parser.add_argument('--cases', default=','.join(CASES))
+    parser.add_argument('--sizes', default='10,15,20,25,30,40,50,60,80')
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
+    sizes = [int(n) for n in args.sizes.split(',')]
+    if sizes[-1] != N_POSES:
+        parser.error(f'--sizes must end with {N_POSES}: the target is the 80-pose result')
+    results = run_record(sizes=sizes, within=WITHIN)
+    for name in args.cases.split(','):
+        source, method = CASES[name]
+        rows = [run_case(name, source, method, seed, sizes) for seed in range(args.seeds)]
+        medians = {plan: float(np.median([r['poses_needed'][plan] or np.inf for r in rows]))
+                   for plan in PLANS}
+        print(f'{name}: median poses to within 10 %: ' + ', '.join(
+            f'{plan} {medians[plan]:g}' for plan in PLANS) + '; guided / paper '
+            f'{medians["guided"] / medians["paper"]:.2f}', flush=True)
+        results[name] = {'method': method, 'runs': rows, 'median_poses_needed': medians}
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
