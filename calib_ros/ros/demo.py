@@ -254,9 +254,7 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
             return 1
         say('calling calibrator/recalibrate ...')
         called = time.monotonic()
-        future = watcher.client.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, future, timeout_sec=120.0)
-        response = future.result()
+        response = _trigger(node, watcher.client, 120.0)
         if response is None or not response.success:
             say(f'recalibration failed: {response.message if response else "no answer"}')
             return 1
@@ -342,13 +340,18 @@ def _live_errors(node, watcher, fresh_poses, say) -> int:
     return 0
 
 
+def _trigger(node, client, timeout_s):
+    """Call a std_srvs/Trigger service; return its response (None: no answer in time)."""
+    future = client.call_async(Trigger.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+    return future.result()
+
+
 def _health(node, watcher, workdir, say) -> int:
     """Print the model's health after the fresh dwells; draw the markers; 1 on no answer."""
     # The fresh dwells are checks once the calibrator's diagnostics have seen them (1 Hz).
     _spin_until(node, lambda: False, 1.5)
-    future = watcher.verify.call_async(Trigger.Request())
-    rclpy.spin_until_future_complete(node, future, timeout_sec=20.0)
-    response = future.result()
+    response = _trigger(node, watcher.verify, 20.0)
     if response is None or not response.success:
         say(f'calibrator/verify: {response.message if response else "no answer"}')
         return 1
