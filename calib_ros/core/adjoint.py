@@ -23,8 +23,9 @@ Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tr
    their identifiable combinations (:func:`~calib_ros.core.serial_lm.fit_constant_errors`),
    kept only if their pose-disjoint CV beats the rigid fit's. The paper skips this stage;
    without it the per-pose parameters of Eq. 12 are minimum-norm projections of the constant
-   errors, which change with the pose in a way low-degree polynomials follow badly (measured
-   on the iiwa twin: 38-57 % instead of 98 % with it). It also refines the base and the tool
+   errors, which change with the pose in a way low-degree polynomials follow badly (on the
+   iiwa twin far less of the error was removed without it: bench/README.md, Figures behind
+   design choices). It also refines the base and the tool
    jointly, since both are Adjoint errors too.
 3. Per-pose minimum-norm error parameters of what is left (Eq. 12), and one regression model
    per parameter (Eq. 16-20) on polynomial features of the nominal position and the joints,

@@ -31,11 +31,11 @@ already stored, that
 * ``d-optimal``: most increases ``log det M`` (D-optimality conditioned on what is stored, as
   ``plan-poses`` is offline).
 
-D-optimality spends its poses on the extremes that pin the parameters down; the poses where
-the machine works are what the held-out error is measured on, and on the twins the
-I-optimal campaigns reached the fixed plans' error with fewer poses (bench/README.md, Guided
-campaigns). A pose already stored is never proposed again: a repeat re-measures the same errors,
-and a model of the residual errors learns nothing new from it. The expected gain is the
+D-optimality spends its poses on the extremes that pin the parameters down, while the held-out
+error is that of the poses where the machine works; on the twins the I-optimal campaigns
+reached the fixed plans' error with fewer poses (bench/README.md, Guided campaigns). A pose
+already stored is never proposed again: a repeat re-measures the same errors, and a model of
+the residual errors learns nothing new from it. The expected gain is the
 increase of ``log det M`` that the next pose brings (nats), whichever the criterion.
 
 The stopping rule says "enough" once one more pose would cut the predicted error by less than

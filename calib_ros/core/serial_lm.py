@@ -768,9 +768,9 @@ def placed_frames(estimate_base, estimate_tool) -> tuple:
 
 
 #: A joint the training poses move over less than this share of its limits: beyond its
-#: trained range the constant errors fade to the rigid fit (measured on the IRB120: with
-#: joint_1 in 2.5 or 5 % of its range they doubled the held-out error there; in 10 % they
-#: cut it by a third).
+#: trained range the constant errors fade to the rigid fit (on the IRB120 they did harm where
+#: a joint was trained over a few per cent of its range, and good from a tenth of it:
+#: bench/README.md, Figures behind design choices).
 TRUSTED_COVERAGE = 0.075
 
 

@@ -82,8 +82,8 @@ class WaitThread:
     And at least every WAIT_NS, so that what the callback keeps back is not kept long when the
     messages stop. rclpy's executor rebuilds its wait set in Python from every entity of its
     nodes at each wake-up: for 1 kHz joint states and 1 kHz tracker points that alone takes
-    80 % of a core. This thread waits on a wait set of the subscriptions alone (rcl_wait, the
-    GIL released): 15 % of a core for the same 2000 messages a second (bench/README.md). The
+    most of a core. This thread waits on a wait set of the subscriptions alone (rcl_wait, the
+    GIL released), a fraction of that (bench/README.md, Figures behind design choices). The
     subscriptions must belong to a node that no executor spins, or both would take from them.
     An exception of ``on_wake`` ends the thread; :attr:`error` holds it for the node to raise.
     """

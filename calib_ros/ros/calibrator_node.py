@@ -45,8 +45,8 @@ The solve runs on its own executor thread, so corrected poses keep flowing meanw
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
 single-threaded executor, and the fit itself runs in a warm worker process
 (:class:`calib_ros.worker.Worker`), which writes the HTML report after the answer is sent.
-rclpy's MultiThreadedExecutor was measured here delivering 384 of 900 joint states sent at
-300 Hz (214 with four threads); two single-threaded executors deliver all of them.
+rclpy's MultiThreadedExecutor lost joint states at a few hundred hertz where two
+single-threaded executors deliver all of them (bench/README.md, Figures behind design choices).
 """
 
 from collections import deque
@@ -168,8 +168,8 @@ class CalibratorNode(Node):
         declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
         declare('input_thread', True, 'Take the joint states and points on a thread that '
                 "waits on their two subscriptions alone, not through the node's executor, "
-                'which rebuilds its wait set from all of the node at each message: at 1 kHz + '
-                '1 kHz inputs the wake-ups alone take 15 % of a core instead of 80 %; false: '
+                'which rebuilds its wait set from all of the node at each message (at kHz '
+                'inputs, most of a core for the wake-ups alone: bench/README.md); false: '
                 'through the executor (input_poll_hz > 0 overrides both).', read_only=True)
         declare('input_poll_hz', 0.0, 'Take the queued joint states and points at this rate '
                 "(this node's clock) instead of at each message, from the node's executor: it "
@@ -523,8 +523,8 @@ class CalibratorNode(Node):
         and pairing cost about as much for a batch as for one message, so the messages wait,
         read, until half-way between two poses at ``publish_rate_hz`` (no pose waits for a
         batch, and no pose's subscriber for this process's CPU), until the oldest has waited
-        MAX_DEFER_S or until MAX_BATCH have gathered: at 1 kHz + 1 kHz and 50 Hz, one batch of
-        about 40 messages instead of 40 batches of one.
+        MAX_DEFER_S or until MAX_BATCH have gathered: at kHz inputs and a pose rate of tens of
+        hertz, one batch of some tens of messages where there would be as many batches of one.
         """
         with self._inputs_lock:
             joint_views = self._read('joint_states', joint_data, self._joint_sub,

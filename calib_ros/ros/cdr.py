@@ -15,8 +15,9 @@
 """
 Reading the two input messages from, and writing the poses to, serialized (CDR) bytes.
 
-rclpy spends about 85 us turning one ``sensor_msgs/JointState`` into a Python message object
-(bench/README.md); at 1 kHz that alone is 8 % of a core. The calibrator subscribes raw and reads
+Turning a ``sensor_msgs/JointState`` into an rclpy message object costs more than the rest of
+the message's work, and at 1 kHz a noticeable share of a core (bench/README.md, Figures behind
+design choices). The calibrator subscribes raw and reads
 the fields it needs here in a few microseconds: the header stamp and frame, the joint names
 (decoded once per distinct name block) and the positions, or a point. The views it returns
 have the messages' field names, so :mod:`calib_ros.ros.conversions` reads them as it reads
