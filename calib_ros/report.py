@@ -29,6 +29,7 @@ per mille.
 import html
 from pathlib import Path
 
+from calib_ros.core.contract import resolved
 from calib_ros.core.dataset import atomic_write_text
 from calib_ros.core.metrics import AXES, evaluation, MM
 from calib_ros.summary import fade_notes, model_summary, parameter_unit
@@ -194,7 +195,7 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     history = state.get('elga', {}).get('history')
     if history:
         figures.append(_convergence_figure(history, out / 'convergence.png'))
-    correction = getattr(getattr(model, 'chosen_', model), 'joint_correction_', None)
+    correction = getattr(resolved(model), 'joint_correction_', None)
     if correction is not None:
         figures.append(_joint_correction_figure(correction, model.kinematics,
                                                 out / 'joint_correction.png'))

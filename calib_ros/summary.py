@@ -14,6 +14,7 @@
 
 """What a fitted model says of itself, in words: for the CLI's output and the HTML report."""
 
+from calib_ros.core.contract import resolved
 from calib_ros.core.lm import BASE_NAMES
 from calib_ros.core.metrics import MM
 from calib_ros.core.residual import has_residual_stage
@@ -35,7 +36,7 @@ def parameter_unit(name) -> str:
 
 def chosen_method(model):
     """Return the method an ``auto`` model chose, or ``model`` itself."""
-    return getattr(model, 'chosen_', model)
+    return resolved(model)
 
 
 def faded_count(model, joints) -> int:

@@ -32,6 +32,7 @@ from contextlib import contextmanager
 import multiprocessing
 
 from calib_ros.core.adjoint import AdjointCalibration
+from calib_ros.core.contract import resolved
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import (
@@ -895,8 +896,10 @@ class AutoCalibration:
 
     @property
     def kinematics(self):
-        """Return the chosen method's robot."""
-        return self.chosen_.kinematics
+        """Return the chosen method's robot once fitted, else the robot's nominal model."""
+        if hasattr(self, 'chosen_'):
+            return self.chosen_.kinematics
+        return self._make(self._applicable()[0]).kinematics
 
     def fit(self, joints, measured) -> 'AutoCalibration':
         """Rank the candidates by CV, fit the best on everything; return ``self``."""
@@ -975,7 +978,7 @@ class AutoCalibration:
 
 def identifiability_of(model):
     """Return what a fitted model's least-squares stage found identifiable, or None."""
-    chosen = getattr(model, 'chosen_', model)   # auto: the method it chose
+    chosen = resolved(model)   # auto: the method it chose
     result = getattr(chosen, 'result_', None)
     if result is not None:
         return result['identifiability']

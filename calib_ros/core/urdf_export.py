@@ -28,6 +28,7 @@ tracker's frame as the model predicts it.
 
 from xml.etree import ElementTree
 
+from calib_ros.core.contract import resolved
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.residual import has_residual_stage
 from calib_ros.core.robot import joint_axis, joint_origin, parse_urdf, urdf_chain, \
@@ -43,7 +44,7 @@ MATCH_TOLERANCE = 1e-6
 
 def calibrated_geometry(model) -> tuple:
     """Return (identified SerialArm with the target, base RigidTransform) of a fitted model."""
-    chosen = getattr(model, 'chosen_', model)   # auto: the method it chose
+    chosen = resolved(model)   # auto: the method it chose
     arm = getattr(chosen, 'identified_arm_', getattr(chosen, 'nominal_arm_', None))
     if arm is None:
         raise ConfigError(f'export-urdf needs a model of a serial arm (rigid, lm, lm-relm or '
@@ -131,7 +132,7 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
     notes = [f'{TARGET_LINK} (on {tip}) is the measured target; {TRACKER_LINK} (on '
              f'{base_name}) is the measurement frame; joint zero offsets are folded into the '
              'origins of the joints after them']
-    chosen = getattr(model, 'chosen_', model)
+    chosen = resolved(model)
     if has_residual_stage(chosen):
         notes.append(f"the {chosen.method} model's non-geometric correction (its residual "
                      'stage) cannot go into a URDF: the URDF has the geometric model only')

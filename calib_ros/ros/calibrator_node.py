@@ -62,6 +62,7 @@ from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
 from calib_ros.core.campaign import (
     model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
+from calib_ros.core.contract import HasPositionCovariance, PlacesBase, resolved
 from calib_ros.core.dataset import group_poses
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
 from calib_ros.core.guidance import CampaignGuide, CRITERIA, GuidanceConfig
@@ -641,7 +642,8 @@ class CalibratorNode(Node):
         rotations, nominal = transforms[:, :3, :3], transforms[:, :3, 3]
         if model is not None:
             # The model's frame is the points' (the tracker's, with a fitted base).
-            base = getattr(getattr(model, 'chosen_', model), 'base_', None)
+            chosen = resolved(model)
+            base = chosen.base_ if isinstance(chosen, PlacesBase) else None
             if base is not None:
                 rotations = base.rotation @ rotations
         quaternions = quaternions_xyzw(rotations)
@@ -672,7 +674,7 @@ class CalibratorNode(Node):
         Least-squares models carry their parameter covariance through the Jacobian; others
         give the per-axis RMSE of their report.
         """
-        if hasattr(model, 'position_covariance'):
+        if isinstance(model, HasPositionCovariance):
             return model.position_covariance(joints)
         return np.broadcast_to(np.diag(self._position_variance), (len(joints), 3, 3))
 

@@ -1,0 +1,71 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Every method keeps the model contract; the named options are what the models offer."""
+
+from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.core.contract import (
+    CalibrationModel, ChoosesCandidate, HasPositionCovariance, PlacesBase, resolved)
+from calib_ros.core.methods import applicable_methods, make_method
+from calib_ros.core.robot import load_robot
+from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+import numpy as np
+import pytest
+
+
+def _campaign(robot_name):
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(3)
+    if robot_name == 'roof_bolter':
+        twin = RoofBolterTwin(TwinConfig(seed=3))
+        samples = twin.acquire(twin.plan_poses(40, rng), 1, rng)
+        return robot, samples.readings, samples.measured
+    twin = ArmTwin(ArmTwinConfig.for_arm(robot, seed=3))
+    poses = twin.plan_poses(40, rng)
+    return robot, poses, twin.measure(poses, rng)
+
+
+CASES = [(robot, method) for robot in ('roof_bolter', 'kuka_lbr_iiwa_7_r800')
+         for method in applicable_methods(load_robot(robot))]
+
+
+@pytest.mark.parametrize('robot_name, method', CASES)
+def test_every_method_keeps_the_contract(robot_name, method):
+    robot, joints, measured = _campaign(robot_name)
+    settings = {'cv_folds': 3} if method == 'auto' else {}
+    model = make_method(method, robot, seed=0, **settings)
+    assert isinstance(model, CalibrationModel)
+    assert model.fit(joints, measured) is model
+    # auto goes by the name of the method it chose (and saves as it).
+    assert model.method == (resolved(model).method if method == 'auto' else method)
+    assert model.kinematics is not None
+    for predicted in (model.predict(joints), model.predict_nominal(joints),
+                      model.predict_geometric(joints)):
+        assert predicted.shape == (len(joints), 3) and np.all(np.isfinite(predicted))
+    assert isinstance(model.to_dict(), dict)
+    chosen = resolved(model)
+    assert isinstance(chosen, CalibrationModel)
+    # auto, and auto alone, chooses: it predicts as the candidate it chose.
+    assert isinstance(model, ChoosesCandidate) == (method == 'auto')
+    if method == 'auto':
+        assert chosen is model.chosen_ and chosen is not model
+        np.testing.assert_allclose(model.predict(joints), chosen.predict(joints))
+    else:
+        assert chosen is model
+    if isinstance(chosen, HasPositionCovariance):
+        covariance = chosen.position_covariance(joints[:5])
+        assert covariance.shape == (5, 3, 3)
+        assert np.all(np.linalg.eigvalsh(covariance) >= -1e-18)
+    if isinstance(chosen, PlacesBase) and chosen.base_ is not None:
+        assert chosen.base_.rotation.shape == (3, 3)
