@@ -14,11 +14,11 @@
 
 """The dataset CSV contract: round trip, and every bad file refused by line and column."""
 
-from calib_ros.core.dataset import Dataset, read_csv
+from calib_ros.core.dataset import Dataset, read_csv, read_joint_columns, read_point_columns
 from calib_ros.core.errors import DatasetError
-from calib_ros.core.kinematics import JOINT_LIMITS
+from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
 import numpy as np
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
 import pytest
 
 HEADER = 'stamp,boom_swing,boom_lift,boom_extension,mast_pitch,mast_swing,mast_roll,x,y,z'
@@ -86,3 +86,17 @@ def test_missing_file_is_a_dataset_error(tmp_path):
 def test_shapes_are_checked():
     with pytest.raises(DatasetError, match=r'joints: expected shape \(3, 6\), got \(3, 5\)'):
         Dataset(np.zeros(3), np.zeros((3, 5)), np.zeros((3, 3)))
+
+
+def test_column_readers_read_plans_and_scale_points(tmp_path):
+    plan = tmp_path / 'plan.csv'
+    plan.write_text(','.join(JOINT_NAMES) + '\n' + ','.join(['0.1'] * 6) + '\n',
+                    encoding='utf-8')
+    stamps, poses = read_joint_columns(plan, stamped=False)
+    assert stamps is None and poses.shape == (1, 6)
+    points = tmp_path / 'points.csv'
+    points.write_text('stamp,x,y,z\n0.0,3700,-100,1500\n', encoding='utf-8')
+    _, xyz = read_point_columns(points, scale=1e-3)
+    assert_allclose(xyz, [[3.7, -0.1, 1.5]])
+    with pytest.raises(DatasetError, match='column x: value 3700.0 looks like millimetres'):
+        read_point_columns(points)

@@ -1,0 +1,74 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The campaign's recalibration: poses grouped and held out, the report, its warnings."""
+
+import re
+
+from calib_ros.core.campaign import group_poses, recalibrate, split_by_pose
+from calib_ros.core.dataset import Dataset
+from calib_ros.core.errors import CalibrationError
+from calib_ros.core.twin import RoofBolterTwin
+import numpy as np
+from numpy.testing import assert_array_equal
+import pytest
+
+
+def test_group_and_split_by_pose():
+    rng = np.random.default_rng(0)
+    poses = rng.uniform(-0.5, 0.5, (10, 6))
+    joints = np.repeat(poses, 3, axis=0) + rng.normal(0, 0.003, (30, 6))
+    labels = group_poses(joints, tolerance=0.02)
+    assert_array_equal(labels, np.repeat(np.arange(10), 3))
+    train, test = split_by_pose(labels, 0.2, seed=1)
+    assert len(set(labels[train]) & set(labels[test])) == 0
+    assert len(set(labels[test])) == 2 and len(train) + len(test) == 30
+    with pytest.raises(CalibrationError, match='at least 2 distinct poses'):
+        split_by_pose(np.zeros(5, dtype=int), 0.2, seed=0)
+
+
+def test_recalibrate_reports_on_held_out_poses():
+    twin = RoofBolterTwin()
+    samples = twin.acquire()
+    dataset = samples.to_dataset()
+    result = recalibrate(dataset, 'elga-relm', test_fraction=0.2, seed=0)
+    report = result.report
+    assert report['split'] == 'pose' and report['n_poses'] == 80 and report['n_test_poses'] == 16
+    assert report['n_train'] + report['n_test'] == 480 == report['n_samples']
+    assert min(report['reduction_pct']['rmse']) >= 78.0 and max(report['after']['maxe']) < 30
+    assert result.model_id.startswith('elga-relm-') and result.document['training']['n'] == 384
+    assert report['warnings'] == []   # the protocol moves every joint over its range
+    with pytest.raises(CalibrationError, match='10 samples stored; recalibration needs at least'):
+        recalibrate(dataset.subset(np.arange(10)))
+    # Degenerate: 40 samples, all of one pose.
+    repeated = Dataset(np.arange(40.0), np.repeat(dataset.joints[:1], 40, axis=0),
+                       np.repeat(dataset.positions[:1], 40, axis=0))
+    with pytest.raises(CalibrationError, match='all samples are at 1 pose'):
+        recalibrate(repeated)
+
+
+@pytest.mark.parametrize('method', ['elga-relm', 'lm'])
+def test_recalibrate_warns_when_every_pose_is_at_one_boom_extension(method):
+    twin = RoofBolterTwin()
+    poses = twin.plan_poses(rng=np.random.default_rng(0))
+    poses[:, 2] = poses[0, 2]
+    dataset = twin.acquire(poses, rng=np.random.default_rng(1)).to_dataset()
+    warnings = recalibrate(dataset, method, seed=0).report['warnings']
+    # The readings still move a little: backlash, sensor errors, quantization.
+    coverage = re.match(r'the poses hold boom_extension within [\d.]+ mm of its 1000 mm range '
+                        r'\(([\d.]+) %\)', warnings[0])
+    assert coverage and float(coverage.group(1)) < 5.0, warnings
+    # Least squares also says which parameters it held.
+    assert any('cannot be told apart' in text for text in warnings) == (method == 'lm')

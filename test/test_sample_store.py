@@ -1,0 +1,51 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+
+"""The sample store: durable samples, one robot's joints, the CSV export."""
+
+from calib_ros.core.dataset import read_csv
+from calib_ros.core.errors import DatasetError
+from calib_ros.core.pairing import Sample
+from calib_ros.core.sample_store import SampleStore
+import numpy as np
+from numpy.testing import assert_allclose, assert_array_equal
+import pytest
+
+
+def _sample(i, joints=None, source='auto'):
+    joints = np.full(6, 0.01 * i) if joints is None else joints
+    return Sample(i * 10**9, i * 10**9 + 10**9, joints, np.array([3.0 + i, 0.1, 1.5]), 11, 10,
+                  source, 1e-4)
+
+
+def test_store_persists_across_reopen_and_exports_csv(tmp_path):
+    path = tmp_path / 'samples.sqlite3'
+    store = SampleStore(path)
+    ids = [store.append(_sample(i)) for i in range(5)]
+    assert ids == [1, 2, 3, 4, 5] and len(store) == 5
+    store.close()
+    again = SampleStore(path)
+    assert len(again) == 5
+    dataset = again.dataset()
+    assert_allclose(dataset.joints[3], np.full(6, 0.03))
+    assert_allclose(dataset.stamps, np.arange(5) + 0.5)
+    assert again.export_csv(tmp_path / 'out.csv') == 5
+    assert_array_equal(read_csv(tmp_path / 'out.csv').positions, dataset.positions)
+
+
+def test_store_of_another_robot_is_refused(tmp_path):
+    SampleStore(tmp_path / 's.sqlite3').close()
+    with pytest.raises(DatasetError, match='joint_names'):
+        SampleStore(tmp_path / 's.sqlite3', ('j1', 'j2'), ('revolute',) * 2)
