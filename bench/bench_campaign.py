@@ -39,6 +39,7 @@ from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.guidance import CampaignGuide, GuidanceConfig
 from calib_ros.core.methods import make_method
+from calib_ros.core.planning import greedy_d_optimal, scaled_jacobians
 from calib_ros.core.robot import load_robot
 from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 from common import run_record
@@ -92,16 +93,8 @@ def random_plan(twin, robot, n):
 
 def d_optimal(guide, n):
     """Return ``plan-poses``' greedy D-optimal order of ``n`` of the guide's candidates."""
-    jacobians = guide.jacobians(guide.candidates)
-    scaled = jacobians / np.sqrt(np.sum(jacobians ** 2, axis=(0, 1)) / len(jacobians))
-    information, chosen = 1e-6 * np.eye(scaled.shape[2]), []
-    for _ in range(n):
-        gains = np.linalg.slogdet(np.eye(3) + np.einsum(
-            'nij,jk,nlk->nil', scaled, np.linalg.inv(information), scaled))[1]
-        gains[chosen] = -np.inf
-        chosen.append(int(np.argmax(gains)))
-        information += scaled[chosen[-1]].T @ scaled[chosen[-1]]
-    return guide.candidates[chosen]
+    scaled = scaled_jacobians(guide.jacobians(guide.candidates))
+    return guide.candidates[greedy_d_optimal(scaled, n)]
 
 
 def travel(poses, ranges) -> float:

@@ -71,6 +71,30 @@ def design_quality(jacobians) -> dict:
                                                                 None))))}
 
 
+def scaled_jacobians(jacobians) -> np.ndarray:
+    """Return ``jacobians`` (N, 3, p) with each column of unit RMS norm over the N poses."""
+    return jacobians / np.sqrt(np.sum(jacobians ** 2, axis=(0, 1)) / len(jacobians))
+
+
+def greedy_d_optimal(scaled, n_poses) -> list:
+    """Return the indices of ``n_poses`` of the poses of ``scaled``, greedy D-optimal order."""
+    # Start from a tiny ridge so the first picks (fewer rows than parameters) have a det.
+    information = 1e-6 * np.eye(scaled.shape[2])
+    chosen = []
+    available = np.ones(len(scaled), dtype=bool)
+    for _ in range(n_poses):
+        inverse = np.linalg.inv(information)
+        # log det(M + J^T J) - log det M = log det(I + J M^-1 J^T), for every candidate.
+        gain = np.linalg.slogdet(np.eye(3) + np.einsum('nij,jk,nlk->nil', scaled, inverse,
+                                                       scaled))[1]
+        gain[~available] = -np.inf
+        best = int(np.argmax(gain))
+        chosen.append(best)
+        available[best] = False
+        information += scaled[best].T @ scaled[best]
+    return chosen
+
+
 def plan_poses(robot, n_poses, ranges, n_candidates=3000, seed=0) -> dict:
     """
     Choose ``n_poses`` joint vectors within ``ranges`` (n, 2); compare with random ones.
@@ -85,23 +109,8 @@ def plan_poses(robot, n_poses, ranges, n_candidates=3000, seed=0) -> dict:
     rng = np.random.default_rng(seed)
     candidates = rng.uniform(ranges[:, 0], ranges[:, 1], (n_candidates, len(ranges)))
     jacobians, names = parameter_jacobians(robot, candidates)
-    scale = np.sqrt(np.sum(jacobians ** 2, axis=(0, 1)) / n_candidates)
-    scaled = jacobians / scale
-    p = scaled.shape[2]
-    # Start from a tiny ridge so the first picks (fewer rows than parameters) have a det.
-    information = 1e-6 * np.eye(p)
-    chosen = []
-    available = np.ones(n_candidates, dtype=bool)
-    for _ in range(n_poses):
-        inverse = np.linalg.inv(information)
-        # log det(M + J^T J) - log det M = log det(I + J M^-1 J^T), for every candidate.
-        gain = np.linalg.slogdet(np.eye(3) + np.einsum('nij,jk,nlk->nil', scaled, inverse,
-                                                       scaled))[1]
-        gain[~available] = -np.inf
-        best = int(np.argmax(gain))
-        chosen.append(best)
-        available[best] = False
-        information += scaled[best].T @ scaled[best]
+    scaled = scaled_jacobians(jacobians)
+    chosen = greedy_d_optimal(scaled, n_poses)
     randoms = [design_quality(scaled[rng.choice(n_candidates, n_poses, replace=False)])
                for _ in range(10)]
     random_quality = {key: float(np.mean([r[key] for r in randoms])) for key in randoms[0]}

@@ -102,13 +102,10 @@ class SampleStore:
         """Return every stored sample as a :class:`Dataset` (stamp: middle of the window)."""
         with self._lock:
             rows = self._db.execute(
-                'SELECT stamp_start_ns, stamp_end_ns, joints, x, y, z FROM samples ORDER BY id'
-            ).fetchall()
-        n = len(rows)
-        stamps = np.array([0.5 * (r[0] + r[1]) * 1e-9 for r in rows]) if n else np.zeros(0)
-        joints = np.array([[float(v) for v in r[2].split(',')] for r in rows]) if n else \
-            np.zeros((0, len(self.joint_names)))
-        positions = np.array([r[3:6] for r in rows], dtype=float) if n else np.zeros((0, 3))
+                'SELECT id, joints, x, y, z, stamp_start_ns, stamp_end_ns FROM samples'
+                ' ORDER BY id').fetchall()
+        _, joints, positions = self._columns(rows)
+        stamps = np.array([0.5 * (r[5] + r[6]) * 1e-9 for r in rows], dtype=float)
         return Dataset(stamps, joints, positions, self.joint_names, self.joint_types)
 
     def activate(self, model_id: str) -> int:

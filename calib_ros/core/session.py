@@ -103,13 +103,15 @@ class CalibrationSession:
         after it, both stored; ``reference`` is the model's held-out pose errors (K, 3) m.
         """
         ids, joints, positions = self.store.unchecked(model_id)
-        history = self.store.checks(model_id)
+        check_ids, check_joints, _, errors, verdicts = self.store.checks(model_id)
         if len(ids):
-            errors = np.concatenate([history[3], positions - model.predict(joints)])
-            verdicts = verdicts_along(reference, errors, config, previous=history[4])
-            self.store.add_checks(model_id, ids, errors[len(history[0]):], verdicts)
-            history = self.store.checks(model_id)
-        check_ids, check_joints, _, errors, verdicts = history
+            new = positions - model.predict(joints)
+            errors = np.concatenate([errors, new])
+            added = verdicts_along(reference, errors, config, previous=verdicts)
+            self.store.add_checks(model_id, ids, new, added)
+            check_ids, check_joints = np.concatenate([check_ids, ids]), np.concatenate(
+                [check_joints, joints])
+            verdicts = [*verdicts, *added]
         return assess(reference, errors, check_ids, check_joints, config, verdicts[:-1])
 
     def statistics(self) -> dict:

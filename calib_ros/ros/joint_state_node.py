@@ -133,12 +133,18 @@ class JointStateNode(Node):
         self._motion = MotionConfig(self._get('move_s'), self._get('settle_s'),
                                     self._get('dwell_s'))
         self._plan_rng = np.random.default_rng(self._get('seed'))
-        plan_file = self._get('plan_file')
         self._guided = self._get('plan') == 'guided'
         self._target, self._visited_target, self._guided_visits = None, None, 0
-        if self._guided:
-            self._start_guided()
-            return
+        self._plan_done, self._sim_s, self._last_visit = False, 0.0, -1
+        n_visits = self._start_guided() if self._guided else self._start_protocol()
+        self._progress(visit=0, n_visits=n_visits, phase='move', done=False)
+        self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
+        self._matched_ns = None
+        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+
+    def _start_protocol(self) -> int:
+        """Plan the whole campaign now (generated or plan_file); return its visits."""
+        plan_file = self._get('plan_file')
         if plan_file:
             _, poses = read_joint_columns(plan_file, self._robot, stamped=False)
             self.get_logger().info(f'plan: {len(poses)} poses from {Path(plan_file).resolve()}')
@@ -146,31 +152,21 @@ class JointStateNode(Node):
             poses = self._twin.plan_poses(self._get('n_poses'), self._plan_rng)
         self._runner = PlanRunner(self._twin, poses, self._get('repeats'), self._motion,
                                   self._plan_rng)
-        self._plan_done = False
-        self._sim_s = 0.0
-        self._last_visit = -1
         self.get_logger().info(
             f'twin source: {self._runner.n_visits} visits, {self._runner.duration_s:.0f} s '
             f'of machine time at {self._rate_hz:g} Hz, {self._speed:g}x real time')
-        self._progress(visit=0, n_visits=self._runner.n_visits, phase='move', done=False)
-        self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
-        self._matched_ns = None
-        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+        return self._runner.n_visits
 
-    def _start_guided(self):
-        """Follow calibrator/next_pose: the plan is made one pose at a time."""
-        self._runner, self._plan_done, self._sim_s, self._last_visit = None, False, 0.0, -1
-        self._enough = False
+    def _start_guided(self) -> int:
+        """Follow calibrator/next_pose, one pose at a time; return the most visits."""
+        self._runner, self._enough = None, False
         self.create_subscription(JointState, 'calibrator/next_pose', self._on_next_pose,
                                  qos.LATCHED)
         self.create_subscription(String, 'calibrator/campaign', self._on_campaign, qos.LATCHED)
         n_poses = self._get('n_poses')
         self.get_logger().info(f'twin source: guided, {n_poses} visits to calibrator/next_pose '
                                f'at {self._rate_hz:g} Hz, {self._speed:g}x real time')
-        self._progress(visit=0, n_visits=n_poses, phase='move', done=False)
-        self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
-        self._matched_ns = None
-        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+        return n_poses
 
     def _on_next_pose(self, msg):
         """Keep the newest guided pose, if it names every joint within its limits."""
