@@ -44,7 +44,7 @@ import sys
 import tempfile
 
 from calib_ros.core.campaign import recalibrate
-from calib_ros.core.dataset import Dataset, group_poses
+from calib_ros.core.dataset import Dataset, group_poses, POSE_TOLERANCE
 from calib_ros.core.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
 from calib_ros.core.twin import RoofBolterTwin, TwinConfig
 from calib_ros.ros.discovery import localhost_environment
@@ -56,8 +56,6 @@ sys.path.insert(0, str(ROOT / 'test'))
 from ros_harness import Graph, KnockedRun  # noqa: E402, I100 (test/ is on the path above)
 
 ALARMS = {DRIFTING, NO_LONGER_HOLDS}
-#: The calibrator's default pose_tolerance: readings within it are one pose.
-POSE_TOLERANCE = 0.02
 
 
 class Processes:

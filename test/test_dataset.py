@@ -14,8 +14,9 @@
 
 """The dataset CSV contract: round trip, and every bad file refused by line and column."""
 
-from calib_ros.core.dataset import Dataset, read_csv, read_joint_columns, read_point_columns
-from calib_ros.core.errors import DatasetError
+from calib_ros.core.dataset import (
+    Dataset, group_poses, pose_folds, read_csv, read_joint_columns, read_point_columns)
+from calib_ros.core.errors import CalibrationError, DatasetError
 from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
@@ -100,3 +101,27 @@ def test_column_readers_read_plans_and_scale_points(tmp_path):
     assert_allclose(xyz, [[3.7, -0.1, 1.5]])
     with pytest.raises(DatasetError, match='column x: value 3700.0 looks like millimetres'):
         read_point_columns(points)
+
+
+def test_pose_folds_keep_every_visit_of_a_pose_in_one_fold():
+    rng = np.random.default_rng(3)
+    poses = rng.uniform(-1, 1, (12, 4))
+    # Each pose visited three times, within the arm's repeatability, in shuffled order.
+    joints = np.repeat(poses, 3, axis=0) + rng.normal(0, 1e-3, (36, 4))
+    joints = joints[rng.permutation(36)]
+    labels = group_poses(joints)
+    for seed in (None, 0, 7):
+        folds = pose_folds(joints, 5, seed)
+        assert len(folds) == 5
+        tested = np.concatenate([test for _, test in folds])
+        assert sorted(tested) == list(range(36))   # every sample tested once
+        for train, test in folds:
+            assert not set(labels[train]) & set(labels[test])
+
+
+def test_pose_folds_with_too_few_poses():
+    joints = np.repeat(np.eye(3), 2, axis=0)
+    with pytest.raises(CalibrationError, match='5-fold cross-validation needs at least 5'):
+        pose_folds(joints, 5)
+    assert len(pose_folds(joints, 5, fewer=True)) == 3
+    assert pose_folds(joints[:2], 5, fewer=True) == []

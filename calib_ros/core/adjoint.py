@@ -35,7 +35,7 @@ Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tr
 Prediction adds the modelled parameters to the identified arm at first order.
 """
 
-from calib_ros.core.dataset import group_poses
+from calib_ros.core.dataset import group_poses, pose_folds
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
@@ -45,7 +45,7 @@ from calib_ros.core.poe import minimum_norm_errors, roof_bolter_arm, SerialArm, 
 from calib_ros.core.selection import clearly_better
 from calib_ros.core.serial_lm import (
     check_nominal, faded_position, fit_base_and_tool, fitted_stages,
-    JointRange, narrow_joint_range, pose_folds, read_base_state, stored_arm, stored_array)
+    JointRange, narrow_joint_range, read_base_state, stored_arm, stored_array)
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.metrics import r2_score

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import hashlib
 from pathlib import Path
 
-from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses
+from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses, POSE_TOLERANCE
 from calib_ros.core.errors import CalibrationError
 from calib_ros.core.health import pose_errors
 from calib_ros.core.kinematics import RoofBolterKinematics
@@ -69,7 +69,8 @@ def model_id_of(document: dict) -> str:
 
 def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = None,
                 test_fraction: float = 0.2, seed: int = 0, min_samples: int = 30,
-                pose_tolerance: float = 0.02, incumbent=None, robot=None) -> Recalibration:
+                pose_tolerance: float = POSE_TOLERANCE, incumbent=None,
+                robot=None) -> Recalibration:
     """
     Fit ``method`` for ``robot`` on the training poses of ``dataset``; report on the others.
 

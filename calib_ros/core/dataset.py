@@ -27,10 +27,11 @@ import io
 import os
 from pathlib import Path
 
-from calib_ros.core.errors import DatasetError
+from calib_ros.core.errors import CalibrationError, DatasetError
 from calib_ros.core.kinematics import JOINT_NAMES, JOINT_TYPES, RoofBolterKinematics
 from calib_ros.core.limits import first_limit_problem
 import numpy as np
+from sklearn.model_selection import GroupKFold
 
 POSITION_COLUMNS = ('x', 'y', 'z')
 
@@ -259,7 +260,12 @@ def _parse_rows(path, rows, n_columns, names, indices):
     return np.array(values), lines
 
 
-def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
+#: Readings within this (rad or m, every joint) are one pose: the arm's repeatability is
+#: mrad, and distinct poses of a campaign lie far further apart.
+POSE_TOLERANCE = 0.02
+
+
+def group_poses(joints, tolerance: float = POSE_TOLERANCE) -> np.ndarray:
     """
     Label samples by pose: readings within ``tolerance`` (rad or m, every joint) of a pose.
 
@@ -277,6 +283,31 @@ def group_poses(joints, tolerance: float = 0.02) -> np.ndarray:
             labels[row] = len(representatives)
             representatives = np.vstack([representatives, reading])
     return labels
+
+
+def pose_folds(joints, n_folds, seed=None, tolerance=POSE_TOLERANCE, fewer=False) -> list:
+    """
+    Return ``n_folds`` (train, test) index folds of whole poses (:func:`group_poses`).
+
+    Every cross-validation of the package folds so: a pose measured in several passes in both
+    parts would reward a model for learning that pose's errors. ``seed`` shuffles the poses
+    among the folds (None: in order of first appearance). With fewer distinct poses than
+    ``n_folds``, ``fewer`` makes one fold per pose, and an empty list below 2 poses; without
+    it that raises :class:`CalibrationError`.
+    """
+    groups = group_poses(joints, tolerance)
+    n_poses = len(np.unique(groups))
+    if fewer:
+        n_folds = min(n_folds, n_poses)
+        if n_folds < 2:
+            return []
+    elif n_poses < n_folds:
+        raise CalibrationError(f'{n_folds}-fold cross-validation needs at least {n_folds} '
+                               f'distinct poses, got {n_poses}')
+    if seed is None:
+        return list(GroupKFold(n_folds).split(joints, groups=groups))
+    return list(GroupKFold(n_folds, shuffle=True, random_state=seed % 2 ** 32)
+                .split(joints, groups=groups))
 
 
 #: A joint whose training readings span less than this share of its range is flagged.

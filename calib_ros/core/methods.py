@@ -33,7 +33,7 @@ import multiprocessing
 
 from calib_ros.core.adjoint import AdjointCalibration
 from calib_ros.core.contract import resolved
-from calib_ros.core.dataset import group_poses
+from calib_ros.core.dataset import pose_folds, POSE_TOLERANCE
 from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.core.errors import (
     CalibrationError, CalibRosError, ConfigError, ModelFileError, ShapeError)
@@ -47,9 +47,8 @@ from calib_ros.core.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMR
 from calib_ros.core.residual import relm_features, relm_width, ResidualStage
 from calib_ros.core.selection import clearly_better
 from calib_ros.core.serial_lm import (
-    cv_by_stage, memoized, pose_folds, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
+    cv_by_stage, memoized, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
 import numpy as np
-from sklearn.model_selection import GroupKFold
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
 PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
@@ -234,8 +233,8 @@ class ElgaRelmCalibration:
 
         With several RELM input sets the CV also chooses among them (``relm_inputs_``).
         """
-        n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
-        if n_folds < 2:
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        if not folds:
             return
         kinematics = self.kinematics
 
@@ -252,7 +251,7 @@ class ElgaRelmCalibration:
             return [kinematics.position, lambda q: kinematics.position(q, params),
                     *(calibrated(relms[inputs], inputs) for inputs in relms)]
 
-        cv = cv_by_stage(fit_stages, joints, measured, pose_folds(joints, n_folds, self.seed))
+        cv = cv_by_stage(fit_stages, joints, measured, folds)
         self.stage_cv_ = {'nominal': cv[0], 'elga': cv[1]}
         if len(cv) > 2:
             self.stage_cv_['relm_inputs'] = dict(zip(candidates, cv[2:]))
@@ -461,8 +460,8 @@ class LMCalibration(ResidualStage):
         """
         extended, solver, loss = self._extended, self.solver, self.loss
         result = minimize_lm(extended, joints, measured, identified, x0, solver, loss)
-        n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
-        if n_folds < 2:
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        if not folds:
             return result, None
         arm, estimate = serial_arm(self.kinematics), self.estimate_base
 
@@ -473,8 +472,7 @@ class LMCalibration(ResidualStage):
             rigid = RigidCalibration(arm, estimate, estimate).fit(train_joints, train_measured)
             return [rigid.predict, lambda q: extended.position(q, result['x'])]
 
-        bottom, fitted = cv_by_stage(fit_stages, joints, measured,
-                                     pose_folds(joints, n_folds, self.seed))
+        bottom, fitted = cv_by_stage(fit_stages, joints, measured, folds)
         return result, {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
 
     def _check_fitted(self):
@@ -853,8 +851,9 @@ class AutoCalibration:
     such as the command line).
     """
 
-    def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5, pose_tolerance=0.02,
-                 estimate_base=False, estimate_tool=False, n_jobs=1, seed=None):
+    def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5,
+                 pose_tolerance=POSE_TOLERANCE, estimate_base=False, estimate_tool=False,
+                 n_jobs=1, seed=None):
         self.robot = robot
         self.n_jobs = int(n_jobs)
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
@@ -907,11 +906,9 @@ class AutoCalibration:
         measured = np.asarray(measured, dtype=float)
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
-        groups = group_poses(joints, self.pose_tolerance)
-        n_splits = min(self.cv_folds, len(np.unique(groups)))
-        if n_splits < 2:
+        folds = pose_folds(joints, self.cv_folds, tolerance=self.pose_tolerance, fewer=True)
+        if not folds:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
-        folds = list(GroupKFold(n_splits).split(joints, groups=groups))
         labels = self._applicable()
         race = _Race(labels, [len(test) for _, test in folds])
         with _fold_pool(self.n_jobs, len(labels)) as pool:

@@ -22,7 +22,7 @@ geometric model there, and fades out beyond the range it was trained on.
 
 import warnings
 
-from calib_ros.core.dataset import group_poses
+from calib_ros.core.dataset import pose_folds
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
 from calib_ros.core.relm import relm_from_dict, relm_to_dict, RELMRegressor
@@ -30,7 +30,6 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import ConstantKernel, RBF, WhiteKernel
-from sklearn.model_selection import GroupKFold
 from sklearn.preprocessing import SplineTransformer
 
 #: Residual-stage candidates tried by cross-validation (besides none): RELMs on these
@@ -242,11 +241,9 @@ class ResidualStage:
         self.gaussian_process_ = None
         # Folds of whole poses: repeated visits of a pose in both the training and the
         # validation part would reward a residual model for learning that pose's errors.
-        groups = group_poses(joints)
-        n_splits = min(self.cv_folds, len(np.unique(groups)))
-        if n_splits < 2:
+        folds = pose_folds(joints, self.cv_folds, fewer=True)
+        if not folds:
             return
-        folds = list(GroupKFold(n_splits).split(joints, groups=groups))
         unexplained = np.vstack([residual[test] for _, test in folds])
         best = {'inputs': None, 'cv_rmse': _rms(unexplained)}
         self.residual_cv_ = [dict(best)]

@@ -52,7 +52,7 @@ from dataclasses import dataclass, replace
 import hashlib
 
 from calib_ros.core.compliance import JointCompliance
-from calib_ros.core.dataset import group_poses
+from calib_ros.core.dataset import group_poses, pose_folds
 from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.core.extrapolation import range_weight
 from calib_ros.core.kinematics import check_joints
@@ -64,7 +64,6 @@ from calib_ros.core.selection import clearly_better
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
-from sklearn.model_selection import GroupKFold
 
 #: The components of one Adjoint error, in the twists' order (v, w): m, then rad.
 ERROR_COMPONENTS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
@@ -492,17 +491,6 @@ def stored_array(value, shape) -> np.ndarray:
     return array
 
 
-def pose_folds(joints, cv_folds, seed) -> list:
-    """Return ``cv_folds`` (train, test) folds of whole poses, shuffled by ``seed``."""
-    groups = group_poses(joints)
-    n_poses = len(np.unique(groups))
-    if n_poses < cv_folds:
-        raise CalibrationError(f'{cv_folds}-fold cross-validation needs at least {cv_folds} '
-                               f'distinct poses, got {n_poses}')
-    return list(GroupKFold(cv_folds, shuffle=True, random_state=seed % 2 ** 32)
-                .split(joints, groups=groups))
-
-
 def cv_by_stage(fit_stages, joints, measured, folds) -> list:
     """
     Return each stage's pose-disjoint CV RMS distance (m), bottom stage first.
@@ -731,11 +719,10 @@ def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compl
                 prior_stds, fit_settings):
     base, tool, rms, nominal, local = placed(arm, joints, measured, estimate_base,
                                              estimate_tool)
-    n_folds = min(STAGE_FOLDS, len(np.unique(group_poses(joints))))
-    if n_folds < 2:
+    folds = pose_folds(joints, STAGE_FOLDS, seed, fewer=True)
+    if not folds:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
-    stage_cv = constant_stage_cv(arm, nominal, local, joints, measured,
-                                 pose_folds(joints, n_folds, seed), estimate_base,
+    stage_cv = constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
                                  estimate_tool, compliance, prior_stds, **fit_settings)
     prior = {'prior_std': stage_cv['prior_std'],
              'flat_prior': placed_frames(estimate_base, estimate_tool)}

@@ -63,7 +63,7 @@ from calib_ros.core.campaign import (
     model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.contract import HasPositionCovariance, PlacesBase, resolved
-from calib_ros.core.dataset import group_poses
+from calib_ros.core.dataset import group_poses, POSE_TOLERANCE
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
 from calib_ros.core.guidance import CampaignGuide, CRITERIA, GuidanceConfig
 from calib_ros.core.health import HealthConfig, HealthVerdict
@@ -218,7 +218,7 @@ class CalibratorNode(Node):
         declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
                 low=0.01, high=0.9)
         declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
-        declare('pose_tolerance', 0.02, 'Readings within this (rad or m) are one pose.',
+        declare('pose_tolerance', POSE_TOLERANCE, 'Readings within this (rad or m) are one pose.',
                 low=1e-6, high=1.0)
         defaults = HealthConfig()
         declare('health_window', defaults.window, 'Model health: the latest checks tested '
