@@ -26,18 +26,24 @@ Each plan's first n poses are fitted (n in ``--sizes``) and tested on 300 fresh 
 twin's own plan distribution. It prints per twin and method, seed
 by seed, the poses each plan needs to come within 10 % of the paper plan's 80-pose held-out
 error, the guided campaign's joint travel to there (each joint's moves in shares of its
-range, summed) against the paper plan's, and where the stopping rule said "enough"; ``--json``
-writes the figures with the commit, the date and the machine.
+range, summed) against the paper plan's, and where the stopping rule said "enough" on the
+guided campaign: the calibrator's rule (the geometric gain and the learning curve, each pose's
+point measured on the poses before it, as the calibrator measures it) with no minimum, the
+same with the calibrator's default ``min_samples``, and the geometric half alone; ``--json``
+writes the figures with the commit, the date and the machine, and the guided campaign's
+predicted held-out error beside the error measured at each size.
 """
 
 import argparse
+from dataclasses import replace
 import json
 from pathlib import Path
 import sys
 
 from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.core.errors import CalibRosError
-from calib_ros.core.guidance import CampaignGuide, GuidanceConfig
+from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
+from calib_ros.core.learning_curve import curve_point
 from calib_ros.core.methods import make_method
 from calib_ros.core.planning import greedy_d_optimal, scaled_jacobians
 from calib_ros.core.robot import load_robot
@@ -103,6 +109,33 @@ def travel(poses, ranges) -> float:
     return float(np.sum(np.abs(np.diff(poses, axis=0)) / span))
 
 
+def stopping(guide, plan, readings, measured, fit, seed) -> dict:
+    """
+    Return where the stopping rule said enough along the guided ``plan``, and its curve.
+
+    ``rule``: with no minimum of samples; ``calibrator``: with the calibrator's default
+    ``min_samples``; ``geometric``: the geometric half alone. The curve is measured only as
+    far as the rule needs it.
+    """
+    configs = {'rule': replace(guide.config, min_samples=0), 'calibrator': guide.config}
+    said = dict.fromkeys((*configs, 'geometric'))
+    curve = {}
+    for n in range(1, N_POSES + 1):
+        if n >= 2:
+            curve[n] = curve_point(fit, readings, measured, n, seed)
+        for label, config in configs.items():
+            guide.config = config
+            guidance = guide.guide(plan[:n], n, curve)
+            if said[label] is None and guidance.enough:
+                said[label] = n
+            if said['geometric'] is None and guidance.geometric_enough:
+                said['geometric'] = n
+        if all(value is not None for value in said.values()):
+            break
+    guide.config = configs['calibrator']
+    return {'enough_at': said, 'curve': [curve[n].to_dict() for n in sorted(curve)]}
+
+
 def run_case(name, source, method, seed, sizes) -> dict:
     robot = load_robot(source)
     twin = Twin(robot, seed)
@@ -112,26 +145,26 @@ def run_case(name, source, method, seed, sizes) -> dict:
     ranges = np.c_[guide.low, guide.high]
     plans = {'paper': twin.paper_plan(N_POSES), 'random': random_plan(twin, robot, N_POSES),
              'd-optimal': d_optimal(guide, N_POSES)}
-    enough_at = None
     candidates = guide.candidates
+    guides = {}
     for plan, criterion in (('guided', 'i-optimal'), ('guided-d', 'd-optimal')):
-        guide = CampaignGuide(robot, GuidanceConfig(criterion=criterion, seed=seed), candidates)
-        poses, enough = [], None
-        for n in range(N_POSES):
-            guidance = guide.guide(np.array(poses))
-            if guidance.enough and enough is None:
-                enough = n
-            poses.append(guidance.joints)
-        plans[plan] = np.array(poses)
-        enough_at = enough if plan == 'guided' else enough_at
+        guides[plan] = CampaignGuide(robot, GuidanceConfig(criterion=criterion, seed=seed),
+                                     candidates)
+        plans[plan] = guided_plan(guides[plan], N_POSES)
+    predicted_mm = {n: guides['guided'].guide(plans['guided'][:n]).predicted_error_m * 1e3
+                    for n in sizes}
     test_readings, test_measured = twin.measure(twin.paper_plan(N_TEST))
-    errors = {}
+
+    def fit(readings, measured):
+        return make_method(method, robot, seed=seed).fit(readings, measured)
+
+    errors, measurements = {}, {}
     for plan, poses in plans.items():
-        readings, measured = twin.measure(poses)
+        readings, measured = measurements[plan] = twin.measure(poses)
         errors[plan] = {}
         for n in sizes:
             try:
-                model = make_method(method, robot, seed=seed).fit(readings[:n], measured[:n])
+                model = fit(readings[:n], measured[:n])
             except CalibRosError:   # too few poses for the method: no result at this size
                 errors[plan][n] = float('inf')
                 continue
@@ -140,14 +173,17 @@ def run_case(name, source, method, seed, sizes) -> dict:
     target = (1.0 + WITHIN) * errors['paper'][N_POSES]
     needed = {plan: next((n for n in sizes if errors[plan][n] <= target), None)
               for plan in plans}
+    stop = stopping(guides['guided'], plans['guided'], *measurements['guided'], fit, seed)
     row = {'seed': seed, 'target_mm': target, 'errors_mm': errors, 'poses_needed': needed,
-           'enough_at': enough_at,
+           'guided_predicted_mm': predicted_mm, **stop,
            'travel': {plan: travel(plans[plan][:needed[plan] or N_POSES], ranges)
                       for plan in plans}}
+    said = stop['enough_at']
     print(f'{name} seed {seed}: within 10 % of {target:.2f} mm: ' + ', '.join(
         f'{plan} {needed[plan] or ">80"}' for plan in PLANS) +
         f'; guided travel {row["travel"]["guided"]:.1f} ranges, paper '
-        f'{row["travel"]["paper"]:.1f}; enough at {enough_at}', flush=True)
+        f'{row["travel"]["paper"]:.1f}; enough at {said["rule"]} (min_samples: '
+        f'{said["calibrator"]}; geometric half alone: {said["geometric"]})', flush=True)
     return row
 
 
@@ -167,9 +203,13 @@ def main(argv=None) -> int:
         rows = [run_case(name, source, method, seed, sizes) for seed in range(args.seeds)]
         medians = {plan: float(np.median([r['poses_needed'][plan] or np.inf for r in rows]))
                    for plan in PLANS}
+        said = [r['enough_at']['rule'] or np.inf for r in rows]
         print(f'{name}: median poses to within 10 %: ' + ', '.join(
             f'{plan} {medians[plan]:g}' for plan in PLANS) + '; guided / paper '
-            f'{medians["guided"] / medians["paper"]:.2f}', flush=True)
+            f'{medians["guided"] / medians["paper"]:.2f}; the rule said enough at '
+            f'{", ".join(f"{n:g}" for n in said)} where the guided campaign was within 10 % '
+            f'at {", ".join(str(r["poses_needed"]["guided"] or ">80") for r in rows)}',
+            flush=True)
         results[name] = {'method': method, 'runs': rows, 'median_poses_needed': medians}
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')

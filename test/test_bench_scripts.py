@@ -33,8 +33,11 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
     ('bench_auto.py', ['--repeats', '1'],
      ['calibrate --method lm', '--method auto', 'auto / lm =']),
-    ('bench_campaign.py', ['--seeds', '1', '--cases', 'irb120/lm', '--sizes', '10,80'],
-     ['irb120/lm seed 0: within 10 %', 'guided-d', 'enough at', 'guided / paper']),
+    # ELGA-RELM: the fastest fits, for the learning curve of the stopping rule.
+    ('bench_campaign.py', ['--seeds', '1', '--cases', 'roof_bolter/elga-relm', '--sizes',
+                           '10,80'],
+     ['roof_bolter/elga-relm seed 0: within 10 %', 'guided-d', 'enough at',
+      'geometric half alone', 'guided / paper', 'the rule said enough at']),
     # Its live part is test_ros_health's (the same ros_harness.KnockedRun).
     ('bench_health.py', ['--twins', '', '--offline-seeds', '2', '--poses', '40',
                          '--offline-repeats', '2'],

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from calib_ros.core.errors import ConfigError
 from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
+from calib_ros.core.learning_curve import CurvePoint
 from calib_ros.core.robot import load_robot
 import numpy as np
 import pytest
@@ -104,25 +105,35 @@ def test_the_next_pose_is_conditioned_on_what_is_stored(guide):
     assert again < empty.gain and after.gain <= empty.gain
 
 
-def test_enough_needs_the_fewest_poses_and_a_small_gain():
+def test_enough_needs_the_fewest_samples_a_small_gain_and_a_flat_curve():
     robot = load_robot('roof_bolter')
-    guide = CampaignGuide(robot, GuidanceConfig(n_candidates=500, min_poses=10))
+    guide = CampaignGuide(robot, GuidanceConfig(n_candidates=500, min_samples=10))
     plan = guided_plan(guide, 40)
-    verdicts = [guide.guide(plan[:n]) for n in range(41)]
+    flat = {n: CurvePoint(n, 5e-3, 1e-4) for n in range(2, 41)}
+    verdicts = [guide.guide(plan[:n], curve=flat) for n in range(41)]
     assert not any(v.enough for v in verdicts[:10])
     assert verdicts[-1].enough
     first = next(n for n, v in enumerate(verdicts) if v.enough)
     gain = verdicts[first].predicted_error_m - verdicts[first].predicted_error_after_m
     assert gain < 0.01 * verdicts[first].predicted_error_m
+    assert all(v.enough == (n >= 10 and v.geometric_enough) for n, v in enumerate(verdicts))
     document = verdicts[first].to_dict(robot.joint_names)
     assert set(document['next_pose']) == set(robot.joint_names)
     assert document['poses'] == first and document['enough'] is True
+    assert document['curve_flat'] is True and document['geometric_enough'] is True
     assert document['predicted_rmse_after_mm'] <= document['predicted_rmse_mm']
+    # While the method still learns (its curve falls beyond its noise), or before its curve
+    # is measured, never enough, however little the geometric stage still gains.
+    falling = {n: CurvePoint(n, 1e-1 / n, 1e-6) for n in range(2, 41)}
+    for curve in (falling, None):
+        later = [guide.guide(plan[:n], curve=curve) for n in range(41)]
+        assert not any(v.enough for v in later) and later[-1].geometric_enough
 
 
 @pytest.mark.parametrize('bad', [{'prior_std': 0.0}, {'noise_std': -1.0}, {'margin': 0.5},
                                  {'n_candidates': 0}, {'enough_fraction': 1.0},
-                                 {'spacing': 1.0}, {'min_poses': -1},
+                                 {'spacing': 1.0}, {'min_samples': -1},
+                                 {'curve_window': 0},
                                  {'criterion': 'e-optimal'}])
 def test_settings_that_cannot_work_are_refused(bad):
     with pytest.raises(ConfigError):

@@ -20,6 +20,7 @@ from calib_ros.core.robot import load_robot
 from calib_ros.core.sample_store import SampleStore
 from calib_ros.ros import qos
 import numpy as np
+import pytest
 from ros_harness import CalibratorWatch
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -46,9 +47,9 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
               rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold')
     assert graph.spin_until(watch.plan_done, 120.0), 'the guided plan did not finish'
     visits = json.loads(watch.progress[-1].data)['n_visits']
-    # The calibrator says enough after 10 poses at the earliest (min_samples), at the latest
-    # after the 16 asked for.
-    assert 10 <= visits <= 16
+    # The calibrator says enough after 12 poses at the earliest (min_samples, and a learning
+    # curve from 2 poses over a window of 10), at the latest after the 16 asked for.
+    assert 12 <= visits <= 16
     assert graph.spin_until(lambda: watch.stored() >= visits, 30.0), watch.values()
     graph.spin_until(lambda: False, 2.0)   # nothing more comes while the arm holds
     assert watch.stored() == visits
@@ -67,12 +68,23 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
     nearest = np.min(np.max(np.abs(stored[:, None, :] - targets[None]), axis=2), axis=1)
     assert np.all(nearest < POSITIONING), nearest
     assert len({tuple(np.round(row, 2)) for row in stored}) == visits
-    # The predicted held-out error falls with each stored pose, and the stopping rule was
-    # said where the campaign ended (or the 16 poses ran out first).
+    # The held-out error falls as predicted: the predicted error with each stored pose, and
+    # the method's pose-disjoint CV error (the learning curve, measured by the calibrator's
+    # worker at every pose count) by more than its noise.
     predicted = [c['predicted_rmse_mm'] for c in campaign]
     assert all(b <= a + 1e-9 for a, b in zip(predicted, predicted[1:]))
+    assert graph.spin_until(lambda: len(campaign[-1]['learning_curve']) == visits - 1, 60.0), \
+        campaign[-1]['learning_curve']
+    curve = {point['poses']: point for point in campaign[-1]['learning_curve']}
+    assert sorted(curve) == list(range(2, visits + 1))
+    assert curve[5]['cv_rmse_mm'] - curve[visits]['cv_rmse_mm'] > \
+        2 * curve[visits]['cv_se_mm'], curve
+    # The stopping rule was said where the campaign ended (or the 16 poses ran out first).
     assert campaign[-1]['enough'] or visits == 16
-    assert watch.values()['campaign'] == ('enough' if campaign[-1]['enough'] else 'continue')
+    said = 'enough' if campaign[-1]['enough'] else 'continue'
+    assert graph.spin_until(lambda: watch.values().get('campaign') == said, 5.0), watch.values()
+    assert float(watch.values()['campaign/cv_rmse_mm']) == pytest.approx(
+        curve[visits]['cv_rmse_mm'], abs=0.01)
     # calibrator/plan_next answers with the same guidance.
     client = graph.helper.create_client(Trigger, 'calibrator/plan_next')
     answer = graph.call(client, Trigger.Request())

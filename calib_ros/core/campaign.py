@@ -27,6 +27,7 @@ from calib_ros.core.dataset import coverage_warnings, Dataset, group_poses, POSE
 from calib_ros.core.errors import CalibrationError
 from calib_ros.core.health import pose_errors
 from calib_ros.core.kinematics import RoofBolterKinematics
+from calib_ros.core.learning_curve import curve_point, CurvePoint
 from calib_ros.core.methods import evaluate_model, identifiability_of, LM_METHODS, make_method
 from calib_ros.core.model_io import dumps, model_document, model_from_document
 import numpy as np
@@ -156,6 +157,22 @@ def recalibrate_detached(stamps, joints, positions, incumbent_document=None, rob
     with threadpool_limits(limits=1, user_api='blas'):
         result = recalibrate(dataset, incumbent=incumbent, robot=robot, **kwargs)
     return result.document, result.report, result.model_id, result.test_rows
+
+
+def curve_point_detached(joints, positions, n_poses, robot, method, settings=None, seed=0,
+                         pose_tolerance=POSE_TOLERANCE) -> CurvePoint:
+    """
+    Return ``method``'s learning-curve point at the first ``n_poses`` poses (for a worker).
+
+    The method is built as :func:`recalibrate` builds it (``settings``, ``seed``), and
+    cross-validated on those poses' samples (:func:`calib_ros.core.learning_curve.curve_point`).
+    """
+    def fit(train_joints, train_positions):
+        return make_method(method, robot, seed=seed, **(settings or {})).fit(
+            train_joints, train_positions)
+
+    with threadpool_limits(limits=1, user_api='blas'):
+        return curve_point(fit, joints, positions, n_poses, seed, pose_tolerance)
 
 
 def report_page(report_dir, model_id) -> Path:

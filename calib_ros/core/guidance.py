@@ -38,16 +38,27 @@ already stored is never proposed again: a repeat re-measures the same errors, an
 the residual errors learns nothing new from it. The expected gain is the
 increase of ``log det M`` that the next pose brings (nats), whichever the criterion.
 
-The stopping rule says "enough" once one more pose would cut the predicted error by less than
-``enough_fraction`` of it, and at least ``min_poses`` poses are stored (the recalibration's
-minimum): the parameters are then known well below the noise they are measured with, and
-further poses mostly re-measure the noise. Methods without a Jacobian (RELM, regressions) are
-planned for the geometric stage they build on.
+The stopping rule says "enough" once at least ``min_samples`` samples are stored (the
+recalibration's minimum) and both its halves agree:
+
+* the geometric stage: one more pose would cut the predicted error by less than
+  ``enough_fraction`` of it; its parameters are then known well below the noise they are
+  measured with;
+* the whole method: its learning curve (:mod:`calib_ros.core.learning_curve`, the
+  pose-disjoint CV error against the poses stored) is flat within its noise over the last
+  ``curve_window`` poses.
+
+The geometric half alone says enough too early where a residual stage (RELM, regressions)
+still learns from each pose, and the curve alone can be flat by chance on a few noisy poses;
+where each said enough against where the campaigns reached their error is in bench/README.md
+(Guided campaigns). Methods without a Jacobian (RELM, regressions) are planned for the
+geometric stage they build on.
 """
 
 from dataclasses import dataclass
 
 from calib_ros.core.errors import ConfigError
+from calib_ros.core.learning_curve import is_flat
 from calib_ros.core.planning import identifiable_jacobians
 import numpy as np
 
@@ -66,9 +77,12 @@ class GuidanceConfig:
     a model of them leaves (m). ``margin``: the share of each joint's range kept clear of its
     limits (a hydraulic arm is not driven into its end stops). ``n_candidates``: random
     candidate poses, drawn once. ``spacing``: a candidate within this share of every joint's
-    range of a stored pose counts as that pose. ``enough_fraction``: "enough" once the next
-    pose's predicted cut of the held-out error is below this share of it. ``min_poses``:
-    "enough" needs at least this many (the fewest samples a recalibration accepts).
+    range of a stored pose counts as that pose. ``enough_fraction``: the geometric half of
+    "enough": the next pose's predicted cut of the held-out error is below this share of it.
+    ``curve_window``: the learning curve's half: its CV error fell by less than its standard
+    error over this many poses (over fewer, curves still falling steeply had flattened within
+    their noise by chance on the twins). ``min_samples``: "enough" needs at least this many
+    samples (the fewest a recalibration accepts).
     """
 
     criterion: str = 'i-optimal'
@@ -78,7 +92,8 @@ class GuidanceConfig:
     n_candidates: int = 2000
     spacing: float = 0.1
     enough_fraction: float = 0.01
-    min_poses: int = 30
+    curve_window: int = 10
+    min_samples: int = 30
     seed: int = 0
 
     def __post_init__(self):
@@ -91,9 +106,10 @@ class GuidanceConfig:
             raise ConfigError(f'guidance: spacing must be in [0, 1), got {self.spacing}')
         if not 0 <= self.margin < 0.5:
             raise ConfigError(f'guidance: margin must be in [0, 0.5), got {self.margin}')
-        if self.n_candidates < 1 or self.min_poses < 0 or not 0 < self.enough_fraction < 1:
-            raise ConfigError('guidance: n_candidates >= 1, min_poses >= 0 and '
-                              '0 < enough_fraction < 1 needed')
+        if self.n_candidates < 1 or self.min_samples < 0 or self.curve_window < 1 or \
+                not 0 < self.enough_fraction < 1:
+            raise ConfigError('guidance: n_candidates >= 1, min_samples >= 0, '
+                              'curve_window >= 1 and 0 < enough_fraction < 1 needed')
 
 
 @dataclass
@@ -107,6 +123,8 @@ class Guidance:
     parameter_stds: dict
     parameter_stds_after: dict
     n_poses: int
+    geometric_enough: bool
+    curve_flat: bool
     enough: bool
 
     def to_dict(self, joint_names) -> dict:
@@ -115,7 +133,8 @@ class Guidance:
                 'expected_gain_nats': float(self.gain),
                 'predicted_rmse_mm': float(self.predicted_error_m * 1e3),
                 'predicted_rmse_after_mm': float(self.predicted_error_after_m * 1e3),
-                'poses': self.n_poses, 'enough': self.enough,
+                'poses': self.n_poses, 'geometric_enough': self.geometric_enough,
+                'curve_flat': self.curve_flat, 'enough': self.enough,
                 'parameter_stds': self.parameter_stds,
                 'parameter_stds_after': self.parameter_stds_after}
 
@@ -160,11 +179,13 @@ class CampaignGuide:
         spread = np.einsum('nij,jk,nik->n', self._jacobians, covariance, self._jacobians)
         return float(np.sqrt(3 * self.config.noise_std ** 2 + np.mean(spread)))
 
-    def guide(self, stored_joints, n_poses=None) -> Guidance:
+    def guide(self, stored_joints, n_poses=None, curve=None) -> Guidance:
         """
         Return the next pose after ``stored_joints`` (N, n), its gain and the predictions.
 
-        ``n_poses``: how many distinct poses the stored samples hold (default: N).
+        ``n_poses``: how many distinct poses the stored samples hold (default: N). ``curve``:
+        the learning curve measured so far, {poses: :class:`~calib_ros.core.learning_curve.
+        CurvePoint`} (without it the campaign is never "enough").
         """
         stored = np.asarray(stored_joints, dtype=float).reshape(-1, len(self.low))
         information = self.information(stored)
@@ -194,13 +215,14 @@ class CampaignGuide:
         after = np.linalg.inv(information + chosen.T @ chosen / noise ** 2)
         now_error, after_error = self.predicted_error(covariance), self.predicted_error(after)
         n_poses = len(stored) if n_poses is None else int(n_poses)
+        geometric_enough = bool(now_error - after_error < self.config.enough_fraction * now_error)
+        curve_flat = is_flat(curve or {}, n_poses, self.config.curve_window)
         return Guidance(
             joints=self.candidates[best].copy(), gain=float(gains[best]),
             predicted_error_m=now_error, predicted_error_after_m=after_error,
             parameter_stds=self._stds(covariance), parameter_stds_after=self._stds(after),
-            n_poses=n_poses, enough=bool(
-                n_poses >= self.config.min_poses and
-                now_error - after_error < self.config.enough_fraction * now_error))
+            n_poses=n_poses, geometric_enough=geometric_enough, curve_flat=curve_flat,
+            enough=len(stored) >= self.config.min_samples and geometric_enough and curve_flat)
 
     def _stds(self, covariance) -> dict:
         return {name: float(np.sqrt(max(covariance[i, i], 0.0)))

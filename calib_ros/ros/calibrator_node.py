@@ -26,7 +26,9 @@ and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` a
 It guides the campaign (:mod:`calib_ros.core.guidance`): after each stored sample it publishes
 the pose that would tell most now on ``calibrator/next_pose`` (sensor_msgs/JointState) and
 the campaign's status on ``calibrator/campaign`` (std_msgs/String, JSON), both transient
-local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them.
+local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them. The worker measures
+the learning curve of the stopping rule (:mod:`calib_ros.core.learning_curve`) between
+recalibrations, a point per new pose.
 
 Every sample stored after a model is activated is a check of it (:mod:`calib_ros.core.health`):
 its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
@@ -60,7 +62,7 @@ import time
 
 from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
 from calib_ros.core.campaign import (
-    model_id_of, recalibrate_detached, report_page, write_report_of)
+    curve_point_detached, model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
 from calib_ros.core.contract import HasPositionCovariance, PlacesBase, resolved
 from calib_ros.core.dataset import group_poses, POSE_TOLERANCE
@@ -250,9 +252,13 @@ class CalibratorNode(Node):
                 "the parameters leaves (m); 0: the active model's held-out RMSE per axis, "
                 'else 1 mm.', low=0.0, high=1.0)
         declare('plan_enough_fraction', guidance.enough_fraction, 'Campaign guidance: '
-                '"enough" once the next pose would cut the predicted held-out error by less '
-                'than this share of it (further poses mostly re-measure the noise).',
-                low=1e-6, high=0.99)
+                '"enough" needs the next pose to cut the predicted held-out error by less '
+                'than this share of it (the geometric parameters are known well below their '
+                'noise).', low=1e-6, high=0.99)
+        declare('plan_curve_window', guidance.curve_window, 'Campaign guidance: "enough" '
+                "also needs the method's pose-disjoint CV error to have fallen by less than "
+                'its standard error over this many poses (the learning curve is flat within '
+                'its noise).', low=1, high=1000)
         declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
                 'calibrator/markers while checks come in (it is refreshed at each '
                 'recalibration too).', low=0.1, high=3600.0)
@@ -284,13 +290,17 @@ class CalibratorNode(Node):
         self._pair_at = float('inf')
         self._apply_parameters([])
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
-        self._report_outcomes = deque()   # (level, text) from the worker's answer thread
+        self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
         self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
         self._next_pose_pub = self.create_publisher(JointState, 'calibrator/next_pose',
                                                     qos.LATCHED)
         self._campaign_pub = self.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
         self._guide = CampaignGuide(self._kinematics, self._guidance_config())
-        self._campaign, self._planned_at = None, None
+        self._campaign, self._planned_at, self._next_pose = None, None, None
+        # The learning curve, {poses: CurvePoint}, of the method and settings it was measured
+        # with; points come from the worker's answer thread.
+        self._curve_lock = threading.Lock()
+        self._curve, self._curve_of, self._curve_asked = {}, None, set()
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -459,12 +469,15 @@ class CalibratorNode(Node):
                               margin=get('plan_margin').value,
                               n_candidates=get('plan_candidates').value,
                               enough_fraction=get('plan_enough_fraction').value,
-                              min_poses=get('min_samples').value, seed=get('seed').value)
+                              curve_window=get('plan_curve_window').value,
+                              min_samples=get('min_samples').value, seed=get('seed').value)
 
     def _plan_if_stored(self):
-        """Plan the next pose if a sample was stored (or the guidance changed) since."""
+        """Plan the next pose if a sample was stored (or the guidance or its curve changed)."""
         config = self._guidance_config()
-        key = (len(self._session.store), config)
+        with self._curve_lock:
+            measured = len(self._curve)
+        key = (len(self._session.store), config, measured)
         if key != self._planned_at:
             self._plan(config)
             self._planned_at = key
@@ -472,19 +485,66 @@ class CalibratorNode(Node):
     def _plan(self, config) -> dict:
         """Plan the next pose on the stored samples; publish it and the campaign's status."""
         self._guide.config = config
-        joints = self._session.store.dataset().joints
-        poses = len(np.unique(group_poses(joints, self.get_parameter('pose_tolerance').value))) \
-            if len(joints) else 0
-        guidance = self._guide.guide(joints, poses)
-        campaign = {'samples': len(joints), **guidance.to_dict(self._kinematics.joint_names),
+        dataset = self._session.store.dataset()
+        tolerance = self.get_parameter('pose_tolerance').value
+        poses = len(np.unique(group_poses(dataset.joints, tolerance))) if len(dataset) else 0
+        curve = self._learning_curve(dataset, poses, config.curve_window, tolerance)
+        guidance = self._guide.guide(dataset.joints, poses, curve)
+        campaign = {'samples': len(dataset), **guidance.to_dict(self._kinematics.joint_names),
                     'noise_mm': config.noise_std * 1e3,
-                    'enough_fraction': config.enough_fraction}
+                    'enough_fraction': config.enough_fraction,
+                    'curve_window': config.curve_window,
+                    'learning_curve': [curve[n].to_dict() for n in sorted(curve)]}
         self._campaign = campaign
         # The status first: a guided source that hears "enough" takes no further pose.
         self._campaign_pub.publish(String(data=json.dumps(campaign)))
-        self._next_pose_pub.publish(array_to_joint_state(
-            self.get_clock().now().nanoseconds, guidance.joints, self._kinematics.joint_names))
+        # A new stamp asks for a new visit: a replan to the same pose (a curve point came in)
+        # is not published again.
+        if self._next_pose is None or not np.array_equal(guidance.joints, self._next_pose):
+            self._next_pose = guidance.joints
+            self._next_pose_pub.publish(array_to_joint_state(
+                self.get_clock().now().nanoseconds, guidance.joints,
+                self._kinematics.joint_names))
         return campaign
+
+    def _learning_curve(self, dataset, poses, window, tolerance) -> dict:
+        """
+        Return the learning curve measured so far; have the worker measure what the rule needs.
+
+        The stopping rule reads the points at ``poses`` and ``poses - window``; a point, once
+        measured, holds for as long as the method, its settings and the seed do (the store
+        only grows), so each is measured once, in the worker, between recalibrations.
+        """
+        get = self.get_parameter
+        method, settings, seed = get('method').value, self._method_settings(), get('seed').value
+        of = (method, json.dumps(settings, sort_keys=True), seed, tolerance)
+        with self._curve_lock:
+            if of != self._curve_of:
+                self._curve, self._curve_of, self._curve_asked = {}, of, set()
+            wanted = {n for n in (poses, poses - window) if n >= 2} - self._curve_asked
+            self._curve_asked |= wanted
+            curve = dict(self._curve)
+        for n in sorted(wanted):
+            future = self._worker.submit(
+                curve_point_detached, dataset.joints, dataset.positions, n, self._kinematics,
+                method, settings, seed, tolerance)
+            future.add_done_callback(lambda done, n=n: self._curve_measured(of, n, done))
+        return curve
+
+    def _curve_measured(self, of, n_poses, future):
+        """Keep a learning-curve point (on the worker's answer thread); the timer replans."""
+        try:
+            point = future.result()
+        except Exception as err:  # noqa: B902 - the worker hands back any failure of the job
+            # Logged on the executor; asked again at the next pose (WorkerDied too).
+            self._worker_outcomes.append(
+                ('error', f'learning curve at {n_poses} poses not measured: {err}'))
+            with self._curve_lock:
+                self._curve_asked.discard(n_poses)
+            return
+        with self._curve_lock:
+            if of == self._curve_of:   # not measured for settings changed since
+                self._curve[n_poses] = point
 
     def _on_plan_next(self, request, response):
         """Answer with the next pose, its expected gain and the predicted error, as JSON."""
@@ -767,12 +827,12 @@ class CalibratorNode(Node):
             # shuts the context down, and rcl's logging with it; the diagnostics timer logs
             # the outcome instead, on the node's executor, which has stopped by then.
             try:
-                self._report_outcomes.append(('info', f'report written: {finished.result()}'))
+                self._worker_outcomes.append(('info', f'report written: {finished.result()}'))
             except WorkerDied:
-                self._report_outcomes.append(('error', 'the HTML report was not written: the '
+                self._worker_outcomes.append(('error', 'the HTML report was not written: the '
                                               'worker process died'))
             except (CalibRosError, OSError, ValueError) as err:
-                self._report_outcomes.append(('error', 'the HTML report could not be written: '
+                self._worker_outcomes.append(('error', 'the HTML report could not be written: '
                                               f'{err}'))
         future.add_done_callback(done)
 
@@ -780,8 +840,8 @@ class CalibratorNode(Node):
     def _publish_diagnostics(self):
         if self._input_thread is not None and self._input_thread.error is not None:
             raise self._input_thread.error   # the input thread has stopped: so does the node
-        while self._report_outcomes:
-            level, text = self._report_outcomes.popleft()
+        while self._worker_outcomes:
+            level, text = self._worker_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
         status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
         if self._check_model():   # new checks: the markers show them within a period
@@ -812,6 +872,11 @@ class CalibratorNode(Node):
                                f'{self._campaign["predicted_rmse_mm"]:.2f}',
                            'campaign/predicted_rmse_after_mm':
                                f'{self._campaign["predicted_rmse_after_mm"]:.2f}'})
+            measured = [point for point in self._campaign['learning_curve']
+                        if point['cv_rmse_mm'] is not None]
+            if measured:
+                values.update({'campaign/cv_poses': str(measured[-1]['poses']),
+                               'campaign/cv_rmse_mm': f'{measured[-1]["cv_rmse_mm"]:.2f}'})
         for group in ('received', 'rejected', 'pairing'):
             values.update({f'{group}/{name}': str(n)
                            for name, n in sorted(statistics[group].items())})
