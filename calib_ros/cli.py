@@ -23,26 +23,22 @@ the twin). Interfaces are SI; printed reports are in millimetres. Errors of the 
 
 import argparse
 import json
-import os
 from pathlib import Path
 import sys
 
 from calib_ros.core import adjoint_experiments, experiments
-from calib_ros.core.adjoint import FEATURES, INPUT_CHOICES
 from calib_ros.core.arm_twin import ArmTwinConfig
 from calib_ros.core.compensation import solve_trajectory
 from calib_ros.core.dataset import (
     atomic_write_text, coverage_warnings, read_csv, read_joint_columns, read_point_columns)
 from calib_ros.core.errors import CalibRosError
 from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.lm import LOSSES, SOLVERS
-from calib_ros.core.methods import (
-    check_method, evaluate_model, LM_METHODS, make_method, METHODS, RELM_INPUTS)
+from calib_ros.core.method_settings import method_settings, SETTINGS
+from calib_ros.core.methods import check_method, evaluate_model, make_method, METHODS
 from calib_ros.core.metrics import AXES, error_metrics, MM
 from calib_ros.core.model_io import load_model, model_document, save_model
 from calib_ros.core.planning import plan_poses
 from calib_ros.core.registration import fit_rigid_transform
-from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.robot import BUILT_IN, load_robot
 from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
 from calib_ros.summary import fade_notes, model_summary, outlier_rows
@@ -108,38 +104,33 @@ def cmd_simulate(args) -> int:
 
 
 def _method_settings(args) -> dict:
-    if args.no_compliance and args.method not in ('lm', 'lm-relm'):
-        raise CalibRosError(f'--no-compliance is for lm and lm-relm; {args.method} has no '
-                            'joint compliance stage')
-    if args.method.startswith('adjoint-'):
-        return {'seed': args.seed, 'degree': args.degree, 'inputs': args.regression_inputs,
-                'features': args.features, 'identify_constant': not args.paper_stages,
-                'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
-    if args.method == 'auto':
-        return {'seed': args.seed, 'estimate_base': args.estimate_base,
-                'estimate_tool': args.estimate_tool, 'n_jobs': args.jobs}
-    if args.method == 'rigid':
-        return {'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
-    if args.method in LM_METHODS:
-        # The roof bolter's least-squares set always holds the target's offset.
-        settings = {'seed': args.seed, 'solver': args.solver, 'loss': args.loss,
-                    'estimate_base': args.estimate_base, 'estimate_tool': args.estimate_tool}
-        if args.no_compliance:
-            settings['compliance'] = False
-        return settings
-    if args.estimate_base or args.estimate_tool:
-        raise CalibRosError(f'--estimate-base and --estimate-tool need an adjoint-*, lm* or '
-                            f'auto method; {args.method} works in the base frame')
-    settings = {'seed': args.seed, 'pop_size': args.pop_size, 'maxiter': args.generations,
-                'error_limit': args.error_limit / MM, 'resolution': args.resolution / MM,
-                'stage_gate': not args.paper_stages}
-    if args.method == 'elga-relm':
-        # The paper's stages have no CV to choose the inputs by: its own, the position.
-        inputs = 'position' if args.paper_stages and args.relm_inputs == 'cv' else \
-            args.relm_inputs
-        settings.update(n_hidden=args.hidden_nodes, alpha=args.reg_lambda,
-                        activation=args.activation, relm_inputs=inputs)
+    """Return the method's keyword arguments for the options given (:mod:`method_settings`)."""
+    values = {setting.name: getattr(args, setting.name) for setting in SETTINGS}
+    values.update({setting.name: values[setting.name] / setting.cli_per_unit
+                   for setting in SETTINGS if setting.cli_per_unit != 1.0})
+    settings = method_settings(args.method, values)
+    if args.method != 'rigid':   # the rigid fit draws nothing: no seed to record
+        settings['seed'] = args.seed
     return settings
+
+
+def add_setting_options(command) -> None:
+    """Add an option for each method setting (:data:`SETTINGS`), in the command line's units."""
+    for setting in SETTINGS:
+        units = f' ({setting.cli_units})' if setting.cli_units else \
+            f' ({setting.units})' if setting.units else ''
+        text = f'{setting.applies_to}: {setting.meaning}{units}'
+        if setting.value_type is bool:
+            command.add_argument(setting.cli, dest=setting.name,
+                                 action='store_false' if setting.default else 'store_true',
+                                 help=text)
+            continue
+        default = setting.cli_default() if setting.cli_default else \
+            setting.default * setting.cli_per_unit if setting.cli_per_unit != 1.0 else \
+            setting.default
+        command.add_argument(setting.cli, dest=setting.name, type=setting.value_type,
+                             default=default, choices=setting.choices or None,
+                             help=f'{text} (default: {default})')
 
 
 def _robot(args):
@@ -518,7 +509,7 @@ def cmd_replay(args) -> int:
                             'ros2 run calib_ros bag_replay --ros-args -p bag:=BAG')
     from calib_ros.replay import replay_headless
     settings = _method_settings(args)
-    settings.pop('seed')
+    settings.pop('seed', None)
     report = replay_headless(args.bag, args.method, settings, args.data_dir,
                              frame_id=args.frame_id, seed=args.seed or 0, robot=_robot(args),
                              joint_topic=args.joint_topic, point_topic=args.point_topic)
@@ -557,48 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
         command.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
         command.add_argument('--seed', type=int, default=None,
                              help='seed of every random stage (default: drawn and recorded)')
-        command.add_argument('--pop-size', type=int, default=30, help='ELGA population')
-        command.add_argument('--generations', type=int, default=50, help='ELGA iterations')
-        command.add_argument('--error-limit', type=float, default=100.0,
-                             help='ELGA error limit, mm (fitness = limit - RMSE)')
-        command.add_argument('--resolution', type=float, default=1.0,
-                             help='ELGA coding resolution, mm')
-        command.add_argument('--hidden-nodes', type=int, default=140, help='RELM hidden nodes')
-        command.add_argument('--lambda', dest='reg_lambda', type=float, default=1.0,
-                             help='RELM regularization λ (0 = plain ELM)')
-        command.add_argument('--activation', default='sigmoid', choices=ACTIVATIONS)
-        command.add_argument('--relm-inputs', default='cv', choices=RELM_INPUTS,
-                             help="cv: the position (the paper's) or with the readings, by "
-                                  'pose-disjoint CV')
-        command.add_argument('--solver', default='lm', choices=SOLVERS,
-                             help='lm*: least_squares solver (trf with bounds)')
-        command.add_argument('--loss', default='linear', choices=LOSSES,
-                             help='lm*: robust loss (not linear: the trf solver)')
-        command.add_argument('--no-compliance', action='store_true',
-                             help='lm, lm-relm (serial arms): leave out the joint compliance '
-                                  'under gravity')
+        add_setting_options(command)
         command.add_argument('--exclude-outliers', action='store_true',
                              help='lm*, auto: refit without the samples a first fit flags')
-        command.add_argument('--estimate-base', action='store_true',
-                             help='adjoint-*, lm*: also fit the base-from-tracker transform')
-        command.add_argument('--estimate-tool', action='store_true',
-                             help="adjoint-*: also fit the target's offset on the flange "
-                                  '(lm* always do)')
-        command.add_argument('--degree', type=int, default=2,
-                             help='adjoint-*: polynomial degree of the regressions')
-        command.add_argument('--regression-inputs', default='position+joints',
-                             choices=INPUT_CHOICES,
-                             help='adjoint-*: inputs of the regressions (cv: chosen by '
-                                  'pose-disjoint CV)')
-        command.add_argument('--features', default='powers', choices=FEATURES,
-                             help="adjoint-*: the paper's powers, or all monomials")
-        command.add_argument('--paper-stages', action='store_true',
-                             help="the paper's stages as they are: adjoint-* without the "
-                                  'constant-error stage; elga* without the CV gate that keeps '
-                                  'ELGA and the RELM only where they beat the stage below')
-        command.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
-                             help='auto: fit the candidates of a fold in this many processes '
-                                  '(default: one per core)')
 
     def robot_option(command):
         command.add_argument('--robot', default='roof_bolter',

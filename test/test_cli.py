@@ -226,8 +226,8 @@ def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path,
     assert 'methods that do: adjoint-elasticnet, adjoint-lasso, adjoint-ridge, auto' in error
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),
                  '--method', 'elga', '--estimate-base']) == 2
-    assert '--estimate-base and --estimate-tool need an adjoint-*, lm* or auto method' in \
-        capsys.readouterr().err
+    assert 'estimate_base (--estimate-base) is for adjoint-*, lm*, rigid, auto; elga works ' \
+        'in the base frame' in capsys.readouterr().err
 
 
 def test_experiment_adjoint_prints_table2_and_writes_the_histograms(tmp_path, capsys):

@@ -145,4 +145,5 @@ def test_the_cli_says_what_the_compliance_stage_did_and_can_leave_it_out(
     assert stored['model']['compliance'] is None
     assert main([*common, '--out', str(tmp_path / 'adjoint.json'), '--method',
                  'adjoint-ridge', '--no-compliance']) == 2
-    assert '--no-compliance is for lm and lm-relm' in capsys.readouterr().err
+    assert 'lm_compliance (--no-compliance) is for lm, lm-relm; adjoint-ridge has no joint ' \
+        'compliance stage' in capsys.readouterr().err

@@ -20,7 +20,10 @@ import re
 import socket
 import threading
 
+from calib_ros.cli import _method_settings, build_parser
 from calib_ros.core.kinematics import JOINT_NAMES
+from calib_ros.core.method_settings import SETTINGS
+from calib_ros.core.methods import METHODS
 from calib_ros.core.registration import RigidTransform
 from calib_ros.core.twin import RoofBolterTwin
 from calib_ros.ros import qos
@@ -38,6 +41,7 @@ from rclpy.parameter import Parameter
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from test_method_settings import applicable, cli_arguments, other_value
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -307,3 +311,36 @@ def test_stamps_zero_or_far_ahead_of_the_clock_are_rejected():
     # Old stamps (a recorded bag) and a simulated clock before its first /clock pass.
     assert checked_stamp(ns_to_stamp(NS), now) == NS
     assert checked_stamp(ns_to_stamp(now + 3600 * NS), 0) == now + 3600 * NS
+
+
+def _row(node, name) -> str:
+    """Return the msg_docs/nodes.md row of parameter ``name``, as its descriptor says it."""
+    descriptor = node.describe_parameter(name)
+    value = node.get_parameter(name).value
+    ranges = [f'{r.from_value} .. {r.to_value}' for r in descriptor.integer_range] + \
+        [f'{r.from_value:g} .. {r.to_value:g}' for r in descriptor.floating_point_range]
+    description, _, choices = descriptor.description.partition(' One of: ')
+    allowed = ranges[0] if ranges else choices.rstrip('.')
+    return (f'| `{name}` | {type(value).__name__} | `{value}` | {allowed} | '
+            f'{"yes" if descriptor.read_only else "no"} | {description} |')
+
+
+def test_the_method_settings_are_the_same_from_the_command_line_and_as_parameters(
+        graph, tmp_path):
+    """For every method: the same choices as CLI options and as node parameters."""
+    node = CalibratorNode(parameter_overrides=_params(data_dir=str(tmp_path)))
+    graph.add(node)
+    docs = (ROOT / 'msg_docs' / 'nodes.md').read_text(encoding='utf-8').splitlines()
+    for setting in SETTINGS:   # the parameter tables are the settings table's
+        assert _row(node, setting.name) in docs, _row(node, setting.name)
+    for method in sorted(METHODS):
+        for chosen in ({}, {s.name: other_value(s) for s in applicable(method)}):
+            values = {s.name: chosen.get(s.name, s.default) for s in SETTINGS}
+            result = node.set_parameters(_params(method=method, **values))
+            assert all(r.successful for r in result), [r.reason for r in result]
+            args = build_parser().parse_args(cli_arguments(method, chosen))
+            from_cli = _method_settings(args)
+            from_cli.pop('seed', None)
+            if method == 'auto' and not chosen:   # the CLI's default: one per core
+                from_cli['n_jobs'] = 1
+            assert node._method_settings() == from_cli, (method, chosen)

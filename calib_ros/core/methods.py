@@ -167,7 +167,7 @@ class ElgaRelmCalibration:
         if self.relm_inputs not in RELM_INPUTS:
             raise ConfigError(f'relm_inputs: expected one of {RELM_INPUTS}, '
                               f'got {self.relm_inputs!r}')
-        if self.relm_inputs == 'cv' and not self.stage_gate:
+        if self.use_relm and self.relm_inputs == 'cv' and not self.stage_gate:
             raise ConfigError("relm_inputs 'cv' is chosen by the stage gate's CV: it needs "
                               "stage_gate (the paper's configuration: relm_inputs position)")
         if self.activation not in ACTIVATIONS:

@@ -60,7 +60,6 @@ import sys
 import threading
 import time
 
-from calib_ros.core.adjoint import INPUT_CHOICES as ADJOINT_INPUTS
 from calib_ros.core.campaign import (
     curve_point_detached, model_id_of, recalibrate_detached, report_page, write_report_of)
 from calib_ros.core.compensation import solve_command
@@ -69,11 +68,11 @@ from calib_ros.core.dataset import group_poses, POSE_TOLERANCE
 from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
 from calib_ros.core.guidance import CampaignGuide, CRITERIA, GuidanceConfig
 from calib_ros.core.health import HealthConfig, HealthVerdict
-from calib_ros.core.methods import check_method, LM_METHODS, METHODS, RELM_INPUTS
+from calib_ros.core.method_settings import method_settings, SETTINGS
+from calib_ros.core.methods import check_method, METHODS
 from calib_ros.core.model_io import model_from_document, read_document, save_model
 from calib_ros.core.pairing import CaptureError, PairingConfig
 from calib_ros.core.registration import quaternions_xyzw
-from calib_ros.core.relm import ACTIVATIONS
 from calib_ros.core.session import CalibrationSession
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
@@ -196,27 +195,10 @@ class CalibratorNode(Node):
                 'only; auto: chosen by CV); one that does not apply to the robot is refused.',
                 choices=sorted(METHODS), check=self._method_refusal)
         declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
-        declare('estimate_base', False, 'adjoint-*, lm*, rigid, auto: the tracker points are '
-                "in the tracker's frame; fit the base-from-tracker transform too.")
-        declare('estimate_tool', False, "adjoint-*, lm*, rigid, auto: fit the target's offset "
-                "on the flange too (the roof bolter's lm* always do).")
-        declare('auto_jobs', 1, 'auto: processes that fit the candidates of a fold (more than 1 '
-                'takes cores from the sensor path while it runs).', low=1, high=64)
-        declare('elga_pop_size', 30, 'ELGA population.', low=2, high=100000)
-        declare('elga_generations', 50, 'ELGA generations.', low=1, high=100000)
-        declare('relm_hidden_nodes', 140, 'RELM hidden nodes.', low=1, high=100000)
-        declare('relm_lambda', 1.0, 'RELM regularization (0: plain ELM).', low=0.0)
-        declare('relm_activation', 'sigmoid', 'RELM activation.',
-                choices=list(ACTIVATIONS))
-        declare('relm_inputs', 'cv', 'RELM inputs (cv: the position, as the paper, or with the '
-                'readings, by pose-disjoint CV).', choices=list(RELM_INPUTS))
-        declare('paper_stages', False, "elga*: the paper's stages as they are (no CV gate of "
-                "ELGA and the RELM; relm_inputs cv becomes the paper's position).")
-        declare('adjoint_degree', 2, 'adjoint-*: polynomial degree of the error-parameter '
-                'regressions.', low=1, high=5)
-        declare('adjoint_inputs', 'position+joints', 'adjoint-*: inputs of the regressions (cv: '
-                'chosen by pose-disjoint CV).',
-                choices=list(ADJOINT_INPUTS))
+        # The method settings, from their one table (the command line's options too).
+        for setting in SETTINGS:
+            declare(setting.name, setting.default, setting.description, low=setting.low,
+                    high=setting.high, choices=list(setting.choices) or None)
         declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
                 low=0.01, high=0.9)
         declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
@@ -382,23 +364,10 @@ class CalibratorNode(Node):
             self._publish_period_ns = int(1e9 / rate) if rate > 0 else 0
 
     def _method_settings(self) -> dict:
-        get = self.get_parameter
-        method = get('method').value
-        estimate = {'estimate_base': get('estimate_base').value,
-                    'estimate_tool': get('estimate_tool').value}
-        if method.startswith('adjoint-'):
-            return {'degree': get('adjoint_degree').value, 'inputs': get('adjoint_inputs').value,
-                    **estimate}
-        if method == 'auto':
-            return {**estimate, 'n_jobs': get('auto_jobs').value}
-        if method in LM_METHODS or method == 'rigid':
-            return estimate
-        paper = get('paper_stages').value
-        inputs = get('relm_inputs').value
-        return {'pop_size': get('elga_pop_size').value, 'maxiter': get('elga_generations').value,
-                'n_hidden': get('relm_hidden_nodes').value, 'alpha': get('relm_lambda').value,
-                'activation': get('relm_activation').value, 'stage_gate': not paper,
-                'relm_inputs': 'position' if paper and inputs == 'cv' else inputs}
+        """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
+        return method_settings(self.get_parameter('method').value,
+                               {setting.name: self.get_parameter(setting.name).value
+                                for setting in SETTINGS})
 
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):
@@ -516,7 +485,12 @@ class CalibratorNode(Node):
         only grows), so each is measured once, in the worker, between recalibrations.
         """
         get = self.get_parameter
-        method, settings, seed = get('method').value, self._method_settings(), get('seed').value
+        method, seed = get('method').value, get('seed').value
+        try:
+            settings = self._method_settings()
+        except ConfigError as err:   # a recalibration says so too: no curve until resolved
+            self.get_logger().error(f'learning curve: {err}', throttle_duration_sec=10.0)
+            return {}
         of = (method, json.dumps(settings, sort_keys=True), seed, tolerance)
         with self._curve_lock:
             if of != self._curve_of:

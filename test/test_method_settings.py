@@ -1,0 +1,106 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The methods' settings table: what each setting does to which method, and the CLI made of it."""
+
+from calib_ros.cli import _method_settings, build_parser
+from calib_ros.core.errors import ConfigError
+from calib_ros.core.method_settings import BY_NAME, method_settings, SETTINGS
+from calib_ros.core.methods import make_method, METHODS
+from calib_ros.core.robot import load_robot
+import pytest
+
+#: A robot each method applies to: the roof bolter for Method A, a serial arm for the rest.
+ROBOTS = {name: 'roof_bolter' if name.startswith('elga') else 'kuka_lbr_iiwa_7_r800'
+          for name in METHODS}
+
+
+def other_value(setting):
+    """Return a value of ``setting`` other than its default, within its range."""
+    if setting.value_type is bool:
+        return not setting.default
+    if setting.choices:
+        return next(choice for choice in setting.choices if choice != setting.default)
+    value = setting.default + 1 if setting.value_type is int else setting.default * 2
+    return value if setting.high is None or value <= setting.high else setting.default - 1
+
+
+def cli_arguments(method, values) -> list:
+    """Return the command line that chooses ``values`` (SI) for ``method``."""
+    arguments = ['calibrate', '--data', 'train.csv', '--out', 'model.json', '--method', method]
+    for name, value in values.items():
+        setting = BY_NAME[name]
+        if setting.value_type is bool:
+            arguments += [setting.cli] if value != setting.default else []
+        elif setting.cli_per_unit != 1.0:
+            arguments += [setting.cli, str(value * setting.cli_per_unit)]
+        else:
+            arguments += [setting.cli, str(value)]
+    return arguments
+
+
+def applicable(method):
+    return [setting for setting in SETTINGS if method in setting.methods]
+
+
+@pytest.mark.parametrize('method', sorted(METHODS))
+def test_every_method_is_built_with_its_default_and_its_other_settings(method):
+    robot = load_robot(ROBOTS[method])
+    make_method(method, robot, **method_settings(method))
+    chosen = {setting.name: other_value(setting) for setting in applicable(method)}
+    # The roof bolter's least squares has no compliance stage to leave out: refused clearly.
+    if ROBOTS[method] == 'roof_bolter' and 'lm_compliance' in chosen:
+        with pytest.raises(ConfigError, match='no joint compliance stage'):
+            make_method(method, robot, **method_settings(method, chosen))
+        del chosen['lm_compliance']
+    make_method(method, robot, **method_settings(method, chosen))
+
+
+@pytest.mark.parametrize('method', sorted(METHODS))
+def test_a_setting_changes_the_methods_it_applies_to_and_no_other(method):
+    defaults = method_settings(method)
+    for setting in SETTINGS:
+        value = other_value(setting)
+        if method in setting.methods:
+            assert method_settings(method, {setting.name: value}) != defaults, setting.name
+        elif setting.refused_elsewhere:
+            with pytest.raises(ConfigError, match=f'{setting.name} .* is for '):
+                method_settings(method, {setting.name: value})
+        else:
+            assert method_settings(method, {setting.name: value}) == defaults, setting.name
+
+
+@pytest.mark.parametrize('method', sorted(METHODS))
+def test_the_command_lines_defaults_are_the_tables(method):
+    args = build_parser().parse_args(cli_arguments(method, {}))
+    settings = _method_settings(args)
+    assert settings.pop('seed', None) is None
+    jobs = {'n_jobs': args.auto_jobs} if method == 'auto' else {}   # one per core, by design
+    assert settings == {**method_settings(method), **jobs}
+    chosen = {setting.name: other_value(setting) for setting in applicable(method)}
+    args = build_parser().parse_args(cli_arguments(method, chosen))
+    assert {k: v for k, v in _method_settings(args).items() if k != 'seed'} == \
+        method_settings(method, chosen)
+
+
+@pytest.mark.parametrize('values, match', [
+    ({'elga_pop_size': 1}, 'outside'), ({'relm_activation': 'relu'}, 'not one of'),
+    ({'relm_lambda': float('nan')}, 'finite'), ({'adjoint_degree': '2'}, 'expected a finite int'),
+    ({'pop_size': 30}, 'unknown method settings'),
+])
+def test_values_a_setting_cannot_take_are_refused_by_name(values, match):
+    with pytest.raises(ConfigError, match=match):
+        method_settings('elga-relm', values)
+    with pytest.raises(ConfigError, match='expected one of'):
+        method_settings('newton', {})
