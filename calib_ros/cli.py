@@ -133,6 +133,25 @@ def add_setting_options(command) -> None:
                              help=f'{text} (default: {default})')
 
 
+def settings_reference() -> str:
+    """Return the method settings as docs/cli.md tabulates them (test_docs checks it)."""
+    rows = ['| option | parameter (calibrator) | methods | default | meaning |',
+            '|---|---|---|---|---|']
+    for setting in SETTINGS:
+        if setting.value_type is bool:
+            default = '(flag)'
+        elif setting.cli_default:
+            default = 'one per core'
+        else:
+            default = f'`{setting.default * setting.cli_per_unit:g}`' if \
+                setting.cli_per_unit != 1.0 else f'`{setting.default}`'
+        units = f' ({setting.cli_units})' if setting.cli_units else ''
+        choices = f' One of: {", ".join(setting.choices)}.' if setting.choices else ''
+        rows.append(f'| `{setting.cli}`{units} | `{setting.name}` | {setting.applies_to} | '
+                    f'{default} | {setting.meaning}{choices} |')
+    return '\n'.join(rows) + '\n'
+
+
 def _robot(args):
     """Return the robot of ``--robot`` (and ``--base-link``/``--tip-link`` for a URDF)."""
     return load_robot(args.robot, args.base_link, args.tip_link)

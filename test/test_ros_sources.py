@@ -30,6 +30,7 @@ from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
 from calib_ros.ros.conversions import (
     array_to_joint_state, joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
+from calib_ros.ros.graph_picture import campaign_graph, mermaid
 from calib_ros.ros.joint_state_node import JointStateNode
 from calib_ros.ros.tracker_bridge import parse_tracker_line, TrackerBridge
 import can
@@ -344,3 +345,11 @@ def test_the_method_settings_are_the_same_from_the_command_line_and_as_parameter
             if method == 'auto' and not chosen:   # the CLI's default: one per core
                 from_cli['n_jobs'] = 1
             assert node._method_settings() == from_cli, (method, chosen)
+
+
+def test_the_readmes_graph_picture_is_what_the_nodes_declare(graph):
+    picture = '```mermaid\n' + mermaid(campaign_graph()) + '```'
+    readme = (ROOT / 'README.md').read_text(encoding='utf-8')
+    assert picture in readme, picture
+    # And it shows the campaign's loop: the guidance goes back to the joint-state source.
+    assert 'calibrator --> t' in picture and '--> joint_state_node' in picture
