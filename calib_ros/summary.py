@@ -72,10 +72,7 @@ def _ranking_entry(row) -> str:
     """Return one candidate of an ``auto`` ranking as text: its CV RMSE and why it stopped."""
     cv = row['cv_rmse'] if row['cv_rmse'] is not None else row.get('cv_rmse_partial')
     figure = f'{cv * MM:.3f} mm on {row["folds"]} folds' if cv is not None else 'no CV'
-    # Files before the paired race have no reason: a partial CV left the race, else failed.
-    stopped = row.get('stopped') or ('left the race' if 'cv_rmse_partial' in row else
-                                     row.get('error', ''))
-    return f'  {row["method"]}: {figure}; {stopped}'
+    return f'  {row["method"]}: {figure}; {row["stopped"]}'
 
 
 def model_summary(model, warnings=True) -> list:
@@ -189,8 +186,7 @@ def _compliance_lines(model) -> list:
     gate = model.stage_cv_
     if gate.get('compliance') is None or not gate['kept']:
         return []   # not asked for (--no-compliance), or no constant errors to sit on
-    # Files before the same-fold comparison compared with the constant errors' own CV.
-    without = gate.get('compliance_without', gate['constant_errors'])
+    without = gate['compliance_without']
     if model.compliance_ is None:
         return ['joint compliance left out: it did not beat the constant errors in '
                 f'pose-disjoint CV ({gate["compliance"] * MM:.3f} mm against '

@@ -138,9 +138,11 @@ def test_model_file_round_trip_and_refusals(campaign, tmp_path):
     with pytest.raises(ModelFileError, match='fitted to another nominal'):
         load_model(path, other)
     document = json.loads(path.read_text(encoding='utf-8'))
-    # A file from before inputs could be chosen by CV names them in its settings only.
+    # A version-1 file from before inputs could be chosen by CV names them in its settings
+    # only (test_model_versions reads files that earlier commits wrote).
     older = json.loads(json.dumps(document))
     del older['model']['inputs'], older['model']['input_cv']
+    older['version'] = 1
     path.write_text(json.dumps(older), encoding='utf-8')
     assert np.array_equal(load_model(path, arm).predict(joints), model.predict(joints))
     document['model']['scaler']['mean'] = [1.0]

@@ -438,17 +438,15 @@ class AdjointCalibration:
             check_nominal(arm, state['nominal_arm'])
             read_base_state(model, state)
             model.identified_arm_ = stored_arm(arm, state['identified_arm'])
-            # Files before the stage gate have neither.
-            stored = state.get('identifiability')
+            stored = state['identifiability']
             model.identifiability_ = None if stored is None else \
                 Identifiability.from_dict(stored)
-            model.stage_cv_ = state.get('stage_cv')
-            model.joint_range_ = JointRange.from_dict(state.get('joint_range'), n)
-            # Files before the 'cv' choice name their inputs in the settings only.
-            model.inputs_ = state.get('inputs', model.inputs)
+            model.stage_cv_ = state['stage_cv']
+            model.joint_range_ = JointRange.from_dict(state['joint_range'], n)
+            model.inputs_ = state['inputs']
             if model.inputs_ not in INPUTS:
                 raise ModelFileError(f'inputs: expected one of {INPUTS}, got {model.inputs_!r}')
-            model.input_cv_ = list(state.get('input_cv', []))
+            model.input_cv_ = list(state['input_cv'])
             model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
             n_inputs = int(state['scaler']['n_inputs'])
             model.input_low_ = stored_array(state['input_range']['low'], (n_inputs,))

@@ -316,6 +316,8 @@ class ElgaRelmCalibration:
             identified = np.asarray(state['parameters']['identified'], dtype=float)
             elga = state['elga']
             residual = state['residual']
+            stage_cv = state['stage_cv']
+            inputs = model.relm_inputs if residual is None else residual['inputs']
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f'{method} model: malformed ({err!r})') from err
         if names != list(model.kinematics.parameter_names):
@@ -325,12 +327,11 @@ class ElgaRelmCalibration:
             raise ModelFileError(f'parameters.identified: expected {len(names)} finite values')
         model.params_ = identified
         model.elga_result_ = _StoredElgaResult(elga)
-        model.stage_cv_ = state.get('stage_cv')   # files before the gate have none
+        model.stage_cv_ = stage_cv
         if not model.use_relm and residual is not None:
             raise ModelFileError(f'{method} model: residual must be null')
         model.relm_ = None
-        # Files before the CV choice of inputs name them in the settings only.
-        model.relm_inputs_ = (residual or {}).get('inputs', model.relm_inputs)
+        model.relm_inputs_ = inputs
         if residual is not None:
             if model.relm_inputs_ not in RELM_INPUTS[:-1]:
                 raise ModelFileError(f'residual.inputs: expected one of {RELM_INPUTS[:-1]}, '
@@ -561,7 +562,7 @@ class LMCalibration(ResidualStage):
                                  state['identifiability']),
                              'residuals': np.zeros((0, 3)), **state['lm']}
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
-            model.stage_cv_ = state.get('stage_cv')   # files before the gate have none
+            model.stage_cv_ = state['stage_cv']
             model._read_residual_state(state)
         except ModelFileError:
             raise

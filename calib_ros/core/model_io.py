@@ -20,8 +20,14 @@ Top-level keys: ``format`` ("calib_ros-model"), ``version``, ``method``, ``robot
 same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 fingerprint of
 the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
 method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
+
+Version 2 holds every key of a method's state, null where a stage did not run. Version 1
+files, written before some stages existed, lack the keys of those stages; :func:`migrate`
+alone knows which, and brings them to version 2 as they are read, so the methods read one
+layout.
 """
 
+import copy
 import datetime
 import json
 import os
@@ -33,8 +39,8 @@ from calib_ros.core.kinematics import RoofBolterKinematics
 from calib_ros.core.methods import METHOD_CLASSES
 
 FORMAT = 'calib_ros-model'
-VERSION = 1
-SUPPORTED_VERSIONS = (1,)
+VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
 UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
 
 
@@ -101,6 +107,44 @@ def check_envelope(document, source) -> None:
             raise ModelFileError(f'{source}: malformed model file: missing "{key}"')
 
 
+def migrate(document: dict) -> dict:
+    """
+    Return ``document`` as a version-2 model file (a copy, if it was of version 1).
+
+    A version-1 file lacks what the stages added since wrote: the stage gates' CV
+    (``stage_cv``: none, as no gate ran), the CV's choice of residual inputs (the settings
+    named them), a serial arm's identifiability and trained joint range (a range that fades
+    nothing), the least squares' prior (none) and the compliance's comparison on the same
+    folds (the constant errors' own CV, which it was compared with then).
+    """
+    if document.get('version') == VERSION:
+        return document
+    document = copy.deepcopy(document)
+    state, method = document['model'], document['method']
+    n_joints = len(document['joint_names'])
+    state.setdefault('stage_cv', None)
+    if method in ('elga', 'elga-relm') and state.get('residual') is not None:
+        state['residual'].setdefault('inputs', state['settings']['relm_inputs'])
+    if method.startswith('adjoint-'):
+        state.setdefault('identifiability', None)
+        state.setdefault('inputs', state['settings']['inputs'])
+        state.setdefault('input_cv', [])
+    if 'nominal_arm' in state:   # a serial arm's model: trained ranges were added later
+        state.setdefault('joint_range', {'low': [0.0] * n_joints, 'high': [0.0] * n_joints,
+                                         'narrow': [False] * n_joints})
+    gate = state['stage_cv']
+    if method in ('lm', 'lm-relm') and 'nominal_arm' in state and gate is not None:
+        gate.setdefault('prior_std', None)
+        gate.setdefault('prior_cv', [])
+        gate.setdefault('compliance', None)
+        gate.setdefault('compliance_kept', False)
+        if gate['compliance'] is not None:
+            gate.setdefault('compliance_without', gate['constant_errors'])
+        state.setdefault('compliance', None)
+    document['version'] = VERSION
+    return document
+
+
 def load_model(path, robot=None):
     """
     Load a fitted calibration method from a model file.
@@ -125,6 +169,6 @@ def model_from_document(document: dict, robot=None, source='model'):
                              f'joints {document["joint_names"]}, expected {kinematics.name!r} '
                              f'with {list(kinematics.joint_names)}')
     try:
-        return METHOD_CLASSES[method].from_dict(document['model'], method, kinematics)
+        return METHOD_CLASSES[method].from_dict(migrate(document)['model'], method, kinematics)
     except ModelFileError as err:
         raise ModelFileError(f'{source}: {err}') from err

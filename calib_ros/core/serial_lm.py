@@ -566,7 +566,8 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
     gate = {'rigid': rms(loo['rigid']), 'constant_errors': rms(loo[chosen]),
             'prior_std': chosen, 'kept': rms(loo[chosen]) < rms(loo['rigid']),
             'prior_cv': [{'prior_std': std, 'cv_rmse': rms(loo[std])}
-                         for std in (None, *prior_stds)]}
+                         for std in (None, *prior_stds)],
+            'compliance': None, 'compliance_kept': False}
     if compliance:
         def fit_stages(train_joints, train_measured):
             base, _, _, nominal, local = placed(arm, train_joints, train_measured,
@@ -783,9 +784,7 @@ class JointRange:
 
     @classmethod
     def from_dict(cls, state, n_joints) -> 'JointRange':
-        """Read :meth:`to_dict` output; files before it fade nothing."""
-        if state is None:
-            return cls(np.zeros(n_joints), np.zeros(n_joints), np.zeros(n_joints, dtype=bool))
+        """Read :meth:`to_dict` output."""
         narrow = np.asarray(state['narrow'], dtype=bool)
         if narrow.shape != (n_joints,):
             raise ModelFileError(f'joint_range.narrow: expected {n_joints} flags')
@@ -1119,21 +1118,17 @@ class SerialLMCalibration(ResidualStage):
             model.stage_cv_ = {'rigid': float(gate['rigid']),
                                'constant_errors': float(gate['constant_errors']),
                                'kept': bool(gate['kept']),
-                               # Files before the prior's choice identified the
-                               # combinations above the noise alone.
-                               'prior_std': gate.get('prior_std'),
-                               'prior_cv': gate.get('prior_cv', []),
-                               # Files before the compliance stage have none.
-                               'compliance': gate.get('compliance'),
-                               'compliance_kept': bool(gate.get('compliance_kept', False))}
-            if 'compliance_without' in gate:
+                               'prior_std': gate['prior_std'],
+                               'prior_cv': gate['prior_cv'],
+                               'compliance': gate['compliance'],
+                               'compliance_kept': bool(gate['compliance_kept'])}
+            if gate['compliance'] is not None:
                 model.stage_cv_['compliance_without'] = float(gate['compliance_without'])
-            compliance = state.get('compliance')
+            compliance = state['compliance']
             model.compliance_ = None if compliance is None else \
                 JointCompliance.from_dict(model.nominal_arm_, compliance)
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
-            model.joint_range_ = JointRange.from_dict(state.get('joint_range'),
-                                                      kinematics.n_joints)
+            model.joint_range_ = JointRange.from_dict(state['joint_range'], kinematics.n_joints)
             model._read_residual_state(state)
         except ModelFileError:
             raise

@@ -1,0 +1,75 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Model files of version 1, as calib_ros wrote them, still load and predict what they did.
+
+``test/data/model_v1/`` holds files written by earlier commits of calib_ros (each names its
+commit), before the stage gates, the CV's choice of inputs, the least squares' prior and the
+same-fold compliance comparison, with the points that commit's code predicted at 8 readings.
+"""
+
+import copy
+import json
+from pathlib import Path
+
+from calib_ros.core.errors import ModelFileError
+from calib_ros.core.model_io import migrate, model_from_document, VERSION
+from calib_ros.core.robot import load_robot
+from calib_ros.summary import model_summary
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / 'test' / 'data' / 'model_v1').glob('*.json'))
+
+
+def _fixture(path):
+    fixture = json.loads(path.read_text(encoding='utf-8'))
+    source = fixture['robot']
+    robot = load_robot(source if source == 'roof_bolter' else str(ROOT / source))
+    return fixture, robot
+
+
+@pytest.mark.parametrize('path', FILES, ids=lambda path: path.stem)
+def test_a_version_1_file_predicts_what_its_commit_predicted(path):
+    fixture, robot = _fixture(path)
+    document = fixture['model_file']
+    assert document['version'] == 1
+    model = model_from_document(document, robot)
+    assert_allclose(model.predict(np.array(fixture['joints'])), fixture['predicted'],
+                    rtol=0, atol=1e-12)
+    assert model_summary(model)   # the summary reads the migrated state too
+
+
+@pytest.mark.parametrize('path', FILES, ids=lambda path: path.stem)
+def test_migrate_brings_version_1_to_the_current_layout_and_leaves_the_file_alone(path):
+    fixture, _ = _fixture(path)
+    document = fixture['model_file']
+    before = copy.deepcopy(document)
+    migrated = migrate(document)
+    assert document == before   # a copy: the caller's document is not changed
+    assert migrated['version'] == VERSION == 2
+    assert 'stage_cv' in migrated['model']
+    assert migrate(migrated) is migrated   # a current file goes through as it is
+
+
+def test_a_current_file_is_read_strictly(tmp_path):
+    # Version 2 holds every key: a key missing from it is a malformed file, not an old one.
+    fixture, robot = _fixture(next(p for p in FILES if p.stem == 'elga-relm'))
+    document = migrate(fixture['model_file'])
+    del document['model']['stage_cv']
+    with pytest.raises(ModelFileError, match='malformed'):
+        model_from_document(document, robot)
