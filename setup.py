@@ -67,6 +67,7 @@ setup(
             'pytest>=7',
             'pytest-xdist>=3.2',
             'hypothesis>=6',
+            'import-linter>=2',
             'pandas',
             'flake8>=6',
             'flake8-blind-except',

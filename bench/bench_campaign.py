@@ -16,7 +16,7 @@
 Campaign bench: how many poses each plan needs, guided against the fixed plans, over seeds.
 
 For each twin and method, with the core alone (no DDS), five plans of 80 poses, each measured
-once on the same twin: ``guided`` (calib_ros.core.guidance, each pose conditioned on those
+once on the same twin: ``guided`` (calib_ros.workflow.guidance, each pose conditioned on those
 before, as the calibrator plans them: I-optimal), ``guided-d`` (the same, D-optimal),
 ``d-optimal`` (``plan-poses``: greedy D-optimal
 offline, in its order of choice), ``paper`` (the roof bolter's Latin hypercube over the twin's
@@ -29,8 +29,9 @@ error, the guided campaign's joint travel to there (each joint's moves in shares
 range, summed) against the paper plan's, and where the stopping rule said "enough" on the
 guided campaign: the calibrator's rule (the geometric gain and the learning curve, each pose's
 point measured on the poses before it, as the calibrator measures it) with no minimum, the
-same with the calibrator's default ``min_samples``, and the geometric half alone; ``--json``
-writes the figures with the commit, the date and the machine, and the guided campaign's
+same with the calibrator's default ``min_samples``, and the geometric half alone, each with
+the held-out error of the campaign stopped there against the paper plan's 80-pose error;
+``--json`` writes the figures with the commit, the date and the machine, and the guided campaign's
 predicted held-out error beside the error measured at each size.
 """
 
@@ -40,14 +41,14 @@ import json
 from pathlib import Path
 import sys
 
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.core.errors import CalibRosError
-from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
-from calib_ros.core.learning_curve import curve_point
-from calib_ros.core.methods import make_method
-from calib_ros.core.planning import greedy_d_optimal, scaled_jacobians
-from calib_ros.core.robot import load_robot
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.errors import CalibRosError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.workflow.guidance import CampaignGuide, GuidanceConfig, guided_plan
+from calib_ros.workflow.learning_curve import curve_point
+from calib_ros.workflow.planning import greedy_d_optimal, scaled_jacobians
 from common import run_record
 import numpy as np
 
@@ -158,32 +159,38 @@ def run_case(name, source, method, seed, sizes) -> dict:
     def fit(readings, measured):
         return make_method(method, robot, seed=seed).fit(readings, measured)
 
-    errors, measurements = {}, {}
-    for plan, poses in plans.items():
-        readings, measured = measurements[plan] = twin.measure(poses)
-        errors[plan] = {}
-        for n in sizes:
-            try:
-                model = fit(readings[:n], measured[:n])
-            except CalibRosError:   # too few poses for the method: no result at this size
-                errors[plan][n] = float('inf')
-                continue
-            residual = model.predict(test_readings) - test_measured
-            errors[plan][n] = float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
+    def held_out_mm(readings, measured, n):
+        """Return the held-out RMS distance (mm) of the first ``n`` poses' fit (inf: none)."""
+        try:
+            model = fit(readings[:n], measured[:n])
+        except CalibRosError:   # too few poses for the method: no result at this size
+            return float('inf')
+        residual = model.predict(test_readings) - test_measured
+        return float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
+
+    measurements = {plan: twin.measure(poses) for plan, poses in plans.items()}
+    errors = {plan: {n: held_out_mm(*measurements[plan], n) for n in sizes} for plan in plans}
     target = (1.0 + WITHIN) * errors['paper'][N_POSES]
     needed = {plan: next((n for n in sizes if errors[plan][n] <= target), None)
               for plan in plans}
     stop = stopping(guides['guided'], plans['guided'], *measurements['guided'], fit, seed)
+    said = stop['enough_at']
+    # What stopping there gives: the held-out error against the paper plan's 80-pose error.
+    at_enough = {label: None if n is None else
+                 held_out_mm(*measurements['guided'], n) / errors['paper'][N_POSES]
+                 for label, n in said.items()}
     row = {'seed': seed, 'target_mm': target, 'errors_mm': errors, 'poses_needed': needed,
-           'guided_predicted_mm': predicted_mm, **stop,
+           'guided_predicted_mm': predicted_mm, **stop, 'error_at_enough_ratio': at_enough,
            'travel': {plan: travel(plans[plan][:needed[plan] or N_POSES], ranges)
                       for plan in plans}}
-    said = stop['enough_at']
     print(f'{name} seed {seed}: within 10 % of {target:.2f} mm: ' + ', '.join(
         f'{plan} {needed[plan] or ">80"}' for plan in PLANS) +
         f'; guided travel {row["travel"]["guided"]:.1f} ranges, paper '
         f'{row["travel"]["paper"]:.1f}; enough at {said["rule"]} (min_samples: '
-        f'{said["calibrator"]}; geometric half alone: {said["geometric"]})', flush=True)
+        f'{said["calibrator"]}; geometric half alone: {said["geometric"]}); held-out error '
+        "there / the paper plan's 80-pose error: " + ', '.join(
+            f'{label} {"-" if ratio is None else f"{ratio:.2f}"}'
+            for label, ratio in at_enough.items()), flush=True)
     return row
 
 

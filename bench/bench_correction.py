@@ -29,7 +29,7 @@ import argparse
 import statistics
 import time
 
-from calib_ros.core.methods import make_method
+from calib_ros.methods.registry import make_method
 from common import paper_problem
 import numpy as np
 from threadpoolctl import threadpool_limits

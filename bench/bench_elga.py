@@ -25,8 +25,8 @@ took 114 s (30 x 50) and 4164 s (1000 x 50).
 import argparse
 import random
 
-from calib_ros.core.elga import minimize_elga, PAPER_BIT_WIDTHS
-from calib_ros.core.methods import make_method
+from calib_ros.methods.elga import minimize_elga, PAPER_BIT_WIDTHS
+from calib_ros.methods.registry import make_method
 from common import median_seconds, paper_problem
 from deap import algorithms, base, creator, tools
 import numpy as np

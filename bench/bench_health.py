@@ -43,11 +43,12 @@ import subprocess
 import sys
 import tempfile
 
-from calib_ros.core.campaign import recalibrate
-from calib_ros.core.dataset import Dataset, group_poses, POSE_TOLERANCE
-from calib_ros.core.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
 from calib_ros.ros.discovery import localhost_environment
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
+from calib_ros.workflow.recalibration import recalibrate
 from common import run_record
 import numpy as np
 

@@ -51,12 +51,12 @@ import tempfile
 import threading
 import time
 
-from calib_ros.core.methods import METHODS
-from calib_ros.core.pairing import Sample
-from calib_ros.core.protocol import MotionConfig, PlanRunner
-from calib_ros.core.sample_store import SampleStore
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.methods.registry import METHODS
 from calib_ros.ros.discovery import localhost_environment
+from calib_ros.sim.protocol import MotionConfig, PlanRunner
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.workflow.pairing import Sample
+from calib_ros.workflow.sample_store import SampleStore
 
 localhost_environment()   # before rclpy: Fast DDS reads the profile at participant creation
 # A domain of its own (unless one is set), so that no other graph on the host hears the load.

@@ -24,8 +24,8 @@ MLPRegressor at no worse test RMSE.
 import argparse
 import warnings
 
-from calib_ros.core.metrics import rmse_total
-from calib_ros.core.relm import RELMRegressor
+from calib_ros.methods.relm import RELMRegressor
+from calib_ros.metrics import rmse_total
 from common import median_seconds, residual_problem
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning

@@ -34,11 +34,11 @@ import sys
 import tempfile
 import time
 
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.core.dataset import read_csv
-from calib_ros.core.methods import make_method
-from calib_ros.core.robot import load_robot
-from calib_ros.summary import model_summary
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method
+from calib_ros.reporting.summary import model_summary
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.workflow.dataset import read_csv
 from common import run_record
 import numpy as np
 

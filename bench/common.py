@@ -21,8 +21,8 @@ import statistics
 import subprocess
 import time
 
-from calib_ros.core.methods import ElgaRelmCalibration, GeometricObjective
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.methods.registry import ElgaRelmCalibration, GeometricObjective
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 
 
 def paper_problem(seed=0):

@@ -26,22 +26,23 @@ import json
 from pathlib import Path
 import sys
 
-from calib_ros.core import adjoint_experiments, experiments
-from calib_ros.core.arm_twin import ArmTwinConfig
-from calib_ros.core.compensation import solve_trajectory
-from calib_ros.core.dataset import (
+from calib_ros.errors import CalibRosError
+from calib_ros.kinematics.registration import fit_rigid_transform
+from calib_ros.kinematics.robot import BUILT_IN, load_robot
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.methods.registry import check_method, evaluate_model, make_method, METHODS
+from calib_ros.methods.settings import method_settings, SETTINGS
+from calib_ros.metrics import AXES, error_metrics, MM
+from calib_ros.reporting.summary import fade_notes, model_summary, outlier_rows
+from calib_ros.reporting.tables import format_table
+from calib_ros.sim.arm_twin import ArmTwinConfig
+from calib_ros.sim.paper import adjoint as adjoint_paper, elga_relm as elga_relm_paper
+from calib_ros.sim.twin import error_floor, NONGEOMETRIC_CONFIG, RoofBolterTwin, TwinConfig
+from calib_ros.workflow.compensation import solve_trajectory
+from calib_ros.workflow.dataset import (
     atomic_write_text, coverage_warnings, read_csv, read_joint_columns, read_point_columns)
-from calib_ros.core.errors import CalibRosError
-from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.method_settings import method_settings, SETTINGS
-from calib_ros.core.methods import check_method, evaluate_model, make_method, METHODS
-from calib_ros.core.metrics import AXES, error_metrics, MM
-from calib_ros.core.model_io import load_model, model_document, save_model
-from calib_ros.core.planning import plan_poses
-from calib_ros.core.registration import fit_rigid_transform
-from calib_ros.core.robot import BUILT_IN, load_robot
-from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
-from calib_ros.summary import fade_notes, model_summary, outlier_rows
+from calib_ros.workflow.model_io import load_model, model_document, save_model
+from calib_ros.workflow.planning import plan_poses
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -57,20 +58,6 @@ def _twin_config(args) -> TwinConfig:
     if getattr(args, 'split', None):
         overrides['split'] = args.split
     return TwinConfig.from_mapping({**vars(config), **overrides}) if overrides else config
-
-
-def format_table(headers, rows) -> str:
-    """Format a plain-text table: one header line, a rule, the rows; numbers to 2 decimals."""
-    cells = [[f'{value:.2f}' if isinstance(value, float) else str(value) for value in row]
-             for row in rows]
-    widths = [max(len(str(h)), *(len(row[i]) for row in cells)) for i, h in enumerate(headers)]
-    lines = ['  '.join(str(h).rjust(w) if i else str(h).ljust(w)
-                       for i, (h, w) in enumerate(zip(headers, widths)))]
-    lines.append('  '.join('-' * w for w in widths))
-    for row in cells:
-        lines.append('  '.join(c.rjust(w) if i else c.ljust(w)
-                               for i, (c, w) in enumerate(zip(row, widths))))
-    return '\n'.join(lines)
 
 
 def _metric_headers():
@@ -322,10 +309,9 @@ def _print_table6(result):
 
 
 def _residual_value(config, **kwargs):
-    nongeometric = Path(__file__).resolve().parent / 'data' / 'twin_nongeometric.yaml'
-    return experiments.residual_value({'default': config,
-                                       'non-geometric': TwinConfig.from_yaml(nongeometric)},
-                                      **kwargs)
+    return elga_relm_paper.residual_value(
+        {'default': config, 'non-geometric': TwinConfig.from_yaml(NONGEOMETRIC_CONFIG)},
+        **kwargs)
 
 
 def _print_residual_value(result):
@@ -342,9 +328,9 @@ def _adjoint_experiment(args, wanted) -> dict:
                            tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
     results = {}
     if '2' in wanted:
-        results['2'] = adjoint_experiments.table2(config)
+        results['2'] = adjoint_paper.table2(config)
     if '3' in wanted:
-        results['3'] = adjoint_experiments.table3(config, repeats=args.repeats or 1)
+        results['3'] = adjoint_paper.table3(config, repeats=args.repeats or 1)
     if not args.json:
         if '2' in results:
             _print_adjoint_table2(results['2'])
@@ -353,7 +339,7 @@ def _adjoint_experiment(args, wanted) -> dict:
             _print_adjoint_table3(results['3'])
             print()
     if args.plots and '2' in results:
-        from calib_ros.plots import distance_histograms
+        from calib_ros.reporting.plots import distance_histograms
         for path in distance_histograms(results['2']['distances'], args.plots):
             print(f'wrote {path}', file=sys.stderr if args.json else sys.stdout)
     if '2' in results:
@@ -376,13 +362,13 @@ def cmd_experiment(args) -> int:
         return 0
     config = _twin_config(args)
     runners = {
-        '4': (experiments.table4, _print_table4, {'auto': not args.no_auto}),
-        '5': (experiments.table5, _print_table5, {'repeats': args.repeats or 5}),
-        '3': (experiments.table3, _print_table3, {'repeats': args.repeats or 30}),
-        '7': (experiments.figure7, _print_figure7, {'repeats': args.repeats or 20}),
-        '2': (experiments.table2, _print_table2, {'repeats': args.repeats or 20}),
-        'fig5': (experiments.figure5, _print_figure5, {'repeats': args.repeats or 30}),
-        '6': (experiments.table6, _print_table6, {}),
+        '4': (elga_relm_paper.table4, _print_table4, {'auto': not args.no_auto}),
+        '5': (elga_relm_paper.table5, _print_table5, {'repeats': args.repeats or 5}),
+        '3': (elga_relm_paper.table3, _print_table3, {'repeats': args.repeats or 30}),
+        '7': (elga_relm_paper.figure7, _print_figure7, {'repeats': args.repeats or 20}),
+        '2': (elga_relm_paper.table2, _print_table2, {'repeats': args.repeats or 20}),
+        'fig5': (elga_relm_paper.figure5, _print_figure5, {'repeats': args.repeats or 30}),
+        '6': (elga_relm_paper.table6, _print_table6, {}),
         'residual': (_residual_value, _print_residual_value, {}),
     }
     results = {}
@@ -430,7 +416,7 @@ def cmd_compensate(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from calib_ros.report import write_report
+    from calib_ros.reporting.report import write_report
     robot = _robot(args)
     model = load_model(args.model, robot)
     dataset = read_csv(args.data, robot)
@@ -442,7 +428,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_export_urdf(args) -> int:
-    from calib_ros.core.urdf_export import export_urdf
+    from calib_ros.workflow.urdf_export import export_urdf
     urdf = Path(args.urdf)
     robot = load_robot(args.robot or urdf, args.base_link, args.tip_link)
     model = load_model(args.model, robot)
@@ -526,7 +512,7 @@ def cmd_replay(args) -> int:
     if not args.headless:
         raise CalibRosError('replay without --headless is the live player: '
                             'ros2 run calib_ros bag_replay --ros-args -p bag:=BAG')
-    from calib_ros.replay import replay_headless
+    from calib_ros.ros.headless_replay import replay_headless
     settings = _method_settings(args)
     settings.pop('seed', None)
     report = replay_headless(args.bag, args.method, settings, args.data_dir,

@@ -45,7 +45,7 @@ import subprocess
 import sys
 import threading
 
-from calib_ros.core.errors import CalibRosError
+from calib_ros.errors import CalibRosError
 
 #: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
 PR_SET_PDEATHSIG = 1

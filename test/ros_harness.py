@@ -135,8 +135,8 @@ class KnockedRun:
 
     def __init__(self, graph, start, data_dir, robot, method, seed, knock, poses=40,
                  repeats=2, checks=30, **calibrator_parameters):
-        from calib_ros.core.protocol import make_twin
-        from calib_ros.core.robot import load_robot
+        from calib_ros.sim.protocol import make_twin
+        from calib_ros.kinematics.robot import load_robot
         self.graph, self.data_dir, self.checks_each = graph, data_dir, checks
         self.knock = np.asarray(knock, dtype=float)
         self.robot = load_robot(robot)
@@ -166,7 +166,7 @@ class KnockedRun:
 
     def check_and_knock(self, model_id):
         """Dwell at fresh poses: ``checks`` checks, the knock, ``checks`` knocked checks."""
-        from calib_ros.core.sample_store import SampleStore
+        from calib_ros.workflow.sample_store import SampleStore
         store = SampleStore(self.data_dir / 'samples.sqlite3', self.robot.joint_names,
                             self.robot.joint_types)
         try:

@@ -16,16 +16,16 @@
 
 import json
 
-from calib_ros.core.adjoint import AdjointCalibration, INPUTS, power_features
-from calib_ros.core.adjoint_experiments import table2, table3
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.errors import CalibrationError, ConfigError, ModelFileError
-from calib_ros.core.methods import evaluate_model, make_method
-from calib_ros.core.model_io import load_model, model_document, save_model
-from calib_ros.core.poe import iiwa7_arm
-from calib_ros.core.serial_lm import fit_base_and_tool, fit_constant_errors
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
+from calib_ros.kinematics.poe import iiwa7_arm
+from calib_ros.methods.adjoint import AdjointCalibration, INPUTS, power_features
+from calib_ros.methods.registry import evaluate_model, make_method
+from calib_ros.methods.serial_lm import fit_base_and_tool, fit_constant_errors
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
+from calib_ros.sim.paper.adjoint import table2, table3
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.model_io import load_model, model_document, save_model
 import numpy as np
 import pytest
 

@@ -14,12 +14,12 @@
 
 """auto: a candidate that fails is ranked out with its reason, and the race is by the whole CV."""
 
-from calib_ros.core import methods
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.core.errors import CalibrationError
-from calib_ros.core.methods import _Race, AutoCalibration, RigidCalibration
-from calib_ros.core.poe import iiwa7_arm
-from calib_ros.summary import model_summary
+from calib_ros.errors import CalibrationError
+from calib_ros.kinematics.poe import iiwa7_arm
+from calib_ros.methods import registry
+from calib_ros.methods.registry import _Race, AutoCalibration, RigidCalibration
+from calib_ros.reporting.summary import model_summary
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
 import pytest
 
@@ -43,7 +43,7 @@ def campaign():
 def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its_reason(
         campaign, monkeypatch):
     arm, joints, measured = campaign
-    monkeypatch.setitem(methods.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(
+    monkeypatch.setitem(registry.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(
         robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
     auto = AutoCalibration(arm, candidates=('broken', 'rigid', 'adjoint-ridge'),
                            estimate_base=True, estimate_tool=True, seed=0, cv_folds=3)
@@ -59,7 +59,7 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
 
 def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch):
     arm, joints, measured = campaign
-    monkeypatch.setitem(methods.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(robot))
+    monkeypatch.setitem(registry.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(robot))
     auto = AutoCalibration(arm, candidates=('broken',), seed=0, cv_folds=3)
     with pytest.raises(CalibrationError, match='broken: failed in fold 1: IndexError'):
         auto.fit(joints[:24], measured[:24])

@@ -21,8 +21,8 @@ import signal
 import subprocess
 import sys
 
-from calib_ros.bag_io import BagError, BagReader, deserialize
-from calib_ros.replay import replay_headless
+from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize
+from calib_ros.ros.headless_replay import replay_headless
 from calib_ros.ros.recording import Faults, record_twin
 import pytest
 import yaml
@@ -88,8 +88,8 @@ def test_bare_mcap_and_reordered_metadata_read_the_same(tmp_path):
 
 def test_sqlite3_bags_read(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from calib_ros.bag_io import serialize, typestore
-    from calib_ros.core.kinematics import JOINT_NAMES
+    from calib_ros.bags.rosbag2 import serialize, typestore
+    from calib_ros.kinematics.roof_bolter import JOINT_NAMES
     from calib_ros.ros.conversions import array_to_joint_state
     path = tmp_path / 'old_bag'
     with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
@@ -247,7 +247,7 @@ def test_bag_replay_filters_remaps_offsets_and_publishes_clock(tmp_path):
 
 
 def test_bags_carry_the_jazzy_type_hashes(graph):
-    from calib_ros.bag_io import message_class
+    from calib_ros.bags.rosbag2 import message_class
     for name in ('default', 'short', 'faulty'):
         metadata = yaml.safe_load((BAGS / name / 'metadata.yaml').read_text(encoding='utf-8'))
         for entry in metadata['rosbag2_bagfile_information']['topics_with_message_count']:

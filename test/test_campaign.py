@@ -17,10 +17,10 @@
 
 import re
 
-from calib_ros.core.campaign import group_poses, recalibrate, split_by_pose
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.errors import CalibrationError
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.errors import CalibrationError
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.recalibration import group_poses, recalibrate, split_by_pose
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest

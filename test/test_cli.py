@@ -71,8 +71,8 @@ def test_evaluate_prints_a_table(simulated, capsys, method):
 
 def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated, tmp_path,
                                                                       capsys):
-    from calib_ros.core.dataset import read_csv
-    from calib_ros.core.registration import RigidTransform
+    from calib_ros.workflow.dataset import read_csv
+    from calib_ros.kinematics.registration import RigidTransform
     import numpy as np
     from scipy.spatial.transform import Rotation
     tracker = RigidTransform(Rotation.from_rotvec([0.0, 0.01, -1.2]).as_matrix(),
@@ -92,7 +92,7 @@ def test_lm_with_estimate_base_calibrates_points_in_the_tracker_frame(simulated,
 
 
 def test_calibrate_warns_of_a_joint_the_poses_do_not_move(tmp_path, capsys):
-    from calib_ros.core.twin import RoofBolterTwin
+    from calib_ros.sim.twin import RoofBolterTwin
     import numpy as np
     twin = RoofBolterTwin()
     poses = twin.plan_poses(rng=np.random.default_rng(0))
@@ -184,9 +184,9 @@ def test_demo_runs_the_live_graph(tmp_path):
 
 
 def test_calibrate_adjoint_on_a_robot_description_in_the_tracker_frame(tmp_path, capsys):
-    from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-    from calib_ros.core.dataset import Dataset
-    from calib_ros.core.robot import description_of
+    from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
+    from calib_ros.workflow.dataset import Dataset
+    from calib_ros.kinematics.robot import description_of
     import numpy as np
     import yaml
     twin = ArmTwin(ArmTwinConfig(n_poses=100, seed=3, tracker_translation=(1.5, 0.5, 0.2),

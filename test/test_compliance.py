@@ -19,10 +19,10 @@ import json
 from pathlib import Path
 
 from calib_ros.cli import main
-from calib_ros.core.compliance import JointCompliance
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.methods import make_method
-from calib_ros.core.robot import load_robot
+from calib_ros.kinematics.compliance import JointCompliance
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method
+from calib_ros.workflow.dataset import Dataset
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation

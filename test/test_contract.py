@@ -14,12 +14,12 @@
 
 """Every method keeps the model contract; the named options are what the models offer."""
 
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.core.contract import (
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.contract import (
     CalibrationModel, ChoosesCandidate, HasPositionCovariance, PlacesBase, resolved)
-from calib_ros.core.methods import applicable_methods, make_method
-from calib_ros.core.robot import load_robot
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.methods.registry import applicable_methods, make_method
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 import numpy as np
 import pytest
 

@@ -34,12 +34,14 @@ class NoRos:
         return None
 
 sys.meta_path.insert(0, NoRos())
-import calib_ros.core
-for module in pkgutil.walk_packages(calib_ros.core.__path__, 'calib_ros.core.'):
-    importlib.import_module(module.name)
-import calib_ros.cli
+import calib_ros
+count = 0
+for module in pkgutil.walk_packages(calib_ros.__path__, 'calib_ros.'):
+    if not module.name.startswith(('calib_ros.ros', 'calib_ros.__main__')):
+        importlib.import_module(module.name)
+        count += 1
 assert 'rclpy' not in sys.modules
-print('ok', len(list(pkgutil.walk_packages(calib_ros.core.__path__))))
+print('ok', count)
 """
 
 

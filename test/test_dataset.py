@@ -14,10 +14,10 @@
 
 """The dataset CSV contract: round trip, and every bad file refused by line and column."""
 
-from calib_ros.core.dataset import (
-    Dataset, group_poses, pose_folds, read_csv, read_joint_columns, read_point_columns)
-from calib_ros.core.errors import CalibrationError, DatasetError
-from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_NAMES
+from calib_ros.errors import CalibrationError, DatasetError
+from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, JOINT_NAMES
+from calib_ros.methods.selection import group_poses, pose_folds
+from calib_ros.workflow.dataset import Dataset, read_csv, read_joint_columns, read_point_columns
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest

@@ -14,8 +14,8 @@
 
 """ELGA: the coding, the error-limited fitness, the strategies, reproducibility."""
 
-from calib_ros.core.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS
-from calib_ros.core.errors import ConfigError
+from calib_ros.errors import ConfigError
+from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest

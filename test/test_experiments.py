@@ -14,7 +14,7 @@
 
 """The paper's experiments on the twin reproduce its qualitative findings (few repeats)."""
 
-from calib_ros.core import experiments
+from calib_ros.sim.paper import elga_relm as experiments
 import numpy as np
 import pytest
 
@@ -83,9 +83,9 @@ def test_table6_compensated_iii_trajectory_is_within_10_mm():
 
 
 def test_iii_trajectory_and_the_solver_reach_their_targets():
-    from calib_ros.core.compensation import iii_trajectory, solve_trajectory
-    from calib_ros.core.errors import CalibrationError
-    from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
+    from calib_ros.workflow.compensation import iii_trajectory, solve_trajectory
+    from calib_ros.errors import CalibrationError
+    from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
     kinematics = RoofBolterKinematics()
     start = JOINT_LIMITS.mean(axis=1) * 0.5
     centre = kinematics.position(start[None])[0]
@@ -102,12 +102,10 @@ def test_iii_trajectory_and_the_solver_reach_their_targets():
 
 
 def test_the_residual_stage_never_makes_lm_worse_on_unseen_poses():
-    from pathlib import Path
-    from calib_ros.core.twin import TwinConfig
-    data = Path(experiments.__file__).resolve().parents[1] / 'data'
+    from calib_ros.sim.twin import NONGEOMETRIC_CONFIG, TwinConfig
     result = experiments.residual_value(
         {'default': TwinConfig(),
-         'non-geometric': TwinConfig.from_yaml(data / 'twin_nongeometric.yaml')},
+         'non-geometric': TwinConfig.from_yaml(NONGEOMETRIC_CONFIG)},
         seeds=(1,), methods=('lm', 'lm-relm'))
     rows = {row['twin']: row for row in result['rows']}
     for row in rows.values():

@@ -16,10 +16,10 @@
 
 from pathlib import Path
 
-from calib_ros.core.errors import ConfigError
-from calib_ros.core.guidance import CampaignGuide, GuidanceConfig, guided_plan
-from calib_ros.core.learning_curve import CurvePoint
-from calib_ros.core.robot import load_robot
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.workflow.guidance import CampaignGuide, GuidanceConfig, guided_plan
+from calib_ros.workflow.learning_curve import CurvePoint
 import numpy as np
 import pytest
 

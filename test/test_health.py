@@ -16,16 +16,17 @@
 
 import sqlite3
 
-from calib_ros.core.campaign import recalibrate
-from calib_ros.core.dataset import Dataset, group_poses
-from calib_ros.core.errors import ConfigError
-from calib_ros.core.health import (
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.selection import group_poses
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.health import (
     assess, DRIFTING, HealthConfig, HOLDS, lowest_p, NO_LONGER_HOLDS, pose_errors, UNCHECKED,
     UNKNOWN, verdicts_along)
-from calib_ros.core.pairing import Sample
-from calib_ros.core.robot import load_robot
-from calib_ros.core.sample_store import SampleStore
-from calib_ros.core.session import CalibrationSession
+from calib_ros.workflow.pairing import Sample
+from calib_ros.workflow.recalibration import recalibrate
+from calib_ros.workflow.sample_store import SampleStore
+from calib_ros.workflow.session import CalibrationSession
 import numpy as np
 import pytest
 

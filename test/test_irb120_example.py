@@ -19,10 +19,10 @@ import json
 from pathlib import Path
 
 from calib_ros.cli import main
-from calib_ros.core.dataset import read_csv
-from calib_ros.core.methods import make_method
-from calib_ros.core.robot import load_robot
-from calib_ros.core.serial_lm import fit_base_and_tool
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method
+from calib_ros.methods.serial_lm import fit_base_and_tool
+from calib_ros.workflow.dataset import read_csv
 import numpy as np
 import pytest
 

@@ -14,8 +14,8 @@
 
 """Kinematics of Appendix A, checked against an independent 4x4 product and finite differences."""
 
-from calib_ros.core.errors import ShapeError
-from calib_ros.core.kinematics import (
+from calib_ros.errors import ShapeError
+from calib_ros.kinematics.roof_bolter import (
     DESIGN_PARAMETERS, JOINT_LIMITS, JOINT_NAMES, PARAMETER_NAMES, RoofBolterKinematics)
 from hypothesis import given, settings, strategies as st
 import numpy as np

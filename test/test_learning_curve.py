@@ -16,11 +16,11 @@
 
 import math
 
-from calib_ros.core.campaign import curve_point_detached
-from calib_ros.core.errors import CalibrationError, ConfigError
-from calib_ros.core.learning_curve import curve_point, CurvePoint, is_flat
-from calib_ros.core.robot import load_robot
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.errors import CalibrationError, ConfigError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.workflow.learning_curve import curve_point, CurvePoint, is_flat
+from calib_ros.workflow.recalibration import curve_point_detached
 import numpy as np
 import pytest
 

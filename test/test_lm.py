@@ -16,15 +16,15 @@
 
 import json
 
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
-from calib_ros.core.methods import AutoCalibration, evaluate_model, make_method
-from calib_ros.core.metrics import error_metrics
-from calib_ros.core.model_io import load_model, model_document, save_model
-from calib_ros.core.poe import iiwa7_arm
-from calib_ros.core.registration import RigidTransform
-from calib_ros.core.residual import JOINT_GRID, RESIDUAL_GRID
-from calib_ros.core.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.kinematics.poe import iiwa7_arm
+from calib_ros.kinematics.registration import RigidTransform
+from calib_ros.methods.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
+from calib_ros.methods.registry import AutoCalibration, evaluate_model, make_method
+from calib_ros.methods.residual import JOINT_GRID, RESIDUAL_GRID
+from calib_ros.metrics import error_metrics
+from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.model_io import load_model, model_document, save_model
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -230,7 +230,7 @@ def test_auto_on_another_arm_leaves_out_the_roof_bolter_methods():
 
 def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path, capsys):
     from calib_ros.cli import main
-    from calib_ros.core.dataset import read_csv
+    from calib_ros.workflow.dataset import read_csv
     assert main(['simulate', '--out', str(tmp_path), '--split', 'pose']) == 0
     train = read_csv(tmp_path / 'train.csv')
     positions = train.positions.copy()
@@ -249,7 +249,7 @@ def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path
 
 def test_evaluate_says_where_the_residual_correction_fades(tmp_path, capsys):
     from calib_ros.cli import main
-    from calib_ros.core.dataset import read_csv
+    from calib_ros.workflow.dataset import read_csv
     assert main(['simulate', '--out', str(tmp_path), '--split', 'pose']) == 0
     model = tmp_path / 'm.json'
     assert main(['calibrate', '--data', str(tmp_path / 'train.csv'), '--out', str(model),

@@ -14,11 +14,11 @@
 
 """calibrator/markers, built from arrays and read back as a subscriber reads them."""
 
-from calib_ros.core.health import DRIFTING, HOLDS, NO_LONGER_HOLDS, UNCHECKED
-from calib_ros.plots import marker_picture
+from calib_ros.reporting.plots import marker_picture
 from calib_ros.ros.markers import (
     build_markers, LEVEL_COLOURS, marker_layers, residual_redness, residual_scale,
     RMS_SHARE_OF_EXTENT)
+from calib_ros.workflow.health import DRIFTING, HOLDS, NO_LONGER_HOLDS, UNCHECKED
 import numpy as np
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker

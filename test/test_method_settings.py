@@ -15,10 +15,10 @@
 """The methods' settings table: what each setting does to which method, and the CLI made of it."""
 
 from calib_ros.cli import _method_settings, build_parser
-from calib_ros.core.errors import ConfigError
-from calib_ros.core.method_settings import BY_NAME, method_settings, SETTINGS
-from calib_ros.core.methods import make_method, METHODS
-from calib_ros.core.robot import load_robot
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method, METHODS
+from calib_ros.methods.settings import BY_NAME, method_settings, SETTINGS
 import pytest
 
 #: A robot each method applies to: the roof bolter for Method A, a serial arm for the rest.

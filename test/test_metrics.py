@@ -14,8 +14,8 @@
 
 """Metrics of the paper, on errors whose values are known by hand."""
 
-from calib_ros.core.errors import ShapeError
-from calib_ros.core.metrics import error_metrics, evaluation, rms_maxe, rmse_total
+from calib_ros.errors import ShapeError
+from calib_ros.metrics import error_metrics, evaluation, rms_maxe, rmse_total
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

@@ -16,10 +16,10 @@
 
 import json
 
-from calib_ros.core.errors import ModelFileError
-from calib_ros.core.methods import make_method
-from calib_ros.core.model_io import load_model, model_document, save_model
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.errors import ModelFileError
+from calib_ros.methods.registry import make_method
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.workflow.model_io import load_model, model_document, save_model
 import pytest
 
 

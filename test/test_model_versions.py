@@ -24,10 +24,10 @@ import copy
 import json
 from pathlib import Path
 
-from calib_ros.core.errors import ModelFileError
-from calib_ros.core.model_io import migrate, model_from_document, VERSION
-from calib_ros.core.robot import load_robot
-from calib_ros.summary import model_summary
+from calib_ros.errors import ModelFileError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.reporting.summary import model_summary
+from calib_ros.workflow.model_io import migrate, model_from_document, VERSION
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

@@ -27,9 +27,9 @@ than the rigid fit, or raises a CalibRosError that says why: never another excep
 
 from collections import Counter
 
-from calib_ros.core.errors import CalibRosError
-from calib_ros.core.methods import applicable_methods, make_method
-from calib_ros.core.robot import arm_from_description, urdf_string_to_arm
+from calib_ros.errors import CalibRosError
+from calib_ros.kinematics.robot import arm_from_description, urdf_string_to_arm
+from calib_ros.methods.registry import applicable_methods, make_method
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation

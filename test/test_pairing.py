@@ -14,9 +14,9 @@
 
 """Pairing joint readings and tracker points into samples, on the twin and on crafted streams."""
 
-from calib_ros.core.pairing import CaptureError, NS, PairingConfig, SamplePairer
-from calib_ros.core.protocol import PlanRunner, TwinTracker
-from calib_ros.core.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.protocol import PlanRunner
+from calib_ros.sim.twin import RoofBolterTwin, TwinConfig, TwinTracker
+from calib_ros.workflow.pairing import CaptureError, NS, PairingConfig, SamplePairer
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
@@ -177,6 +177,6 @@ def test_a_dwell_without_points_is_counted_missed():
 
 
 def test_invalid_config_is_refused():
-    from calib_ros.core.errors import ConfigError
+    from calib_ros.errors import ConfigError
     with pytest.raises(ConfigError, match='dwell_s: expected a positive value'):
         PairingConfig(dwell_s=0.0)

@@ -14,8 +14,8 @@
 
 """Method B's penalized regressions on degenerate inputs, and at penalties held fixed."""
 
-from calib_ros.core import penalized
-from calib_ros.core.penalized import fit_fixed_penalties, fit_penalized
+from calib_ros.methods import penalized
+from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 import numpy as np
 import pytest
 from sklearn.linear_model import Lasso

@@ -15,11 +15,11 @@
 """Pose planning (D-optimal) and target pre-compensation through the CLI."""
 
 from calib_ros.cli import main
-from calib_ros.core.dataset import read_joint_columns
-from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.planning import plan_poses
-from calib_ros.core.poe import iiwa7_arm
-from calib_ros.core.twin import TwinConfig
+from calib_ros.kinematics.poe import iiwa7_arm
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.sim.twin import TwinConfig
+from calib_ros.workflow.dataset import read_joint_columns
+from calib_ros.workflow.planning import plan_poses
 import numpy as np
 
 

@@ -14,11 +14,11 @@
 
 """POE kinematics and the Adjoint error model, against Appendix A and finite differences."""
 
-from calib_ros.core.errors import ConfigError, ShapeError
-from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
-from calib_ros.core.poe import (
+from calib_ros.errors import ConfigError, ShapeError
+from calib_ros.kinematics.poe import (
     _pose_deviation, adjoint, hat, iiwa7_arm, minimum_norm_errors, roof_bolter_arm, SerialArm,
     twist_exp, twist_exps)
+from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

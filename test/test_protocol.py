@@ -15,8 +15,8 @@
 
 """The twin in time: the plan runner's move, settle and dwell, the tracker's backlash."""
 
-from calib_ros.core.protocol import MotionConfig, PlanRunner, TwinTracker
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.sim.protocol import MotionConfig, PlanRunner
+from calib_ros.sim.twin import RoofBolterTwin, TwinTracker
 import numpy as np
 from numpy.testing import assert_allclose
 

@@ -15,8 +15,8 @@
 
 """Registration: the tracker-to-base transform from reference points."""
 
-from calib_ros.core.errors import CalibrationError, ShapeError
-from calib_ros.core.registration import fit_rigid_transform, RigidTransform
+from calib_ros.errors import CalibrationError, ShapeError
+from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

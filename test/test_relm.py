@@ -14,7 +14,7 @@
 
 """RELM: a scikit-learn estimator that solves Eq. 10 and Eq. 11 exactly."""
 
-from calib_ros.core.relm import ACTIVATIONS, RELMRegressor
+from calib_ros.methods.relm import ACTIVATIONS, RELMRegressor
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

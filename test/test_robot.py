@@ -16,11 +16,11 @@
 
 from pathlib import Path
 
-from calib_ros.core.errors import ConfigError
-from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.poe import roof_bolter_arm
-from calib_ros.core.robot import (
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.poe import roof_bolter_arm
+from calib_ros.kinematics.robot import (
     arm_from_description, description_of, dh_link, load_robot, urdf_to_arm)
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 import numpy as np
 import pytest
 import yaml

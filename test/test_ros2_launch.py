@@ -29,7 +29,7 @@ import signal
 import subprocess
 import sys
 
-from calib_ros.core.robot import load_robot
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros import qos
 import pytest
 from ros_harness import CalibratorWatch

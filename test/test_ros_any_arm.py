@@ -32,11 +32,11 @@ import importlib.util
 import json
 from pathlib import Path
 
-from calib_ros.core.protocol import make_twin
-from calib_ros.core.robot import load_robot
-from calib_ros.core.serial_lm import fit_base_and_tool
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.serial_lm import fit_base_and_tool
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import stamp_to_ns
+from calib_ros.sim.protocol import make_twin
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import pytest

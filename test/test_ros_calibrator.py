@@ -19,14 +19,14 @@ from pathlib import Path
 import re
 import time
 
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.pairing import Sample
-from calib_ros.core.sample_store import SampleStore
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
 from calib_ros.ros.conversions import (
     array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.workflow.pairing import Sample
+from calib_ros.workflow.sample_store import SampleStore
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np

@@ -16,9 +16,9 @@
 
 import json
 
-from calib_ros.core.robot import load_robot
-from calib_ros.core.sample_store import SampleStore
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros import qos
+from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
 import pytest
 from ros_harness import CalibratorWatch

@@ -27,10 +27,10 @@ twin's truth.
 import json
 from pathlib import Path
 
-from calib_ros.core.protocol import make_twin
-from calib_ros.core.robot import load_robot
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import joint_state_to_array, stamp_to_ns
+from calib_ros.sim.protocol import make_twin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np

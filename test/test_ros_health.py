@@ -22,11 +22,11 @@ told. (bench/bench_health.py runs the same over seeds, and for the iiwa with Met
 
 import json
 
-from calib_ros.core.health import DRIFTING, HOLDS, LEVELS, NO_LONGER_HOLDS, UNCHECKED
-from calib_ros.core.model_io import model_from_document, read_document
-from calib_ros.core.sample_store import SampleStore
 from calib_ros.ros import qos
 from calib_ros.ros.markers import LEVEL_COLOURS, marker_layers, residual_redness
+from calib_ros.workflow.health import DRIFTING, HOLDS, LEVELS, NO_LONGER_HOLDS, UNCHECKED
+from calib_ros.workflow.model_io import model_from_document, read_document
+from calib_ros.workflow.sample_store import SampleStore
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 from ros_harness import KnockedRun

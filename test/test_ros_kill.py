@@ -23,11 +23,11 @@ import subprocess
 import sys
 import time
 
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.model_io import read_document
-from calib_ros.core.sample_store import SampleStore
+from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+from calib_ros.workflow.model_io import read_document
+from calib_ros.workflow.sample_store import SampleStore
 from geometry_msgs.msg import PointStamped
 import numpy as np
 import pytest

@@ -21,11 +21,10 @@ import socket
 import threading
 
 from calib_ros.cli import _method_settings, build_parser
-from calib_ros.core.kinematics import JOINT_NAMES
-from calib_ros.core.method_settings import SETTINGS
-from calib_ros.core.methods import METHODS
-from calib_ros.core.registration import RigidTransform
-from calib_ros.core.twin import RoofBolterTwin
+from calib_ros.kinematics.registration import RigidTransform
+from calib_ros.kinematics.roof_bolter import JOINT_NAMES
+from calib_ros.methods.registry import METHODS
+from calib_ros.methods.settings import SETTINGS
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
 from calib_ros.ros.conversions import (
@@ -33,6 +32,7 @@ from calib_ros.ros.conversions import (
 from calib_ros.ros.graph_picture import campaign_graph, mermaid
 from calib_ros.ros.joint_state_node import JointStateNode
 from calib_ros.ros.tracker_bridge import parse_tracker_line, TrackerBridge
+from calib_ros.sim.twin import RoofBolterTwin
 import can
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -284,7 +284,7 @@ def test_the_rviz_config_shows_what_the_calibrator_publishes_as_it_publishes_it(
     ('boom_swing', 700.0, None),
 ])
 def test_readings_outside_the_joint_limits_are_rejected_with_a_unit_hint(joint, value, hint):
-    from calib_ros.core.kinematics import JOINT_LIMITS, JOINT_TYPES
+    from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, JOINT_TYPES
     positions = np.zeros(6)
     positions[JOINT_NAMES.index(joint)] = value
     msg = array_to_joint_state(NS, positions, JOINT_NAMES)

@@ -15,10 +15,10 @@
 
 """The sample store: durable samples, one robot's joints, the CSV export."""
 
-from calib_ros.core.dataset import read_csv
-from calib_ros.core.errors import DatasetError
-from calib_ros.core.pairing import Sample
-from calib_ros.core.sample_store import SampleStore
+from calib_ros.errors import DatasetError
+from calib_ros.workflow.dataset import read_csv
+from calib_ros.workflow.pairing import Sample
+from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal
 import pytest

@@ -23,16 +23,16 @@ range, a handful of poses).
 
 from dataclasses import replace
 
-from calib_ros.core.campaign import recalibrate
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.methods import make_method
-from calib_ros.core.model_io import model_document, model_from_document
-from calib_ros.core.poe import twist_exp, with_tool_offset
-from calib_ros.core.robot import arm_from_description
-from calib_ros.core.selection import clearly_better
-from calib_ros.core.serial_lm import (
-    error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors,
-    PRIOR_STDS, rigid_directions)
+from calib_ros.kinematics.poe import twist_exp, with_tool_offset
+from calib_ros.kinematics.robot import arm_from_description
+from calib_ros.methods.registry import make_method
+from calib_ros.methods.selection import clearly_better
+from calib_ros.methods.serial_lm import (
+    error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors, PRIOR_STDS,
+    rigid_directions)
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.model_io import model_document, model_from_document
+from calib_ros.workflow.recalibration import recalibrate
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -217,7 +217,7 @@ def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
     The paper's ELGA-RELM (no stage gate) fits the noise with its RELM and loses on unseen
     poses; the recalibration says the model validates worse than the rigid fit.
     """
-    from calib_ros.core.kinematics import RoofBolterKinematics
+    from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
     robot = RoofBolterKinematics()
     rng = np.random.default_rng(5)
     low, high = robot.joint_limits.T

@@ -16,9 +16,9 @@
 
 from pathlib import Path
 
-from calib_ros.core.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.core.methods import make_method
-from calib_ros.core.robot import load_robot
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.registry import make_method
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
 import pytest
 

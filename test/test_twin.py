@@ -17,11 +17,10 @@
 import dataclasses
 from pathlib import Path
 
-from calib_ros.core.errors import ConfigError
-from calib_ros.core.kinematics import JOINT_LIMITS, RoofBolterKinematics
-from calib_ros.core.metrics import error_metrics
-from calib_ros.core.twin import (
-    error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin, TwinConfig)
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
+from calib_ros.metrics import error_metrics
+from calib_ros.sim.twin import error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin, TwinConfig
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

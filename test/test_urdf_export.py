@@ -24,10 +24,10 @@ from pathlib import Path
 from xml.etree import ElementTree
 
 from calib_ros.cli import main
-from calib_ros.core.dataset import Dataset
-from calib_ros.core.model_io import model_document, save_model
-from calib_ros.core.robot import load_robot
-from calib_ros.core.serial_lm import faded_position
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.serial_lm import faded_position
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.model_io import model_document, save_model
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -148,7 +148,7 @@ def test_the_exported_urdf_gives_the_models_geometry(tmp_path, capsys, arm_kind,
     printed = capsys.readouterr().out
     assert 'calibration_target' in printed
     text = out.read_text(encoding='utf-8')
-    from calib_ros.core.model_io import load_model
+    from calib_ros.workflow.model_io import load_model
     model = load_model(model_path, robot)
     fresh = np.random.default_rng(4).uniform(-2.0, 2.0, (50, robot.n_joints))
     tracker = urdf_fk(text, 'calibration_tracker', fresh)
@@ -179,7 +179,7 @@ def test_a_urdf_of_another_robot_is_refused(tmp_path, capsys):
     robot = load_robot(dh_description(tmp_path / 'dh_arm.yaml'))
     joints, points = perturbed_measurements(robot, np.random.default_rng(5), 30)
     model = tmp_path / 'model.json'
-    from calib_ros.core.methods import make_method
+    from calib_ros.methods.registry import make_method
     fitted = make_method('rigid', robot, estimate_base=True, estimate_tool=True).fit(
         joints, points)
     save_model(model_document(fitted, Dataset(np.arange(30) * 1e9, joints, points,

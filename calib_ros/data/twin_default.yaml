@@ -1,4 +1,4 @@
-# The default digital twin of a roof bolter: every field of calib_ros.core.twin.TwinConfig,
+# The default digital twin of a roof bolter: every field of calib_ros.sim.twin.TwinConfig,
 # with its default value. Copy this file, change what you need, and pass it with --config.
 # SI units throughout: metres, radians, kilograms, newtons, seconds.
 

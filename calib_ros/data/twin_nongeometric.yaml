@@ -1,7 +1,7 @@
 # The default twin plus non-geometric errors that no kinematic model absorbs: a periodic
 # extension-sensor error and boom torsion. python -m calib_ros experiment --tables residual
 
-# The default digital twin of a roof bolter: every field of calib_ros.core.twin.TwinConfig,
+# The default digital twin of a roof bolter: every field of calib_ros.sim.twin.TwinConfig,
 # with its default value. Copy this file, change what you need, and pass it with --config.
 # SI units throughout: metres, radians, kilograms, newtons, seconds.
 

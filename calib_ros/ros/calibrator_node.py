@@ -23,14 +23,14 @@ each recalibration, ``calibrator/markers`` (visualization_msgs/MarkerArray, tran
 and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` and
 ``calibrator/verify`` (std_srvs/Trigger). See msg_docs/ for every interface.
 
-It guides the campaign (:mod:`calib_ros.core.guidance`): after each stored sample it publishes
+It guides the campaign (:mod:`calib_ros.workflow.guidance`): after each stored sample it publishes
 the pose that would tell most now on ``calibrator/next_pose`` (sensor_msgs/JointState) and
 the campaign's status on ``calibrator/campaign`` (std_msgs/String, JSON), both transient
 local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them. The worker measures
-the learning curve of the stopping rule (:mod:`calib_ros.core.learning_curve`) between
+the learning curve of the stopping rule (:mod:`calib_ros.workflow.learning_curve`) between
 recalibrations, a point per new pose.
 
-Every sample stored after a model is activated is a check of it (:mod:`calib_ros.core.health`):
+Every sample stored after a model is activated is a check of it (:mod:`calib_ros.workflow.health`):
 its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
 ``calibrator/verify``'s answer.
 
@@ -60,20 +60,13 @@ import sys
 import threading
 import time
 
-from calib_ros.core.campaign import (
-    curve_point_detached, model_id_of, recalibrate_detached, report_page, write_report_of)
-from calib_ros.core.compensation import solve_command
-from calib_ros.core.contract import HasPositionCovariance, PlacesBase, resolved
-from calib_ros.core.dataset import group_poses, POSE_TOLERANCE
-from calib_ros.core.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
-from calib_ros.core.guidance import CampaignGuide, CRITERIA, GuidanceConfig
-from calib_ros.core.health import HealthConfig, HealthVerdict
-from calib_ros.core.method_settings import method_settings, SETTINGS
-from calib_ros.core.methods import check_method, METHODS
-from calib_ros.core.model_io import model_from_document, read_document, save_model
-from calib_ros.core.pairing import CaptureError, PairingConfig
-from calib_ros.core.registration import quaternions_xyzw
-from calib_ros.core.session import CalibrationSession
+from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
+from calib_ros.kinematics.registration import quaternions_xyzw
+from calib_ros.methods.contract import HasPositionCovariance, PlacesBase, resolved
+from calib_ros.methods.registry import check_method, METHODS
+from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
+from calib_ros.methods.settings import method_settings, SETTINGS
+from calib_ros.reporting.pages import report_page, write_report_of
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
 from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
@@ -84,6 +77,14 @@ from calib_ros.ros.executable import run_node
 from calib_ros.ros.markers import build_markers
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.worker import Worker, WorkerDied
+from calib_ros.workflow.compensation import solve_command
+from calib_ros.workflow.guidance import CampaignGuide, CRITERIA, GuidanceConfig
+from calib_ros.workflow.health import HealthConfig, HealthVerdict
+from calib_ros.workflow.model_io import model_from_document, read_document, save_model
+from calib_ros.workflow.pairing import CaptureError, PairingConfig
+from calib_ros.workflow.recalibration import (
+    curve_point_detached, model_id_of, recalibrate_detached)
+from calib_ros.workflow.session import CalibrationSession
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
@@ -104,7 +105,7 @@ MAX_DEFER_S = 0.05
 #: Let another thread that is ready to run have this core first (no such call on Windows).
 _yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
-WORKER_PRELOAD = ('calib_ros.core.campaign', 'calib_ros.report')
+WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
 HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
                      'health_warn_alpha': 'warn_alpha', 'health_error_alpha': 'error_alpha'}
 #: Without a model's held-out errors, the error per axis the guidance assumes (m).

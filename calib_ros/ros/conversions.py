@@ -25,9 +25,9 @@ import functools
 import math
 
 from builtin_interfaces.msg import Time
-from calib_ros.core.dataset import MAX_POSITION_M
-from calib_ros.core.errors import CalibRosError
-from calib_ros.core.limits import accepted_bounds, limit_problem, outside_limits
+from calib_ros.errors import CalibRosError
+from calib_ros.kinematics.limits import accepted_bounds, limit_problem, outside_limits
+from calib_ros.workflow.dataset import MAX_POSITION_M
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -103,7 +103,7 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
     ``joint_names`` order; ``rejected`` lists ``(index, MessageRejected)`` of the others.
     Names may come in any order; unknown, missing or duplicate names, a length mismatch,
     values that are not finite, values outside ``limits`` (n, 2) by the rule of
-    :mod:`calib_ros.core.limits` (``kinds`` name the joint types, for its units hint) and bad
+    :mod:`calib_ros.kinematics.limits` (``kinds`` name the joint types, for its units hint) and bad
     stamps (:func:`checked_stamp`) are rejected. The checks run on the whole batch, so a burst
     of messages costs little more than one.
     """

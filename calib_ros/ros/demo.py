@@ -37,16 +37,17 @@ import sys
 import tempfile
 import time
 
-from calib_ros.core.kinematics import RoofBolterKinematics
-from calib_ros.core.metrics import AXES
-from calib_ros.core.pairing import PairingConfig, SamplePairer
-from calib_ros.core.robot import load_robot
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.metrics import AXES
+from calib_ros.reporting.tables import format_table
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
 from calib_ros.ros.discovery import localhost_environment
 from calib_ros.ros.executable import stop_taking_signals
 from calib_ros.ros.markers import marker_layers
+from calib_ros.workflow.pairing import PairingConfig, SamplePairer
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
@@ -364,7 +365,7 @@ def _health(node, watcher, workdir, say) -> int:
     _spin_until(node, lambda: watcher.markers and len(marker_layers(watcher.markers[-1]).get(
         'checks', ((),))[0]) >= health['checks'], 15.0)
     if watcher.markers:
-        from calib_ros.plots import marker_picture   # matplotlib: only at the end
+        from calib_ros.reporting.plots import marker_picture   # matplotlib: only at the end
         layers = marker_layers(watcher.markers[-1])
         path = marker_picture(layers, workdir / 'markers.png', title=(
             f'calibrator/markers: {len(layers["measured"][0])} samples, '
@@ -374,7 +375,6 @@ def _health(node, watcher, workdir, say) -> int:
 
 
 def _print_report(report, say):
-    from calib_ros.cli import format_table
     say(f'recalibrated: model {report["model_id"]}, {report["n_train"]} training samples, '
         f'{report["n_test"]} held-out samples at {report["n_test_poses"]} poses never '
         f'trained on (split by pose), solved in {report["solve_s"]:.2f} s')

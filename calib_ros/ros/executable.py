@@ -18,7 +18,7 @@ import faulthandler
 import signal
 import threading
 
-from calib_ros.core.errors import CalibRosError
+from calib_ros.errors import CalibRosError
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import uninstall_signal_handlers

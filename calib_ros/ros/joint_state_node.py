@@ -27,8 +27,9 @@ Sources (parameter ``source``):
   one comes), or fewer where ``calibrator/campaign`` says "enough" first (``stop_when_enough``).
 * ``csv``: the joint columns of a CSV with a ``stamp`` column, at their recorded spacing.
 * ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...); a decoded
-  value outside the robot's limits is not published (the rule of :mod:`calib_ros.core.limits`,
-  which says when a map's scale looks like degrees or millimetres).
+  value outside the robot's limits is not published (the rule of
+  :mod:`calib_ros.kinematics.limits`, which says when a map's scale looks like degrees or
+  millimetres).
 
 Joint names, types and limits come from the robot description (parameter ``robot``).
 
@@ -41,14 +42,14 @@ from pathlib import Path
 import threading
 import time
 
-from calib_ros.core.can_map import load_can_map
-from calib_ros.core.dataset import read_joint_columns
-from calib_ros.core.limits import first_limit_problem
-from calib_ros.core.protocol import make_twin, MotionConfig, PlanRunner
+from calib_ros.kinematics.limits import first_limit_problem
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array, MessageRejected
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
+from calib_ros.workflow.can_map import load_can_map
+from calib_ros.workflow.dataset import read_joint_columns
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState

@@ -22,7 +22,7 @@ the check dwells' colour is the verdict after each (green holds, yellow drifting
 longer holds).
 """
 
-from calib_ros.core.health import LEVELS
+from calib_ros.workflow.health import LEVELS
 from geometry_msgs.msg import Point
 import numpy as np
 from std_msgs.msg import ColorRGBA

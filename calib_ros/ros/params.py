@@ -14,7 +14,7 @@
 
 """Declaring ROS parameters with descriptors, and checking new values in one place."""
 
-from calib_ros.core.robot import BUILT_IN, robot_of_parameters
+from calib_ros.kinematics.robot import BUILT_IN, robot_of_parameters
 from rcl_interfaces.msg import (
     FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
 

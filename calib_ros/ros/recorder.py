@@ -24,8 +24,8 @@ qualified name (as ``ros2 bag record`` does: ``joint_states`` is recorded as
 
 import time
 
-from calib_ros.bag_io import BagWriter, message_class
-from calib_ros.core.errors import CalibRosError
+from calib_ros.bags.rosbag2 import BagWriter, message_class
+from calib_ros.errors import CalibRosError
 from calib_ros.ros import qos
 from calib_ros.ros.executable import stop_taking_signals
 import rclpy

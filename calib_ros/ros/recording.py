@@ -26,10 +26,10 @@ leaves trailing bytes). ``faults`` injects what real sessions contain (:data:`FA
 
 from dataclasses import dataclass
 
-from calib_ros.bag_io import BagWriter, serialize
-from calib_ros.core.protocol import make_twin, MotionConfig, PlanRunner
-from calib_ros.core.robot import load_robot
+from calib_ros.bags.rosbag2 import BagWriter, serialize
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
 import numpy as np
 
 NS = 1_000_000_000

@@ -35,15 +35,15 @@ import socket
 import threading
 import time
 
-from calib_ros.core.dataset import read_point_columns
-from calib_ros.core.protocol import make_twin
-from calib_ros.core.registration import RigidTransform
+from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
 from calib_ros.ros.cdr import JointStateReader
 from calib_ros.ros.conversions import array_to_point, joint_states_to_arrays
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.sim.protocol import make_twin
+from calib_ros.workflow.dataset import read_point_columns
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.node import Node

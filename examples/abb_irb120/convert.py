@@ -29,9 +29,9 @@ import argparse
 from pathlib import Path
 import sys
 
-from calib_ros.core.dataset import check_sample_values, Dataset
-from calib_ros.core.errors import CalibRosError, DatasetError
-from calib_ros.core.robot import load_robot
+from calib_ros.errors import CalibRosError, DatasetError
+from calib_ros.kinematics.robot import load_robot
+from calib_ros.workflow.dataset import check_sample_values, Dataset
 import numpy as np
 
 ROBOT = Path(__file__).resolve().with_name('irb120.yaml')

@@ -1,0 +1,509 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Forward kinematics of the roof bolter's boom-and-mast arm (Appendix A of the ELGA-RELM paper).
+
+The chain is ``T_T^B = T_1^B T_2^1 T_3^2 T_4^3 T_5^4 T_6^5 T_T^6``. Every link has the form
+``Trans(t) @ R_fixed @ Rz(theta)`` (revolute) or ``Trans(t + d * axis) @ R_fixed`` (the prismatic
+boom extension), and every translation ``t`` is linear in the eleven geometric parameters
+``a..h, x6, y6, z6``. The mast-end position is therefore *exactly* affine in the parameters,
+
+    p(q; params) = A(q) @ params + b(q),
+
+which the identification uses: :meth:`RoofBolterKinematics.position_model` returns ``A`` and ``b``,
+so evaluating thousands of candidate parameter vectors is a matrix product.
+
+Units are SI throughout: metres and radians.
+"""
+
+from dataclasses import dataclass
+import math
+
+from calib_ros.errors import ShapeError
+import numpy as np
+
+JOINT_NAMES = (
+    'boom_swing', 'boom_lift', 'boom_extension', 'mast_pitch', 'mast_swing', 'mast_roll',
+)
+JOINT_TYPES = ('revolute', 'revolute', 'prismatic', 'revolute', 'revolute', 'revolute')
+PARAMETER_NAMES = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'x6', 'y6', 'z6')
+
+#: Design values of the eleven geometric parameters, metres (paper, section 3.1).
+DESIGN_PARAMETERS = np.array(
+    [0.230, 0.139, 2.180, 0.0, 0.220, -0.191, 0.643, -0.220, -1.385, -0.131, 0.435])
+
+#: Joint limits of the default machine, (lower, upper) in rad or m, in :data:`JOINT_NAMES` order.
+JOINT_LIMITS = np.array([
+    [-0.60, 0.60],
+    [-0.60, 0.30],
+    [0.00, 1.00],
+    [-0.80, 0.80],
+    [-0.80, 0.80],
+    [-0.40, 0.40],
+])
+
+_I3 = np.eye(3)
+#: Up to this many poses, :meth:`RoofBolterKinematics.frames` keeps its last answer.
+POSE_CACHE_ROWS = 64
+
+
+@dataclass(frozen=True)
+class _Link:
+    """One factor ``Trans(t) @ fixed_rotation @ motion`` of the chain."""
+
+    fixed_rotation: np.ndarray
+    # Parameter index feeding each translation component (x, y, z), or -1 for a zero component.
+    translation_params: tuple
+    # Index into the joint vector of the joint this link moves with, or -1 for a fixed link.
+    joint: int = -1
+    # For a prismatic joint: the translation direction in the parent frame.
+    slide_axis: tuple = ()
+
+
+def _rot(rows):
+    return np.array(rows, dtype=float)
+
+
+_LINKS = (
+    _Link(_I3, (-1, -1, -1), joint=0),
+    _Link(_rot([[1, 0, 0], [0, 0, 1], [0, -1, 0]]), (0, -1, 1), joint=1),
+    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (2, 3, -1), joint=2, slide_axis=(1., 0., 0.)),
+    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (-1, -1, -1), joint=3),
+    _Link(_rot([[1, 0, 0], [0, 0, -1], [0, 1, 0]]), (4, 5, -1), joint=4),
+    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (6, -1, 7), joint=5),
+    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (8, 9, 10)),
+)
+
+
+def _parameter_places() -> tuple:
+    """Return each parameter's link and axis: each moves one translation component of one link."""
+    links = np.full(len(PARAMETER_NAMES), -1)
+    axes = np.full(len(PARAMETER_NAMES), -1)
+    for k, link in enumerate(_LINKS):
+        for axis, index in enumerate(link.translation_params):
+            if index >= 0:
+                if links[index] >= 0:
+                    raise AssertionError(f'parameter {PARAMETER_NAMES[index]} moves two links')
+                links[index], axes[index] = k, axis
+    if (links < 0).any():
+        raise AssertionError('every geometric parameter must move one link')
+    return links, axes
+
+
+#: Per parameter: the link whose translation it moves, and the axis (x, y, z) it moves.
+_PARAMETER_LINKS, _PARAMETER_AXES = _parameter_places()
+_SLIDING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.slide_axis)
+#: The links that turn with a revolute joint, and those joints.
+_TURNING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.joint >= 0 and
+                       not link.slide_axis)
+_TURN_JOINTS = np.array([_LINKS[k].joint for k in _TURNING_LINKS])
+#: Rz(theta) = Z + cos(theta) C + sin(theta) S; here R_fixed @ Z, @ C, @ S of each turning link.
+_TURN_TERMS = tuple(
+    np.array([_LINKS[k].fixed_rotation @ term for k in _TURNING_LINKS])
+    for term in (np.diag([0.0, 0.0, 1.0]), np.diag([1.0, 1.0, 0.0]),
+                 np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])))
+
+
+def _signed_permutation_columns(rotation) -> tuple:
+    """Return, per column of a signed permutation matrix, the (row, sign) of its one entry."""
+    columns = []
+    for column in np.asarray(rotation).T:
+        (rows,) = np.nonzero(column)
+        if len(rows) != 1 or abs(column[rows[0]]) != 1.0:
+            raise AssertionError(f'fixed rotation {rotation.tolist()} is not a signed permutation')
+        columns.append((int(rows[0]), float(column[rows[0]])))
+    return tuple(columns)
+
+
+#: Per link, per column of its fixed rotation: the (row, sign) of its one entry, so that
+#: ``R @ R_fixed`` on plain floats picks (and negates) columns of ``R``.
+_FIXED_COLUMNS = tuple(_signed_permutation_columns(link.fixed_rotation) for link in _LINKS)
+#: Per link, the joint whose Rz(theta) follows its fixed rotation, or -1.
+_TURN_OF_LINK = tuple(link.joint if k in _TURNING_LINKS else -1 for k, link in enumerate(_LINKS))
+#: Per parameter, as plain ints: (link, axis) of :data:`_PARAMETER_LINKS`, ``_PARAMETER_AXES``.
+_PARAMETER_PLACES = tuple(zip(_PARAMETER_LINKS.tolist(), _PARAMETER_AXES.tolist()))
+
+
+def _scaled(column, factor) -> tuple:
+    return column if factor == 1.0 else \
+        (factor * column[0], factor * column[1], factor * column[2])
+
+
+def _one_pose(q) -> tuple:
+    """
+    Return one pose's A (its columns) and b of :meth:`position_model`, and R's columns.
+
+    ``q`` is a list of six finite floats. Plain floats: on one pose, a quarter of the time of
+    the array code, which a corrected pose waits for; the property tests hold both to the
+    same answers.
+    """
+    columns = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+    parents = []
+    for fixed, turn in zip(_FIXED_COLUMNS, _TURN_OF_LINK):
+        parents.append(columns)
+        turned = [_scaled(columns[row], sign) for row, sign in fixed]
+        if turn >= 0:
+            # R @ Rz(theta): the first two columns turn, the third stays.
+            c, s = math.cos(q[turn]), math.sin(q[turn])
+            x, y, z = turned
+            turned = ((c * x[0] + s * y[0], c * x[1] + s * y[1], c * x[2] + s * y[2]),
+                      (c * y[0] - s * x[0], c * y[1] - s * x[1], c * y[2] - s * x[2]), z)
+        columns = tuple(turned)
+    design = tuple(parents[k][axis] for k, axis in _PARAMETER_PLACES)
+    offset = [0.0, 0.0, 0.0]
+    for k in _SLIDING_LINKS:
+        link = _LINKS[k]
+        for axis, weight in enumerate(link.slide_axis):
+            if weight:
+                step = _scaled(parents[k][axis], weight * q[link.joint])
+                offset = [total + part for total, part in zip(offset, step)]
+    return design, tuple(offset), columns
+
+
+def _position_of_one(pose, params) -> list:
+    """Return the position [x, y, z] of :func:`_one_pose`'s ``pose`` for 11 float params."""
+    design, offset, _ = pose
+    x, y, z = offset
+    for value, (ax, ay, az) in zip(params, design):
+        x, y, z = x + value * ax, y + value * ay, z + value * az
+    return [x, y, z]
+
+
+def check_joints(joints, n_joints: int = len(JOINT_NAMES)) -> np.ndarray:
+    """Return ``joints`` as a float (N, n_joints) array; raise :class:`ShapeError` if not."""
+    array = np.asarray(joints, dtype=float)
+    if array.ndim == 1:
+        array = array[np.newaxis, :]
+    if array.ndim != 2 or array.shape[1] != n_joints:
+        raise ShapeError(f'joints: expected shape (N, {n_joints}), got {np.shape(joints)}')
+    return array
+
+
+def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray:
+    """Return ``params`` as a float array of shape (n_params,) or (M, n_params)."""
+    array = np.asarray(params, dtype=float)
+    if array.ndim not in (1, 2) or array.shape[-1] != n_params:
+        raise ShapeError(
+            f'params: expected shape ({n_params},) or (M, {n_params}), got {np.shape(params)}')
+    return array
+
+
+def rot_x(theta) -> np.ndarray:
+    """Rotations about x by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
+    theta = np.asarray(theta, dtype=float)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 1, 1] = c
+    out[..., 1, 2] = -s
+    out[..., 2, 1] = s
+    out[..., 2, 2] = c
+    return out
+
+
+def rot_z(theta) -> np.ndarray:
+    """Rotations about z by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
+    theta = np.asarray(theta, dtype=float)
+    c, s = np.cos(theta), np.sin(theta)
+    out = np.zeros(theta.shape + (3, 3))
+    out[..., 0, 0] = c
+    out[..., 0, 1] = -s
+    out[..., 1, 0] = s
+    out[..., 1, 1] = c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
+    """Return S (3, n_params) with ``t = S @ params``, the link's parameter translation."""
+    selector = np.zeros((3, n_params))
+    for axis, index in enumerate(link.translation_params):
+        if index >= 0:
+            selector[axis, index] = 1.0
+    return selector
+
+
+class _PoseEntry:
+    """What the kinematics kept of the last few poses: frames and position model, if made."""
+
+    __slots__ = ('key', 'frames', 'model', 'one')
+
+    def __init__(self, key):
+        self.key, self.frames, self.model, self.one = key, None, None, None
+
+
+def _read_only(*arrays):
+    for array in arrays:
+        array.flags.writeable = False
+
+
+class Frames:
+    """
+    Per-link frames of the chain for N poses, before the parameters are applied.
+
+    Made of ``chain`` (8, N, 3, 3), the base-frame rotations of the base and after each link:
+    ``parent_rotations[k]`` (N, 3, 3) is that of the frame link ``k``'s translation is
+    expressed in, ``rotations[k]`` the one after link ``k`` (both views of ``chain``).
+    Rotations do not depend on the geometric parameters.
+    """
+
+    __slots__ = ('parent_rotations', 'rotations')
+
+    def __init__(self, chain):
+        self.parent_rotations, self.rotations = chain[:-1], chain[1:]
+
+
+class RoofBolterKinematics:
+    """
+    Appendix-A kinematics of the roof bolter, vectorized over poses and parameter vectors.
+
+    Parameters
+    ----------
+    design_parameters : array_like, shape (11,), optional
+        The parameters used when a method is called without ``params``; defaults to
+        :data:`DESIGN_PARAMETERS`.
+    joint_limits : array_like, shape (6, 2), optional
+        The machine's joint limits (rad, m); defaults to :data:`JOINT_LIMITS`.
+    joint_names : sequence of 6 str, optional
+        The machine's own names of the joints, in the chain's order; :data:`JOINT_NAMES`.
+    name : str
+        The robot's name, which model files and sample stores record.
+
+    """
+
+    joint_types = JOINT_TYPES
+    parameter_names = PARAMETER_NAMES
+
+    def __init__(self, design_parameters=None, joint_limits=None, joint_names=JOINT_NAMES,
+                 name='roof_bolter'):
+        if design_parameters is None:
+            design_parameters = DESIGN_PARAMETERS
+        self.design_parameters = check_parameters(design_parameters).copy()
+        if self.design_parameters.ndim != 1:
+            raise ShapeError('design_parameters: expected shape (11,)')
+        self.joint_limits = np.array(JOINT_LIMITS if joint_limits is None else joint_limits,
+                                     dtype=float)
+        self.joint_names = tuple(joint_names)
+        self.name = str(name)
+        self._pose_cache = None
+        if self.joint_limits.shape != (len(JOINT_NAMES), 2) or \
+                len(self.joint_names) != len(JOINT_NAMES):
+            raise ShapeError(f'{self.name}: expected {len(JOINT_NAMES)} joint names and limits '
+                             f'(6, 2), got {len(self.joint_names)} and {self.joint_limits.shape}')
+        n_params = len(PARAMETER_NAMES)
+        self._selectors = tuple(_translation_matrix(link, n_params) for link in _LINKS)
+
+    @property
+    def n_joints(self) -> int:
+        """Return the number of joints (6)."""
+        return len(JOINT_NAMES)
+
+    def frames(self, joints) -> Frames:
+        """
+        Compose the joint-dependent rotations of every link for (N, 6) joint readings.
+
+        The frames (and :meth:`position_model`) of the last few poses asked for are kept,
+        read-only: a corrected pose asks for them three times (orientation, nominal and
+        calibrated position), and on arrays of one pose composing them costs more than all
+        the rest of the pose.
+        """
+        q = check_joints(joints)
+        entry = self._small_pose_entry(q)
+        if entry is None:
+            return Frames(self._compose_chain(q))
+        if entry.frames is None:
+            chain = self._compose_chain(q)
+            chain.flags.writeable = False   # and so the views of it that Frames hands out
+            entry.frames = Frames(chain)
+        return entry.frames
+
+    @staticmethod
+    def _compose_chain(q) -> np.ndarray:
+        # Every turning link's R_fixed @ Rz(theta) at once, from the premultiplied terms of
+        # Rz: on one pose, half the time of composing them link by link.
+        fixed, cos_term, sin_term = _TURN_TERMS
+        theta = q[:, _TURN_JOINTS, np.newaxis, np.newaxis]
+        turned = fixed + np.cos(theta) * cos_term + np.sin(theta) * sin_term
+        local = dict(zip(_TURNING_LINKS, turned.swapaxes(0, 1)))
+        chain = np.empty((len(_LINKS) + 1, q.shape[0], 3, 3))
+        chain[0] = _I3
+        for k, link in enumerate(_LINKS):
+            np.matmul(chain[k], local.get(k, link.fixed_rotation), out=chain[k + 1])
+        return chain
+
+    def _small_pose_entry(self, q) -> '_PoseEntry | None':
+        """Return the kept entry of joints ``q`` (a new one if they changed), None if large."""
+        if len(q) > POSE_CACHE_ROWS:
+            return None
+        key = q.tobytes()
+        entry = self._pose_cache
+        if entry is None or entry.key != key:
+            # One assignment, so another thread sees the old entry or the new one, whole.
+            entry = self._pose_cache = _PoseEntry(key)
+        return entry
+
+    def _single_pose(self, q) -> 'tuple | None':
+        """Return :func:`_one_pose` of (N, 6) ``q`` if N is 1 and q is finite (kept); else None."""
+        if len(q) != 1:
+            return None
+        row = q[0].tolist()
+        if not all(map(math.isfinite, row)):
+            return None   # the arrays give NaN where math.cos of an infinity raises
+        entry = self._small_pose_entry(q)
+        if entry.one is None:
+            entry.one = _one_pose(row)
+        return entry.one
+
+    def position_model(self, joints, frames=None):
+        """
+        Return ``(A, b)`` with ``position = A @ params + b``.
+
+        ``frames`` (from :meth:`frames` of the same joints) saves composing them again.
+
+        Returns
+        -------
+        A : ndarray, shape (N, 3, 11)
+            The exact derivative of the mast-end position with respect to the parameters.
+        b : ndarray, shape (N, 3)
+            The part of the position that does not depend on the parameters (boom extension).
+
+        """
+        q = check_joints(joints)
+        entry = self._small_pose_entry(q)
+        if entry is not None and entry.model is not None:
+            return entry.model
+        frames = self.frames(q) if frames is None else frames
+        # Parameter p moves its link's translation along one axis of the link's parent frame:
+        # its column of A is that column of the parent rotation.
+        parents = frames.parent_rotations
+        design = np.ascontiguousarray(
+            parents[_PARAMETER_LINKS, :, :, _PARAMETER_AXES].transpose(1, 2, 0))
+        offset = np.zeros((q.shape[0], 3))
+        for k in _SLIDING_LINKS:
+            link = _LINKS[k]
+            offset += (parents[k] @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
+        if entry is not None:
+            _read_only(design, offset)
+            entry.model = (design, offset)
+        return design, offset
+
+    def position(self, joints, params=None) -> np.ndarray:
+        """
+        Compute mast-end positions in the base frame, metres.
+
+        ``params`` of shape (11,) gives an (N, 3) result; (M, 11) gives (M, N, 3).
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        q = check_joints(joints)
+        pose = self._single_pose(q) if params.ndim == 1 else None
+        if pose is not None:
+            return np.array([_position_of_one(pose, params.tolist())])
+        design, offset = self.position_model(q)
+        if params.ndim == 1:
+            return design @ params + offset
+        return np.einsum('nij,mj->mni', design, params) + offset
+
+    def rotation(self, joints) -> np.ndarray:
+        """Return the mast-end orientation (N, 3, 3) in the base frame (parameter-free)."""
+        return self.frames(joints).rotations[-1]
+
+    def transform(self, joints, params=None) -> np.ndarray:
+        """Return the base-to-tool transforms ``T_T^B`` of Eq. 1, shape (N, 4, 4)."""
+        params = self.design_parameters if params is None else check_parameters(params)
+        if params.ndim != 1:
+            raise ShapeError('transform: params must have shape (11,)')
+        q = check_joints(joints)
+        pose = self._single_pose(q)
+        if pose is not None:
+            (rx, ry, rz), (x, y, z) = pose[2], _position_of_one(pose, params.tolist())
+            return np.array([[[rx[0], ry[0], rz[0], x], [rx[1], ry[1], rz[1], y],
+                              [rx[2], ry[2], rz[2], z], [0.0, 0.0, 0.0, 1.0]]])
+        frames = self.frames(q)
+        design, offset = self.position_model(q, frames)
+        out = np.zeros((q.shape[0], 4, 4))
+        out[:, :3, :3] = frames.rotations[-1]
+        out[:, :3, 3] = design @ params + offset
+        out[:, 3, 3] = 1.0
+        return out
+
+    def link_transforms(self, joints, params=None) -> np.ndarray:
+        """
+        Return each link's local transform ``T_i^{i-1}``, shape (7, N, 4, 4).
+
+        Models that insert extra transforms between links (the twin's deflections) use them.
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        q = check_joints(joints)
+        n = q.shape[0]
+        out = np.zeros((len(_LINKS), n, 4, 4))
+        out[:, :, 3, 3] = 1.0
+        for k, link in enumerate(_LINKS):
+            translation = np.broadcast_to(self._selectors[k] @ params, (n, 3)).copy()
+            if link.slide_axis:
+                translation += np.asarray(link.slide_axis) * q[:, link.joint, np.newaxis]
+                out[k, :, :3, :3] = link.fixed_rotation
+            elif link.joint >= 0:
+                out[k, :, :3, :3] = link.fixed_rotation @ rot_z(q[:, link.joint])
+            else:
+                out[k, :, :3, :3] = link.fixed_rotation
+            out[k, :, :3, 3] = translation
+        return out
+
+    def parameter_jacobian(self, joints) -> np.ndarray:
+        """Return d position / d params, shape (N, 3, 11); exact because the model is affine."""
+        return self.position_model(joints)[0]
+
+    def joint_jacobian(self, joints, params=None) -> np.ndarray:
+        """
+        Return the geometric Jacobian (N, 6, 6): rows vx..wz, columns the joints.
+
+        Linear rows are d position / d q (m/rad, or m/m for the boom extension); angular rows
+        the base-frame angular velocity per unit joint rate.
+        """
+        params = self.design_parameters if params is None else check_parameters(params)
+        q = check_joints(joints)
+        frames = self.frames(q)
+        # Origins of every frame: cumulative sum of the rotated translations.
+        origins = np.zeros((q.shape[0], 3))
+        origin_after = []
+        for k, link in enumerate(_LINKS):
+            parent = frames.parent_rotations[k]
+            step = parent @ (self._selectors[k] @ params)
+            if link.slide_axis:
+                step = step + (parent @ np.asarray(link.slide_axis)) * q[:, link.joint, None]
+            origins = origins + step
+            origin_after.append(origins)
+        tip = origin_after[-1]
+        jac = np.zeros((q.shape[0], 6, len(JOINT_NAMES)))
+        for k, link in enumerate(_LINKS):
+            if link.joint < 0:
+                continue
+            if link.slide_axis:
+                jac[:, :3, link.joint] = frames.parent_rotations[k] @ np.asarray(link.slide_axis)
+            else:
+                # Rz(theta) turns about the z axis of the frame after the link, at its origin.
+                axis = frames.rotations[k][:, :, 2]
+                jac[:, :3, link.joint] = np.cross(axis, tip - origin_after[k])
+                jac[:, 3:, link.joint] = axis
+        return jac
+
+
+def cumulative_transforms(links) -> np.ndarray:
+    """Return the base-frame transform of every frame from the local ones, (K, N, 4, 4)."""
+    frames = np.empty_like(links)
+    frames[0] = links[0]
+    for k in range(1, len(links)):
+        frames[k] = frames[k - 1] @ links[k]
+    return frames

@@ -1,0 +1,491 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Method B: the Adjoint error model with Ridge, LASSO or Elastic-Net models of its parameters.
+
+Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tracker):
+
+1. Optionally the base-from-tracker transform and the target's offset on the flange: the
+   rigid fit (:func:`~calib_ros.methods.serial_lm.fit_base_and_tool`).
+2. ``identify_constant``: the constant Adjoint errors, by least squares with step control in
+   their identifiable combinations (:func:`~calib_ros.methods.serial_lm.fit_constant_errors`),
+   kept only if their pose-disjoint CV beats the rigid fit's. The paper skips this stage;
+   without it the per-pose parameters of Eq. 12 are minimum-norm projections of the constant
+   errors, which change with the pose in a way low-degree polynomials follow badly (on the
+   iiwa twin far less of the error was removed without it: bench/README.md, Figures behind
+   design choices). It also refines the base and the tool
+   jointly, since both are Adjoint errors too.
+3. Per-pose minimum-norm error parameters of what is left (Eq. 12), and one regression model
+   per parameter (Eq. 16-20) on polynomial features of the nominal position and the joints,
+   standardized on the training set, penalties chosen by k-fold cross-validation; kept only
+   if their pose-disjoint CV beats stage 2.
+
+Prediction adds the modelled parameters to the identified arm at first order.
+"""
+
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.kinematics.poe import (
+    minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
+from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.methods.extrapolation import range_weight
+from calib_ros.methods.lm import Identifiability
+from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
+from calib_ros.methods.selection import clearly_better, group_poses, pose_folds
+from calib_ros.methods.serial_lm import (
+    check_nominal, faded_position, fit_base_and_tool, fitted_stages, JointRange,
+    narrow_joint_range, read_base_state, stored_arm, stored_array)
+import numpy as np
+from sklearn.linear_model import ElasticNet, Lasso, Ridge
+from sklearn.metrics import r2_score
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
+
+REGRESSIONS = ('ridge', 'lasso', 'elasticnet')
+INPUTS = ('position+joints', 'position', 'joints')
+#: ``inputs`` may also be 'cv': each of :data:`INPUTS` is tried, the pose-disjoint CV chooses.
+INPUT_CHOICES = (*INPUTS, 'cv')
+FEATURES = ('powers', 'polynomial')
+#: Error parameters whose per-pose values vary less than this are not modelled (zero).
+MIN_TARGET_STD = 1e-12
+
+
+def power_features(x, degree):
+    """Return the paper's polynomial inputs ``[x_1, x_1^2, ..., x_1^p, ..., x_n^p]``."""
+    x = np.asarray(x, dtype=float)
+    return np.hstack([x ** power for power in range(1, degree + 1)])
+
+
+def _feature_pipeline(kind, degree):
+    expand = (PolynomialFeatures(degree, include_bias=False) if kind == 'polynomial'
+              else FunctionTransformer(power_features, kw_args={'degree': degree}))
+    return make_pipeline(expand, StandardScaler())
+
+
+class AdjointCalibration:
+    """
+    Method B: Adjoint error parameters modelled by Ridge, LASSO or Elastic Net regression.
+
+    Parameters
+    ----------
+    arm : SerialArm, optional
+        The nominal arm (default: the roof bolter in POE form).
+    regression : {'ridge', 'lasso', 'elasticnet'}
+    degree : int
+        Polynomial degree p of the inputs.
+    inputs : {'position+joints', 'position', 'joints', 'cv'}
+        The paper uses the nominal position and the joint values; 'cv' fits the regressions
+        on each input set and keeps the one with the lowest pose-disjoint CV RMSE (three
+        times the fitting time).
+    features : {'powers', 'polynomial'}
+        'powers' is the paper's ``x_i^k`` without cross terms; 'polynomial' adds them.
+    identify_constant : bool
+        Identify constant Adjoint errors before the regression (module docstring).
+    cv_folds : int
+        k of the k-fold cross-validation of the penalties (folds of whole poses).
+    n_alphas : int
+        Penalties tried per model (a log grid chosen by scikit-learn or 1e-6..1e3 for Ridge).
+    l1_ratios : sequence of float
+        Elastic Net's second dimension of the 2-D search.
+    estimate_base, estimate_tool : bool
+        Also fit the base-from-tracker transform and the target offset (stage 1).
+    tol : float
+        Coordinate-descent tolerance of LASSO and Elastic Net (targets have unit variance).
+    seed : int or None
+        Seeds the fold shuffling; None draws one and records it.
+
+    """
+
+    def __init__(self, arm=None, regression='elasticnet', degree=2, inputs='position+joints',
+                 features='powers', identify_constant=True, cv_folds=5, n_alphas=30,
+                 l1_ratios=(0.1, 0.5, 0.9, 1.0), estimate_base=False, estimate_tool=False,
+                 tol=1e-3, seed=None):
+        self.arm = arm if arm is not None else roof_bolter_arm()
+        self.regression = regression
+        self.degree = int(degree)
+        self.inputs = inputs
+        self.features = features
+        self.identify_constant = bool(identify_constant)
+        self.cv_folds = int(cv_folds)
+        self.n_alphas = int(n_alphas)
+        self.l1_ratios = tuple(float(ratio) for ratio in l1_ratios)
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
+        self.tol = float(tol)
+        self.seed = seed
+        self._validate()
+
+    @property
+    def method(self) -> str:
+        """Return the method's name in :data:`calib_ros.methods.registry.METHODS`."""
+        return f'adjoint-{self.regression}'
+
+    @property
+    def kinematics(self) -> SerialArm:
+        """Return the nominal arm (the model file names its robot and joints)."""
+        return self.arm
+
+    def _validate(self):
+        for name, value, allowed in (('regression', self.regression, REGRESSIONS),
+                                     ('inputs', self.inputs, INPUT_CHOICES),
+                                     ('features', self.features, FEATURES)):
+            if value not in allowed:
+                raise ConfigError(f'{name}: expected one of {allowed}, got {value!r}')
+        if not 1 <= self.degree <= 5 or self.cv_folds < 2 or self.n_alphas < 1:
+            raise ConfigError(f'degree in 1..5, cv_folds >= 2 and n_alphas >= 1 required; got '
+                              f'{self.degree}, {self.cv_folds}, {self.n_alphas}')
+        if not self.l1_ratios or not all(0 < ratio <= 1 for ratio in self.l1_ratios):
+            raise ConfigError(f'l1_ratios: expected values in (0, 1], got {self.l1_ratios}')
+
+    def settings(self) -> dict:
+        """Return the constructor arguments (but the arm) as JSON types."""
+        return {'regression': self.regression, 'degree': self.degree, 'inputs': self.inputs,
+                'features': self.features, 'identify_constant': self.identify_constant,
+                'cv_folds': self.cv_folds, 'n_alphas': self.n_alphas,
+                'l1_ratios': list(self.l1_ratios), 'estimate_base': self.estimate_base,
+                'estimate_tool': self.estimate_tool, 'tol': self.tol}
+
+    def _regression_inputs(self, joints, inputs=None):
+        """Return the regressions' inputs at ``joints``: ``inputs``, or the fitted ones."""
+        inputs = inputs or self.inputs_
+        if inputs == 'joints':
+            return joints
+        position = self.nominal_arm_.position(joints)
+        return position if inputs == 'position' else np.hstack([position, joints])
+
+    def fit(self, joints, measured) -> 'AdjointCalibration':
+        """Run the three stages of the module docstring; return ``self``."""
+        joints = check_joints(joints, self.arm.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if measured.shape != (joints.shape[0], 3):
+            raise ShapeError(f'measured: expected ({joints.shape[0]}, 3), got {measured.shape}')
+        if joints.shape[0] < 3:
+            raise CalibrationError(f'{self.method} needs at least 3 samples, got '
+                                   f'{joints.shape[0]}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        # Folds of whole poses: a pose measured in several passes must not be in both parts.
+        # Too few poses for them leave the regressions out (the stages below them stay).
+        try:
+            folds = pose_folds(joints, self.cv_folds, self.seed)
+        except CalibrationError as err:
+            folds, too_few = None, str(err)
+        if self.identify_constant:
+            # The constant errors are kept only if they beat the rigid fit on unseen poses.
+            stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
+                                   self.estimate_tool, self.seed,
+                                   prior_stds=None if self._held is None else
+                                   (self._held['prior_std'],))
+            self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
+                stages.base_tool_rms
+            self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
+            self.identifiability_ = stages.constant.subspace.identifiability
+            self.stage_cv_ = stages.stage_cv
+        else:
+            self.base_, tool, self.base_tool_rms_ = fit_base_and_tool(
+                self.arm, joints, measured, self.estimate_base, self.estimate_tool)
+            self.nominal_arm_ = self.identified_arm_ = with_tool_offset(self.arm, tool)
+            self.identifiability_, self.stage_cv_ = None, None
+        self.tool_ = tool
+        self.joint_range_ = narrow_joint_range(self.arm, joints)
+        local = self.base_.inverse().apply(measured)
+        errors = minimum_norm_errors(self.identified_arm_, joints, local)
+        candidates = INPUTS if self.inputs == 'cv' else (self.inputs,)
+        fitted = [self._fit_regressions(inputs, joints, local, errors, folds)
+                  for inputs in candidates]
+        self.input_cv_ = [{'inputs': inputs, 'cv_rmse': result['regression_cv_']['with']}
+                          for inputs, result in zip(candidates, fitted)]
+        best = min(fitted, key=lambda result: result['regression_cv_']['with'])
+        for name, value in best.items():
+            setattr(self, name, value)
+        if folds is None:
+            self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
+                                   'note': f'too few poses for the regressions: {too_few}'}
+        elif self._held is None:
+            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds)
+        if not self.regression_cv_['kept'] and self._held is None:
+            # The regressions do not beat the constant errors on unseen poses: left out.
+            self.regressors_ = [None] * errors.shape[1]
+        return self
+
+    #: What the fits inside :meth:`_out_of_fold_cv` take from the fit on all the poses
+    #: (its prior and its penalties) instead of choosing them again; None for that fit.
+    _held = None
+
+    def _out_of_fold_cv(self, joints, measured, folds) -> dict:
+        """
+        Return the CV RMS distance (m) with and without the regressions, out of fold.
+
+        Each fold fits the method again on its training poses (the rigid fit, the constant
+        errors and the regressions, with the inputs, the prior and the penalties chosen on
+        all the poses) and predicts its test poses with and without the regressions: both
+        figures are of unseen poses, on the same folds. The regressions are kept only where
+        they are better pose by pose (:func:`~calib_ros.methods.selection.clearly_better`): on
+        noise alone a penalty that all but zeroes them still wins by a hair. A fold too
+        small for the method leaves the regressions out, said in ``note``.
+        """
+        with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
+        settings = {**self.settings(), 'inputs': self.inputs_}
+        held = {'prior_std': None if self.stage_cv_ is None else self.stage_cv_['prior_std'],
+                'penalties': self.penalties_}
+        for train, test in folds:
+            inner = AdjointCalibration(self.arm, seed=self.seed, **settings)
+            inner._held = held
+            try:
+                inner.fit(joints[train], measured[train])
+            except CalibrationError as err:
+                return {'with': None, 'without': None, 'kept': False,
+                        'note': f'a CV fold cannot fit the regressions: {err}'}
+            with_squared[test] = np.sum((inner.predict(joints[test]) - measured[test]) ** 2,
+                                        axis=1)
+            without_squared[test] = np.sum((inner.predict_geometric(joints[test])
+                                            - measured[test]) ** 2, axis=1)
+        poses = group_poses(joints)
+        by_pose = [np.bincount(poses, weights=squared)
+                   for squared in (with_squared, without_squared)]
+        return {'with': float(np.sqrt(np.mean(with_squared))),
+                'without': float(np.sqrt(np.mean(without_squared))),
+                'kept': clearly_better(*by_pose)}
+
+    def _fit_regressions(self, inputs_name, joints, local, errors, folds) -> dict:
+        """Fit the regressions on one input set; return the fitted attributes by name."""
+        pipeline = _feature_pipeline(self.features, self.degree)
+        inputs = self._regression_inputs(joints, inputs_name)
+        x = pipeline.fit_transform(inputs)
+        varying = np.std(errors, axis=0) >= MIN_TARGET_STD
+        if folds is None:
+            varying[:] = False
+        elif self._held is not None:
+            # A fold of the out-of-fold CV models what the fit on all the poses modelled.
+            varying &= np.array([penalty is not None for penalty in self._held['penalties']])
+        modelled = np.flatnonzero(varying)
+        # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
+        # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
+        scales = np.std(errors[:, modelled], axis=0)
+        regressors, r2, penalties = ([None] * errors.shape[1] for _ in range(3))
+        held_out = np.zeros_like(errors)
+        unconverged = 0
+        if modelled.size and self._held is None:
+            fit = fit_penalized(self.regression, x, errors[:, modelled] / scales, folds,
+                                self.n_alphas, self.l1_ratios, self.tol)
+            held_out[:, modelled] = fit.cv_predictions * scales
+        elif modelled.size:
+            fit = fit_fixed_penalties(self.regression, x, errors[:, modelled] / scales,
+                                      [self._held['penalties'][column] for column in modelled],
+                                      self.tol)
+        # With nothing modelled, the identified arm explains every pose: nothing to regress.
+        for index, (column, scale) in enumerate(zip(modelled, scales)):
+            # The plain model with the chosen penalty is what the model file stores.
+            model = _linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
+                                  fit.coef[index] * scale, fit.intercept[index] * scale)
+            regressors[column] = model
+            penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
+            r2[column] = float(r2_score(errors[:, column], model.predict(x)))
+        if modelled.size:
+            unconverged = fit.unconverged
+        # The CV of the regressions: each pose corrected by the fold that held it out.
+        return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
+                'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
+                'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
+                'penalties_': penalties,
+                'regression_cv_': self._regression_cv(joints, local, held_out)}
+
+    def _regression_cv(self, joints, local, held_out) -> dict:
+        """
+        Return the position RMSE (m) of the identified arm with and without the regressions.
+
+        ``held_out`` (N, 6 (n + 1)) are the error parameters of each pose as predicted by the
+        fold that did not train on it, on the arm identified from all the poses: what
+        chooses the regressions' inputs. Whether the regressions are kept is decided out of
+        fold (:meth:`_out_of_fold_cv`).
+        """
+        jacobian = self.identified_arm_.position_error_jacobian(joints)
+        residual = local - self.identified_arm_.position(joints)
+        corrected = residual - np.einsum('nij,nj->ni', jacobian, held_out)
+
+        def rms(values):
+            return float(np.sqrt(np.sum(values ** 2) / len(values)))
+
+        with_rms, without_rms = rms(corrected), rms(residual)
+        return {'with': with_rms, 'without': without_rms, 'kept': with_rms < without_rms}
+
+    def _check_fitted(self):
+        if not hasattr(self, 'regressors_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def error_parameters(self, joints) -> np.ndarray:
+        """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        inputs = self._regression_inputs(joints)
+        x = self._features(inputs)
+        out = np.zeros((joints.shape[0], len(self.regressors_)))
+        columns = [column for column, regressor in enumerate(self.regressors_)
+                   if regressor is not None]
+        if columns:
+            # One product for all the linear models: each one's predict() would validate
+            # its input again, and that made a single joint state cost milliseconds.
+            coef = np.stack([self.regressors_[column].coef_ for column in columns], axis=1)
+            intercept = np.array([self.regressors_[column].intercept_ for column in columns])
+            out[:, columns] = x @ coef + intercept
+        # Polynomials extrapolate wildly: the correction fades out beyond the trained range.
+        return out * range_weight(inputs, self.input_low_, self.input_high_)[:, None]
+
+    def _features(self, inputs) -> np.ndarray:
+        """
+        Return ``feature_pipeline_.transform(inputs)`` for float inputs this class made.
+
+        The same operations less scikit-learn's checks of the input at each of the two
+        steps, which cost 0.4 ms a call: a corrected pose makes one.
+        """
+        expand, scaler = self.feature_pipeline_[0], self.feature_pipeline_[-1]
+        expanded = expand.func(inputs, **expand.kw_args) \
+            if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
+        return (expanded - scaler.mean_) / scaler.scale_
+
+    def residual_weight(self, joints) -> np.ndarray:
+        """Return the weight (N,) of the regressions' correction: 1 inside the trained range."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        if all(regressor is None for regressor in self.regressors_):
+            return np.zeros(len(joints))
+        return range_weight(self._regression_inputs(joints), self.input_low_, self.input_high_)
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the nominal points (N, 3) in the measurement frame (stage 1 only)."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(self.nominal_arm_.position(joints))
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """
+        Return the identified arm's points (N, 3) in the measurement frame (stages 1-2).
+
+        The constant errors fade to the rigid fit beyond the range of a joint the training
+        poses barely moved, as in
+        :meth:`~calib_ros.methods.serial_lm.SerialLMCalibration.predict_geometric`.
+        """
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
+                                               self.joint_range_))
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the calibrated points (N, 3) in the measurement frame (all stages)."""
+        joints = check_joints(joints, self.arm.n_joints)
+        errors = self.error_parameters(joints)
+        position, jacobian = self.identified_arm_.position_and_error_jacobian(joints)
+        weight = self.joint_range_.weight(joints)[:, None]
+        if np.any(weight < 1.0):
+            start = self.nominal_arm_.position(joints)
+            position = start + weight * (position - start)
+        return self.base_.apply(position + np.einsum('nij,nj->ni', jacobian, errors))
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types (the model file's method part)."""
+        self._check_fitted()
+        scaler = self.feature_pipeline_[-1]
+        return {
+            'settings': self.settings(),
+            'seed': self.seed,
+            'base': {'rotation': self.base_.rotation.tolist(),
+                     'translation': self.base_.translation.tolist(),
+                     'base_tool_rms': self.base_tool_rms_},
+            'tool': self.tool_.tolist(),
+            'nominal_arm': {'twists': self.arm.twists.tolist(), 'g_st0': self.arm.g_st0.tolist()},
+            'identified_arm': {'twists': self.identified_arm_.twists.tolist(),
+                               'g_st0': self.identified_arm_.g_st0.tolist()},
+            'identifiability': (None if self.identifiability_ is None
+                                else self.identifiability_.to_dict()),
+            'stage_cv': self.stage_cv_,
+            'joint_range': self.joint_range_.to_dict(),
+            'input_range': {'low': self.input_low_.tolist(), 'high': self.input_high_.tolist()},
+            'scaler': {'n_inputs': int(self.feature_pipeline_[0].n_features_in_),
+                       'mean': scaler.mean_.tolist(), 'scale': scaler.scale_.tolist()},
+            'unconverged_fits': self.unconverged_fits_,
+            'inputs': self.inputs_, 'input_cv': self.input_cv_,
+            'regression_cv': self.regression_cv_,
+            'regressors': [None if regressor is None else {
+                'alpha': float(regressor.alpha),
+                'l1_ratio': float(getattr(regressor, 'l1_ratio', 1.0)),
+                'coef': regressor.coef_.tolist(), 'intercept': float(regressor.intercept_),
+                'r2_train': r2} for regressor, r2 in zip(self.regressors_, self.r2_)],
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict, method: str, kinematics=None) -> 'AdjointCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        arm = kinematics if isinstance(kinematics, SerialArm) else roof_bolter_arm(kinematics)
+        if not isinstance(state, dict):
+            raise ModelFileError(f'{method} model: expected an object, got {type(state).__name__}')
+        try:
+            model = cls(arm, seed=state['seed'], **state['settings'])
+            if model.method != method:
+                raise ModelFileError(f'settings.regression {model.regression!r} does not '
+                                     f'match method {method!r}')
+            n = arm.n_joints
+            check_nominal(arm, state['nominal_arm'])
+            read_base_state(model, state)
+            model.identified_arm_ = stored_arm(arm, state['identified_arm'])
+            stored = state['identifiability']
+            model.identifiability_ = None if stored is None else \
+                Identifiability.from_dict(stored)
+            model.stage_cv_ = state['stage_cv']
+            model.joint_range_ = JointRange.from_dict(state['joint_range'], n)
+            model.inputs_ = state['inputs']
+            if model.inputs_ not in INPUTS:
+                raise ModelFileError(f'inputs: expected one of {INPUTS}, got {model.inputs_!r}')
+            model.input_cv_ = list(state['input_cv'])
+            model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
+            n_inputs = int(state['scaler']['n_inputs'])
+            model.input_low_ = stored_array(state['input_range']['low'], (n_inputs,))
+            model.input_high_ = stored_array(state['input_range']['high'], (n_inputs,))
+            model.feature_pipeline_.fit(np.zeros((2, n_inputs)))
+            scaler = model.feature_pipeline_[-1]
+            n_features = scaler.mean_.size
+            scaler.mean_ = stored_array(state['scaler']['mean'], (n_features,))
+            scaler.scale_ = stored_array(state['scaler']['scale'], (n_features,))
+            stored = state['regressors']
+            if not isinstance(stored, list) or len(stored) != 6 * (n + 1):
+                raise ModelFileError(f'regressors: expected a list of {6 * (n + 1)}')
+            model.regressors_ = [None if item is None else _linear_model(
+                model.regression, float(item['alpha']), float(item['l1_ratio']),
+                stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
+            model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
+            model.unconverged_fits_ = int(state['unconverged_fits'])
+            cv = state['regression_cv']
+            model.regression_cv_ = {'with': None if cv['with'] is None else float(cv['with']),
+                                    'without': None if cv['without'] is None else
+                                    float(cv['without']), 'kept': bool(cv['kept'])}
+            if 'note' in cv:
+                model.regression_cv_['note'] = str(cv['note'])
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        if n_inputs != model._regression_inputs(np.zeros((1, n))).shape[1]:
+            raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
+                                 f'{model.inputs_!r}')
+        return model
+
+
+def _linear_model(regression, alpha, l1_ratio, coef, intercept):
+    """Return a plain Ridge, Lasso or ElasticNet with the given penalty and fitted weights."""
+    alpha = float(alpha)
+    model = {'ridge': lambda: Ridge(alpha=alpha), 'lasso': lambda: Lasso(alpha=alpha),
+             'elasticnet': lambda: ElasticNet(alpha=alpha, l1_ratio=float(l1_ratio))}[
+        regression]()
+    model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
+    model.n_features_in_ = model.coef_.size
+    return model

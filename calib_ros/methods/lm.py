@@ -1,0 +1,272 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Nonlinear least-squares identification of the roof bolter over an extended parameter set.
+
+The parameters (SI) are the eleven of Appendix A (a..h, x6, y6, z6), a zero offset per joint
+sensor and the boom-extension sensor's scale error: the actual joints are
+``q = q_read + offset`` and ``d3 = (1 + scale) d3_read + offset_3``. Optionally six more
+give the base-from-tracker transform, for points measured in the tracker's own frame:
+``p_tracker = R(r) p_base + t`` with ``r`` a rotation vector (rad) and ``t`` in metres.
+Any subset is identified (a mask), within bounds, by scipy's ``least_squares``
+(Levenberg-Marquardt, or trust-region reflective with bounds or a robust loss), with the
+analytic Jacobian.
+
+Before the fit, the identification Jacobian at the start point says what the poses can
+identify: its rank and condition number (columns scaled to unit norm), and the parameters
+that lie in its null space are named and held at their start values. After the fit the
+covariance ``s^2 (J^T J)^-1`` gives each parameter's standard deviation and the correlations.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.errors import CalibrationError, ConfigError
+from calib_ros.kinematics.poe import hat
+from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
+from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+JOINT_OFFSET_NAMES = ('offset_boom_swing', 'offset_boom_lift', 'offset_boom_extension',
+                      'offset_mast_pitch', 'offset_mast_swing', 'offset_mast_roll')
+EXTENDED_NAMES = (*RoofBolterKinematics().parameter_names, *JOINT_OFFSET_NAMES,
+                  'scale_boom_extension')
+#: The base-from-tracker transform: a rotation vector (rad), then a translation (m).
+BASE_NAMES = ('base_rx', 'base_ry', 'base_rz', 'base_x', 'base_y', 'base_z')
+#: The default identified set: everything but the sensor scale (identifiable only with
+#: extensions spread over the stroke; add it when the poses are).
+DEFAULT_IDENTIFIED = EXTENDED_NAMES[:-1]
+#: Relative singular value below which a direction counts as unidentifiable.
+RANK_TOLERANCE = 1e-8
+#: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale,
+#: and the base's rotation (rad) and translation (m) from their registered start.
+BOUNDS = {'length': 0.5, 'offset': 0.2, 'scale': 0.1, 'base_rotation': 0.2,
+          'base_translation': 0.5}
+SOLVERS = ('lm', 'trf')
+LOSSES = ('linear', 'soft_l1', 'huber', 'cauchy')
+
+
+@dataclass
+class Identifiability:
+    """What the poses can identify: rank, condition number, unidentifiable names, warnings."""
+
+    rank: int
+    n_parameters: int
+    condition_number: float
+    unidentifiable: tuple
+    warnings: tuple
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'rank': self.rank, 'n_parameters': self.n_parameters,
+                'condition_number': self.condition_number,
+                'unidentifiable': list(self.unidentifiable), 'warnings': list(self.warnings)}
+
+    @classmethod
+    def from_dict(cls, state) -> 'Identifiability':
+        """Read :meth:`to_dict` output (KeyError or TypeError if malformed)."""
+        return cls(int(state['rank']), int(state['n_parameters']),
+                   float(state['condition_number']), tuple(state['unidentifiable']),
+                   tuple(state['warnings']))
+
+
+class ExtendedModel:
+    """
+    The roof bolter's position as a function of the extended parameters and the readings.
+
+    Parameters
+    ----------
+    kinematics : RoofBolterKinematics, optional
+    base : (6,) array_like, optional
+        The start (design) value of the base-from-tracker transform, a rotation vector and a
+        translation; with it the model has the six :data:`BASE_NAMES` parameters too and
+        gives positions in the tracker's frame. See :func:`registered_base`.
+
+    """
+
+    def __init__(self, kinematics=None, base=None):
+        self.kinematics = kinematics or RoofBolterKinematics()
+        self.has_base = base is not None
+        self.names = EXTENDED_NAMES + (BASE_NAMES if self.has_base else ())
+        self.design = np.concatenate([self.kinematics.design_parameters, np.zeros(7)]
+                                     + ([np.asarray(base, dtype=float)] if self.has_base
+                                        else []))
+
+    def actual_joints(self, readings, theta) -> np.ndarray:
+        """Return the actual joints (N, 6) for sensor readings and parameters ``theta``."""
+        joints = readings + theta[11:17]
+        joints[:, 2] += theta[17] * readings[:, 2]
+        return joints
+
+    def base_transform(self, theta) -> RigidTransform:
+        """Return the base-from-tracker transform of ``theta`` (the identity without one)."""
+        if not self.has_base:
+            return RigidTransform(np.eye(3), np.zeros(3))
+        return RigidTransform(Rotation.from_rotvec(theta[18:21]).as_matrix(), theta[21:24])
+
+    def position(self, readings, theta) -> np.ndarray:
+        """Return the mast-end positions (N, 3) m, in the tracker's frame if there is a base."""
+        base_frame = self.kinematics.position(self.actual_joints(readings, theta), theta[:11])
+        return self.base_transform(theta).apply(base_frame) if self.has_base else base_frame
+
+    def jacobian(self, readings, theta) -> np.ndarray:
+        """Return d(position)/d(theta) (N, 3, 18 or 24), analytic."""
+        joints = self.actual_joints(readings, theta)
+        design, offset = self.kinematics.position_model(joints)
+        # The linear rows of the geometric Jacobian: d position / d joint.
+        joint_jacobian = self.kinematics.joint_jacobian(joints, theta[:11])[:, :3, :]
+        scale = joint_jacobian[:, :, 2:3] * readings[:, None, 2:3]
+        jacobian = np.concatenate([design, joint_jacobian, scale], axis=2)
+        if not self.has_base:
+            return jacobian
+        rotation = self.base_transform(theta).rotation
+        base_frame = design @ theta[:11] + offset   # the position, as kinematics.position
+        # R(r + dr) p = R p - R [p]x J_r(r) dr, with J_r the right Jacobian of SO(3).
+        turn = -rotation @ hat(base_frame) @ _right_jacobian(theta[18:21])
+        shift = np.broadcast_to(np.eye(3), turn.shape)
+        return np.concatenate([rotation @ jacobian, turn, shift], axis=2)
+
+    def bounds(self) -> tuple:
+        """Return the lower and upper limits, (18,) or (24,) each, around the design values."""
+        width = np.array([BOUNDS['length']] * 11 + [BOUNDS['offset']] * 6 + [BOUNDS['scale']]
+                         + ([BOUNDS['base_rotation']] * 3 + [BOUNDS['base_translation']] * 3
+                            if self.has_base else []))
+        return self.design - width, self.design + width
+
+
+def registered_base(kinematics, readings, measured) -> np.ndarray:
+    """
+    Return the rigid fit of the design model's points to ``measured`` as a (6,) base start.
+
+    The rotation vector and translation of :class:`ExtendedModel`'s ``base``: the nominal
+    registration, from which least squares refines the base with everything else.
+    """
+    transform, _ = fit_rigid_transform(kinematics.position(check_joints(readings)), measured)
+    return np.concatenate([Rotation.from_matrix(transform.rotation).as_rotvec(),
+                           transform.translation])
+
+
+def _right_jacobian(rotation_vector) -> np.ndarray:
+    """Return the right Jacobian (3, 3) of SO(3) at a rotation vector."""
+    angle = np.linalg.norm(rotation_vector)
+    skew = hat(np.asarray(rotation_vector, dtype=float))
+    if angle < 1e-6:
+        return np.eye(3) - skew / 2.0
+    return (np.eye(3) - (1.0 - np.cos(angle)) / angle ** 2 * skew
+            + (angle - np.sin(angle)) / angle ** 3 * skew @ skew)
+
+
+def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiability:
+    """
+    Analyse a stacked Jacobian (rows, p): rank, condition number and unidentifiable names.
+
+    Columns are scaled to unit norm first, so mixed units do not decide. A parameter is named
+    unidentifiable when it carries the largest share of a null-space direction; removing it
+    and repeating names one parameter per lost rank.
+    """
+    columns = np.linalg.norm(jacobian, axis=0)
+    warnings = [f'{names[i]} has no effect on the measured points at these poses'
+                for i in np.flatnonzero(columns == 0)]
+    keep = list(np.flatnonzero(columns > 0))
+    unidentifiable = [names[i] for i in np.flatnonzero(columns == 0)]
+    scaled = jacobian / np.where(columns > 0, columns, 1.0)
+    _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
+    rank = int(np.sum(singular > tolerance * singular[0]))
+    while singular[-1] <= tolerance * singular[0]:
+        worst = keep[int(np.argmax(np.abs(vt[-1])))]
+        partners = [names[keep[j]] for j in np.flatnonzero(np.abs(vt[-1]) > 0.1)
+                    if keep[j] != worst]
+        warnings.append(f'{names[worst]} cannot be told apart from {", ".join(partners)} at '
+                        f'these poses; it is held at its start value')
+        unidentifiable.append(names[worst])
+        keep.remove(worst)
+        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
+    # The condition number of what is identified (the held parameters' zeros left out).
+    condition = float(singular[0] / singular[-1])
+    if condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    return Identifiability(rank, jacobian.shape[1], condition, tuple(unidentifiable),
+                           tuple(warnings))
+
+
+def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDENTIFIED,
+                x0=None, solver='lm', loss='linear', f_scale=1e-3):
+    """
+    Identify the ``identified`` parameters; return a dict like scipy's OptimizeResult.
+
+    Keys: ``x`` (all the model's parameters), ``std`` and ``correlation`` (of the identified ones),
+    ``identifiability``, ``rmse``, ``nfev``, ``message``, ``residuals`` (N, 3) m, and
+    ``identified`` (the names actually fitted: unidentifiable ones are held).
+    """
+    readings = check_joints(readings)
+    measured = np.asarray(measured, dtype=float)
+    if solver not in SOLVERS or loss not in LOSSES:
+        raise ConfigError(f'solver in {SOLVERS} and loss in {LOSSES} required; got '
+                          f'{solver!r}, {loss!r}')
+    unknown = [name for name in identified if name not in model.names]
+    if unknown:
+        raise ConfigError(f'identified: unknown parameters {unknown}; known: {model.names}')
+    start = model.design.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    mask = np.array([name in identified for name in model.names])
+    analysis = identifiability(model.jacobian(readings, start)[:, :, mask].reshape(-1, mask.sum()),
+                               [n for n, m in zip(model.names, mask) if m])
+    mask &= np.array([name not in analysis.unidentifiable for name in model.names])
+    free = np.flatnonzero(mask)
+    if len(measured) * 3 <= free.size:
+        raise CalibrationError(f'{len(measured)} samples cannot identify {free.size} parameters')
+    lower, upper = model.bounds()
+
+    def unpack(x):
+        theta = start.copy()
+        theta[free] = x
+        return theta
+
+    def residuals(x):
+        return (model.position(readings, unpack(x)) - measured).reshape(-1)
+
+    def jacobian(x):
+        return model.jacobian(readings, unpack(x))[:, :, free].reshape(-1, free.size)
+
+    # LM takes no bounds and no robust loss: with either, the trust-region reflective solver.
+    method = solver if loss == 'linear' else 'trf'
+    kwargs = {} if method == 'lm' else {
+        'bounds': (lower[free], upper[free]), 'loss': loss, 'f_scale': f_scale}
+    solution = least_squares(residuals, np.clip(start[free], lower[free], upper[free]),
+                             jac=jacobian, method=method, x_scale='jac', **kwargs)
+    theta = unpack(solution.x)
+    residual = solution.fun.reshape(-1, 3)
+    jac = solution.jac
+    dof = max(residual.size - free.size, 1)
+    variance = float(np.sum(residual ** 2) / dof)
+    covariance = variance * np.linalg.pinv(jac.T @ jac)
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    correlation = covariance / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
+    return {'x': theta, 'identified': tuple(model.names[i] for i in free), 'std': std,
+            'correlation': correlation, 'identifiability': analysis,
+            'rmse': float(np.sqrt(np.sum(residual ** 2) / len(residual))),
+            'nfev': int(solution.nfev), 'message': str(solution.message),
+            'residuals': residual, 'method': method}
+
+
+def flag_outliers(residuals, threshold=3.5) -> np.ndarray:
+    """Return the rows whose residual distance is beyond ``threshold`` robust deviations."""
+    distance = np.linalg.norm(residuals, axis=1)
+    median = np.median(distance)
+    mad = 1.4826 * np.median(np.abs(distance - median))
+    if mad == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(distance > median + threshold * mad)

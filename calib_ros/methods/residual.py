@@ -1,0 +1,411 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The residual stage of the least-squares methods: a RELM chosen by pose-disjoint CV, or none.
+
+It learns what the geometric model leaves, ``E = measured - geometric``, is tuned over
+:data:`RESIDUAL_GRID` by cross-validation over whole poses, is kept only where it beats the
+geometric model there, and fades out beyond the range it was trained on.
+"""
+
+import warnings
+
+from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.methods.extrapolation import range_weight
+from calib_ros.methods.relm import relm_from_dict, relm_to_dict, RELMRegressor
+from calib_ros.methods.selection import pose_folds
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, RBF, WhiteKernel
+from sklearn.preprocessing import SplineTransformer
+
+#: Residual-stage candidates tried by cross-validation (besides none): RELMs on these
+#: inputs, and joint-space corrections (:class:`JointCorrection`).
+RESIDUAL_GRID = {'n_hidden': (50, 140, 300), 'alpha': (0.1, 1.0, 10.0),
+                 'inputs': ('position', 'joints', 'position+joints')}
+#: The joint-space corrections' grid: knots per joint, periods (m) of the prismatic joints'
+#: periodic features (None: splines only), and ridge penalties (per unit-variance column).
+JOINT_GRID = {'n_knots': (4, 8), 'period': (None, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5),
+              'alpha': (1e-6, 1e-4, 1e-2, 1.0)}
+#: A Gaussian process on the joints is a candidate up to this many training samples (its
+#: fit grows as the cube of them; on small data sets its smoothness prior pays).
+GP_MAX_SAMPLES = 200
+#: Finite-difference step (rad or m) of the geometric model's joint Jacobian.
+JACOBIAN_STEP = 1e-6
+
+
+def joint_jacobian(predict, joints) -> np.ndarray:
+    """Return d predict / d joints (N, 3, n) by central differences of any geometric model."""
+    columns = []
+    for index in range(joints.shape[1]):
+        step = np.zeros(joints.shape[1])
+        step[index] = JACOBIAN_STEP
+        columns.append((predict(joints + step) - predict(joints - step)) / (2 * JACOBIAN_STEP))
+    return np.stack(columns, axis=2)
+
+
+class JointCorrection:
+    """
+    A correction of the joint readings, ``q' = q + dq(q)``, each joint's a function of its own.
+
+    ``dq_j(q_j)`` is a cubic spline of ``n_knots`` uniform knots over the training range (the
+    sensor's nonlinearity), plus for the prismatic joints a sine and a cosine of period
+    ``period`` (a periodic, magnetostrictive error). It is fitted by ridge regression through
+    the geometric model's joint Jacobian (``p(q + dq) ~ p(q) + J dq``) and predicted through
+    the model itself.
+    """
+
+    def __init__(self, n_knots, period, alpha, low, high, periodic):
+        self.n_knots, self.period, self.alpha = int(n_knots), period, float(alpha)
+        self.low, self.high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+        self.periodic = np.asarray(periodic, dtype=bool)
+        self._splines = SplineTransformer(self.n_knots, degree=3, extrapolation='constant',
+                                          include_bias=True).fit(np.vstack([low, high]))
+
+    def _blocks(self, joints) -> list:
+        """Return each joint's features (N, k_j): its spline basis, its periodic pair."""
+        basis = self._splines.transform(joints)
+        width = basis.shape[1] // joints.shape[1]
+        blocks = []
+        for index in range(joints.shape[1]):
+            block = [basis[:, index * width:(index + 1) * width]]
+            if self.period is not None and self.periodic[index]:
+                phase = 2 * np.pi * joints[:, index:index + 1] / self.period
+                block += [np.sin(phase), np.cos(phase)]
+            blocks.append(np.hstack(block))
+        return blocks
+
+    def design(self, joints, jacobian) -> np.ndarray:
+        """Return the linear map (3N, F) from the coefficients to the position change."""
+        return np.hstack([np.einsum('nk,nf->nkf', jacobian[:, :, index], block)
+                          .reshape(-1, block.shape[1])
+                          for index, block in enumerate(self._blocks(joints))])
+
+    def fit_coefficients(self, design, residual) -> 'JointCorrection':
+        """Solve the ridge problem for the coefficients; return ``self``."""
+        target = residual.reshape(-1)
+        self.coef_ = _ridge_solutions(design.T @ design, design.T @ target, len(target),
+                                      (self.alpha,))[0]
+        return self
+
+    def delta(self, joints) -> np.ndarray:
+        """Return dq (N, n) at the readings."""
+        blocks, out, start = self._blocks(joints), np.zeros(joints.shape), 0
+        for index, block in enumerate(blocks):
+            out[:, index] = block @ self.coef_[start:start + block.shape[1]]
+            start += block.shape[1]
+        return out
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'type': 'joint-correction', 'n_knots': self.n_knots, 'period': self.period,
+                'alpha': self.alpha, 'low': self.low.tolist(), 'high': self.high.tolist(),
+                'periodic': self.periodic.tolist(), 'coef': self.coef_.tolist()}
+
+    @classmethod
+    def from_dict(cls, state) -> 'JointCorrection':
+        """Rebuild from :meth:`to_dict` output (KeyError or ValueError if malformed)."""
+        model = cls(state['n_knots'], state['period'], state['alpha'], state['low'],
+                    state['high'], state['periodic'])
+        model.coef_ = np.asarray(state['coef'], dtype=float)
+        expected = sum(block.shape[1] for block in model._blocks(np.vstack([model.low])))
+        if model.coef_.shape != (expected,) or not np.all(np.isfinite(model.coef_)):
+            raise ValueError(f'joint correction: expected {expected} finite coefficients')
+        return model
+
+
+class JointGaussianProcess:
+    """
+    The residual as a Gaussian process of the joint readings, with its predictive sigma.
+
+    An anisotropic squared-exponential kernel (one length scale per joint) plus white noise,
+    its hyperparameters by maximum likelihood (scikit-learn's GaussianProcessRegressor); the
+    three axes share the kernel. Stored as the training samples and the fitted kernel, and
+    rebuilt by a fit with that kernel held.
+    """
+
+    def __init__(self, kernel=None):
+        # A stored kernel is held; without one, maximum likelihood from the prior's.
+        self.kernel = kernel
+
+    @staticmethod
+    def kernel_for(n_joints):
+        """Return the prior kernel: unit-ish amplitude, length scales of about a radian."""
+        return (ConstantKernel(1.0, (1e-3, 1e3)) * RBF(np.ones(n_joints), (1e-2, 1e2))
+                + WhiteKernel(0.1, (1e-6, 10.0)))
+
+    def fit(self, joints, residual) -> 'JointGaussianProcess':
+        """Fit on the training readings (N, n) and residuals (N, 3); return ``self``."""
+        held = self.kernel is not None
+        self.regressor = GaussianProcessRegressor(
+            kernel=self.kernel if held else self.kernel_for(joints.shape[1]),
+            normalize_y=True, optimizer=None if held else 'fmin_l_bfgs_b', random_state=0)
+        with warnings.catch_warnings():
+            # A length scale at its bound (a joint the residual does not depend on) is an
+            # answer, not a problem.
+            warnings.simplefilter('ignore', ConvergenceWarning)
+            self.regressor.fit(joints, residual)
+        self.joints_, self.residual_ = joints, residual
+        return self
+
+    def predict(self, joints, return_std=False):
+        """Return the residual (N, 3), and with ``return_std`` its sigma (N, 3)."""
+        return self.regressor.predict(joints, return_std=return_std)
+
+    def to_dict(self) -> dict:
+        """Return JSON types: the training samples and the fitted kernel's parameters."""
+        return {'type': 'gaussian-process', 'joints': self.joints_.tolist(),
+                'residual': self.residual_.tolist(),
+                'theta': self.regressor.kernel_.theta.tolist()}
+
+    @classmethod
+    def from_dict(cls, state) -> 'JointGaussianProcess':
+        """Rebuild from :meth:`to_dict` output: a fit with the stored kernel held."""
+        joints = np.asarray(state['joints'], dtype=float)
+        residual = np.asarray(state['residual'], dtype=float)
+        if joints.ndim != 2 or residual.shape != (len(joints), 3):
+            raise ValueError('gaussian process: joints (N, n) and residual (N, 3) expected')
+        kernel = cls.kernel_for(joints.shape[1]).clone_with_theta(
+            np.asarray(state['theta'], dtype=float))
+        return cls(kernel).fit(joints, residual)
+
+
+def _ridge_solutions(gram, moment, n_rows, alphas) -> list:
+    """
+    Return the ridge coefficients for each penalty from ``A^T A`` and ``A^T y``.
+
+    The columns are standardized first (a penalty per unit-variance column) and one
+    eigendecomposition serves every penalty; from the Gram matrix, so that a fold's is the
+    whole one less its test rows'.
+    """
+    scale = np.sqrt(np.maximum(np.diag(gram), 0.0) / n_rows)
+    scale[scale == 0] = 1.0
+    values, vectors = np.linalg.eigh(gram / np.outer(scale, scale))
+    projected = vectors.T @ (moment / scale)
+    return [vectors @ (projected / (np.maximum(values, 0.0) + n_rows * alpha)) / scale
+            for alpha in alphas]
+
+
+def relm_features(geometric, joints, inputs) -> np.ndarray:
+    """Return a residual RELM's inputs: the geometric position, the joints, or both."""
+    if inputs == 'position':
+        return geometric
+    if inputs == 'joints':
+        return joints
+    if inputs == 'position+joints':
+        return np.concatenate((geometric, joints), axis=1)
+    raise KeyError(inputs)
+
+
+def relm_width(inputs, n_joints) -> int:
+    """Return how many inputs a residual RELM on ``inputs`` has, for its model file."""
+    return relm_features(np.zeros((1, 3)), np.zeros((1, n_joints)), inputs).shape[1]
+
+
+def has_residual_stage(model) -> bool:
+    """Return whether a fitted method has a non-geometric stage (RELM, joints, regressions)."""
+    return getattr(model, 'relm_', None) is not None or getattr(
+        model, 'joint_correction_', None) is not None or getattr(
+        model, 'gaussian_process_', None) is not None or any(
+        regressor is not None for regressor in getattr(model, 'regressors_', ()))
+
+
+def _rms(stacked) -> float:
+    return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
+
+
+class ResidualStage:
+    """
+    Mixin of a method with a geometric model and a CV-chosen RELM residual stage.
+
+    The method provides ``predict_geometric``, ``kinematics``, ``cv_folds`` and ``seed``;
+    after :meth:`_choose_residual` it has ``relm_`` (None: no residual stage) and
+    ``residual_cv_`` (every configuration's CV RMSE, m, none first).
+    """
+
+    def _choose_residual(self, joints, geometric, residual):
+        self.relm_, self.joint_correction_, self.residual_cv_ = None, None, []
+        self.gaussian_process_ = None
+        # Folds of whole poses: repeated visits of a pose in both the training and the
+        # validation part would reward a residual model for learning that pose's errors.
+        folds = pose_folds(joints, self.cv_folds, fewer=True)
+        if not folds:
+            return
+        unexplained = np.vstack([residual[test] for _, test in folds])
+        best = {'inputs': None, 'cv_rmse': _rms(unexplained)}
+        self.residual_cv_ = [dict(best)]
+        alphas = RESIDUAL_GRID['alpha']
+        for inputs in RESIDUAL_GRID['inputs']:
+            features = relm_features(geometric, joints, inputs)
+            for n_hidden in RESIDUAL_GRID['n_hidden']:
+                # One hidden layer per fold serves every penalty (RELMRegressor.fit_alphas).
+                errors = [[] for _ in alphas]
+                for train, test in folds:
+                    relms = RELMRegressor(n_hidden, random_state=self.seed % 2 ** 32).fit_alphas(
+                        features[train], residual[train], alphas)
+                    for error, relm in zip(errors, relms):
+                        error.append(residual[test] - relm.predict_unchecked(features[test]))
+                for alpha, error in zip(alphas, errors):
+                    row = {'inputs': inputs, 'n_hidden': n_hidden, 'alpha': alpha,
+                           'cv_rmse': _rms(np.vstack(error))}
+                    self.residual_cv_.append(row)
+                    if row['cv_rmse'] < best['cv_rmse']:
+                        best = row
+        joint_best = self._joint_corrections(joints, residual, folds)
+        gp_row = self._gaussian_process_row(joints, residual, folds)
+        if gp_row is not None and gp_row['cv_rmse'] < min(
+                best['cv_rmse'], joint_best['cv_rmse'] if joint_best else np.inf):
+            self.gaussian_process_ = JointGaussianProcess().fit(joints, residual)
+            return
+        if joint_best is not None and joint_best['cv_rmse'] < best['cv_rmse']:
+            correction, design = joint_best.pop('fitted')
+            self.joint_correction_ = correction.fit_coefficients(design, residual)
+            self.joint_correction_.readings = joints
+            return
+        if best['inputs'] is None:
+            return
+        self.relm_inputs_ = best['inputs']
+        features = relm_features(geometric, joints, best['inputs'])
+        self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
+                                   random_state=self.seed % 2 ** 32).fit(features, residual)
+        self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+
+    def _gaussian_process_row(self, joints, residual, folds):
+        """Add the Gaussian process's CV row on a small data set; return it, or None."""
+        if len(joints) > GP_MAX_SAMPLES:
+            return None
+        errors = [residual[test] - JointGaussianProcess().fit(joints[train], residual[train])
+                  .predict(joints[test]) for train, test in folds]
+        row = {'inputs': 'gaussian-process', 'cv_rmse': _rms(np.vstack(errors))}
+        self.residual_cv_.append(row)
+        return row
+
+    def _joint_corrections(self, joints, residual, folds):
+        """Add the joint corrections' CV rows to ``residual_cv_``; return the best, or None."""
+        jacobian = joint_jacobian(self.predict_geometric, joints)
+        prismatic = np.array([kind == 'prismatic' for kind in self.kinematics.joint_types])
+        periods = JOINT_GRID['period'] if prismatic.any() else (None,)
+        low, high = joints.min(axis=0), joints.max(axis=0)
+        best = None
+        for n_knots in JOINT_GRID['n_knots']:
+            for period in periods:
+                correction = JointCorrection(n_knots, period, 0.0, low, high, prismatic)
+                design = correction.design(joints, jacobian)
+                target = residual.reshape(-1)
+                gram, moment = design.T @ design, design.T @ target
+                errors = [[] for _ in JOINT_GRID['alpha']]
+                for _, test in folds:
+                    test_rows = (3 * test[:, None] + np.arange(3)).reshape(-1)
+                    held = design[test_rows]
+                    solutions = _ridge_solutions(
+                        gram - held.T @ held, moment - held.T @ target[test_rows],
+                        len(target) - len(test_rows), JOINT_GRID['alpha'])
+                    for error, coef in zip(errors, solutions):
+                        error.append((residual[test].reshape(-1) - design[test_rows] @ coef)
+                                     .reshape(-1, 3))
+                for alpha, error in zip(JOINT_GRID['alpha'], errors):
+                    row = {'inputs': 'joint-correction', 'n_knots': n_knots, 'period': period,
+                           'alpha': alpha, 'cv_rmse': _rms(np.vstack(error))}
+                    self.residual_cv_.append(row)
+                    if best is None or row['cv_rmse'] < best['cv_rmse']:
+                        best = dict(row, fitted=(JointCorrection(
+                            n_knots, period, alpha, low, high, prismatic), design))
+        return best
+
+    def residual_weight(self, joints) -> np.ndarray:
+        """
+        Return the weight (N,) of the residual correction: 1 inside the training range.
+
+        It falls linearly to 0 within ``FADE_FRACTION`` of the range beyond it, so a
+        learned correction never extrapolates; 0 everywhere without a residual stage.
+        """
+        joints = check_joints(joints, self.kinematics.n_joints)
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            return range_weight(joints, correction.low, correction.high)
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            return range_weight(joints, process.joints_.min(axis=0), process.joints_.max(axis=0))
+        if self.relm_ is None:
+            return np.zeros(len(joints))
+        features = relm_features(self.predict_geometric(joints), joints, self.relm_inputs_)
+        return range_weight(features, self.input_low_, self.input_high_)
+
+    def _with_residual(self, joints) -> np.ndarray:
+        """Return the geometric model's points plus the faded residual correction."""
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            # p = FK(q + dq(q)), through the geometric model itself: its one pass.
+            weight = range_weight(joints, correction.low, correction.high)
+            return self.predict_geometric(joints + weight[:, None] * correction.delta(joints))
+        geometric = self.predict_geometric(joints)
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            return geometric + self.residual_weight(joints)[:, None] * process.predict(joints)
+        if self.relm_ is None:
+            return geometric
+        # The weight of residual_weight(), from the features at hand: one kinematics pass.
+        features = relm_features(geometric, joints, self.relm_inputs_)
+        weight = range_weight(features, self.input_low_, self.input_high_)
+        return geometric + weight[:, None] * self.relm_.predict_unchecked(features)
+
+    def _with_unexplained(self, geometric, joints, training_rmse) -> np.ndarray:
+        """
+        Return the covariance ``geometric`` (N, 3, 3) m^2 plus what no parameter explains.
+
+        A Gaussian process gives its own predictive variance at each pose; otherwise the
+        residual stage's CV RMSE (``training_rmse`` without one) is split evenly over the axes.
+        """
+        process = getattr(self, 'gaussian_process_', None)
+        if process is not None:
+            variance = process.predict(joints, return_std=True)[1] ** 2
+            return geometric + variance[:, :, None] * np.eye(3)
+        chosen = min(self.residual_cv_, key=lambda row: row['cv_rmse'], default=None)
+        unexplained = chosen['cv_rmse'] if chosen else training_rmse
+        return geometric + np.eye(3) * unexplained ** 2 / 3.0
+
+    def _residual_state(self) -> dict:
+        """Return the residual stage's part of the model file."""
+        correction = getattr(self, 'joint_correction_', None)
+        if correction is not None:
+            return {'residual_cv': self.residual_cv_,
+                    'residual': {**correction.to_dict(),
+                                 'readings': correction.readings.tolist()}}
+        if getattr(self, 'gaussian_process_', None) is not None:
+            return {'residual_cv': self.residual_cv_,
+                    'residual': self.gaussian_process_.to_dict()}
+        return {'residual_cv': self.residual_cv_,
+                'residual': None if self.relm_ is None else {
+                    'type': 'relm', 'inputs': self.relm_inputs_,
+                    'input_low': self.input_low_.tolist(),
+                    'input_high': self.input_high_.tolist(), **relm_to_dict(self.relm_)}}
+
+    def _read_residual_state(self, state):
+        """Set the residual stage from :meth:`_residual_state` output (KeyError if bad)."""
+        self.residual_cv_ = list(state['residual_cv'])
+        residual = state['residual']
+        self.relm_, self.joint_correction_, self.gaussian_process_ = None, None, None
+        if residual is not None and residual.get('type') == 'gaussian-process':
+            self.gaussian_process_ = JointGaussianProcess.from_dict(residual)
+        elif residual is not None and residual.get('type') == 'joint-correction':
+            self.joint_correction_ = JointCorrection.from_dict(residual)
+            self.joint_correction_.readings = np.asarray(residual['readings'], dtype=float)
+        elif residual is not None:
+            self.relm_inputs_ = residual['inputs']
+            self.relm_ = relm_from_dict(
+                residual, relm_width(self.relm_inputs_, self.kinematics.n_joints))
+            self.input_low_ = np.asarray(residual['input_low'], dtype=float)
+            self.input_high_ = np.asarray(residual['input_high'], dtype=float)

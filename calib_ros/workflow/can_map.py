@@ -1,0 +1,97 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Decoding joint readings from CAN frames, by a YAML map (no python-can needed here).
+
+The map names, for every joint, the frame id and where its raw integer sits::
+
+    joints:
+      boom_swing: {id: 0x181, start_byte: 0, length: 2, signed: true, byte_order: little,
+                   scale: 1.0e-4, offset: 0.0}     # value = raw * scale + offset, rad or m
+
+Several joints may share one frame id.
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from calib_ros.errors import ConfigError
+
+_FIELDS = {'id', 'start_byte', 'length', 'signed', 'byte_order', 'scale', 'offset'}
+
+
+@dataclass(frozen=True)
+class CanSignal:
+    """Where one joint's reading sits in a CAN frame, and its scaling to SI."""
+
+    joint: str
+    can_id: int
+    start_byte: int
+    length: int
+    signed: bool
+    byte_order: str
+    scale: float
+    offset: float
+
+    def decode(self, data: bytes) -> float:
+        """Return the joint value (rad or m) in frame payload ``data``."""
+        end = self.start_byte + self.length
+        if len(data) < end:
+            raise ValueError(f'{self.joint}: frame 0x{self.can_id:X} has {len(data)} bytes, '
+                             f'the signal needs {end}')
+        raw = int.from_bytes(data[self.start_byte:end], self.byte_order, signed=self.signed)
+        return raw * self.scale + self.offset
+
+
+def parse_can_map(mapping, joint_names) -> dict:
+    """Return {can_id: [CanSignal, ...]} from a parsed map; ConfigError names what is wrong."""
+    if not isinstance(mapping, dict) or not isinstance(mapping.get('joints'), dict):
+        raise ConfigError("CAN map: expected a mapping with a 'joints' mapping")
+    joints = mapping['joints']
+    missing = [name for name in joint_names if name not in joints]
+    unknown = [name for name in joints if name not in joint_names]
+    if missing or unknown:
+        raise ConfigError(f'CAN map: joints missing {missing}, unknown {unknown}; expected '
+                          f'{list(joint_names)}')
+    by_id = {}
+    for name in joint_names:
+        spec = joints[name]
+        if not isinstance(spec, dict) or set(spec) - _FIELDS or not {'id', 'scale'} <= set(spec):
+            raise ConfigError(f'CAN map: {name}: expected keys id, scale and optionally '
+                              f'{sorted(_FIELDS - {"id", "scale"})}, got {spec!r}')
+        signal = CanSignal(name, int(spec['id']), int(spec.get('start_byte', 0)),
+                           int(spec.get('length', 2)), bool(spec.get('signed', True)),
+                           str(spec.get('byte_order', 'little')), float(spec['scale']),
+                           float(spec.get('offset', 0.0)))
+        if signal.byte_order not in ('little', 'big') or not 1 <= signal.length <= 8 or \
+                not 0 <= signal.start_byte <= 8 - signal.length or signal.scale == 0:
+            raise ConfigError(f'CAN map: {name}: bytes {signal.start_byte}..'
+                              f'{signal.start_byte + signal.length - 1} of 8, byte_order '
+                              f'{signal.byte_order!r}, scale {signal.scale}: out of range')
+        by_id.setdefault(signal.can_id, []).append(signal)
+    return by_id
+
+
+def load_can_map(path, joint_names) -> dict:
+    """Read a CAN map YAML file (safe loader)."""
+    import yaml
+    try:
+        mapping = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except (OSError, yaml.YAMLError) as err:
+        raise ConfigError(f'{path}: cannot read the CAN map: {err}') from err
+    try:
+        return parse_can_map(mapping, joint_names)
+    except ConfigError as err:
+        raise ConfigError(f'{path}: {err}') from err

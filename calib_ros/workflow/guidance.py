@@ -1,0 +1,237 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A campaign that guides itself: the next pose that tells most, and when to stop.
+
+The geometric parameters that a calibration identifies (the roof bolter's of Appendix A and
+its sensor offsets, a serial arm's Adjoint errors; :func:`calib_ros.workflow.planning.
+parameter_jacobians`) have a Gaussian prior of ``prior_std`` (m or rad) and are measured
+through the position Jacobian at the nominal geometry with noise ``noise_std`` (m per axis:
+what a model of them leaves, sensor noise, backlash and unmodelled errors). The stored poses'
+information ``M = P^-1 + sum J_i^T J_i / noise^2`` gives the parameters' posterior covariance
+``M^-1``. The predicted held-out error is the RMS distance error over the candidates (poses
+within the joint limits less a margin, or where the machine works), a fresh pose drawn like
+them: ``sqrt(3 noise^2 + mean tr(J M^-1 J^T))``. The next pose is the candidate, not a pose
+already stored, that
+
+* ``i-optimal`` (the default): most cuts that predicted error, the mean prediction variance
+  over the candidates (I-optimality, conditioned on what is stored);
+* ``d-optimal``: most increases ``log det M`` (D-optimality conditioned on what is stored, as
+  ``plan-poses`` is offline).
+
+D-optimality spends its poses on the extremes that pin the parameters down, while the held-out
+error is that of the poses where the machine works; on the twins the I-optimal campaigns
+reached the fixed plans' error with fewer poses (bench/README.md, Guided campaigns). A pose
+already stored is never proposed again: a repeat re-measures the same errors, and a model of
+the residual errors learns nothing new from it. The expected gain is the
+increase of ``log det M`` that the next pose brings (nats), whichever the criterion.
+
+The stopping rule says "enough" once at least ``min_samples`` samples are stored (the
+recalibration's minimum) and both its halves agree:
+
+* the geometric stage: one more pose would cut the predicted error by less than
+  ``enough_fraction`` of it; its parameters are then known well below the noise they are
+  measured with;
+* the whole method: its learning curve (:mod:`calib_ros.workflow.learning_curve`, the
+  pose-disjoint CV error against the poses stored) is flat within its noise over the last
+  ``curve_window`` poses.
+
+The geometric half alone says enough too early where a residual stage (RELM, regressions)
+still learns from each pose, and the curve alone can be flat by chance on a few noisy poses;
+where each said enough against where the campaigns reached their error is in bench/README.md
+(Guided campaigns). Methods without a Jacobian (RELM, regressions) are planned for the
+geometric stage they build on.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.errors import ConfigError
+from calib_ros.workflow.learning_curve import is_flat
+from calib_ros.workflow.planning import identifiable_jacobians
+import numpy as np
+
+#: The criteria of the next pose.
+CRITERIA = ('i-optimal', 'd-optimal')
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """
+    The guidance's settings.
+
+    ``criterion``: ``i-optimal`` or ``d-optimal`` (above). ``prior_std``: what the
+    parameters may be off by before any pose (m or rad; the same
+    scale as the least-squares stage's widest prior). ``noise_std``: the error per axis that
+    a model of them leaves (m). ``margin``: the share of each joint's range kept clear of its
+    limits (a hydraulic arm is not driven into its end stops). ``n_candidates``: random
+    candidate poses, drawn once. ``spacing``: a candidate within this share of every joint's
+    range of a stored pose counts as that pose. ``enough_fraction``: the geometric half of
+    "enough": the next pose's predicted cut of the held-out error is below this share of it.
+    ``curve_window``: the learning curve's half: its CV error fell by less than its standard
+    error over this many poses (over fewer, curves still falling steeply had flattened within
+    their noise by chance on the twins). ``min_samples``: "enough" needs at least this many
+    samples (the fewest a recalibration accepts).
+    """
+
+    criterion: str = 'i-optimal'
+    prior_std: float = 1e-2
+    noise_std: float = 1e-3
+    margin: float = 0.05
+    n_candidates: int = 2000
+    spacing: float = 0.1
+    enough_fraction: float = 0.01
+    curve_window: int = 10
+    min_samples: int = 30
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.criterion not in CRITERIA:
+            raise ConfigError(f'guidance: criterion must be one of {list(CRITERIA)}, got '
+                              f'{self.criterion!r}')
+        if not (self.prior_std > 0 and self.noise_std > 0):
+            raise ConfigError('guidance: prior_std and noise_std must be > 0')
+        if not 0 <= self.spacing < 1:
+            raise ConfigError(f'guidance: spacing must be in [0, 1), got {self.spacing}')
+        if not 0 <= self.margin < 0.5:
+            raise ConfigError(f'guidance: margin must be in [0, 0.5), got {self.margin}')
+        if self.n_candidates < 1 or self.min_samples < 0 or self.curve_window < 1 or \
+                not 0 < self.enough_fraction < 1:
+            raise ConfigError('guidance: n_candidates >= 1, min_samples >= 0, '
+                              'curve_window >= 1 and 0 < enough_fraction < 1 needed')
+
+
+@dataclass
+class Guidance:
+    """The next pose, what it is expected to tell, and whether the campaign has enough."""
+
+    joints: np.ndarray
+    gain: float
+    predicted_error_m: float
+    predicted_error_after_m: float
+    parameter_stds: dict
+    parameter_stds_after: dict
+    n_poses: int
+    geometric_enough: bool
+    curve_flat: bool
+    enough: bool
+
+    def to_dict(self, joint_names) -> dict:
+        """Return the guidance as plain data (mm for the errors, SI for the joints)."""
+        return {'next_pose': dict(zip(joint_names, (float(v) for v in self.joints))),
+                'expected_gain_nats': float(self.gain),
+                'predicted_rmse_mm': float(self.predicted_error_m * 1e3),
+                'predicted_rmse_after_mm': float(self.predicted_error_after_m * 1e3),
+                'poses': self.n_poses, 'geometric_enough': self.geometric_enough,
+                'curve_flat': self.curve_flat, 'enough': self.enough,
+                'parameter_stds': self.parameter_stds,
+                'parameter_stds_after': self.parameter_stds_after}
+
+
+class CampaignGuide:
+    """
+    Plans the next pose of ``robot`` from the poses stored so far (arrays in, arrays out).
+
+    The candidates are ``n_candidates`` random poses within the joint limits less the margin,
+    or ``candidates`` (N, n) where the machine works (a box, a region of interest).
+    """
+
+    def __init__(self, robot, config: GuidanceConfig = GuidanceConfig(), candidates=None):
+        self.robot, self.config = robot, config
+        limits = np.asarray(robot.joint_limits, dtype=float)
+        span = limits[:, 1] - limits[:, 0]
+        if candidates is None:
+            low, high = limits[:, 0] + config.margin * span, limits[:, 1] - config.margin * span
+            rng = np.random.default_rng(config.seed)
+            candidates = rng.uniform(low, high, (config.n_candidates, len(span)))
+        self.candidates = np.asarray(candidates, dtype=float).reshape(-1, len(span))
+        self.low, self.high = self.candidates.min(axis=0), self.candidates.max(axis=0)
+        # The parameters that the workspace can identify, and the candidates' Jacobians.
+        self._jacobians, self.names, self._columns = identifiable_jacobians(
+            robot, self.candidates)
+
+    def jacobians(self, joints) -> np.ndarray:
+        """Return the Jacobians (N, 3, p) of the identifiable parameters at ``joints``."""
+        return identifiable_jacobians(self.robot, joints, self._columns)[0]
+
+    def information(self, joints) -> np.ndarray:
+        """Return the information matrix (p, p) of the prior and the poses ``joints``."""
+        p = len(self.names)
+        information = np.eye(p) / self.config.prior_std ** 2
+        if len(joints):
+            stacked = self.jacobians(np.atleast_2d(joints)).reshape(-1, p)
+            information += stacked.T @ stacked / self.config.noise_std ** 2
+        return information
+
+    def predicted_error(self, covariance) -> float:
+        """Return the predicted RMS distance error (m) at a fresh pose, given ``covariance``."""
+        spread = np.einsum('nij,jk,nik->n', self._jacobians, covariance, self._jacobians)
+        return float(np.sqrt(3 * self.config.noise_std ** 2 + np.mean(spread)))
+
+    def guide(self, stored_joints, n_poses=None, curve=None) -> Guidance:
+        """
+        Return the next pose after ``stored_joints`` (N, n), its gain and the predictions.
+
+        ``n_poses``: how many distinct poses the stored samples hold (default: N). ``curve``:
+        the learning curve measured so far, {poses: :class:`~calib_ros.workflow.learning_curve.
+        CurvePoint`} (without it the campaign is never "enough").
+        """
+        stored = np.asarray(stored_joints, dtype=float).reshape(-1, len(self.low))
+        information = self.information(stored)
+        covariance = np.linalg.inv(information)
+        noise = self.config.noise_std
+        jacobians = self._jacobians
+        spread = np.einsum('nij,jk->nik', jacobians, covariance)   # J C, per candidate
+        innovation = np.einsum('nik,nlk->nil', spread, jacobians) + noise ** 2 * np.eye(3)
+        # log det(M + J^T J / s^2) - log det M = log det(I + J C J^T / s^2), per candidate.
+        gains = np.linalg.slogdet(innovation / noise ** 2)[1]
+        if self.config.criterion == 'd-optimal':
+            scores = gains
+        else:
+            # Adding pose k cuts mean_c tr(J_c C J_c^T) by tr(S_k^-1 J_k C G C J_k^T), with S_k
+            # its innovation covariance and G the candidates' mean J^T J (rank-3 update).
+            mean_information = np.einsum('nij,nik->jk', jacobians, jacobians) / len(jacobians)
+            cut = np.einsum('nij,jk,nlk->nil', spread, mean_information, spread)
+            scores = np.einsum('nij,nji->n', np.linalg.inv(innovation), cut)
+        if len(stored):
+            span = self.high - self.low
+            near = np.all(np.abs(self.candidates[:, None, :] - stored[None, :, :]) <
+                          self.config.spacing * span, axis=2).any(axis=1)
+            if not near.all():   # every candidate stored already: the best of them again
+                scores = np.where(near, -np.inf, scores)
+        best = int(np.argmax(scores))
+        chosen = self._jacobians[best]
+        after = np.linalg.inv(information + chosen.T @ chosen / noise ** 2)
+        now_error, after_error = self.predicted_error(covariance), self.predicted_error(after)
+        n_poses = len(stored) if n_poses is None else int(n_poses)
+        geometric_enough = bool(now_error - after_error < self.config.enough_fraction * now_error)
+        curve_flat = is_flat(curve or {}, n_poses, self.config.curve_window)
+        return Guidance(
+            joints=self.candidates[best].copy(), gain=float(gains[best]),
+            predicted_error_m=now_error, predicted_error_after_m=after_error,
+            parameter_stds=self._stds(covariance), parameter_stds_after=self._stds(after),
+            n_poses=n_poses, geometric_enough=geometric_enough, curve_flat=curve_flat,
+            enough=len(stored) >= self.config.min_samples and geometric_enough and curve_flat)
+
+    def _stds(self, covariance) -> dict:
+        return {name: float(np.sqrt(max(covariance[i, i], 0.0)))
+                for i, name in enumerate(self.names)}
+
+
+def guided_plan(guide: CampaignGuide, n_poses, start=()) -> np.ndarray:
+    """Return ``n_poses`` poses chosen one after another, each conditioned on those before."""
+    chosen = [np.asarray(pose, dtype=float) for pose in start]
+    for _ in range(n_poses):
+        chosen.append(guide.guide(np.array(chosen)).joints)
+    return np.array(chosen[len(start):])

@@ -1,0 +1,174 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The model file: versioned JSON, never pickle, written atomically.
+
+Top-level keys: ``format`` ("calib_ros-model"), ``version``, ``method``, ``robot``,
+``joint_names``, ``units``, ``created`` (ISO 8601 UTC; ``SOURCE_DATE_EPOCH`` fixes it so the
+same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 fingerprint of
+the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
+method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
+
+Version 2 holds every key of a method's state, null where a stage did not run. Version 1
+files, written before some stages existed, lack the keys of those stages; :func:`migrate`
+alone knows which, and brings them to version 2 as they are read, so the methods read one
+layout.
+"""
+
+import copy
+import datetime
+import json
+import os
+from pathlib import Path
+
+from calib_ros.errors import ModelFileError
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.methods.registry import METHOD_CLASSES
+from calib_ros.workflow.dataset import atomic_write_text
+
+FORMAT = 'calib_ros-model'
+VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
+UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
+
+
+def creation_time() -> str:
+    """Now in UTC, or ``SOURCE_DATE_EPOCH`` when set (reproducible builds convention)."""
+    epoch = os.environ.get('SOURCE_DATE_EPOCH')
+    if epoch is not None:
+        stamp = datetime.datetime.fromtimestamp(int(epoch), tz=datetime.timezone.utc)
+    else:
+        stamp = datetime.datetime.now(tz=datetime.timezone.utc).replace(microsecond=0)
+    return stamp.isoformat().replace('+00:00', 'Z')
+
+
+def model_document(model, dataset, training_metrics: dict) -> dict:
+    """Return the whole model file content for a fitted ``model`` trained on ``dataset``."""
+    return {
+        'format': FORMAT,
+        'version': VERSION,
+        'method': model.method,
+        'robot': model.kinematics.name,
+        'joint_names': list(model.kinematics.joint_names),
+        'units': UNITS,
+        'created': creation_time(),
+        'data': {'n': len(dataset), 'sha256': dataset.fingerprint()},
+        'training': training_metrics,
+        'model': model.to_dict(),
+    }
+
+
+def dumps(document: dict) -> str:
+    """Serialize deterministically: sorted keys, shortest round-trip floats."""
+    return json.dumps(document, sort_keys=True, indent=1, allow_nan=False) + '\n'
+
+
+def save_model(document: dict, path) -> None:
+    """Write the model file atomically (temporary file, fsync, rename)."""
+    atomic_write_text(path, dumps(document))
+
+
+def read_document(path) -> dict:
+    """Read and check the envelope of a model file; ModelFileError says what is wrong."""
+    path = Path(path)
+    try:
+        document = json.loads(path.read_text(encoding='utf-8'))
+    except OSError as err:
+        raise ModelFileError(f'{path}: cannot read the model file: {err}') from err
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ModelFileError(f'{path}: not a JSON model file: {err}') from err
+    check_envelope(document, path)
+    return document
+
+
+def check_envelope(document, source) -> None:
+    """Raise ModelFileError unless ``document`` is a model file of a supported version."""
+    if not isinstance(document, dict) or document.get('format') != FORMAT:
+        raise ModelFileError(f'{source}: not a calib_ros model file (expected "format": '
+                             f'"{FORMAT}")')
+    version = document.get('version')
+    if version not in SUPPORTED_VERSIONS:
+        raise ModelFileError(f'{source}: model file version {version!r} is not supported; '
+                             f'this calib_ros reads versions {list(SUPPORTED_VERSIONS)}')
+    for key in ('method', 'robot', 'joint_names', 'model'):
+        if key not in document:
+            raise ModelFileError(f'{source}: malformed model file: missing "{key}"')
+
+
+def migrate(document: dict) -> dict:
+    """
+    Return ``document`` as a version-2 model file (a copy, if it was of version 1).
+
+    A version-1 file lacks what the stages added since wrote: the stage gates' CV
+    (``stage_cv``: none, as no gate ran), the CV's choice of residual inputs (the settings
+    named them), a serial arm's identifiability and trained joint range (a range that fades
+    nothing), the least squares' prior (none) and the compliance's comparison on the same
+    folds (the constant errors' own CV, which it was compared with then).
+    """
+    if document.get('version') == VERSION:
+        return document
+    document = copy.deepcopy(document)
+    state, method = document['model'], document['method']
+    n_joints = len(document['joint_names'])
+    state.setdefault('stage_cv', None)
+    if method in ('elga', 'elga-relm') and state.get('residual') is not None:
+        state['residual'].setdefault('inputs', state['settings']['relm_inputs'])
+    if method.startswith('adjoint-'):
+        state.setdefault('identifiability', None)
+        state.setdefault('inputs', state['settings']['inputs'])
+        state.setdefault('input_cv', [])
+    if 'nominal_arm' in state:   # a serial arm's model: trained ranges were added later
+        state.setdefault('joint_range', {'low': [0.0] * n_joints, 'high': [0.0] * n_joints,
+                                         'narrow': [False] * n_joints})
+    gate = state['stage_cv']
+    if method in ('lm', 'lm-relm') and 'nominal_arm' in state and gate is not None:
+        gate.setdefault('prior_std', None)
+        gate.setdefault('prior_cv', [])
+        gate.setdefault('compliance', None)
+        gate.setdefault('compliance_kept', False)
+        if gate['compliance'] is not None:
+            gate.setdefault('compliance_without', gate['constant_errors'])
+        state.setdefault('compliance', None)
+    document['version'] = VERSION
+    return document
+
+
+def load_model(path, robot=None):
+    """
+    Load a fitted calibration method from a model file.
+
+    Raises ModelFileError for an unknown version or method, a malformed file, or a model of
+    another robot than ``robot`` (a RoofBolterKinematics or SerialArm; default the roof bolter).
+    """
+    return model_from_document(read_document(path), robot, path)
+
+
+def model_from_document(document: dict, robot=None, source='model'):
+    """Rebuild the fitted method of a model document (checked as :func:`load_model` does)."""
+    check_envelope(document, source)
+    kinematics = robot if robot is not None else RoofBolterKinematics()
+    method = document['method']
+    if method not in METHOD_CLASSES:
+        raise ModelFileError(f'{source}: unknown method {method!r}; known: '
+                             f'{sorted(METHOD_CLASSES)}')
+    if document['robot'] != kinematics.name or \
+            list(document['joint_names']) != list(kinematics.joint_names):
+        raise ModelFileError(f'{source}: the model is for robot {document["robot"]!r} with '
+                             f'joints {document["joint_names"]}, expected {kinematics.name!r} '
+                             f'with {list(kinematics.joint_names)}')
+    try:
+        return METHOD_CLASSES[method].from_dict(migrate(document)['model'], method, kinematics)
+    except ModelFileError as err:
+        raise ModelFileError(f'{source}: {err}') from err

@@ -1,0 +1,44 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The layout's contracts: layers, no ROS or matplotlib below their layers, no import circle."""
+
+from pathlib import Path
+
+import grimp
+from importlinter.cli import lint_imports
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_import_linter_contracts_are_kept(monkeypatch):
+    monkeypatch.chdir(ROOT)   # lint-imports reads .importlinter where it runs
+    assert lint_imports(config_filename=str(ROOT / '.importlinter')) == 0
+
+
+def test_no_module_imports_itself_through_others():
+    graph = grimp.build_graph('calib_ros')
+    circles = [(module, graph.find_shortest_chain(importer=imported, imported=module))
+               for module in sorted(graph.modules)
+               for imported in graph.find_modules_directly_imported_by(module)
+               if graph.find_shortest_chain(importer=imported, imported=module)]
+    assert not circles, circles
+
+
+@pytest.mark.parametrize('layer', ['kinematics', 'methods', 'sim', 'workflow', 'bags',
+                                   'reporting', 'ros'])
+def test_each_layer_is_a_package_with_a_docstring(layer):
+    init = ROOT / 'calib_ros' / layer / '__init__.py'
+    assert '"""' in init.read_text(encoding='utf-8'), init
