@@ -56,9 +56,13 @@ class WorkerDied(CalibRosError):
 
 
 class Worker:
-    """One worker process running submitted jobs in order (module docstring)."""
+    """
+    One worker process running submitted jobs in order (module docstring).
 
-    def __init__(self, preload=(), name='calib_ros-worker'):
+    ``nice``: the worker's niceness (Linux: 19 runs only when nothing else wants the core).
+    """
+
+    def __init__(self, preload=(), name='calib_ros-worker', nice=0):
         self._connection, child = Pipe()
         # The parent's import path, as multiprocessing's spawn passes it on.
         environment = {**os.environ, 'PYTHONPATH': os.pathsep.join(filter(None, sys.path))}
@@ -68,6 +72,8 @@ class Worker:
             pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, env=environment,
             start_new_session=True)
         child.close()
+        if nice:   # background work: yields the cores to everything else of the machine
+            os.setpriority(os.PRIO_PROCESS, self._process.pid, nice)
         self._pending = {}
         self._ids = itertools.count()
         self._lock = threading.Lock()

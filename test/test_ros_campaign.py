@@ -69,15 +69,20 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
     assert np.all(nearest < POSITIONING), nearest
     assert len({tuple(np.round(row, 2)) for row in stored}) == visits
     # The held-out error falls as predicted: the predicted error with each stored pose, and
-    # the method's pose-disjoint CV error (the learning curve, measured by the calibrator's
-    # worker at every pose count) by more than its noise.
+    # the method's pose-disjoint CV error (the learning curve, which the calibrator measures
+    # in the background, one point at a time) by more than its noise over the rule's window.
     predicted = [c['predicted_rmse_mm'] for c in campaign]
     assert all(b <= a + 1e-9 for a, b in zip(predicted, predicted[1:]))
-    assert graph.spin_until(lambda: len(campaign[-1]['learning_curve']) == visits - 1, 60.0), \
-        campaign[-1]['learning_curve']
-    curve = {point['poses']: point for point in campaign[-1]['learning_curve']}
-    assert sorted(curve) == list(range(2, visits + 1))
-    assert curve[5]['cv_rmse_mm'] - curve[visits]['cv_rmse_mm'] > \
+    window = campaign[-1]['curve_window']
+
+    def measured():
+        return {point['poses']: point for point in campaign[-1]['learning_curve']}
+
+    assert graph.spin_until(lambda: {visits, visits - window} <= set(measured()), 60.0), \
+        measured()
+    curve = measured()
+    assert set(curve) <= set(range(2, visits + 1))
+    assert curve[visits - window]['cv_rmse_mm'] - curve[visits]['cv_rmse_mm'] > \
         2 * curve[visits]['cv_se_mm'], curve
     # The stopping rule was said where the campaign ended (or the 16 poses ran out first).
     assert campaign[-1]['enough'] or visits == 16

@@ -26,9 +26,9 @@ and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` a
 It guides the campaign (:mod:`calib_ros.workflow.guidance`): after each stored sample it publishes
 the pose that would tell most now on ``calibrator/next_pose`` (sensor_msgs/JointState) and
 the campaign's status on ``calibrator/campaign`` (std_msgs/String, JSON), both transient
-local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them. The worker measures
-the learning curve of the stopping rule (:mod:`calib_ros.workflow.learning_curve`) between
-recalibrations, a point per new pose.
+local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them. A worker of its own
+at the lowest priority measures the learning curve of the stopping rule
+(:mod:`calib_ros.workflow.learning_curve`), one point at a time, the one the rule needs now.
 
 Every sample stored after a model is activated is a check of it (:mod:`calib_ros.workflow.health`):
 its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
@@ -112,6 +112,9 @@ HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks
 PLAN_NOISE_DEFAULT_M = 1e-3
 #: How often (s) the guidance looks whether a sample was stored since it last planned.
 PLAN_CHECK_S = 0.25
+#: The learning curve's worker runs at this niceness: background work that must never delay a
+#: recalibration or the sensor path.
+CURVE_NICE = 19
 #: The diagnostics level of each health level.
 DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
                      'error': DiagnosticStatus.ERROR}
@@ -281,9 +284,10 @@ class CalibratorNode(Node):
         self._guide = CampaignGuide(self._kinematics, self._guidance_config())
         self._campaign, self._planned_at, self._next_pose = None, None, None
         # The learning curve, {poses: CurvePoint}, of the method and settings it was measured
-        # with; points come from the worker's answer thread.
+        # with; points come from the curve worker's answer thread, one at a time.
         self._curve_lock = threading.Lock()
-        self._curve, self._curve_of, self._curve_asked = {}, None, set()
+        self._curve, self._curve_of, self._curve_asked = {}, None, None
+        self._curve_worker = None
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -495,15 +499,23 @@ class CalibratorNode(Node):
         of = (method, json.dumps(settings, sort_keys=True), seed, tolerance)
         with self._curve_lock:
             if of != self._curve_of:
-                self._curve, self._curve_of, self._curve_asked = {}, of, set()
-            wanted = {n for n in (poses, poses - window) if n >= 2} - self._curve_asked
-            self._curve_asked |= wanted
+                self._curve, self._curve_of = {}, of
+            # One point at a time, the one the rule needs now: poses that came in meanwhile
+            # are skipped rather than queued (a point of auto on a long campaign takes minutes).
+            wanted = next((n for n in (poses, poses - window)
+                           if n >= 2 and n not in self._curve), None)
+            ask = wanted is not None and self._curve_asked is None
+            if ask:
+                self._curve_asked = wanted
             curve = dict(self._curve)
-        for n in sorted(wanted):
-            future = self._worker.submit(
-                curve_point_detached, dataset.joints, dataset.positions, n, self._kinematics,
-                method, settings, seed, tolerance)
-            future.add_done_callback(lambda done, n=n: self._curve_measured(of, n, done))
+        if ask:
+            if self._curve_worker is None or not self._curve_worker.alive():
+                self._curve_worker = Worker(WORKER_PRELOAD[:1], name='calibrator-curve',
+                                            nice=CURVE_NICE)
+            future = self._curve_worker.submit(
+                curve_point_detached, dataset.joints, dataset.positions, wanted,
+                self._kinematics, method, settings, seed, tolerance)
+            future.add_done_callback(lambda done: self._curve_measured(of, wanted, done))
         return curve
 
     def _curve_measured(self, of, n_poses, future):
@@ -511,14 +523,13 @@ class CalibratorNode(Node):
         try:
             point = future.result()
         except Exception as err:  # noqa: B902 - the worker hands back any failure of the job
-            # Logged on the executor; asked again at the next pose (WorkerDied too).
+            # Logged on the executor; asked again at the next plan (WorkerDied too).
             self._worker_outcomes.append(
                 ('error', f'learning curve at {n_poses} poses not measured: {err}'))
-            with self._curve_lock:
-                self._curve_asked.discard(n_poses)
-            return
+            point = None
         with self._curve_lock:
-            if of == self._curve_of:   # not measured for settings changed since
+            self._curve_asked = None
+            if point is not None and of == self._curve_of:   # not for settings changed since
                 self._curve[n_poses] = point
 
     def _on_plan_next(self, request, response):
@@ -874,10 +885,12 @@ class CalibratorNode(Node):
         return response
 
     def interrupt_work(self):
-        """Stop the input thread and the worker (a recalibration waiting on it fails at once)."""
+        """Stop the input thread and the workers (a recalibration waiting fails at once)."""
         if self._input_thread is not None and not self._input_thread.stop():
             self.get_logger().error('the input thread did not stop')
         self._worker.close(timeout=1.0)
+        if self._curve_worker is not None:   # its point is background work: not waited for
+            self._curve_worker.close(timeout=0.0)
 
     def destroy_node(self):
         """Stop the worker, destroy the solver node and close the sample store with the node."""

@@ -1,0 +1,46 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The warm worker process: jobs in order, its priority, and a close that does not wait."""
+
+import os
+import time
+
+from calib_ros.worker import Worker, WorkerDied
+import pytest
+
+
+@pytest.mark.process
+def test_a_background_worker_runs_at_its_niceness_and_answers_in_order():
+    worker = Worker(name='test-curve', nice=19)
+    try:
+        assert os.getpriority(os.PRIO_PROCESS, worker.pid) == 19
+        futures = [worker.submit(pow, 2, n) for n in range(5)]
+        assert [future.result(timeout=30) for future in futures] == [1, 2, 4, 8, 16]
+    finally:
+        worker.close()
+
+
+@pytest.mark.process
+def test_close_without_waiting_ends_a_long_job_and_fails_what_was_queued():
+    worker = Worker(name='test-close')
+    running = worker.submit(time.sleep, 60)
+    queued = worker.submit(pow, 2, 3)
+    started = time.monotonic()
+    worker.close(timeout=0.0)
+    assert time.monotonic() - started < 5.0
+    assert not worker.alive()
+    for future in (running, queued):
+        with pytest.raises(WorkerDied):
+            future.result(timeout=5)
