@@ -122,6 +122,9 @@ def test_flat_is_a_fall_below_the_noise_over_the_window():
     assert all(is_flat(level, n, 10) for n in range(12, 41))
     rising = {10: point(10, 4e-3), 20: point(20, 5e-3)}
     assert is_flat(rising, 20, 10)
+    # A campaign faster than its points: judged at the most poses with both points measured.
+    assert is_flat({**rising, 23: point(23, 1e-3)}, 25, 10)
+    assert not is_flat({**falling, 45: point(45, 1e-9)}, 45, 10)
     # A point the method could not be validated on is never flat, nor a fall from one.
     refused = {10: point(10, math.inf, math.inf), 20: point(20, 5e-3)}
     assert not is_flat(refused, 20, 10)

@@ -500,10 +500,13 @@ class CalibratorNode(Node):
         with self._curve_lock:
             if of != self._curve_of:
                 self._curve, self._curve_of = {}, of
-            # One point at a time, the one the rule needs now: poses that came in meanwhile
-            # are skipped rather than queued (a point of auto on a long campaign takes minutes).
-            wanted = next((n for n in (poses, poses - window)
-                           if n >= 2 and n not in self._curve), None)
+            # One point at a time, the one the rule needs now: the partner a window before the
+            # newest point, else the poses stored; poses that came in meanwhile are skipped
+            # rather than queued (a point of auto on a long campaign takes minutes).
+            newest = max(self._curve, default=0)
+            partner = newest - window
+            wanted = partner if partner >= 2 and partner not in self._curve else \
+                poses if poses >= 2 and poses not in self._curve else None
             ask = wanted is not None and self._curve_asked is None
             if ask:
                 self._curve_asked = wanted

@@ -248,8 +248,14 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         n_visits = watcher.progress.get('n_visits', n_visits)
         _spin_until(node, lambda: watcher.samples_stored >= n_visits, SETTLE_S, show_progress)
         stored = watcher.samples_stored
-        say(f'  campaign over in {time.monotonic() - started:.0f} s: {stored} of {n_visits} '
-            f'dwells stored ({100.0 * stored / n_visits:.1f} %)')
+        if guided:   # the start pose, held until the first guided pose came, is a dwell too
+            until = ', until the calibrator said enough' if n_visits < n_poses else \
+                f' (all {n_poses}: the calibrator did not say enough)'
+            say(f'  campaign over in {time.monotonic() - started:.0f} s: {n_visits} guided '
+                f'poses{until}; {stored} dwells stored')
+        else:
+            say(f'  campaign over in {time.monotonic() - started:.0f} s: {stored} of '
+                f'{n_visits} dwells stored ({100.0 * stored / n_visits:.1f} %)')
         if not watcher.client.wait_for_service(timeout_sec=20.0):
             say('calibrator/recalibrate is not available')
             return 1

@@ -95,10 +95,15 @@ def is_flat(points, n_poses, window) -> bool:
     """
     Whether the curve ``points`` ({poses: CurvePoint}) is flat within its noise at ``n_poses``.
 
-    Flat: the CV errors at ``n_poses`` and at ``n_poses - window`` are finite, and the later is
-    below the earlier by less than its standard error (or above it).
+    It is judged at the most poses up to ``n_poses`` whose point and the point ``window``
+    poses before it are both measured (a campaign faster than its points skips some). Flat:
+    both are finite, and the later is below the earlier by less than its standard error (or
+    above it).
     """
-    now, before = points.get(n_poses), points.get(n_poses - window)
-    if now is None or before is None or not (now.finite and before.finite):
-        return False   # not yet measured, or the method could not be validated so early
+    judged = [n for n in points if n <= n_poses and n - window in points]
+    if not judged:
+        return False   # not yet measured
+    now, before = points[max(judged)], points[max(judged) - window]
+    if not (now.finite and before.finite):
+        return False   # the method could not be validated on so few poses
     return before.rmse_m - now.rmse_m < now.se_m
