@@ -483,11 +483,11 @@ class CalibratorNode(Node):
 
     def _learning_curve(self, dataset, poses, window, tolerance) -> dict:
         """
-        Return the learning curve measured so far; have the worker measure what the rule needs.
+        Return the learning curve measured so far; have the curve worker measure what it needs.
 
-        The stopping rule reads the points at ``poses`` and ``poses - window``; a point, once
+        The stopping rule reads a point and its partner ``window`` poses before; a point, once
         measured, holds for as long as the method, its settings and the seed do (the store
-        only grows), so each is measured once, in the worker, between recalibrations.
+        only grows), so none is measured twice.
         """
         get = self.get_parameter
         method, seed = get('method').value, get('seed').value
