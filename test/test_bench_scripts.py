@@ -38,6 +38,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
                            '10,80'],
      ['roof_bolter/elga-relm seed 0: within 10 %', 'guided-d', 'enough at',
       'geometric half alone', 'guided / paper', 'the rule said enough at']),
+    ('bench_campaign_floor.py', ['--plans', '2', '--cases', 'roof_bolter/elga-relm'],
+     ['roof_bolter/elga-relm seed 0:', "half the paper plan's", 'best of 2 plans',
+      'half-size plans reached the target in']),
     # Its live part is test_ros_health's (the same ros_harness.KnockedRun).
     ('bench_health.py', ['--twins', '', '--offline-seeds', '2', '--poses', '40',
                          '--offline-repeats', '2'],
