@@ -246,7 +246,7 @@ class CalibratorNode(Node):
                 'its standard error over this many poses (the learning curve is flat within '
                 'its noise).', low=1, high=1000)
         declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
-                'calibrator/markers while checks come in (it is refreshed at each '
+                'calibrator/markers while samples or checks come in (it is refreshed at each '
                 'recalibration too).', low=0.1, high=3600.0)
         declare('markers_residual_scale', 0.0, 'calibrator/markers: how many times longer '
                 'a residual line is drawn than the residual (0: so that the RMS residual is '
@@ -266,7 +266,7 @@ class CalibratorNode(Node):
         self._health_lock = threading.Lock()
         self._health_reference = None
         self._health = None
-        self._markers_due = float('inf')
+        self._markers_due, self._markers_shown = float('inf'), 0
         self._position_variance = np.zeros(3)
         self._publish_period_ns = 0
         self._next_publish_ns = None
@@ -547,6 +547,7 @@ class CalibratorNode(Node):
         """Publish calibrator/markers: the stored samples, and the active model's view."""
         self._markers_due = float('inf')
         dataset = self._session.store.dataset()
+        self._markers_shown = len(dataset)
         header = PointStamped().header
         header.frame_id = self._frame_id
         header.stamp = self.get_clock().now().to_msg()
@@ -833,7 +834,9 @@ class CalibratorNode(Node):
             level, text = self._worker_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
         status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
-        if self._check_model():   # new checks: the markers show them within a period
+        # New checks, or samples the markers do not show yet (one stored after the markers'
+        # last read, one that is not a check): the markers show them within a period.
+        if self._check_model() or len(self._session.store) != self._markers_shown:
             self._markers_due = min(self._markers_due, time.monotonic() +
                                     self.get_parameter('markers_period_s').value)
         if time.monotonic() >= self._markers_due:
