@@ -92,9 +92,8 @@ def cmd_simulate(args) -> int:
 
 def _method_settings(args) -> dict:
     """Return the method's keyword arguments for the options given (:mod:`method_settings`)."""
-    values = {setting.name: getattr(args, setting.name) for setting in SETTINGS}
-    values.update({setting.name: values[setting.name] / setting.cli_per_unit
-                   for setting in SETTINGS if setting.cli_per_unit != 1.0})
+    values = {setting.name: setting.from_cli(getattr(args, setting.name))
+              for setting in SETTINGS}
     settings = method_settings(args.method, values)
     if args.method != 'rigid':   # the rigid fit draws nothing: no seed to record
         settings['seed'] = args.seed
@@ -113,8 +112,7 @@ def add_setting_options(command) -> None:
                                  help=text)
             continue
         default = setting.cli_default() if setting.cli_default else \
-            setting.default * setting.cli_per_unit if setting.cli_per_unit != 1.0 else \
-            setting.default
+            setting.to_cli(setting.default)
         command.add_argument(setting.cli, dest=setting.name, type=setting.value_type,
                              default=default, choices=setting.choices or None,
                              help=f'{text} (default: {default})')
@@ -130,8 +128,8 @@ def settings_reference() -> str:
         elif setting.cli_default:
             default = 'one per core'
         else:
-            default = f'`{setting.default * setting.cli_per_unit:g}`' if \
-                setting.cli_per_unit != 1.0 else f'`{setting.default}`'
+            default = f'`{setting.to_cli(setting.default):g}`' if setting.cli_units else \
+                f'`{setting.default}`'
         units = f' ({setting.cli_units})' if setting.cli_units else ''
         choices = f' One of: {", ".join(setting.choices)}.' if setting.choices else ''
         rows.append(f'| `{setting.cli}`{units} | `{setting.name}` | {setting.applies_to} | '

@@ -43,10 +43,8 @@ def cli_arguments(method, values) -> list:
         setting = BY_NAME[name]
         if setting.value_type is bool:
             arguments += [setting.cli] if value != setting.default else []
-        elif setting.cli_per_unit != 1.0:
-            arguments += [setting.cli, str(value * setting.cli_per_unit)]
         else:
-            arguments += [setting.cli, str(value)]
+            arguments += [setting.cli, str(setting.to_cli(value))]
     return arguments
 
 

@@ -75,6 +75,14 @@ class Setting:
         """Return the type of the setting's values."""
         return type(self.default)
 
+    def to_cli(self, value):
+        """Return ``value`` (SI) in the command line's units (unchanged where they are SI)."""
+        return value * self.cli_per_unit if self.cli_per_unit != 1.0 else value
+
+    def from_cli(self, value):
+        """Return the command line's ``value`` in SI units (unchanged where they are SI)."""
+        return value / self.cli_per_unit if self.cli_per_unit != 1.0 else value
+
     @property
     def applies_to(self) -> str:
         """Return the methods it applies to, as the help says them."""

@@ -106,6 +106,8 @@ MAX_DEFER_S = 0.05
 _yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
+#: What the learning curve's worker imports first: the recalibration's methods, no report.
+CURVE_PRELOAD = ('calib_ros.workflow.recalibration',)
 HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
                      'health_warn_alpha': 'warn_alpha', 'health_error_alpha': 'error_alpha'}
 #: Without a model's held-out errors, the error per axis the guidance assumes (m).
@@ -513,7 +515,7 @@ class CalibratorNode(Node):
             curve = dict(self._curve)
         if ask:
             if self._curve_worker is None or not self._curve_worker.alive():
-                self._curve_worker = Worker(WORKER_PRELOAD[:1], name='calibrator-curve',
+                self._curve_worker = Worker(CURVE_PRELOAD, name='calibrator-curve',
                                             nice=CURVE_NICE)
             future = self._curve_worker.submit(
                 curve_point_detached, dataset.joints, dataset.positions, wanted,

@@ -70,9 +70,9 @@ def curve_point(fit, joints, measured, n_poses, seed=0, tolerance=POSE_TOLERANCE
     if n_poses < 2:
         raise ConfigError(f'learning curve: a point needs 2 or more poses, got {n_poses}')
     labels = group_poses(joints, tolerance)
-    if n_poses > labels.max(initial=-1) + 1:
-        raise ConfigError(f'learning curve: {n_poses} poses asked for, '
-                          f'{labels.max(initial=-1) + 1} stored')
+    stored = labels.max(initial=-1) + 1
+    if n_poses > stored:
+        raise ConfigError(f'learning curve: {n_poses} poses asked for, {stored} stored')
     rows = labels < n_poses
     joints, measured, labels = joints[rows], measured[rows], labels[rows]
     squared = np.zeros(len(joints))
