@@ -110,6 +110,16 @@ def travel(poses, ranges) -> float:
     return float(np.sum(np.abs(np.diff(poses, axis=0)) / span))
 
 
+def held_out_mm(fit, readings, measured, test) -> float:
+    """Return the held-out RMS distance (mm) on ``test`` of ``fit``'s model (inf: none)."""
+    try:
+        model = fit(readings, measured)
+    except CalibRosError:   # too few poses for the method: no result at this size
+        return float('inf')
+    residual = model.predict(test[0]) - test[1]
+    return float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
+
+
 def stopping(guide, plan, readings, measured, fit, seed) -> dict:
     """
     Return where the stopping rule said enough along the guided ``plan``, and its curve.
@@ -154,22 +164,18 @@ def run_case(name, source, method, seed, sizes) -> dict:
         plans[plan] = guided_plan(guides[plan], N_POSES)
     predicted_mm = {n: guides['guided'].guide(plans['guided'][:n]).predicted_error_m * 1e3
                     for n in sizes}
-    test_readings, test_measured = twin.measure(twin.paper_plan(N_TEST))
+    test = twin.measure(twin.paper_plan(N_TEST))
 
     def fit(readings, measured):
         return make_method(method, robot, seed=seed).fit(readings, measured)
 
-    def held_out_mm(readings, measured, n):
-        """Return the held-out RMS distance (mm) of the first ``n`` poses' fit (inf: none)."""
-        try:
-            model = fit(readings[:n], measured[:n])
-        except CalibRosError:   # too few poses for the method: no result at this size
-            return float('inf')
-        residual = model.predict(test_readings) - test_measured
-        return float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
+    def first_poses_mm(plan, n):
+        """Return the held-out error of the fit on the first ``n`` poses of ``plan``."""
+        readings, measured = measurements[plan]
+        return held_out_mm(fit, readings[:n], measured[:n], test)
 
     measurements = {plan: twin.measure(poses) for plan, poses in plans.items()}
-    errors = {plan: {n: held_out_mm(*measurements[plan], n) for n in sizes} for plan in plans}
+    errors = {plan: {n: first_poses_mm(plan, n) for n in sizes} for plan in plans}
     target = (1.0 + WITHIN) * errors['paper'][N_POSES]
     needed = {plan: next((n for n in sizes if errors[plan][n] <= target), None)
               for plan in plans}
@@ -177,7 +183,7 @@ def run_case(name, source, method, seed, sizes) -> dict:
     said = stop['enough_at']
     # What stopping there gives: the held-out error against the paper plan's 80-pose error.
     at_enough = {label: None if n is None else
-                 held_out_mm(*measurements['guided'], n) / errors['paper'][N_POSES]
+                 first_poses_mm('guided', n) / errors['paper'][N_POSES]
                  for label, n in said.items()}
     row = {'seed': seed, 'target_mm': target, 'errors_mm': errors, 'poses_needed': needed,
            'guided_predicted_mm': predicted_mm, **stop, 'error_at_enough_ratio': at_enough,

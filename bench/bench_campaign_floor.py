@@ -31,34 +31,25 @@ import json
 from pathlib import Path
 import sys
 
-from bench_campaign import CASES, N_POSES, N_TEST, Twin, WITHIN
-from calib_ros.errors import CalibRosError
+from bench_campaign import CASES, held_out_mm, N_POSES, N_TEST, Twin, WITHIN
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
 from common import run_record
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def held_out_mm(robot, method, seed, readings, measured, test) -> float:
-    """Return the held-out RMS distance (mm) of ``method`` fitted on the samples (inf: none)."""
-    try:
-        model = make_method(method, robot, seed=seed).fit(readings, measured)
-    except CalibRosError:
-        return float('inf')
-    residual = model.predict(test[0]) - test[1]
-    return float(np.sqrt(np.mean(np.sum(residual ** 2, axis=1))) * 1e3)
 
 
 def run_case(name, source, method, seed, paper_needed, n_plans) -> dict:
     robot = load_robot(source)
     twin = Twin(robot, seed)
     test = twin.measure(twin.paper_plan(N_TEST))
-    target = (1.0 + WITHIN) * held_out_mm(robot, method, seed,
-                                          *twin.measure(twin.paper_plan(N_POSES)), test)
+
+    def fit(readings, measured):
+        return make_method(method, robot, seed=seed).fit(readings, measured)
+
+    target = (1.0 + WITHIN) * held_out_mm(fit, *twin.measure(twin.paper_plan(N_POSES)), test)
     half = paper_needed // 2
-    errors = [held_out_mm(robot, method, seed, *twin.measure(twin.paper_plan(half)), test)
+    errors = [held_out_mm(fit, *twin.measure(twin.paper_plan(half)), test)
               for _ in range(n_plans)]
     best = min(errors)
     reached = sum(error <= target for error in errors)
