@@ -19,8 +19,9 @@ import json
 from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.methods.adjoint import AdjointCalibration, INPUTS, power_features
+from calib_ros.methods.constant_errors import fit_constant_errors
 from calib_ros.methods.registry import evaluate_model, make_method
-from calib_ros.methods.serial_lm import fit_base_and_tool, fit_constant_errors
+from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
 from calib_ros.sim.paper.adjoint import table2, table3
 from calib_ros.sim.twin import RoofBolterTwin, TwinConfig

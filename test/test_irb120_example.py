@@ -21,7 +21,7 @@ from pathlib import Path
 from calib_ros.cli import main
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
-from calib_ros.methods.serial_lm import fit_base_and_tool
+from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.workflow.dataset import read_csv
 import numpy as np
 import pytest

@@ -33,7 +33,7 @@ import json
 from pathlib import Path
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods.serial_lm import fit_base_and_tool
+from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import stamp_to_ns
 from calib_ros.sim.protocol import make_twin

@@ -25,11 +25,12 @@ from dataclasses import replace
 
 from calib_ros.kinematics.poe import twist_exp, with_tool_offset
 from calib_ros.kinematics.robot import arm_from_description
+from calib_ros.methods.constant_errors import fit_constant_errors
+from calib_ros.methods.identifiability import error_names, rigid_directions
 from calib_ros.methods.registry import make_method
+from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better
-from calib_ros.methods.serial_lm import (
-    error_names, fit_base_and_tool, fit_constant_errors, pose_loo_errors, PRIOR_STDS,
-    rigid_directions)
+from calib_ros.methods.stage_cv import pose_loo_errors, PRIOR_STDS
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import recalibrate

@@ -25,7 +25,7 @@ from xml.etree import ElementTree
 
 from calib_ros.cli import main
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods.serial_lm import faded_position
+from calib_ros.methods.extrapolation import faded_position
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, save_model
 import numpy as np

@@ -31,7 +31,7 @@ with ``w_j``, ``a_j`` joint j's axis and a point of it, ``(R_k, t_k)`` link k's 
 
 is linear in the compliances ``c`` (``m_k |g| / K_j`` and ``m_k r_kc |g| / K_j``: rad per m
 and rad). Least squares identifies them with the constant errors, through the arm's joint
-Jacobian (:func:`~calib_ros.methods.serial_lm.fit_constant_errors`).
+Jacobian (:func:`~calib_ros.methods.constant_errors.fit_constant_errors`).
 The features come from the nominal arm, so the model file holds the coefficients only.
 The link after the last joint carries the target and its mount. Prismatic joints have no
 term.
@@ -80,7 +80,7 @@ class JointCompliance:
     """
     ``dq(q)`` of the module docstring, for the terms of ``arm`` that the poses load.
 
-    :func:`~calib_ros.methods.serial_lm.fit_constant_errors` identifies ``coef_`` together
+    :func:`~calib_ros.methods.constant_errors.fit_constant_errors` identifies ``coef_`` together
     with the constant errors; ``delta(joints)`` is dq.
     """
 

@@ -18,9 +18,10 @@ Method B: the Adjoint error model with Ridge, LASSO or Elastic-Net models of its
 Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tracker):
 
 1. Optionally the base-from-tracker transform and the target's offset on the flange: the
-   rigid fit (:func:`~calib_ros.methods.serial_lm.fit_base_and_tool`).
+   rigid fit (:func:`~calib_ros.methods.rigid.fit_base_and_tool`).
 2. ``identify_constant``: the constant Adjoint errors, by least squares with step control in
-   their identifiable combinations (:func:`~calib_ros.methods.serial_lm.fit_constant_errors`),
+   their identifiable combinations
+   (:func:`~calib_ros.methods.constant_errors.fit_constant_errors`),
    kept only if their pose-disjoint CV beats the rigid fit's. The paper skips this stage;
    without it the per-pose parameters of Eq. 12 are minimum-norm projections of the constant
    errors, which change with the pose in a way low-degree polynomials follow badly (on the
@@ -39,13 +40,14 @@ from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, Shap
 from calib_ros.kinematics.poe import (
     minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
 from calib_ros.kinematics.roof_bolter import check_joints
-from calib_ros.methods.extrapolation import range_weight
+from calib_ros.methods.extrapolation import (
+    faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.lm import Identifiability
+from calib_ros.methods.model_state import check_nominal, read_base_state, stored_arm, stored_array
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
+from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better, group_poses, pose_folds
-from calib_ros.methods.serial_lm import (
-    check_nominal, faded_position, fit_base_and_tool, fitted_stages, JointRange,
-    narrow_joint_range, read_base_state, stored_arm, stored_array)
+from calib_ros.methods.stage_cv import fitted_stages
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.metrics import r2_score

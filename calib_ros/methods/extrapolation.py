@@ -12,8 +12,18 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""How far a learned correction may be trusted: the training inputs' range, and a fade."""
+"""
+How far a learned correction may be trusted: the training inputs' range, and a fade.
 
+A learned correction fades beyond the inputs it was trained on (:func:`range_weight`); the
+constant errors of a serial arm fade beyond a joint's trained range where the training poses
+moved that joint too little to extrapolate from (:class:`JointRange`).
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.errors import ModelFileError
+from calib_ros.methods.model_state import stored_array
 import numpy as np
 
 #: Beyond the training inputs' range, a learned correction fades to zero over this share of
@@ -30,3 +40,62 @@ def range_weight(inputs, low, high, fade=FADE_FRACTION) -> np.ndarray:
     span = np.maximum(np.asarray(high) - np.asarray(low), 1e-12)
     excess = np.maximum(np.asarray(low) - inputs, inputs - np.asarray(high)) / span
     return np.clip(1.0 - np.max(np.maximum(excess, 0.0), axis=1) / fade, 0.0, 1.0)
+
+
+#: A joint the training poses move over less than this share of its limits: beyond its
+#: trained range the constant errors fade to the rigid fit (on the IRB120 they did harm where
+#: a joint was trained over a few per cent of its range, and good from a tenth of it:
+#: bench/README.md, Figures behind design choices).
+TRUSTED_COVERAGE = 0.075
+
+
+@dataclass
+class JointRange:
+    """The trained range of the joints whose coverage is too narrow to extrapolate from."""
+
+    low: np.ndarray     # (n,) rad or m
+    high: np.ndarray    # (n,)
+    narrow: np.ndarray  # (n,) bool: the joints whose range fades the correction
+
+    def weight(self, joints) -> np.ndarray:
+        """Weigh the constant errors (N,): 1 unless a narrow joint is beyond its range."""
+        if not self.narrow.any():
+            return np.ones(len(joints))
+        return range_weight(joints[:, self.narrow], self.low[self.narrow],
+                            self.high[self.narrow])
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'low': self.low.tolist(), 'high': self.high.tolist(),
+                'narrow': self.narrow.tolist()}
+
+    @classmethod
+    def from_dict(cls, state, n_joints) -> 'JointRange':
+        """Read :meth:`to_dict` output."""
+        narrow = np.asarray(state['narrow'], dtype=bool)
+        if narrow.shape != (n_joints,):
+            raise ModelFileError(f'joint_range.narrow: expected {n_joints} flags')
+        return cls(stored_array(state['low'], (n_joints,)),
+                   stored_array(state['high'], (n_joints,)), narrow)
+
+
+def narrow_joint_range(arm, joints) -> JointRange:
+    """Return the training range of ``joints`` and which joints it covers too narrowly."""
+    low, high = joints.min(axis=0), joints.max(axis=0)
+    limits = arm.joint_limits[:, 1] - arm.joint_limits[:, 0]
+    return JointRange(low, high, (high - low) < TRUSTED_COVERAGE * limits)
+
+
+def faded_position(nominal, identified, joints, joint_range, compliance=None) -> np.ndarray:
+    """
+    Return ``identified``'s positions, faded to ``nominal``'s beyond a narrow range.
+
+    With a :class:`JointCompliance`, the identified arm's at the deflected joints.
+    """
+    weight = joint_range.weight(joints)
+    position = identified.position(joints if compliance is None else
+                                   joints + compliance.delta(joints))
+    if np.all(weight == 1.0):
+        return position
+    start = nominal.position(joints)
+    return start + weight[:, None] * (position - start)

@@ -43,9 +43,10 @@ from calib_ros.methods.lm import (
     minimize_lm, registered_base, SOLVERS)
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width, ResidualStage
+from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.selection import clearly_better, pose_folds, POSE_TOLERANCE
-from calib_ros.methods.serial_lm import (
-    cv_by_stage, memoized, RigidCalibration, SerialLMCalibration, STAGE_FOLDS)
+from calib_ros.methods.serial_lm import SerialLMCalibration
+from calib_ros.methods.stage_cv import cv_by_stage, memoized, STAGE_FOLDS
 from calib_ros.metrics import evaluation
 import numpy as np
 

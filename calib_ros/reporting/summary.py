@@ -15,9 +15,9 @@
 """What a fitted model says of itself, in words: for the CLI's output and the HTML report."""
 
 from calib_ros.methods.contract import resolved
+from calib_ros.methods.identifiability import error_names
 from calib_ros.methods.lm import BASE_NAMES
 from calib_ros.methods.residual import has_residual_stage
-from calib_ros.methods.serial_lm import error_names
 from calib_ros.metrics import MM
 import numpy as np
 

@@ -1,0 +1,142 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+What a set of poses can identify of a serial arm's constant Adjoint errors.
+
+The errors' names, the identifiable subspace of the scaled position Jacobian (orthogonal
+combinations whose estimate's standard deviation is well below the size an error may have),
+and the directions that only move the base or the target rigidly.
+"""
+
+from dataclasses import dataclass
+
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.poe import adjoint, SerialArm
+from calib_ros.methods.lm import Identifiability
+import numpy as np
+
+
+#: The components of one Adjoint error, in the twists' order (v, w): m, then rad.
+ERROR_COMPONENTS = ('vx', 'vy', 'vz', 'wx', 'wy', 'wz')
+#: The size an error may have (m for v, rad for w): the unit of the scaled Jacobian.
+PRIOR_SCALE = 0.01
+#: A combination is identified when its sigma is below 1 / NOISE_MARGIN of PRIOR_SCALE.
+NOISE_MARGIN = 2.0
+
+
+#: Singular values below this fraction of the largest: no position measurement sees them.
+STRUCTURAL_TOLERANCE = 1e-9
+
+
+#: How many components of an unidentifiable combination are named (the largest).
+NAMED_COMPONENTS = 3
+
+
+def error_names(arm: SerialArm) -> tuple:
+    """Return the names of the 6 (n + 1) Adjoint errors: ``<joint>.<component>``, ``tool.*``."""
+    return tuple(f'{owner}.{component}' for owner in (*arm.joint_names, 'tool')
+                 for component in ERROR_COMPONENTS)
+
+
+def describe_combination(direction, names) -> str:
+    """Return a combination of parameters in words: its largest components with weights."""
+    order = np.argsort(-np.abs(direction))[:NAMED_COMPONENTS]
+    largest = np.abs(direction[order[0]])
+    terms = [f'{direction[i] / largest:+.2f} {names[i]}' for i in order
+             if abs(direction[i]) >= 0.2 * largest]
+    return ' '.join(terms).lstrip('+')
+
+
+@dataclass
+class Subspace:
+    """The identified combinations of a problem's parameters, and what was left at nominal."""
+
+    basis: np.ndarray           # (p, r): parameters = basis @ z, z in PRIOR_SCALE units
+    singular_values: np.ndarray  # (r,) of the scaled Jacobian, m per PRIOR_SCALE
+    identifiability: Identifiability
+
+    @property
+    def rank(self) -> int:
+        """Return how many combinations are identified."""
+        return self.basis.shape[1]
+
+
+def identifiable_subspace(jacobian, names, noise_std, free=None, shrunk=False) -> Subspace:
+    """
+    Return the combinations of ``jacobian``'s (rows, p) parameters that the data identify.
+
+    ``noise_std`` (m) is the measurements' noise per coordinate; ``free`` (p,) bool masks
+    the parameters that may change (the others are held, as the structurally invisible ones).
+    With ``shrunk`` the basis also holds the combinations below the noise, for a fit whose
+    prior shrinks them toward nominal; the identifiability still names them.
+    """
+    n_params = jacobian.shape[1]
+    free = np.ones(n_params, dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    columns = np.flatnonzero(free)
+    if columns.size == 0:
+        raise ConfigError('no parameter is free to be identified')
+    _, singular, vt = np.linalg.svd(jacobian[:, columns] * PRIOR_SCALE, full_matrices=False)
+    structural = singular <= STRUCTURAL_TOLERANCE * singular[0]
+    below_noise = ~structural & (singular < NOISE_MARGIN * noise_std)
+    keep = ~structural & ~below_noise
+    in_basis = ~structural if shrunk else keep
+    basis = np.zeros((n_params, int(in_basis.sum())))
+    basis[columns] = PRIOR_SCALE * vt[in_basis].T
+    described = [describe_combination(vt[k], [names[i] for i in columns])
+                 for k in np.flatnonzero(~keep)]
+    warnings = [
+        f'{describe_combination(vt[k], [names[i] for i in columns])} cannot be identified '
+        f'above the noise at these poses (sigma {noise_std / singular[k] / PRIOR_SCALE:.2g} '
+        f'of its prior size); ' + ('the prior shrinks it toward nominal' if shrunk else
+                                   'it stays at nominal') for k in np.flatnonzero(below_noise)]
+    kept = singular[keep]
+    condition = float(kept[0] / kept[-1]) if kept.size else float('inf')
+    if kept.size and condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    if not kept.size:
+        warnings.append('no combination of the parameters is identifiable above the noise at '
+                        'these poses: the arm stays at nominal')
+    return Subspace(basis, kept, Identifiability(
+        int(keep.sum()), n_params, condition, tuple(described), tuple(warnings)))
+
+
+def rigid_directions(arm: SerialArm, frames=('base', 'tool')) -> np.ndarray:
+    """
+    Return the Adjoint errors (6 (n + 1), k) that move ``frames`` of ``arm`` rigidly.
+
+    A base motion ``exp(xi)`` is the same error ``xi`` on every twist and on the tool frame;
+    a target offset ``t`` in the tool frame is the tool frame's error ``Ad(g_st0) (t, 0)``.
+    """
+    unknown = sorted(set(frames) - {'base', 'tool'})
+    if unknown:
+        raise ConfigError(f"flat_prior: expected 'base' and/or 'tool', got {unknown}")
+    n = arm.n_joints
+    columns = []
+    if 'base' in frames:
+        columns.append(np.tile(np.eye(6), (n + 1, 1)))
+    if 'tool' in frames:
+        tool = np.zeros((6 * (n + 1), 3))
+        tool[6 * n:] = adjoint(arm.g_st0)[:, :3]
+        columns.append(tool)
+    return np.hstack(columns) if columns else np.zeros((6 * (n + 1), 0))
+
+
+def orthogonal_projector(directions) -> np.ndarray:
+    """Return the projector (p, p) onto what is orthogonal to ``directions`` (p, k)."""
+    if directions.shape[1] == 0:
+        return np.eye(directions.shape[0])
+    basis, _ = np.linalg.qr(directions)
+    return np.eye(directions.shape[0]) - basis @ basis.T

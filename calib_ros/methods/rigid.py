@@ -1,0 +1,151 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Method ``rigid``, and the rigid fit below every serial-arm method.
+
+The nominal arm is placed in the measurements' frame (the base), with the target's offset on
+the flange (the tool); nothing of the arm itself changes.
+"""
+
+from calib_ros.errors import CalibrationError, ModelFileError
+from calib_ros.kinematics.poe import SerialArm, with_tool_offset
+from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
+from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.methods.model_state import arm_state, base_state, check_nominal, read_base_state
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+
+def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
+                      estimate_tool=True) -> tuple:
+    """
+    Fit ``measured ~ base(g_st(q) [tool, 1])``: (base RigidTransform, tool (3,) m, rms m).
+
+    ``tool`` is the measured point's offset in the arm's tool frame ``g_st0``. The rigid SVD
+    fit of the nominal points starts the Levenberg-Marquardt fit of both.
+    """
+    poses = arm.transform(joints)
+    rotations, origins = poses[:, :3, :3], poses[:, :3, 3]
+    measured = np.asarray(measured, dtype=float)
+    base = RigidTransform(np.eye(3), np.zeros(3))
+    if estimate_base:
+        base, _ = fit_rigid_transform(origins, measured)
+    start = np.concatenate([Rotation.from_matrix(base.rotation).as_rotvec(), base.translation,
+                            np.zeros(3)])
+    free = np.array([estimate_base] * 6 + [estimate_tool] * 3)
+
+    def unpack(x):
+        full = start.copy()
+        full[free] = x
+        return RigidTransform(Rotation.from_rotvec(full[:3]).as_matrix(), full[3:6]), full[6:]
+
+    def residuals(x):
+        transform, tool = unpack(x)
+        return (transform.apply(origins + rotations @ tool) - measured).reshape(-1)
+
+    x = start[free]
+    if free.any():
+        x = least_squares(residuals, x, method='lm', x_scale='jac').x
+    base, tool = unpack(x)
+    rms = np.sqrt(np.mean(np.sum(residuals(x).reshape(-1, 3) ** 2, axis=1)))
+    return base, tool, float(rms)
+
+
+def placed(arm, joints, measured, estimate_base, estimate_tool) -> tuple:
+    """
+    Return the rigid fit of ``measured``: (base, tool, rms, nominal, local).
+
+    As :func:`fit_base_and_tool`, with ``nominal`` the arm with the target offset and
+    ``local`` the points in its base frame: where the constant errors are fitted.
+    """
+    base, tool, rms = fit_base_and_tool(arm, joints, measured, estimate_base, estimate_tool)
+    return base, tool, rms, with_tool_offset(arm, tool), base.inverse().apply(measured)
+
+
+def placed_frames(estimate_base, estimate_tool) -> tuple:
+    """Return the frames that the rigid fit places ('base', 'tool'): free of the prior."""
+    return tuple(frame for frame, placed in (('base', estimate_base), ('tool', estimate_tool))
+                 if placed)
+
+
+class RigidCalibration:
+    """
+    Method ``rigid``: the nominal arm, placed by the base and the target offset only.
+
+    The bottom stage every other method must beat: with ``estimate_base`` and
+    ``estimate_tool`` it is the rigid base-and-target fit; without them it is the nominal
+    model itself (the points are already in the base frame).
+    """
+
+    method = 'rigid'
+
+    def __init__(self, arm, estimate_base=False, estimate_tool=False, seed=None):
+        self.arm = arm
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
+        self.seed = seed
+
+    @property
+    def kinematics(self):
+        """Return the robot (its POE form for the roof bolter's description)."""
+        return self.arm
+
+    def settings(self) -> dict:
+        """Return the constructor arguments (but the arm) as JSON types."""
+        return {'estimate_base': self.estimate_base, 'estimate_tool': self.estimate_tool}
+
+    def fit(self, joints, measured) -> 'RigidCalibration':
+        """Fit the base and the target offset (as set); return ``self``."""
+        joints = check_joints(joints, self.arm.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if (self.estimate_base or self.estimate_tool) and len(joints) < 3:
+            raise CalibrationError(f'rigid needs at least 3 samples, got {len(joints)}')
+        self.base_, self.tool_, self.base_tool_rms_ = fit_base_and_tool(
+            self.arm, joints, measured, self.estimate_base, self.estimate_tool)
+        self.nominal_arm_ = with_tool_offset(self.arm, self.tool_)
+        return self
+
+    def _check_fitted(self):
+        if not hasattr(self, 'base_'):
+            raise CalibrationError('rigid: not fitted; call fit() first')
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the placed nominal arm's points (N, 3) in the measurement frame."""
+        self._check_fitted()
+        joints = check_joints(joints, self.arm.n_joints)
+        return self.base_.apply(self.nominal_arm_.position(joints))
+
+    predict_nominal = predict
+    predict_geometric = predict
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types."""
+        self._check_fitted()
+        return {'settings': self.settings(), 'nominal_arm': arm_state(self.arm),
+                **base_state(self.base_, self.tool_, self.base_tool_rms_)}
+
+    @classmethod
+    def from_dict(cls, state, method, kinematics) -> 'RigidCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        try:
+            model = cls(kinematics, **state['settings'])
+            check_nominal(kinematics, state['nominal_arm'])
+            read_base_state(model, state)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        return model
