@@ -21,7 +21,7 @@ import statistics
 import subprocess
 import time
 
-from calib_ros.methods.registry import ElgaRelmCalibration, GeometricObjective
+from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
 from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 
 

@@ -16,8 +16,9 @@
 
 from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.poe import iiwa7_arm
-from calib_ros.methods import registry
-from calib_ros.methods.registry import _Race, AutoCalibration, RigidCalibration
+from calib_ros.methods import factories
+from calib_ros.methods.auto import _Race, AutoCalibration
+from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
@@ -43,7 +44,7 @@ def campaign():
 def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its_reason(
         campaign, monkeypatch):
     arm, joints, measured = campaign
-    monkeypatch.setitem(registry.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(
+    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(
         robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
     auto = AutoCalibration(arm, candidates=('broken', 'rigid', 'adjoint-ridge'),
                            estimate_base=True, estimate_tool=True, seed=0, cv_folds=3)
@@ -59,7 +60,7 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
 
 def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch):
     arm, joints, measured = campaign
-    monkeypatch.setitem(registry.METHODS, 'broken', lambda robot, **kw: _BrokenInFold(robot))
+    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(robot))
     auto = AutoCalibration(arm, candidates=('broken',), seed=0, cv_folds=3)
     with pytest.raises(CalibrationError, match='broken: failed in fold 1: IndexError'):
         auto.fit(joints[:24], measured[:24])

@@ -15,7 +15,8 @@
 """Method A end to end on the twin: the paper's claims, the floor, and the model file."""
 
 from calib_ros.errors import CalibrationError, ConfigError
-from calib_ros.methods.registry import ElgaRelmCalibration, GeometricObjective, make_method
+from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
+from calib_ros.methods.registry import make_method
 from calib_ros.metrics import error_metrics
 from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
 from calib_ros.workflow.model_io import load_model, model_document, save_model

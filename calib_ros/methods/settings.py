@@ -32,8 +32,10 @@ import os
 
 from calib_ros.errors import ConfigError
 from calib_ros.methods.adjoint import FEATURES, INPUT_CHOICES
+from calib_ros.methods.elga_relm import RELM_INPUTS
+from calib_ros.methods.factories import LM_METHODS
 from calib_ros.methods.lm import LOSSES, SOLVERS
-from calib_ros.methods.registry import LM_METHODS, METHODS, RELM_INPUTS
+from calib_ros.methods.registry import METHODS
 from calib_ros.methods.relm import ACTIVATIONS
 
 ELGA_METHODS = ('elga', 'elga-relm')

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from calib_ros.errors import ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
-from calib_ros.methods.registry import METHOD_CLASSES
+from calib_ros.methods.factories import METHOD_CLASSES
 from calib_ros.workflow.dataset import atomic_write_text
 
 FORMAT = 'calib_ros-model'

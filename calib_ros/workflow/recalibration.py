@@ -24,7 +24,8 @@ import hashlib
 
 from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
-from calib_ros.methods.registry import evaluate_model, identifiability_of, LM_METHODS, make_method
+from calib_ros.methods.factories import LM_METHODS
+from calib_ros.methods.registry import evaluate_model, identifiability_of, make_method
 from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
 from calib_ros.workflow.dataset import coverage_warnings, Dataset
 from calib_ros.workflow.health import pose_errors

@@ -1,0 +1,345 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Method ``auto``: every applicable method, ranked by pose-disjoint cross-validation.
+
+The candidates race through the folds together, a clearly worse one stops early, and the
+best is fitted on all the training samples.
+"""
+
+from contextlib import contextmanager
+import multiprocessing
+
+from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
+from calib_ros.methods.factories import FACTORIES, LM_METHODS
+from calib_ros.methods.selection import clearly_better, pose_folds, POSE_TOLERANCE
+import numpy as np
+
+
+#: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
+#: come first, the rigid fit first of all: nothing is chosen that does not beat it); a name
+#: with settings after a colon is that method so configured. The inner CVs that choose a
+#: residual stage or a penalty use fewer folds than the methods alone (3; LASSO's exact path
+#: 2; Elastic Net one l1_ratio): the outer CV judges each configuration as a whole, and on
+#: every data set here LASSO and Elastic Net came within 0.05 mm of Ridge at 5 to 20 times
+#: its cost. Ridge with its inputs chosen by an inner CV is not among them: it tied with
+#: Ridge on every data set here at three times its cost.
+AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
+                   'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-lasso:cv_folds=2',
+                   'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
+#: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` must be,
+#: besides clearly worse fold by fold, to leave the race (from its third fold on).
+RACE_MARGIN = 1.05
+
+
+def _candidate(label) -> tuple:
+    """Split an auto candidate label into (method name, settings)."""
+    name, _, options = label.partition(':')
+    settings = {}
+    for option in filter(None, options.split(',')):
+        key, _, value = option.partition('=')
+        if key == 'l1_ratios':
+            settings[key] = tuple(float(ratio) for ratio in value.split('/'))
+        else:
+            settings[key] = int(value) if value.isdigit() else value
+    return name, settings
+
+
+def _why(error) -> str:
+    """Return why a candidate failed: a CalibRosError's message, else the exception's too."""
+    return str(error) if isinstance(error, CalibRosError) else \
+        f'{type(error).__name__}: {error}'
+
+
+def _fold_error(job) -> tuple:
+    """
+    Fit an ``auto`` candidate on one fold; return (squared error on its test part, None).
+
+    A candidate that cannot be fitted on the fold returns (None, why): a CalibRosError's
+    message, or the type and text of any other exception, so that one candidate's failure
+    takes only that candidate out of the ranking.
+    """
+    auto, label, joints, measured, train, test = job
+    try:
+        predicted = auto._make(label).fit(joints[train], measured[train]).predict(joints[test])
+    except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
+        return None, _why(err)
+    if not np.all(np.isfinite(predicted)):
+        return None, 'it predicted non-finite points'
+    return float(np.sum((predicted - measured[test]) ** 2)), None
+
+
+@contextmanager
+def _fold_pool(n_jobs, n_candidates):
+    """
+    Yield ``run(function, jobs)``: in this process, or in ``n_jobs`` forked ones.
+
+    Forked, not spawned: the children need this process's imports and data, and starting
+    fresh interpreters would cost seconds. Only for a process without other threads that a
+    fork could leave in a bad state (the CLI, the calibrator's worker), so never by default.
+    """
+    if n_jobs == 1 or n_candidates == 1:
+        yield lambda function, jobs: [function(job) for job in jobs]
+        return
+    with multiprocessing.get_context('fork').Pool(n_jobs) as pool:
+        yield lambda function, jobs: pool.map(function, jobs, chunksize=1)
+
+
+class _Race:
+    """
+    The folds' squared errors of ``auto``'s candidates, and which of them still run.
+
+    A candidate leaves the race only when it is clearly worse than the leader, the one of
+    the lowest mean error over the folds they both ran: by :func:`clearly_better` on the
+    per-fold mean squared errors, and by more than :data:`RACE_MARGIN`.
+    """
+
+    def __init__(self, labels, fold_sizes):
+        self.labels = list(labels)
+        self.sizes = np.asarray(fold_sizes, dtype=float)
+        self.sse = {label: {} for label in labels}     # label -> {fold: squared error}
+        self.failed = {}                                # label -> (fold, why)
+        self.dropped = {}                               # label -> why
+
+    def record(self, label, fold, sse, error):
+        """Record one fold's result of a candidate: its squared error, or why it failed."""
+        if error is not None:
+            self.failed[label] = (fold, error)
+        else:
+            self.sse[label][fold] = sse
+
+    def running(self) -> list:
+        """Return the candidates neither failed nor dropped."""
+        return [label for label in self.labels
+                if label not in self.failed and label not in self.dropped]
+
+    def needs(self, label, fold) -> bool:
+        """Return whether ``label`` runs and has no result on ``fold`` yet."""
+        return label in self.running() and fold not in self.sse[label]
+
+    def _mse(self, label, folds) -> np.ndarray:
+        return np.array([self.sse[label][fold] / self.sizes[fold] for fold in folds])
+
+    def _cv(self, label, folds=None) -> float:
+        folds = sorted(self.sse[label]) if folds is None else folds
+        return float(np.sqrt(sum(self.sse[label][fold] for fold in folds)
+                             / self.sizes[list(folds)].sum()))
+
+    def drop_the_clearly_worse(self, n_folds):
+        """After ``n_folds`` folds, take out each candidate clearly worse than the leader."""
+        folds = list(range(n_folds))
+        running = [label for label in self.running() if len(self.sse[label]) == n_folds]
+        if len(running) < 2:
+            return
+        leader = min(running, key=lambda label: self._cv(label, folds))
+        margin = RACE_MARGIN * self._cv(leader, folds)
+        for label in running:
+            if label == leader or self._cv(label, folds) <= margin:
+                continue
+            if clearly_better(self._mse(leader, folds), self._mse(label, folds)):
+                self.dropped[label] = (
+                    f'dropped after {n_folds} folds: clearly worse than {leader} on them '
+                    f'(CV {self._cv(label, folds) * 1e3:.3f} mm against '
+                    f'{self._cv(leader, folds) * 1e3:.3f} mm, paired over the folds)')
+
+    def _complete(self) -> list:
+        return [label for label in self.running() if len(self.sse[label]) == len(self.sizes)]
+
+    def resumable(self) -> list:
+        """
+        Take back into the race each dropped candidate that may beat the choice after all.
+
+        That is one better than the choice on the folds they share, or better on its own
+        folds than the choice on all of them: the leader it was dropped against may have
+        fallen behind on the folds after.
+        """
+        complete = self._complete()
+        if not complete:
+            return []
+        chosen = min(complete, key=self._cv)
+        resumed = [label for label in self.dropped
+                   if self._cv(label) < max(self._cv(chosen, sorted(self.sse[label])),
+                                            self._cv(chosen))]
+        for label in resumed:
+            del self.dropped[label]
+        return resumed
+
+    def ranking(self) -> list:
+        """Return a row per candidate, best first: its CV over the folds it ran, and why."""
+        rows = []
+        for label in self.labels:
+            done = len(self.sse[label])
+            folds = sorted(self.sse[label])
+            row = {'method': label, 'cv_rmse': None, 'folds': done,
+                   'fold_samples': [int(self.sizes[fold]) for fold in folds],
+                   'fold_rmse': [float(np.sqrt(self.sse[label][fold] / self.sizes[fold]))
+                                 for fold in folds]}
+            if label in self.failed:
+                fold, why = self.failed[label]
+                row.update(error=why, stopped=f'failed in fold {fold + 1}: {why}')
+                if done:
+                    row['cv_rmse_partial'] = self._cv(label)
+            elif label in self.dropped:
+                row.update(cv_rmse_partial=self._cv(label), stopped=self.dropped[label])
+            else:
+                row.update(cv_rmse=self._cv(label), stopped=f'ran all {done} folds')
+            rows.append(row)
+        rows.sort(key=lambda row: (row['cv_rmse'] is None, row['cv_rmse'] or 0.0,
+                                   -row['folds'], row.get('cv_rmse_partial', 0.0)))
+        return rows
+
+
+class AutoCalibration:
+    """
+    Method ``auto``: every applicable method, ranked by pose-disjoint cross-validation.
+
+    The training samples are grouped by pose and split by :class:`~sklearn.model_selection.
+    GroupKFold`, so a method is scored on poses it never saw. The best is fitted on all the
+    training samples and is what this object predicts with and saves (its own method name);
+    ``ranking_`` lists every candidate's CV RMSE (m).
+
+    The candidates race through the folds together (:class:`_Race`): after the third fold
+    and each one after it but the last, a candidate clearly worse than the leader on the
+    folds so far (a paired test over the folds, and :data:`RACE_MARGIN`) is stopped; its row
+    gives ``cv_rmse_partial`` over its ``folds``. The choice is by the whole CV among the
+    candidates that ran every fold, and a stopped candidate that is better than the choice
+    on the folds they share (or on its folds than the choice on all) runs the rest of its
+    folds, until none is. A candidate that
+    fails a fold, by any exception, is out (its ``error``); each row says in ``stopped``
+    why it has the folds it has. With ``n_jobs`` > 1 the candidates of a fold are fitted in
+    that many forked processes (the same ranking; for a process with no other threads,
+    such as the command line).
+    """
+
+    def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5,
+                 pose_tolerance=POSE_TOLERANCE, estimate_base=False, estimate_tool=False,
+                 n_jobs=1, seed=None):
+        self.robot = robot
+        self.n_jobs = int(n_jobs)
+        # Measurements in the tracker's frame: only the methods that fit the frame apply.
+        self.estimate = {'estimate_base': bool(estimate_base),
+                         'estimate_tool': bool(estimate_tool)}
+        self.candidates = tuple(candidates)
+        self.cv_folds = int(cv_folds)
+        self.pose_tolerance = float(pose_tolerance)
+        self.seed = seed
+        unknown = [label for label in self.candidates
+                   if _candidate(label)[0] not in FACTORIES]
+        if unknown or not self.candidates:
+            raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
+        if self.n_jobs < 1:
+            raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
+
+    def _make(self, label):
+        name, settings = _candidate(label)
+        if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
+            settings = {**settings, **self.estimate}
+        return FACTORIES[name](self.robot, seed=self.seed, **settings)
+
+    def _applicable(self):
+        labels = []
+        for label in self.candidates:
+            if any(self.estimate.values()) and _candidate(label)[0] in ('elga', 'elga-relm'):
+                continue   # ELGA's model has neither the tracker frame nor all of the tool
+            try:
+                self._make(label)
+            except ConfigError:
+                continue   # Method A on another arm
+            labels.append(label)
+        return labels
+
+    @property
+    def method(self) -> str:
+        """Return the chosen method's name once fitted, else 'auto'."""
+        return self.chosen_.method if hasattr(self, 'chosen_') else 'auto'
+
+    @property
+    def kinematics(self):
+        """Return the chosen method's robot once fitted, else the robot's nominal model."""
+        if hasattr(self, 'chosen_'):
+            return self.chosen_.kinematics
+        return self._make(self._applicable()[0]).kinematics
+
+    def fit(self, joints, measured) -> 'AutoCalibration':
+        """Rank the candidates by CV, fit the best on everything; return ``self``."""
+        joints = np.asarray(joints, dtype=float)
+        measured = np.asarray(measured, dtype=float)
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        folds = pose_folds(joints, self.cv_folds, tolerance=self.pose_tolerance, fewer=True)
+        if not folds:
+            raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
+        labels = self._applicable()
+        race = _Race(labels, [len(test) for _, test in folds])
+        with _fold_pool(self.n_jobs, len(labels)) as pool:
+            def run(fold, names):
+                train, test = folds[fold]
+                jobs = [(self, label, joints, measured, train, test) for label in names]
+                for label, result in zip(names, pool(_fold_error, jobs)):
+                    race.record(label, fold, *result)
+
+            for fold in range(len(folds)):
+                run(fold, race.running())
+                if 2 <= fold < len(folds) - 1:
+                    race.drop_the_clearly_worse(fold + 1)
+            # A candidate dropped early that is better than the choice on the folds they
+            # share runs the rest of its folds, and the choice is made again.
+            while (resumed := race.resumable()):
+                for fold in range(len(folds)):
+                    pending = [label for label in resumed if race.needs(label, fold)]
+                    if pending:
+                        run(fold, pending)
+        self.ranking_ = race.ranking()
+        self.chosen_, self.chosen_label_ = None, None
+        failures = {}
+        for row in self.ranking_:
+            if row['cv_rmse'] is None:
+                continue
+            try:
+                self.chosen_ = self._make(row['method']).fit(joints, measured)
+            except Exception as err:  # noqa: B902 - the next candidate is tried, said why
+                failures[row['method']] = _why(err)
+                continue
+            self.chosen_label_ = row['method']
+            break
+        if self.chosen_ is None:
+            raise CalibrationError('auto: no candidate could be fitted: ' + '; '.join(
+                f'{row["method"]}: {row["stopped"]}' for row in self.ranking_) + ''.join(
+                f'; {label} on all the samples: {why}' for label, why in failures.items()))
+        for row in self.ranking_:
+            if row['method'] in failures:
+                row['stopped'] += f'; failed on all the samples: {failures[row["method"]]}'
+        scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
+        self.note_ = ('no candidate beat the rigid fit in pose-disjoint CV: auto returns the '
+                      'rigid fit' if _candidate(self.chosen_label_)[0] == 'rigid'
+                      and len(scored) > 1 else None)
+        return self
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the chosen method's calibrated positions."""
+        return self.chosen_.predict(joints)
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the chosen method's geometric positions."""
+        return self.chosen_.predict_geometric(joints)
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the nominal positions."""
+        return self.chosen_.predict_nominal(joints)
+
+    def to_dict(self) -> dict:
+        """Return the chosen method's state with the ranking that chose it."""
+        return {**self.chosen_.to_dict(), 'auto_ranking': self.ranking_,
+                'auto_note': self.note_}

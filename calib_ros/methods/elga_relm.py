@@ -1,0 +1,340 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Method A of the ELGA-RELM paper: ELGA identifies the geometric parameters, then a RELM.
+
+The RELM learns the residual ``E = P_r - P`` from the calibrated position ``P`` (and
+optionally the joint readings); a stage gate keeps each stage only where its pose-disjoint
+CV beats the one below.
+"""
+
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+from calib_ros.methods.arm_forms import roof_bolter_kinematics
+from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
+from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
+from calib_ros.methods.residual import relm_features, relm_width
+from calib_ros.methods.selection import pose_folds
+from calib_ros.methods.stage_cv import cv_by_stage, STAGE_FOLDS
+import numpy as np
+
+
+#: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
+PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
+#: A RELM's inputs; 'cv': the stage gate's pose-disjoint CV chooses between the other two.
+RELM_INPUTS = ('position', 'position+joints', 'cv')
+
+
+class GeometricObjective:
+    """
+    Vectorized training RMSE (Eq. 2) of parameter corrections, in metres.
+
+    Because the mast-end position is affine in the parameters, the squared error of a
+    correction ``delta`` is the quadratic form ``(r.r - 2 g.delta + delta.H.delta) / n`` with
+    ``H = A^T A`` and ``g = A^T r`` precomputed: a whole population costs one small product.
+    """
+
+    def __init__(self, kinematics, joints, measured, identified=PAPER_IDENTIFIED, base=None):
+        joints = check_joints(joints, kinematics.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if measured.shape != (joints.shape[0], 3):
+            raise ShapeError(f'measured: expected shape ({joints.shape[0]}, 3), '
+                             f'got {measured.shape}')
+        names = list(kinematics.parameter_names)
+        unknown = [name for name in identified if name not in names]
+        if unknown:
+            raise ConfigError(f'identified: unknown parameters {unknown}; known: {names}')
+        self.indices = np.array([names.index(name) for name in identified])
+        self.base = kinematics.design_parameters if base is None else np.asarray(base, float)
+        design, offset = kinematics.position_model(joints)
+        residual = (measured - design @ self.base - offset).reshape(-1)
+        columns = design[:, :, self.indices].reshape(-1, self.indices.size)
+        self.n_samples = joints.shape[0]
+        self._rr = float(residual @ residual)
+        self._g = columns.T @ residual
+        self._h = columns.T @ columns
+
+    def __call__(self, deltas) -> np.ndarray:
+        """RMSE (M,) of corrections ``deltas`` (M, k) of the identified parameters."""
+        deltas = np.atleast_2d(deltas)
+        sse = self._rr - 2.0 * deltas @ self._g + np.einsum('mi,ij,mj->m', deltas, self._h, deltas)
+        return np.sqrt(np.maximum(sse, 0.0) / self.n_samples)
+
+    def parameters(self, delta) -> np.ndarray:
+        """Return the full parameter vector for a correction of the identified ones."""
+        params = self.base.copy()
+        params[self.indices] += delta
+        return params
+
+
+def spawn_seeds(seed, count):
+    """Independent 32-bit seeds for each random stage, all derived from one ``seed``."""
+    return [int(child.generate_state(1)[0])
+            for child in np.random.SeedSequence(seed).spawn(count)]
+
+
+class ElgaRelmCalibration:
+    """
+    Method A: ELGA geometric identification, then (``use_relm``) RELM compensation.
+
+    Parameters
+    ----------
+    kinematics : RoofBolterKinematics, optional
+    use_relm : bool
+        False gives the method ``elga`` (geometric model alone).
+    pop_size, maxiter, error_limit, resolution, bit_widths, strategy
+        ELGA settings (:func:`calib_ros.methods.elga.minimize_elga`); lengths in metres.
+    identified : sequence of str
+        Parameters ELGA corrects, one bit width each.
+    n_hidden, alpha, activation
+        RELM settings (:class:`calib_ros.methods.relm.RELMRegressor`).
+    relm_inputs : {'cv', 'position', 'position+joints'}
+        The RELM's inputs: the ELGA-calibrated position (the paper), or it and the readings,
+        or (default) whichever of the two the stage gate's pose-disjoint CV prefers: the
+        readings let the RELM see errors that are functions of one sensor.
+    stage_gate : bool
+        Keep ELGA's parameters only if they beat the design values, and the RELM only if it
+        beats ELGA, in a pose-disjoint CV (False: the paper's stages as they are).
+    seed : int or None
+        One seed for every random stage; None draws one and records it.
+
+    """
+
+    def __init__(self, kinematics=None, use_relm=True, pop_size=30, maxiter=50,
+                 error_limit=0.1, resolution=1e-3, bit_widths=PAPER_BIT_WIDTHS, strategy='elga',
+                 identified=PAPER_IDENTIFIED, n_hidden=140, alpha=1.0, activation='sigmoid',
+                 relm_inputs='cv', stage_gate=True, seed=None):
+        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+        self.use_relm = bool(use_relm)
+        self.pop_size = int(pop_size)
+        self.maxiter = int(maxiter)
+        self.error_limit = float(error_limit)
+        self.resolution = float(resolution)
+        self.bit_widths = tuple(int(width) for width in bit_widths)
+        self.strategy = strategy
+        self.identified = tuple(identified)
+        self.n_hidden = int(n_hidden)
+        self.alpha = float(alpha)
+        self.activation = activation
+        self.relm_inputs = relm_inputs
+        self.stage_gate = bool(stage_gate)
+        self.seed = seed
+        self._validate()
+
+    @property
+    def method(self) -> str:
+        """Return the method's name in :data:`~calib_ros.methods.registry.METHODS`."""
+        return 'elga-relm' if self.use_relm else 'elga'
+
+    def _validate(self):
+        if len(self.bit_widths) != len(self.identified):
+            raise ConfigError(f'bit_widths: expected one width per identified parameter '
+                              f'({len(self.identified)}), got {len(self.bit_widths)}')
+        BinaryCoding(self.bit_widths, self.resolution)
+        if self.strategy not in STRATEGIES:
+            raise ConfigError(f'strategy: expected one of {STRATEGIES}, got {self.strategy!r}')
+        if self.relm_inputs not in RELM_INPUTS:
+            raise ConfigError(f'relm_inputs: expected one of {RELM_INPUTS}, '
+                              f'got {self.relm_inputs!r}')
+        if self.use_relm and self.relm_inputs == 'cv' and not self.stage_gate:
+            raise ConfigError("relm_inputs 'cv' is chosen by the stage gate's CV: it needs "
+                              "stage_gate (the paper's configuration: relm_inputs position)")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f'activation: expected one of {ACTIVATIONS}, '
+                              f'got {self.activation!r}')
+        if self.n_hidden < 1 or self.alpha < 0 or self.pop_size < 2 or self.maxiter < 1:
+            raise ConfigError('n_hidden >= 1, alpha >= 0, pop_size >= 2 and maxiter >= 1 '
+                              f'required; got {self.n_hidden}, {self.alpha}, {self.pop_size}, '
+                              f'{self.maxiter}')
+
+    def settings(self) -> dict:
+        """Return the constructor arguments as JSON types."""
+        return {'pop_size': self.pop_size, 'maxiter': self.maxiter,
+                'error_limit': self.error_limit, 'resolution': self.resolution,
+                'bit_widths': list(self.bit_widths), 'strategy': self.strategy,
+                'identified': list(self.identified), 'n_hidden': self.n_hidden,
+                'alpha': self.alpha, 'activation': self.activation,
+                'relm_inputs': self.relm_inputs, 'stage_gate': self.stage_gate}
+
+    def fit(self, joints, measured) -> 'ElgaRelmCalibration':
+        """Identify the geometric parameters, then fit the residual model; return ``self``."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        minimum = 2 if not self.use_relm else 3
+        if joints.shape[0] < minimum:
+            raise CalibrationError(f'{self.method} needs at least {minimum} samples, '
+                                   f'got {joints.shape[0]}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        elga_seed, relm_seed = spawn_seeds(self.seed, 2)
+        candidates = RELM_INPUTS[:-1] if self.relm_inputs == 'cv' else (self.relm_inputs,)
+        self.params_, relms, self.elga_result_ = self._fit_stages(
+            joints, measured, elga_seed, relm_seed, candidates)
+        self.relm_inputs_ = candidates[0]
+        self.stage_cv_ = None
+        if self.stage_gate:
+            self._gate_stages(joints, measured, elga_seed, relm_seed, candidates)
+        self.relm_ = relms.get(self.relm_inputs_)
+        if self.stage_cv_ is not None and 'relm' not in self.stage_cv_['kept']:
+            self.relm_ = None
+        if self.stage_cv_ is not None and 'elga' not in self.stage_cv_['kept']:
+            self.params_ = self.kinematics.design_parameters.copy()
+        return self
+
+    def _fit_stages(self, joints, measured, elga_seed, relm_seed, candidates) -> tuple:
+        """Return (parameters, {inputs: RELM} (none for elga), ELGA's result) on these samples."""
+        objective = GeometricObjective(self.kinematics, joints, measured, self.identified)
+        result = minimize_elga(objective, self.bit_widths, self.resolution, self.error_limit,
+                               self.pop_size, self.maxiter, self.strategy, rng=elga_seed)
+        params = objective.parameters(result.x)
+        relms = {}
+        if self.use_relm:
+            geometric = self.kinematics.position(joints, params)
+            for inputs in candidates:
+                relms[inputs] = RELMRegressor(
+                    self.n_hidden, self.alpha, self.activation, random_state=relm_seed).fit(
+                    relm_features(geometric, joints, inputs), measured - geometric)
+        return params, relms, result
+
+    def _gate_stages(self, joints, measured, elga_seed, relm_seed, candidates):
+        """
+        Keep ELGA, then the RELM, only where pose-disjoint CV says each beats the one below.
+
+        With several RELM input sets the CV also chooses among them (``relm_inputs_``).
+        """
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        if not folds:
+            return
+        kinematics = self.kinematics
+
+        def fit_stages(train_joints, train_measured):
+            params, relms, _ = self._fit_stages(train_joints, train_measured, elga_seed,
+                                                relm_seed, candidates)
+
+            def calibrated(relm, inputs):
+                def predict(q):
+                    geometric = kinematics.position(q, params)
+                    return geometric + relm.predict_unchecked(
+                        relm_features(geometric, q, inputs))
+                return predict
+            return [kinematics.position, lambda q: kinematics.position(q, params),
+                    *(calibrated(relms[inputs], inputs) for inputs in relms)]
+
+        cv = cv_by_stage(fit_stages, joints, measured, folds)
+        self.stage_cv_ = {'nominal': cv[0], 'elga': cv[1]}
+        if len(cv) > 2:
+            self.stage_cv_['relm_inputs'] = dict(zip(candidates, cv[2:]))
+            self.relm_inputs_ = candidates[int(np.argmin(cv[2:]))]
+            self.stage_cv_['relm'] = min(cv[2:])
+        kept = ['nominal']
+        for name in ('elga', 'relm'):
+            if name not in self.stage_cv_ or self.stage_cv_[name] >= self.stage_cv_[kept[-1]]:
+                break   # each stage is fitted on the one below: none above a dropped one
+            kept.append(name)
+        self.stage_cv_['kept'] = kept
+
+    def _check_fitted(self):
+        if not hasattr(self, 'params_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the mast-end positions (N, 3) of the identified kinematic model."""
+        self._check_fitted()
+        return self.kinematics.position(check_joints(joints, self.kinematics.n_joints),
+                                        self.params_)
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the mast-end positions (N, 3) of the design parameters."""
+        return self.kinematics.position(check_joints(joints, self.kinematics.n_joints))
+
+    def predict(self, joints) -> np.ndarray:
+        """Predict the mast-end positions (N, 3): identified model plus learned residual."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        geometric = self.predict_geometric(joints)
+        if self.relm_ is None:
+            return geometric
+        return geometric + self.relm_.predict_unchecked(
+            relm_features(geometric, joints, self.relm_inputs_))
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types (the model file's method part)."""
+        self._check_fitted()
+        result = self.elga_result_
+        return {
+            'settings': self.settings(),
+            'seed': self.seed,
+            'parameters': {'names': list(self.kinematics.parameter_names),
+                           'design': self.kinematics.design_parameters.tolist(),
+                           'identified': self.params_.tolist()},
+            'elga': {'rmse': result.fun, 'fitness': result.fitness, 'nit': result.nit,
+                     'nfev': result.nfev, 'message': result.message,
+                     'history': {key: value.tolist() for key, value in result.history.items()}},
+            'residual': None if self.relm_ is None else {
+                'type': 'relm', 'inputs': self.relm_inputs_, **relm_to_dict(self.relm_)},
+            'stage_cv': self.stage_cv_,
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict, method: str, kinematics=None) -> 'ElgaRelmCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
+        kinematics = roof_bolter_kinematics(kinematics)
+        try:
+            model = cls(kinematics, use_relm=(method == 'elga-relm'), seed=state['seed'],
+                        **state['settings'])
+            names = list(state['parameters']['names'])
+            identified = np.asarray(state['parameters']['identified'], dtype=float)
+            elga = state['elga']
+            residual = state['residual']
+            stage_cv = state['stage_cv']
+            inputs = model.relm_inputs if residual is None else residual['inputs']
+        except (KeyError, TypeError, ValueError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        if names != list(model.kinematics.parameter_names):
+            raise ModelFileError(f'parameters.names: expected '
+                                 f'{list(model.kinematics.parameter_names)}, got {names}')
+        if identified.shape != (len(names),) or not np.all(np.isfinite(identified)):
+            raise ModelFileError(f'parameters.identified: expected {len(names)} finite values')
+        model.params_ = identified
+        model.elga_result_ = _StoredElgaResult(elga)
+        model.stage_cv_ = stage_cv
+        if not model.use_relm and residual is not None:
+            raise ModelFileError(f'{method} model: residual must be null')
+        model.relm_ = None
+        model.relm_inputs_ = inputs
+        if residual is not None:
+            if model.relm_inputs_ not in RELM_INPUTS[:-1]:
+                raise ModelFileError(f'residual.inputs: expected one of {RELM_INPUTS[:-1]}, '
+                                     f'got {model.relm_inputs_!r}')
+            n_features = relm_width(model.relm_inputs_, model.kinematics.n_joints)
+            try:
+                model.relm_ = relm_from_dict(residual, n_features)
+            except (KeyError, TypeError, ValueError) as err:
+                if isinstance(err, ModelFileError):
+                    raise
+                raise ModelFileError(f'residual: malformed ({err!r})') from err
+        return model
+
+
+class _StoredElgaResult:
+    """The ELGA summary read back from a model file (no bits: they are not stored)."""
+
+    def __init__(self, state):
+        self.fun = float(state['rmse'])
+        self.fitness = float(state['fitness'])
+        self.nit = int(state['nit'])
+        self.nfev = int(state['nfev'])
+        self.message = str(state['message'])
+        self.history = {key: np.asarray(value, dtype=float)
+                        for key, value in state['history'].items()}

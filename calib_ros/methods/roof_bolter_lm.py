@@ -1,0 +1,246 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The roof bolter's least squares: methods ``lm``, ``lm-relm`` and ``elga-lm-relm``.
+
+Levenberg-Marquardt on the Appendix-A parameters (sensor offsets too, and optionally the
+tracker's frame), started from the design values or from ELGA's answer, then a residual
+stage where its CV beats the geometric model.
+"""
+
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
+from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+from calib_ros.methods.arm_forms import roof_bolter_kinematics, serial_arm
+from calib_ros.methods.elga_relm import ElgaRelmCalibration
+from calib_ros.methods.lm import (
+    BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, flag_outliers, Identifiability, LOSSES,
+    minimize_lm, registered_base, SOLVERS)
+from calib_ros.methods.residual import ResidualStage
+from calib_ros.methods.rigid import RigidCalibration
+from calib_ros.methods.selection import pose_folds
+from calib_ros.methods.stage_cv import cv_by_stage, memoized, STAGE_FOLDS
+import numpy as np
+
+
+class LMCalibration(ResidualStage):
+    """
+    Methods ``lm``, ``lm-relm`` and ``elga-lm-relm``: least squares, then a residual stage.
+
+    Parameters
+    ----------
+    kinematics : RoofBolterKinematics, optional
+    residual : bool
+        Consider a RELM residual stage: chosen and tuned by ``cv_folds``-fold cross-validation
+        over whole poses of the training set among
+        :data:`~calib_ros.methods.residual.RESIDUAL_GRID` and *none*; kept
+        only if it beats the geometric model in CV.
+    start : {'design', 'elga'}
+        Start LM from the design values, or from ELGA's answer (``elga-lm-relm``).
+    identified : sequence of str
+        Names of :data:`~calib_ros.methods.lm.EXTENDED_NAMES` to fit; the others stay at their
+        design values.
+    estimate_base : bool
+        The measured points are in the tracker's frame: fit the base-from-tracker transform
+        too (the six :data:`BASE_NAMES`), from the rigid registration of the design model.
+        Positions are then predicted in the tracker's frame, and ``base_`` is the fitted
+        transform (the identity without it).
+    solver, loss
+        ``least_squares`` settings; a robust loss uses the trust-region solver.
+    cv_folds : int
+    seed : int or None
+
+    """
+
+    def __init__(self, kinematics=None, residual=True, start='design',
+                 identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='lm',
+                 loss='linear', cv_folds=5, seed=None):
+        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
+        self.residual = bool(residual)
+        self.start = start
+        self.identified = tuple(identified)
+        self.estimate_base = bool(estimate_base)
+        self.solver = solver
+        self.loss = loss
+        self.cv_folds = int(cv_folds)
+        self.seed = seed
+        if start not in ('design', 'elga') or solver not in SOLVERS or loss not in LOSSES:
+            raise ConfigError(f"start in ('design', 'elga'), solver in {SOLVERS} and loss in "
+                              f'{LOSSES} required; got {start!r}, {solver!r}, {loss!r}')
+        if self.cv_folds < 2:
+            raise ConfigError(f'cv_folds: expected >= 2, got {self.cv_folds}')
+        self._extended = ExtendedModel(self.kinematics)
+
+    @property
+    def method(self) -> str:
+        """Return the method's name."""
+        if self.start == 'elga':
+            return 'elga-lm-relm'
+        return 'lm-relm' if self.residual else 'lm'
+
+    def settings(self) -> dict:
+        """Return the constructor arguments as JSON types."""
+        return {'residual': self.residual, 'start': self.start,
+                'identified': list(self.identified), 'estimate_base': self.estimate_base,
+                'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
+
+    def fit(self, joints, measured) -> 'LMCalibration':
+        """Identify the parameters, then choose the residual stage by CV; return ``self``."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if joints.shape[0] < 2 * self.cv_folds:
+            raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples, '
+                                   f'got {joints.shape[0]}')
+        if self.seed is None:
+            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        base = registered_base(self.kinematics, joints, measured) if self.estimate_base else None
+        self._extended = ExtendedModel(self.kinematics, base)
+        identified = self.identified + (BASE_NAMES if self.estimate_base else ())
+        x0 = self._extended.design.copy()
+        if self.start == 'elga':
+            # ELGA works in the base frame: on the points the registration brings there.
+            in_base_frame = self._extended.base_transform(x0).inverse().apply(measured)
+            elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
+            x0[:11] = elga.fit(joints, in_base_frame).params_
+        # lm and lm-relm fit the same least squares and gate: on auto's folds, once.
+        self.result_, self.stage_cv_ = memoized(
+            lambda: self._fit_and_gate(joints, measured, identified, x0), 'lm',
+            joints, measured, x0, (identified, self.solver, self.loss, self.estimate_base,
+                                   self.seed))
+        self.theta_ = self.result_['x'] if self.stage_cv_ is None or self.stage_cv_['kept'] \
+            else self._extended.design.copy()
+        self.base_ = self._extended.base_transform(self.theta_)
+        self.outliers_ = flag_outliers(self.result_['residuals'])
+        geometric = self.predict_geometric(joints)
+        self.relm_, self.residual_cv_ = None, []
+        if self.residual:
+            self._choose_residual(joints, geometric, measured - geometric)
+        return self
+
+    def _fit_and_gate(self, joints, measured, identified, x0) -> tuple:
+        """
+        Return LM's result and its stage gate (None with too few poses to fold).
+
+        The fit is kept only if it beats the rigid fit in pose-disjoint CV (the stage below).
+        """
+        extended, solver, loss = self._extended, self.solver, self.loss
+        result = minimize_lm(extended, joints, measured, identified, x0, solver, loss)
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        if not folds:
+            return result, None
+        arm, estimate = serial_arm(self.kinematics), self.estimate_base
+
+        def fit_stages(train_joints, train_measured):
+            result = minimize_lm(extended, train_joints, train_measured, identified, x0, solver,
+                                 loss)
+            # The rigid fit places the base and the target when the base is fitted.
+            rigid = RigidCalibration(arm, estimate, estimate).fit(train_joints, train_measured)
+            return [rigid.predict, lambda q: extended.position(q, result['x'])]
+
+        bottom, fitted = cv_by_stage(fit_stages, joints, measured, folds)
+        return result, {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
+
+    def _check_fitted(self):
+        if not hasattr(self, 'theta_'):
+            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+
+    def predict_nominal(self, joints) -> np.ndarray:
+        """Return the design model's positions (N, 3), registered if the base is fitted."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        return self._extended.position(joints, self._extended.design)
+
+    def predict_geometric(self, joints) -> np.ndarray:
+        """Return the identified model's positions (N, 3)."""
+        self._check_fitted()
+        joints = check_joints(joints, self.kinematics.n_joints)
+        return self._extended.position(joints, self.theta_)
+
+    def position_covariance(self, joints) -> np.ndarray:
+        """
+        Return the predicted covariance (N, 3, 3) m^2 of the calibrated positions.
+
+        The identified parameters' covariance carried through the Jacobian, plus the error no
+        parameter explains: the residual stage's cross-validated RMSE on unseen poses (or
+        LM's training RMSE without one), split evenly over the axes.
+        """
+        joints = check_joints(joints, self.kinematics.n_joints)
+        result = self.result_
+        free = [self._extended.names.index(name) for name in result['identified']]
+        std = np.asarray(result['std'])
+        covariance = np.asarray(result['correlation']) * np.outer(std, std)
+        jacobian = self._extended.jacobian(joints, self.theta_)[:, :, free]
+        return self._with_unexplained(jacobian @ covariance @ np.swapaxes(jacobian, 1, 2),
+                                      joints, result['rmse'])
+
+    def predict(self, joints) -> np.ndarray:
+        """Return the calibrated positions (N, 3): identified model plus faded residual."""
+        joints = check_joints(joints, self.kinematics.n_joints)
+        return self._with_residual(joints)
+
+    def to_dict(self) -> dict:
+        """Return the fitted method as JSON types."""
+        self._check_fitted()
+        result = self.result_
+        return {
+            'settings': self.settings(), 'seed': self.seed,
+            'parameters': {'names': list(self._extended.names),
+                           'design': self._extended.design.tolist(),
+                           'identified': self.theta_.tolist(),
+                           'fitted': list(result['identified']),
+                           'std': result['std'].tolist(),
+                           'correlation': result['correlation'].tolist()},
+            'identifiability': result['identifiability'].to_dict(),
+            'lm': {'rmse': result['rmse'], 'nfev': result['nfev'], 'message': result['message'],
+                   'method': result['method']},
+            'stage_cv': self.stage_cv_,
+            'outliers': {'rows': self.outliers_.tolist(),
+                         'distance_mm': (np.linalg.norm(result['residuals'][self.outliers_],
+                                                        axis=1) * 1e3).tolist()},
+            **self._residual_state(),
+        }
+
+    @classmethod
+    def from_dict(cls, state: dict, method: str, kinematics=None) -> 'LMCalibration':
+        """Rebuild a fitted method from :meth:`to_dict` output; ModelFileError if bad."""
+        try:
+            model = cls(roof_bolter_kinematics(kinematics), seed=state['seed'],
+                        **state['settings'])
+            if model.method != method:
+                raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
+            design = np.asarray(state['parameters']['design'], dtype=float)
+            model._extended = ExtendedModel(model.kinematics,
+                                            design[18:] if model.estimate_base else None)
+            theta = np.asarray(state['parameters']['identified'], dtype=float)
+            expected = len(model._extended.names)
+            if (design.shape != (expected,) or theta.shape != (expected,)
+                    or not np.all(np.isfinite(theta)) or not np.all(np.isfinite(design))):
+                raise ModelFileError(f'parameters.design and .identified: expected {expected} '
+                                     'finite values each')
+            model.theta_ = theta
+            model.base_ = model._extended.base_transform(theta)
+            model.result_ = {'identified': tuple(state['parameters']['fitted']),
+                             'std': np.asarray(state['parameters']['std'], dtype=float),
+                             'correlation': np.asarray(state['parameters']['correlation'],
+                                                       dtype=float),
+                             'identifiability': Identifiability.from_dict(
+                                 state['identifiability']),
+                             'residuals': np.zeros((0, 3)), **state['lm']}
+            model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
+            model.stage_cv_ = state['stage_cv']
+            model._read_residual_state(state)
+        except ModelFileError:
+            raise
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
+            raise ModelFileError(f'{method} model: malformed ({err!r})') from err
+        return model
