@@ -272,7 +272,7 @@ def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):
 
 
 def test_companion_arguments_drop_only_renames():
-    from calib_ros.ros.calibrator_node import companion_arguments
+    from calib_ros.ros.executable import companion_arguments
     argv = ['calibrator', '--ros-args', '-r', '__node:=a', '-r', '__ns:=/robot', '-p', 'x:=1',
             '--remap', 'joint_states:=js', '-r', 'calibrator:__node:=b', '--', '-r', 'y:=z']
     assert companion_arguments(argv) == ['--ros-args', '-r', '__ns:=/robot', '-r',

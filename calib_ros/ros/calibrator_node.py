@@ -23,12 +23,12 @@ each recalibration, ``calibrator/markers`` (visualization_msgs/MarkerArray, tran
 and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` and
 ``calibrator/verify`` (std_srvs/Trigger). See msg_docs/ for every interface.
 
-It guides the campaign (:mod:`calib_ros.workflow.guidance`): after each stored sample it publishes
-the pose that would tell most now on ``calibrator/next_pose`` (sensor_msgs/JointState) and
-the campaign's status on ``calibrator/campaign`` (std_msgs/String, JSON), both transient
-local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with them. A worker of its own
-at the lowest priority measures the learning curve of the stopping rule
-(:mod:`calib_ros.workflow.learning_curve`), one point at a time, the one the rule needs now.
+It guides the campaign (:mod:`calib_ros.ros.calibrator_campaign`): after each stored sample
+it publishes the pose that would tell most now on ``calibrator/next_pose``
+(sensor_msgs/JointState) and the campaign's status on ``calibrator/campaign`` (std_msgs/String,
+JSON), both transient local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with
+them. Its parameters are declared in :mod:`calib_ros.ros.calibrator_parameters`, its
+``diagnostics`` status made in :mod:`calib_ros.ros.calibrator_diagnostics`.
 
 Every sample stored after a model is activated is a check of it (:mod:`calib_ros.workflow.health`):
 its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
@@ -54,7 +54,6 @@ single-threaded executors deliver all of them (bench/README.md, Figures behind d
 from collections import deque
 import json
 import os
-from pathlib import Path
 import sqlite3
 import sys
 import threading
@@ -63,29 +62,31 @@ import time
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
 from calib_ros.kinematics.registration import quaternions_xyzw
 from calib_ros.methods.contract import HasPositionCovariance, PlacesBase, resolved
-from calib_ros.methods.registry import check_method, METHODS
-from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
-from calib_ros.methods.settings import method_settings, SETTINGS
+from calib_ros.methods.registry import check_method
 from calib_ros.reporting.pages import report_page, write_report_of
 from calib_ros.ros import qos
 from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
+from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
+from calib_ros.ros.calibrator_diagnostics import calibrator_status
+from calib_ros.ros.calibrator_parameters import (
+    declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
+    pairing_config, PAIRING_PARAMETERS)
 from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
 from calib_ros.ros.conversions import (
     array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
     points_to_arrays)
-from calib_ros.ros.executable import run_node
+from calib_ros.ros.executable import companion_arguments, run_node
 from calib_ros.ros.markers import build_markers
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.worker import Worker, WorkerDied
 from calib_ros.workflow.compensation import solve_command
-from calib_ros.workflow.guidance import CampaignGuide, CRITERIA, GuidanceConfig
-from calib_ros.workflow.health import HealthConfig, HealthVerdict
+from calib_ros.workflow.guidance import GuidanceConfig
+from calib_ros.workflow.health import HealthConfig
 from calib_ros.workflow.model_io import model_from_document, read_document, save_model
 from calib_ros.workflow.pairing import CaptureError, PairingConfig
-from calib_ros.workflow.recalibration import (
-    curve_point_detached, model_id_of, recalibrate_detached)
+from calib_ros.workflow.recalibration import model_id_of, recalibrate_detached
 from calib_ros.workflow.session import CalibrationSession
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 from rclpy.node import Node
@@ -96,8 +97,6 @@ from visualization_msgs.msg import MarkerArray
 
 #: The orientation variance (rad^2) of corrected poses: not estimated (positions only).
 ORIENTATION_UNKNOWN = 1e6
-PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
-                      'max_point_lag_s')
 #: A message whose bytes cannot be read as its type.
 UNDECODABLE = MessageRejected('undecodable', "the bytes do not decode as the topic's type")
 #: Longest an input message waits, read but not yet checked and paired (s).
@@ -106,47 +105,8 @@ MAX_DEFER_S = 0.05
 _yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
-#: What the learning curve's worker imports first: the recalibration's methods, no report.
-CURVE_PRELOAD = ('calib_ros.workflow.recalibration',)
-HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
-                     'health_warn_alpha': 'warn_alpha', 'health_error_alpha': 'error_alpha'}
-#: Without a model's held-out errors, the error per axis the guidance assumes (m).
-PLAN_NOISE_DEFAULT_M = 1e-3
 #: How often (s) the guidance looks whether a sample was stored since it last planned.
 PLAN_CHECK_S = 0.25
-#: The learning curve's worker runs at this niceness: background work that must never delay a
-#: recalibration or the sensor path.
-CURVE_NICE = 19
-#: The diagnostics level of each health level.
-DIAGNOSTIC_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
-                     'error': DiagnosticStatus.ERROR}
-
-
-def companion_arguments(argv) -> list:
-    """Return the ROS remapping rules in ``argv`` that a companion node shares: all but names."""
-    rules, in_ros_args = [], False
-    arguments = iter(argv)
-    for argument in arguments:
-        if argument == '--ros-args':
-            in_ros_args = True
-        elif argument == '--':
-            in_ros_args = False
-        elif in_ros_args and argument in ('-r', '--remap'):
-            rule = next(arguments, '')
-            if rule.split(':=')[0].split(':')[-1] not in ('__node', '__name'):
-                rules += ['-r', rule]
-    return ['--ros-args', *rules] if rules else []
-
-
-def default_data_dir(robot_name='roof_bolter') -> str:
-    """
-    Return ``$ROS_HOME/calib_ros`` (``~/.ros`` when ROS_HOME is unset) for the roof bolter.
-
-    Another robot's samples go to ``$ROS_HOME/calib_ros/<robot name>``: a store holds one
-    robot's joints.
-    """
-    root = Path(os.environ.get('ROS_HOME', Path.home() / '.ros')) / 'calib_ros'
-    return str(root if robot_name == 'roof_bolter' else root / robot_name)
 
 
 class CalibratorNode(Node):
@@ -155,104 +115,9 @@ class CalibratorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('calibrator', **kwargs)
         self._params = ParameterDeclarations(self)
-        declare = self._params.declare
         self._kinematics = self._params.declare_robot()
-        self._frame_id = declare('frame_id', 'base_link', 'Frame of the tracker points and '
-                                 "of the published poses (the machine base, or the tracker's "
-                                 'frame with estimate_base).', read_only=True)
-        declare('dwell_s', 1.0, 'Seconds the joints must be static to form a sample.',
-                low=0.01, high=3600.0)
-        declare('joint_tolerance', 2e-4, 'Largest joint change (rad or m) still static.',
-                low=1e-9, high=1.0)
-        declare('point_tolerance', 5e-4, 'Largest tracker point spread (m) of a sample.',
-                low=1e-9, high=1.0)
-        declare('min_points', 5, 'Fewest tracker points in the dwell window of a sample.',
-                low=1, high=100000)
-        declare('max_point_lag_s', 0.5, 'How late (in stamps) tracker points may arrive '
-                'after the joint states of their dwell.', low=0.001, high=3600.0)
-        declare('max_stamp_future_s', 60.0, 'Drop messages stamped further ahead of this '
-                "node's clock (s); 0 disables (a twin faster than real time).", low=0.0,
-                high=1e9)
-        declare('auto_capture', True, 'Form a sample at every dwell (else only on capture).')
-        declare('input_thread', True, 'Take the joint states and points on a thread that '
-                "waits on their two subscriptions alone, not through the node's executor, "
-                'which rebuilds its wait set from all of the node at each message (at kHz '
-                'inputs, most of a core for the wake-ups alone: bench/README.md); false: '
-                'through the executor (input_poll_hz > 0 overrides both).', read_only=True)
-        declare('input_poll_hz', 0.0, 'Take the queued joint states and points at this rate '
-                "(this node's clock) instead of at each message, from the node's executor: it "
-                'adds up to 1/input_poll_hz to the latency; 0: at each message.', low=0.0,
-                high=10000.0, read_only=True)
-        declare('publish_rate_hz', 50.0, "Rate (this node's clock) of corrected_pose, "
-                'corrected_pose_cov and nominal_pose, each for the newest joint state; 0: one '
-                'of each for every joint state.', low=0.0, high=100000.0)
-        default_dir = default_data_dir(self._kinematics.name)
-        data_dir = Path(declare('data_dir', default_dir, 'Directory of the sample store and '
-                                'the model (empty or default: $ROS_HOME/calib_ros, and its '
-                                'subdirectory <robot name> for another robot than '
-                                'roof_bolter).', read_only=True) or default_dir
-                        ).expanduser().resolve()
-        model_path = declare('model_path', '', 'Model file to load at start and to write '
-                             '(empty: data_dir/model.json).', read_only=True)
-        self._model_path = Path(model_path).expanduser().resolve() if model_path else \
-            data_dir / 'model.json'
-        declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
-                'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; rigid: base and target '
-                'only; auto: chosen by CV); one that does not apply to the robot is refused.',
-                choices=sorted(METHODS), check=self._method_refusal)
-        declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
-        # The method settings, from their one table (the command line's options too).
-        for setting in SETTINGS:
-            declare(setting.name, setting.default, setting.description, low=setting.low,
-                    high=setting.high, choices=list(setting.choices) or None)
-        declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
-                low=0.01, high=0.9)
-        declare('min_samples', 30, 'Fewest stored samples a recalibration accepts.', low=3)
-        declare('pose_tolerance', POSE_TOLERANCE, 'Readings within this (rad or m) are one pose.',
-                low=1e-6, high=1.0)
-        defaults = HealthConfig()
-        declare('health_window', defaults.window, 'Model health: the latest checks tested '
-                'against the held-out errors (more where the held-out poses are too few for '
-                'an ERROR to be possible); short, so that the verdict turns soon after a '
-                'change.', low=1, high=1000)
-        declare('health_min_checks', defaults.min_checks, 'Model health: fewest checks '
-                'tested.', low=1, high=1000)
-        declare('health_warn_alpha', defaults.warn_alpha, 'Model health: false-alarm '
-                'probability of WARN "drifting" per test on an unchanged arm (the p-value '
-                'threshold of the rank test).', low=1e-12, high=0.5)
-        declare('health_error_alpha', defaults.error_alpha, 'Model health: false-alarm '
-                'probability of ERROR "no longer holds" per test on an unchanged arm.',
-                low=1e-12, high=0.5)
-        guidance = GuidanceConfig()
-        declare('plan_criterion', guidance.criterion, 'Campaign guidance: the next pose is '
-                'the one that most cuts the predicted held-out error (i-optimal) or most '
-                "increases the information's log-determinant (d-optimal).",
-                choices=list(CRITERIA))
-        declare('plan_margin', guidance.margin, 'Campaign guidance: the share of each '
-                "joint's range that the next pose keeps clear of its limits.", low=0.0,
-                high=0.49, read_only=True)
-        declare('plan_candidates', guidance.n_candidates, 'Campaign guidance: random '
-                'candidate poses within the limits (drawn once, with seed).', low=1,
-                high=1000000, read_only=True)
-        declare('plan_prior_std', guidance.prior_std, 'Campaign guidance: what the geometric '
-                'parameters may be off by before any pose (m or rad).', low=1e-9, high=10.0)
-        declare('plan_noise_m', 0.0, 'Campaign guidance: the error per axis that a model of '
-                "the parameters leaves (m); 0: the active model's held-out RMSE per axis, "
-                'else 1 mm.', low=0.0, high=1.0)
-        declare('plan_enough_fraction', guidance.enough_fraction, 'Campaign guidance: '
-                '"enough" needs the next pose to cut the predicted held-out error by less '
-                'than this share of it (the geometric parameters are known well below their '
-                'noise).', low=1e-6, high=0.99)
-        declare('plan_curve_window', guidance.curve_window, 'Campaign guidance: "enough" '
-                "also needs the method's pose-disjoint CV error to have fallen by less than "
-                'its standard error over this many poses (the learning curve is flat within '
-                'its noise).', low=1, high=1000)
-        declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
-                'calibrator/markers while samples or checks come in (it is refreshed at each '
-                'recalibration too).', low=0.1, high=3600.0)
-        declare('markers_residual_scale', 0.0, 'calibrator/markers: how many times longer '
-                'a residual line is drawn than the residual (0: so that the RMS residual is '
-                "drawn as 5 % of the points' extent).", low=0.0, high=1e6)
+        self._frame_id, data_dir, self._model_path = declare_calibrator_parameters(
+            self._params, self._kinematics.name, self._method_refusal)
         self.add_on_set_parameters_callback(self._params.validate)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -280,16 +145,8 @@ class CalibratorNode(Node):
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
         self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
-        self._next_pose_pub = self.create_publisher(JointState, 'calibrator/next_pose',
-                                                    qos.LATCHED)
-        self._campaign_pub = self.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
-        self._guide = CampaignGuide(self._kinematics, self._guidance_config())
-        self._campaign, self._planned_at, self._next_pose = None, None, None
-        # The learning curve, {poses: CurvePoint}, of the method and settings it was measured
-        # with; points come from the curve worker's answer thread, one at a time.
-        self._curve_lock = threading.Lock()
-        self._curve, self._curve_of, self._curve_asked = {}, None, None
-        self._curve_worker = None
+        self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
+                                          self._worker_outcomes, self._guidance_config())
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
@@ -333,7 +190,9 @@ class CalibratorNode(Node):
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_service(Trigger, 'calibrator/verify', self._on_verify)
         self.create_service(Trigger, 'calibrator/plan_next', self._on_plan_next)
-        self.create_timer(PLAN_CHECK_S, self._plan_if_stored)
+        self.create_timer(PLAN_CHECK_S, lambda: self._guidance.plan_if_stored(
+            self._guidance_config(), self.get_parameter('pose_tolerance').value,
+            self._curve_method))
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
         # resolves alike, but not a rename of the node (launch renames every node of a process).
@@ -350,9 +209,11 @@ class CalibratorNode(Node):
         self.companion_nodes = (self.solver_node,)
 
     # -- parameters ------------------------------------------------------------------------------
+    def _value(self, name):
+        return self.get_parameter(name).value
+
     def _pairing_config(self) -> PairingConfig:
-        values = {name: self.get_parameter(name).value for name in PAIRING_PARAMETERS}
-        return PairingConfig(**values)
+        return pairing_config(self._value)
 
     def _method_refusal(self, method):
         """Return why ``method`` cannot calibrate this node's robot, or None."""
@@ -372,9 +233,10 @@ class CalibratorNode(Node):
 
     def _method_settings(self) -> dict:
         """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
-        return method_settings(self.get_parameter('method').value,
-                               {setting.name: self.get_parameter(setting.name).value
-                                for setting in SETTINGS})
+        return method_settings_of(self._value)
+
+    def _curve_method(self) -> CurveMethod:
+        return CurveMethod(self._value('method'), self._method_settings(), self._value('seed'))
 
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):
@@ -412,12 +274,7 @@ class CalibratorNode(Node):
         self._publish_markers()
 
     def _health_config(self) -> HealthConfig:
-        values = {field: self.get_parameter(name).value
-                  for name, field in HEALTH_PARAMETERS.items()}
-        # A window below the fewest checks tested would never test: the window gives way.
-        values['window'] = max(values['window'], values['min_checks'])
-        return HealthConfig(**values, max_window=max(HealthConfig.max_window,
-                                                     values['window']))
+        return health_config(self._value)
 
     def _check_model(self) -> bool:
         """Check the active model on the samples stored since; return whether any were new."""
@@ -436,113 +293,15 @@ class CalibratorNode(Node):
             return self._health.checks != before
 
     def _guidance_config(self) -> GuidanceConfig:
-        get = self.get_parameter
-        noise = get('plan_noise_m').value or (
-            float(np.sqrt(np.mean(self._position_variance)))
-            if np.any(self._position_variance > 0) else PLAN_NOISE_DEFAULT_M)
-        return GuidanceConfig(criterion=get('plan_criterion').value,
-                              prior_std=get('plan_prior_std').value, noise_std=noise,
-                              margin=get('plan_margin').value,
-                              n_candidates=get('plan_candidates').value,
-                              enough_fraction=get('plan_enough_fraction').value,
-                              curve_window=get('plan_curve_window').value,
-                              min_samples=get('min_samples').value, seed=get('seed').value)
-
-    def _plan_if_stored(self):
-        """Plan the next pose if a sample was stored (or the guidance or its curve changed)."""
-        config = self._guidance_config()
-        with self._curve_lock:
-            measured = len(self._curve)
-        key = (len(self._session.store), config, measured)
-        if key != self._planned_at:
-            self._plan(config)
-            self._planned_at = key
-
-    def _plan(self, config) -> dict:
-        """Plan the next pose on the stored samples; publish it and the campaign's status."""
-        self._guide.config = config
-        dataset = self._session.store.dataset()
-        tolerance = self.get_parameter('pose_tolerance').value
-        poses = len(np.unique(group_poses(dataset.joints, tolerance))) if len(dataset) else 0
-        curve = self._learning_curve(dataset, poses, config.curve_window, tolerance)
-        guidance = self._guide.guide(dataset.joints, poses, curve)
-        campaign = {'samples': len(dataset), **guidance.to_dict(self._kinematics.joint_names),
-                    'noise_mm': config.noise_std * 1e3,
-                    'enough_fraction': config.enough_fraction,
-                    'curve_window': config.curve_window,
-                    'learning_curve': [curve[n].to_dict() for n in sorted(curve)]}
-        self._campaign = campaign
-        # The status first: a guided source that hears "enough" takes no further pose.
-        self._campaign_pub.publish(String(data=json.dumps(campaign)))
-        # A new stamp asks for a new visit: a replan to the same pose (a curve point came in)
-        # is not published again.
-        if self._next_pose is None or not np.array_equal(guidance.joints, self._next_pose):
-            self._next_pose = guidance.joints
-            self._next_pose_pub.publish(array_to_joint_state(
-                self.get_clock().now().nanoseconds, guidance.joints,
-                self._kinematics.joint_names))
-        return campaign
-
-    def _learning_curve(self, dataset, poses, window, tolerance) -> dict:
-        """
-        Return the learning curve measured so far; have the curve worker measure what it needs.
-
-        The stopping rule reads a point and its partner ``window`` poses before; a point, once
-        measured, holds for as long as the method, its settings and the seed do (the store
-        only grows), so none is measured twice.
-        """
-        get = self.get_parameter
-        method, seed = get('method').value, get('seed').value
-        try:
-            settings = self._method_settings()
-        except ConfigError as err:   # a recalibration says so too: no curve until resolved
-            self.get_logger().error(f'learning curve: {err}', throttle_duration_sec=10.0)
-            return {}
-        of = (method, json.dumps(settings, sort_keys=True), seed, tolerance)
-        with self._curve_lock:
-            if of != self._curve_of:
-                self._curve, self._curve_of = {}, of
-            # One point at a time, the one the rule needs now: the partner a window before the
-            # newest point, else the poses stored; poses that came in meanwhile are skipped
-            # rather than queued (a point of auto on a long campaign takes minutes).
-            newest = max(self._curve, default=0)
-            partner = newest - window
-            wanted = partner if partner >= 2 and partner not in self._curve else \
-                poses if poses >= 2 and poses not in self._curve else None
-            ask = wanted is not None and self._curve_asked is None
-            if ask:
-                self._curve_asked = wanted
-            curve = dict(self._curve)
-        if ask:
-            if self._curve_worker is None or not self._curve_worker.alive():
-                self._curve_worker = Worker(CURVE_PRELOAD, name='calibrator-curve',
-                                            nice=CURVE_NICE)
-            future = self._curve_worker.submit(
-                curve_point_detached, dataset.joints, dataset.positions, wanted,
-                self._kinematics, method, settings, seed, tolerance)
-            future.add_done_callback(lambda done: self._curve_measured(of, wanted, done))
-        return curve
-
-    def _curve_measured(self, of, n_poses, future):
-        """Keep a learning-curve point (on the worker's answer thread); the timer replans."""
-        try:
-            point = future.result()
-        except Exception as err:  # noqa: B902 - the worker hands back any failure of the job
-            # Logged on the executor; asked again at the next plan (WorkerDied too).
-            self._worker_outcomes.append(
-                ('error', f'learning curve at {n_poses} poses not measured: {err}'))
-            point = None
-        with self._curve_lock:
-            self._curve_asked = None
-            if point is not None and of == self._curve_of:   # not for settings changed since
-                self._curve[n_poses] = point
+        return guidance_config(self._value, self._position_variance)
 
     def _on_plan_next(self, request, response):
         """Answer with the next pose, its expected gain and the predicted error, as JSON."""
         with self._inputs_lock:
             self._process_pending()   # the samples up to the call count
         response.success = True
-        response.message = json.dumps(self._plan(self._guidance_config()))
+        response.message = json.dumps(self._guidance.plan(
+            self._guidance_config(), self._value('pose_tolerance'), self._curve_method))
         return response
 
     def _publish_markers(self):
@@ -835,7 +594,6 @@ class CalibratorNode(Node):
         while self._worker_outcomes:
             level, text = self._worker_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
-        status = DiagnosticStatus(name='calibrator', hardware_id=self._kinematics.name)
         # New checks, or samples the markers do not show yet (one stored after the markers'
         # last read, one that is not a check): the markers show them within a period.
         if self._check_model() or len(self._session.store) != self._markers_shown:
@@ -843,38 +601,15 @@ class CalibratorNode(Node):
                                     self.get_parameter('markers_period_s').value)
         if time.monotonic() >= self._markers_due:
             self._publish_markers()
-        health = self._health
-        if health is None:
-            status.level, status.message = DiagnosticStatus.WARN, 'no model yet'
-        else:
-            status.level = DIAGNOSTIC_LEVELS[health.level]
-            status.message = health.verdict
-        age = '' if self._model_loaded_at is None else \
-            f'{time.monotonic() - self._model_loaded_at:.1f}'
+        age = None if self._model_loaded_at is None else \
+            time.monotonic() - self._model_loaded_at
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
             if self._pending_age() >= MAX_DEFER_S:   # the inputs went quiet: nothing else will
                 self._process_pending()
             statistics = self._session.statistics()
             dwelling_s = self._session.pairer.dwelling_s
-        values = {'samples_stored': str(statistics['samples_stored']), 'model_id': self._model_id,
-                  'model_age_s': age, 'dwelling_s': f'{dwelling_s:.2f}'}
-        if health is not None:
-            values.update(_health_values(health))
-        if self._campaign is not None:
-            values.update({'campaign': 'enough' if self._campaign['enough'] else 'continue',
-                           'campaign/predicted_rmse_mm':
-                               f'{self._campaign["predicted_rmse_mm"]:.2f}',
-                           'campaign/predicted_rmse_after_mm':
-                               f'{self._campaign["predicted_rmse_after_mm"]:.2f}'})
-            measured = [point for point in self._campaign['learning_curve']
-                        if point['cv_rmse_mm'] is not None]
-            if measured:
-                values.update({'campaign/cv_poses': str(measured[-1]['poses']),
-                               'campaign/cv_rmse_mm': f'{measured[-1]["cv_rmse_mm"]:.2f}'})
-        for group in ('received', 'rejected', 'pairing'):
-            values.update({f'{group}/{name}': str(n)
-                           for name, n in sorted(statistics[group].items())})
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,
+                                   statistics, dwelling_s, self._guidance.campaign)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
@@ -897,8 +632,7 @@ class CalibratorNode(Node):
         if self._input_thread is not None and not self._input_thread.stop():
             self.get_logger().error('the input thread did not stop')
         self._worker.close(timeout=1.0)
-        if self._curve_worker is not None:   # its point is background work: not waited for
-            self._curve_worker.close(timeout=0.0)
+        self._guidance.close()
 
     def destroy_node(self):
         """Stop the worker, destroy the solver node and close the sample store with the node."""
@@ -908,16 +642,6 @@ class CalibratorNode(Node):
             self.inbox_node.destroy_node()
         self._session.close()
         return super().destroy_node()
-
-
-def _health_values(health: HealthVerdict) -> dict:
-    """Return the diagnostics key-values of a health verdict (mm)."""
-    def text(value, form='.2f'):
-        return '' if not np.isfinite(value) else format(value, form)
-    return {'health/verdict': health.verdict, 'health/checks': str(health.checks),
-            'health/window': str(health.window), 'health/rms_mm': text(health.rms_mm),
-            'health/expected_rms_mm': text(health.expected_rms_mm),
-            'health/p_value': text(health.p_value, '.3g')}
 
 
 def _variance_of(report) -> np.ndarray:

@@ -102,6 +102,22 @@ def stop_taking_signals() -> None:
     uninstall_signal_handlers()
 
 
+def companion_arguments(argv) -> list:
+    """Return the ROS remapping rules in ``argv`` that a companion node shares: all but names."""
+    rules, in_ros_args = [], False
+    arguments = iter(argv)
+    for argument in arguments:
+        if argument == '--ros-args':
+            in_ros_args = True
+        elif argument == '--':
+            in_ros_args = False
+        elif in_ros_args and argument in ('-r', '--remap'):
+            rule = next(arguments, '')
+            if rule.split(':=')[0].split(':')[-1] not in ('__node', '__name'):
+                rules += ['-r', rule]
+    return ['--ros-args', *rules] if rules else []
+
+
 def companions(node) -> tuple:
     """Return the nodes that ``node`` runs beside itself (spun by executors of their own)."""
     return tuple(getattr(node, 'companion_nodes', ()))
