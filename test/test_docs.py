@@ -18,7 +18,7 @@ import argparse
 from pathlib import Path
 import re
 
-from calib_ros.cli import build_parser, settings_reference
+from calib_ros.cli.parser import build_parser, settings_reference
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]

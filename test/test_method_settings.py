@@ -14,7 +14,8 @@
 
 """The methods' settings table: what each setting does to which method, and the CLI made of it."""
 
-from calib_ros.cli import _method_settings, build_parser
+from calib_ros.cli.common import method_settings_of
+from calib_ros.cli.parser import build_parser
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method, METHODS
@@ -82,13 +83,13 @@ def test_a_setting_changes_the_methods_it_applies_to_and_no_other(method):
 @pytest.mark.parametrize('method', sorted(METHODS))
 def test_the_command_lines_defaults_are_the_tables(method):
     args = build_parser().parse_args(cli_arguments(method, {}))
-    settings = _method_settings(args)
+    settings = method_settings_of(args)
     assert settings.pop('seed', None) is None
     jobs = {'n_jobs': args.auto_jobs} if method == 'auto' else {}   # one per core, by design
     assert settings == {**method_settings(method), **jobs}
     chosen = {setting.name: other_value(setting) for setting in applicable(method)}
     args = build_parser().parse_args(cli_arguments(method, chosen))
-    assert {k: v for k, v in _method_settings(args).items() if k != 'seed'} == \
+    assert {k: v for k, v in method_settings_of(args).items() if k != 'seed'} == \
         method_settings(method, chosen)
 
 

@@ -20,7 +20,8 @@ import re
 import socket
 import threading
 
-from calib_ros.cli import _method_settings, build_parser
+from calib_ros.cli.common import method_settings_of
+from calib_ros.cli.parser import build_parser
 from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.methods.registry import METHODS
@@ -340,7 +341,7 @@ def test_the_method_settings_are_the_same_from_the_command_line_and_as_parameter
             result = node.set_parameters(_params(method=method, **values))
             assert all(r.successful for r in result), [r.reason for r in result]
             args = build_parser().parse_args(cli_arguments(method, chosen))
-            from_cli = _method_settings(args)
+            from_cli = method_settings_of(args)
             from_cli.pop('seed', None)
             if method == 'auto' and not chosen:   # the CLI's default: one per core
                 from_cli['n_jobs'] = 1

@@ -17,7 +17,7 @@ The calibration methods' settings, in one table, and what they make of a method.
 
 Each :class:`Setting` has a name (the calibrator's ROS parameter), a type and default, its
 allowed values or range, its unit, its help, the methods it applies to and its command-line
-option. The command line's options (:func:`calib_ros.cli.build_parser`), the calibrator's
+option. The command line's options (:func:`calib_ros.cli.parser.build_parser`), the calibrator's
 parameters with their descriptors and the parameter table of ``msg_docs/nodes.md`` are all
 made from :data:`SETTINGS`, and :func:`method_settings` alone turns the chosen values into a
 method's keyword arguments, so the same choices give the same model from either.
