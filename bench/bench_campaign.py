@@ -49,7 +49,7 @@ from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 from calib_ros.workflow.guidance import CampaignGuide, GuidanceConfig, guided_plan
 from calib_ros.workflow.learning_curve import curve_point
 from calib_ros.workflow.planning import greedy_d_optimal, scaled_jacobians
-from common import run_record
+from common import CASE_LABELS, listed, markdown_table, run_record
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -198,6 +198,47 @@ def run_case(name, source, method, seed, sizes) -> dict:
             f'{label} {"-" if ratio is None else f"{ratio:.2f}"}'
             for label, ratio in at_enough.items()), flush=True)
     return row
+
+
+def render(results) -> str:
+    """Return the results file's tables in Markdown (bench/render_results.py)."""
+    cases = [name for name in CASE_LABELS if name in results]
+    last = results['sizes'][-1]
+
+    def needed(runs, plan):
+        cells = [str(run['poses_needed'][plan] or f'>{last}') for run in runs]
+        median = np.median([run['poses_needed'][plan] or np.inf for run in runs])
+        return ', '.join(cells) + (f' ({median:g})' if np.isfinite(median) else '')
+
+    headers = ['twin / method', 'guided (I-optimal)', 'guided D-optimal', 'offline D-optimal',
+               "paper's plan", 'random', 'travel guided / paper']
+    rows = []
+    for name in cases:
+        runs = results[name]['runs']
+        rows.append([CASE_LABELS[name], *(needed(runs, plan) for plan in PLANS),
+                     f'{np.median([run["travel"]["guided"] for run in runs]):.0f} / '
+                     f'{np.median([run["travel"]["paper"] for run in runs]):.0f}'])
+    within = f'{results["within"] * 100:g} %'
+    text = (f"Poses each plan needed to come within {within} of the paper plan's {last}-pose "
+            'held-out error, by seed (median), and the median joint travel to there (shares '
+            "of each joint's range, summed):\n\n" + markdown_table(headers, rows))
+    headers = ['twin / method', f'within {within} at', 'the rule', 'with `min_samples` 30',
+               f'error there / {last}-pose', 'geometric half alone', f'error there / {last}-pose']
+    rows = []
+    for name in cases:
+        runs = results[name]['runs']
+        rows.append([CASE_LABELS[name],
+                     listed(run['poses_needed']['guided'] or f'>{last}' for run in runs),
+                     listed(run['enough_at']['rule'] for run in runs),
+                     listed(run['enough_at']['calibrator'] for run in runs),
+                     listed((run['error_at_enough_ratio']['calibrator'] for run in runs),
+                            '{:.2f}'),
+                     listed(run['enough_at']['geometric'] for run in runs),
+                     listed((run['error_at_enough_ratio']['geometric'] for run in runs),
+                            '{:.2f}')])
+    return text + ('\nWhere the stopping rule said "enough" on the guided campaign, and the '
+                   'held-out error of the campaign stopped there:\n\n'
+                   + markdown_table(headers, rows))
 
 
 def main(argv=None) -> int:

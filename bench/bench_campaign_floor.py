@@ -34,7 +34,7 @@ import sys
 from bench_campaign import CASES, held_out_mm, N_POSES, N_TEST, Twin, WITHIN
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
-from common import run_record
+from common import CASE_LABELS, listed, markdown_table, run_record
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,6 +58,23 @@ def run_case(name, source, method, seed, paper_needed, n_plans) -> dict:
           f'x); {reached} of {n_plans} plans reached it', flush=True)
     return {'seed': seed, 'half': half, 'target_mm': target, 'errors_mm': errors,
             'best_over_target': best / target, 'reached': reached}
+
+
+def render(results) -> str:
+    """Return the results file's table in Markdown (bench/render_results.py)."""
+    plans = results['plans']
+    headers = ['twin / method', "half the paper plan's poses", 'plans that reached the target',
+               f'best of {plans} / target', 'seeds where the best reached it']
+    rows = []
+    for name in (name for name in CASE_LABELS if name in results):
+        runs = results[name]['runs']
+        rows.append([CASE_LABELS[name], listed(run['half'] for run in runs),
+                     f'{sum(run["reached"] for run in runs)} of {plans * len(runs)}',
+                     listed((run['best_over_target'] for run in runs), '{:.2f}'),
+                     f'{sum(run["best_over_target"] <= 1.0 for run in runs)} of {len(runs)}'])
+    return (f'{plans} fresh plans of half the poses the paper plan needed, per seed, against '
+            "the campaign bench's target; the best chosen by its error on the test poses "
+            'themselves:\n\n' + markdown_table(headers, rows))
 
 
 def main(argv=None) -> int:

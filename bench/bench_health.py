@@ -49,7 +49,7 @@ from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
 from calib_ros.workflow.recalibration import recalibrate
-from common import run_record
+from common import markdown_table, run_record
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,6 +152,38 @@ def offline_false_alarms(seeds, poses, repeats, pose_means=False, fresh=60) -> d
     return {'poses': poses, 'repeats': repeats, 'fresh': fresh, 'pose_means': pose_means,
             'tests': tests, 'alarms': alarms, 'runs_with_alarm': runs,
             'median_rms_ratio': ratio, 'runs': rows}
+
+
+def render(results) -> str:
+    """Return the results file's tables in Markdown (bench/render_results.py)."""
+    twins = [name for name in ('roof_bolter', 'iiwa') if name in results]
+    headers = ['seed']
+    for name in twins:
+        headers += [f'{name}, {results[name]["method"]}: dwells to WARN / ERROR',
+                    'false alarms']
+    seeds = sorted({run['seed'] for name in twins for run in results[name]['runs']})
+    rows = []
+    for seed in seeds:
+        row = [seed]
+        for name in twins:
+            run = next((run for run in results[name]['runs'] if run['seed'] == seed), None)
+            row += ['', ''] if run is None else [
+                f'{run["dwells_to_warn"]} / {run["dwells_to_error"]}',
+                f'{run["false_alarms"]} of {run["checks_before"]}']
+        rows.append(row)
+    text = ('Dwells after the knock to the first WARN "drifting" / the first ERROR "no longer '
+            'holds", and the WARN or ERROR verdicts among the checks before it:\n\n'
+            + markdown_table(headers, rows))
+    offline = [results[key] for key in ('offline', 'offline_pose_means') if key in results]
+    if offline:
+        text += '\nUnchanged twins checked by the core alone (`--offline-seeds`):\n\n' + \
+            markdown_table(['reference', 'runs', 'tests', 'WARN or ERROR', 'runs with one',
+                            "checks' RMS / reference's (median)"],
+                           [["mean of each pose's repeats" if part['pose_means'] else
+                             'one dwell per held-out pose', len(part['runs']), part['tests'],
+                             part['alarms'], part['runs_with_alarm'],
+                             f'{part["median_rms_ratio"]:.2f}'] for part in offline])
+    return text
 
 
 def main(argv=None) -> int:

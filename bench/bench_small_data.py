@@ -39,7 +39,7 @@ from calib_ros.methods.registry import make_method
 from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.workflow.dataset import read_csv
-from common import run_record
+from common import markdown_table, run_record
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,6 +120,29 @@ def torso_arm_twins(n_seeds, methods, ranking):
 
 def _mean(rows, key):
     return float(np.mean([row[key] for row in rows]))
+
+
+def render(results) -> str:
+    """Return the results file's table in Markdown (bench/render_results.py)."""
+    irb120, torso = results.get('irb120', []), results.get('torso_arm', [])
+    methods = [method for method in METHODS if any(method in row for row in irb120 + torso)]
+    rows = []
+    for method in methods:
+        row = [f'`{method}`']
+        if irb120:
+            row += [f'{_mean(irb120, method):.3f}',
+                    f'{max(r[method] / min(r[m] for m in methods) for r in irb120):.3f}']
+        if torso:
+            row.append(f'{np.mean([r[method] / r["floor"] for r in torso]):.3f}')
+        rows.append(row)
+    headers = ['method']
+    if irb120:
+        headers += [f'IRB120, {len(irb120)} sets: mean held-out RMS (mm)',
+                    'at most x the best of its set']
+    if torso:
+        headers.append(f'8-joint twin, {len(torso)} seeds: mean held-out RMS / noise floor')
+    return (f'Every method trained on {results["n_train"]} poses:\n\n'
+            + markdown_table(headers, rows))
 
 
 def main(argv=None) -> int:

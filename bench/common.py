@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Shared helpers of the benchmarks: the paper's problem on the twin and a timer."""
+"""Shared helpers of the benchmarks: the paper's problem on the twin, a timer, results files."""
 
 from datetime import datetime, timezone
 from pathlib import Path
@@ -62,3 +62,21 @@ def median_seconds(function, repeats):
         function()
         times.append(time.perf_counter() - start)
     return statistics.median(times)
+
+
+#: How the results files name a twin and a method, and how their tables do.
+CASE_LABELS = {'roof_bolter/elga-relm': 'roof bolter / ELGA-RELM',
+               'roof_bolter/lm-relm': 'roof bolter / LM-RELM',
+               'iiwa/adjoint-ridge': 'iiwa / adjoint-ridge', 'irb120/lm': 'IRB120 / lm'}
+
+
+def markdown_table(headers, rows) -> str:
+    """Return a Markdown table of ``headers`` and ``rows`` (cells as text)."""
+    lines = ['| ' + ' | '.join(headers) + ' |', '|' + '---|' * len(headers)]
+    lines += ['| ' + ' | '.join(str(cell) for cell in row) + ' |' for row in rows]
+    return '\n'.join(lines) + '\n'
+
+
+def listed(values, form='{}') -> str:
+    """Return ``values`` as one cell: 'a, b, c'."""
+    return ', '.join(form.format(value) for value in values)

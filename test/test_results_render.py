@@ -1,0 +1,62 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The benchmarks' results files and the Markdown rendered from them (bench/render_results.py)."""
+
+import importlib
+import json
+from pathlib import Path
+import shutil
+import sys
+
+import pytest
+
+BENCH = Path(__file__).resolve().parents[1] / 'bench'
+sys.path.insert(0, str(BENCH))
+render_results = importlib.import_module('render_results')
+
+
+def test_the_rendered_results_are_those_of_the_results_files():
+    assert render_results.main(['--check']) == 0
+
+
+@pytest.mark.parametrize('path', sorted((BENCH / 'results').glob('*.json')),
+                         ids=lambda path: path.name)
+def test_every_results_file_names_its_run_and_its_bench_renders_it(path):
+    results = json.loads(path.read_text(encoding='utf-8'))
+    assert {'commit', 'date', 'machine'} <= set(results)
+    assert len(results['commit']) == 40
+    bench = importlib.import_module(f'bench_{path.stem}')
+    assert '--json' in (BENCH / f'bench_{path.stem}.py').read_text(encoding='utf-8')
+    assert '| ' in bench.render(results)
+
+
+def test_a_changed_figure_makes_the_docs_stale_until_rendered(tmp_path, monkeypatch):
+    results = tmp_path / 'results'
+    shutil.copytree(BENCH / 'results', results)
+    docs = tmp_path / 'results.md'
+    docs.write_text((BENCH.parent / 'docs' / 'results.md').read_text(encoding='utf-8'))
+    monkeypatch.setattr(render_results, 'RESULTS', results)
+    monkeypatch.setattr(render_results, 'INDEX', results / 'README.md')
+    monkeypatch.setattr(render_results, 'DOCS', docs)
+    monkeypatch.setattr(render_results, 'HERE', tmp_path)
+    assert render_results.main(['--check']) == 0
+    campaign = json.loads((results / 'campaign.json').read_text())
+    campaign['roof_bolter/elga-relm']['runs'][0]['enough_at']['calibrator'] = 999
+    (results / 'campaign.json').write_text(json.dumps(campaign))
+    assert render_results.main(['--check']) == 1
+    assert render_results.main([]) == 0
+    assert render_results.main(['--check']) == 0
+    for path in (results / 'README.md', docs):
+        assert ' 999, 32, 34, 33, 30 |' in path.read_text()
