@@ -14,9 +14,14 @@
 
 """Every method keeps the model contract; the named options are what the models offer."""
 
+from pathlib import Path
+import re
+
+from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.contract import (
-    CalibrationModel, ChoosesCandidate, HasPositionCovariance, PlacesBase, resolved)
+    CalibrationModel, ChoosesCandidate, FlagsOutliers, HasPositionCovariance, HasResidualStage,
+    IdentifiesSerialArm, PlacesBase, ReportsIdentifiability, resolved)
 from calib_ros.methods.registry import applicable_methods, make_method
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
@@ -69,3 +74,33 @@ def test_every_method_keeps_the_contract(robot_name, method):
         assert np.all(np.linalg.eigvalsh(covariance) >= -1e-18)
     if isinstance(chosen, PlacesBase) and chosen.base_ is not None:
         assert chosen.base_.rotation.shape == (3, 3)
+    if isinstance(chosen, HasResidualStage):
+        weight = chosen.residual_weight(joints)
+        assert weight.shape == (len(joints),) and np.all((weight >= 0) & (weight <= 1))
+        assert chosen.has_residual() or not weight.any()
+    if isinstance(chosen, FlagsOutliers):
+        assert np.all((0 <= chosen.outliers_) & (chosen.outliers_ < len(joints)))
+    if isinstance(chosen, ReportsIdentifiability):
+        analysis = chosen.identifiability()
+        assert analysis is None or isinstance(analysis.to_dict(), dict)
+    # Every model of a serial arm's POE form gives its geometry (export-urdf's contract); the
+    # roof bolter's Appendix-A methods have none.
+    assert isinstance(chosen, IdentifiesSerialArm) == isinstance(chosen.kinematics, SerialArm)
+    if isinstance(chosen, IdentifiesSerialArm):
+        assert chosen.identified_arm_.n_joints == len(joints[0])
+
+
+#: A probe of a fitted attribute (trailing underscore) of another object than ``self``.
+PROBE = re.compile(r"(?:getattr|hasattr)\((?!self\b)[^,()]*,\s*'[A-Za-z_]*_'")
+
+
+def test_no_caller_probes_a_model_for_its_fitted_attributes():
+    package = Path(__file__).resolve().parents[1] / 'calib_ros'
+    probes = [f'{path.relative_to(package)}:{number}: {line.strip()}'
+              for path in sorted(package.rglob('*.py'))
+              for number, line in enumerate(path.read_text(encoding='utf-8').splitlines(), 1)
+              if PROBE.search(line)]
+    assert not probes, probes
+    # The pattern finds what it must.
+    assert PROBE.search("arm = getattr(chosen, 'identified_arm_', None)")
+    assert not PROBE.search("if not hasattr(self, 'base_'):")

@@ -109,6 +109,9 @@ class AdjointCalibration:
 
     """
 
+    # Method B models no joint compliance (its regressions take what the geometry leaves).
+    compliance_ = None
+
     def __init__(self, arm=None, regression='elasticnet', degree=2, inputs='position+joints',
                  features='powers', identify_constant=True, cv_folds=5, n_alphas=30,
                  l1_ratios=(0.1, 0.5, 0.9, 1.0), estimate_base=False, estimate_tool=False,
@@ -356,11 +359,20 @@ class AdjointCalibration:
             if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
         return (expanded - scaler.mean_) / scaler.scale_
 
+    def identifiability(self):
+        """Return what the constant errors' stage found identifiable (None: not run)."""
+        return self.identifiability_
+
+    def has_residual(self) -> bool:
+        """Return whether any regression of the error parameters was kept."""
+        self._check_fitted()
+        return any(regressor is not None for regressor in self.regressors_)
+
     def residual_weight(self, joints) -> np.ndarray:
         """Return the weight (N,) of the regressions' correction: 1 inside the trained range."""
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
-        if all(regressor is None for regressor in self.regressors_):
+        if not self.has_residual():
             return np.zeros(len(joints))
         return range_weight(self._regression_inputs(joints), self.input_low_, self.input_high_)
 

@@ -235,6 +235,7 @@ class AutoCalibration:
         self.cv_folds = int(cv_folds)
         self.pose_tolerance = float(pose_tolerance)
         self.seed = seed
+        self._fitted = False   # chosen_ and the rest are there once fit() has chosen
         unknown = [label for label in self.candidates
                    if _candidate(label)[0] not in FACTORIES]
         if unknown or not self.candidates:
@@ -263,12 +264,12 @@ class AutoCalibration:
     @property
     def method(self) -> str:
         """Return the chosen method's name once fitted, else 'auto'."""
-        return self.chosen_.method if hasattr(self, 'chosen_') else 'auto'
+        return self.chosen_.method if self._fitted else 'auto'
 
     @property
     def kinematics(self):
         """Return the chosen method's robot once fitted, else the robot's nominal model."""
-        if hasattr(self, 'chosen_'):
+        if self._fitted:
             return self.chosen_.kinematics
         return self._make(self._applicable()[0]).kinematics
 
@@ -302,7 +303,7 @@ class AutoCalibration:
                     if pending:
                         run(fold, pending)
         self.ranking_ = race.ranking()
-        self.chosen_, self.chosen_label_ = None, None
+        self._fitted, self.chosen_, self.chosen_label_ = False, None, None
         failures = {}
         for row in self.ranking_:
             if row['cv_rmse'] is None:
@@ -322,6 +323,7 @@ class AutoCalibration:
             if row['method'] in failures:
                 row['stopped'] += f'; failed on all the samples: {failures[row["method"]]}'
         scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
+        self._fitted = True
         self.note_ = ('no candidate beat the rigid fit in pose-disjoint CV: auto returns the '
                       'rigid fit' if _candidate(self.chosen_label_)[0] == 'rigid'
                       and len(scored) > 1 else None)

@@ -18,8 +18,9 @@ The contract of a calibration model: what every fitted method offers, and its na
 Every method of :data:`calib_ros.methods.registry.METHODS` is a :class:`CalibrationModel`. What
 only some offer is named by a protocol of its own, so that a caller asks "does it?" by name
 (``isinstance(model, HasPositionCovariance)``) instead of probing attributes: the choice of a
-model that picks among candidates (``auto``), a predicted covariance, a base frame.
-:func:`resolved` is the model that makes the predictions.
+model that picks among candidates (``auto``), a predicted covariance, a base frame, a residual
+stage that fades, flagged outliers, an identifiability analysis, the identified geometry of a
+serial arm. :func:`resolved` is the model that makes the predictions.
 """
 
 from typing import Protocol, runtime_checkable
@@ -57,6 +58,8 @@ class ChoosesCandidate(Protocol):
 
     chosen_: CalibrationModel
     chosen_label_: str
+    ranking_: list   # every candidate's row: its CV RMSE (m) and why it has the folds it has
+    note_: str       # None, or why the choice is the rigid fit
 
 
 @runtime_checkable
@@ -72,6 +75,42 @@ class PlacesBase(Protocol):
     """A model whose frame is placed by a base transform (None: the robot's base frame)."""
 
     base_: object
+
+
+@runtime_checkable
+class HasResidualStage(Protocol):
+    """A model whose geometric model a residual stage may correct, faded beyond its range."""
+
+    def has_residual(self) -> bool:
+        """Return whether the fitted model kept a residual stage."""
+
+    def residual_weight(self, joints):
+        """Return the weight (N,) of the residual correction: 1 inside the training range."""
+
+
+@runtime_checkable
+class FlagsOutliers(Protocol):
+    """A least-squares model that flags the training rows its fit does not explain."""
+
+    outliers_: object   # (k,) int: the training rows flagged
+
+
+@runtime_checkable
+class ReportsIdentifiability(Protocol):
+    """A model with a least-squares stage that analyses what the poses can identify."""
+
+    def identifiability(self):
+        """Return the stage's Identifiability, or None where the stage was not run."""
+
+
+@runtime_checkable
+class IdentifiesSerialArm(Protocol):
+    """A model of a serial arm: its identified geometry, with the target, in its base frame."""
+
+    identified_arm_: object    # SerialArm with the target offset
+    base_: object              # RigidTransform: the base in the measurements' frame
+    joint_range_: object       # JointRange the constant errors fade beyond (None: never)
+    compliance_: object        # JointCompliance, or None
 
 
 def resolved(model) -> CalibrationModel:

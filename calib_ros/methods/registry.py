@@ -26,7 +26,7 @@ calibrator node and the experiments choose one by name:
 
 from calib_ros.errors import ConfigError
 from calib_ros.methods.auto import AutoCalibration
-from calib_ros.methods.contract import resolved
+from calib_ros.methods.contract import ReportsIdentifiability, resolved
 from calib_ros.methods.factories import FACTORIES
 from calib_ros.metrics import evaluation
 
@@ -34,13 +34,7 @@ from calib_ros.metrics import evaluation
 def identifiability_of(model):
     """Return what a fitted model's least-squares stage found identifiable, or None."""
     chosen = resolved(model)   # auto: the method it chose
-    result = getattr(chosen, 'result_', None)
-    if result is not None:
-        return result['identifiability']
-    fit = getattr(chosen, 'constant_fit_', None)
-    if fit is not None:
-        return fit.subspace.identifiability
-    return getattr(chosen, 'identifiability_', None)
+    return chosen.identifiability() if isinstance(chosen, ReportsIdentifiability) else None
 
 
 def evaluate_model(model, dataset) -> dict:

@@ -215,14 +215,6 @@ def relm_width(inputs, n_joints) -> int:
     return relm_features(np.zeros((1, 3)), np.zeros((1, n_joints)), inputs).shape[1]
 
 
-def has_residual_stage(model) -> bool:
-    """Return whether a fitted method has a non-geometric stage (RELM, joints, regressions)."""
-    return getattr(model, 'relm_', None) is not None or getattr(
-        model, 'joint_correction_', None) is not None or getattr(
-        model, 'gaussian_process_', None) is not None or any(
-        regressor is not None for regressor in getattr(model, 'regressors_', ()))
-
-
 def _rms(stacked) -> float:
     return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
 
@@ -235,6 +227,16 @@ class ResidualStage:
     after :meth:`_choose_residual` it has ``relm_`` (None: no residual stage) and
     ``residual_cv_`` (every configuration's CV RMSE, m, none first).
     """
+
+    # At most one residual model is kept; None: not that one.
+    relm_ = None
+    joint_correction_ = None
+    gaussian_process_ = None
+
+    def has_residual(self) -> bool:
+        """Return whether a residual stage was kept (RELM, joint correction or GP)."""
+        return self.relm_ is not None or self.joint_correction_ is not None or \
+            self.gaussian_process_ is not None
 
     def _choose_residual(self, joints, geometric, residual):
         self.relm_, self.joint_correction_, self.residual_cv_ = None, None, []
@@ -333,10 +335,10 @@ class ResidualStage:
         learned correction never extrapolates; 0 everywhere without a residual stage.
         """
         joints = check_joints(joints, self.kinematics.n_joints)
-        correction = getattr(self, 'joint_correction_', None)
+        correction = self.joint_correction_
         if correction is not None:
             return range_weight(joints, correction.low, correction.high)
-        process = getattr(self, 'gaussian_process_', None)
+        process = self.gaussian_process_
         if process is not None:
             return range_weight(joints, process.joints_.min(axis=0), process.joints_.max(axis=0))
         if self.relm_ is None:
@@ -346,13 +348,13 @@ class ResidualStage:
 
     def _with_residual(self, joints) -> np.ndarray:
         """Return the geometric model's points plus the faded residual correction."""
-        correction = getattr(self, 'joint_correction_', None)
+        correction = self.joint_correction_
         if correction is not None:
             # p = FK(q + dq(q)), through the geometric model itself: its one pass.
             weight = range_weight(joints, correction.low, correction.high)
             return self.predict_geometric(joints + weight[:, None] * correction.delta(joints))
         geometric = self.predict_geometric(joints)
-        process = getattr(self, 'gaussian_process_', None)
+        process = self.gaussian_process_
         if process is not None:
             return geometric + self.residual_weight(joints)[:, None] * process.predict(joints)
         if self.relm_ is None:
@@ -369,7 +371,7 @@ class ResidualStage:
         A Gaussian process gives its own predictive variance at each pose; otherwise the
         residual stage's CV RMSE (``training_rmse`` without one) is split evenly over the axes.
         """
-        process = getattr(self, 'gaussian_process_', None)
+        process = self.gaussian_process_
         if process is not None:
             variance = process.predict(joints, return_std=True)[1] ** 2
             return geometric + variance[:, :, None] * np.eye(3)
@@ -379,12 +381,12 @@ class ResidualStage:
 
     def _residual_state(self) -> dict:
         """Return the residual stage's part of the model file."""
-        correction = getattr(self, 'joint_correction_', None)
+        correction = self.joint_correction_
         if correction is not None:
             return {'residual_cv': self.residual_cv_,
                     'residual': {**correction.to_dict(),
                                  'readings': correction.readings.tolist()}}
-        if getattr(self, 'gaussian_process_', None) is not None:
+        if self.gaussian_process_ is not None:
             return {'residual_cv': self.residual_cv_,
                     'residual': self.gaussian_process_.to_dict()}
         return {'residual_cv': self.residual_cv_,

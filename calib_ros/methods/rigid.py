@@ -91,6 +91,9 @@ class RigidCalibration:
     """
 
     method = 'rigid'
+    # The rigid fit changes no joint: nothing of it fades beyond a range, no compliance.
+    joint_range_ = None
+    compliance_ = None
 
     def __init__(self, arm, estimate_base=False, estimate_tool=False, seed=None):
         self.arm = arm
@@ -115,7 +118,7 @@ class RigidCalibration:
             raise CalibrationError(f'rigid needs at least 3 samples, got {len(joints)}')
         self.base_, self.tool_, self.base_tool_rms_ = fit_base_and_tool(
             self.arm, joints, measured, self.estimate_base, self.estimate_tool)
-        self.nominal_arm_ = with_tool_offset(self.arm, self.tool_)
+        self.nominal_arm_ = self.identified_arm_ = with_tool_offset(self.arm, self.tool_)
         return self
 
     def _check_fitted(self):
@@ -144,6 +147,7 @@ class RigidCalibration:
             model = cls(kinematics, **state['settings'])
             check_nominal(kinematics, state['nominal_arm'])
             read_base_state(model, state)
+            model.identified_arm_ = model.nominal_arm_
         except ModelFileError:
             raise
         except (KeyError, TypeError, ValueError) as err:

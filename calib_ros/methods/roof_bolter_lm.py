@@ -155,6 +155,10 @@ class LMCalibration(ResidualStage):
         if not hasattr(self, 'theta_'):
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
+    def identifiability(self):
+        """Return what the least squares found identifiable of its parameters."""
+        return self.result_['identifiability']
+
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the design model's positions (N, 3), registered if the base is fitted."""
         joints = check_joints(joints, self.kinematics.n_joints)

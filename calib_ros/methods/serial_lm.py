@@ -143,6 +143,10 @@ class SerialLMCalibration(ResidualStage):
         if not hasattr(self, 'identified_arm_'):
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
+    def identifiability(self):
+        """Return what the constant errors' least squares found identifiable."""
+        return self.constant_fit_.subspace.identifiability
+
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the rigid fit's points (N, 3) in the measurement frame."""
         self._check_fitted()

@@ -30,6 +30,7 @@ import html
 from pathlib import Path
 
 from calib_ros.methods.contract import resolved
+from calib_ros.methods.residual import ResidualStage
 from calib_ros.metrics import AXES, evaluation, MM
 from calib_ros.reporting.summary import fade_notes, model_summary, parameter_unit
 from calib_ros.workflow.dataset import atomic_write_text
@@ -195,7 +196,8 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     history = state.get('elga', {}).get('history')
     if history:
         figures.append(_convergence_figure(history, out / 'convergence.png'))
-    correction = getattr(resolved(model), 'joint_correction_', None)
+    chosen = resolved(model)
+    correction = chosen.joint_correction_ if isinstance(chosen, ResidualStage) else None
     if correction is not None:
         figures.append(_joint_correction_figure(correction, model.kinematics,
                                                 out / 'joint_correction.png'))

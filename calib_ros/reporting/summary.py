@@ -14,10 +14,11 @@
 
 """What a fitted model says of itself, in words: for the CLI's output and the HTML report."""
 
-from calib_ros.methods.contract import resolved
+from calib_ros.methods.contract import ChoosesCandidate, FlagsOutliers, HasResidualStage, resolved
 from calib_ros.methods.identifiability import error_names
 from calib_ros.methods.lm import BASE_NAMES
-from calib_ros.methods.residual import has_residual_stage
+from calib_ros.methods.roof_bolter_lm import LMCalibration
+from calib_ros.methods.serial_lm import SerialLMCalibration
 from calib_ros.metrics import MM
 import numpy as np
 
@@ -34,11 +35,6 @@ def parameter_unit(name) -> str:
     return '‰' if name.startswith('scale_') else 'mm'
 
 
-def chosen_method(model):
-    """Return the method an ``auto`` model chose, or ``model`` itself."""
-    return resolved(model)
-
-
 def faded_count(model, joints) -> int:
     """
     Return how many of ``joints`` get less than the full residual correction.
@@ -46,10 +42,8 @@ def faded_count(model, joints) -> int:
     Zero for a model without a residual stage, and for ELGA-RELM, whose RELM (as the
     paper's) does not fade.
     """
-    chosen = chosen_method(model)
-    if not hasattr(chosen, 'residual_weight'):
-        return 0
-    if not has_residual_stage(chosen):
+    chosen = resolved(model)
+    if not isinstance(chosen, HasResidualStage) or not chosen.has_residual():
         return 0
     return int(np.count_nonzero(chosen.residual_weight(joints) < 1.0))
 
@@ -65,7 +59,8 @@ def fade_notes(model, joints) -> list:
 
 def outlier_rows(model) -> np.ndarray:
     """Return the training rows a least-squares fit flagged (none for other methods)."""
-    return np.asarray(getattr(chosen_method(model), 'outliers_', ()), dtype=int)
+    chosen = resolved(model)
+    return np.asarray(chosen.outliers_ if isinstance(chosen, FlagsOutliers) else (), dtype=int)
 
 
 def _ranking_entry(row) -> str:
@@ -78,16 +73,16 @@ def _ranking_entry(row) -> str:
 def model_summary(model, warnings=True) -> list:
     """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
     lines = []
-    if hasattr(model, 'ranking_'):
+    if isinstance(model, ChoosesCandidate):
         lines.append('auto: pose-disjoint CV RMSE of each method, best first:')
         lines.extend(_ranking_entry(row) for row in model.ranking_)
         lines.append(f'auto: chosen {model.chosen_label_}')
         if model.note_:
             lines.append(f'auto: {model.note_}')
-    model = chosen_method(model)
-    if hasattr(model, 'theta_'):
+    model = resolved(model)
+    if isinstance(model, LMCalibration):
         lines.extend(_least_squares_summary(model, warnings))
-    elif hasattr(model, 'constant_fit_'):
+    elif isinstance(model, SerialLMCalibration):
         lines.extend(_serial_least_squares_summary(model, warnings))
     elif model.method.startswith('adjoint-'):
         lines.append(_adjoint_summary(model))
@@ -197,11 +192,11 @@ def _compliance_lines(model) -> list:
 
 
 def _residual_line(model) -> str:
-    if getattr(model, 'gaussian_process_', None) is not None:
+    if model.gaussian_process_ is not None:
         return (f'residual stage: Gaussian process of the joints, kernel '
                 f'{model.gaussian_process_.regressor.kernel_} (by {model.cv_folds}-fold CV, '
                 'beside RELM; its sigma is in corrected_pose_cov)')
-    correction = getattr(model, 'joint_correction_', None)
+    correction = model.joint_correction_
     if correction is not None:
         return (f'residual stage: joint-space correction dq(q), {correction.n_knots} knots per '
                 'joint' + (f', periodic features of period {correction.period * MM:.0f} mm on '

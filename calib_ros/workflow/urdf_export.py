@@ -31,8 +31,7 @@ from xml.etree import ElementTree
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.robot import (
     joint_axis, joint_origin, parse_urdf, urdf_chain, urdf_string_to_arm)
-from calib_ros.methods.contract import resolved
-from calib_ros.methods.residual import has_residual_stage
+from calib_ros.methods.contract import HasResidualStage, IdentifiesSerialArm, resolved
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -45,12 +44,11 @@ MATCH_TOLERANCE = 1e-6
 def calibrated_geometry(model) -> tuple:
     """Return (identified SerialArm with the target, base RigidTransform) of a fitted model."""
     chosen = resolved(model)   # auto: the method it chose
-    arm = getattr(chosen, 'identified_arm_', getattr(chosen, 'nominal_arm_', None))
-    if arm is None:
+    if not isinstance(chosen, IdentifiesSerialArm):
         raise ConfigError(f'export-urdf needs a model of a serial arm (rigid, lm, lm-relm or '
                           f'adjoint-*), not {chosen.method} of the roof bolter (Appendix A has '
                           'no URDF joint origins)')
-    return arm, chosen.base_
+    return chosen.identified_arm_, chosen.base_
 
 
 def _smallest_rotation(source, target) -> np.ndarray:
@@ -133,13 +131,13 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
              f'{base_name}) is the measurement frame; joint zero offsets are folded into the '
              'origins of the joints after them']
     chosen = resolved(model)
-    if has_residual_stage(chosen):
+    if isinstance(chosen, HasResidualStage) and chosen.has_residual():
         notes.append(f"the {chosen.method} model's non-geometric correction (its residual "
                      'stage) cannot go into a URDF: the URDF has the geometric model only')
-    if getattr(chosen, 'compliance_', None) is not None:
+    if chosen.compliance_ is not None:
         notes.append(f"the {chosen.method} model's joint compliance under gravity cannot go "
                      'into a URDF: the URDF has the unloaded geometry')
-    joint_range = getattr(chosen, 'joint_range_', None)
+    joint_range = chosen.joint_range_
     if joint_range is not None and joint_range.narrow.any():
         notes.append('the model fades its correction beyond the trained range of '
                      + ', '.join(name for name, narrow in zip(robot.joint_names,
