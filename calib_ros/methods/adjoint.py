@@ -352,7 +352,8 @@ class AdjointCalibration:
         Return ``feature_pipeline_.transform(inputs)`` for float inputs this class made.
 
         The same operations less scikit-learn's checks of the input at each of the two
-        steps, which cost 0.4 ms a call: a corrected pose makes one.
+        steps, which cost more than the operations: a corrected pose makes one call
+        (bench/bench_correction.py measures the pose's time).
         """
         expand, scaler = self.feature_pipeline_[0], self.feature_pipeline_[-1]
         expanded = expand.func(inputs, **expand.kw_args) \

@@ -183,8 +183,8 @@ class RELMRegressor(MultiOutputMixin, RegressorMixin, BaseEstimator):
         Predict for ``X`` that the caller has already made a float (N, n_features_in_) array.
 
         :meth:`predict` less scikit-learn's input checks, which cost more than the prediction
-        (0.5 ms a call on the 2-core machine): the calibration models call this once per
-        corrected pose, on the features they built themselves.
+        itself: the calibration models call this once per corrected pose, on the features
+        they built themselves (bench/bench_correction.py measures the pose's time).
         """
         if len(X) == 1 and self.activation in ('sigmoid', 'tanh'):
             constant, weights, biases, beta = self._folded()

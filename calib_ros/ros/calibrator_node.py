@@ -464,7 +464,8 @@ class CalibratorNode(Node):
             for stamp_ns, position, quaternion in zip(stamps_ns, corrected, quaternions):
                 self._corrected_pub.publish(writer.pose(stamp_ns, position, quaternion))
             # A subscriber that the publish woke may be queued for this core: it goes first
-            # (without, one pose in ten reached the load bench's 0.7 ms or more later).
+            # (without, more corrected poses reached the load bench late: bench/README.md,
+            # "Poses first, pairing in batches").
             _yield_cpu()
             covariances = np.zeros((len(joints), 6, 6))
             covariances[:, :3, :3] = self._position_covariances(model, joints)
@@ -513,7 +514,7 @@ class CalibratorNode(Node):
             if not self._worker.alive():
                 self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
             # The fit runs in the worker process: in this one it would hold the GIL for the
-            # whole solve and stall the sensor callbacks (a 130 ms gap in corrected_pose).
+            # whole solve and stall the sensor callbacks, and corrected_pose with them.
             document, report, model_id, test_rows = self._worker.submit(
                 recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
                 incumbent_document=self._model_document, robot=self._kinematics,
