@@ -133,6 +133,28 @@ def _fast_tier_starts_no_process(monkeypatch):
         AssertionError('the fast tier started rclpy: mark the test `ros`')))
 
 
+def _read_only(experiment):
+    """Return ``experiment`` with every array read-only: a test that changes one fails."""
+    for part in (experiment.train, experiment.test, experiment.all_samples):
+        for array in vars(part).values():
+            array.setflags(write=False)
+    return experiment
+
+
+@pytest.fixture(scope='session')
+def paper_experiment():
+    """Return the paper's protocol on the default roof-bolter twin (seed 0, sample split)."""
+    from calib_ros.sim.twin import RoofBolterTwin
+    return _read_only(RoofBolterTwin().experiment())
+
+
+@pytest.fixture(scope='session')
+def pose_split_experiment():
+    """Return the same protocol with whole poses held out (50 train, 10 test; seed 0)."""
+    from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+    return _read_only(RoofBolterTwin(TwinConfig(split='pose')).experiment())
+
+
 @pytest.fixture
 def graph():
     """Return an rclpy context's :class:`ros_harness.Graph`, shut down after the test."""

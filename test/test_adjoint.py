@@ -24,7 +24,6 @@ from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
 from calib_ros.sim.paper.adjoint import table2, table3
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import load_model, model_document, save_model
 import numpy as np
@@ -171,8 +170,9 @@ def test_power_features_are_the_papers_powers_without_cross_terms():
     assert np.array_equal(power_features(x, 3), [[2, 3, 4, 9, 8, 27]])
 
 
-def test_roof_bolter_with_method_b_beats_elga_relm_on_the_same_pose_split():
-    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+def test_roof_bolter_with_method_b_beats_elga_relm_on_the_same_pose_split(
+        pose_split_experiment):
+    experiment = pose_split_experiment
     train, test = experiment.train, experiment.test
     errors = {}
     for method in ('elga-relm', 'adjoint-ridge'):
@@ -255,8 +255,8 @@ def test_error_parameters_are_each_regression_s_own_prediction(campaign, feature
                            rtol=1e-12, atol=1e-15)
 
 
-def test_inputs_chosen_by_pose_disjoint_cv(tmp_path):
-    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+def test_inputs_chosen_by_pose_disjoint_cv(tmp_path, pose_split_experiment):
+    experiment = pose_split_experiment
     train, test = experiment.train, experiment.test
     model = make_method('adjoint-ridge', seed=0, inputs='cv').fit(train.readings, train.measured)
     assert [row['inputs'] for row in model.input_cv_] == list(INPUTS)

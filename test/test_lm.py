@@ -31,19 +31,14 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 
-@pytest.fixture(scope='module')
-def pose_split():
-    return RoofBolterTwin(TwinConfig(split='pose')).experiment()
-
-
 def _rmse_total(model, part):
     return error_metrics(part.measured - model.predict(part.readings))['rmse_total']
 
 
 @pytest.mark.parametrize('base', [None, [0.3, -0.2, 2.0, 1.0, -4.0, 0.5]])
-def test_analytic_jacobian_matches_finite_differences(pose_split, base):
+def test_analytic_jacobian_matches_finite_differences(pose_split_experiment, base):
     model = ExtendedModel(base=base)
-    readings = pose_split.train.readings[:7]
+    readings = pose_split_experiment.train.readings[:7]
     theta = model.design + 0.003
     step = 1e-7
     numeric = np.stack([(model.position(readings, theta + step * e)
@@ -52,22 +47,22 @@ def test_analytic_jacobian_matches_finite_differences(pose_split, base):
     assert np.max(np.abs(model.jacobian(readings, theta) - numeric)) < 1e-7
 
 
-def test_noise_free_parameters_are_recovered_where_identifiable(pose_split):
+def test_noise_free_parameters_are_recovered_where_identifiable(pose_split_experiment):
     model = ExtendedModel()
-    readings = pose_split.train.readings
+    readings = pose_split_experiment.train.readings
     truth = model.design.copy()
     truth[:11] += np.random.default_rng(1).normal(0, 0.02, 11)
     truth[11:17] += np.random.default_rng(2).normal(0, 0.005, 6)
     result = minimize_lm(model, readings, model.position(readings, truth))
-    fresh = pose_split.test.readings
+    fresh = pose_split_experiment.test.readings
     assert np.max(np.abs(model.position(fresh, result['x'])
                          - model.position(fresh, truth))) < 1e-8
     assert result['rmse'] < 1e-9
 
 
-def test_structural_degeneracies_are_named(pose_split):
+def test_structural_degeneracies_are_named(pose_split_experiment):
     model = ExtendedModel()
-    readings = pose_split.train.readings
+    readings = pose_split_experiment.train.readings
     names = EXTENDED_NAMES[:17]
     analysis = identifiability(
         model.jacobian(readings, model.design)[:, :, :17].reshape(-1, 17), names)
@@ -77,17 +72,17 @@ def test_structural_degeneracies_are_named(pose_split):
     assert any('cannot be told apart' in text for text in analysis.warnings)
 
 
-def test_poses_at_one_boom_extension_cannot_give_the_extension_scale(pose_split):
+def test_poses_at_one_boom_extension_cannot_give_the_extension_scale(pose_split_experiment):
     model = ExtendedModel()
-    readings = pose_split.train.readings.copy()
+    readings = pose_split_experiment.train.readings.copy()
     readings[:, 2] = 0.8   # every pose at one extension
     analysis = identifiability(model.jacobian(readings, model.design).reshape(-1, 18),
                                EXTENDED_NAMES)
     assert {'scale_boom_extension', 'offset_boom_extension'} & set(analysis.unidentifiable)
 
 
-def test_lm_relm_reaches_the_floor_on_the_pose_disjoint_split(pose_split):
-    train, test = pose_split.train, pose_split.test
+def test_lm_relm_reaches_the_floor_on_the_pose_disjoint_split(pose_split_experiment):
+    train, test = pose_split_experiment.train, pose_split_experiment.test
     floor = error_metrics(error_floor(test))['rmse_total']
     elga_relm = _rmse_total(make_method('elga-relm', seed=0).fit(train.readings, train.measured),
                             test)
@@ -111,8 +106,8 @@ def test_the_residual_stage_is_left_out_when_it_does_not_help():
     assert _rmse_total(lm_relm, test) == _rmse_total(lm, test)
 
 
-def test_outliers_are_flagged_by_row(pose_split):
-    train = pose_split.train
+def test_outliers_are_flagged_by_row(pose_split_experiment):
+    train = pose_split_experiment.train
     measured = train.measured.copy()
     measured[[5, 50, 150]] += [0.05, 0.0, 0.0]
     model = make_method('lm', seed=0, loss='soft_l1').fit(train.readings, measured)
@@ -120,8 +115,8 @@ def test_outliers_are_flagged_by_row(pose_split):
     assert len(model.outliers_) <= 6
 
 
-def test_the_residual_fades_outside_the_training_range(pose_split):
-    train = pose_split.train
+def test_the_residual_fades_outside_the_training_range(pose_split_experiment):
+    train = pose_split_experiment.train
     model = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
     assert np.all(model.residual_weight(train.readings) == 1.0)
     beyond = train.readings[:3].copy()
@@ -130,16 +125,16 @@ def test_the_residual_fades_outside_the_training_range(pose_split):
     assert np.allclose(model.predict(beyond), model.predict_geometric(beyond))
 
 
-def test_lm_model_file_round_trip(pose_split, tmp_path):
-    train = pose_split.train
+def test_lm_model_file_round_trip(pose_split_experiment, tmp_path):
+    train = pose_split_experiment.train
     dataset = Dataset(train.stamps, train.readings, train.measured)
     model = make_method('elga-lm-relm', seed=3).fit(dataset.joints, dataset.positions)
     path = tmp_path / 'model.json'
     save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
     loaded = load_model(path)
     assert loaded.method == 'elga-lm-relm'
-    assert np.array_equal(loaded.predict(pose_split.test.readings),
-                          model.predict(pose_split.test.readings))
+    assert np.array_equal(loaded.predict(pose_split_experiment.test.readings),
+                          model.predict(pose_split_experiment.test.readings))
     document = json.loads(path.read_text(encoding='utf-8'))
     assert document['model']['identifiability']['rank'] == 13
     assert len(document['model']['parameters']['std']) == len(
@@ -153,9 +148,9 @@ def tracker_frame():
                           np.array([5.0, -3.0, 1.2]))
 
 
-def test_lm_with_the_base_fits_points_in_the_tracker_frame(pose_split, tracker_frame,
+def test_lm_with_the_base_fits_points_in_the_tracker_frame(pose_split_experiment, tracker_frame,
                                                            tmp_path):
-    train, test = pose_split.train, pose_split.test
+    train, test = pose_split_experiment.train, pose_split_experiment.test
     in_base_frame = make_method('lm', seed=0).fit(train.readings, train.measured)
     model = make_method('lm', seed=0, estimate_base=True).fit(
         train.readings, tracker_frame.apply(train.measured))
@@ -189,10 +184,10 @@ def test_auto_with_the_base_keeps_the_least_squares_methods():
 
 
 def test_a_residual_stage_on_the_joints_alone_survives_its_model_file(
-        pose_split, tmp_path, monkeypatch):
+        pose_split_experiment, tmp_path, monkeypatch):
     monkeypatch.setitem(RESIDUAL_GRID, 'inputs', ('joints',))
     monkeypatch.setitem(JOINT_GRID, 'n_knots', ())   # RELMs only
-    train, test = pose_split.train, pose_split.test
+    train, test = pose_split_experiment.train, pose_split_experiment.test
     model = make_method('lm-relm', seed=0).fit(train.readings, train.measured)
     assert model.relm_inputs_ == 'joints' and model.relm_.n_features_in_ == 6
     dataset = Dataset(train.stamps, train.readings, train.measured)
@@ -201,16 +196,16 @@ def test_a_residual_stage_on_the_joints_alone_survives_its_model_file(
     assert np.array_equal(load_model(path).predict(test.readings), model.predict(test.readings))
 
 
-def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split):
-    train = pose_split.train
+def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split_experiment):
+    train = pose_split_experiment.train
     auto = AutoCalibration(candidates=('lm', 'lm-relm', 'elga-relm'), seed=0)
     auto.fit(train.readings, train.measured)
     ranked = [row['method'] for row in auto.ranking_]
     assert sorted(ranked) == ['elga-relm', 'lm', 'lm-relm']
     assert auto.method == ranked[0] and auto.method != 'elga-relm'
     # The target of issue 6: within 1.25x of the twin's floor on poses it never saw.
-    floor = error_metrics(error_floor(pose_split.test))['rmse_total']
-    assert _rmse_total(auto, pose_split.test) < 1.25 * floor
+    floor = error_metrics(error_floor(pose_split_experiment.test))['rmse_total']
+    assert _rmse_total(auto, pose_split_experiment.test) < 1.25 * floor
     complete = [row['cv_rmse'] for row in auto.ranking_ if row['cv_rmse'] is not None]
     assert complete == sorted(complete) and complete
     # ELGA-RELM (twice the error of lm-relm here) and lm (a fifth more) leave the race early:

@@ -94,9 +94,9 @@ def test_model_round_trip_predicts_identically(tmp_path):
     assert_array_equal(loaded.params_, model.params_)
 
 
-def test_same_seed_same_model_file_bit_for_bit(tmp_path, monkeypatch):
+def test_same_seed_same_model_file_bit_for_bit(tmp_path, monkeypatch, paper_experiment):
     monkeypatch.setenv('SOURCE_DATE_EPOCH', '1765500000')
-    run = RoofBolterTwin().experiment()
+    run = paper_experiment
     dataset = run.train.to_dataset()
     files = []
     for name, seed in (('first', 7), ('second', 7), ('other', 8)):
@@ -107,8 +107,8 @@ def test_same_seed_same_model_file_bit_for_bit(tmp_path, monkeypatch):
     assert files[0] != files[2]
 
 
-def test_unseeded_fit_records_the_seed_it_drew():
-    run = RoofBolterTwin().experiment()
+def test_unseeded_fit_records_the_seed_it_drew(paper_experiment):
+    run = paper_experiment
     model = make_method('elga').fit(run.train.readings, run.train.measured)
     again = make_method('elga', seed=model.seed).fit(run.train.readings, run.train.measured)
     assert_array_equal(model.params_, again.params_)

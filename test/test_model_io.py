@@ -18,14 +18,13 @@ import json
 
 from calib_ros.errors import ModelFileError
 from calib_ros.methods.registry import make_method
-from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.workflow.model_io import load_model, model_document, save_model
 import pytest
 
 
 @pytest.fixture(scope='module')
-def document():
-    run = RoofBolterTwin().experiment()
+def document(paper_experiment):
+    run = paper_experiment
     dataset = run.train.to_dataset()
     model = make_method('elga-relm', seed=0).fit(dataset.joints, dataset.positions)
     return model_document(model, dataset, {})

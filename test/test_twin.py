@@ -32,8 +32,8 @@ def test_default_yaml_documents_the_defaults():
     assert TwinConfig.from_yaml(DEFAULT_YAML) == TwinConfig()
 
 
-def test_protocol_counts_and_sample_split():
-    experiment = RoofBolterTwin().experiment()
+def test_protocol_counts_and_sample_split(paper_experiment):
+    experiment = paper_experiment
     samples = experiment.all_samples
     assert len(samples.stamps) == 480
     assert sorted(np.bincount(samples.pose_index)) == [6] * 80
@@ -43,8 +43,8 @@ def test_protocol_counts_and_sample_split():
     assert not set(experiment.train.stamps) & set(experiment.test.stamps)
 
 
-def test_pose_split_holds_out_whole_poses():
-    experiment = RoofBolterTwin(TwinConfig(split='pose')).experiment()
+def test_pose_split_holds_out_whole_poses(pose_split_experiment):
+    experiment = pose_split_experiment
     train_poses, test_poses = set(experiment.train.pose_index), set(experiment.test.pose_index)
     assert len(train_poses) == 50 and len(test_poses) == 10
     assert not train_poses & test_poses
