@@ -41,6 +41,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('bench_campaign_floor.py', ['--plans', '2', '--cases', 'roof_bolter/elga-relm'],
      ['roof_bolter/elga-relm seed 0:', "half the paper plan's", 'best of 2 plans',
       'half-size plans reached the target in']),
+    ('bench_experiments.py', [],
+     ['Table 4: RMSE total 116.70 mm before', 'after ELGA-RELM ->', 'x lower; twin floor',
+      'Adjoint Table 2: mean distance error 0.499 mm measured']),
     # Its live part is test_ros_health's (the same ros_harness.KnockedRun).
     ('bench_health.py', ['--twins', '', '--offline-seeds', '2', '--poses', '40',
                          '--offline-repeats', '2'],

@@ -157,9 +157,14 @@ def _print_residual_value(result):
                         for row in result['rows']]))
 
 
+def adjoint_twin_config(seed) -> ArmTwinConfig:
+    """Return the iiwa twin of the Adjoint paper's experiments: its own tracker and target."""
+    return ArmTwinConfig(seed=seed, tracker_rotation=(0.02, -0.03, 1.2),
+                         tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
+
+
 def _adjoint_experiment(args, wanted) -> dict:
-    config = ArmTwinConfig(seed=args.seed or 0, tracker_rotation=(0.02, -0.03, 1.2),
-                           tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
+    config = adjoint_twin_config(args.seed or 0)
     results = {}
     if '2' in wanted:
         results['2'] = adjoint_paper.table2(config)
