@@ -41,9 +41,6 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('bench_campaign_floor.py', ['--plans', '2', '--cases', 'roof_bolter/elga-relm'],
      ['roof_bolter/elga-relm seed 0:', "half the paper plan's", 'best of 2 plans',
       'half-size plans reached the target in']),
-    ('bench_experiments.py', [],
-     ['Table 4: RMSE total 116.70 mm before', 'after ELGA-RELM ->', 'x lower; twin floor',
-      'Adjoint Table 2: mean distance error 0.499 mm measured']),
     # Its live part is test_ros_health's (the same ros_harness.KnockedRun).
     ('bench_health.py', ['--twins', '', '--offline-seeds', '2', '--poses', '40',
                          '--offline-repeats', '2'],
@@ -80,3 +77,21 @@ def test_bench_load_refuses_two_calibrators():
                             timeout=60)
     assert result.returncode == 2
     assert 'not allowed with argument' in result.stderr
+
+
+def test_the_recorded_experiments_are_what_the_code_prints_now(tmp_path):
+    """bench/results/experiments.json (rendered to docs/results.md) has not drifted."""
+    recorded = json.loads((BENCH / 'results' / 'experiments.json').read_text(encoding='utf-8'))
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_experiments.py'), '--json',
+                             str(tmp_path / 'now.json')], cwd=BENCH, capture_output=True,
+                            text=True, check=False, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert 'x lower; twin floor' in result.stdout and 'after adjoint-ridge' in result.stdout
+    now = json.loads((tmp_path / 'now.json').read_text(encoding='utf-8'))
+    for table, statistics in (('table4', ('rmse', 'maxe', 'rmse_total')),
+                              ('adjoint_table2', ('mean', 'std', 'max'))):
+        assert now[table]['rows'].keys() == recorded[table]['rows'].keys()
+        for row, figures in now[table]['rows'].items():
+            for statistic in statistics:
+                assert figures[statistic] == pytest.approx(
+                    recorded[table]['rows'][row][statistic], rel=1e-6), (table, row, statistic)
