@@ -22,6 +22,7 @@ that joint state's stamp, and no covariance or nominal pose. Its latency is the 
 the calibrator's: two DDS hops and the path of a Python node, with no work for the pose.
 """
 
+import calib_ros.ros.calibrator_inputs as calibrator_inputs
 import calib_ros.ros.calibrator_node as calibrator_node
 import numpy as np
 
@@ -29,12 +30,12 @@ POSITION = np.zeros(3)
 QUATERNION = np.array([0.0, 0.0, 0.0, 1.0])   # x, y, z, w
 
 
-def _publish_fixed_poses(node, stamps_ns, _joints):
+def _publish_fixed_poses(path, stamps_ns, _joints):
     for stamp_ns in stamps_ns:
-        node._corrected_pub.publish(node._pose_writer.pose(stamp_ns, POSITION, QUATERNION))
+        path._corrected_pub.publish(path._pose_writer.pose(stamp_ns, POSITION, QUATERNION))
 
 
-calibrator_node.CalibratorNode._publish_poses = _publish_fixed_poses
+calibrator_inputs.InputPath._publish_poses = _publish_fixed_poses
 
 if __name__ == '__main__':
     calibrator_node.main()

@@ -15,9 +15,9 @@
 """
 The calibrator executable with a clock on each stage of a pose (``bench_load.py --stages``).
 
-The node's own code runs: its methods are wrapped at import, each wrapper notes the time
-(``time.time_ns``, the clock of the stamps and of the middleware's reception times) and calls
-the original. At exit one row per published pose goes to the JSON file that
+The node's own code runs: its sensor path's methods are wrapped at import, each wrapper notes
+the time (``time.time_ns``, the clock of the stamps and of the middleware's reception times)
+and calls the original. At exit one row per published pose goes to the JSON file that
 ``CALIB_ROS_STAGE_TIMES`` names: :data:`FIELDS`.
 """
 
@@ -28,6 +28,7 @@ import time
 
 import calib_ros.ros.batching as batching
 from calib_ros.ros.batching import take_queued
+import calib_ros.ros.calibrator_inputs as calibrator_inputs
 import calib_ros.ros.calibrator_node as calibrator_node
 from calib_ros.ros.cdr import header_stamp_ns
 import rclpy.publisher
@@ -95,9 +96,9 @@ def _write():
 
 
 _wrap(batching.WaitThread, '_wait', after=_mark('woken'))
-calibrator_node.take_queued = _take_queued
-_wrap(calibrator_node.CalibratorNode, '_publish_newest', before=_mark('checking'))
-_wrap(calibrator_node.CalibratorNode, '_publish_poses', before=_mark('computing'),
+calibrator_inputs.take_queued = _take_queued
+_wrap(calibrator_inputs.InputPath, '_publish_newest', before=_mark('checking'))
+_wrap(calibrator_inputs.InputPath, '_publish_poses', before=_mark('computing'),
       after=_pose_done)
 _wrap(rclpy.publisher.Publisher, 'publish', before=_publish_before, after=_publish_after)
 atexit.register(_write)

@@ -37,11 +37,10 @@ its error and the verdict after it go to the store, the verdict to ``diagnostics
 Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
 it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
 set at each message costs as much as the rest of the message's work; each time it drains what
-has queued up on both inputs (:mod:`calib_ros.ros.batching`) and publishes the poses of the
-newest joint state when they are due. The messages are checked at once with numpy and fed to
-the pairing in stamp order in batches, half-way between two poses, under the lock that the
-executor's callbacks (capture, diagnostics, parameters) take too (bench/README.md). The poses
-are written as CDR bytes (:class:`calib_ros.ros.cdr.PoseWriter`).
+has queued up on both inputs (:mod:`calib_ros.ros.batching`) and hands it to the sensor path
+(:mod:`calib_ros.ros.calibrator_inputs`), which publishes the poses of the newest joint state
+when they are due and pairs the messages in batches, under the lock that the executor's
+callbacks (capture, diagnostics, parameters) take too.
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
@@ -53,28 +52,23 @@ single-threaded executors deliver all of them (bench/README.md, Figures behind d
 
 from collections import deque
 import json
-import os
 import sqlite3
 import sys
 import threading
 import time
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
-from calib_ros.kinematics.registration import quaternions_xyzw
-from calib_ros.methods.contract import HasPositionCovariance, PlacesBase, resolved
 from calib_ros.methods.registry import check_method
 from calib_ros.reporting.pages import report_page, write_report_of
 from calib_ros.ros import qos
-from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued, WaitThread
+from calib_ros.ros.batching import WaitThread
 from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
 from calib_ros.ros.calibrator_diagnostics import calibrator_status
+from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
 from calib_ros.ros.calibrator_parameters import (
     declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
     pairing_config, PAIRING_PARAMETERS)
-from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
-from calib_ros.ros.conversions import (
-    array_to_joint_state, joint_states_to_arrays, MessageRejected, point_to_array,
-    points_to_arrays)
+from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, point_to_array
 from calib_ros.ros.executable import companion_arguments, run_node
 from calib_ros.ros.markers import build_markers
 from calib_ros.ros.params import ParameterDeclarations
@@ -87,7 +81,7 @@ from calib_ros.workflow.pairing import CaptureError, PairingConfig
 from calib_ros.workflow.recalibration import model_id_of, recalibrate_detached
 from calib_ros.workflow.session import CalibrationSession
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PointStamped
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -95,14 +89,6 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-#: The orientation variance (rad^2) of corrected poses: not estimated (positions only).
-ORIENTATION_UNKNOWN = 1e6
-#: A message whose bytes cannot be read as its type.
-UNDECODABLE = MessageRejected('undecodable', "the bytes do not decode as the topic's type")
-#: Longest an input message waits, read but not yet checked and paired (s).
-MAX_DEFER_S = 0.05
-#: Let another thread that is ready to run have this core first (no such call on Windows).
-_yield_cpu = getattr(os, 'sched_yield', lambda: None)
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
 #: How often (s) the guidance looks whether a sample was stored since it last planned.
@@ -135,12 +121,9 @@ class CalibratorNode(Node):
         self._health = None
         self._markers_due, self._markers_shown = float('inf'), 0
         self._position_variance = np.zeros(3)
-        self._publish_period_ns = 0
-        self._next_publish_ns = None
-        # Input messages read but not yet checked and paired (joint states, points).
-        self._pending, self._pending_since = ([], []), None
-        # When (time.monotonic()) to check and pair them: half-way between poses at a rate.
-        self._pair_at = float('inf')
+        self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
+                                 self._frame_id, lambda: self._model,
+                                 lambda: self._position_variance)
         self._apply_parameters([])
         self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
@@ -153,18 +136,9 @@ class CalibratorNode(Node):
                                f'{data_dir}: {len(self._session.store)} samples stored; '
                                f'model_path {self._model_path}')
 
-        self._corrected_pub = self.create_publisher(PoseStamped, 'calibrator/corrected_pose',
-                                                    qos.POSE_OUTPUT)
-        self._corrected_cov_pub = self.create_publisher(
-            PoseWithCovarianceStamped, 'calibrator/corrected_pose_cov', qos.POSE_OUTPUT)
-        self._nominal_pub = self.create_publisher(PoseStamped, 'calibrator/nominal_pose',
-                                                  qos.POSE_OUTPUT)
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                       qos.DIAGNOSTICS)
-        # Raw: the bytes are read by calib_ros.ros.cdr, not built into rclpy messages.
-        self._joint_reader = JointStateReader()
-        self._pose_writer = PoseWriter(self._frame_id)
         companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
         poll_hz = self.get_parameter('input_poll_hz').value
         threaded = poll_hz == 0 and self.get_parameter('input_thread').value
@@ -177,16 +151,18 @@ class CalibratorNode(Node):
                                    use_global_arguments=False, start_parameter_services=False)
             inputs = self.inbox_node
         if poll_hz > 0:
-            self.create_timer(1.0 / poll_hz, lambda: self._ingest([], []))
-        self._joint_sub = inputs.create_subscription(
-            JointState, 'joint_states', lambda data: self._ingest([data], []),
-            qos.SENSOR_INPUT, raw=True)
-        self._point_sub = inputs.create_subscription(
-            PointStamped, 'tracker/points', lambda data: self._ingest([], [data]),
-            qos.SENSOR_INPUT, raw=True)
+            self.create_timer(1.0 / poll_hz, lambda: self._inputs.ingest([], []))
+        ingest = self._inputs.ingest
+        joint_sub = inputs.create_subscription(
+            JointState, 'joint_states', lambda data: ingest([data], []), qos.SENSOR_INPUT,
+            raw=True)
+        point_sub = inputs.create_subscription(
+            PointStamped, 'tracker/points', lambda data: ingest([], [data]), qos.SENSOR_INPUT,
+            raw=True)
+        self._inputs.attach(joint_sub, point_sub)
         if threaded:
-            self._input_thread = WaitThread(self.inbox_node, (self._joint_sub, self._point_sub),
-                                            lambda: self._ingest([], []), 'calibrator-inputs')
+            self._input_thread = WaitThread(self.inbox_node, (joint_sub, point_sub),
+                                            lambda: ingest([], []), 'calibrator-inputs')
         self.create_service(Trigger, 'calibrator/capture', self._on_capture)
         self.create_service(Trigger, 'calibrator/verify', self._on_verify)
         self.create_service(Trigger, 'calibrator/plan_next', self._on_plan_next)
@@ -201,7 +177,6 @@ class CalibratorNode(Node):
             cli_args=companion_args, use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
         # Pre-compensation solves take milliseconds: beside the solver, not the sensor path.
-        self._last_joints = None
         self._command_pub = self.solver_node.create_publisher(
             JointState, 'calibrator/compensated_command', qos.POSE_OUTPUT)
         self.solver_node.create_subscription(PointStamped, 'calibrator/target', self._on_target,
@@ -228,8 +203,7 @@ class CalibratorNode(Node):
             if any(p.name in PAIRING_PARAMETERS for p in parameters):
                 self._session.pairer.config = self._pairing_config()
             self._session.auto_capture = self.get_parameter('auto_capture').value
-            rate = self.get_parameter('publish_rate_hz').value
-            self._publish_period_ns = int(1e9 / rate) if rate > 0 else 0
+            self._inputs.set_publish_rate(self.get_parameter('publish_rate_hz').value)
 
     def _method_settings(self) -> dict:
         """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
@@ -298,7 +272,7 @@ class CalibratorNode(Node):
     def _on_plan_next(self, request, response):
         """Answer with the next pose, its expected gain and the predicted error, as JSON."""
         with self._inputs_lock:
-            self._process_pending()   # the samples up to the call count
+            self._inputs.process_pending()   # the samples up to the call count
         response.success = True
         response.message = json.dumps(self._guidance.plan(
             self._guidance_config(), self._value('pose_tolerance'), self._curve_method))
@@ -322,107 +296,14 @@ class CalibratorNode(Node):
             self.get_parameter('markers_residual_scale').value, check_points, verdicts))
 
     # -- inputs ----------------------------------------------------------------------------------
-    def _reject(self, topic, err: MessageRejected):
-        self._session.reject(topic, err.reason)
-        self.get_logger().warning(f'dropped a message on {topic}: {err}',
-                                  throttle_duration_sec=5.0)
-
-    def _ingest(self, joint_data, point_data):
-        """
-        Take what has queued on both inputs: publish the poses if due, pair in batches.
-
-        A pose is computed from the newest joint state alone, as soon as it is read. Checking
-        and pairing cost about as much for a batch as for one message, so the messages wait,
-        read, until half-way between two poses at ``publish_rate_hz`` (no pose waits for a
-        batch, and no pose's subscriber for this process's CPU), until the oldest has waited
-        MAX_DEFER_S or until MAX_BATCH have gathered: at kHz inputs and a pose rate of tens of
-        hertz, one batch of some tens of messages where there would be as many batches of one.
-        """
-        with self._inputs_lock:
-            joint_views = self._read('joint_states', joint_data, self._joint_sub,
-                                     self._joint_reader.read, JointState)
-            if joint_views:
-                self._publish_newest(joint_views)
-            point_views = self._read('tracker/points', point_data, self._point_sub,
-                                     read_point_stamped, PointStamped)
-            pending_joints, pending_points = self._pending
-            pending_joints += joint_views
-            pending_points += point_views
-            if not pending_joints and not pending_points:
-                return
-            if self._pending_since is None:
-                self._pending_since = time.monotonic()
-            if self._pair_at <= time.monotonic() or self._pending_age() >= MAX_DEFER_S or \
-                    len(pending_joints) + len(pending_points) >= MAX_BATCH:
-                self._process_pending()
-
-    def _pending_age(self) -> float:
-        """Return how long (s) the oldest message read but not yet paired has waited."""
-        return 0.0 if self._pending_since is None else time.monotonic() - self._pending_since
-
-    def _read(self, topic, data, subscription, read, message_type) -> list:
-        """Return the views of ``data`` and of what queued on ``subscription``; count the bad."""
-        views, undecodable = read_views(data + take_queued(subscription, MAX_BATCH), read,
-                                        message_type)
-        for _ in range(undecodable):
-            self._reject(topic, UNDECODABLE)
-        return views
-
-    def _publish_newest(self, joint_views):
-        """
-        Publish the poses of the newest of ``joint_views`` if they are due (of each: rate 0).
-
-        A joint state that fails its checks has none; what it failed is counted when its
-        batch is checked.
-        """
-        now_ns, max_future_s = self._stamp_check()
-        if self._publish_period_ns:
-            if self._next_publish_ns is not None and now_ns < self._next_publish_ns:
-                return
-            joint_views = joint_views[-1:]
-        robot = self._kinematics
-        _, stamps, joints, _ = joint_states_to_arrays(
-            joint_views, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns,
-            max_future_s)
-        if not len(stamps):
-            return
-        self._next_publish_ns = now_ns + self._publish_period_ns
-        self._publish_poses(stamps, joints)
-        if self._publish_period_ns:
-            # Half-way to the next pose: the one just sent reaches its subscribers, whose
-            # processes may need this core, and the batch is done before the next is due.
-            self._pair_at = time.monotonic() + self._publish_period_ns / 2e9
-
-    def _process_pending(self):
-        """Check the messages read so far as one batch, count what fails, pair the rest."""
-        joint_messages, point_messages = self._pending
-        if not joint_messages and not point_messages:
-            return
-        self._pending, self._pending_since, self._pair_at = ([], []), None, float('inf')
-        now_ns, max_future_s = self._stamp_check()
-        robot = self._kinematics
-        _, joint_stamps, joints, rejected = joint_states_to_arrays(
-            joint_messages, robot.joint_names, robot.joint_limits, robot.joint_types, now_ns,
-            max_future_s)
-        for _, err in rejected:
-            self._reject('joint_states', err)
-        if len(joint_stamps):
-            self._last_joints = joints[-1]
-        _, point_stamps, points, rejected = points_to_arrays(
-            point_messages, self._frame_id, now_ns, max_future_s)
-        for _, err in rejected:
-            self._reject('tracker/points', err)
-        for stored in self._session.feed(joint_stamps, joints, point_stamps, points):
-            self._log_sample(*stored)
-
     def _on_target(self, msg):
         """Publish the joint command whose calibrated mast end reaches the target point."""
         robot = self._kinematics
         try:
-            stamp_ns, target = point_to_array(msg, self._frame_id, *self._stamp_check())
+            stamp_ns, target = point_to_array(msg, self._frame_id, *self._inputs.stamp_check())
             if self._model is None:
                 raise MessageRejected('no_model', 'no calibration model yet: recalibrate first')
-            start = self._last_joints if self._last_joints is not None else \
+            start = self._inputs.last_joints if self._inputs.last_joints is not None else \
                 robot.joint_limits.mean(axis=1)
             try:
                 command, _, _ = solve_command(self._model.predict, target, start,
@@ -430,76 +311,20 @@ class CalibratorNode(Node):
             except CalibrationError as err:
                 raise MessageRejected('unreachable', str(err)) from err
         except MessageRejected as err:
-            self._reject('calibrator/target', err)
+            self._inputs.reject('calibrator/target', err)
             return
         self._command_pub.publish(array_to_joint_state(stamp_ns, command, robot.joint_names))
-
-    def _stamp_check(self) -> tuple:
-        """Return (now_ns, max_future_s) for the stamp check of the converters."""
-        return (self.get_clock().now().nanoseconds,
-                self.get_parameter('max_stamp_future_s').value)
-
-    def _log_sample(self, sample_id, sample):
-        self.get_logger().info(
-            f'sample {sample_id} stored ({sample.source}): {sample.n_joint_states} joint '
-            f'states, {sample.n_points} points, spread {sample.point_spread * 1e3:.2f} mm')
-
-    def _publish_poses(self, stamps_ns, joints):
-        """Publish the corrected, covariance and nominal poses of these joint states."""
-        model = self._model
-        writer = self._pose_writer
-        # One pass over the chain gives both the orientation and the nominal position.
-        transforms = self._kinematics.transform(joints)
-        rotations, nominal = transforms[:, :3, :3], transforms[:, :3, 3]
-        if model is not None:
-            # The model's frame is the points' (the tracker's, with a fitted base).
-            chosen = resolved(model)
-            base = chosen.base_ if isinstance(chosen, PlacesBase) else None
-            if base is not None:
-                rotations = base.rotation @ rotations
-        quaternions = quaternions_xyzw(rotations)
-        if model is not None:
-            # The corrected pose first: it is the one a controller waits for.
-            corrected = model.predict(joints)
-            for stamp_ns, position, quaternion in zip(stamps_ns, corrected, quaternions):
-                self._corrected_pub.publish(writer.pose(stamp_ns, position, quaternion))
-            # A subscriber that the publish woke may be queued for this core: it goes first
-            # (without, more corrected poses reached the load bench late: bench/README.md,
-            # "Poses first, pairing in batches").
-            _yield_cpu()
-            covariances = np.zeros((len(joints), 6, 6))
-            covariances[:, :3, :3] = self._position_covariances(model, joints)
-            # Orientation is the nominal model's and is not estimated: the variance says so.
-            covariances[:, 3:, 3:] = np.eye(3) * ORIENTATION_UNKNOWN
-            for stamp_ns, position, quaternion, covariance in zip(
-                    stamps_ns, corrected, quaternions, covariances):
-                self._corrected_cov_pub.publish(
-                    writer.pose_with_covariance(stamp_ns, position, quaternion, covariance))
-            nominal = model.predict_nominal(joints)
-        for stamp_ns, position, quaternion in zip(stamps_ns, nominal, quaternions):
-            self._nominal_pub.publish(writer.pose(stamp_ns, position, quaternion))
-
-    def _position_covariances(self, model, joints) -> np.ndarray:
-        """
-        Return the predicted position covariances (N, 3, 3) m^2 of corrected poses.
-
-        Least-squares models carry their parameter covariance through the Jacobian; others
-        give the per-axis RMSE of their report.
-        """
-        if isinstance(model, HasPositionCovariance):
-            return model.position_covariance(joints)
-        return np.broadcast_to(np.diag(self._position_variance), (len(joints), 3, 3))
 
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
         try:
             with self._inputs_lock:
-                self._process_pending()   # the messages up to the call are the window's
+                self._inputs.process_pending()   # the messages up to the call are the window's
                 sample_id, sample = self._session.capture()
         except CaptureError as err:
             response.success, response.message = False, f'cannot capture: {err}'
             return response
-        self._log_sample(sample_id, sample)
+        self._inputs.log_sample(sample_id, sample)
         response.success = True
         response.message = (f'sample {sample_id} stored: {sample.n_joint_states} joint states, '
                             f'{sample.n_points} points')
@@ -605,8 +430,8 @@ class CalibratorNode(Node):
         age = None if self._model_loaded_at is None else \
             time.monotonic() - self._model_loaded_at
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
-            if self._pending_age() >= MAX_DEFER_S:   # the inputs went quiet: nothing else will
-                self._process_pending()
+            if self._inputs.pending_age() >= MAX_DEFER_S:
+                self._inputs.process_pending()   # the inputs went quiet: nothing else will
             statistics = self._session.statistics()
             dwelling_s = self._session.pairer.dwelling_s
         status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,
@@ -618,7 +443,7 @@ class CalibratorNode(Node):
     def _on_verify(self, request, response):
         """Answer with the active model's health verdict as JSON (checks up to the call)."""
         with self._inputs_lock:
-            self._process_pending()   # the samples up to the call are checked
+            self._inputs.process_pending()   # the samples up to the call are checked
         self._check_model()
         health = self._health
         if health is None:
