@@ -45,7 +45,8 @@ from calib_ros.errors import CalibRosError
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.guidance import CampaignGuide, GuidanceConfig, guided_plan
 from calib_ros.workflow.learning_curve import curve_point
 from calib_ros.workflow.planning import greedy_d_optimal, scaled_jacobians

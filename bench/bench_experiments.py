@@ -29,7 +29,7 @@ import sys
 
 from calib_ros.cli.experiment import adjoint_twin_config
 from calib_ros.sim.paper import adjoint as adjoint_paper, elga_relm as elga_relm_paper
-from calib_ros.sim.twin import TwinConfig
+from calib_ros.sim.twin_config import TwinConfig
 from common import listed, markdown_table, run_record
 
 #: Table 4's rows as the docs name them, in order.

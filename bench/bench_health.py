@@ -45,7 +45,8 @@ import tempfile
 
 from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
 from calib_ros.ros.discovery import localhost_environment
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
 from calib_ros.workflow.recalibration import recalibrate

@@ -22,7 +22,8 @@ import subprocess
 import time
 
 from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 
 
 def paper_problem(seed=0):

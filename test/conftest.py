@@ -151,7 +151,8 @@ def paper_experiment():
 @pytest.fixture(scope='session')
 def pose_split_experiment():
     """Return the same protocol with whole poses held out (50 train, 10 test; seed 0)."""
-    from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+    from calib_ros.sim.twin import RoofBolterTwin
+    from calib_ros.sim.twin_config import TwinConfig
     return _read_only(RoofBolterTwin(TwinConfig(split='pose')).experiment())
 
 

@@ -24,7 +24,8 @@ from calib_ros.methods.contract import (
     IdentifiesSerialArm, PlacesBase, ReportsIdentifiability, resolved)
 from calib_ros.methods.registry import applicable_methods, make_method
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 import numpy as np
 import pytest
 

@@ -102,7 +102,7 @@ def test_iii_trajectory_and_the_solver_reach_their_targets():
 
 
 def test_the_residual_stage_never_makes_lm_worse_on_unseen_poses():
-    from calib_ros.sim.twin import NONGEOMETRIC_CONFIG, TwinConfig
+    from calib_ros.sim.twin_config import NONGEOMETRIC_CONFIG, TwinConfig
     result = experiments.residual_value(
         {'default': TwinConfig(),
          'non-geometric': TwinConfig.from_yaml(NONGEOMETRIC_CONFIG)},

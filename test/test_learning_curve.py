@@ -18,7 +18,8 @@ import math
 
 from calib_ros.errors import CalibrationError, ConfigError
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.learning_curve import curve_point, CurvePoint, is_flat
 from calib_ros.workflow.recalibration import curve_point_detached
 import numpy as np

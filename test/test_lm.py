@@ -23,7 +23,8 @@ from calib_ros.methods.lm import EXTENDED_NAMES, ExtendedModel, identifiability,
 from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.residual import JOINT_GRID, RESIDUAL_GRID
 from calib_ros.metrics import error_metrics
-from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import load_model, model_document, save_model
 import numpy as np

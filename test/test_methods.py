@@ -18,7 +18,8 @@ from calib_ros.errors import CalibrationError, ConfigError
 from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
 from calib_ros.methods.registry import make_method
 from calib_ros.metrics import error_metrics
-from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.model_io import load_model, model_document, save_model
 import numpy as np
 from numpy.testing import assert_allclose, assert_array_equal

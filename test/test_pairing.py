@@ -15,7 +15,8 @@
 """Pairing joint readings and tracker points into samples, on the twin and on crafted streams."""
 
 from calib_ros.sim.protocol import PlanRunner
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig, TwinTracker
+from calib_ros.sim.twin import RoofBolterTwin, TwinTracker
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.pairing import CaptureError, NS, PairingConfig, SamplePairer
 import numpy as np
 from numpy.testing import assert_allclose

@@ -26,7 +26,8 @@ from pathlib import Path
 from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.residual import JOINT_GRID, RESIDUAL_GRID
 from calib_ros.reporting.report import write_report
-from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import dumps, model_document, model_from_document
 import numpy as np

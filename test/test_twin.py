@@ -20,7 +20,8 @@ from pathlib import Path
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
 from calib_ros.metrics import error_metrics
-from calib_ros.sim.twin import error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

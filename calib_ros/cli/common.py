@@ -22,7 +22,7 @@ tables' metric columns.
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.settings import method_settings, SETTINGS
 from calib_ros.metrics import AXES
-from calib_ros.sim.twin import TwinConfig
+from calib_ros.sim.twin_config import TwinConfig
 
 
 def twin_config(args) -> TwinConfig:

@@ -23,7 +23,7 @@ from calib_ros.metrics import AXES
 from calib_ros.reporting.tables import format_table
 from calib_ros.sim.arm_twin import ArmTwinConfig
 from calib_ros.sim.paper import adjoint as adjoint_paper, elga_relm as elga_relm_paper
-from calib_ros.sim.twin import NONGEOMETRIC_CONFIG, TwinConfig
+from calib_ros.sim.twin_config import NONGEOMETRIC_CONFIG, TwinConfig
 import numpy as np
 
 #: The tables and figures of each paper that ``experiment --tables`` prints, in order.

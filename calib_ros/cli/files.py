@@ -32,7 +32,8 @@ from calib_ros.methods.registry import check_method, evaluate_model, make_method
 from calib_ros.metrics import error_metrics, MM
 from calib_ros.reporting.summary import fade_notes, model_summary, outlier_rows
 from calib_ros.reporting.tables import format_table
-from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.compensation import solve_trajectory
 from calib_ros.workflow.dataset import (
     atomic_write_text, coverage_warnings, read_csv, read_joint_columns, read_point_columns)

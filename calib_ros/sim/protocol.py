@@ -21,13 +21,13 @@ tracker (:class:`calib_ros.sim.twin.TwinTracker`) measures what the motion leave
 """
 
 from dataclasses import dataclass
-
 from pathlib import Path
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.sim.twin import RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 import numpy as np
 import yaml
 

@@ -29,7 +29,8 @@ from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.relm import RELMRegressor
 from calib_ros.metrics import error_metrics, MM, rms_maxe
-from calib_ros.sim.twin import error_floor, RoofBolterTwin, TwinConfig
+from calib_ros.sim.twin import error_floor, RoofBolterTwin
+from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.compensation import iii_trajectory, solve_trajectory
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
