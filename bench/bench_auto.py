@@ -22,12 +22,15 @@ the median wall times and their ratio. Targets: auto <= 15 s on the twin's 300 s
 """
 
 import argparse
+import json
 from pathlib import Path
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+
+from common import markdown_table, run_record
 
 
 def timed(command) -> float:
@@ -44,6 +47,7 @@ def main(argv=None) -> int:
     parser.add_argument('--estimate', action='store_true',
                         help='--estimate-base --estimate-tool (points in a tracker frame)')
     parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
     args = parser.parse_args(argv)
     cli = [sys.executable, '-m', 'calib_ros']
     with tempfile.TemporaryDirectory(prefix='bench_auto_') as scratch:
@@ -64,7 +68,21 @@ def main(argv=None) -> int:
     print(f'{samples} samples, {args.robot}: calibrate --method lm {times["lm"]:.2f} s, '
           f'--method auto {times["auto"]:.2f} s (median of {args.repeats}); auto / lm = '
           f'{times["auto"] / times["lm"]:.1f}x (target <= 10x; auto <= 15 s on 300 samples)')
+    if args.json:
+        results = run_record(samples=samples, robot=args.robot, estimate=args.estimate,
+                             repeats=args.repeats, calibrate_s=times)
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
     return 0
+
+
+def render(results) -> str:
+    """Return the results file's table in Markdown (bench/render_results.py)."""
+    times = results['calibrate_s']
+    return (f'`calibrate` on {results["samples"]} samples of {results["robot"]}, median of '
+            f'{results["repeats"]} runs; auto / lm {times["auto"] / times["lm"]:.1f}x '
+            '(target <= 10x):\n\n'
+            + markdown_table(['method', 's'], [[f'`{name}`', f'{seconds:.2f}']
+                                               for name, seconds in times.items()]))
 
 
 if __name__ == '__main__':

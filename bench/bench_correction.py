@@ -26,11 +26,14 @@ ELGA-RELM's and against the 5 ms between joint states at 200 Hz.
 """
 
 import argparse
+import json
+from pathlib import Path
 import statistics
 import time
 
+from calib_ros.methods.contract import HasPositionCovariance
 from calib_ros.methods.registry import make_method
-from common import paper_problem
+from common import markdown_table, paper_problem, run_record
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -49,10 +52,25 @@ def per_call_seconds(function, joints) -> float:
     return statistics.median(times)
 
 
-def main():
+def render(results) -> str:
+    """Return the results file's table in Markdown (bench/render_results.py)."""
+    costs = results['per_joint_state_us']
+    rows = [['nominal pose (every method)', '', '', f'{results["nominal_us"]:.1f}', '', '']]
+    rows += [[name, f'{cost["predict"]:.1f}', f'{cost["covariance"]:.1f}', f'{cost["total"]:.1f}',
+              f'{cost["total"] / costs["elga-relm"]["total"]:.2f}x',
+              f'{100 * cost["total"] * 1e-6 / JOINT_STATE_PERIOD_S:.1f} %']
+             for name, cost in costs.items()]
+    headers = ['method', 'predict', 'covariance', 'with the nominal pose', 'x ELGA-RELM',
+               'of 5 ms']
+    return (f'Per joint state, median of {results["calls"]} single calls (1 BLAS thread), '
+            'µs:\n\n' + markdown_table(headers, rows))
+
+
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--calls', type=int, default=2000, help='joint states per method')
-    args = parser.parse_args()
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
     twin, experiment, _ = paper_problem()
     train = experiment.train
     rng = np.random.default_rng(0)
@@ -61,18 +79,24 @@ def main():
     print(f'per joint state, median of {args.calls} single calls (1 BLAS thread), in µs')
     nominal = per_call_seconds(twin.kinematics.transform, joints)
     print(f'  {"nominal pose (every method)":30s} {nominal * 1e6:8.1f}')
-    costs = {}
+    costs, parts = {}, {}
     with threadpool_limits(1):
         for name in METHODS:
             model = make_method(name, seed=0).fit(train.readings, train.measured)
             predict = per_call_seconds(model.predict, joints)
             covariance = (per_call_seconds(model.position_covariance, joints)
-                          if hasattr(model, 'position_covariance') else 0.0)
+                          if isinstance(model, HasPositionCovariance) else 0.0)
             costs[name] = nominal + predict + covariance
+            parts[name] = {'predict': predict * 1e6, 'covariance': covariance * 1e6,
+                           'total': costs[name] * 1e6}
             print(f'  {name:13s} predict {predict * 1e6:8.1f}, covariance '
                   f'{covariance * 1e6:8.1f}; with the nominal pose {costs[name] * 1e6:8.1f} '
                   f'({costs[name] / costs["elga-relm"]:.2f}x ELGA-RELM, '
                   f'{100 * costs[name] / JOINT_STATE_PERIOD_S:.1f} % of 5 ms)')
+    if args.json:
+        results = run_record(calls=args.calls, nominal_us=nominal * 1e6,
+                             per_joint_state_us=parts)
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
 
 
 if __name__ == '__main__':

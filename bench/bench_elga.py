@@ -23,11 +23,13 @@ took 114 s (30 x 50) and 4164 s (1000 x 50).
 """
 
 import argparse
+import json
+from pathlib import Path
 import random
 
 from calib_ros.methods.elga import minimize_elga, PAPER_BIT_WIDTHS
 from calib_ros.methods.registry import make_method
-from common import median_seconds, paper_problem
+from common import markdown_table, median_seconds, paper_problem, run_record
 from deap import algorithms, base, creator, tools
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -73,12 +75,24 @@ def deap_ga(objective, pop_size, generations, seed):
     return max(ind.fitness.values[0] for ind in population)
 
 
-def main():
+def render(results) -> str:
+    """Return the results file's table in Markdown (bench/render_results.py)."""
+    rows = [[label, f'{seconds * 1e3:.2f}', '' if target is None else f'<= {target * 1e3:.0f}']
+            for label, seconds, target in results['ga_seconds']]
+    rows += [[f'fit {name}', f'{seconds * 1e3:.2f}', f'{seconds / results["fits_s"]["elga"]:.2f}x '
+              'ELGA'] for name, seconds in results['fits_s'].items()]
+    return (f'Median of {results["repeats"]} runs on {results["n_samples"]} training samples; '
+            f'DEAP / ours (30 x 50): {results["deap_over_ours"]:.1f}x (target >= 5x):\n\n'
+            + markdown_table(['', 'ms', 'target'], rows))
+
+
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=20)
     parser.add_argument('--no-auto', action='store_true',
                         help='leave out the auto fit (about 45 s: its CV fits every method)')
-    args = parser.parse_args()
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
     _, _, objective = paper_problem()
     print(f'ELGA benchmark: {objective.n_samples} training samples, median of {args.repeats} runs')
 
@@ -116,6 +130,10 @@ def main():
                                       *([] if args.no_auto else [('auto', 1)]))}
     for name, seconds in fits.items():
         print(f'  fit {name:34s} {seconds * 1e3:9.2f} ms  ({seconds / fits["elga"]:.2f}x ELGA)')
+    if args.json:
+        results = run_record(repeats=args.repeats, n_samples=objective.n_samples,
+                             ga_seconds=rows, deap_over_ours=ratio, fits_s=fits)
+        args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
 
 
 if __name__ == '__main__':

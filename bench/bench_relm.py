@@ -22,11 +22,13 @@ MLPRegressor at no worse test RMSE.
 """
 
 import argparse
+import json
+from pathlib import Path
 import warnings
 
 from calib_ros.methods.relm import RELMRegressor
 from calib_ros.metrics import rmse_total
-from common import median_seconds, residual_problem
+from common import markdown_table, median_seconds, residual_problem, run_record
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.model_selection import GridSearchCV, KFold
@@ -50,13 +52,29 @@ def _bp(seed):
         random_state=seed))
 
 
-def main():
+def render(results) -> str:
+    """Return the results file's tables in Markdown (bench/render_results.py)."""
+    fits = results['fit_ms']
+    best = min(fits['RELM, default BLAS threads'], fits['RELM, 1 BLAS thread'])
+    text = (f'Fits of L = 140 on {results["n_samples"]} samples, median of {results["repeats"]} '
+            f'(MLPRegressor: {results["mlp_seeds"]}); MLPRegressor / RELM '
+            f'{fits["MLPRegressor"] / best:,.0f}x (target >= 100x):\n\n'
+            + markdown_table(['fit', 'ms'], [[name, f'{ms:.3f}'] for name, ms in fits.items()]))
+    rmse = results['test_rmse_mm']
+    return text + (f'\nTest RMSE, mean over {results["twins"]} twins, mm:\n\n'
+                   + markdown_table(['', 'mm', 'x MLPRegressor'],
+                                    [[name, f'{value:.2f}', f'{value / rmse["MLPRegressor"]:.3f}']
+                                     for name, value in rmse.items()]))
+
+
+def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=200)
     parser.add_argument('--twins', type=int, default=3, help='twin seeds for the accuracy')
     parser.add_argument('--mlp-seeds', type=int, default=3,
                         help='MLPRegressor fits timed, and seeds per twin for its accuracy')
-    args = parser.parse_args()
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
     x_train, e_train, _, _ = residual_problem()
     relm = RELMRegressor(n_hidden=140, alpha=1.0, random_state=0)
     print(f'RELM benchmark: L = 140, N = {len(x_train)}, median of {args.repeats} fits')
@@ -93,6 +111,17 @@ def main():
                          ('RELM, λ by sixfold CV (the paper)', tuned_mean)):
         print(f'    {label:34s} {value:.2f} mm  ({value / bp_mean:.3f}x MLP; no worse: '
               f'{"yes" if value <= bp_mean else "NO"})')
+    if args.json:
+        results = run_record(
+            repeats=args.repeats, twins=args.twins, mlp_seeds=args.mlp_seeds,
+            n_samples=len(x_train),
+            fit_ms={'RELM, default BLAS threads': relm_default * 1e3,
+                    'RELM, 1 BLAS thread': relm_single * 1e3, 'MLPRegressor': bp_seconds * 1e3},
+            test_rmse_mm={'ELGA alone': float(np.mean(baseline)), 'MLPRegressor': float(bp_mean),
+                          'RELM, λ = 1 (default)': float(relm_mean),
+                          'RELM, λ by sixfold CV (the paper)': float(tuned_mean)})
+        args.json.write_text(json.dumps(results, indent=1, ensure_ascii=False) + '\n',
+                             encoding='utf-8')
 
 
 if __name__ == '__main__':
