@@ -29,6 +29,7 @@ import random
 
 from calib_ros.methods.elga import minimize_elga, PAPER_BIT_WIDTHS
 from calib_ros.methods.registry import make_method
+from calib_ros.methods.stage_cv import forget_memoized
 from common import markdown_table, median_seconds, paper_problem, run_record
 from deap import algorithms, base, creator, tools
 import numpy as np
@@ -122,9 +123,13 @@ def main(argv=None):
     # The other identification methods on the same training samples, against ELGA.
     _, experiment, _ = paper_problem()
     train = experiment.train
+
+    def fit(name):
+        forget_memoized()   # a repeated fit would time the memo's lookup, not the fit
+        return make_method(name, seed=0).fit(train.readings, train.measured)
+
     with threadpool_limits(1):
-        fits = {name: median_seconds(lambda name=name: make_method(name, seed=0).fit(
-                    train.readings, train.measured), repeats)
+        fits = {name: median_seconds(lambda name=name: fit(name), repeats)
                 for name, repeats in (('elga', args.repeats), ('lm', args.repeats),
                                       ('lm-relm', max(3, args.repeats // 4)),
                                       *([] if args.no_auto else [('auto', 1)]))}

@@ -30,7 +30,7 @@ from calib_ros.methods.identifiability import error_names, rigid_directions
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better
-from calib_ros.methods.stage_cv import pose_loo_errors, PRIOR_STDS
+from calib_ros.methods.stage_cv import forget_memoized, memoized, pose_loo_errors, PRIOR_STDS
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import recalibrate
@@ -322,3 +322,17 @@ def test_the_stage_gate_chooses_the_prior_by_poses_it_left_out():
               if row['prior_std'] == gate['prior_std']]
     assert chosen == [gate['constant_errors']] and gate['kept']
     assert gate['constant_errors'] < gate['rigid']
+
+
+def test_a_memoized_fit_is_remembered_until_the_memo_is_forgotten():
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return len(calls)
+
+    key = ('a fit only this test makes', np.arange(3.0))
+    assert memoized(compute, *key) == 1
+    assert memoized(compute, *key) == 1
+    forget_memoized()
+    assert memoized(compute, *key) == 2

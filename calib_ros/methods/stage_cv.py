@@ -261,6 +261,11 @@ def memoized(compute, *key):
     return value
 
 
+def forget_memoized() -> None:
+    """Empty the memo of :func:`memoized`: the next fits compute again (what a bench times)."""
+    _stage_cache.clear()
+
+
 def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
                 prior_stds, fit_settings):
     base, tool, rms, nominal, local = placed(arm, joints, measured, estimate_base,
