@@ -138,6 +138,7 @@ def test_least_squares_and_auto_on_the_normal_split(split, base_and_target_only)
     assert _held_out_rms('auto', train, test) <= 0.5
 
 
+@pytest.mark.sweep   # ten campaigns of five methods each: the slow tier's
 def test_least_squares_on_37_pose_campaigns_is_near_the_best_and_never_above_rigid(split):
     """Issue 27: 10 random 37-pose training sets, the other 945 poses held out."""
     dataset = read_csv(split[0] / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
