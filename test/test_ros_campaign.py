@@ -20,7 +20,6 @@ from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros import qos
 from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
-import pytest
 from ros_harness import CalibratorWatch
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -86,10 +85,13 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
         2 * curve[visits]['cv_se_mm'], curve
     # The stopping rule was said where the campaign ended (or the 16 poses ran out first).
     assert campaign[-1]['enough'] or visits == 16
+    # diagnostics (1 Hz) carries the same status and CV figure once it has seen that plan; an
+    # older message may still say the same status without the last point's figure.
     said = 'enough' if campaign[-1]['enough'] else 'continue'
-    assert graph.spin_until(lambda: watch.values().get('campaign') == said, 5.0), watch.values()
-    assert float(watch.values()['campaign/cv_rmse_mm']) == pytest.approx(
-        curve[visits]['cv_rmse_mm'], abs=0.01)
+    shown = {'campaign': said, 'campaign/cv_poses': str(visits),
+             'campaign/cv_rmse_mm': f'{curve[visits]["cv_rmse_mm"]:.2f}'}
+    assert graph.spin_until(lambda: shown.items() <= watch.values().items(), 5.0), \
+        (shown, watch.values())
     # calibrator/plan_next answers with the same guidance.
     client = graph.helper.create_client(Trigger, 'calibrator/plan_next')
     answer = graph.call(client, Trigger.Request())
