@@ -70,6 +70,7 @@ class CampaignGuidance:
                                                     qos.LATCHED)
         self._campaign_pub = node.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
         self._guide = CampaignGuide(kinematics, config)
+        # The latest status (calibrator/campaign's JSON as a dict); None before the first plan.
         self.campaign, self._planned_at, self._next_pose = None, None, None
         # The learning curve, {poses: CurvePoint}, of the method and settings it was measured
         # with; points come from the curve worker's answer thread, one at a time.
