@@ -25,6 +25,7 @@ import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros import qos
+from calib_ros.ros.calibrator_campaign import CURVE_NICE
 from calib_ros.ros.conversions import array_to_joint_state, array_to_point
 from calib_ros.workflow.model_io import read_document
 from calib_ros.workflow.sample_store import SampleStore
@@ -113,6 +114,11 @@ def _workers(pid) -> list:
     """Return the worker processes among ``pid``'s children."""
     return [child for child in _children(pid)
             if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()]
+
+
+def _niceness(pid) -> int:
+    """Return the niceness of process ``pid``."""
+    return int(Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[16])
 
 
 def _cpu_seconds(pid) -> float:
@@ -289,11 +295,14 @@ def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
             assert recalibrate.wait_for_service(timeout_sec=60.0)
             workers = _workers(process.pid)
-            assert len(workers) == 1, 'the solve runs in a worker process'
-            started = _cpu_seconds(workers[0])
+            # The solve's worker; the learning curve's may run beside it, at the lowest priority.
+            solvers = [pid for pid in workers if _niceness(pid) == 0]
+            assert len(solvers) == 1, 'the solve runs in a worker process'
+            assert all(_niceness(pid) == CURVE_NICE for pid in set(workers) - set(solvers))
+            started = _cpu_seconds(solvers[0])
             recalibrate.call_async(Trigger.Request())
             # Mid-solve: the worker has worked a second on it.
-            assert graph.spin_until(lambda: _cpu_seconds(workers[0]) > started + 1.0, 120.0)
+            assert graph.spin_until(lambda: _cpu_seconds(solvers[0]) > started + 1.0, 120.0)
             os.killpg(process.pid, signal.SIGINT)
             returncode = process.wait(timeout=30)
         finally:
