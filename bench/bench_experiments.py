@@ -27,7 +27,6 @@ import json
 from pathlib import Path
 import sys
 
-from calib_ros.cli.experiment import adjoint_twin_config
 from calib_ros.sim.paper import adjoint as adjoint_paper, elga_relm as elga_relm_paper
 from calib_ros.sim.twin_config import TwinConfig
 from common import listed, markdown_table, run_record
@@ -73,7 +72,7 @@ def main(argv=None) -> int:
     parser.add_argument('--json', type=Path, help='write the figures to this file')
     args = parser.parse_args(argv)
     table4 = elga_relm_paper.table4(TwinConfig())
-    table2 = adjoint_paper.table2(adjoint_twin_config(0))
+    table2 = adjoint_paper.table2(adjoint_paper.paper_twin_config(0))
     del table2['distances']
     before, after = table4['rows']['before'], table4['rows']['elga-relm']
     print(f'Table 4: RMSE total {before["rmse_total"]:.2f} mm before, '

@@ -21,7 +21,6 @@ from calib_ros.cli.common import metric_headers, metric_row, twin_config
 from calib_ros.errors import CalibRosError
 from calib_ros.metrics import AXES
 from calib_ros.reporting.tables import format_table
-from calib_ros.sim.arm_twin import ArmTwinConfig
 from calib_ros.sim.paper import adjoint as adjoint_paper, elga_relm as elga_relm_paper
 from calib_ros.sim.twin_config import NONGEOMETRIC_CONFIG, TwinConfig
 import numpy as np
@@ -157,14 +156,8 @@ def _print_residual_value(result):
                         for row in result['rows']]))
 
 
-def adjoint_twin_config(seed) -> ArmTwinConfig:
-    """Return the iiwa twin of the Adjoint paper's experiments: its own tracker and target."""
-    return ArmTwinConfig(seed=seed, tracker_rotation=(0.02, -0.03, 1.2),
-                         tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
-
-
 def _adjoint_experiment(args, wanted) -> dict:
-    config = adjoint_twin_config(args.seed or 0)
+    config = adjoint_paper.paper_twin_config(args.seed or 0)
     results = {}
     if '2' in wanted:
         results['2'] = adjoint_paper.table2(config)

@@ -28,6 +28,12 @@ import numpy as np
 TRAINING_SIZES = tuple(range(35, 96, 10))
 
 
+def paper_twin_config(seed=0) -> ArmTwinConfig:
+    """Return the iiwa twin of the paper's experiments: a tracker and a target of its own."""
+    return ArmTwinConfig(seed=seed, tracker_rotation=(0.02, -0.03, 1.2),
+                         tracker_translation=(2.5, -1.0, 0.3), tool_offset=(0.0, 0.0, 0.035))
+
+
 def _stats(distance_mm) -> dict:
     return {'mean': float(np.mean(distance_mm)), 'std': float(np.std(distance_mm)),
             'max': float(np.max(distance_mm))}
