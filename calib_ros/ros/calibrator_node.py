@@ -111,7 +111,7 @@ class CalibratorNode(Node):
         # the executor's callbacks: each holds this lock.
         self._inputs_lock = threading.RLock()
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
-                                           self.get_parameter('auto_capture').value)
+                                           self._get('auto_capture'))
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._model_document = None
         # The active model's held-out pose errors and its latest verdict; the lock orders an
@@ -140,8 +140,8 @@ class CalibratorNode(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                       qos.DIAGNOSTICS)
         companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
-        poll_hz = self.get_parameter('input_poll_hz').value
-        threaded = poll_hz == 0 and self.get_parameter('input_thread').value
+        poll_hz = self._get('input_poll_hz')
+        threaded = poll_hz == 0 and self._get('input_thread')
         self.inbox_node, inputs, self._input_thread = None, self, None
         if poll_hz > 0 or threaded:
             # The subscriptions belong to a node that no executor spins, so a message does not
@@ -167,7 +167,7 @@ class CalibratorNode(Node):
         self.create_service(Trigger, 'calibrator/verify', self._on_verify)
         self.create_service(Trigger, 'calibrator/plan_next', self._on_plan_next)
         self.create_timer(PLAN_CHECK_S, lambda: self._guidance.plan_if_stored(
-            self._guidance_config(), self.get_parameter('pose_tolerance').value,
+            self._guidance_config(), self._get('pose_tolerance'),
             self._curve_method))
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
@@ -184,11 +184,11 @@ class CalibratorNode(Node):
         self.companion_nodes = (self.solver_node,)
 
     # -- parameters ------------------------------------------------------------------------------
-    def _value(self, name):
+    def _get(self, name):
         return self.get_parameter(name).value
 
     def _pairing_config(self) -> PairingConfig:
-        return pairing_config(self._value)
+        return pairing_config(self._get)
 
     def _method_refusal(self, method):
         """Return why ``method`` cannot calibrate this node's robot, or None."""
@@ -202,15 +202,15 @@ class CalibratorNode(Node):
         with self._inputs_lock:
             if any(p.name in PAIRING_PARAMETERS for p in parameters):
                 self._session.pairer.config = self._pairing_config()
-            self._session.auto_capture = self.get_parameter('auto_capture').value
-            self._inputs.set_publish_rate(self.get_parameter('publish_rate_hz').value)
+            self._session.auto_capture = self._get('auto_capture')
+            self._inputs.set_publish_rate(self._get('publish_rate_hz'))
 
     def _method_settings(self) -> dict:
         """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
-        return method_settings_of(self._value)
+        return method_settings_of(self._get)
 
     def _curve_method(self) -> CurveMethod:
-        return CurveMethod(self._value('method'), self._method_settings(), self._value('seed'))
+        return CurveMethod(self._get('method'), self._method_settings(), self._get('seed'))
 
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):
@@ -248,7 +248,7 @@ class CalibratorNode(Node):
         self._publish_markers()
 
     def _health_config(self) -> HealthConfig:
-        return health_config(self._value)
+        return health_config(self._get)
 
     def _check_model(self) -> bool:
         """Check the active model on the samples stored since; return whether any were new."""
@@ -267,7 +267,7 @@ class CalibratorNode(Node):
             return self._health.checks != before
 
     def _guidance_config(self) -> GuidanceConfig:
-        return guidance_config(self._value, self._position_variance)
+        return guidance_config(self._get, self._position_variance)
 
     def _on_plan_next(self, request, response):
         """Answer with the next pose, its expected gain and the predicted error, as JSON."""
@@ -275,7 +275,7 @@ class CalibratorNode(Node):
             self._inputs.process_pending()   # the samples up to the call count
         response.success = True
         response.message = json.dumps(self._guidance.plan(
-            self._guidance_config(), self._value('pose_tolerance'), self._curve_method))
+            self._guidance_config(), self._get('pose_tolerance'), self._curve_method))
         return response
 
     def _publish_markers(self):
@@ -293,7 +293,7 @@ class CalibratorNode(Node):
                 model is not None else (None, None, None, None, ())
         self._markers_pub.publish(build_markers(
             header, dataset.positions, predicted,
-            self.get_parameter('markers_residual_scale').value, check_points, verdicts))
+            self._get('markers_residual_scale'), check_points, verdicts))
 
     # -- inputs ----------------------------------------------------------------------------------
     def _on_target(self, msg):
@@ -331,7 +331,7 @@ class CalibratorNode(Node):
         return response
 
     def _on_recalibrate(self, request, response):
-        get = self.get_parameter
+        get = self._get
         started = time.monotonic()
         dataset = self._session.store.dataset()
         reports_dir = self._model_path.parent / 'reports'
@@ -343,10 +343,10 @@ class CalibratorNode(Node):
             document, report, model_id, test_rows = self._worker.submit(
                 recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
                 incumbent_document=self._model_document, robot=self._kinematics,
-                method=get('method').value, settings=self._method_settings(),
-                test_fraction=get('test_fraction').value, seed=get('seed').value,
-                min_samples=get('min_samples').value,
-                pose_tolerance=get('pose_tolerance').value).result()
+                method=get('method'), settings=self._method_settings(),
+                test_fraction=get('test_fraction'), seed=get('seed'),
+                min_samples=get('min_samples'),
+                pose_tolerance=get('pose_tolerance')).result()
             for warning in report['warnings']:
                 self.get_logger().warning(f'recalibration data: {warning}')
             report = {**report, 'report_html': str(report_page(reports_dir, model_id)),
@@ -424,7 +424,7 @@ class CalibratorNode(Node):
         # last read, one that is not a check): the markers show them within a period.
         if self._check_model() or len(self._session.store) != self._markers_shown:
             self._markers_due = min(self._markers_due, time.monotonic() +
-                                    self.get_parameter('markers_period_s').value)
+                                    self._get('markers_period_s'))
         if time.monotonic() >= self._markers_due:
             self._publish_markers()
         age = None if self._model_loaded_at is None else \
