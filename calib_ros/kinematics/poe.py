@@ -182,9 +182,10 @@ class SerialArm:
     def with_errors(self, H) -> tuple:
         """Return (twists, g_st0) of the arm with Adjoint errors ``H`` (n + 1, 6) applied."""
         H = np.asarray(H, dtype=float).reshape(self.n_joints + 1, 6)
-        twists = np.array([adjoint(twist_exp(eta, 1.0)[0]) @ xi
-                           for eta, xi in zip(H[:-1], self.twists)])
-        return twists, twist_exp(H[-1], 1.0)[0] @ self.g_st0
+        # Every error's exponential in one call: each least-squares step applies them.
+        exponentials = twist_exps(H, np.ones((1, len(H))))[:, 0]
+        twists = (adjoint(exponentials[:-1]) @ self.twists[:, :, np.newaxis])[..., 0]
+        return twists, exponentials[-1] @ self.g_st0
 
     def error_jacobian(self, joints) -> np.ndarray:
         """

@@ -50,7 +50,6 @@ from calib_ros.methods.selection import clearly_better, group_poses, pose_folds
 from calib_ros.methods.stage_cv import fitted_stages
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
-from sklearn.metrics import r2_score
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
 
@@ -296,7 +295,7 @@ class AdjointCalibration:
                                   fit.coef[index] * scale, fit.intercept[index] * scale)
             regressors[column] = model
             penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
-            r2[column] = float(r2_score(errors[:, column], model.predict(x)))
+            r2[column] = _r2(errors[:, column], x @ model.coef_ + model.intercept_)
         if modelled.size:
             unconverged = fit.unconverged
         # The CV of the regressions: each pose corrected by the fold that held it out.
@@ -493,6 +492,11 @@ class AdjointCalibration:
             raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
                                  f'{model.inputs_!r}')
         return model
+
+
+def _r2(target, predicted) -> float:
+    """Return the coefficient of determination, as ``r2_score`` of one varying target."""
+    return float(1.0 - np.sum((target - predicted) ** 2) / np.sum((target - target.mean()) ** 2))
 
 
 def _linear_model(regression, alpha, l1_ratio, coef, intercept):

@@ -288,13 +288,11 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
     def jacobian(z):
         # The error Jacobian at the current arm is for errors composed on top of it; the
         # left Jacobian of SE(3) maps a change of the errors themselves onto those.
-        errors = (basis @ z).reshape(-1, 6)
-        composed = np.zeros((basis.shape[0], basis.shape[0]))
-        for index, eta in enumerate(errors):
-            block = slice(6 * index, 6 * index + 6)
-            composed[block, block] = _left_jacobian(eta)
-        fitted = projection.apply(current(z).position_error_jacobian(joints)
-                                  .reshape(-1, basis.shape[0]) @ composed @ basis)
+        left = _left_jacobians((basis @ z).reshape(-1, 6))      # (n + 1, 6, 6)
+        error_jacobian = current(z).position_error_jacobian(joints).reshape(
+            -1, len(left), 6)
+        composed = np.einsum('mbi,bij->mbj', error_jacobian, left).reshape(-1, basis.shape[0])
+        fitted = projection.apply(composed @ basis)
         if prior is None:
             return fitted
         return np.vstack([fitted, prior.weight * (prior.beyond @ basis)])
@@ -308,16 +306,16 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
     return solution, solution.x
 
 
-def _left_jacobian(eta) -> np.ndarray:
+def _left_jacobians(eta) -> np.ndarray:
     """
-    Return SE(3)'s left Jacobian at a twist ``eta`` (v, w), to third order in ``|eta|``.
+    Return SE(3)'s left Jacobians (k, 6, 6) at twists ``eta`` (k, 6) as (v, w), to third order.
 
     ``exp(eta + d) = exp(J d) exp(eta)`` to first order in ``d``; the errors here are a few
     mrad, so the series' next term is below 1e-10 of the first.
     """
-    ad = np.zeros((6, 6))
-    ad[:3, :3] = ad[3:, 3:] = hat(eta[3:])
-    ad[:3, 3:] = hat(eta[:3])
+    ad = np.zeros((len(eta), 6, 6))
+    ad[:, :3, :3] = ad[:, 3:, 3:] = hat(eta[:, 3:])
+    ad[:, :3, 3:] = hat(eta[:, :3])
     return np.eye(6) + ad / 2.0 + ad @ ad / 6.0
 
 

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import warnings
 
 import numpy as np
+from sklearn import config_context
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import enet_path, lars_path
 
@@ -41,6 +42,16 @@ GRID_EPS = 1e-3
 #: A fold's LASSO or Elastic-Net path stops after this many penalties without a better
 #: held-out error.
 PATIENCE = 6
+
+
+def _solvers_unchecked():
+    """
+    Return a context in which scikit-learn does not validate the path solvers' arguments.
+
+    This module calls ``enet_path`` and ``lars_path`` thousands of times per fit on arrays it
+    has made, and their argument checks cost more than a small path's solve.
+    """
+    return config_context(skip_parameter_validation=True)
 
 
 @dataclass
@@ -89,12 +100,17 @@ def _enet_path(x, y, l1_ratio, alphas, tol, max_iter, x_test=None, y_test=None):
     x_mean, y_mean = x.mean(axis=0), y.mean()
     # Inputs made as the solver takes them, so that it does not check them at every penalty.
     xc, yc = np.asfortranarray(x - x_mean), np.ascontiguousarray(y - y_mean)
+    # With more samples than features, a sweep of coordinate descent over the Gram matrix
+    # costs fewer operations than one over the samples (scikit-learn's 'auto' rule); the
+    # iterates are the same. Made once for the whole path, not at every chunk of it.
+    gram, xy = (np.ascontiguousarray(xc.T @ xc), np.ascontiguousarray(xc.T @ yc)) \
+        if len(x) > x.shape[1] else (False, None)
     coefs = np.full((len(alphas), x.shape[1]), np.nan)
     coef, best, since_best = None, np.inf, 0
     for start in range(0, len(alphas), PATIENCE):
         chunk = alphas[start:start + PATIENCE]
         _, path, _ = enet_path(xc, yc, l1_ratio=l1_ratio, alphas=chunk, tol=tol,
-                               max_iter=max_iter, precompute=False, check_input=False,
+                               max_iter=max_iter, precompute=gram, Xy=xy, check_input=False,
                                coef_init=coef)
         coefs[start:start + len(chunk)] = path.T
         coef = np.asfortranarray(path[:, -1])
@@ -164,7 +180,7 @@ def fit_penalized(regression, x, targets, folds, n_alphas=30, l1_ratios=(1.0,), 
     # Held-out predictions of every (l1_ratio, penalty) and target: (L, A, N, K).
     held_out = np.zeros((len(ratios), n_alphas, n, k))
     unconverged = 0
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _solvers_unchecked():
         # A path's smallest penalties may hit max_iter on few samples; CV then scores those
         # candidates as they are. Counted, not printed per path.
         warnings.simplefilter('always', ConvergenceWarning)
@@ -216,7 +232,7 @@ def fit_fixed_penalties(regression, x, targets, penalties, tol=1e-3, max_iter=50
     alpha = np.array([penalty[0] for penalty in penalties], dtype=float)
     l1_ratio = np.array([penalty[1] for penalty in penalties], dtype=float)
     coef, intercept = np.zeros((k, x.shape[1])), np.zeros(k)
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _solvers_unchecked():
         warnings.simplefilter('always', ConvergenceWarning)
         for column in range(k):
             if regression == 'ridge':
