@@ -45,6 +45,19 @@ def hat(w) -> np.ndarray:
     return out
 
 
+def cross(a, b) -> np.ndarray:
+    """
+    Return the cross products (..., 3) of vectors ``a`` and ``b`` (..., 3), broadcast.
+
+    ``np.cross``'s own products and differences, without its axis handling, which costs more
+    than the products themselves on the few vectors of one pose.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
 def twist_exp(twist, angle) -> np.ndarray:
     """
     Return ``exp(hat(xi) * angle)`` (N, 4, 4) for one twist (6,) and angles (N,).

@@ -25,7 +25,7 @@ limits so that the nominal target lies in a box (the paper: 875 poses in 170 x 5
 from dataclasses import dataclass, field, fields, replace
 
 from calib_ros.errors import ConfigError
-from calib_ros.kinematics.poe import adjoint, iiwa7_arm, SerialArm, with_tool_offset
+from calib_ros.kinematics.poe import adjoint, cross, iiwa7_arm, SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import RigidTransform
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -197,9 +197,9 @@ class ArmTwin:
                 load = v @ beyond_force
             else:
                 # A point on the axis: w x v for a unit w.
-                axis_point = np.cross(w, v)
+                axis_point = cross(w, v)
                 arms = centres[:, i:] - axis_point[:, None, :]
-                torque = np.cross(arms, forces[i:]).sum(axis=1)
+                torque = cross(arms, forces[i:]).sum(axis=1)
                 load = np.einsum('ni,ni->n', w, torque)
             deflection[:, i] = load / self.config.stiffness[i]
         return deflection

@@ -36,6 +36,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from calib_ros.errors import ConfigError
+from calib_ros.kinematics.poe import cross
 from calib_ros.kinematics.roof_bolter import (
     cumulative_transforms, JOINT_NAMES, JOINT_TYPES, RoofBolterKinematics, rot_x, rot_z)
 from calib_ros.sim.twin_config import TwinConfig
@@ -195,7 +196,7 @@ class RoofBolterTwin:
         frames = cumulative_transforms(links)
         origin = frames[:, :, :3, 3]
         mast_com = 0.5 * (origin[4] + origin[6])
-        moment = np.cross(mast_com - origin[2], self.config.mast_mass * GRAVITY)
+        moment = cross(mast_com - origin[2], self.config.mast_mass * GRAVITY)
         return np.einsum('ni,ni->n', frames[2][:, :3, 0], moment)
 
     def _gravity_loads(self, links):
@@ -211,7 +212,7 @@ class RoofBolterTwin:
 
         def torque_about(axis_frame, point, loads):
             axis = frames[axis_frame][:, :3, 2]
-            moment = sum(np.cross(com - point, weight) for com, weight in loads)
+            moment = sum(cross(com - point, weight) for com, weight in loads)
             return np.einsum('ni,ni->n', axis, moment)
 
         torques = np.stack([
