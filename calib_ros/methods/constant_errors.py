@@ -274,9 +274,15 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
         # MINPACK needs more residuals than unknowns; the bounded trust region does not.
         solver = 'trf'
 
+    last = {}
+
     def current(z):
-        twists, g_st0 = arm.with_errors(basis @ z)
-        return replace(arm, twists=twists, g_st0=g_st0)
+        # The solvers ask for the Jacobian where they last asked for the residuals: the arm
+        # there, and the twist terms it keeps, are made once.
+        if last.get('z') != z.tobytes():
+            twists, g_st0 = arm.with_errors(basis @ z)
+            last.update(z=z.tobytes(), arm=replace(arm, twists=twists, g_st0=g_st0))
+        return last['arm']
 
     def residuals(z):
         fitted = projection.apply((current(z).position(joints) - points).reshape(-1))
