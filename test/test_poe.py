@@ -16,8 +16,8 @@
 
 from calib_ros.errors import ConfigError, ShapeError
 from calib_ros.kinematics.poe import (
-    _pose_deviation, adjoint, hat, iiwa7_arm, minimum_norm_errors, roof_bolter_arm, SerialArm,
-    twist_exp, twist_exps)
+    _pose_deviation, adjoint, cross, hat, iiwa7_arm, minimum_norm_errors, roof_bolter_arm,
+    SerialArm, twist_exp, twist_exps)
 from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
 import numpy as np
 from numpy.testing import assert_allclose
@@ -32,6 +32,17 @@ def test_roof_bolter_poe_equals_appendix_a():
     q = np.random.default_rng(0).uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], (200, 6))
     assert np.max(np.abs(arm.transform(q) - kinematics.transform(q))) < 1e-9
     assert arm.joint_types[2] == 'prismatic' and np.allclose(arm.twists[2, 3:], 0)
+
+
+def test_cross_is_numpys_to_the_bit_and_broadcasts_as_it_does():
+    rng = np.random.default_rng(5)
+    for a_shape, b_shape in [((3,), (3,)), ((7, 3), (3,)), ((4, 1, 3), (5, 3)), ((2, 3), (2, 3))]:
+        a, b = rng.normal(0, 10, a_shape), rng.normal(0, 1e-3, b_shape)
+        assert np.array_equal(cross(a, b), np.cross(a, b))
+    # Perpendicular to both: a x b . a = a x b . b = 0.
+    assert_allclose(np.sum(cross(a, b) * a, axis=-1), 0, atol=1e-12)
+    assert_allclose(np.sum(cross(a, b) * b, axis=-1), 0, atol=1e-15)
+    assert np.array_equal(cross([1, 0, 0], [0, 1, 0]), [0.0, 0.0, 1.0])
 
 
 def test_twist_exponential_is_rodrigues_and_conjugates():
