@@ -160,6 +160,10 @@ class CampaignGuide:
         # The parameters that the workspace can identify, and the candidates' Jacobians.
         self._jacobians, self.names, self._columns = identifiable_jacobians(
             robot, self.candidates)
+        # The candidates' Jacobians stacked (3N, p), for products by BLAS, and their mean
+        # information J^T J (p, p): the same at every plan.
+        self._stacked = self._jacobians.reshape(-1, len(self.names))
+        self._mean_information = self._stacked.T @ self._stacked / len(self._jacobians)
 
     def jacobians(self, joints) -> np.ndarray:
         """Return the Jacobians (N, 3, p) of the identifiable parameters at ``joints``."""
@@ -176,8 +180,9 @@ class CampaignGuide:
 
     def predicted_error(self, covariance) -> float:
         """Return the predicted RMS distance error (m) at a fresh pose, given ``covariance``."""
-        spread = np.einsum('nij,jk,nik->n', self._jacobians, covariance, self._jacobians)
-        return float(np.sqrt(3 * self.config.noise_std ** 2 + np.mean(spread)))
+        # mean_n tr(J_n C J_n^T), the sum of (J C) * J over the stacked rows.
+        spread = np.sum((self._stacked @ covariance) * self._stacked) / len(self._jacobians)
+        return float(np.sqrt(3 * self.config.noise_std ** 2 + spread))
 
     def guide(self, stored_joints, n_poses=None, curve=None) -> Guidance:
         """
@@ -192,8 +197,8 @@ class CampaignGuide:
         covariance = np.linalg.inv(information)
         noise = self.config.noise_std
         jacobians = self._jacobians
-        spread = np.einsum('nij,jk->nik', jacobians, covariance)   # J C, per candidate
-        innovation = np.einsum('nik,nlk->nil', spread, jacobians) + noise ** 2 * np.eye(3)
+        spread = (self._stacked @ covariance).reshape(jacobians.shape)   # J C, per candidate
+        innovation = spread @ jacobians.transpose(0, 2, 1) + noise ** 2 * np.eye(3)
         # log det(M + J^T J / s^2) - log det M = log det(I + J C J^T / s^2), per candidate.
         gains = np.linalg.slogdet(innovation / noise ** 2)[1]
         if self.config.criterion == 'd-optimal':
@@ -201,8 +206,8 @@ class CampaignGuide:
         else:
             # Adding pose k cuts mean_c tr(J_c C J_c^T) by tr(S_k^-1 J_k C G C J_k^T), with S_k
             # its innovation covariance and G the candidates' mean J^T J (rank-3 update).
-            mean_information = np.einsum('nij,nik->jk', jacobians, jacobians) / len(jacobians)
-            cut = np.einsum('nij,jk,nlk->nil', spread, mean_information, spread)
+            cut = (spread.reshape(self._stacked.shape) @ self._mean_information).reshape(
+                spread.shape) @ spread.transpose(0, 2, 1)
             scores = np.einsum('nij,nji->n', np.linalg.inv(innovation), cut)
         if len(stored):
             span = self.high - self.low
