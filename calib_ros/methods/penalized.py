@@ -101,8 +101,8 @@ def _enet_path(x, y, l1_ratio, alphas, tol, max_iter, x_test=None, y_test=None):
     # Inputs made as the solver takes them, so that it does not check them at every penalty.
     xc, yc = np.asfortranarray(x - x_mean), np.ascontiguousarray(y - y_mean)
     # With more samples than features, a sweep of coordinate descent over the Gram matrix
-    # costs fewer operations than one over the samples (scikit-learn's 'auto' rule); the
-    # iterates are the same. Made once for the whole path, not at every chunk of it.
+    # costs fewer operations than one over the samples (scikit-learn's 'auto' rule), with the
+    # same iterates to round-off. Made once for the whole path, not at every chunk of it.
     gram, xy = (np.ascontiguousarray(xc.T @ xc), np.ascontiguousarray(xc.T @ yc)) \
         if len(x) > x.shape[1] else (False, None)
     coefs = np.full((len(alphas), x.shape[1]), np.nan)
