@@ -116,11 +116,6 @@ def _workers(pid) -> list:
             if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()]
 
 
-def _niceness(pid) -> int:
-    """Return the niceness of process ``pid``."""
-    return int(Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[16])
-
-
 def _cpu_seconds(pid) -> float:
     """Return the CPU time (user and system) that process ``pid`` has used, s."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
@@ -295,10 +290,12 @@ def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
             assert recalibrate.wait_for_service(timeout_sec=60.0)
             workers = _workers(process.pid)
-            # The solve's worker; the learning curve's may run beside it, at the lowest priority.
-            solvers = [pid for pid in workers if _niceness(pid) == 0]
+            # The solve's worker; the learning curve's may run beside it, at the lowest priority
+            # (calib_ros.worker sets it with os.setpriority).
+            niceness = {pid: os.getpriority(os.PRIO_PROCESS, pid) for pid in workers}
+            solvers = [pid for pid in workers if niceness[pid] == 0]
             assert len(solvers) == 1, 'the solve runs in a worker process'
-            assert all(_niceness(pid) == CURVE_NICE for pid in set(workers) - set(solvers))
+            assert all(niceness[pid] == CURVE_NICE for pid in set(workers) - set(solvers))
             started = _cpu_seconds(solvers[0])
             recalibrate.call_async(Trigger.Request())
             # Mid-solve: the worker has worked a second on it.
