@@ -279,9 +279,10 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
     def current(z):
         # The solvers ask for the Jacobian where they last asked for the residuals: the arm
         # there, and the twist terms it keeps, are made once.
-        if last.get('z') != z.tobytes():
+        key = z.tobytes()
+        if last.get('z') != key:
             twists, g_st0 = arm.with_errors(basis @ z)
-            last.update(z=z.tobytes(), arm=replace(arm, twists=twists, g_st0=g_st0))
+            last.update(z=key, arm=replace(arm, twists=twists, g_st0=g_st0))
         return last['arm']
 
     def residuals(z):
