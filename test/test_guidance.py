@@ -105,6 +105,28 @@ def test_the_next_pose_is_conditioned_on_what_is_stored(guide):
     assert again < empty.gain and after.gain <= empty.gain
 
 
+@pytest.mark.parametrize('spacing', [0.0, 0.05, 0.1, 0.4])
+def test_the_candidates_near_a_stored_pose_are_those_within_the_spacing_of_every_joint(
+        guide, spacing):
+    # The definition, every candidate against every stored pose, on sets a campaign makes:
+    # repeated visits of candidates with sensor noise, a pose exactly at the spacing of a
+    # candidate in one joint (not near: the bound is strict), poses beyond the candidates.
+    rng = np.random.default_rng(7)
+    near_guide = CampaignGuide(guide.robot, GuidanceConfig(spacing=spacing, n_candidates=500))
+    candidates, span = near_guide.candidates, near_guide.high - near_guide.low
+    for n in (1, 40, 480):
+        visited = candidates[rng.integers(len(candidates), size=n)]
+        at_spacing = visited.copy()
+        joint = rng.integers(candidates.shape[1], size=n)
+        at_spacing[np.arange(n), joint] += rng.choice([-1, 1], n) * spacing * span[joint]
+        for stored in (visited, visited + rng.normal(0, 1e-3, visited.shape), at_spacing,
+                       rng.uniform(near_guide.low - 0.2 * span, near_guide.high + 0.2 * span,
+                                   visited.shape)):
+            expected = np.all(np.abs(candidates[:, None] - stored[None]) < spacing * span,
+                              axis=2).any(axis=1)
+            assert np.array_equal(near_guide.near_stored(stored), expected), (n, spacing)
+
+
 def test_enough_needs_the_fewest_samples_a_small_gain_and_a_flat_curve():
     robot = load_robot('roof_bolter')
     guide = CampaignGuide(robot, GuidanceConfig(n_candidates=500, min_samples=10))

@@ -61,6 +61,7 @@ from calib_ros.errors import ConfigError
 from calib_ros.workflow.learning_curve import is_flat
 from calib_ros.workflow.planning import identifiable_jacobians
 import numpy as np
+from scipy.spatial import cKDTree
 
 #: The criteria of the next pose.
 CRITERIA = ('i-optimal', 'd-optimal')
@@ -157,6 +158,11 @@ class CampaignGuide:
             candidates = rng.uniform(low, high, (config.n_candidates, len(span)))
         self.candidates = np.asarray(candidates, dtype=float).reshape(-1, len(span))
         self.low, self.high = self.candidates.min(axis=0), self.candidates.max(axis=0)
+        # The candidates in units of their span, in a tree: which are near a stored pose is
+        # looked up, not compared with every stored pose (N^2 over a campaign). None where a
+        # joint does not move among them: then no candidate is near any pose.
+        span = self.high - self.low
+        self._candidate_tree = cKDTree(self.candidates / span) if np.all(span > 0) else None
         # The parameters that the workspace can identify, and the candidates' Jacobians.
         self._jacobians, self.names, self._columns = identifiable_jacobians(
             robot, self.candidates)
@@ -210,9 +216,7 @@ class CampaignGuide:
                 spread.shape) @ spread.transpose(0, 2, 1)
             scores = np.einsum('nij,nji->n', np.linalg.inv(innovation), cut)
         if len(stored):
-            span = self.high - self.low
-            near = np.all(np.abs(self.candidates[:, None, :] - stored[None, :, :]) <
-                          self.config.spacing * span, axis=2).any(axis=1)
+            near = self.near_stored(stored)
             if not near.all():   # every candidate stored already: the best of them again
                 scores = np.where(near, -np.inf, scores)
         best = int(np.argmax(scores))
@@ -228,6 +232,23 @@ class CampaignGuide:
             parameter_stds=self._stds(covariance), parameter_stds_after=self._stds(after),
             n_poses=n_poses, geometric_enough=geometric_enough, curve_flat=curve_flat,
             enough=len(stored) >= self.config.min_samples and geometric_enough and curve_flat)
+
+    def near_stored(self, stored) -> np.ndarray:
+        """Return which candidates count as a stored pose (within ``spacing`` on every joint)."""
+        near = np.zeros(len(self.candidates), dtype=bool)
+        if self._candidate_tree is None:
+            return near
+        span = self.high - self.low
+        # The tree gives the pairs within a box a little wider than the test's (the scaling's
+        # round-off); the test itself, in joint units, is made on those pairs alone.
+        pairs = self._candidate_tree.sparse_distance_matrix(
+            cKDTree(stored / span), self.config.spacing * (1 + 1e-6), p=np.inf,
+            output_type='ndarray')
+        candidate, pose = pairs['i'], pairs['j']
+        inside = np.all(np.abs(self.candidates[candidate] - stored[pose]) <
+                        self.config.spacing * span, axis=1)
+        near[candidate[inside]] = True
+        return near
 
     def _stds(self, covariance) -> dict:
         return {name: float(np.sqrt(max(covariance[i, i], 0.0)))
