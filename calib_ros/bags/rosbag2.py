@@ -37,6 +37,11 @@ class BagError(DatasetError):
     """A bag that cannot be read: missing, truncated, corrupt or of an unknown kind."""
 
 
+def qualified(topic: str) -> str:
+    """Return ``topic`` fully qualified in the root namespace (``a/b`` -> ``/a/b``)."""
+    return topic if topic.startswith('/') else '/' + topic
+
+
 @dataclass(frozen=True)
 class Topic:
     """One topic of a bag: name, type (``pkg/msg/Type``) and the QoS it was offered with."""

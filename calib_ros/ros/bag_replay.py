@@ -32,10 +32,9 @@ import threading
 import time
 
 from builtin_interfaces.msg import Time
-from calib_ros.bags.rosbag2 import BagReader, message_class
+from calib_ros.bags.rosbag2 import BagReader, message_class, qualified
 from calib_ros.errors import ConfigError
 from calib_ros.ros.executable import run_node
-from calib_ros.ros.headless_replay import qualified
 from calib_ros.ros.params import ParameterDeclarations
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -30,7 +30,7 @@ from pathlib import Path
 import tempfile
 import time
 
-from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize
+from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize, qualified
 from calib_ros.errors import CalibRosError
 from calib_ros.ros.cdr import CdrError, JointStateReader, read_point_stamped
 from calib_ros.ros.conversions import joint_states_to_arrays, points_to_arrays
@@ -40,11 +40,6 @@ from calib_ros.workflow.session import CalibrationSession
 JOINT_TOPIC, POINT_TOPIC = '/joint_states', '/tracker/points'
 #: Recorded messages checked and fed at once: a fraction of a second of a session.
 BATCH = 200
-
-
-def qualified(topic: str) -> str:
-    """Return ``topic`` fully qualified in the root namespace (``a/b`` -> ``/a/b``)."""
-    return topic if topic.startswith('/') else '/' + topic
 
 
 def _decode(raw, kind, joint_reader):
