@@ -38,7 +38,9 @@ from test_serial_lm import random_poses as serial_arm_poses
 #: Cases, and how many of them go to auto: every AUTO_EVERY-th, spread over the chunks.
 CASES = 320
 AUTO_EVERY = 17
-CHUNKS = 16
+#: Tests of CASES / CHUNKS cases each: short, so that the two workers of ./scripts/test end
+#: together rather than one waiting on the other's last long chunk.
+CHUNKS = 32
 #: auto's candidates here: each method is drawn on its own in the other cases, so auto is
 #: tested for what is its own (folds, the race, a failing candidate ranked out) on a few
 #: of them, at a fraction of the cost of all nine.
