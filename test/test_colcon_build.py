@@ -76,8 +76,9 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
 
     # colcon test runs the fast tier (test/conftest.py) from the package: here a part of it,
     # the lint tests and one module, for the suite's time (the README says what all of it
-    # runs). Its results are colcon's own, read with colcon test-result.
-    selected = 'flake8 or pep257 or copyright or test_health'
+    # runs), and a live test that the tier must leave out. Its results are colcon's own, read
+    # with colcon test-result.
+    selected = 'flake8 or pep257 or copyright or test_relm or test_ros_health'
     result = subprocess.run(
         [str(colcon), 'test', '--base-paths', str(tmp_path / 'src'),
          '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
@@ -92,6 +93,6 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     summary = results.stdout.strip().splitlines()[-1]
     tests, errors, failures, skipped = (int(n) for n in re.findall(r'(\d+) \w+', summary))
     assert errors == failures == 0 and tests - skipped >= 30, results.stdout
-    # The fast tier's selection: the live test of model health is not among them.
+    # The fast tier's selection: the live test of model health, selected, is not among them.
     report = (tmp_path / 'build' / 'calib_ros' / 'pytest.xml').read_text(encoding='utf-8')
-    assert 'test_ros_health' not in report and 'test_health' in report
+    assert 'test_ros_health' not in report and 'test_relm' in report
