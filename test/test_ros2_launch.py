@@ -34,6 +34,7 @@ from calib_ros.ros import qos
 import pytest
 from ros_harness import CalibratorWatch
 from sensor_msgs.msg import JointState
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 URDF = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro' / 'irb120_model.urdf'
@@ -105,13 +106,12 @@ def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, gr
         assert graph.spin_until(lambda: 'received/joint_states' in watch.values(), 60.0)
         assert watch.diagnostics[-1].status[0].hardware_id == robot.name
         assert not [key for key in watch.values() if key.startswith('rejected/')]
-        # The real ros2 param: the parameters the launch file set from its arguments.
-        answer = _in_kit(venv, ws, 'ros2 param get --no-daemon --spin-time 5 /calibrator '
-                                   'tip_link')
-        assert 'String value is: link_6' in answer.stdout, answer.stdout + answer.stderr
-        answer = _in_kit(venv, ws, 'ros2 param get --no-daemon --spin-time 5 /calibrator '
-                                   'method')
-        assert 'String value is: adjoint-ridge' in answer.stdout, answer.stdout + answer.stderr
+        # The real ros2 param: the parameters the launch file set from its arguments, in one
+        # call (each waits its whole spin time for discovery).
+        answer = _in_kit(venv, ws, 'ros2 param dump --no-daemon --spin-time 5 /calibrator')
+        assert answer.returncode == 0, answer.stdout + answer.stderr
+        dumped = yaml.safe_load(answer.stdout)['/calibrator']['ros__parameters']
+        assert (dumped['tip_link'], dumped['method']) == ('link_6', 'adjoint-ridge'), dumped
     finally:
         os.killpg(launch.pid, signal.SIGINT)
         try:
