@@ -110,7 +110,8 @@ def test_the_candidates_near_a_stored_pose_are_those_within_the_spacing_of_every
         guide, spacing):
     # The definition, every candidate against every stored pose, on sets a campaign makes:
     # repeated visits of candidates with sensor noise, a pose exactly at the spacing of a
-    # candidate in one joint (not near: the bound is strict), poses beyond the candidates.
+    # candidate in one joint (not near: the bound is strict), poses beyond the candidates, a
+    # reading that is not a number (near nothing).
     rng = np.random.default_rng(7)
     near_guide = CampaignGuide(guide.robot, GuidanceConfig(spacing=spacing, n_candidates=500))
     candidates, span = near_guide.candidates, near_guide.high - near_guide.low
@@ -119,9 +120,11 @@ def test_the_candidates_near_a_stored_pose_are_those_within_the_spacing_of_every
         at_spacing = visited.copy()
         joint = rng.integers(candidates.shape[1], size=n)
         at_spacing[np.arange(n), joint] += rng.choice([-1, 1], n) * spacing * span[joint]
+        unread = visited.copy()
+        unread[::3, 0] = np.nan
         for stored in (visited, visited + rng.normal(0, 1e-3, visited.shape), at_spacing,
                        rng.uniform(near_guide.low - 0.2 * span, near_guide.high + 0.2 * span,
-                                   visited.shape)):
+                                   visited.shape), unread):
             expected = np.all(np.abs(candidates[:, None] - stored[None]) < spacing * span,
                               axis=2).any(axis=1)
             assert np.array_equal(near_guide.near_stored(stored), expected), (n, spacing)

@@ -239,6 +239,9 @@ class CampaignGuide:
         if self._candidate_tree is None:
             return near
         span = self.high - self.low
+        # A pose with a non-finite reading is near no candidate (no comparison holds for it),
+        # and a tree cannot hold it.
+        stored = stored[np.all(np.isfinite(stored), axis=1)]
         # The tree gives the pairs within a box a little wider than the test's (the scaling's
         # round-off); the test itself, in joint units, is made on those pairs alone.
         pairs = self._candidate_tree.sparse_distance_matrix(
