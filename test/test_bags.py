@@ -170,9 +170,13 @@ def test_record_round_trip_replays_identical_messages(tmp_path):
         [sys.executable, '-m', 'calib_ros', 'record', '--out', str(recorded), '--topics',
          'joint_states', 'tracker/points', '--duration', '12'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # The player starts once the recorder has subscribed to both topics (a fixed delay lost
+    # the first joint state on a loaded machine), and a second later: the recorder's side of
+    # the match may still be under way when the player sees its subscription.
     player = subprocess.run(
         [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={source}', '-p', 'rate:=2.0',
-         '-p', 'delay:=3.0'], capture_output=True, text=True, timeout=60)
+         '-p', 'wait_for_subscribers:=1', '-p', 'delay:=1.0'], capture_output=True, text=True,
+        timeout=60)
     assert player.returncode == 0, player.stdout + player.stderr
     out, _ = recorder.communicate(timeout=60)
     assert recorder.returncode == 0, out
