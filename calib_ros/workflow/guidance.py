@@ -161,8 +161,9 @@ class CampaignGuide:
         # The candidates in units of their span, in a tree: which are near a stored pose is
         # looked up, not compared with every stored pose (N^2 over a campaign). None where a
         # joint does not move among them: then no candidate is near any pose.
-        span = self.high - self.low
-        self._candidate_tree = cKDTree(self.candidates / span) if np.all(span > 0) else None
+        self._span = self.high - self.low
+        self._candidate_tree = cKDTree(self.candidates / self._span) \
+            if np.all(self._span > 0) else None
         # The parameters that the workspace can identify, and the candidates' Jacobians.
         self._jacobians, self.names, self._columns = identifiable_jacobians(
             robot, self.candidates)
@@ -238,7 +239,7 @@ class CampaignGuide:
         near = np.zeros(len(self.candidates), dtype=bool)
         if self._candidate_tree is None:
             return near
-        span = self.high - self.low
+        span = self._span
         # A pose with a non-finite reading is near no candidate (no comparison holds for it),
         # and a tree cannot hold it.
         stored = stored[np.all(np.isfinite(stored), axis=1)]
