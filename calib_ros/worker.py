@@ -31,6 +31,8 @@ nothing behind on a terminal's Ctrl-C:
 
 A worker that dies (killed, out of memory) fails its pending futures with
 :class:`WorkerDied`; :meth:`Worker.alive` tells the parent to start another.
+:class:`OnDemandWorker` does so: it starts its worker when first asked for, so a parent that
+never needs one holds no second interpreter with everything imported.
 """
 
 from concurrent.futures import Future
@@ -139,6 +141,49 @@ class Worker:
             self._process.wait()
         self._connection.close()
         self._reader.join(timeout)
+
+
+class OnDemandWorker:
+    """
+    A :class:`Worker` started when first needed, again if it died, never after close().
+
+    Threads may ask at once: one worker starts. The arguments are :class:`Worker`'s.
+    """
+
+    def __init__(self, preload=(), name='calib_ros-worker', nice=0):
+        self._arguments = (tuple(preload), name, nice)
+        self._lock = threading.Lock()
+        self._worker, self._closed = None, False
+
+    @property
+    def started(self) -> bool:
+        """Return whether a worker was ever started; it may have died since."""
+        return self._worker is not None
+
+    def start(self) -> None:
+        """Start the worker unless one runs or close() was called (OSError if it cannot)."""
+        with self._lock:
+            if not self._closed and (self._worker is None or not self._worker.alive()):
+                self._worker = Worker(*self._arguments)
+
+    def submit(self, function, *args, **kwargs) -> Future:
+        """Run ``function(*args, **kwargs)`` in the worker, started now if none runs."""
+        self.start()
+        with self._lock:
+            worker = None if self._closed else self._worker
+        if worker is None:
+            future = Future()
+            future.set_exception(WorkerDied('the worker was closed: its parent is stopping'))
+            return future
+        return worker.submit(function, *args, **kwargs)
+
+    def close(self, timeout=2.0) -> None:
+        """Stop the worker if one was started (:meth:`Worker.close`); none starts after."""
+        with self._lock:
+            self._closed = True
+            worker = self._worker
+        if worker is not None:
+            worker.close(timeout)
 
 
 def serve():

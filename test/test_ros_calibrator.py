@@ -15,6 +15,7 @@
 """The calibrator node in-process: pairing, storage, services, diagnostics, parameters."""
 
 import json
+import os
 from pathlib import Path
 import re
 import time
@@ -82,6 +83,31 @@ class _Io:
             return {}
         status = self.received['diagnostics'][-1].status[0]
         return {kv.key: kv.value for kv in status.values}
+
+
+def _solver_workers() -> list:
+    """Return this process's solver workers: children in calib_ros.worker at niceness 0."""
+    children = []
+    for task in Path(f'/proc/{os.getpid()}/task').iterdir():
+        children += [int(child) for child in (task / 'children').read_text().split()]
+    # The learning curve's worker runs at CURVE_NICE, the solver's at the default 0.
+    return [child for child in children
+            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()
+            and os.getpriority(os.PRIO_PROCESS, child) == 0]
+
+
+def test_the_solver_worker_starts_with_the_first_stored_sample_not_before(graph, tmp_path):
+    # A calibrator that only publishes poses holds no second interpreter; once there is
+    # something to fit, the worker is warm before the first recalibration is asked for.
+    _calibrator(graph, tmp_path, publish_rate_hz=0.0)
+    io = _Io(graph)
+    assert io.matched()
+    graph.spin_until(lambda: False, 1.5)   # more than a diagnostics period, nothing stored
+    assert _solver_workers() == []
+    io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
+    io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
+    assert graph.spin_until(lambda: io.diagnostics().get('samples_stored') == '2')
+    assert graph.spin_until(lambda: len(_solver_workers()) == 1, 5.0), _solver_workers()
 
 
 @pytest.mark.parametrize('inputs', [{}, {'input_thread': False}, {'input_poll_hz': 200.0}],

@@ -12,12 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The warm worker process: jobs in order, its priority, and a close that does not wait."""
+"""The warm worker process: jobs in order, its priority, a close that does not wait, on demand."""
 
+from concurrent.futures import ThreadPoolExecutor
 import os
+import signal
 import time
 
-from calib_ros.worker import Worker, WorkerDied
+from calib_ros.worker import OnDemandWorker, Worker, WorkerDied
 import pytest
 
 
@@ -44,3 +46,28 @@ def test_close_without_waiting_ends_a_long_job_and_fails_what_was_queued():
     for future in (running, queued):
         with pytest.raises(WorkerDied):
             future.result(timeout=5)
+
+
+@pytest.mark.process
+def test_an_on_demand_worker_starts_when_first_needed_once_again_if_killed_never_after_close():
+    worker = OnDemandWorker(name='test-on-demand')
+    assert not worker.started
+    try:
+        # Eight threads ask at once: one worker answers them all.
+        with ThreadPoolExecutor(8) as pool:
+            pids = set(pool.map(lambda _: worker.submit(os.getpid).result(timeout=60),
+                                range(8)))
+        assert worker.started and len(pids) == 1 and os.getpid() not in pids
+        first = pids.pop()
+        os.kill(first, signal.SIGKILL)
+        deadline = time.monotonic() + 10.0
+        while os.path.exists(f'/proc/{first}') and time.monotonic() < deadline:
+            time.sleep(0.05)   # the answer thread reaps it once it sees the pipe close
+        second = worker.submit(os.getpid).result(timeout=60)
+        assert second != first
+    finally:
+        worker.close()
+    assert not os.path.exists(f'/proc/{second}')
+    worker.start()
+    with pytest.raises(WorkerDied):
+        worker.submit(os.getpid).result(timeout=5)

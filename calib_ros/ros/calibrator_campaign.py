@@ -30,7 +30,7 @@ from calib_ros.errors import ConfigError
 from calib_ros.methods.selection import group_poses
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state
-from calib_ros.worker import Worker
+from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.guidance import CampaignGuide
 from calib_ros.workflow.recalibration import curve_point_detached
 import numpy as np
@@ -76,7 +76,8 @@ class CampaignGuidance:
         # with; points come from the curve worker's answer thread, one at a time.
         self._curve_lock = threading.Lock()
         self._curve, self._curve_of, self._curve_asked = {}, None, None
-        self._curve_worker = None
+        self._curve_worker = OnDemandWorker(CURVE_PRELOAD, name='calibrator-curve',
+                                            nice=CURVE_NICE)
 
     def plan_if_stored(self, config, pose_tolerance, curve_method):
         """Plan the next pose if a sample was stored (or the guidance or its curve changed)."""
@@ -147,9 +148,6 @@ class CampaignGuidance:
                 self._curve_asked = wanted
             curve = dict(self._curve)
         if ask:
-            if self._curve_worker is None or not self._curve_worker.alive():
-                self._curve_worker = Worker(CURVE_PRELOAD, name='calibrator-curve',
-                                            nice=CURVE_NICE)
             future = self._curve_worker.submit(
                 curve_point_detached, dataset.joints, dataset.positions, wanted,
                 self._kinematics, of.method, of.settings, of.seed, tolerance)
@@ -172,5 +170,4 @@ class CampaignGuidance:
 
     def close(self):
         """Stop the curve's worker: its point is background work, not waited for."""
-        if self._curve_worker is not None:
-            self._curve_worker.close(timeout=0.0)
+        self._curve_worker.close(timeout=0.0)

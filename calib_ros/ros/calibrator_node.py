@@ -46,6 +46,8 @@ The solve runs on its own executor thread, so corrected poses keep flowing meanw
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
 single-threaded executor, and the fit itself runs in a warm worker process
 (:class:`calib_ros.worker.Worker`), which writes the HTML report after the answer is sent.
+The worker starts once there is something to fit: at start if samples are stored, else with
+the first one stored (or a recalibration asked for before).
 rclpy's MultiThreadedExecutor lost joint states at a few hundred hertz where two
 single-threaded executors deliver all of them (bench/README.md, Figures behind design choices).
 """
@@ -72,7 +74,7 @@ from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, poi
 from calib_ros.ros.executable import companion_arguments, run_node
 from calib_ros.ros.markers import build_markers
 from calib_ros.ros.params import ParameterDeclarations
-from calib_ros.worker import Worker, WorkerDied
+from calib_ros.worker import OnDemandWorker, WorkerDied
 from calib_ros.workflow.compensation import solve_command
 from calib_ros.workflow.guidance import GuidanceConfig
 from calib_ros.workflow.health import HealthConfig
@@ -125,7 +127,9 @@ class CalibratorNode(Node):
                                  self._frame_id, lambda: self._model,
                                  lambda: self._position_variance)
         self._apply_parameters([])
-        self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
+        self._worker = OnDemandWorker(WORKER_PRELOAD, name='calibrator-solver')
+        if len(self._session.store):
+            self._worker.start()
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
         self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
         self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
@@ -336,8 +340,6 @@ class CalibratorNode(Node):
         dataset = self._session.store.dataset()
         reports_dir = self._model_path.parent / 'reports'
         try:
-            if not self._worker.alive():
-                self._worker = Worker(WORKER_PRELOAD, name='calibrator-solver')
             # The fit runs in the worker process: in this one it would hold the GIL for the
             # whole solve and stall the sensor callbacks, and corrected_pose with them.
             document, report, model_id, test_rows = self._worker.submit(
@@ -417,6 +419,12 @@ class CalibratorNode(Node):
     def _publish_diagnostics(self):
         if self._input_thread is not None and self._input_thread.error is not None:
             raise self._input_thread.error   # the input thread has stopped: so does the node
+        if not self._worker.started and len(self._session.store):
+            try:
+                self._worker.start()   # warm before the first recalibration is asked for
+            except OSError as err:   # a recalibration says so too
+                self.get_logger().error(f'cannot start the solver worker: {err}',
+                                        throttle_duration_sec=10.0)
         while self._worker_outcomes:
             level, text = self._worker_outcomes.popleft()
             getattr(self.get_logger(), level)(text)
