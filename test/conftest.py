@@ -24,9 +24,14 @@ import sys
 from calib_ros.ros.discovery import localhost_environment
 import pytest
 
-# scikit-learn's estimator checks include an array-API check that needs SciPy's array API
-# mode, which must be switched on before SciPy is first imported.
-os.environ.setdefault('SCIPY_ARRAY_API', '1')
+# scikit-learn's estimator checks (test_relm) include an array-API check that needs SciPy's
+# array API mode, which SciPy reads once, when it is first imported: on here, in the test
+# processes alone. The nodes, workers and commands the tests start inherit the environment and
+# run as a user runs them, without it (each would spend time at import on it too).
+if 'SCIPY_ARRAY_API' not in os.environ:
+    os.environ['SCIPY_ARRAY_API'] = '1'
+    import scipy._lib._array_api_override  # noqa: F401 - where SciPy reads the mode
+    del os.environ['SCIPY_ARRAY_API']
 # One BLAS thread a process: the suite runs a pytest-xdist worker per core, and two BLAS
 # threads in each on the small matrices here spin against each other (as the command line
 # and the calibrator's worker also limit it). Set before numpy loads, for the workers and

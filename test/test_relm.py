@@ -24,7 +24,10 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 @parametrize_with_checks([RELMRegressor(), RELMRegressor(activation='tanh'),
                           RELMRegressor(activation='gaussian'), RELMRegressor(activation='rbf'),
                           RELMRegressor(n_hidden=300, alpha=0.0)])
-def test_sklearn_estimator_checks(estimator, check):
+def test_sklearn_estimator_checks(estimator, check, monkeypatch):
+    # The array-API check runs only where the environment says SciPy's mode is on, as
+    # conftest.py switched it on for this process.
+    monkeypatch.setenv('SCIPY_ARRAY_API', '1')
     check(estimator)
 
 
