@@ -27,7 +27,7 @@ nothing behind on a terminal's Ctrl-C:
   decides when it stops (:meth:`Worker.close`), so no traceback of an interrupted job;
 * jobs and answers travel over one pipe (``multiprocessing.connection``), with no semaphore
   for a resource tracker to find leaked;
-* the worker gets SIGKILL when its parent dies (Linux), so no job outlives the parent.
+* the worker kills itself when its parent process dies, so no job outlives the parent.
 
 A worker that dies (killed, out of memory) fails its pending futures with
 :class:`WorkerDied`; :meth:`Worker.alive` tells the parent to start another.
@@ -36,21 +36,22 @@ never needs one holds no second interpreter with everything imported.
 """
 
 from concurrent.futures import Future
-import ctypes
-import ctypes.util
 import importlib
 import itertools
 from multiprocessing.connection import Connection, Pipe
 import os
+import select
 import signal
 import subprocess
 import sys
 import threading
+import time
 
 from calib_ros.errors import CalibRosError
 
-#: prctl option: the signal a process gets when its parent dies (linux/prctl.h).
-PR_SET_PDEATHSIG = 1
+#: Where the parent cannot be waited on (no pidfd), how often the worker looks whether it
+#: still has its parent (s).
+PARENT_POLL_S = 0.2
 
 
 class WorkerDied(CalibRosError):
@@ -70,7 +71,7 @@ class Worker:
         environment = {**os.environ, 'PYTHONPATH': os.pathsep.join(filter(None, sys.path))}
         self._process = subprocess.Popen(
             [sys.executable, '-c', 'from calib_ros.worker import serve; serve()',
-             str(child.fileno()), *preload],
+             str(child.fileno()), str(os.getpid()), *preload],
             pass_fds=[child.fileno()], stdin=subprocess.DEVNULL, env=environment,
             start_new_session=True)
         child.close()
@@ -187,11 +188,11 @@ class OnDemandWorker:
 
 
 def serve():
-    """Run as the worker (``sys.argv``: the pipe's descriptor, then the modules to preload)."""
+    """Run as the worker (``sys.argv``: the pipe's descriptor, the parent's pid, preloads)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent says when to stop
-    _die_with_parent()
+    _die_with(int(sys.argv[2]))
     connection = Connection(int(sys.argv[1]))
-    for module in sys.argv[2:]:
+    for module in sys.argv[3:]:
         importlib.import_module(module)
     while True:
         try:
@@ -213,10 +214,22 @@ def serve():
             connection.send((job, False, WorkerDied(f'the answer could not be sent: {err!r}')))
 
 
-def _die_with_parent():
-    """Get SIGKILL when the parent dies, so no job outlives it (Linux; elsewhere a no-op)."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library('c'), use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-    except (OSError, AttributeError):
-        pass   # not Linux: an orphaned job ends when it tries to return its result
+def _die_with(parent_pid):
+    """
+    Kill this process when the process ``parent_pid`` ends, so no job outlives it.
+
+    Not prctl's PR_SET_PDEATHSIG: its signal comes when the *thread* that started the worker
+    ends, and a worker started from a short-lived thread would die with that thread. A thread
+    here waits on a pidfd of the parent (Linux 5.3 and later); without one, it looks every
+    :data:`PARENT_POLL_S` whether the parent is still this process's parent.
+    """
+    def watch():
+        try:
+            parent = os.pidfd_open(parent_pid)
+        except (AttributeError, OSError):   # no pidfd here, or the parent has already gone
+            while os.getppid() == parent_pid:
+                time.sleep(PARENT_POLL_S)
+        else:
+            select.select([parent], [], [])
+        os.kill(os.getpid(), signal.SIGKILL)
+    threading.Thread(target=watch, name='calib_ros-worker-parent', daemon=True).start()

@@ -53,12 +53,15 @@ def test_an_on_demand_worker_starts_when_first_needed_once_again_if_killed_never
     worker = OnDemandWorker(name='test-on-demand')
     assert not worker.started
     try:
-        # Eight threads ask at once: one worker answers them all.
+        # Eight threads ask at once: one worker answers them all, and it outlives the
+        # thread that started it (the pool's threads have ended here).
         with ThreadPoolExecutor(8) as pool:
             pids = set(pool.map(lambda _: worker.submit(os.getpid).result(timeout=60),
                                 range(8)))
         assert worker.started and len(pids) == 1 and os.getpid() not in pids
         first = pids.pop()
+        time.sleep(0.5)
+        assert worker.submit(os.getpid).result(timeout=60) == first
         os.kill(first, signal.SIGKILL)
         deadline = time.monotonic() + 10.0
         while os.path.exists(f'/proc/{first}') and time.monotonic() < deadline:
