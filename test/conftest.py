@@ -24,20 +24,21 @@ import sys
 from calib_ros.ros.discovery import localhost_environment
 import pytest
 
-# scikit-learn's estimator checks (test_relm) include an array-API check that needs SciPy's
-# array API mode, which SciPy reads once, when it is first imported: on here, in the test
-# processes alone. The nodes, workers and commands the tests start inherit the environment and
-# run as a user runs them, without it (each would spend time at import on it too).
-if 'SCIPY_ARRAY_API' not in os.environ:
-    os.environ['SCIPY_ARRAY_API'] = '1'
-    import scipy._lib._array_api_override  # noqa: F401 - where SciPy reads the mode
-    del os.environ['SCIPY_ARRAY_API']
 # One BLAS thread a process: the suite runs a pytest-xdist worker per core, and two BLAS
 # threads in each on the small matrices here spin against each other (as the command line
 # and the calibrator's worker also limit it). Set before numpy loads, for the workers and
 # every process they start.
 os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 os.environ.setdefault('OMP_NUM_THREADS', '1')
+# scikit-learn's estimator checks (test_relm) include an array-API check that needs SciPy's
+# array API mode, which SciPy reads once, at its first import (after the BLAS setting above:
+# it loads numpy): on here, in the test processes alone. The nodes, workers and commands the
+# tests start inherit the environment and run as a user runs them, without it (each would
+# spend time at import on it too).
+if 'SCIPY_ARRAY_API' not in os.environ:
+    os.environ['SCIPY_ARRAY_API'] = '1'
+    import scipy._lib._array_api_override  # noqa: F401 - where SciPy reads the mode
+    del os.environ['SCIPY_ARRAY_API']
 
 # ROS tests talk over Fast DDS on this machine only, in a domain of their own, so that two
 # suites (or a demo) running at once do not hear each other. Child processes inherit both.
