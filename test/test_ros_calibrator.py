@@ -90,10 +90,16 @@ def _solver_workers() -> list:
     children = []
     for task in Path(f'/proc/{os.getpid()}/task').iterdir():
         children += [int(child) for child in (task / 'children').read_text().split()]
-    # The learning curve's worker runs at CURVE_NICE, the solver's at the default 0.
-    return [child for child in children
-            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()
-            and os.getpriority(os.PRIO_PROCESS, child) == 0]
+    solvers = []
+    for child in children:
+        try:   # a child may end meanwhile (an earlier test's worker being reaped)
+            # The learning curve's worker runs at CURVE_NICE, the solver's at the default 0.
+            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes() and \
+                    os.getpriority(os.PRIO_PROCESS, child) == 0:
+                solvers.append(child)
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return solvers
 
 
 def test_the_solver_worker_starts_with_the_first_stored_sample_not_before(graph, tmp_path):
