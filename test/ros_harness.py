@@ -12,8 +12,9 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Helpers of the ROS tests: an rclpy context, and spinning until a condition holds."""
+"""Helpers of the ROS tests: an rclpy context, spinning until a condition holds, workers."""
 
+from pathlib import Path
 import time
 
 from calib_ros.ros.executable import companions
@@ -26,6 +27,19 @@ from rclpy.parameter_client import AsyncParameterClient
 
 #: How long a test waits for a node of another process to be discovered.
 DISCOVERY_S = 60.0
+
+
+def worker_pids(pid) -> list:
+    """Return the calib_ros.worker processes among ``pid``'s children (Linux /proc)."""
+    workers = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:   # a thread or a child may end while it is read
+            for child in (task / 'children').read_text().split():
+                if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes():
+                    workers.append(int(child))
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return workers
 
 
 class Graph:

@@ -33,6 +33,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from ros_harness import worker_pids
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -86,19 +87,14 @@ class _Io:
 
 
 def _solver_workers() -> list:
-    """Return this process's solver workers: children in calib_ros.worker at niceness 0."""
-    children = []
-    for task in Path(f'/proc/{os.getpid()}/task').iterdir():
-        children += [int(child) for child in (task / 'children').read_text().split()]
+    """Return this process's solver workers: the learning curve's runs at CURVE_NICE."""
     solvers = []
-    for child in children:
-        try:   # a child may end meanwhile (an earlier test's worker being reaped)
-            # The learning curve's worker runs at CURVE_NICE, the solver's at the default 0.
-            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes() and \
-                    os.getpriority(os.PRIO_PROCESS, child) == 0:
-                solvers.append(child)
-        except (FileNotFoundError, ProcessLookupError):
-            continue
+    for pid in worker_pids(os.getpid()):
+        try:
+            if os.getpriority(os.PRIO_PROCESS, pid) == 0:
+                solvers.append(pid)
+        except ProcessLookupError:
+            continue   # an earlier test's worker, reaped meanwhile
     return solvers
 
 

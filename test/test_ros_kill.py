@@ -34,6 +34,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from ros_harness import worker_pids
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -102,20 +103,6 @@ def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
         log.close()
 
 
-def _children(pid) -> list:
-    """Return the child process ids of ``pid`` (Linux /proc)."""
-    children = []
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        children += [int(c) for c in (task / 'children').read_text().split()]
-    return children
-
-
-def _workers(pid) -> list:
-    """Return the worker processes among ``pid``'s children."""
-    return [child for child in _children(pid)
-            if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes()]
-
-
 def _cpu_seconds(pid) -> float:
     """Return the CPU time (user and system) that process ``pid`` has used, s."""
     fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
@@ -158,7 +145,7 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
         recalibrate.call_async(Trigger.Request())
         deadline = time.monotonic() + 1.5
         graph.spin_until(lambda: time.monotonic() > deadline, 5.0)
-        workers = _workers(process.pid)
+        workers = worker_pids(process.pid)
         assert workers, 'the solve runs in a worker process'
         process.send_signal(signal.SIGKILL)
         process.wait(timeout=10)
@@ -289,7 +276,7 @@ def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path
         try:
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
             assert recalibrate.wait_for_service(timeout_sec=60.0)
-            workers = _workers(process.pid)
+            workers = worker_pids(process.pid)
             # The solve's worker; the learning curve's may run beside it, at the lowest priority
             # (calib_ros.worker sets it with os.setpriority).
             niceness = {pid: os.getpriority(os.PRIO_PROCESS, pid) for pid in workers}
