@@ -21,14 +21,15 @@ from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.selection import group_poses
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.health import (
-    assess, DRIFTING, HealthConfig, HOLDS, lowest_p, NO_LONGER_HOLDS, pose_errors, UNCHECKED,
-    UNKNOWN, verdicts_along)
+    assess, DRIFTING, HealthConfig, HOLDS, lowest_p, NO_LONGER_HOLDS, pose_errors,
+    rank_test_greater, UNCHECKED, UNKNOWN, verdicts_along)
 from calib_ros.workflow.pairing import Sample
 from calib_ros.workflow.recalibration import recalibrate
 from calib_ros.workflow.sample_store import SampleStore
 from calib_ros.workflow.session import CalibrationSession
 import numpy as np
 import pytest
+from scipy.stats import mannwhitneyu
 
 #: Error distributions an unchanged arm might give: the test must hold for each.
 DISTRIBUTIONS = {
@@ -37,6 +38,22 @@ DISTRIBUTIONS = {
     'skewed': lambda rng, n: rng.exponential(size=(n, 3)) * [1.0, 3.0, 0.2],
     'one axis': lambda rng, n: np.c_[rng.normal(size=n), np.zeros((n, 2))],
 }
+
+
+def test_the_rank_test_is_scipys_exact_mann_whitney_u():
+    """Sizes of windows and held-out sets, shifts, and ties (values rounded to 0.1)."""
+    rng = np.random.default_rng(7)
+    for case in range(200):
+        m, n = int(rng.integers(1, 41)), int(rng.integers(1, 100))
+        tested = rng.normal(size=m) + rng.choice([0.0, 0.5, 2.0])
+        expected = rng.standard_t(3, size=n)
+        if case % 3 == 0:
+            tested, expected = np.round(tested, 1), np.round(expected, 1)
+        statistic, p_value = rank_test_greater(tested, expected)
+        scipys = mannwhitneyu(tested, expected, alternative='greater', method='exact')
+        assert statistic == scipys.statistic, (m, n)
+        assert p_value == pytest.approx(scipys.pvalue, rel=1e-12, abs=1e-300), (m, n)
+    assert np.isnan(rank_test_greater([1.0, np.nan], [0.5, 2.0])).all()
 
 
 @pytest.mark.parametrize('name', sorted(DISTRIBUTIONS))

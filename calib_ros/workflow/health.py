@@ -36,11 +36,11 @@ comes and goes with the window.
 """
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from math import comb
 
 from calib_ros.errors import ConfigError
 import numpy as np
-from scipy.stats import mannwhitneyu
 
 #: Verdicts, from best to worst, and the diagnostics level of each.
 UNCHECKED, UNKNOWN, HOLDS, DRIFTING, NO_LONGER_HOLDS = (
@@ -169,11 +169,52 @@ def assess(reference, check_errors, sample_ids=None, joints=None,
         error_reachable=lowest_p(window, len(expected)) <= config.error_alpha, worst=worst)
     if n < config.min_checks:
         return verdict
-    test = mannwhitneyu(tested, expected, alternative='greater', method='exact')
-    verdict.statistic, verdict.p_value = float(test.statistic), float(test.pvalue)
-    verdict.verdict = NO_LONGER_HOLDS if test.pvalue <= config.error_alpha or \
-        NO_LONGER_HOLDS in previous else DRIFTING if test.pvalue <= config.warn_alpha else HOLDS
+    verdict.statistic, verdict.p_value = rank_test_greater(tested, expected)
+    verdict.verdict = NO_LONGER_HOLDS if verdict.p_value <= config.error_alpha or \
+        NO_LONGER_HOLDS in previous else DRIFTING if verdict.p_value <= config.warn_alpha \
+        else HOLDS
     return verdict
+
+
+def rank_test_greater(tested, expected) -> tuple:
+    """
+    Return (U, p) of the exact one-sided Mann-Whitney test: ``tested`` ranks above ``expected``.
+
+    What ``scipy.stats.mannwhitneyu(tested, expected, alternative='greater', method='exact')``
+    returns (test_health compares the two): U counts the pairs with the tested value larger,
+    a tie as one half, and p is the probability of at least U (its integer part) among
+    untied samples of those sizes. Here because a verdict is made after every dwell, and
+    again for each check of a history the calibrator reads back, and SciPy's input handling
+    costs many times this test itself on samples this small.
+    """
+    tested, expected = np.asarray(tested, dtype=float), np.sort(np.asarray(expected, float))
+    if np.isnan(tested).any() or np.isnan(expected).any():
+        return float('nan'), float('nan')
+    below = np.searchsorted(expected, tested, side='left')
+    not_above = np.searchsorted(expected, tested, side='right')
+    statistic = float(np.sum(below + not_above)) / 2
+    return statistic, float(_u_survival(len(tested), len(expected))[int(statistic)])
+
+
+@lru_cache(maxsize=32)
+def _u_survival(m: int, n: int) -> np.ndarray:
+    """
+    Return P(U >= u), u = 0 .. m n, for untied samples of ``m`` and ``n`` under the null.
+
+    The number of orderings with each U are the coefficients of the Gaussian binomial
+    coefficient C(m + n, m)_q, the product over i = 1 .. m of (1 - q^(n + i)) / (1 - q^i):
+    built factor by factor, in Python's exact integers.
+    """
+    counts = np.zeros(m * n + 1, dtype=object)   # Python's 0s
+    counts[0] = 1
+    for i in range(1, m + 1):
+        step = n + i
+        counts[step:] = counts[step:] - counts[:-step]       # times (1 - q^(n + i))
+        for start in range(i):
+            counts[start::i] = np.cumsum(counts[start::i])   # divided by (1 - q^i)
+    at_least = np.cumsum(counts[::-1])[::-1]
+    total = comb(m + n, m)
+    return np.array([int(ways) / total for ways in at_least])
 
 
 def verdicts_along(reference, check_errors, config: HealthConfig = HealthConfig(),
