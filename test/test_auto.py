@@ -58,6 +58,24 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
     assert 'broken: no CV; failed in fold 1: IndexError' in text
 
 
+def test_forked_processes_rank_and_choose_as_one_process_does(campaign, monkeypatch):
+    """n_jobs > 1 (the command line's --jobs): the same ranking, choice and failures."""
+    arm, joints, measured = campaign
+    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(
+        robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
+    fitted = {}
+    for jobs in (1, 2):
+        fitted[jobs] = AutoCalibration(
+            arm, candidates=('broken', 'rigid', 'adjoint-ridge'), estimate_base=True,
+            estimate_tool=True, seed=0, cv_folds=4, n_jobs=jobs).fit(joints[:24], measured[:24])
+    assert fitted[2].ranking_ == fitted[1].ranking_
+    stopped = {row['method']: row['stopped'] for row in fitted[2].ranking_}
+    assert stopped['broken'].startswith('failed in fold 1: IndexError')
+    assert stopped['rigid'].startswith('dropped after 3 folds')   # the race ran in the pool
+    assert fitted[2].chosen_label_ == fitted[1].chosen_label_
+    np.testing.assert_array_equal(fitted[2].predict(joints), fitted[1].predict(joints))
+
+
 def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch):
     arm, joints, measured = campaign
     monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(robot))

@@ -101,7 +101,8 @@ def test_converter_refuses_a_missing_directory(tmp_path, capsys):
 def _held_out_rms(method, train, test):
     arm = load_robot(EXAMPLE / 'irb120.yaml')
     # auto with three folds instead of its five: the suite's time (it still picks lm here).
-    settings = {'n_jobs': 2, 'cv_folds': 3} if method == 'auto' else {}
+    # In one process: the suite runs a test per core already (test_auto tests the fork pool).
+    settings = {'cv_folds': 3} if method == 'auto' else {}
     model = make_method(method, arm, seed=0, estimate_base=True, estimate_tool=True,
                         **settings).fit(train.joints, train.positions)
     return rms_mm(model.predict(test.joints), test.positions)
