@@ -52,6 +52,7 @@ def test_the_rank_test_is_scipys_exact_mann_whitney_u():
         statistic, p_value = rank_test_greater(tested, expected)
         scipys = mannwhitneyu(tested, expected, alternative='greater', method='exact')
         assert statistic == scipys.statistic, (m, n)
+        # Relative, down to the smallest p-values (pytest's default abs would pass any there).
         assert p_value == pytest.approx(scipys.pvalue, rel=1e-12, abs=1e-300), (m, n)
     assert np.isnan(rank_test_greater([1.0, np.nan], [0.5, 2.0])).all()
 

@@ -183,11 +183,12 @@ def rank_test_greater(tested, expected) -> tuple:
     What ``scipy.stats.mannwhitneyu(tested, expected, alternative='greater', method='exact')``
     returns (test_health compares the two): U counts the pairs with the tested value larger,
     a tie as one half, and p is the probability of at least U (its integer part) among
-    untied samples of those sizes. Here because a verdict is made after every dwell, and
-    again for each check of a history the calibrator reads back, and SciPy's input handling
-    costs many times this test itself on samples this small.
+    untied samples of those sizes. Written out here because a verdict is made after every
+    dwell, and again for each check of a history the calibrator reads back, and on samples
+    this small SciPy's input handling costs many times the test itself.
     """
-    tested, expected = np.asarray(tested, dtype=float), np.sort(np.asarray(expected, float))
+    tested = np.asarray(tested, dtype=float)
+    expected = np.sort(np.asarray(expected, dtype=float))
     if np.isnan(tested).any() or np.isnan(expected).any():
         return float('nan'), float('nan')
     below = np.searchsorted(expected, tested, side='left')
