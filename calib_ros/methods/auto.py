@@ -42,6 +42,9 @@ AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'el
 #: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` must be,
 #: besides clearly worse fold by fold, to leave the race (from its third fold on).
 RACE_MARGIN = 1.05
+#: The folds after which the race first drops a candidate (none before: too few folds for a
+#: paired test over them).
+FIRST_DROP = 3
 
 
 def _candidate(label) -> tuple:
@@ -81,8 +84,26 @@ def _fold_error(job) -> tuple:
     return float(np.sum((predicted - measured[test]) ** 2)), None
 
 
+def _fold_errors(job) -> list:
+    """
+    Fit ``auto``'s candidates ``labels`` on one fold; return each one's :func:`_fold_error`.
+
+    In one process, so that the candidates share the stages they have in common (the memo of
+    :func:`~calib_ros.methods.stage_cv.memoized`): split over processes, each would fit them
+    again.
+    """
+    auto, labels, joints, measured, train, test = job
+    return [_fold_error((auto, label, joints, measured, train, test)) for label in labels]
+
+
+def _runs(items, pieces) -> list:
+    """Return ``items`` in at most ``pieces`` consecutive runs of sizes within one."""
+    bounds = np.linspace(0, len(items), min(pieces, len(items)) + 1).round().astype(int)
+    return [items[start:end] for start, end in zip(bounds[:-1], bounds[1:])]
+
+
 @contextmanager
-def _fold_pool(n_jobs, n_candidates):
+def _fold_pool(n_jobs):
     """
     Yield ``run(function, jobs)``: in this process, or in ``n_jobs`` forked ones.
 
@@ -90,7 +111,7 @@ def _fold_pool(n_jobs, n_candidates):
     fresh interpreters would cost seconds. Only for a process without other threads that a
     fork could leave in a bad state (the CLI, the calibrator's worker), so never by default.
     """
-    if n_jobs == 1 or n_candidates == 1:
+    if n_jobs == 1:
         yield lambda function, jobs: [function(job) for job in jobs]
         return
     with multiprocessing.get_context('fork').Pool(n_jobs) as pool:
@@ -218,9 +239,11 @@ class AutoCalibration:
     on the folds they share (or on its folds than the choice on all) runs the rest of its
     folds, until none is. A candidate that
     fails a fold, by any exception, is out (its ``error``); each row says in ``stopped``
-    why it has the folds it has. With ``n_jobs`` > 1 the candidates of a fold are fitted in
-    that many forked processes (the same ranking; for a process with no other threads,
-    such as the command line).
+    why it has the folds it has. With ``n_jobs`` > 1 the fits run in that many forked
+    processes (the same ranking; for a process with no other threads, such as the command
+    line): the folds that need no decision of the race between them (the first
+    :data:`FIRST_DROP`, and a resumed candidate's) a fold a process, the candidates of a fold
+    alone split over the processes.
     """
 
     def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5,
@@ -284,24 +307,35 @@ class AutoCalibration:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
         labels = self._applicable()
         race = _Race(labels, [len(test) for _, test in folds])
-        with _fold_pool(self.n_jobs, len(labels)) as pool:
-            def run(fold, names):
-                train, test = folds[fold]
-                jobs = [(self, label, joints, measured, train, test) for label in names]
-                for label, result in zip(names, pool(_fold_error, jobs)):
-                    race.record(label, fold, *result)
+        processes = min(self.n_jobs, max(len(folds), len(labels)))   # more would idle
+        with _fold_pool(processes) as pool:
+            def run(batch):
+                """Fit each (fold, candidates) of ``batch``; record the results in order."""
+                # A fold a job where there are folds enough for the processes; else a fold's
+                # candidates are split in runs of the candidates' order (which keeps those
+                # that share stages together).
+                pieces = max(1, processes // len(batch))
+                parts = [(fold, part) for fold, names in batch for part in _runs(names, pieces)]
+                jobs = [(self, names, joints, measured, *folds[fold]) for fold, names in parts]
+                for (fold, names), results in zip(parts, pool(_fold_errors, jobs)):
+                    for label, result in zip(names, results):
+                        # What a candidate did after it failed an earlier fold is not its.
+                        if race.needs(label, fold):
+                            race.record(label, fold, *result)
 
-            for fold in range(len(folds)):
-                run(fold, race.running())
-                if 2 <= fold < len(folds) - 1:
-                    race.drop_the_clearly_worse(fold + 1)
+            # No candidate leaves the race before FIRST_DROP folds: those folds are
+            # independent, and run together. Then a fold at a time, each after the race
+            # has dropped the clearly worse on the folds before it.
+            free = min(FIRST_DROP, len(folds))
+            run([(fold, race.running()) for fold in range(free)])
+            for fold in range(free, len(folds)):
+                race.drop_the_clearly_worse(fold)
+                run([(fold, race.running())])
             # A candidate dropped early that is better than the choice on the folds they
             # share runs the rest of its folds, and the choice is made again.
             while (resumed := race.resumable()):
-                for fold in range(len(folds)):
-                    pending = [label for label in resumed if race.needs(label, fold)]
-                    if pending:
-                        run(fold, pending)
+                run([(fold, pending) for fold in range(len(folds))
+                     if (pending := [label for label in resumed if race.needs(label, fold)])])
         self.ranking_ = race.ranking()
         self._fitted, self.chosen_, self.chosen_label_ = False, None, None
         failures = {}

@@ -167,9 +167,9 @@ SETTINGS = (
             'constant-error stage; elga* without the CV gate that keeps ELGA and the RELM '
             "only where they beat the stage below (relm_inputs cv becomes the paper's "
             'position).', (*ELGA_METHODS, *ADJOINT_METHODS), '--paper-stages'),
-    Setting('auto_jobs', 1, 'processes that fit the candidates of a fold (on the machine, more '
-            'than 1 takes cores from the sensor path while it runs).', ('auto',), '--jobs',
-            low=1, high=64, cli_default=lambda: os.cpu_count() or 1),
+    Setting('auto_jobs', 1, "processes that fit auto's folds, a fold's candidates in one (on "
+            'the machine, more than 1 takes cores from the sensor path while it runs).',
+            ('auto',), '--jobs', low=1, high=64, cli_default=lambda: os.cpu_count() or 1),
 )
 BY_NAME = {setting.name: setting for setting in SETTINGS}
 
