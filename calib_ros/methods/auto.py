@@ -42,8 +42,8 @@ AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'el
 #: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` must be,
 #: besides clearly worse fold by fold, to leave the race (from its third fold on).
 RACE_MARGIN = 1.05
-#: The folds after which the race first drops a candidate (none before: too few folds for a
-#: paired test over them).
+#: How many folds the race runs before it first drops a candidate (before, too few folds for
+#: a paired test over them).
 FIRST_DROP = 3
 
 
@@ -319,7 +319,7 @@ class AutoCalibration:
                 jobs = [(self, names, joints, measured, *folds[fold]) for fold, names in parts]
                 for (fold, names), results in zip(parts, pool(_fold_errors, jobs)):
                     for label, result in zip(names, results):
-                        # What a candidate did after it failed an earlier fold is not its.
+                        # Out once it failed a fold: its later folds of the batch do not count.
                         if race.needs(label, fold):
                             race.record(label, fold, *result)
 
