@@ -163,15 +163,20 @@ class OnDemandWorker:
 
     def start(self) -> None:
         """Start the worker unless one runs or close() was called (OSError if it cannot)."""
+        self._running()
+
+    def _running(self):
+        """Return the running worker, started now if none runs; None after close()."""
         with self._lock:
-            if not self._closed and (self._worker is None or not self._worker.alive()):
+            if self._closed:
+                return None
+            if self._worker is None or not self._worker.alive():
                 self._worker = Worker(*self._arguments)
+            return self._worker
 
     def submit(self, function, *args, **kwargs) -> Future:
         """Run ``function(*args, **kwargs)`` in the worker, started now if none runs."""
-        self.start()
-        with self._lock:
-            worker = None if self._closed else self._worker
+        worker = self._running()
         if worker is None:
             future = Future()
             future.set_exception(WorkerDied('the worker was closed: its parent is stopping'))

@@ -66,7 +66,7 @@ def _why(error) -> str:
         f'{type(error).__name__}: {error}'
 
 
-def _fold_error(job) -> tuple:
+def _fold_error(auto, label, joints, measured, train, test) -> tuple:
     """
     Fit an ``auto`` candidate on one fold; return (squared error on its test part, None).
 
@@ -74,7 +74,6 @@ def _fold_error(job) -> tuple:
     message, or the type and text of any other exception, so that one candidate's failure
     takes only that candidate out of the ranking.
     """
-    auto, label, joints, measured, train, test = job
     try:
         predicted = auto._make(label).fit(joints[train], measured[train]).predict(joints[test])
     except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
@@ -93,7 +92,7 @@ def _fold_errors(job) -> list:
     again.
     """
     auto, labels, joints, measured, train, test = job
-    return [_fold_error((auto, label, joints, measured, train, test)) for label in labels]
+    return [_fold_error(auto, label, joints, measured, train, test) for label in labels]
 
 
 def _runs(items, pieces) -> list:
