@@ -134,7 +134,7 @@ def test_bag_replay_feeds_the_live_calibrator(tmp_path, reports):
     from ros_harness import Graph
     from std_srvs.srv import Trigger
     calibrator, log = _spawn(tmp_path, 'calibrator', '--ros-args', '-p',
-                             f'data_dir:={tmp_path / "data"}')
+                             f'data_dir:={tmp_path / "data"}', '-p', 'plan_learning_curve:=false')
     rclpy.init()
     graph = Graph()
     try:

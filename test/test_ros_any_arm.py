@@ -25,7 +25,8 @@ Any arm through the live graph: the three executables over Fast DDS, robots desc
 test_ros_graph.py.)
 
 Each waits on conditions (plan done, samples stored, the service's answer) and asserts on what
-was sent and what was stored.
+was sent and what was stored. No campaign is guided, so no learning curve is measured
+(``plan_learning_curve`` false, as a replay in CI runs: test_ros_campaign measures it live).
 """
 
 import importlib.util
@@ -61,7 +62,7 @@ def _twin_graph(processes, tmp_path, robot, poses, repeats, method, twin_config=
     # points). The lag in wall time, as on the machine.
     calibrator = processes('calibrator', data_dir=tmp_path / 'data', method=method,
                            max_stamp_future_s=0.0, publish_rate_hz=0.0, robot=robot,
-                           max_point_lag_s=15.0)
+                           max_point_lag_s=15.0, plan_learning_curve=False)
     processes('tracker_bridge', wait_for_subscribers=1, **twin)
     processes('joint_state_node', n_poses=poses, repeats=repeats, real_time_factor=30.0,
               rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold',
@@ -188,7 +189,8 @@ def test_the_irb120_data_replayed_live_beats_the_rigid_fit(tmp_path, graph, proc
     watch = CalibratorWatch(graph)
     processes('calibrator', data_dir=tmp_path / 'data', robot=IRB120 / 'irb120.yaml',
               frame_id='faro', method='adjoint-ridge', estimate_base=True, estimate_tool=True,
-              max_point_lag_s=5.0)   # the bag plays at 10x: half a second of wall time
+              max_point_lag_s=5.0,   # the bag plays at 10x: half a second of wall time
+              plan_learning_curve=False)
     player = processes('bag_replay', bag=bag, rate=10.0, wait_for_subscribers=1, delay=0.5)
     assert graph.spin_until(lambda: player.poll() is not None, 180.0), 'the bag did not end'
     assert graph.spin_until(lambda: watch.stored() >= len(rows), 30.0), watch.values()

@@ -22,7 +22,8 @@ import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros import qos
-from calib_ros.ros.calibrator_node import CalibratorNode
+from calib_ros.ros.calibrator_campaign import CURVE_NICE
+from calib_ros.ros.calibrator_node import CalibratorNode, PLAN_CHECK_S
 from calib_ros.ros.conversions import (
     array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
 from calib_ros.sim.twin import RoofBolterTwin
@@ -86,16 +87,20 @@ class _Io:
         return {kv.key: kv.value for kv in status.values}
 
 
-def _solver_workers() -> list:
-    """Return this process's solver workers: the learning curve's runs at CURVE_NICE."""
-    solvers = []
+def _workers_at(niceness) -> list:
+    """Return this process's workers at ``niceness``: 0 the solver's, CURVE_NICE the curve's."""
+    found = []
     for pid in worker_pids(os.getpid()):
         try:
-            if os.getpriority(os.PRIO_PROCESS, pid) == 0:
-                solvers.append(pid)
+            if os.getpriority(os.PRIO_PROCESS, pid) == niceness:
+                found.append(pid)
         except ProcessLookupError:
             continue   # an earlier test's worker, reaped meanwhile
-    return solvers
+    return found
+
+
+def _solver_workers() -> list:
+    return _workers_at(0)
 
 
 def test_the_solver_worker_starts_with_the_first_stored_sample_not_before(graph, tmp_path):
@@ -110,6 +115,31 @@ def test_the_solver_worker_starts_with_the_first_stored_sample_not_before(graph,
     io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
     assert graph.spin_until(lambda: io.diagnostics().get('samples_stored') == '2')
     assert graph.spin_until(lambda: len(_solver_workers()) == 1, 5.0), _solver_workers()
+
+
+def test_without_the_learning_curve_no_curve_worker_runs_and_the_campaign_never_says_enough(
+        graph, tmp_path):
+    # plan_learning_curve false (a bag replayed in CI): the campaign is planned on the stored
+    # samples as before, with no curve and no background process (test_ros_campaign has
+    # the curve measured live).
+    earlier = set(_workers_at(CURVE_NICE))   # an earlier test's, ending
+    node = _calibrator(graph, tmp_path, publish_rate_hz=0.0, plan_learning_curve=False)
+    io = _Io(graph)
+    campaign = []
+    graph.helper.create_subscription(String, 'calibrator/campaign',
+                                     lambda msg: campaign.append(json.loads(msg.data)),
+                                     qos.LATCHED)
+    assert io.matched()
+    io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
+    io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
+    assert graph.spin_until(lambda: campaign and campaign[-1]['samples'] == 2)
+    graph.spin_until(lambda: False, 3 * PLAN_CHECK_S + 1.0)
+    assert campaign[-1]['learning_curve'] == [] and not campaign[-1]['enough'], campaign[-1]
+    assert set(_workers_at(CURVE_NICE)) <= earlier
+    assert graph.spin_until(lambda: len(_solver_workers()) == 1, 5.0), 'the solver starts'
+    # Read only: a curve cannot be turned on under a campaign that was planned without one.
+    refused = node.set_parameters([Parameter('plan_learning_curve', value=True)])
+    assert not refused[0].successful
 
 
 @pytest.mark.parametrize('inputs', [{}, {'input_thread': False}, {'input_poll_hz': 200.0}],

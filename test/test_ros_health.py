@@ -40,9 +40,10 @@ CHECKS = 30
 
 def test_a_knocked_twin_turns_the_verdict_and_the_markers_show_the_store(
         tmp_path, graph, processes):
+    # No campaign is guided here, so no learning curve is measured beside it.
     run = KnockedRun(graph, processes, tmp_path / 'data', 'roof_bolter', 'elga-relm', seed=1,
                      knock=KNOCK, poses=80, repeats=1, checks=CHECKS, markers_period_s=0.5,
-                     markers_residual_scale=10.0)
+                     markers_residual_scale=10.0, plan_learning_curve=False)
     answer = run.calibrate()
     assert answer.success, answer.message
     model_id = json.loads(answer.message)['model_id']

@@ -92,8 +92,8 @@ class CampaignGuidance:
         """
         Plan the next pose on the stored samples; publish it and the campaign's status.
 
-        ``curve_method()`` returns the :class:`CurveMethod` of the recalibration, or raises
-        ConfigError (no curve is measured until that is resolved).
+        ``curve_method()`` returns the :class:`CurveMethod` of the recalibration, None if no
+        curve is measured, or raises ConfigError (none is measured until that is resolved).
         """
         self._guide.config = config
         dataset = self._store.dataset()
@@ -131,6 +131,8 @@ class CampaignGuidance:
             of = curve_method()
         except ConfigError as err:   # a recalibration says so too: no curve until resolved
             self._node.get_logger().error(f'learning curve: {err}', throttle_duration_sec=10.0)
+            return {}
+        if of is None:
             return {}
         key = (of.method, json.dumps(of.settings, sort_keys=True), of.seed, tolerance)
         with self._curve_lock:

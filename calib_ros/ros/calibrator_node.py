@@ -213,7 +213,10 @@ class CalibratorNode(Node):
         """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
         return method_settings_of(self._get)
 
-    def _curve_method(self) -> CurveMethod:
+    def _curve_method(self):
+        """Return the :class:`CurveMethod` of the learning curve; None if none is measured."""
+        if not self._get('plan_learning_curve'):
+            return None
         return CurveMethod(self._get('method'), self._method_settings(), self._get('seed'))
 
     # -- model -----------------------------------------------------------------------------------

@@ -149,6 +149,10 @@ def declare_calibrator_parameters(params, robot_name, method_refusal) -> tuple:
             "also needs the method's pose-disjoint CV error to have fallen by less than "
             'its standard error over this many poses (the learning curve is flat within '
             'its noise).', low=1, high=1000)
+    declare('plan_learning_curve', True, 'Campaign guidance: measure that learning curve, '
+            'a point at a time, in a background process at the lowest priority; false: no '
+            'curve and no such process, and the campaign never says "enough" (a bag '
+            'replayed in CI, a controller with no core to spare).', read_only=True)
     declare('markers_period_s', 5.0, 'Shortest time between two refreshes of '
             'calibrator/markers while samples or checks come in (it is refreshed at each '
             'recalibration too).', low=0.1, high=3600.0)
