@@ -189,9 +189,9 @@ def test_the_irb120_data_replayed_live_beats_the_rigid_fit(tmp_path, graph, proc
     watch = CalibratorWatch(graph)
     processes('calibrator', data_dir=tmp_path / 'data', robot=IRB120 / 'irb120.yaml',
               frame_id='faro', method='adjoint-ridge', estimate_base=True, estimate_tool=True,
-              max_point_lag_s=5.0,   # the bag plays at 10x: half a second of wall time
+              max_point_lag_s=10.0,   # the bag plays at 20x: half a second of wall time
               plan_learning_curve=False)
-    player = processes('bag_replay', bag=bag, rate=10.0, wait_for_subscribers=1, delay=0.5)
+    player = processes('bag_replay', bag=bag, rate=20.0, wait_for_subscribers=1, delay=0.5)
     assert graph.spin_until(lambda: player.poll() is not None, 180.0), 'the bag did not end'
     assert graph.spin_until(lambda: watch.stored() >= len(rows), 30.0), watch.values()
     graph.spin_until(lambda: False, 1.5)
