@@ -52,6 +52,9 @@ from calib_ros.errors import CalibRosError
 #: Where the parent cannot be waited on (no pidfd), how often the worker looks whether it
 #: still has its parent (s).
 PARENT_POLL_S = 0.2
+#: How long the answer thread waits for a worker that closed its pipe to exit (s): for its
+#: exit code, before the jobs it did not answer fail.
+EXIT_WAIT_S = 5.0
 
 
 class WorkerDied(CalibRosError):
@@ -123,7 +126,12 @@ class Worker:
                     future.set_exception(value)
         with self._lock:
             pending, self._pending = self._pending, {}
-        code = self._process.poll()
+        # The pipe closes as the worker exits, before the kernel has made it a zombie: poll()
+        # would often find it still running, leave it unreaped and say no exit code.
+        try:
+            code = self._process.wait(EXIT_WAIT_S)
+        except subprocess.TimeoutExpired:
+            code = None
         for future in pending.values():
             future.set_exception(WorkerDied(f'the worker process ended (exit code {code}) '
                                             'before it answered'))

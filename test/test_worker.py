@@ -62,10 +62,13 @@ def test_an_on_demand_worker_starts_when_first_needed_once_again_if_killed_never
         first = pids.pop()
         time.sleep(0.5)
         assert worker.submit(os.getpid).result(timeout=60) == first
+        # A job under way when the worker is killed fails with the signal's exit code, and
+        # the answer thread reaps the worker (the pipe closes before the process is a zombie).
+        running = worker.submit(time.sleep, 60)
         os.kill(first, signal.SIGKILL)
-        deadline = time.monotonic() + 10.0
-        while os.path.exists(f'/proc/{first}') and time.monotonic() < deadline:
-            time.sleep(0.05)   # the answer thread reaps it once it sees the pipe close
+        with pytest.raises(WorkerDied, match=f'exit code -{signal.SIGKILL}'):
+            running.result(timeout=30)
+        assert not os.path.exists(f'/proc/{first}')
         second = worker.submit(os.getpid).result(timeout=60)
         assert second != first
     finally:
