@@ -46,7 +46,7 @@ setup(
     python_requires='>=3.10',
     install_requires=[
         'setuptools',
-        'numpy>=1.24',
+        'numpy>=1.25',
         'scipy>=1.10',
         'scikit-learn>=1.6',
         'PyYAML>=6.0',

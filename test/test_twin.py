@@ -20,11 +20,13 @@ from pathlib import Path
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, RoofBolterKinematics
 from calib_ros.metrics import error_metrics
-from calib_ros.sim.twin import error_floor, PAPER_TABLE1_PARAMETERS, RoofBolterTwin
+from calib_ros.sim.twin import (
+    error_floor, latin_hypercube, PAPER_TABLE1_PARAMETERS, RoofBolterTwin)
 from calib_ros.sim.twin_config import TwinConfig
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest
+from scipy.stats import qmc
 
 DEFAULT_YAML = Path(__file__).resolve().parents[1] / 'calib_ros' / 'data' / 'twin_default.yaml'
 
@@ -102,6 +104,30 @@ def test_geometry_defaults_to_table1_and_random_is_seeded():
     other = RoofBolterTwin(TwinConfig(geometry='random', seed=4)).true_parameters
     assert_allclose(first, again)
     assert not np.allclose(first, other)
+
+
+def test_the_latin_hypercube_is_scipys():
+    for seed in range(30):
+        n, d = int(seed % 7 * 13 + 1), int(seed % 9 + 1)
+        points = latin_hypercube(np.random.default_rng(seed), n, d)
+        np.testing.assert_array_equal(points, qmc.LatinHypercube(d=d, seed=seed).random(n))
+        # One point in each of the n strata of every axis.
+        assert points.shape == (n, d) and np.all((points >= 0) & (points < 1))
+        assert all(sorted(np.floor(points[:, axis] * n)) == list(range(n))
+                   for axis in range(d))
+
+
+def test_the_twins_plan_is_the_one_scipy_drew_and_leaves_the_generator_as_it_did():
+    # SciPy's LatinHypercube given a generator draws from a child of it: so do the twins,
+    # whose plans (and every figure drawn after them) stay what they were.
+    twin = RoofBolterTwin(TwinConfig(seed=4))
+    box = np.asarray(twin.config.workspace)
+    for n_poses in (1, 7, 80):
+        ours, scipys = np.random.default_rng(11), np.random.default_rng(11)
+        poses = twin.plan_poses(n_poses, ours)
+        unit = qmc.LatinHypercube(d=6, seed=scipys).random(n_poses)
+        np.testing.assert_array_equal(poses, box[:, 0] + unit * (box[:, 1] - box[:, 0]))
+        assert ours.uniform() == scipys.uniform() == np.random.default_rng(11).uniform()
 
 
 def test_the_workspace_must_lie_within_the_machines_limits():

@@ -42,7 +42,22 @@ from calib_ros.kinematics.roof_bolter import (
 from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 import numpy as np
-from scipy.stats import qmc
+
+
+def latin_hypercube(rng, n, d) -> np.ndarray:
+    """
+    Return ``n`` points of a scrambled Latin hypercube in [0, 1)^d, drawn from ``rng``.
+
+    SciPy's ``LatinHypercube(d).random(n)`` on the generator ``rng``, in its order of draws:
+    each axis cut into ``n`` strata, a point at a uniform place in each, the strata shuffled
+    axis by axis. Written out because importing scipy.stats for it would be most of the
+    start-up of the nodes that plan a twin's poses.
+    """
+    offsets = rng.uniform(size=(n, d))
+    strata = np.tile(np.arange(1, n + 1), (d, 1))
+    for axis in strata:
+        rng.shuffle(axis)
+    return (strata.T - offsets) / n
 
 
 #: The paper's identified parameters a..h (Table 1), with the design tool offset x6, y6, z6.
@@ -245,7 +260,9 @@ class RoofBolterTwin:
         n_poses = self.config.n_poses if n_poses is None else n_poses
         rng = np.random.default_rng(self.config.seed) if rng is None else rng
         box = np.asarray(self.config.workspace, dtype=float)
-        unit = qmc.LatinHypercube(d=len(JOINT_NAMES), seed=rng).random(n_poses)
+        # From a child of rng, as SciPy's LatinHypercube draws from a generator it is given:
+        # rng's own draws after the plan do not depend on its size.
+        unit = latin_hypercube(rng.spawn(1)[0], n_poses, len(JOINT_NAMES))
         return box[:, 0] + unit * (box[:, 1] - box[:, 0])
 
     def acquire(self, poses=None, repeats=None, rng=None) -> Acquisition:
