@@ -48,10 +48,10 @@ def latin_hypercube(rng, n, d) -> np.ndarray:
     """
     Return ``n`` points of a scrambled Latin hypercube in [0, 1)^d, drawn from ``rng``.
 
-    SciPy's ``LatinHypercube(d).random(n)`` on the generator ``rng``, in its order of draws:
-    each axis cut into ``n`` strata, a point at a uniform place in each, the strata shuffled
-    axis by axis. Written out because importing scipy.stats for it would be most of the
-    start-up of the nodes that plan a twin's poses.
+    What SciPy's ``LatinHypercube(d).random(n)`` draws from the generator it uses, in the same
+    order: each axis cut into ``n`` strata, a point at a uniform place in each, the strata
+    shuffled axis by axis. Written out because importing scipy.stats for it would be most of
+    the start-up of the nodes that plan a twin's poses.
     """
     offsets = rng.uniform(size=(n, d))
     strata = np.tile(np.arange(1, n + 1), (d, 1))
