@@ -85,8 +85,10 @@ def test_graph_of_executables_calibrates_a_machine_described_wider(tmp_path, pro
 
         # The twin at 30x real time stamps ahead of the clock: no future check, and the points'
         # lag allowed in wall time (half a second), not the default's half a second of stamps.
+        # No campaign is guided: no learning curve (test_ros_campaign measures it live).
         calibrator = processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
-                               publish_rate_hz=0.0, robot=robot_file, max_point_lag_s=15.0)
+                               publish_rate_hz=0.0, robot=robot_file, max_point_lag_s=15.0,
+                               plan_learning_curve=False)
         processes('tracker_bridge', wait_for_subscribers=1, robot=robot_file,
                   twin_config=twin_file)
         # Before any joint state: capture answers why it cannot.
