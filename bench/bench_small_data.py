@@ -29,22 +29,16 @@ Small real campaigns: held-out accuracy of every method trained on 37 poses.
 import argparse
 import json
 from pathlib import Path
-import subprocess
 import sys
-import tempfile
 import time
 
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
 from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
-from calib_ros.workflow.dataset import read_csv
-from common import markdown_table, run_record
+from common import IRB120_DATA as DATA, irb120_dataset, markdown_table, ROOT, run_record
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-IRB120 = ROOT / 'examples' / 'abb_irb120'
-DATA = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro'
 TORSO_ARM = ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf'
 METHODS = ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet',
            'auto')
@@ -67,12 +61,7 @@ def held_out(method, robot, seed, train, measured, test, truth):
 
 def irb120_sets(n_sets, methods, ranking):
     """Return one row per 37-pose IRB120 training set: each method's held-out RMS (mm)."""
-    robot = load_robot(IRB120 / 'irb120.yaml')
-    with tempfile.TemporaryDirectory() as scratch:
-        csv = Path(scratch) / 'all.csv'
-        subprocess.run([sys.executable, str(IRB120 / 'convert.py'), '--data', str(DATA),
-                        '--smr', '1', '--out', str(csv)], check=True, capture_output=True)
-        dataset = read_csv(csv, robot)
+    robot, dataset = irb120_dataset()
     rng = np.random.default_rng(2026)
     rows = []
     for index in range(n_sets):

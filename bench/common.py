@@ -19,11 +19,20 @@ from pathlib import Path
 import platform
 import statistics
 import subprocess
+import sys
+import tempfile
 import time
 
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
+from calib_ros.workflow.dataset import read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+IRB120 = ROOT / 'examples' / 'abb_irb120'
+#: The real IRB120 + FARO measurements, beside the checkout.
+IRB120_DATA = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro'
 
 
 def paper_problem(seed=0):
@@ -43,6 +52,21 @@ def residual_problem(seed=0):
     p_train, p_test = elga.predict_geometric(train.readings), elga.predict_geometric(
         test.readings)
     return p_train, train.measured - p_train, p_test, test.measured - p_test
+
+
+def irb120_dataset(smr=1) -> tuple:
+    """
+    Return (the IRB120's robot, its dataset): the FARO data of one SMR, 982 poses.
+
+    Converted as a user would, by ``examples/abb_irb120/convert.py`` from
+    ``../shared/data/abb-irb120-faro``; the points are in the tracker's frame.
+    """
+    robot = load_robot(IRB120 / 'irb120.yaml')
+    with tempfile.TemporaryDirectory() as scratch:
+        csv = Path(scratch) / 'all.csv'
+        subprocess.run([sys.executable, str(IRB120 / 'convert.py'), '--data', str(IRB120_DATA),
+                        '--smr', str(smr), '--out', str(csv)], check=True, capture_output=True)
+        return robot, read_csv(csv, robot)
 
 
 def run_record(**figures) -> dict:

@@ -28,7 +28,7 @@ import pytest
 class _BrokenInFold(RigidCalibration):
     """The rigid fit, but failing as a bug would on training sets of fewer than 20 poses."""
 
-    def fit(self, joints, measured):
+    def fit(self, joints, measured, sessions=None):
         if len(joints) < 20:
             raise IndexError('index 0 is out of bounds for axis 1 with size 0')
         return super().fit(joints, measured)

@@ -49,7 +49,15 @@ def test_recalibrate_reports_on_held_out_poses():
     assert report['n_train'] + report['n_test'] == 480 == report['n_samples']
     assert min(report['reduction_pct']['rmse']) >= 78.0 and max(report['after']['maxe']) < 30
     assert result.model_id.startswith('elga-relm-') and result.document['training']['n'] == 384
-    assert report['warnings'] == []   # the protocol moves every joint over its range
+    # The protocol moves every joint over the twin's workspace, which is not all of its
+    # limits: the one warning says so, with the error predicted beyond.
+    assert len(report['warnings']) == 1
+    assert report['warnings'][0].startswith('the campaign covered only part of the range of '
+                                            'boom_swing')
+    assert 'mm RMS (range-disjoint CV)' in report['warnings'][0]
+    reach = report['beyond_campaign']
+    assert reach == result.document['beyond_campaign'] and reach['folds'] == 6
+    assert 0 < reach['predicted_rmse_beyond_m'] < 0.05
     with pytest.raises(CalibrationError, match='10 samples stored; recalibration needs at least'):
         recalibrate(dataset.subset(np.arange(10)))
     # Degenerate: 40 samples, all of one pose.

@@ -102,7 +102,10 @@ def test_calibrate_warns_of_a_joint_the_poses_do_not_move(tmp_path, capsys):
                  str(tmp_path / 'm.json'), '--method', 'elga', '--seed', '0']) == 0
     warnings = [line for line in capsys.readouterr().out.splitlines()
                 if line.startswith('warning: ')]
-    assert len(warnings) == 1 and 'the poses hold mast_swing within' in warnings[0]
+    assert len(warnings) == 2 and 'the poses hold mast_swing within' in warnings[0]
+    # ... and the campaign leaves out most of its range, with the error predicted there.
+    assert 'mast_swing [94, 112] mrad of [-800, 800] (1 %)' in warnings[1]
+    assert 'mm RMS (range-disjoint CV)' in warnings[1]
 
 
 def test_experiment_prints_table4_with_the_floor(capsys):

@@ -13,11 +13,13 @@
 # limitations under the License.
 
 """
-Model files of version 1, as calib_ros wrote them, still load and predict what they did.
+Model files of older versions, as calib_ros wrote them, still load and predict what they did.
 
 ``test/data/model_v1/`` holds files written by earlier commits of calib_ros (each names its
 commit), before the stage gates, the CV's choice of inputs, the least squares' prior and the
-same-fold compliance comparison, with the points that commit's code predicted at 8 readings.
+same-fold compliance comparison; ``test/data/model_v2/`` files of version 2, before the gates
+judged beyond the trained ranges. Each with the points its commit's code predicted at 8
+readings.
 """
 
 import copy
@@ -33,7 +35,12 @@ from numpy.testing import assert_allclose
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FILES = sorted((ROOT / 'test' / 'data' / 'model_v1').glob('*.json'))
+FILES = sorted((ROOT / 'test' / 'data' / 'model_v1').glob('*.json')) + sorted(
+    (ROOT / 'test' / 'data' / 'model_v2').glob('*.json'))
+
+
+def _name(path) -> str:
+    return f'{path.parent.name}/{path.stem}'
 
 
 def _fixture(path):
@@ -43,31 +50,31 @@ def _fixture(path):
     return fixture, robot
 
 
-@pytest.mark.parametrize('path', FILES, ids=lambda path: path.stem)
-def test_a_version_1_file_predicts_what_its_commit_predicted(path):
+@pytest.mark.parametrize('path', FILES, ids=_name)
+def test_an_older_file_predicts_what_its_commit_predicted(path):
     fixture, robot = _fixture(path)
     document = fixture['model_file']
-    assert document['version'] == 1
+    assert document['version'] == int(path.parent.name[-1]) < VERSION
     model = model_from_document(document, robot)
     assert_allclose(model.predict(np.array(fixture['joints'])), fixture['predicted'],
                     rtol=0, atol=1e-12)
     assert model_summary(model)   # the summary reads the migrated state too
 
 
-@pytest.mark.parametrize('path', FILES, ids=lambda path: path.stem)
-def test_migrate_brings_version_1_to_the_current_layout_and_leaves_the_file_alone(path):
+@pytest.mark.parametrize('path', FILES, ids=_name)
+def test_migrate_brings_an_older_file_to_the_current_layout_and_leaves_the_file_alone(path):
     fixture, _ = _fixture(path)
     document = fixture['model_file']
     before = copy.deepcopy(document)
     migrated = migrate(document)
     assert document == before   # a copy: the caller's document is not changed
-    assert migrated['version'] == VERSION == 2
+    assert migrated['version'] == VERSION == 3
     assert 'stage_cv' in migrated['model']
     assert migrate(migrated) is migrated   # a current file goes through as it is
 
 
 def test_a_current_file_is_read_strictly(tmp_path):
-    # Version 2 holds every key: a key missing from it is a malformed file, not an old one.
+    # Version 3 holds every key: a key missing from it is a malformed file, not an old one.
     fixture, robot = _fixture(next(p for p in FILES if p.stem == 'elga-relm'))
     document = migrate(fixture['model_file'])
     del document['model']['stage_cv']

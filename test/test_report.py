@@ -51,7 +51,9 @@ def simulated(tmp_path_factory):
 @pytest.mark.parametrize('method, figures', [
     ('elga-relm', {'axis_errors.png', 'distance_histograms.png', 'residual_vectors.png',
                    'convergence.png'}),
-    ('lm-relm', {'axis_errors.png', 'distance_histograms.png', 'residual_vectors.png'}),
+    # Its residual stage here is a joint-space correction, which has a figure of its own.
+    ('lm-relm', {'axis_errors.png', 'distance_histograms.png', 'residual_vectors.png',
+                 'joint_correction.png'}),
 ])
 def test_report_page_has_its_sections_and_figures(simulated, tmp_path, method, figures, capsys):
     model = tmp_path / 'model.json'

@@ -411,9 +411,12 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     report = json.loads(second.message)
     assert report['method'] == 'adjoint-ridge' and report['better_than_incumbent']
     # The twin's protocol moves every joint; what the constant errors could not identify
-    # above the noise may be said.
+    # above the noise may be said, and what of the joints' limits the campaign left out.
     assert not [text for text in report['warnings'] if text.startswith('the poses hold')]
-    assert all('cannot be identified above the noise' in text for text in report['warnings'])
+    assert all('cannot be identified above the noise' in text or
+               text.startswith('the campaign covered only part of the range of')
+               for text in report['warnings'])
+    assert report['beyond_campaign']['predicted_rmse_beyond_m'] > 0
     # Every field of the answer is documented.
     documented = set()
     for page_name in ('calibrator_report.md', 'calibrator_recalibrate.md'):

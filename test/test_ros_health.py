@@ -29,6 +29,7 @@ from calib_ros.workflow.model_io import model_from_document, read_document
 from calib_ros.workflow.sample_store import SampleStore
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
+import pytest
 from ros_harness import KnockedRun
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -78,6 +79,16 @@ def test_a_knocked_twin_turns_the_verdict_and_the_markers_show_the_store(
                             NO_LONGER_HOLDS, 10.0)
     status = run.watch.diagnostics[-1].status[0]
     assert status.level == DiagnosticStatus.ERROR and status.message == NO_LONGER_HOLDS
+    # What the campaign left out of the joints' limits, and the error predicted there: in the
+    # recalibration's answer, the model file and the diagnostics alike.
+    reach = read_document(tmp_path / 'data' / 'model.json')['beyond_campaign']
+    assert reach == json.loads(answer.message)['beyond_campaign'] and reach['left_out']
+    assert any('beyond the trained ranges the model is predicted at' in text
+               for text in json.loads(answer.message)['warnings'])
+    values = {item.key: item.value for item in status.values}
+    assert values['beyond_campaign/left_out'] == ','.join(reach['left_out'])
+    assert float(values['beyond_campaign/predicted_rmse_mm']) == pytest.approx(
+        reach['predicted_rmse_beyond_m'] * 1e3, abs=0.006)
 
     # calibrator/markers (transient local: this late subscriber gets the newest array) show
     # every stored sample, the model's predictions, the residuals and the checks.

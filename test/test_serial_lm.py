@@ -30,7 +30,7 @@ from calib_ros.methods.identifiability import error_names, rigid_directions
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better
-from calib_ros.methods.stage_cv import forget_memoized, memoized, pose_loo_errors, PRIOR_STDS
+from calib_ros.methods.stage_cv import forget_memoized, held_out_errors, memoized, PRIOR_STDS
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import recalibrate
@@ -259,7 +259,8 @@ def test_leave_one_pose_out_errors_are_those_of_refitting_without_each_pose(seed
     penalty = factor @ factor.T + np.diag(rng.random(k) < 0.6) * 0.5
     penalty += 1e-9 * np.eye(k)
     weights = np.linalg.solve(columns.T @ columns + penalty, columns.T @ target)
-    fitted = pose_loo_errors(columns, penalty, target - columns @ weights, groups)
+    fitted = held_out_errors(columns, penalty, target - columns @ weights, groups,
+                             [[pose] for pose in np.unique(groups)])
     expected = _leave_one_pose_out_by_refits(columns, penalty, target, groups)
     assert np.allclose(fitted, expected, rtol=1e-6, atol=1e-12)
 

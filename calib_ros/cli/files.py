@@ -29,6 +29,7 @@ from calib_ros.kinematics.registration import fit_rigid_transform
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.registry import check_method, evaluate_model, make_method
+from calib_ros.methods.selection import session_labels
 from calib_ros.metrics import error_metrics, MM
 from calib_ros.reporting.summary import fade_notes, model_summary, outlier_rows
 from calib_ros.reporting.tables import format_table
@@ -39,6 +40,7 @@ from calib_ros.workflow.dataset import (
     atomic_write_text, coverage_warnings, read_csv, read_joint_columns, read_point_columns)
 from calib_ros.workflow.model_io import load_model, model_document, save_model
 from calib_ros.workflow.planning import plan_poses
+from calib_ros.workflow.reach import campaign_reach, measured_beyond, reach_warning
 import numpy as np
 
 
@@ -67,20 +69,30 @@ def cmd_simulate(args) -> int:
 def cmd_calibrate(args) -> int:
     robot = robot_of(args)
     check_method(args.method, robot)
-    model = make_method(args.method, robot, **method_settings_of(args))
+    settings = method_settings_of(args)
+    make_method(args.method, robot, **settings)   # a refused setting, before the data
     dataset = read_csv(args.data, robot)
-    model.fit(dataset.joints, dataset.positions)
+
+    def fit(joints, positions, sessions):
+        return make_method(args.method, robot, **settings).fit(joints, positions, sessions)
+
+    sessions = session_labels(dataset.stamps)
+    model = fit(dataset.joints, dataset.positions, sessions)
     outliers = outlier_rows(model)
     if outliers.size:
         print(f'{outliers.size} training samples beyond the robust threshold, at stamps '
               + ', '.join(f'{stamp:.3f}' for stamp in dataset.stamps[outliers]) + ' s')
         if args.exclude_outliers:
-            dataset = dataset.subset(np.setdiff1d(np.arange(len(dataset)), outliers))
-            model = make_method(args.method, robot, **method_settings_of(args))
-            model.fit(dataset.joints, dataset.positions)
+            keep = np.setdiff1d(np.arange(len(dataset)), outliers)
+            dataset, sessions = dataset.subset(keep), sessions[keep]
+            model = fit(dataset.joints, dataset.positions, sessions)
             print(f'refitted on the other {len(dataset)} samples')
     training = evaluate_model(model, dataset)
-    save_model(model_document(model, dataset, training), args.out)
+    document = model_document(model, dataset, training)
+    document['beyond_campaign'] = campaign_reach(
+        fit, dataset.joints, dataset.positions, robot.joint_names, robot.joint_types,
+        robot.joint_limits, sessions, predicted_rmse=measured_beyond(model))
+    save_model(document, args.out)
     # The rigid fit draws nothing: a seed it did not use is not printed.
     seed = '' if model.seed is None else f', seed {model.seed}'
     print(f'{args.method} for {robot.name}: {len(dataset)} training samples{seed} '
@@ -88,6 +100,9 @@ def cmd_calibrate(args) -> int:
     for text in coverage_warnings(dataset.joints, robot.joint_names, robot.joint_types,
                                   robot.joint_limits):
         print(f'warning: {text}')
+    reach = reach_warning(document['beyond_campaign'])
+    if reach:
+        print(f'warning: {reach}')
     print('\n'.join(model_summary(model)))
     print(format_table(metric_headers(), [
         metric_row('training, before (mm)', training['before']),

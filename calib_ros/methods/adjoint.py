@@ -46,7 +46,8 @@ from calib_ros.methods.lm import Identifiability
 from calib_ros.methods.model_state import check_nominal, read_base_state, stored_arm, stored_array
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.rigid import fit_base_and_tool
-from calib_ros.methods.selection import clearly_better, group_poses, pose_folds
+from calib_ros.methods.selection import (
+    clearly_better, extrapolation_folds, group_poses, held_out_by_pose, pose_folds, vetoes)
 from calib_ros.methods.stage_cv import fitted_stages
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
@@ -168,8 +169,13 @@ class AdjointCalibration:
         position = self.nominal_arm_.position(joints)
         return position if inputs == 'position' else np.hstack([position, joints])
 
-    def fit(self, joints, measured) -> 'AdjointCalibration':
-        """Run the three stages of the module docstring; return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'AdjointCalibration':
+        """
+        Run the three stages of the module docstring; return ``self``.
+
+        ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
+        where there are several.
+        """
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (joints.shape[0], 3):
@@ -189,8 +195,8 @@ class AdjointCalibration:
             # The constant errors are kept only if they beat the rigid fit on unseen poses.
             stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                    self.estimate_tool, self.seed,
-                                   prior_stds=None if self._held is None else
-                                   (self._held['prior_std'],))
+                                   candidates=None if self._held is None else
+                                   (self._held['geometry'],), sessions=sessions)
             self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
                 stages.base_tool_rms
             self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
@@ -217,7 +223,9 @@ class AdjointCalibration:
             self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
                                    'note': f'too few poses for the regressions: {too_few}'}
         elif self._held is None:
-            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds)
+            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds, sessions)
+            if self.regression_cv_['kept']:
+                self._judge_beyond_range(joints, local, errors, sessions)
         if not self.regression_cv_['kept'] and self._held is None:
             # The regressions do not beat the constant errors on unseen poses: left out.
             self.regressors_ = [None] * errors.shape[1]
@@ -227,7 +235,53 @@ class AdjointCalibration:
     #: (its prior and its penalties) instead of choosing them again; None for that fit.
     _held = None
 
-    def _out_of_fold_cv(self, joints, measured, folds) -> dict:
+    def _judge_beyond_range(self, joints, local, errors, sessions):
+        """
+        Leave the regressions out where they are clearly worse beyond the trained ranges.
+
+        On each extrapolation fold (:func:`~calib_ros.methods.selection.extrapolation_folds`)
+        the regressions are fitted again with their penalties on the fold's training poses
+        and predict its test poses as :meth:`predict` does, faded beyond the fold's training
+        inputs; on the arm identified from all the poses, with and without them (a fold's
+        geometry is the same for both). ``regression_cv_['extrapolation']`` holds both
+        figures; the regressions stay only where :func:`~calib_ros.methods.selection.choose`
+        does not veto them against the geometry alone.
+        """
+        folds = extrapolation_folds(joints, sessions)
+        modelled = [column for column, regressor in enumerate(self.regressors_)
+                    if regressor is not None]
+        if not folds or not modelled:
+            return
+        inputs = self._regression_inputs(joints)
+        features = self._features(inputs)
+        scales = np.std(errors[:, modelled], axis=0)
+        jacobian = self.identified_arm_.position_error_jacobian(joints)
+        residual = local - self.identified_arm_.position(joints)
+        with_squared, without_squared = [], []
+        for train, test in folds:
+            fit = fit_fixed_penalties(self.regression, features[train],
+                                      errors[np.ix_(train, modelled)] / scales,
+                                      [self.penalties_[column] for column in modelled],
+                                      self.tol)
+            predicted = np.zeros((len(test), errors.shape[1]))
+            predicted[:, modelled] = (features[test] @ fit.coef.T + fit.intercept) * scales
+            predicted *= range_weight(inputs[test], inputs[train].min(axis=0),
+                                      inputs[train].max(axis=0))[:, None]
+            corrected = residual[test] - np.einsum('nij,nj->ni', jacobian[test], predicted)
+            with_squared.append(np.sum(corrected ** 2, axis=1))
+            without_squared.append(np.sum(residual[test] ** 2, axis=1))
+        n_tested = sum(len(test) for _, test in folds)
+        beyond = {label: held_out_by_pose(squared, joints, folds)
+                  for label, squared in (('with', with_squared), ('without', without_squared))}
+        figures = {label: (float(np.sqrt(np.sum(value) / n_tested)), value)
+                   for label, value in beyond.items()}
+        self.regression_cv_['extrapolation'] = {label: rms for label, (rms, _) in
+                                                figures.items()}
+        vetoed = vetoes(figures, geometric=('without',))
+        if 'with' in vetoed:
+            self.regression_cv_.update(kept=False, note='the regressions are ' + vetoed['with'])
+
+    def _out_of_fold_cv(self, joints, measured, folds, sessions=None) -> dict:
         """
         Return the CV RMS distance (m) with and without the regressions, out of fold.
 
@@ -241,13 +295,15 @@ class AdjointCalibration:
         """
         with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
         settings = {**self.settings(), 'inputs': self.inputs_}
-        held = {'prior_std': None if self.stage_cv_ is None else self.stage_cv_['prior_std'],
+        held = {'geometry': None if self.stage_cv_ is None else
+                (self.stage_cv_['geometry'], self.stage_cv_['prior_std']),
                 'penalties': self.penalties_}
         for train, test in folds:
             inner = AdjointCalibration(self.arm, seed=self.seed, **settings)
             inner._held = held
             try:
-                inner.fit(joints[train], measured[train])
+                inner.fit(joints[train], measured[train],
+                          None if sessions is None else np.asarray(sessions)[train])
             except CalibrationError as err:
                 return {'with': None, 'without': None, 'kept': False,
                         'note': f'a CV fold cannot fit the regressions: {err}'}

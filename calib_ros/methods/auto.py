@@ -24,7 +24,8 @@ import multiprocessing
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
 from calib_ros.methods.factories import FACTORIES, LM_METHODS
-from calib_ros.methods.selection import clearly_better, pose_folds, POSE_TOLERANCE
+from calib_ros.methods.selection import (
+    clearly_better, extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
 import numpy as np
 
 
@@ -39,6 +40,9 @@ import numpy as np
 AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
                    'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-lasso:cv_folds=2',
                    'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
+#: The candidates that are a geometric model alone: what a learned candidate must not be
+#: clearly worse than beyond the trained ranges.
+GEOMETRIC = ('rigid', 'lm', 'elga')
 #: How much worse (RMSE, on the same folds) than the leader a candidate of ``auto`` must be,
 #: besides clearly worse fold by fold, to leave the race (from its third fold on).
 RACE_MARGIN = 1.05
@@ -66,21 +70,23 @@ def _why(error) -> str:
         f'{type(error).__name__}: {error}'
 
 
-def _fold_error(auto, label, joints, measured, train, test) -> tuple:
+def _fold_error(auto, label, joints, measured, sessions, train, test) -> tuple:
     """
-    Fit an ``auto`` candidate on one fold; return (squared error on its test part, None).
+    Fit an ``auto`` candidate on one fold; return (squared errors (n_test,), None).
 
     A candidate that cannot be fitted on the fold returns (None, why): a CalibRosError's
     message, or the type and text of any other exception, so that one candidate's failure
     takes only that candidate out of the ranking.
     """
     try:
-        predicted = auto._make(label).fit(joints[train], measured[train]).predict(joints[test])
+        predicted = auto._make(label).fit(
+            joints[train], measured[train], None if sessions is None else sessions[train]
+        ).predict(joints[test])
     except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
         return None, _why(err)
     if not np.all(np.isfinite(predicted)):
         return None, 'it predicted non-finite points'
-    return float(np.sum((predicted - measured[test]) ** 2)), None
+    return np.sum((predicted - measured[test]) ** 2, axis=1), None
 
 
 def _fold_errors(job) -> list:
@@ -91,8 +97,9 @@ def _fold_errors(job) -> list:
     :func:`~calib_ros.methods.stage_cv.memoized`): split over processes, each would fit them
     again.
     """
-    auto, labels, joints, measured, train, test = job
-    return [_fold_error(auto, label, joints, measured, train, test) for label in labels]
+    auto, labels, joints, measured, sessions, train, test = job
+    return [_fold_error(auto, label, joints, measured, sessions, train, test)
+            for label in labels]
 
 
 def _runs(items, pieces) -> list:
@@ -133,12 +140,12 @@ class _Race:
         self.failed = {}                                # label -> (fold, why)
         self.dropped = {}                               # label -> why
 
-    def record(self, label, fold, sse, error):
-        """Record one fold's result of a candidate: its squared error, or why it failed."""
+    def record(self, label, fold, squared, error):
+        """Record one fold's result of a candidate: its squared errors, or why it failed."""
         if error is not None:
             self.failed[label] = (fold, error)
         else:
-            self.sse[label][fold] = sse
+            self.sse[label][fold] = float(np.sum(squared))
 
     def running(self) -> list:
         """Return the candidates neither failed nor dropped."""
@@ -295,10 +302,16 @@ class AutoCalibration:
             return self.chosen_.kinematics
         return self._make(self._applicable()[0]).kinematics
 
-    def fit(self, joints, measured) -> 'AutoCalibration':
-        """Rank the candidates by CV, fit the best on everything; return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'AutoCalibration':
+        """
+        Rank the candidates by CV, fit the best on everything; return ``self``.
+
+        ``sessions`` (N,) labels the samples' sessions: the extrapolation folds then hold each
+        session out too, and the candidates' own gates do.
+        """
         joints = np.asarray(joints, dtype=float)
         measured = np.asarray(measured, dtype=float)
+        sessions = None if sessions is None else np.asarray(sessions)
         if self.seed is None:
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         folds = pose_folds(joints, self.cv_folds, tolerance=self.pose_tolerance, fewer=True)
@@ -315,7 +328,8 @@ class AutoCalibration:
                 # that share stages together).
                 pieces = max(1, processes // len(batch))
                 parts = [(fold, part) for fold, names in batch for part in _runs(names, pieces)]
-                jobs = [(self, names, joints, measured, *folds[fold]) for fold, names in parts]
+                jobs = [(self, names, joints, measured, sessions, *folds[fold])
+                        for fold, names in parts]
                 for (fold, names), results in zip(parts, pool(_fold_errors, jobs)):
                     for label, result in zip(names, results):
                         # Out once it failed a fold: its later folds of the batch do not count.
@@ -335,14 +349,15 @@ class AutoCalibration:
             while (resumed := race.resumable()):
                 run([(fold, pending) for fold in range(len(folds))
                      if (pending := [label for label in resumed if race.needs(label, fold)])])
-        self.ranking_ = race.ranking()
+            self.ranking_ = race.ranking()
+            self._judge_beyond_range(pool, joints, measured, sessions)
         self._fitted, self.chosen_, self.chosen_label_ = False, None, None
         failures = {}
         for row in self.ranking_:
-            if row['cv_rmse'] is None:
+            if row['cv_rmse'] is None or row.get('vetoed'):
                 continue
             try:
-                self.chosen_ = self._make(row['method']).fit(joints, measured)
+                self.chosen_ = self._make(row['method']).fit(joints, measured, sessions)
             except Exception as err:  # noqa: B902 - the next candidate is tried, said why
                 failures[row['method']] = _why(err)
                 continue
@@ -357,10 +372,57 @@ class AutoCalibration:
                 row['stopped'] += f'; failed on all the samples: {failures[row["method"]]}'
         scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
         self._fitted = True
-        self.note_ = ('no candidate beat the rigid fit in pose-disjoint CV: auto returns the '
-                      'rigid fit' if _candidate(self.chosen_label_)[0] == 'rigid'
-                      and len(scored) > 1 else None)
+        self.note_ = None
+        if _candidate(self.chosen_label_)[0] == 'rigid' and len(scored) > 1:
+            self.note_ = ('the candidates that beat the rigid fit in pose-disjoint CV were '
+                          'clearly worse beyond the trained ranges: auto returns the rigid fit'
+                          if any(row.get('vetoed') for row in scored) else
+                          'no candidate beat the rigid fit in pose-disjoint CV: auto returns '
+                          'the rigid fit')
         return self
+
+    def _judge_beyond_range(self, pool, joints, measured, sessions):
+        """
+        Veto the candidates clearly worse beyond the trained ranges than the best geometric.
+
+        The geometric candidates (:data:`GEOMETRIC`) and then the others, best of the ranking
+        first, are fitted on each extrapolation fold
+        (:func:`~calib_ros.methods.selection.extrapolation_folds`) until one is not vetoed
+        (:func:`~calib_ros.methods.selection.vetoes`): that one is the choice, and the rows
+        below it are not judged. A row judged gets ``extrapolation_rmse`` (m), and
+        ``vetoed`` with the reason where it was.
+        """
+        folds = extrapolation_folds(joints, sessions)
+        scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
+        if not folds or not scored:
+            return
+        order = [row['method'] for row in scored]
+        geometric = [label for label in order if _candidate(label)[0] in GEOMETRIC]
+        n_tested = sum(len(test) for _, test in folds)
+        figures = {}
+
+        def judge(labels):
+            jobs = [(self, labels, joints, measured, sessions, *fold) for fold in folds]
+            by_fold = pool(_fold_errors, jobs)
+            for index, label in enumerate(labels):
+                results = [results[index] for results in by_fold]
+                if any(squared is None for squared, _ in results):
+                    figures[label] = None   # a fold too small for it: it cannot be judged
+                    continue
+                errors = held_out_by_pose([squared for squared, _ in results], joints, folds)
+                figures[label] = (float(np.sqrt(np.sum(errors) / n_tested)), errors)
+
+        judge(geometric + [label for label in order[:1] if label not in geometric])
+        for row in scored:
+            if row['method'] not in figures:
+                judge([row['method']])
+            if figures[row['method']] is not None:
+                row['extrapolation_rmse'] = figures[row['method']][0]
+            vetoed = vetoes(figures, geometric, order).get(row['method'])
+            if vetoed is None:
+                break
+            row['vetoed'] = vetoed
+            row['stopped'] += f'; vetoed: {vetoed}'
 
     def predict(self, joints) -> np.ndarray:
         """Return the chosen method's calibrated positions."""

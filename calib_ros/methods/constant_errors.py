@@ -31,10 +31,12 @@ identify is decided on the combinations:
   ``noise / s_k``, is below ``1 / NOISE_MARGIN`` of that size; the others stay at nominal
   and are named. ``noise`` is the measurements' per-coordinate noise: given, or estimated
   from a residual, first the linearized fit's of every error, then each pass's.
+* **Base parameters.** Or every error the poses can tell from the others at all, chosen by
+  QR with column pivoting and fitted unregularized: the full identifiable geometry.
 * **Prior.** Or every combination positions can see is fitted under a Gaussian prior on
   the errors (MAP, Tikhonov), the base and the target free of it; the stage gate
-  (:func:`~calib_ros.methods.stage_cv.constant_stage_cv`) chooses between the two, and the
-  prior's scale, by leave-one-pose-out CV.
+  (:func:`~calib_ros.methods.stage_cv.constant_stage_cv`) chooses among the three, the
+  prior's scale and the rigid fit, by leave-one-pose-out CV and beyond the trained ranges.
 * **Passes.** Each pass re-linearizes at the arm the last one ended with (the combinations
   positions cannot see turn with the arm), until the cost falls by less than ``PASS_GAIN``.
 * **Step control.** scipy's ``least_squares`` (trust region reflective, or MINPACK's
@@ -54,7 +56,7 @@ from calib_ros.errors import ConfigError
 from calib_ros.kinematics.compliance import JointCompliance
 from calib_ros.kinematics.poe import hat, SerialArm
 from calib_ros.methods.identifiability import (
-    error_names, identifiable_subspace, orthogonal_projector, rigid_directions,
+    base_parameters, error_names, identifiable_subspace, orthogonal_projector, rigid_directions,
     STRUCTURAL_TOLERANCE, Subspace)
 from calib_ros.methods.lm import LOSSES
 from calib_ros.methods.residual import joint_jacobian
@@ -115,15 +117,18 @@ def _rms_distance(residual) -> float:
 
 def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=(),
                         solver='trf', loss='linear', f_scale=1e-3,
-                        compliance=False, prior_std=None, flat_prior=()) -> ConstantErrorFit:
+                        compliance=False, prior_std=None, flat_prior=(),
+                        full=False) -> ConstantErrorFit:
     """
     Identify the constant Adjoint errors of ``arm`` from ``points`` (N, 3) in its frame.
 
     ``fixed`` names errors (:func:`error_names`) held at zero. ``noise_std`` (m per
     coordinate) sets the identifiability threshold; None estimates it (module docstring).
     ``prior_std`` None identifies the combinations above that threshold and holds the others
-    at nominal. A number (m for the translations, rad for the rotations) is the standard
-    deviation of a Gaussian prior on every error instead: the fit is the MAP estimate over
+    at nominal; with ``full`` (and no prior), the threshold is the structural one instead: the
+    base parameters (:func:`base_parameters`) are fitted, unregularized. A number (m for the
+    translations, rad for the rotations) is the standard deviation of a Gaussian prior on
+    every error instead: the fit is the MAP estimate over
     all the combinations that positions can see, ``|r|^2 + (noise / prior_std)^2 |errors|^2``
     with ``noise`` the first estimate's, so that the weakly seen ones are shrunk toward
     nominal rather than cut (Tikhonov). The frames that ``flat_prior`` names ('base',
@@ -164,7 +169,8 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         # leave second-order errors (micrometres per mrad squared) unreachable.
         jacobian = projection.apply(current.position_error_jacobian(joints)
                                     .reshape(-1, len(names)))
-        subspace = identifiable_subspace(jacobian, names, noise, free, prior is not None)
+        subspace = base_parameters(jacobian, names, free) if full and prior is None else \
+            identifiable_subspace(jacobian, names, noise, free, prior is not None)
         if prior is not None:
             prior = replace(prior, errors=errors)
         passed, z = _solve(current, joints, points, subspace.basis, np.zeros(subspace.rank),

@@ -36,8 +36,13 @@ class CalibrationModel(Protocol):
     def kinematics(self):
         """Return the robot's nominal model: a RoofBolterKinematics or a SerialArm."""
 
-    def fit(self, joints, measured):
-        """Fit on readings (N, n) and measured positions (N, 3) m; return the model."""
+    def fit(self, joints, measured, sessions=None):
+        """
+        Fit on readings (N, n) and measured positions (N, 3) m; return the model.
+
+        ``sessions`` (N,) labels each sample's measurement session
+        (:func:`~calib_ros.methods.selection.session_labels`), or None for one session.
+        """
 
     def predict(self, joints):
         """Return the calibrated positions (N, 3) m."""

@@ -26,8 +26,8 @@ from calib_ros.methods.arm_forms import roof_bolter_kinematics
 from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width
-from calib_ros.methods.selection import pose_folds
-from calib_ros.methods.stage_cv import cv_by_stage, STAGE_FOLDS
+from calib_ros.methods.selection import extrapolation_folds, pose_folds, vetoes
+from calib_ros.methods.stage_cv import cv_by_stage, held_out_by_stage, STAGE_FOLDS
 import numpy as np
 
 
@@ -168,8 +168,13 @@ class ElgaRelmCalibration:
                 'alpha': self.alpha, 'activation': self.activation,
                 'relm_inputs': self.relm_inputs, 'stage_gate': self.stage_gate}
 
-    def fit(self, joints, measured) -> 'ElgaRelmCalibration':
-        """Identify the geometric parameters, then fit the residual model; return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'ElgaRelmCalibration':
+        """
+        Identify the geometric parameters, then fit the residual model; return ``self``.
+
+        ``sessions`` (N,) labels the samples' sessions: the stage gate also holds each
+        session out where there are several.
+        """
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         minimum = 2 if not self.use_relm else 3
@@ -185,7 +190,7 @@ class ElgaRelmCalibration:
         self.relm_inputs_ = candidates[0]
         self.stage_cv_ = None
         if self.stage_gate:
-            self._gate_stages(joints, measured, elga_seed, relm_seed, candidates)
+            self._gate_stages(joints, measured, elga_seed, relm_seed, candidates, sessions)
         self.relm_ = relms.get(self.relm_inputs_)
         if self.stage_cv_ is not None and 'relm' not in self.stage_cv_['kept']:
             self.relm_ = None
@@ -208,11 +213,14 @@ class ElgaRelmCalibration:
                     relm_features(geometric, joints, inputs), measured - geometric)
         return params, relms, result
 
-    def _gate_stages(self, joints, measured, elga_seed, relm_seed, candidates):
+    def _gate_stages(self, joints, measured, elga_seed, relm_seed, candidates, sessions):
         """
         Keep ELGA, then the RELM, only where pose-disjoint CV says each beats the one below.
 
-        With several RELM input sets the CV also chooses among them (``relm_inputs_``).
+        With several RELM input sets the CV also chooses among them (``relm_inputs_``). A
+        stage clearly worse beyond the trained ranges than the better of the design and ELGA
+        there (:func:`~calib_ros.methods.selection.vetoes`, on the extrapolation folds) is
+        not kept either: ``extrapolation`` holds each stage's figure, ``vetoed`` why.
         """
         folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
         if not folds:
@@ -233,14 +241,27 @@ class ElgaRelmCalibration:
                     *(calibrated(relms[inputs], inputs) for inputs in relms)]
 
         cv = cv_by_stage(fit_stages, joints, measured, folds)
-        self.stage_cv_ = {'nominal': cv[0], 'elga': cv[1]}
+        labels = ['nominal', 'elga', *(f'relm {inputs}' for inputs in candidates[:len(cv) - 2])]
+        beyond = held_out_by_stage(fit_stages, joints, measured,
+                                   extrapolation_folds(joints, sessions))
+        extrapolation = None if beyond is None else dict(zip(labels, beyond))
+        vetoed = vetoes(extrapolation, geometric=('nominal', 'elga'), order=labels)
+        self.stage_cv_ = {'nominal': cv[0], 'elga': cv[1],
+                          'extrapolation': None if beyond is None else
+                          {label: rms for label, (rms, _) in extrapolation.items()},
+                          'vetoed': vetoed}
+        allowed = [index for index in range(len(cv) - 2)
+                   if f'relm {candidates[index]}' not in vetoed]
         if len(cv) > 2:
             self.stage_cv_['relm_inputs'] = dict(zip(candidates, cv[2:]))
-            self.relm_inputs_ = candidates[int(np.argmin(cv[2:]))]
-            self.stage_cv_['relm'] = min(cv[2:])
+            if allowed:
+                best = min(allowed, key=lambda index: cv[2 + index])
+                self.relm_inputs_ = candidates[best]
+                self.stage_cv_['relm'] = cv[2 + best]
         kept = ['nominal']
         for name in ('elga', 'relm'):
-            if name not in self.stage_cv_ or self.stage_cv_[name] >= self.stage_cv_[kept[-1]]:
+            if name not in self.stage_cv_ or self.stage_cv_[name] >= self.stage_cv_[kept[-1]] \
+                    or name in vetoed:
                 break   # each stage is fitted on the one below: none above a dropped one
             kept.append(name)
         self.stage_cv_['kept'] = kept

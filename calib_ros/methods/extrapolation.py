@@ -27,19 +27,28 @@ from calib_ros.methods.model_state import stored_array
 import numpy as np
 
 #: Beyond the training inputs' range, a learned correction fades to zero over this share of
-#: the range: it is not trusted where no training pose was.
-FADE_FRACTION = 0.1
+#: the range: it is not trusted far from where the training poses were, and near them it
+#: still holds better than the geometry alone (bench/bench_extrapolation.py --fade-study
+#: measures the choice).
+FADE_FRACTION = 1.0
+#: The share of a narrow joint's trained range over which its constant errors fade.
+NARROW_FADE_FRACTION = 0.1
 
 
-def range_weight(inputs, low, high, fade=FADE_FRACTION) -> np.ndarray:
+def range_weight(inputs, low, high, fade=None) -> np.ndarray:
     """
     Return weights (N,) of inputs (N, d): 1 within [low, high] on every input, else less.
 
-    The weight falls linearly to 0 once any input is ``fade`` of its range outside it.
+    The weight falls linearly to 0 once any input is ``fade`` of its range outside it
+    (default :data:`FADE_FRACTION`).
     """
+    fade = FADE_FRACTION if fade is None else fade
     span = np.maximum(np.asarray(high) - np.asarray(low), 1e-12)
     excess = np.maximum(np.asarray(low) - inputs, inputs - np.asarray(high)) / span
-    return np.clip(1.0 - np.max(np.maximum(excess, 0.0), axis=1) / fade, 0.0, 1.0)
+    beyond = np.max(np.maximum(excess, 0.0), axis=1)
+    if fade == 0:
+        return (beyond == 0).astype(float)   # no fade: a step at the range's edge
+    return np.clip(1.0 - beyond / fade, 0.0, 1.0)
 
 
 #: A joint the training poses move over less than this share of its limits: beyond its
@@ -62,7 +71,7 @@ class JointRange:
         if not self.narrow.any():
             return np.ones(len(joints))
         return range_weight(joints[:, self.narrow], self.low[self.narrow],
-                            self.high[self.narrow])
+                            self.high[self.narrow], NARROW_FADE_FRACTION)
 
     def to_dict(self) -> dict:
         """Return JSON types."""

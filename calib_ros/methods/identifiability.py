@@ -17,7 +17,8 @@ What a set of poses can identify of a serial arm's constant Adjoint errors.
 
 The errors' names, the identifiable subspace of the scaled position Jacobian (orthogonal
 combinations whose estimate's standard deviation is well below the size an error may have),
-and the directions that only move the base or the target rigidly.
+the base parameters (every error the poses can tell from the others at all, chosen by QR
+with column pivoting), and the directions that only move the base or the target rigidly.
 """
 
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import adjoint, SerialArm
 from calib_ros.methods.lm import Identifiability
 import numpy as np
+from scipy.linalg import qr
 
 
 #: The components of one Adjoint error, in the twists' order (v, w): m, then rad.
@@ -111,6 +113,42 @@ def identifiable_subspace(jacobian, names, noise_std, free=None, shrunk=False) -
                         'these poses: the arm stays at nominal')
     return Subspace(basis, kept, Identifiability(
         int(keep.sum()), n_params, condition, tuple(described), tuple(warnings)))
+
+
+def base_parameters(jacobian, names, free=None) -> Subspace:
+    """
+    Return the base parameters of ``jacobian``'s (rows, p): all the poses can identify.
+
+    The standard choice of an identifiable parameter set: QR with column pivoting of the
+    Jacobian with its columns scaled to unit norm, which takes the parameters in the order
+    of what each adds to those before it, until the rest add nothing the positions can see
+    (:data:`STRUCTURAL_TOLERANCE`). The basis holds those parameters themselves (in units of
+    :data:`PRIOR_SCALE`), to be fitted unregularized; the others stay at nominal, since
+    what they would do is a combination of the chosen ones.
+    """
+    n_params = jacobian.shape[1]
+    free = np.ones(n_params, dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    norms = np.linalg.norm(jacobian, axis=0)
+    columns = np.flatnonzero(free & (norms > 0))
+    if columns.size == 0:
+        raise ConfigError('no parameter is free to be identified')
+    _, triangle, pivots = qr(jacobian[:, columns] / norms[columns], mode='economic',
+                             pivoting=True)
+    diagonal = np.abs(np.diag(triangle))
+    rank = int(np.sum(diagonal > STRUCTURAL_TOLERANCE * diagonal[0]))
+    chosen = np.sort(columns[pivots[:rank]])
+    basis = np.zeros((n_params, rank))
+    basis[chosen, np.arange(rank)] = PRIOR_SCALE
+    singular = np.linalg.svd(jacobian[:, chosen] * PRIOR_SCALE, compute_uv=False)
+    condition = float(singular[0] / singular[-1])
+    held = [names[i] for i in np.flatnonzero(free) if i not in set(chosen)]
+    warnings = [f'{len(held)} of the errors are combinations of the {rank} base parameters '
+                'at these poses; they stay at nominal'] if held else []
+    if condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    return Subspace(basis, singular, Identifiability(rank, n_params, condition, tuple(held),
+                                                     tuple(warnings)))
 
 
 def rigid_directions(arm: SerialArm, frames=('base', 'tool')) -> np.ndarray:

@@ -46,9 +46,10 @@ EXTENDED_NAMES = (*RoofBolterKinematics().parameter_names, *JOINT_OFFSET_NAMES,
                   'scale_boom_extension')
 #: The base-from-tracker transform: a rotation vector (rad), then a translation (m).
 BASE_NAMES = ('base_rx', 'base_ry', 'base_rz', 'base_x', 'base_y', 'base_z')
-#: The default identified set: everything but the sensor scale (identifiable only with
-#: extensions spread over the stroke; add it when the poses are).
-DEFAULT_IDENTIFIED = EXTENDED_NAMES[:-1]
+#: The default identified set: every parameter, the sensor scale too. What the poses cannot
+#: tell apart (the scale from the extension's offset, where the extensions barely spread) the
+#: identifiability analysis holds at its design value, and the stage gate judges the rest.
+DEFAULT_IDENTIFIED = EXTENDED_NAMES
 #: Relative singular value below which a direction counts as unidentifiable.
 RANK_TOLERANCE = 1e-8
 #: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale,

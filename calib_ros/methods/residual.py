@@ -25,7 +25,8 @@ import warnings
 from calib_ros.kinematics.roof_bolter import check_joints
 from calib_ros.methods.extrapolation import range_weight
 from calib_ros.methods.relm import relm_from_dict, relm_to_dict, RELMRegressor
-from calib_ros.methods.selection import pose_folds
+from calib_ros.methods.selection import (
+    extrapolation_folds, held_out_by_pose, pose_folds, vetoes)
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
@@ -219,6 +220,13 @@ def _rms(stacked) -> float:
     return float(np.sqrt(np.sum(stacked ** 2) / len(stacked)))
 
 
+def _residual_label(row) -> str:
+    """Return how the residual stage's figures name a candidate of ``residual_cv_``."""
+    if row['inputs'] in ('gaussian-process', 'joint-correction'):
+        return row['inputs']
+    return f'relm on {row["inputs"]}'
+
+
 class ResidualStage:
     """
     Mixin of a method with a geometric model and a CV-chosen RELM residual stage.
@@ -232,22 +240,33 @@ class ResidualStage:
     relm_ = None
     joint_correction_ = None
     gaussian_process_ = None
+    # The figures beyond the trained ranges of the candidates judged there (None: none were).
+    residual_beyond_ = None
 
     def has_residual(self) -> bool:
         """Return whether a residual stage was kept (RELM, joint correction or GP)."""
         return self.relm_ is not None or self.joint_correction_ is not None or \
             self.gaussian_process_ is not None
 
-    def _choose_residual(self, joints, geometric, residual):
+    def _choose_residual(self, joints, geometric, residual, sessions=None):
+        """
+        Choose the residual stage: the best of each kind by pose-disjoint CV, or none.
+
+        The kinds (RELMs on :data:`RESIDUAL_GRID`, joint corrections on :data:`JOINT_GRID`,
+        a Gaussian process on small data sets) are ranked by their CV RMSE with none among
+        them; the best that is not clearly worse than none beyond the trained ranges
+        (:meth:`_judge_beyond_range`) is kept.
+        """
         self.relm_, self.joint_correction_, self.residual_cv_ = None, None, []
-        self.gaussian_process_ = None
+        self.gaussian_process_, self.residual_beyond_ = None, None
         # Folds of whole poses: repeated visits of a pose in both the training and the
         # validation part would reward a residual model for learning that pose's errors.
         folds = pose_folds(joints, self.cv_folds, fewer=True)
         if not folds:
             return
         unexplained = np.vstack([residual[test] for _, test in folds])
-        best = {'inputs': None, 'cv_rmse': _rms(unexplained)}
+        none = {'inputs': None, 'cv_rmse': _rms(unexplained)}
+        best = dict(none)
         self.residual_cv_ = [dict(best)]
         alphas = RESIDUAL_GRID['alpha']
         for inputs in RESIDUAL_GRID['inputs']:
@@ -268,22 +287,89 @@ class ResidualStage:
                         best = row
         joint_best = self._joint_corrections(joints, residual, folds)
         gp_row = self._gaussian_process_row(joints, residual, folds)
-        if gp_row is not None and gp_row['cv_rmse'] < min(
-                best['cv_rmse'], joint_best['cv_rmse'] if joint_best else np.inf):
+        ranked = sorted((row for row in (best, joint_best, gp_row)
+                         if row is not None and row['inputs'] is not None
+                         and row['cv_rmse'] < none['cv_rmse']), key=lambda row: row['cv_rmse'])
+        chosen = self._judge_beyond_range(ranked, joints, geometric, residual, sessions)
+        if chosen is None:
+            return
+        if chosen['inputs'] == 'gaussian-process':
             self.gaussian_process_ = JointGaussianProcess().fit(joints, residual)
             return
-        if joint_best is not None and joint_best['cv_rmse'] < best['cv_rmse']:
-            correction, design = joint_best.pop('fitted')
+        if chosen['inputs'] == 'joint-correction':
+            correction, design = chosen['fitted']
             self.joint_correction_ = correction.fit_coefficients(design, residual)
             self.joint_correction_.readings = joints
             return
-        if best['inputs'] is None:
-            return
+        best = chosen
         self.relm_inputs_ = best['inputs']
         features = relm_features(geometric, joints, best['inputs'])
         self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
                                    random_state=self.seed % 2 ** 32).fit(features, residual)
         self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
+
+    def _judge_beyond_range(self, ranked, joints, geometric, residual, sessions):
+        """
+        Return the first of ``ranked`` not clearly worse than none beyond the trained ranges.
+
+        On each extrapolation fold (:func:`~calib_ros.methods.selection.extrapolation_folds`)
+        a candidate is fitted again on the fold's training poses, with its settings, and
+        corrects its test poses as :meth:`_with_residual` does: faded beyond the fold's
+        training range, on the geometric model of all the poses (the same for both, to first
+        order through its joint Jacobian for a joint correction). A candidate that
+        :func:`~calib_ros.methods.selection.vetoes` names against none is passed over;
+        ``residual_beyond_`` holds the figures of those judged (m). None: none is kept.
+        """
+        folds = extrapolation_folds(joints, sessions)
+        if not ranked or not folds:
+            return ranked[0] if ranked else None
+        jacobian = None
+        without = [np.sum(residual[test] ** 2, axis=1) for _, test in folds]
+        n_tested = sum(len(test) for _, test in folds)
+
+        def figures(squared):
+            errors = held_out_by_pose(squared, joints, folds)
+            return float(np.sqrt(np.sum(errors) / n_tested)), errors
+
+        judged = {'none': figures(without)}
+        self.residual_beyond_ = {'folds': len(folds), 'none': judged['none'][0]}
+        for row in ranked:
+            if row['inputs'] == 'joint-correction' and jacobian is None:
+                jacobian = joint_jacobian(self.predict_geometric, joints)
+            squared = [np.sum((residual[test] - self._refit_correction(
+                row, joints, geometric, residual, jacobian, train, test)) ** 2, axis=1)
+                for train, test in folds]
+            label = _residual_label(row)
+            judged[label] = figures(squared)
+            self.residual_beyond_[label] = judged[label][0]
+            if label not in vetoes(judged, geometric=('none',)):
+                return row
+            self.residual_beyond_.setdefault('vetoed', []).append(label)
+        return None
+
+    def _refit_correction(self, row, joints, geometric, residual, jacobian, train, test):
+        """Return candidate ``row``'s correction (n_test, 3) of ``test``, fitted on ``train``."""
+        low, high = joints[train].min(axis=0), joints[train].max(axis=0)
+        if row['inputs'] == 'gaussian-process':
+            process = JointGaussianProcess().fit(joints[train], residual[train])
+            return range_weight(joints[test], low, high)[:, None] * process.predict(
+                joints[test])
+        if row['inputs'] == 'joint-correction':
+            prismatic = np.array([kind == 'prismatic' for kind in self.kinematics.joint_types])
+            correction = JointCorrection(row['n_knots'], row['period'], row['alpha'], low,
+                                         high, prismatic)
+            correction.fit_coefficients(correction.design(joints[train], jacobian[train]),
+                                        residual[train])
+            delta = range_weight(joints[test], low, high)[:, None] * correction.delta(
+                joints[test])
+            return np.einsum('nkj,nj->nk', jacobian[test], delta)
+        features = relm_features(geometric, joints, row['inputs'])
+        relm = RELMRegressor(row['n_hidden'], row['alpha'],
+                             random_state=self.seed % 2 ** 32).fit(features[train],
+                                                                   residual[train])
+        weight = range_weight(features[test], features[train].min(axis=0),
+                              features[train].max(axis=0))
+        return weight[:, None] * relm.predict_unchecked(features[test])
 
     def _gaussian_process_row(self, joints, residual, folds):
         """Add the Gaussian process's CV row on a small data set; return it, or None."""
@@ -382,14 +468,13 @@ class ResidualStage:
     def _residual_state(self) -> dict:
         """Return the residual stage's part of the model file."""
         correction = self.joint_correction_
+        judged = {'residual_cv': self.residual_cv_, 'residual_beyond': self.residual_beyond_}
         if correction is not None:
-            return {'residual_cv': self.residual_cv_,
-                    'residual': {**correction.to_dict(),
-                                 'readings': correction.readings.tolist()}}
+            return {**judged, 'residual': {**correction.to_dict(),
+                                           'readings': correction.readings.tolist()}}
         if self.gaussian_process_ is not None:
-            return {'residual_cv': self.residual_cv_,
-                    'residual': self.gaussian_process_.to_dict()}
-        return {'residual_cv': self.residual_cv_,
+            return {**judged, 'residual': self.gaussian_process_.to_dict()}
+        return {**judged,
                 'residual': None if self.relm_ is None else {
                     'type': 'relm', 'inputs': self.relm_inputs_,
                     'input_low': self.input_low_.tolist(),
@@ -398,6 +483,7 @@ class ResidualStage:
     def _read_residual_state(self, state):
         """Set the residual stage from :meth:`_residual_state` output (KeyError if bad)."""
         self.residual_cv_ = list(state['residual_cv'])
+        self.residual_beyond_ = state['residual_beyond']
         residual = state['residual']
         self.relm_, self.joint_correction_, self.gaussian_process_ = None, None, None
         if residual is not None and residual.get('type') == 'gaussian-process':

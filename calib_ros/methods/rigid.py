@@ -110,8 +110,8 @@ class RigidCalibration:
         """Return the constructor arguments (but the arm) as JSON types."""
         return {'estimate_base': self.estimate_base, 'estimate_tool': self.estimate_tool}
 
-    def fit(self, joints, measured) -> 'RigidCalibration':
-        """Fit the base and the target offset (as set); return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'RigidCalibration':
+        """Fit the base and the target offset (as set); return ``self`` (``sessions``: unused)."""
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if (self.estimate_base or self.estimate_tool) and len(joints) < 3:

@@ -29,8 +29,8 @@ from calib_ros.methods.lm import (
     minimize_lm, registered_base, SOLVERS)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.rigid import RigidCalibration
-from calib_ros.methods.selection import pose_folds
-from calib_ros.methods.stage_cv import cv_by_stage, memoized, STAGE_FOLDS
+from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
+from calib_ros.methods.stage_cv import held_out_by_stage, memoized, STAGE_FOLDS
 import numpy as np
 
 
@@ -95,8 +95,13 @@ class LMCalibration(ResidualStage):
                 'identified': list(self.identified), 'estimate_base': self.estimate_base,
                 'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
 
-    def fit(self, joints, measured) -> 'LMCalibration':
-        """Identify the parameters, then choose the residual stage by CV; return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'LMCalibration':
+        """
+        Identify the parameters, then choose the residual stage by CV; return ``self``.
+
+        ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
+        where there are several.
+        """
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         if joints.shape[0] < 2 * self.cv_folds:
@@ -115,9 +120,9 @@ class LMCalibration(ResidualStage):
             x0[:11] = elga.fit(joints, in_base_frame).params_
         # lm and lm-relm fit the same least squares and gate: on auto's folds, once.
         self.result_, self.stage_cv_ = memoized(
-            lambda: self._fit_and_gate(joints, measured, identified, x0), 'lm',
-            joints, measured, x0, (identified, self.solver, self.loss, self.estimate_base,
-                                   self.seed))
+            lambda: self._fit_and_gate(joints, measured, identified, x0, sessions), 'lm',
+            joints, measured, x0, np.zeros(0) if sessions is None else np.asarray(sessions),
+            (identified, self.solver, self.loss, self.estimate_base, self.seed))
         self.theta_ = self.result_['x'] if self.stage_cv_ is None or self.stage_cv_['kept'] \
             else self._extended.design.copy()
         self.base_ = self._extended.base_transform(self.theta_)
@@ -125,14 +130,16 @@ class LMCalibration(ResidualStage):
         geometric = self.predict_geometric(joints)
         self.relm_, self.residual_cv_ = None, []
         if self.residual:
-            self._choose_residual(joints, geometric, measured - geometric)
+            self._choose_residual(joints, geometric, measured - geometric, sessions)
         return self
 
-    def _fit_and_gate(self, joints, measured, identified, x0) -> tuple:
+    def _fit_and_gate(self, joints, measured, identified, x0, sessions) -> tuple:
         """
         Return LM's result and its stage gate (None with too few poses to fold).
 
-        The fit is kept only if it beats the rigid fit in pose-disjoint CV (the stage below).
+        The fit is kept only if it beats the rigid fit in pose-disjoint CV (the stage below)
+        and is not clearly worse than it beyond the trained ranges
+        (:func:`~calib_ros.methods.selection.choose`).
         """
         extended, solver, loss = self._extended, self.solver, self.loss
         result = minimize_lm(extended, joints, measured, identified, x0, solver, loss)
@@ -148,8 +155,17 @@ class LMCalibration(ResidualStage):
             rigid = RigidCalibration(arm, estimate, estimate).fit(train_joints, train_measured)
             return [rigid.predict, lambda q: extended.position(q, result['x'])]
 
-        bottom, fitted = cv_by_stage(fit_stages, joints, measured, folds)
-        return result, {'rigid': bottom, 'least_squares': fitted, 'kept': fitted < bottom}
+        stages = ('rigid', 'least_squares')
+        pose_cv = dict(zip(stages, held_out_by_stage(fit_stages, joints, measured, folds)))
+        beyond = held_out_by_stage(fit_stages, joints, measured,
+                                   extrapolation_folds(joints, sessions))
+        extrapolation = None if beyond is None else dict(zip(stages, beyond))
+        chosen, vetoed = choose(pose_cv, extrapolation)
+        return result, {**{stage: rms for stage, (rms, _) in pose_cv.items()},
+                        'kept': chosen == 'least_squares',
+                        'extrapolation': None if beyond is None else
+                        {stage: rms for stage, (rms, _) in extrapolation.items()},
+                        'vetoed': vetoed.get('least_squares')}
 
     def _check_fitted(self):
         if not hasattr(self, 'theta_'):

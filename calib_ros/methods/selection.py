@@ -16,7 +16,12 @@
 Poses, their folds, and choosing between fitted candidates on poses they did not see.
 
 Every cross-validation of calib_ros folds whole poses (:func:`pose_folds`), with one
-tolerance for what is one pose (:data:`POSE_TOLERANCE`).
+tolerance for what is one pose (:data:`POSE_TOLERANCE`). Pose-disjoint folds measure how a
+model interpolates between the campaign's poses; the extrapolation folds
+(:func:`extrapolation_folds`) measure what a calibration meets once it is used: poses beyond
+the range a joint was trained over (:func:`range_folds`), and other sessions
+(:func:`session_folds`). :func:`choose` ranks candidates by the first and never takes one
+that is clearly worse on the second than the best there.
 """
 
 from calib_ros.errors import CalibrationError
@@ -89,3 +94,139 @@ def pose_folds(joints, n_folds, seed=None, tolerance=POSE_TOLERANCE, fewer=False
         return list(GroupKFold(n_folds).split(joints, groups=groups))
     return list(GroupKFold(n_folds, shuffle=True, random_state=seed % 2 ** 32)
                 .split(joints, groups=groups))
+
+
+#: The share of a joint's trained range, at each end, whose poses a range-disjoint fold holds
+#: out: together about a third of a campaign spread evenly over the range.
+RANGE_FOLD_SHARE = 0.15
+#: How much worse (RMS) than the best geometric candidate beyond the trained ranges a
+#: candidate must be, besides clearly worse pose by pose, to be vetoed: models that differ
+#: by a hair differ consistently, and the paired test alone would count that.
+VETO_MARGIN = 1.05
+#: Samples further apart in time than this (s) are of two sessions: another day, a remounted
+#: tracker, the arm warmed up or cooled down.
+SESSION_GAP = 3600.0
+
+
+def range_folds(joints, share=RANGE_FOLD_SHARE, tolerance=POSE_TOLERANCE) -> list:
+    """
+    Return range-disjoint (train, test) folds: one per joint the poses move.
+
+    Fold ``j`` holds out the poses (:func:`group_poses`) whose reading of joint ``j`` lies in
+    the bottom or the top ``share`` of the poses' range of it, and trains on the rest: a model
+    is scored where it must extrapolate, as it will beyond the campaign. A joint the poses
+    move by no more than ``tolerance`` has no fold, nor has one that leaves fewer than two
+    poses to train on.
+    """
+    joints = np.asarray(joints, dtype=float)
+    groups = group_poses(joints, tolerance)
+    labels = np.unique(groups)
+    if labels.size < 3:
+        return []
+    centres = np.stack([joints[groups == label].mean(axis=0) for label in labels])
+    low, high = centres.min(axis=0), centres.max(axis=0)
+    folds = []
+    for joint in range(joints.shape[1]):
+        span = high[joint] - low[joint]
+        if span <= tolerance:
+            continue
+        outer = labels[(centres[:, joint] < low[joint] + share * span)
+                       | (centres[:, joint] > high[joint] - share * span)]
+        if outer.size == 0 or labels.size - outer.size < 2:
+            continue
+        test = np.isin(groups, outer)
+        folds.append((np.flatnonzero(~test), np.flatnonzero(test)))
+    return folds
+
+
+def session_labels(stamps, gap=SESSION_GAP) -> np.ndarray:
+    """Label samples by session (N,): a new one after a pause of more than ``gap`` s."""
+    stamps = np.asarray(stamps, dtype=float)
+    order = np.argsort(stamps, kind='stable')
+    starts = np.concatenate([[0], np.cumsum(np.diff(stamps[order]) > gap)])
+    labels = np.empty(len(stamps), dtype=int)
+    labels[order] = starts
+    return labels
+
+
+def session_folds(sessions) -> list:
+    """Return leave-one-session-out (train, test) folds; none for one session (or None)."""
+    if sessions is None:
+        return []
+    sessions = np.asarray(sessions)
+    labels = np.unique(sessions)
+    if labels.size < 2:
+        return []
+    return [(np.flatnonzero(sessions != label), np.flatnonzero(sessions == label))
+            for label in labels]
+
+
+def extrapolation_folds(joints, sessions=None) -> list:
+    """Return the range-disjoint folds, then the session-disjoint ones (where there are)."""
+    return range_folds(joints) + session_folds(sessions)
+
+
+def held_out_by_pose(squared, joints, folds) -> np.ndarray:
+    """
+    Return each tested pose's squared error (k,), summed over the folds that test it.
+
+    ``squared`` is a list with, per fold, the squared distance (n_test,) of each test
+    sample. A pose is one entry however many folds hold it out (the range-disjoint folds of
+    two joints may share a pose), so that candidates compare pose by pose
+    (:func:`clearly_better`) over as many entries as there are poses, not more.
+    """
+    groups = group_poses(joints)
+    tested = np.concatenate([test for _, test in folds]) if folds else np.zeros(0, int)
+    values = np.concatenate(squared) if squared else np.zeros(0)
+    labels, index = np.unique(groups[tested], return_inverse=True)
+    return np.bincount(index, weights=values, minlength=labels.size)
+
+
+def vetoes(extrapolation_cv, geometric=None, order=None) -> dict:
+    """
+    Return the candidates clearly worse beyond the campaign than the best geometric one.
+
+    ``extrapolation_cv`` maps candidates to ``(rms, per-pose squared errors)`` on the
+    extrapolation folds (:func:`extrapolation_folds`), the same folds for all. A candidate
+    clearly worse there (:func:`clearly_better`, paired over the held-out poses, and by more
+    than :data:`VETO_MARGIN`) than the best of the ``geometric`` ones (default: all; a tie
+    goes to the earlier of ``order``) is mapped to the reason.
+    """
+    scored = {label: value for label, value in (extrapolation_cv or {}).items()
+              if value is not None and len(value[1])}
+    order = list(scored) if order is None else list(order)
+    references = [label for label in scored if geometric is None or label in geometric]
+    if not references:
+        return {}
+    best = min(references, key=lambda label: (scored[label][0], order.index(label)))
+    return {label: (f'clearly worse than {best} beyond the trained ranges ({rms * 1e3:.3f} mm '
+                    f'against {scored[best][0] * 1e3:.3f} mm on the extrapolation folds)')
+            for label, (rms, errors) in scored.items()
+            if label != best and rms > VETO_MARGIN * scored[best][0]
+            and clearly_better(scored[best][1], errors)}
+
+
+def choose(pose_cv, extrapolation_cv=None, geometric=None, order=None) -> tuple:
+    """
+    Return ``(chosen, vetoed)``: the first candidate that no other beats clearly.
+
+    ``pose_cv`` maps a candidate to ``(rms, per-pose squared errors)`` on pose-disjoint folds,
+    the same folds for all (None: not scored); ``order`` lists the candidates, the one to
+    keep unless the poses say otherwise first (default ``pose_cv``'s order). The choice is
+    the first of ``order`` that no candidate is clearly better than (:func:`clearly_better`,
+    paired over the poses): the lowest CV where the poses can tell, and the earlier where
+    they cannot, since on a few dozen poses one ill-predicted pose moves a CV figure more
+    than the candidates differ. Clearly better implies a lower mean, so the relation has no
+    cycles and the candidate of the lowest CV always qualifies: a candidate clearly better
+    than another always keeps that one out. A candidate that :func:`vetoes` names (beyond the
+    trained ranges) takes no part; ``vetoed`` maps it to the reason.
+    """
+    order = list(pose_cv) if order is None else list(order)
+    vetoed = vetoes(extrapolation_cv, geometric, order)
+    allowed = [label for label in order if label not in vetoed and pose_cv.get(label)
+               is not None and np.isfinite(pose_cv[label][0])]
+    for label in allowed:
+        if not any(clearly_better(pose_cv[other][1], pose_cv[label][1])
+                   for other in allowed if other != label):
+            return label, vetoed
+    return None, vetoed

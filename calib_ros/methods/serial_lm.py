@@ -108,8 +108,13 @@ class SerialLMCalibration(ResidualStage):
         return {'noise_std': self.noise_std, 'fixed': self.fixed, 'solver': self.solver,
                 'loss': self.loss}
 
-    def fit(self, joints, measured) -> 'SerialLMCalibration':
-        """Fit the stages of the class docstring; return ``self``."""
+    def fit(self, joints, measured, sessions=None) -> 'SerialLMCalibration':
+        """
+        Fit the stages of the class docstring; return ``self``.
+
+        ``sessions`` (N,) labels the samples' sessions (:func:`~calib_ros.methods.selection.
+        session_labels`): the gates also hold each session out where there are several.
+        """
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (len(joints), 3):
@@ -122,7 +127,7 @@ class SerialLMCalibration(ResidualStage):
             self.seed = int(np.random.SeedSequence().generate_state(1)[0])
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                self.estimate_tool, self.seed, self.compliance,
-                               **self._fit_settings())
+                               sessions=sessions, **self._fit_settings())
         self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
             stages.base_tool_rms
         self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
@@ -136,7 +141,7 @@ class SerialLMCalibration(ResidualStage):
         self.outliers_ = flag_outliers(measured - geometric)
         self.relm_, self.residual_cv_ = None, []
         if self.residual:
-            self._choose_residual(joints, geometric, measured - geometric)
+            self._choose_residual(joints, geometric, measured - geometric, sessions)
         return self
 
     def _check_fitted(self):
@@ -241,8 +246,11 @@ class SerialLMCalibration(ResidualStage):
             gate = state['stage_cv']
             model.stage_cv_ = {'rigid': float(gate['rigid']),
                                'constant_errors': float(gate['constant_errors']),
-                               'kept': bool(gate['kept']),
+                               'kept': bool(gate['kept']), 'chosen': str(gate['chosen']),
+                               'geometry': str(gate['geometry']),
                                'prior_std': gate['prior_std'],
+                               'candidates': list(gate['candidates']),
+                               'extrapolation_folds': int(gate['extrapolation_folds']),
                                'prior_cv': gate['prior_cv'],
                                'compliance': gate['compliance'],
                                'compliance_kept': bool(gate['compliance_kept'])}

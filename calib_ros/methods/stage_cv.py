@@ -15,9 +15,10 @@
 """
 The stage gate of the serial arms' least squares.
 
-The rigid fit and the constant errors of one training set, and the pose-disjoint CV that
-keeps the errors (and their prior, and the compliance) only where they beat the stage below.
-Memoized, because ``auto``'s candidates share these fits on each fold.
+The rigid fit and the constant errors of one training set, and the CV that chooses among the
+rigid fit and the constant errors' candidates (and keeps the compliance only where it beats
+the stage below), on poses left out and beyond the trained ranges. Memoized, because
+``auto``'s candidates share these fits on each fold.
 """
 
 from collections import OrderedDict
@@ -29,10 +30,11 @@ from calib_ros.kinematics.poe import hat, SerialArm
 from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.methods.constant_errors import ConstantErrorFit, fit_constant_errors, Prior
 from calib_ros.methods.identifiability import (
-    error_names, identifiable_subspace, orthogonal_projector, rigid_directions,
-    STRUCTURAL_TOLERANCE)
+    base_parameters, error_names, identifiable_subspace, orthogonal_projector,
+    rigid_directions, STRUCTURAL_TOLERANCE)
 from calib_ros.methods.rigid import placed, placed_frames
-from calib_ros.methods.selection import clearly_better, group_poses, pose_folds
+from calib_ros.methods.selection import (
+    choose, extrapolation_folds, group_poses, held_out_by_pose, pose_folds)
 import numpy as np
 
 
@@ -53,74 +55,139 @@ def cv_by_stage(fit_stages, joints, measured, folds) -> list:
     return [float(np.sqrt(value / n_tested)) for value in squared]
 
 
-def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                      estimate_tool, compliance, prior_stds, **fit_settings) -> dict:
+def held_out_by_stage(fit_stages, joints, measured, folds) -> list:
     """
-    Choose the constant errors' prior and gate the stages by pose-disjoint CV.
+    Return each stage's ``(rms, per-pose squared errors)`` on ``folds``, bottom stage first.
+
+    As :func:`cv_by_stage`, with the errors of every test pose of every fold kept, for the
+    paired comparison of :func:`~calib_ros.methods.selection.choose` on the extrapolation
+    folds; None where there are no folds.
+    """
+    if not folds:
+        return None
+    squared = []
+    for train, test in folds:
+        predictors = fit_stages(joints[train], measured[train])
+        squared.append([np.sum((predict(joints[test]) - measured[test]) ** 2, axis=1)
+                        for predict in predictors])
+    n_tested = sum(len(test) for _, test in folds)
+    by_stage = []
+    for stage in range(len(squared[0])):
+        errors = held_out_by_pose([fold[stage] for fold in squared], joints, folds)
+        by_stage.append((float(np.sqrt(np.sum(errors) / n_tested)), errors))
+    return by_stage
+
+
+def candidate_label(geometry, prior_std=None) -> str:
+    """Return how the gate names a candidate: 'rigid', 'full', 'combinations' or 'prior 3 mm'."""
+    return geometry if geometry != 'prior' else f'prior {prior_std * 1e3:g} mm'
+
+
+def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
+                      estimate_tool, compliance, candidates=None, sessions=None,
+                      **fit_settings) -> dict:
+    """
+    Choose the constant errors' candidate and gate the stages by cross-validation.
 
     ``nominal`` and ``local`` are the rigid fit's on all of ``joints`` (:func:`placed`): the
     arm with the target offset, and the points in its base frame.
 
-    The constant errors' stage is chosen by leave-one-pose-out CV (:func:`pose_loo_errors`,
-    the problem linearized at each candidate's fit on all the poses: exact for a linear
-    model, and leaving one pose out moves the fit little) among the rigid fit (``rigid``),
-    the combinations above the noise alone (prior None) and each prior of ``prior_stds``
-    (numbers; see :func:`fit_constant_errors`). A prior replaces the
-    combinations alone only where it is better pose by pose (:func:`clearly_better`), since
-    on a few dozen poses one ill-predicted pose moves a CV figure more than the prior's
-    choice does; ``prior_cv`` holds each one's figure. ``kept`` says whether the chosen
-    constant errors beat the rigid fit. With ``compliance``, the constant errors and the
-    joint compliance identified together under that prior are compared with the constant
-    errors alone on ``folds``, the same folds for both (``compliance`` and
-    ``compliance_without``; ``compliance_kept``).
+    The candidates (the rigid fit, then ``candidates``: (geometry, prior_std) pairs, default
+    :data:`CONSTANT_CANDIDATES`; see :func:`fit_constant_errors`) are fitted on all the poses
+    and judged
+    alike: by leave-one-pose-out CV (the problem linearized at each candidate's fit, which
+    is exact for a linear model, and leaving one pose out moves the fit little), and on the
+    extrapolation folds (:func:`~calib_ros.methods.selection.extrapolation_folds`: the poses
+    at the ends of each joint's trained range held out, and each session where ``sessions``
+    labels several), linearized the same way. The chosen candidate is the lowest in the first
+    among those not clearly worse in the second than the best there
+    (:func:`~calib_ros.methods.selection.choose`). ``chosen`` names it; ``geometry`` and
+    ``prior_std`` say which constant errors the method fits (the chosen ones, or where the
+    rigid fit won the best of the others, for the report); ``kept`` whether they are used;
+    ``candidates`` holds every candidate's figures and ``prior_cv`` the priors'. With
+    ``compliance``, the constant errors and the joint compliance identified together are
+    compared with the constant errors alone on ``folds``, the same folds for both
+    (``compliance`` and ``compliance_without``; ``compliance_kept``).
     """
     groups = group_poses(joints)
-    free = np.array([name not in fit_settings.get('fixed', ()) for name in error_names(arm)])
+    names = error_names(arm)
+    free = np.array([name not in fit_settings.get('fixed', ()) for name in names])
+    free_names = [name for name, is_free in zip(names, free) if is_free]
 
     flat = placed_frames(estimate_base, estimate_tool)
     beyond = orthogonal_projector(rigid_directions(nominal, flat))[np.ix_(free, free)]
+    poses = [np.array([pose]) for pose in np.unique(groups)]
+    extrapolation = [np.unique(groups[test])
+                     for _, test in extrapolation_folds(joints, sessions)]
 
-    def loo_of(fitted_arm, noise=None, prior_std=None):
-        """Each pose's squared LOO error around ``fitted_arm``: rigid, None or a prior."""
+    def linear_problem(fitted_arm, geometry, noise=None, prior_std=None):
+        """Return (columns, penalty, residual) of a candidate linearized at its fit."""
         residual = (local - fitted_arm.position(joints)).reshape(-1)
-        if noise is None:
-            rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
-            return pose_loo_errors(rigid, np.zeros((rigid.shape[1],) * 2), residual, groups)
+        rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
+        if geometry == 'rigid':
+            return rigid, np.zeros((rigid.shape[1],) * 2), residual
         errors = fitted_arm.position_error_jacobian(joints).reshape(residual.size, -1)[:, free]
-        if prior_std is None:
-            rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
-            errors = np.hstack([rigid, errors @ identifiable_subspace(
-                errors, [''] * errors.shape[1], noise).basis])
-            return pose_loo_errors(errors, np.zeros((errors.shape[1],) * 2), residual, groups)
-        return pose_loo_errors(errors, Prior.weight_of(noise, prior_std) ** 2 * beyond,
-                               residual, groups)
+        if geometry == 'prior':
+            return errors, Prior.weight_of(noise, prior_std) ** 2 * beyond, residual
+        subspace = base_parameters(errors, free_names) if geometry == 'full' else \
+            identifiable_subspace(errors, free_names, noise)
+        columns = np.hstack([rigid, errors @ subspace.basis])
+        return columns, np.zeros((columns.shape[1],) * 2), residual
 
-    fits = {std: constant_fit(nominal, joints, local, fit_settings, prior_std=std,
-                              flat_prior=flat) for std in (None, *prior_stds)}
-    loo = {'rigid': loo_of(nominal)}
-    for std, fit in fits.items():
-        loo[std] = loo_of(fit.arm, fits[None].prior_noise, std)
+    def rms(squared, n_samples):
+        return float(np.sqrt(np.sum(squared) / n_samples))
 
-    def rms(squared):
-        return float(np.sqrt(np.sum(squared) / len(joints)))
-
-    chosen = None
-    for std in prior_stds:
-        if clearly_better(loo[std], loo[None]) and rms(loo[std]) < rms(loo[chosen]):
-            chosen = std
-    gate = {'rigid': rms(loo['rigid']), 'constant_errors': rms(loo[chosen]),
-            'prior_std': chosen, 'kept': rms(loo[chosen]) < rms(loo['rigid']),
-            'prior_cv': [{'prior_std': std, 'cv_rmse': rms(loo[std])}
-                         for std in (None, *prior_stds)],
+    candidates = [('rigid', None), *(CONSTANT_CANDIDATES if candidates is None
+                                     else candidates)]
+    labels = {candidate: candidate_label(*candidate) for candidate in candidates}
+    fits = {('rigid', None): None}
+    for geometry, std in candidates[1:]:
+        fits[geometry, std] = constant_fit(nominal, joints, local, fit_settings, prior_std=std,
+                                           flat_prior=flat, full=geometry == 'full')
+    # The first noise estimate is every candidate's (it comes before any pass).
+    noise = next(fit.prior_noise for fit in fits.values() if fit is not None)
+    pose_cv, extrapolation_cv, dof = {}, {}, {}
+    n_extrapolated = sum(int(np.isin(groups, fold).sum()) for fold in extrapolation)
+    for candidate in candidates:
+        fit = fits[candidate]
+        problem = linear_problem(nominal if fit is None else fit.arm, candidate[0], noise,
+                                 candidate[1])
+        label = labels[candidate]
+        dof[label] = effective_dof(*problem[:2])
+        errors = held_out_errors(*problem, groups, poses)
+        pose_cv[label] = (rms(errors, len(joints)), errors)
+        if extrapolation:
+            errors = held_out_errors(*problem, groups, extrapolation)
+            extrapolation_cv[label] = (rms(errors, n_extrapolated), errors)
+    chosen, vetoed = choose(pose_cv, extrapolation_cv, order=[
+        labels[candidate] for candidate in (*candidates[1:], candidates[0])])
+    by_label = {label: candidate for candidate, label in labels.items()}
+    constant = by_label[chosen] if chosen != 'rigid' else min(
+        (candidate for candidate in candidates[1:] if labels[candidate] not in vetoed),
+        key=lambda candidate: pose_cv[labels[candidate]][0], default=candidates[1])
+    gate = {'rigid': pose_cv['rigid'][0], 'constant_errors': pose_cv[labels[constant]][0],
+            'chosen': chosen, 'geometry': constant[0], 'prior_std': constant[1],
+            'kept': chosen != 'rigid',
+            'candidates': [{'candidate': label, 'cv_rmse': pose_cv[label][0],
+                            'extrapolation_rmse': extrapolation_cv[label][0]
+                            if label in extrapolation_cv else None,
+                            'dof': dof[label], 'vetoed': vetoed.get(label)}
+                           for label in labels.values()],
+            'extrapolation_folds': len(extrapolation),
+            'prior_cv': [{'prior_std': std, 'cv_rmse': pose_cv[labels[geometry, std]][0]}
+                         for geometry, std in candidates
+                         if geometry in ('combinations', 'prior')],
             'compliance': None, 'compliance_kept': False}
     if compliance:
+        prior = {'prior_std': constant[1], 'flat_prior': flat,
+                 'full': constant[0] == 'full'}
+
         def fit_stages(train_joints, train_measured):
             base, _, _, nominal, local = placed(arm, train_joints, train_measured,
                                                 estimate_base, estimate_tool)
-            fit = constant_fit(nominal, train_joints, local, fit_settings, prior_std=chosen,
-                               flat_prior=flat)
+            fit = constant_fit(nominal, train_joints, local, fit_settings, **prior)
             loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True,
-                                  prior_std=chosen, flat_prior=flat)
+                                  **prior)
             return [lambda q: base.apply(fit.arm.position(q)),
                     lambda q: base.apply(loaded.arm.position(q + loaded.compliance.delta(q)))]
 
@@ -145,39 +212,51 @@ def _rigid_jacobian(nominal, joints, estimate_base, estimate_tool) -> np.ndarray
     return np.concatenate(blocks, axis=2).reshape(3 * len(joints), -1)
 
 
-def pose_loo_errors(columns, penalty, residual, groups) -> np.ndarray:
+def effective_dof(columns, penalty) -> float:
+    """Return the effective degrees of freedom of a penalized linear fit: its hat's trace."""
+    gram = columns.T @ columns
+    inverse = np.linalg.pinv(gram + penalty, rcond=STRUCTURAL_TOLERANCE, hermitian=True)
+    return float(np.trace(inverse @ gram))
+
+
+def held_out_errors(columns, penalty, residual, groups, held_out) -> np.ndarray:
     """
-    Return each pose's squared leave-one-pose-out error (n_poses,) of a linear fit.
+    Return the squared error of each pose held out (k,) by a linear fit, over the folds.
 
     The fit is ``residual (3N,) ~ columns (3N, k) @ x`` with the Tikhonov penalty
     ``x^T penalty x`` (penalty (k, k), positive semi-definite: zeros leave a column free), and
-    ``residual`` is what that fit leaves; ``groups`` (N,) labels the samples' poses. For a
-    linear model the error at a pose left out is exact from the fit on all of them:
-    ``(I - H_pp)^-1 r_p`` with r that residual and H the hat matrix, whose blocks at the pose
-    alone are formed. A pose that alone decides a combination (H_pp's eigenvalue 1) cannot
-    be predicted without it: its error is the residual's norm over what is left, at least.
+    ``residual`` is what that fit leaves; ``groups`` (N,) labels the samples' poses and
+    ``held_out`` lists the pose labels of each fold's test part. For a linear model the
+    errors at the poses a fold leaves out are exact from the fit on all of them:
+    ``(I - H_SS)^-1 r_S`` with r that residual and H the hat matrix, whose block at those
+    poses alone is formed. A set of poses that alone decides a combination (H_SS's eigenvalue
+    1) cannot be predicted without it: its error is the residual's norm over what is left, at
+    least. One pose a fold is leave-one-pose-out CV. The entries are the poses that some
+    fold holds out, in the order of their labels, each summed over the folds that do.
     """
     gram = columns.T @ columns + penalty
     inverse = np.linalg.pinv(gram, rcond=STRUCTURAL_TOLERANCE, hermitian=True)
     coordinates = np.repeat(groups, 3)
-    squared = []
-    for pose in np.unique(groups):
-        rows = np.flatnonzero(coordinates == pose)
+    squared = np.zeros(int(groups.max()) + 1)
+    tested = np.zeros(squared.size, dtype=bool)
+    for fold in held_out:
+        rows = np.flatnonzero(np.isin(coordinates, fold))
         block = columns[rows]
         leverage = np.eye(rows.size) - block @ inverse @ block.T
-        squared.append(float(np.sum(np.linalg.lstsq(leverage, residual[rows],
-                                                    rcond=1e-9)[0] ** 2)))
-    return np.array(squared)
+        error = np.linalg.lstsq(leverage, residual[rows], rcond=1e-9)[0] ** 2
+        squared += np.bincount(coordinates[rows], weights=error, minlength=squared.size)
+        tested[fold] = True
+    return squared[tested]
 
 
 def constant_fit(nominal, joints, local, fit_settings, compliance=False,
-                 prior_std=None, flat_prior=()) -> ConstantErrorFit:
+                 prior_std=None, flat_prior=(), full=False) -> ConstantErrorFit:
     """Return :func:`fit_constant_errors`, memoized: lm and Method B share these fits."""
     return memoized(lambda: fit_constant_errors(nominal, joints, local, compliance=compliance,
                                                 prior_std=prior_std, flat_prior=flat_prior,
-                                                **fit_settings),
+                                                full=full, **fit_settings),
                     'constant', nominal.twists, nominal.g_st0, joints, local,
-                    (sorted(fit_settings.items()), compliance, prior_std, flat_prior))
+                    (sorted(fit_settings.items()), compliance, prior_std, flat_prior, full))
 
 
 #: The priors that the constant errors' stage CV chooses among (:func:`fit_constant_errors`):
@@ -185,6 +264,13 @@ def constant_fit(nominal, joints, local, fit_settings, compliance=False,
 #: standard deviation (m and rad) on every error, from what a machined and assembled arm may
 #: be off by (a few mm and mrad) down to what a well-calibrated one is (0.1 mm and mrad).
 PRIOR_STDS = (None, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)
+#: The constant errors' candidates of the stage gate besides the rigid fit, as (geometry,
+#: prior_std), in the order it keeps them unless a later one is clearly better (the rigid fit
+#: last): the combinations above the noise, each prior of PRIOR_STDS, the base parameters
+#: unregularized ('full').
+CONSTANT_CANDIDATES = (('combinations', None),
+                       *(('prior', std) for std in PRIOR_STDS if std is not None),
+                       ('full', None))
 #: Folds of the stage gates that refit on each fold: the compliance's here, and those of
 #: ELGA and the roof bolter's least squares (fewer where there are fewer poses).
 STAGE_FOLDS = 3
@@ -212,15 +298,17 @@ class Stages:
 
 
 def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                  compliance=False, prior_stds=None, **fit_settings) -> Stages:
+                  compliance=False, candidates=None, sessions=None,
+                  **fit_settings) -> Stages:
     """
     Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
 
-    With ``compliance``, the constant errors with the joint compliance too. ``prior_stds``:
-    the priors the gate chooses from besides none (default :data:`PRIOR_STDS`; a None in it
-    is that none). Memoized on the
-    arrays and settings: ``auto`` fits the same stages for each of its least-squares and
-    Adjoint candidates on a fold, and they are the same fits.
+    With ``compliance``, the constant errors with the joint compliance too. ``candidates``:
+    what the gate chooses from besides the rigid fit (default :data:`CONSTANT_CANDIDATES`).
+    ``sessions`` (N,) labels the samples'
+    sessions, for the gate's session-disjoint folds. Memoized on the arrays and settings:
+    ``auto`` fits the same stages for each of its least-squares and Adjoint candidates on a
+    fold, and they are the same fits.
     """
     joints = np.ascontiguousarray(joints, dtype=float)
     measured = np.ascontiguousarray(measured, dtype=float)
@@ -228,13 +316,14 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings = {'noise_std': None, 'fixed': (), 'solver': 'trf', 'loss': 'linear',
                     **fit_settings}
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
-    prior_stds = tuple(std for std in (PRIOR_STDS if prior_stds is None else prior_stds)
-                       if std is not None)
+    candidates = CONSTANT_CANDIDATES if candidates is None else tuple(candidates)
+    sessions = None if sessions is None else np.ascontiguousarray(sessions)
     return memoized(
         lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                            compliance, prior_stds, fit_settings),
+                            compliance, candidates, sessions, fit_settings),
         'stages', arm.twists, arm.g_st0, joints, measured,
-        (estimate_base, estimate_tool, seed, compliance, prior_stds,
+        np.zeros(0) if sessions is None else sessions,
+        (estimate_base, estimate_tool, seed, compliance, candidates,
          sorted(fit_settings.items())))
 
 
@@ -267,15 +356,16 @@ def forget_memoized() -> None:
 
 
 def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
-                prior_stds, fit_settings):
+                candidates, sessions, fit_settings):
     base, tool, rms, nominal, local = placed(arm, joints, measured, estimate_base,
                                              estimate_tool)
     folds = pose_folds(joints, STAGE_FOLDS, seed, fewer=True)
     if not folds:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                                 estimate_tool, compliance, prior_stds, **fit_settings)
-    prior = {'prior_std': stage_cv['prior_std'],
+                                 estimate_tool, compliance, candidates, sessions,
+                                 **fit_settings)
+    prior = {'prior_std': stage_cv['prior_std'], 'full': stage_cv['geometry'] == 'full',
              'flat_prior': placed_frames(estimate_base, estimate_tool)}
     constant = constant_fit(nominal, joints, local, fit_settings, **prior)
     loaded = None

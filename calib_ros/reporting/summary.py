@@ -67,6 +67,8 @@ def _ranking_entry(row) -> str:
     """Return one candidate of an ``auto`` ranking as text: its CV RMSE and why it stopped."""
     cv = row['cv_rmse'] if row['cv_rmse'] is not None else row.get('cv_rmse_partial')
     figure = f'{cv * MM:.3f} mm on {row["folds"]} folds' if cv is not None else 'no CV'
+    if row.get('extrapolation_rmse') is not None:
+        figure += f', {row["extrapolation_rmse"] * MM:.3f} mm beyond the trained ranges'
     return f'  {row["method"]}: {figure}; {row["stopped"]}'
 
 
@@ -74,7 +76,8 @@ def model_summary(model, warnings=True) -> list:
     """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
     lines = []
     if isinstance(model, ChoosesCandidate):
-        lines.append('auto: pose-disjoint CV RMSE of each method, best first:')
+        lines.append('auto: pose-disjoint CV RMSE of each method, best first (and beyond the '
+                     'trained ranges, range-disjoint CV, where judged):')
         lines.extend(_ranking_entry(row) for row in model.ranking_)
         lines.append(f'auto: chosen {model.chosen_label_}')
         if model.note_:
@@ -103,6 +106,12 @@ def model_summary(model, warnings=True) -> list:
             lines.append('stages kept by pose-disjoint CV: ' + ' -> '.join(gate['kept']) + ' ('
                          + ', '.join(f'{name} {gate[name] * MM:.2f} mm' for name in
                                      ('nominal', 'elga', 'relm') if name in gate) + ')')
+            beyond = gate['extrapolation']
+            if beyond:
+                lines.append('beyond the trained ranges (range-disjoint CV RMSE, mm): '
+                             + ', '.join(f'{label} {value * MM:.2f}'
+                                         + (' (vetoed)' * (label in gate['vetoed']))
+                                         for label, value in beyond.items()))
     return lines
 
 
@@ -115,9 +124,16 @@ def _least_squares_summary(model, warnings) -> list:
     if warnings:
         lines.extend(f'warning: {text}' for text in result['identifiability'].warnings)
     gate = model.stage_cv_
+    beyond = '' if gate is None or gate['extrapolation'] is None else (
+        f'; beyond the trained ranges {gate["extrapolation"]["least_squares"] * MM:.3f} mm '
+        f'against {gate["extrapolation"]["rigid"] * MM:.3f} mm')
     if gate is not None and not gate['kept']:
-        lines.append(f'least squares left out: it did not beat the rigid fit in pose-disjoint CV '
-                     f'({gate["least_squares"] * MM:.3f} mm against {gate["rigid"] * MM:.3f} mm)')
+        why = gate['vetoed'] or 'it did not beat the rigid fit in pose-disjoint CV'
+        lines.append(f'least squares left out: {why} ({gate["least_squares"] * MM:.3f} mm '
+                     f'against {gate["rigid"] * MM:.3f} mm{beyond})')
+    elif gate is not None:
+        lines.append(f'least squares kept: pose-disjoint CV RMSE {gate["least_squares"] * MM:.3f}'
+                     f' mm against the rigid fit\'s {gate["rigid"] * MM:.3f} mm{beyond}')
     lines.append(_residual_line(model))
     return lines
 
@@ -130,15 +146,30 @@ def _identifiability_lines(identifiability, stage_cv, warnings) -> list:
     lines = [f'constant errors: {identifiability.rank} of {identifiability.n_parameters} '
              f'combinations identified (condition number {identifiability.condition_number:.3g})'
              f'; {len(held)} held at nominal: ' + '; '.join(held)]
-    prior = stage_cv.get('prior_std')
-    how = ('the combinations above the noise' if prior is None else
-           f'every error under a prior of sigma {prior * MM:g} mm / mrad')
+    chosen = stage_cv['chosen']
+    rows = {row['candidate']: row for row in stage_cv['candidates']}
+
+    def beyond(label):
+        value = rows.get(label, {}).get('extrapolation_rmse')
+        return '' if value is None else f', {value * MM:.3f} mm beyond the trained ranges'
+
     lines.append('constant errors ' + (
-        f'kept ({how}): leave-one-pose-out CV RMSE {stage_cv["constant_errors"] * MM:.3f} mm, '
-        f'rigid fit {stage_cv["rigid"] * MM:.3f} mm' if stage_cv['kept'] else
-        f'left out: they did not beat the rigid fit in leave-one-pose-out CV '
-        f'({stage_cv["constant_errors"] * MM:.3f} mm against {stage_cv["rigid"] * MM:.3f} mm)'))
-    if len(stage_cv.get('prior_cv', ())) > 1:
+        f'kept ({chosen}): leave-one-pose-out CV RMSE {stage_cv["constant_errors"] * MM:.3f} '
+        f'mm{beyond(chosen)}; rigid fit {stage_cv["rigid"] * MM:.3f} mm{beyond("rigid")}'
+        if stage_cv['kept'] else
+        f'left out: the rigid fit won the gate (leave-one-pose-out CV RMSE '
+        f'{stage_cv["rigid"] * MM:.3f} mm{beyond("rigid")}; the best other candidate '
+        f'{stage_cv["constant_errors"] * MM:.3f} mm)'))
+    if len(rows) > 1:
+        lines.append('constant-error candidates (leave-one-pose-out CV RMSE, mm; beyond the '
+                     f'trained ranges on {stage_cv["extrapolation_folds"]} folds): ' + ', '.join(
+                         f'{label} {row["cv_rmse"] * MM:.3f}'
+                         + ('' if row['extrapolation_rmse'] is None
+                            else f' / {row["extrapolation_rmse"] * MM:.3f}')
+                         + (' (vetoed)' if row['vetoed'] else '')
+                         + (' <- chosen' if label == chosen else '')
+                         for label, row in rows.items()))
+    elif len(stage_cv.get('prior_cv', ())) > 1:   # a model file of version 2
         lines.append('constant errors by prior (leave-one-pose-out CV RMSE, mm): ' + ', '.join(
             f'{"none" if row["prior_std"] is None else format(row["prior_std"] * MM, "g")} '
             f'{row["cv_rmse"] * MM:.3f}' for row in stage_cv['prior_cv']))
@@ -192,6 +223,17 @@ def _compliance_lines(model) -> list:
 
 
 def _residual_line(model) -> str:
+    """Return the residual stage's line: what was kept, and what beyond the ranges ruled out."""
+    beyond = model.residual_beyond_
+    line = _residual_kind(model)
+    if beyond and beyond.get('vetoed'):
+        line += ('; clearly worse than none beyond the trained ranges, so passed over: '
+                 + ', '.join(f'{label} ({beyond[label] * MM:.3f} mm against '
+                             f'{beyond["none"] * MM:.3f} mm)' for label in beyond['vetoed']))
+    return line
+
+
+def _residual_kind(model) -> str:
     if model.gaussian_process_ is not None:
         return (f'residual stage: Gaussian process of the joints, kernel '
                 f'{model.gaussian_process_.regressor.kernel_} (by {model.cv_folds}-fold CV, '

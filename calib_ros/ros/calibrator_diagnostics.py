@@ -19,6 +19,7 @@ Pure functions of the node's state, so that what a ``ros2 topic echo /diagnostic
 made in one place (msg_docs/diagnostics.md lists the keys).
 """
 
+from calib_ros.metrics import MM
 from calib_ros.workflow.health import HealthVerdict
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import numpy as np
@@ -50,14 +51,25 @@ def campaign_values(campaign: dict) -> dict:
     return values
 
 
+def reach_values(reach) -> dict:
+    """Return the diagnostics key-values of the active model's reach (its model document's)."""
+    if reach is None:
+        return {}
+    predicted = reach['predicted_rmse_beyond_m']
+    return {'beyond_campaign/left_out': ','.join(reach['left_out']),
+            'beyond_campaign/predicted_rmse_mm': '' if predicted is None else
+            f'{predicted * MM:.2f}'}
+
+
 def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dwelling_s,
-                      campaign) -> DiagnosticStatus:
+                      campaign, reach=None) -> DiagnosticStatus:
     """
     Return the calibrator's DiagnosticStatus.
 
     Its level and message are the health verdict's (WARN "no model yet" without a model);
-    ``model_age_s`` is None without one, ``campaign`` None before the first plan, and
-    ``statistics`` the session's counts.
+    ``model_age_s`` is None without one, ``campaign`` None before the first plan,
+    ``statistics`` the session's counts, and ``reach`` the active model's
+    (:func:`~calib_ros.workflow.reach.campaign_reach`; None: not known).
     """
     status = DiagnosticStatus(name='calibrator', hardware_id=hardware_id)
     if health is None:
@@ -69,6 +81,7 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
               'dwelling_s': f'{dwelling_s:.2f}'}
     if health is not None:
         values.update(health_values(health))
+    values.update(reach_values(reach))
     if campaign is not None:
         values.update(campaign_values(campaign))
     for group in ('received', 'rejected', 'pairing'):

@@ -445,8 +445,10 @@ class CalibratorNode(Node):
                 self._inputs.process_pending()   # the inputs went quiet: nothing else will
             statistics = self._session.statistics()
             dwelling_s = self._session.pairer.dwelling_s
+        reach = None if self._model_document is None else \
+            self._model_document.get('beyond_campaign')
         status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,
-                                   statistics, dwelling_s, self._guidance.campaign)
+                                   statistics, dwelling_s, self._guidance.campaign, reach)
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)

@@ -21,10 +21,10 @@ same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 f
 the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
 method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
 
-Version 2 holds every key of a method's state, null where a stage did not run. Version 1
-files, written before some stages existed, lack the keys of those stages; :func:`migrate`
-alone knows which, and brings them to version 2 as they are read, so the methods read one
-layout.
+Version 3 holds every key of a method's state, null where a stage did not run. Older files,
+written before some stages existed, lack the keys of those stages; :func:`migrate` alone
+knows which, and brings them to version 3 as they are read, a version at a time, so the
+methods read one layout.
 """
 
 import copy
@@ -36,11 +36,12 @@ from pathlib import Path
 from calib_ros.errors import ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.factories import METHOD_CLASSES
+from calib_ros.methods.stage_cv import candidate_label
 from calib_ros.workflow.dataset import atomic_write_text
 
 FORMAT = 'calib_ros-model'
-VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
+VERSION = 3
+SUPPORTED_VERSIONS = (1, 2, 3)
 UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
 
 
@@ -107,9 +108,9 @@ def check_envelope(document, source) -> None:
             raise ModelFileError(f'{source}: malformed model file: missing "{key}"')
 
 
-def migrate(document: dict) -> dict:
+def _from_version_1(document: dict) -> None:
     """
-    Return ``document`` as a version-2 model file (a copy, if it was of version 1).
+    Bring a version-1 model file to version 2, in place.
 
     A version-1 file lacks what the stages added since wrote: the stage gates' CV
     (``stage_cv``: none, as no gate ran), the CV's choice of residual inputs (the settings
@@ -117,9 +118,6 @@ def migrate(document: dict) -> dict:
     nothing), the least squares' prior (none) and the compliance's comparison on the same
     folds (the constant errors' own CV, which it was compared with then).
     """
-    if document.get('version') == VERSION:
-        return document
-    document = copy.deepcopy(document)
     state, method = document['model'], document['method']
     n_joints = len(document['joint_names'])
     state.setdefault('stage_cv', None)
@@ -141,7 +139,47 @@ def migrate(document: dict) -> dict:
         if gate['compliance'] is not None:
             gate.setdefault('compliance_without', gate['constant_errors'])
         state.setdefault('compliance', None)
-    document['version'] = VERSION
+
+
+def _from_version_2(document: dict) -> None:
+    """
+    Bring a version-2 model file to version 3, in place.
+
+    Version 3 gates also judge beyond the trained ranges, and the serial arms' gate has more
+    candidates. A version-2 file's gates judged on poses left out alone: no extrapolation
+    folds, nothing vetoed, no residual candidate judged beyond the range; its constant
+    errors were the combinations above the noise or a prior, and chosen where kept.
+    """
+    state = document['model']
+    gate = state.get('stage_cv')
+    if 'residual_cv' in state:
+        state.setdefault('residual_beyond', None)
+    if gate is None:
+        return
+    if 'constant_errors' in gate:     # a serial arm's constant errors (lm*, adjoint-*)
+        geometry = 'combinations' if gate['prior_std'] is None else 'prior'
+        gate.setdefault('geometry', geometry)
+        gate.setdefault('chosen', candidate_label(geometry, gate['prior_std'])
+                        if gate['kept'] else 'rigid')
+        gate.setdefault('candidates', [])
+        gate.setdefault('extrapolation_folds', 0)
+    else:                             # the roof bolter's least squares, or ELGA's stages
+        gate.setdefault('extrapolation', None)
+        gate.setdefault('vetoed', {} if 'nominal' in gate else None)
+
+
+#: Each version's step to the next.
+_MIGRATIONS = {1: _from_version_1, 2: _from_version_2}
+
+
+def migrate(document: dict) -> dict:
+    """Return ``document`` as a model file of :data:`VERSION` (a copy, if it was older)."""
+    if document.get('version') == VERSION:
+        return document
+    document = copy.deepcopy(document)
+    while document['version'] != VERSION:
+        _MIGRATIONS[document['version']](document)
+        document['version'] += 1
     return document
 
 

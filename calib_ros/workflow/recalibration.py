@@ -26,11 +26,12 @@ from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.factories import LM_METHODS
 from calib_ros.methods.registry import evaluate_model, identifiability_of, make_method
-from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
+from calib_ros.methods.selection import group_poses, POSE_TOLERANCE, session_labels
 from calib_ros.workflow.dataset import coverage_warnings, Dataset
 from calib_ros.workflow.health import pose_errors
 from calib_ros.workflow.learning_curve import curve_point, CurvePoint
 from calib_ros.workflow.model_io import dumps, model_document, model_from_document
+from calib_ros.workflow.reach import campaign_reach, measured_beyond, reach_warning
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -76,8 +77,12 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     """
     Fit ``method`` for ``robot`` on the training poses of ``dataset``; report on the others.
 
-    The report's ``warnings`` say where the data is degenerate: joints the training poses
-    barely move, and what a least-squares fit found it cannot identify. With an
+    The samples' stamps tell their sessions (:func:`~calib_ros.methods.selection.
+    session_labels`), which the method's gates hold out in turn where there are several. The
+    report's ``warnings`` say where the data is degenerate: joints the training poses barely
+    move, what a least-squares fit found it cannot identify, and the parts of the joints'
+    ranges the campaign left out with the model's predicted error there
+    (``beyond_campaign``, :mod:`calib_ros.workflow.reach`; also in the model document). With an
     ``incumbent`` (the active model), the report also holds its errors on the same held-out
     poses (``incumbent_after``) and whether the new model is at least as good
     (``better_than_incumbent``). It always holds the rigid fit's (``rigid_after``: the base and
@@ -91,8 +96,13 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     labels = group_poses(dataset.joints, pose_tolerance)
     train_rows, test_rows = split_by_pose(labels, test_fraction, seed)
     train, test = dataset.subset(train_rows), dataset.subset(test_rows)
-    model = make_method(method, robot, seed=seed, **(settings or {}))
-    model.fit(train.joints, train.positions)
+    sessions = session_labels(train.stamps)
+
+    def fit(joints, positions, sessions):
+        return make_method(method, robot, seed=seed, **(settings or {})).fit(
+            joints, positions, sessions)
+
+    model = fit(train.joints, train.positions, sessions)
 
     training = evaluate_model(model, train)
     held_out = evaluate_model(model, test)
@@ -100,12 +110,21 @@ def recalibrate(dataset: Dataset, method: str = 'elga-relm', settings: dict = No
     # What the model's checks in operation are compared with (calib_ros.workflow.health).
     document['validation'] = {'split': 'pose', 'pose_errors_m': pose_errors(
         test.positions - model.predict(test.joints), labels[test_rows]).tolist()}
+    kinematics = model.kinematics
+    document['beyond_campaign'] = campaign_reach(
+        fit, train.joints, train.positions, kinematics.joint_names, kinematics.joint_types,
+        kinematics.joint_limits, sessions, predicted_rmse=measured_beyond(model))
     model_id = model_id_of(document)
     report = {**held_out, 'split': 'pose', 'method': method, 'model_id': model_id,
               'n_samples': len(dataset), 'n_train': len(train), 'n_test': len(test),
               'n_poses': int(len(np.unique(labels))),
               'n_test_poses': int(len(np.unique(labels[test_rows]))),
+              'n_sessions': int(len(np.unique(sessions))),
+              'beyond_campaign': document['beyond_campaign'],
               'warnings': data_warnings(model, train.joints)}
+    reach = reach_warning(document['beyond_campaign'], held_out['after']['rmse_total'])
+    if reach:
+        report['warnings'].append(reach)
     # Do no harm: the bottom stage, fitted on the same poses, is the bar on the same test.
     rigid_after = held_out['after'] if method == 'rigid' else evaluate_model(
         make_method('rigid', robot, **rigid_settings(method, settings or {})).fit(
