@@ -38,8 +38,6 @@ import argparse
 import json
 import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import tempfile
 
@@ -50,7 +48,7 @@ from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.health import DRIFTING, NO_LONGER_HOLDS, UNCHECKED, verdicts_along
 from calib_ros.workflow.recalibration import recalibrate
-from common import markdown_table, run_record
+from common import markdown_table, Processes, run_record
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,32 +56,6 @@ sys.path.insert(0, str(ROOT / 'test'))
 from ros_harness import Graph, KnockedRun  # noqa: E402, I100 (test/ is on the path above)
 
 ALARMS = {DRIFTING, NO_LONGER_HOLDS}
-
-
-class Processes:
-    """Start installed executables with ROS parameters; stop them all with SIGINT."""
-
-    def __init__(self, log_dir):
-        self.log_dir, self.started = Path(log_dir), []
-
-    def __call__(self, name, **parameters):
-        command = [str(Path(sys.executable).parent / name), '--ros-args']
-        for key, value in parameters.items():
-            text = str(value).lower() if isinstance(value, bool) else str(value)
-            command += ['-p', f'{key}:={text}']
-        log = open(self.log_dir / f'{name}.log', 'w', encoding='utf-8')
-        self.started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT),
-                             log))
-
-    def stop(self):
-        for process, _ in self.started:
-            process.send_signal(signal.SIGINT)
-        for process, log in self.started:
-            try:
-                process.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                process.kill()
-            log.close()
 
 
 def knocked_run(robot, method, knock, seed, checks, poses, repeats) -> dict:

@@ -17,6 +17,7 @@
 from datetime import datetime, timezone
 from pathlib import Path
 import platform
+import signal
 import statistics
 import subprocess
 import sys
@@ -67,6 +68,32 @@ def irb120_dataset(smr=1) -> tuple:
         subprocess.run([sys.executable, str(IRB120 / 'convert.py'), '--data', str(IRB120_DATA),
                         '--smr', str(smr), '--out', str(csv)], check=True, capture_output=True)
         return robot, read_csv(csv, robot)
+
+
+class Processes:
+    """Start installed executables with ROS parameters; stop them all with SIGINT."""
+
+    def __init__(self, log_dir):
+        self.log_dir, self.started = Path(log_dir), []
+
+    def __call__(self, name, **parameters):
+        command = [str(Path(sys.executable).parent / name), '--ros-args']
+        for key, value in parameters.items():
+            text = str(value).lower() if isinstance(value, bool) else str(value)
+            command += ['-p', f'{key}:={text}']
+        log = open(self.log_dir / f'{name}.log', 'w', encoding='utf-8')
+        self.started.append((subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT),
+                             log))
+
+    def stop(self):
+        for process, _ in self.started:
+            process.send_signal(signal.SIGINT)
+        for process, log in self.started:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+            log.close()
 
 
 def run_record(**figures) -> dict:

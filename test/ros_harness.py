@@ -225,3 +225,109 @@ class KnockedChecks:
             if verdict in verdicts:
                 return count
         return 0
+
+
+def stored_campaign(data_dir, robot='roof_bolter', seed=0, poses=120, method='elga-relm'):
+    """
+    Put a campaign of the twin in ``data_dir`` as the calibrator leaves it; return the twin.
+
+    ``poses`` dwells of the twin's plan, one visit each, 12 s apart, in the sample store; and
+    the ``method`` fitted on them as the active model (``model.json``), so that a calibrator
+    started on ``data_dir`` compensates targets at once.
+    """
+    from calib_ros.kinematics.robot import load_robot
+    from calib_ros.methods.registry import evaluate_model, make_method
+    from calib_ros.sim.protocol import make_twin
+    from calib_ros.workflow.model_io import model_document, save_model
+    from calib_ros.workflow.pairing import Sample
+    from calib_ros.workflow.sample_store import SampleStore
+    kinematics = load_robot(robot)
+    twin = make_twin(kinematics, seed)
+    rng = np.random.default_rng(seed)
+    joints = twin.read_sensors(twin.plan_poses(poses, rng))
+    measured = twin.tracker(rng).measure_sequence(joints)
+    store = SampleStore(Path(data_dir) / 'samples.sqlite3', kinematics.joint_names,
+                        kinematics.joint_types)
+    try:
+        for index, (reading, point) in enumerate(zip(joints, measured)):
+            start_ns = int((index + 1) * 12e9)
+            store.append(Sample(start_ns, start_ns + int(2e9), reading, point, 200, 200,
+                                'auto', 5e-5))
+        dataset = store.dataset()
+    finally:
+        store.close()
+    model = make_method(method, kinematics, seed=seed).fit(dataset.joints, dataset.positions)
+    save_model(model_document(model, dataset, evaluate_model(model, dataset)),
+               Path(data_dir) / 'model.json')
+    return twin
+
+
+class TargetStream:
+    """
+    Targets sent to ``calibrator/target`` at ``rate_hz``, and the commands they were answered by.
+
+    The targets are the twin's mast end at random poses of its plan; each is stamped with the
+    helper node's clock, which the compensated command carries back. ``sent`` and ``answered``
+    map a target's stamp (ns) to when it went out and when its command came (monotonic s).
+    """
+
+    def __init__(self, graph, twin, rate_hz=20.0, frame_id='base_link', seed=0):
+        from calib_ros.ros import qos
+        from geometry_msgs.msg import PointStamped
+        from sensor_msgs.msg import JointState
+        self.node, self.frame_id = graph.helper, frame_id
+        self.points = twin.expected_from_readings(
+            twin.plan_poses(200, np.random.default_rng(seed + 7)))
+        self.sent, self.answered = {}, {}
+        self.sending = True
+        self._publisher = self.node.create_publisher(PointStamped, 'calibrator/target',
+                                                     qos.SENSOR_OUTPUT)
+        self.node.create_subscription(JointState, 'calibrator/compensated_command',
+                                      self._on_command, qos.POSE_OUTPUT)
+        self._message = PointStamped
+        self.node.create_timer(1.0 / rate_hz, self._send)
+
+    def _send(self):
+        if not self.sending or self._publisher.get_subscription_count() == 0:
+            return
+        message = self._message()
+        message.header.frame_id = self.frame_id
+        message.header.stamp = self.node.get_clock().now().to_msg()
+        point = self.points[len(self.sent) % len(self.points)]
+        message.point.x, message.point.y, message.point.z = (float(v) for v in point)
+        self.sent[_stamp_ns(message.header.stamp)] = time.monotonic()
+        self._publisher.publish(message)
+
+    def _on_command(self, message):
+        self.answered.setdefault(_stamp_ns(message.header.stamp), time.monotonic())
+
+    def unanswered(self) -> list:
+        """
+        Return the stamps of the targets not answered, from the first one answered on.
+
+        The publisher sees the calibrator's subscription before that one has matched it
+        back: what goes out before the first answer may reach no one.
+        """
+        if not self.answered:
+            return sorted(self.sent)
+        first = min(self.answered)
+        return sorted(stamp for stamp in self.sent
+                      if stamp >= first and stamp not in self.answered)
+
+    def between(self, start, end) -> list:
+        """Return the stamps of the targets sent between monotonic ``start`` and ``end``."""
+        return [stamp for stamp, sent in self.sent.items() if start <= sent < end]
+
+    def latencies_s(self, stamps) -> np.ndarray:
+        """Return the answer latencies (s) of the targets ``stamps`` answered."""
+        return np.array([self.answered[stamp] - self.sent[stamp] for stamp in stamps
+                         if stamp in self.answered])
+
+    def longest_gap_s(self, start, end) -> float:
+        """Return the longest time (s) between two commands received in [start, end]."""
+        times = np.sort([t for t in self.answered.values() if start <= t <= end])
+        return float(np.max(np.diff(np.concatenate([[start], times, [end]]))))
+
+
+def _stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)

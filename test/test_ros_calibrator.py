@@ -324,6 +324,7 @@ def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):
         cli_args=['--ros-args', '-r', '__node:=roof_cal', '-r',
                   'calibrator/recalibrate:=roof_cal/recalibrate']))
     assert node.get_name() == 'roof_cal' and node.solver_node.get_name() == 'roof_cal_solver'
+    assert node.commands_node.get_name() == 'roof_cal_commands'
     client = graph.helper.create_client(Trigger, 'roof_cal/recalibrate')
     answer = graph.call(client, Trigger.Request())
     assert not answer.success and '0 samples stored' in answer.message

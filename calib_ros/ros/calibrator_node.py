@@ -44,7 +44,9 @@ callbacks (capture, diagnostics, parameters) take too.
 
 The solve runs on its own executor thread, so corrected poses keep flowing meanwhile: the
 ``recalibrate`` service belongs to a companion node, ``<name>_solver``, spun by its own
-single-threaded executor, and the fit itself runs in a warm worker process
+single-threaded executor; targets become compensated commands on another,
+``<name>_commands``, so that they are answered during a solve too; and the fit itself runs
+in a warm worker process
 (:class:`calib_ros.worker.Worker`), which writes the HTML report after the answer is sent.
 The worker starts once there is something to fit: at start if samples are stored, else with
 the first one stored (or a recalibration asked for before).
@@ -180,12 +182,18 @@ class CalibratorNode(Node):
             f'{self.get_name()}_solver', namespace=self.get_namespace(), context=self.context,
             cli_args=companion_args, use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
-        # Pre-compensation solves take milliseconds: beside the solver, not the sensor path.
-        self._command_pub = self.solver_node.create_publisher(
+        # Targets -> commands on a node and executor of their own: the solver's executor is
+        # held by a recalibration for the whole solve, and a machine's commands must not wait
+        # for it. A solve takes milliseconds here, so it is off the sensor path too.
+        self.commands_node = Node(
+            f'{self.get_name()}_commands', namespace=self.get_namespace(),
+            context=self.context, cli_args=companion_args, use_global_arguments=False,
+            start_parameter_services=False)
+        self._command_pub = self.commands_node.create_publisher(
             JointState, 'calibrator/compensated_command', qos.POSE_OUTPUT)
-        self.solver_node.create_subscription(PointStamped, 'calibrator/target', self._on_target,
-                                             qos.SENSOR_INPUT)
-        self.companion_nodes = (self.solver_node,)
+        self.commands_node.create_subscription(PointStamped, 'calibrator/target',
+                                               self._on_target, qos.SENSOR_INPUT)
+        self.companion_nodes = (self.solver_node, self.commands_node)
 
     # -- parameters ------------------------------------------------------------------------------
     def _get(self, name):
@@ -477,6 +485,7 @@ class CalibratorNode(Node):
         """Stop the worker, destroy the solver node and close the sample store with the node."""
         self.interrupt_work()
         self.solver_node.destroy_node()
+        self.commands_node.destroy_node()
         if self.inbox_node is not None:
             self.inbox_node.destroy_node()
         self._session.close()
