@@ -37,3 +37,22 @@ class ConfigError(CalibRosError, ValueError):
 
 class CalibrationError(CalibRosError, RuntimeError):
     """A calibration could not be carried out (too few samples, degenerate data)."""
+
+
+class StorageError(CalibRosError, OSError):
+    """
+    The machine's storage failed a read or a write: the sample store or a file.
+
+    ``cause`` names what the machine did, one of :data:`STORAGE_CAUSES`: ``full`` (no space
+    left), ``read_only`` (a read-only file system or directory), ``locked`` (another
+    calibrator holds the store), ``not_a_database`` (the file is not a sample store) or
+    ``io`` (any other failure of the disk).
+    """
+
+    def __init__(self, cause, message):
+        super().__init__(message)
+        self.cause = cause
+
+
+#: What :class:`StorageError` says the machine did.
+STORAGE_CAUSES = ('full', 'read_only', 'locked', 'not_a_database', 'io')

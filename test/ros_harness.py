@@ -331,3 +331,63 @@ class TargetStream:
 
 def _stamp_ns(stamp) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+class Dwells:
+    """
+    Dwells sent to the calibrator as a recorded campaign brings them, from the test's node.
+
+    Each is 30 joint states and 30 tracker points with 1.5 s of stamps (20 Hz), all at one
+    pose: without a ``twin``, the ``n``-th at every joint reading 0.01 n with its point 10 mm
+    further along x than the last; with one, at the twin's planned poses, its points the
+    twin's tracker's. ``sent`` counts them; :meth:`of_samples` says which dwell each stored
+    sample was.
+    """
+
+    def __init__(self, graph, joint_names, twin=None, seed=0):
+        from calib_ros.ros import qos
+        from geometry_msgs.msg import PointStamped
+        from sensor_msgs.msg import JointState
+        self.graph, self.joint_names, self.sent = graph, tuple(joint_names), 0
+        rng = np.random.default_rng(seed)
+        self.readings = np.outer(0.01 * np.arange(200), np.ones(len(self.joint_names))) \
+            if twin is None else twin.read_sensors(twin.plan_poses(200, rng))
+        tracker = None if twin is None else twin.tracker(rng)
+        self._point = (lambda pose: [3.0 + 0.01 * pose, 0.0, 1.5]) if twin is None else \
+            (lambda pose: tracker.measure(self.readings[pose]).tolist())
+        self.joints = graph.helper.create_publisher(JointState, 'joint_states',
+                                                    qos.SENSOR_OUTPUT)
+        self.points = graph.helper.create_publisher(PointStamped, 'tracker/points',
+                                                    qos.SENSOR_OUTPUT)
+
+    def wait_for_calibrator(self, timeout_s=DISCOVERY_S):
+        """Wait until the calibrator subscribes to both inputs (and a little more)."""
+        assert self.graph.spin_until(lambda: self.joints.get_subscription_count() > 0 and
+                                     self.points.get_subscription_count() > 0, timeout_s)
+        self.graph.spin_until(lambda: False, 0.5)
+
+    def send(self, count=1):
+        """Send ``count`` more dwells."""
+        from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+        for _ in range(count):
+            pose = self.sent
+            for step in range(30):
+                stamp = int((3 * pose + step * 0.05) * 1e9)
+                self.points.publish(array_to_point(stamp, self._point(pose), 'base_link'))
+                self.joints.publish(array_to_joint_state(stamp, self.readings[pose],
+                                                         self.joint_names))
+            self.graph.spin_until(lambda: False, 0.02)
+            self.sent += 1
+
+    def of_samples(self, joints) -> list:
+        """Return the dwell each stored sample was, by its joint readings."""
+        joints = np.asarray(joints, dtype=float)
+        return [int(np.argmin(np.max(np.abs(self.readings - reading), axis=1)))
+                for reading in joints]
+
+
+def acknowledged(log_path) -> list:
+    """Return the ids of the samples the calibrator's log says it stored, in order."""
+    import re
+    text = Path(log_path).read_text(encoding='utf-8')
+    return [int(n) for n in re.findall(r'sample (\d+) stored', text)]

@@ -26,20 +26,17 @@ import time
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_campaign import CURVE_NICE
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point
 from calib_ros.workflow.model_io import read_document
 from calib_ros.workflow.sample_store import SampleStore
-from geometry_msgs.msg import PointStamped
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from ros_harness import worker_pids
+from ros_harness import acknowledged, Dwells, worker_pids
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 BIN = Path(sys.executable).parent
-NS = 10**9
 
 
 def _start(tmp_path, name):
@@ -50,41 +47,28 @@ def _start(tmp_path, name):
     return process, log
 
 
-def _acknowledged(log_path):
-    text = Path(log_path).read_text(encoding='utf-8')
-    return [int(n) for n in re.findall(r'sample (\d+) stored', text)]
-
-
 def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
     process, log = _start(tmp_path, 'first.log')
-    joints = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
-    points = graph.helper.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
-    assert graph.spin_until(lambda: joints.get_subscription_count() > 0 and
-                            points.get_subscription_count() > 0, 20.0)
-    graph.spin_until(lambda: False, 0.5)
+    dwells = Dwells(graph, JOINT_NAMES)
+    dwells.wait_for_calibrator(20.0)
     killed = False
-    for pose in range(40):
-        reading = np.full(6, 0.01 * pose)
-        for step in range(30):   # 1.5 s of stamps per dwell at 20 Hz
-            stamp = int((3 * pose + step * 0.05) * NS)
-            points.publish(array_to_point(stamp, [3.0 + 0.01 * pose, 0.0, 1.5], 'base_link'))
-            joints.publish(array_to_joint_state(stamp, reading, JOINT_NAMES))
-        graph.spin_until(lambda: False, 0.02)
+    for _ in range(40):
+        dwells.send()
         log.flush()
-        if not killed and len(_acknowledged(tmp_path / 'first.log')) >= 8:
+        if not killed and len(acknowledged(tmp_path / 'first.log')) >= 8:
             process.send_signal(signal.SIGKILL)   # mid-collection: dwells are still coming
             killed = True
     process.wait(timeout=10)
     log.close()
     assert killed, 'the calibrator never acknowledged 8 samples'
-    acknowledged = _acknowledged(tmp_path / 'first.log')
+    stored = acknowledged(tmp_path / 'first.log')
     store = SampleStore(tmp_path / 'data' / 'samples.sqlite3')
     try:
-        assert len(store) >= max(acknowledged)
+        assert len(store) >= max(stored)
         positions = store.dataset().positions
         # Every acknowledged sample is there, whole.
-        np.testing.assert_allclose(positions[:max(acknowledged), 0],
-                                   3.0 + 0.01 * np.arange(max(acknowledged)))
+        np.testing.assert_allclose(positions[:max(stored), 0],
+                                   3.0 + 0.01 * np.arange(max(stored)))
     finally:
         store.close()
     # A restarted calibrator continues with them. (It says so in its first log line: a
@@ -96,7 +80,7 @@ def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
             return re.search(r'(\d+) samples stored',
                              (tmp_path / 'second.log').read_text(encoding='utf-8'))
         assert graph.spin_until(started, 20.0)
-        assert int(started().group(1)) >= max(acknowledged)
+        assert int(started().group(1)) >= max(stored)
     finally:
         restarted.send_signal(signal.SIGINT)
         restarted.wait(timeout=10)

@@ -21,6 +21,7 @@ made in one place (msg_docs/diagnostics.md lists the keys).
 
 from calib_ros.metrics import MM
 from calib_ros.workflow.health import HealthVerdict
+from calib_ros.workflow.storage import WORDS
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 import numpy as np
 
@@ -67,7 +68,8 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
     Return the calibrator's DiagnosticStatus.
 
     Its level and message are the health verdict's (WARN "no model yet" without a model);
-    ``model_age_s`` is None without one, ``campaign`` None before the first plan,
+    while the store cannot be written they are ERROR and "not storing: <why>", the verdict
+    after it. ``model_age_s`` is None without one, ``campaign`` None before the first plan,
     ``statistics`` the session's counts, and ``reach`` the active model's
     (:func:`~calib_ros.workflow.reach.campaign_reach`; None: not known).
     """
@@ -76,7 +78,13 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
         status.level, status.message = DiagnosticStatus.WARN, 'no model yet'
     else:
         status.level, status.message = DIAGNOSTIC_LEVELS[health.level], health.verdict
-    values = {'samples_stored': str(statistics['samples_stored']), 'model_id': model_id,
+    failure = statistics['store_failure']
+    if failure is not None:
+        status.level = DiagnosticStatus.ERROR
+        status.message = f'not storing: {WORDS[failure]}; {status.message}'
+    values = {'samples_stored': str(statistics['samples_stored']),
+              'store': 'writing' if failure is None else f'not storing: {failure}',
+              'model_id': model_id,
               'model_age_s': '' if model_age_s is None else f'{model_age_s:.1f}',
               'dwelling_s': f'{dwelling_s:.2f}'}
     if health is not None:
@@ -86,5 +94,7 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
         values.update(campaign_values(campaign))
     for group in ('received', 'rejected', 'pairing'):
         values.update({f'{group}/{name}': str(n) for name, n in sorted(statistics[group].items())})
+    values.update({f'store_failed:{cause}': str(n)
+                   for cause, n in sorted(statistics['store_failed'].items())})
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     return status

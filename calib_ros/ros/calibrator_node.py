@@ -56,12 +56,12 @@ single-threaded executors deliver all of them (bench/README.md, Figures behind d
 
 from collections import deque
 import json
-import sqlite3
 import sys
 import threading
 import time
 
-from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, ModelFileError
+from calib_ros.errors import (
+    CalibrationError, CalibRosError, ConfigError, ModelFileError, StorageError)
 from calib_ros.methods.registry import check_method
 from calib_ros.reporting.pages import report_page, write_report_of
 from calib_ros.ros import qos
@@ -84,6 +84,7 @@ from calib_ros.workflow.model_io import model_from_document, read_document, save
 from calib_ros.workflow.pairing import CaptureError, PairingConfig
 from calib_ros.workflow.recalibration import model_id_of, recalibrate_detached
 from calib_ros.workflow.session import CalibrationSession
+from calib_ros.workflow.storage import WORDS
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 import numpy as np
@@ -114,8 +115,9 @@ class CalibratorNode(Node):
         # The session (pairer, counts) is fed on the input thread and read or captured from
         # the executor's callbacks: each holds this lock.
         self._inputs_lock = threading.RLock()
+        # The calibrator alone writes its data directory: a second one is refused at start.
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
-                                           self._get('auto_capture'))
+                                           self._get('auto_capture'), exclusive=True)
         self._model, self._model_id, self._model_loaded_at = None, '', None
         self._model_document = None
         # The active model's held-out pose errors and its latest verdict; the lock orders an
@@ -124,6 +126,7 @@ class CalibratorNode(Node):
         self._health_reference = None
         self._health = None
         self._markers_due, self._markers_shown = float('inf'), 0
+        self._store_failed_logged = 0
         self._position_variance = np.zeros(3)
         self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
                                  self._frame_id, lambda: self._model,
@@ -257,9 +260,9 @@ class CalibratorNode(Node):
             self._model, self._model_id, self._model_document = model, model_id, document
             self._model_loaded_at = time.monotonic()
             self._health_reference = None if not reference else np.asarray(reference, float)
-            self._session.store.activate(model_id)
-            self._health = self._session.check(model, model_id, self._health_reference,
-                                               self._health_config())
+            self._health = None
+            self._session.activate(model_id)   # where the store cannot yet, check() will
+        self._check_model()
         self._publish_markers()
 
     def _health_config(self) -> HealthConfig:
@@ -274,8 +277,8 @@ class CalibratorNode(Node):
             try:
                 self._health = self._session.check(self._model, self._model_id,
                                                    self._health_reference, self._health_config())
-            except (sqlite3.Error, OSError, CalibRosError) as err:
-                # The checks wait in the store: the next tick takes them up again.
+            except CalibRosError as err:
+                # The checks wait in the store (StorageError): the next tick takes them up.
                 self.get_logger().error(f'model health: the checks could not be stored: {err}',
                                         throttle_duration_sec=10.0)
                 return False
@@ -336,7 +339,7 @@ class CalibratorNode(Node):
             with self._inputs_lock:
                 self._inputs.process_pending()   # the messages up to the call are the window's
                 sample_id, sample = self._session.capture()
-        except CaptureError as err:
+        except (CaptureError, StorageError) as err:
             response.success, response.message = False, f'cannot capture: {err}'
             return response
         self._inputs.log_sample(sample_id, sample)
@@ -453,6 +456,13 @@ class CalibratorNode(Node):
                 self._inputs.process_pending()   # the inputs went quiet: nothing else will
             statistics = self._session.statistics()
             dwelling_s = self._session.pairer.dwelling_s
+        failed = sum(statistics['store_failed'].values())
+        if failed > self._store_failed_logged:
+            self.get_logger().error(
+                f'not storing samples: {WORDS[statistics["store_failure"] or "io"]}; '
+                f'{failed} not stored so far ({self._session.store.path}); storing resumes '
+                'by itself once the store can be written', throttle_duration_sec=10.0)
+            self._store_failed_logged = failed
         reach = None if self._model_document is None else \
             self._model_document.get('beyond_campaign')
         status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,

@@ -38,6 +38,7 @@ from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.factories import METHOD_CLASSES
 from calib_ros.methods.stage_cv import candidate_label
 from calib_ros.workflow.dataset import atomic_write_text
+from calib_ros.workflow.storage import storage_error
 
 FORMAT = 'calib_ros-model'
 VERSION = 3
@@ -77,8 +78,16 @@ def dumps(document: dict) -> str:
 
 
 def save_model(document: dict, path) -> None:
-    """Write the model file atomically (temporary file, fsync, rename)."""
-    atomic_write_text(path, dumps(document))
+    """
+    Write the model file atomically (temporary file, fsync, rename).
+
+    A write that fails (the disk full, the file system read-only) leaves the file as it was,
+    and raises a :class:`~calib_ros.errors.StorageError` that names the cause.
+    """
+    try:
+        atomic_write_text(path, dumps(document))
+    except OSError as err:
+        raise storage_error(err, path, 'write the model file') from err
 
 
 def read_document(path) -> dict:

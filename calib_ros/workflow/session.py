@@ -16,12 +16,15 @@
 A calibration session: validated readings in, durable samples out, recalibration on demand.
 
 The calibrator node and the headless bag replay both run one, so a bag replayed without DDS
-goes through the same pairing, storage and calibration as the live graph.
+goes through the same pairing, storage and calibration as the live graph. A sample that the
+store cannot take (the disk full, the file system read-only) is not acknowledged: it is
+counted by cause in ``store_failed``, and the session goes on.
 """
 
 from collections import Counter
 from pathlib import Path
 
+from calib_ros.errors import StorageError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.workflow.health import assess, HealthConfig, verdicts_along
 from calib_ros.workflow.pairing import PairingConfig, SamplePairer
@@ -34,15 +37,28 @@ class CalibrationSession:
     """Pairs readings and points, stores each sample durably, recalibrates on the store."""
 
     def __init__(self, data_dir, kinematics=None, pairing: PairingConfig = None,
-                 auto_capture: bool = True):
+                 auto_capture: bool = True, exclusive: bool = False):
         self.kinematics = kinematics or RoofBolterKinematics()
         self.data_dir = Path(data_dir).expanduser().resolve()
         self.store = SampleStore(self.data_dir / 'samples.sqlite3', self.kinematics.joint_names,
-                                 self.kinematics.joint_types)
+                                 self.kinematics.joint_types, exclusive)
         self.pairer = SamplePairer(self.kinematics.n_joints, pairing)
         self.auto_capture = auto_capture
         self.rejected = Counter()
         self.received = Counter()
+        self.store_failed = Counter()   # samples the store could not take, by cause
+        self._recorded = set()          # the models whose activation the store holds
+        self._pending = None            # a model activated while the store could not say so
+
+    def _stored(self, sample):
+        """Store ``sample``: return (sample id, sample), or None where it could not be."""
+        if self._pending is not None:
+            self.activate(self._pending)   # first, so that this sample is one of its checks
+        try:
+            return self.store.append(sample), sample
+        except StorageError as err:
+            self.store_failed[err.cause] += 1
+            return None
 
     def joint_state(self, stamp_ns: int, joints):
         """Feed a valid joint reading; return (sample id, sample) if one was stored."""
@@ -50,7 +66,7 @@ class CalibrationSession:
         sample = self.pairer.add_joint_state(stamp_ns, joints)
         if sample is None or not self.auto_capture:
             return None
-        return self.store.append(sample), sample
+        return self._stored(sample)
 
     def point(self, stamp_ns: int, point):
         """Feed a valid tracker measurement; return (sample id, sample) if one was stored."""
@@ -58,16 +74,20 @@ class CalibrationSession:
         sample = self.pairer.add_point(stamp_ns, point)
         if sample is None or not self.auto_capture:
             return None
-        return self.store.append(sample), sample
+        return self._stored(sample)
 
     def reject(self, topic: str, reason: str) -> None:
         """Count a message of ``topic`` dropped for ``reason``."""
         self.rejected[f'{topic}:{reason}'] += 1
 
     def capture(self):
-        """Store a sample of the current static window now; CaptureError says why not."""
+        """Store a sample of the current static window now; CaptureError, StorageError: not."""
         sample = self.pairer.capture()
-        return self.store.append(sample), sample
+        try:
+            return self.store.append(sample), sample
+        except StorageError as err:
+            self.store_failed[err.cause] += 1
+            raise
 
     def feed(self, joint_stamps, joints, point_stamps, points) -> list:
         """
@@ -95,29 +115,61 @@ class CalibrationSession:
         """Recalibrate on every stored sample; the arguments are those of campaign.recalibrate."""
         return recalibrate(self.store.dataset(), robot=self.kinematics, **kwargs)
 
+    def activate(self, model_id: str) -> bool:
+        """
+        Record in the store that ``model_id`` is active now; return whether it could.
+
+        Where the store cannot take it yet, it is recorded before the next sample is stored
+        (or the next check): the model's checks miss none.
+        """
+        try:
+            self.store.activate(model_id)
+        except StorageError:
+            self._pending = model_id
+            return False
+        self._recorded.add(model_id)
+        self._pending = None
+        return True
+
     def check(self, model, model_id: str, reference, config: HealthConfig = HealthConfig()):
         """
         Check ``model`` on the samples stored since it was activated; return the verdict.
 
         Each sample not yet checked gets its error (measured - predicted) and the verdict
         after it, both stored; ``reference`` is the model's held-out pose errors (K, 3) m.
+        Checks the store cannot take (the disk full) wait in it for the next call, and the
+        verdict is the stored checks' meanwhile.
         """
+        if model_id not in self._recorded and model_id == self._pending:
+            self.activate(model_id)
         ids, joints, positions = self.store.unchecked(model_id)
         check_ids, check_joints, _, errors, verdicts = self.store.checks(model_id)
         if len(ids):
             new = positions - model.predict(joints)
             errors = np.concatenate([errors, new])
             added = verdicts_along(reference, errors, config, previous=verdicts)
-            self.store.add_checks(model_id, ids, new, added)
-            check_ids, check_joints = np.concatenate([check_ids, ids]), np.concatenate(
-                [check_joints, joints])
-            verdicts = [*verdicts, *added]
+            try:
+                self.store.add_checks(model_id, ids, new, added)
+            except StorageError:
+                errors = errors[:len(check_ids)]
+            else:
+                check_ids, check_joints = np.concatenate([check_ids, ids]), np.concatenate(
+                    [check_joints, joints])
+                verdicts = [*verdicts, *added]
         return assess(reference, errors, check_ids, check_joints, config, verdicts[:-1])
 
     def statistics(self) -> dict:
-        """Return what the session has seen: messages, rejections, pairing events, samples."""
+        """
+        Return what the session has seen: messages, rejections, pairing events, samples.
+
+        ``store_failed`` counts the samples not stored by cause, and ``store_failure`` is
+        the cause that keeps the store from being written now (None: it is written).
+        """
+        failure = self.store.failure
         return {'received': dict(self.received), 'rejected': dict(self.rejected),
-                'pairing': dict(self.pairer.counts), 'samples_stored': len(self.store)}
+                'pairing': dict(self.pairer.counts), 'samples_stored': len(self.store),
+                'store_failed': dict(self.store_failed),
+                'store_failure': None if failure is None else failure.cause}
 
     def close(self) -> None:
         """Close the sample store."""

@@ -1,0 +1,248 @@
+# Copyright 2026 The calib_ros Authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Soak bench: the calibrator executable over a long campaign, its memory, store and latency.
+
+A publisher process of its own sends the roof-bolter twin's joint states at ``--joint-rate``
+and its tracker points at ``--point-rate`` during dwells, in real time, for ``--minutes``:
+short visits (``--move-s`` of motion, ``--dwell-s`` still), so that a campaign of
+``--samples`` dwells fits the time. The calibrator stores each dwell and is recalibrated
+(``--method``) each time its store grows by ``--every`` samples. It measures:
+
+* the dwells sent against the samples stored (none may be lost);
+* the calibrator's resident memory, from /proc, once warm (after the first recalibration)
+  and at the end, and the store's size on disk;
+* each dwell's latency from the last joint state of its window (its stamp, the wall clock
+  when it was sent) to the calibrator's "sample N stored" (the log's wall clock), at the
+  start and at the end (the first and the last tenth);
+* each recalibration's answer time against the store's size.
+
+The baseline is the campaign's own start, in the same run. Targets (issue 43): RSS growth
+under 10 % once warm; the p99 latency at the end within 1.5x of the start; no dwell lost.
+``--json FILE`` writes the figures with the commit, the date and the machine.
+"""
+
+import argparse
+import json
+import multiprocessing
+import os
+from pathlib import Path
+import random
+import re
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from bench_load import process_stats
+from calib_ros.ros.discovery import localhost_environment
+from calib_ros.sim.protocol import MotionConfig, PlanRunner
+from calib_ros.sim.twin import RoofBolterTwin
+from common import run_record
+
+localhost_environment()
+os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
+
+from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on purpose
+from calib_ros.ros.cdr import stamp_into  # noqa: E402
+from calib_ros.ros.conversions import array_to_joint_state, array_to_point  # noqa: E402
+from geometry_msgs.msg import PointStamped  # noqa: E402
+import numpy as np  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+
+STORED = re.compile(r'\[(\d+)\.(\d+)\] \[calibrator\]: sample (\d+) stored')
+
+
+def publish_campaign(args, queue):
+    """
+    In a process of its own: send the campaign in real time; put each dwell's end on ``queue``.
+
+    A dwell ends with the first moving joint state after it (its time, s); None at the end.
+
+    The messages of each second are made just before it (a campaign of an hour at 2 kHz
+    would not fit in memory made at once), each stamped as it is sent.
+    """
+    twin = RoofBolterTwin()
+    rng = np.random.default_rng(0)
+    motion = MotionConfig(move_s=args.move_s, settle_s=0.0, dwell_s=args.dwell_s,
+                          overshoot=0.0)
+    n_poses = int(args.minutes * 60 / motion.visit_s) + 1
+    runner = PlanRunner(twin, twin.plan_poses(n_poses, rng), 1, motion, rng)
+    tracker, names = twin.tracker(rng), twin.kinematics.joint_names
+    rclpy.init()
+    node = Node('soak_bench_publisher')
+    joints_pub = node.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+    points_pub = node.create_publisher(PointStamped, 'tracker/points', qos.SENSOR_OUTPUT)
+    while joints_pub.get_subscription_count() < 1 or points_pub.get_subscription_count() < 1:
+        time.sleep(0.01)
+    time.sleep(0.5)
+    start, dwelling = time.monotonic(), False
+    for second in range(int(args.minutes * 60)):
+        joint_times = second + np.arange(0.0, 1.0, 1.0 / args.joint_rate)
+        states = [runner.state_at(t) for t in joint_times]
+        readings = twin.read_sensors(np.array([state[0] for state in states]))
+        still = np.array([state[1] == 'dwell' for state in states])
+        point_times = second + np.arange(0.0, 1.0, 1.0 / args.point_rate)
+        latest = np.searchsorted(joint_times, point_times, side='right') - 1
+        with_point = still[latest]
+        measured = tracker.measure_sequence(readings[latest[with_point]])
+        stream = sorted([(t, 0, serialize_message(array_to_joint_state(1, r, names)), s)
+                         for t, r, s in zip(joint_times, readings, still)] +
+                        [(t, 1, serialize_message(array_to_point(1, p, 'base_link')), True)
+                         for t, p in zip(point_times[with_point], measured)],
+                        key=lambda item: (item[0], item[1]))
+        for due, kind, data, is_still in stream:
+            pause = due - (time.monotonic() - start)
+            if pause > 0:
+                time.sleep(pause)
+            message = bytearray(data)
+            stamp_into(message, time.time_ns())
+            (joints_pub if kind == 0 else points_pub).publish(bytes(message))
+            if kind == 0:
+                if dwelling and not is_still:
+                    queue.put(time.time())   # the motion that ends a dwell: it pairs now
+                dwelling = is_still
+    queue.put(None)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def window_ends(store_path) -> dict:
+    """Return {sample id: the stamp (s) of the last joint state of its window}."""
+    with sqlite3.connect(f'file:{store_path}?mode=ro', uri=True) as db:
+        return {sample_id: end * 1e-9 for sample_id, end in
+                db.execute('SELECT id, stamp_end_ns FROM samples')}
+
+
+def stored_times(log_path) -> dict:
+    """Return {sample id: the log's wall time (s) of its "stored"} from the calibrator's log."""
+    text = Path(log_path).read_text(encoding='utf-8', errors='replace')
+    return {int(match[3]): int(match[1]) + int(match[2]) * 1e-9
+            for match in STORED.finditer(text)}
+
+
+def run(args) -> dict:
+    """Run the soak; return its figures."""
+    scratch = Path(tempfile.mkdtemp(prefix='calib_ros_soak_'))
+    log = open(scratch / 'calibrator.log', 'w', encoding='utf-8')
+    calibrator = subprocess.Popen(
+        [str(Path(sys.executable).parent / 'calibrator'), '--ros-args',
+         '-p', f'data_dir:={scratch / "data"}', '-p', f'method:={args.method}',
+         '-p', f'dwell_s:={0.6 * args.dwell_s}', '-p', 'plan_learning_curve:=false',
+         '-p', 'max_stamp_future_s:=0.0'], stdout=log, stderr=subprocess.STDOUT)
+    rclpy.init()
+    node = Node('soak_bench_probe')
+    client = node.create_client(Trigger, 'calibrator/recalibrate')
+    queue = multiprocessing.get_context('spawn').Queue()
+    publisher = multiprocessing.get_context('spawn').Process(target=publish_campaign,
+                                                             args=(args, queue))
+    publisher.start()
+    dwell_ends, memory, recalibrations = [], [], []
+    done = threading.Event()
+
+    def collect():
+        while (end := queue.get()) is not None:
+            dwell_ends.append(end)
+        done.set()
+    threading.Thread(target=collect, daemon=True).start()
+    next_recalibration = args.every
+    try:
+        while not done.is_set():
+            time.sleep(1.0)
+            rss, _ = process_stats(calibrator.pid)
+            stored = len(stored_times(log.name))
+            memory.append((time.monotonic(), stored, rss))
+            if stored >= next_recalibration:
+                size = _store_bytes(scratch / 'data')
+                future, started = client.call_async(Trigger.Request()), time.monotonic()
+                rclpy.spin_until_future_complete(node, future, timeout_sec=600.0)
+                answer = future.result()
+                recalibrations.append({'samples': stored, 'store_bytes': size,
+                                       'answer_s': time.monotonic() - started,
+                                       'success': bool(answer and answer.success)})
+                print(f'recalibration at {stored} samples ({size / 1e6:.1f} MB): '
+                      f'{recalibrations[-1]["answer_s"]:.1f} s; '
+                      + ('' if answer is None else answer.message[:120]), flush=True)
+                next_recalibration += args.every
+        publisher.join(timeout=30)
+        time.sleep(3.0)   # the last dwell's sample
+        store_bytes = _store_bytes(scratch / 'data')
+        ends = window_ends(scratch / 'data' / 'samples.sqlite3')
+    finally:
+        calibrator.send_signal(2)
+        calibrator.wait(timeout=60)
+        log.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    stored = stored_times(log.name)
+    ids = sorted(stored)
+    latency = np.array([stored[i] - ends[i] for i in ids])
+    tenth = max(len(latency) // 10, 1)
+    warm = next((rss for t, n, rss in memory if n >= args.every), memory[0][2])
+    return {'minutes': args.minutes, 'joint_rate_hz': args.joint_rate,
+            'point_rate_hz': args.point_rate, 'method': args.method,
+            'dwells_sent': len(dwell_ends), 'samples_stored': len(ids),
+            'rss_mib': {'start': memory[0][2], 'warm': warm, 'end': memory[-1][2],
+                        'peak': max(rss for _, _, rss in memory)},
+            'store_bytes': store_bytes,
+            'latency_ms': {'start_p99': float(np.percentile(latency[:tenth], 99)) * 1e3,
+                           'end_p99': float(np.percentile(latency[-tenth:], 99)) * 1e3,
+                           'start_p50': float(np.percentile(latency[:tenth], 50)) * 1e3,
+                           'end_p50': float(np.percentile(latency[-tenth:], 50)) * 1e3},
+            'recalibrations': recalibrations}
+
+
+def _store_bytes(data_dir) -> int:
+    return sum(path.stat().st_size for path in Path(data_dir).glob('samples.sqlite3*'))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--minutes', type=float, default=30.0)
+    parser.add_argument('--joint-rate', type=float, default=1000.0)
+    parser.add_argument('--point-rate', type=float, default=1000.0)
+    parser.add_argument('--move-s', type=float, default=0.06)
+    parser.add_argument('--dwell-s', type=float, default=0.12)
+    parser.add_argument('--every', type=int, default=1000, help='samples between recalibrations')
+    parser.add_argument('--method', default='elga-relm')
+    parser.add_argument('--json', type=Path, help='write the figures to this file')
+    args = parser.parse_args(argv)
+    result = {**run_record(), **run(args)}
+    rss, latency = result['rss_mib'], result['latency_ms']
+    print(f'{result["minutes"]:g} min at {args.joint_rate:g} Hz joints + {args.point_rate:g} Hz '
+          f'points: {result["samples_stored"]} of {result["dwells_sent"]} dwells stored '
+          f'({result["dwells_sent"] - result["samples_stored"]} lost); store '
+          f'{result["store_bytes"] / 1e6:.1f} MB')
+    print(f'RSS MiB: start {rss["start"]:.1f}, warm {rss["warm"]:.1f}, end {rss["end"]:.1f} '
+          f'(growth once warm {100 * (rss["end"] / rss["warm"] - 1):+.1f} %, target < 10 %)')
+    ratio = latency['end_p99'] / latency['start_p99']
+    print(f'dwell -> stored p99: start {latency["start_p99"]:.1f} ms, end '
+          f'{latency["end_p99"]:.1f} ms (end / start {ratio:.2f}, target <= 1.5)')
+    for row in result['recalibrations']:
+        print(f'  recalibration at {row["samples"]} samples, store {row["store_bytes"] / 1e6:.1f} '
+              f'MB: answered in {row["answer_s"]:.1f} s')
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
