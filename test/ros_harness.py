@@ -128,6 +128,10 @@ class CalibratorWatch:
         """Return the samples stored, as the newest diagnostics say."""
         return int(self.values().get('samples_stored', 0))
 
+    def window(self) -> int:
+        """Return the health test's window, as the newest diagnostics say."""
+        return int(self.values().get('health/window', 0))
+
     def plan_done(self) -> bool:
         """Return whether joint_state_node has said its plan is done."""
         import json

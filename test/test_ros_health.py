@@ -13,11 +13,13 @@
 # limitations under the License.
 
 """
-Model health and RViz markers, live over DDS: a roof bolter's twin calibrated, then knocked.
+Model health, RViz markers and the heal, live over DDS: a roof bolter's twin calibrated, knocked.
 
 The three executables run as processes; the twin's mast-pitch sensor is shifted by 5 mrad
 half-way through the checks (tracker_bridge's ``twin_knock``), which the calibrator is not
-told. (bench/bench_health.py runs the same over seeds, and for the iiwa with Method B.)
+told; ``calibrator/heal`` finds it, and with ``heal: auto`` a second knock is healed by the
+calibrator itself. (bench/bench_health.py runs the knock over seeds, and for the iiwa with
+Method B; bench/bench_heal.py the heal, with the core alone.)
 """
 
 import json
@@ -39,7 +41,7 @@ KNOCK = [0.0, 0.0, 0.0, 0.005, 0.0, 0.0]
 CHECKS = 30
 
 
-def test_a_knocked_twin_turns_the_verdict_and_the_markers_show_the_store(
+def test_a_knocked_twin_turns_the_verdict_the_markers_show_it_and_it_heals(
         tmp_path, graph, processes):
     # No campaign is guided here, so no learning curve is measured beside it.
     run = KnockedRun(graph, processes, tmp_path / 'data', 'roof_bolter', 'elga-relm', seed=1,
@@ -130,3 +132,51 @@ def test_a_knocked_twin_turns_the_verdict_and_the_markers_show_the_store(
     np.testing.assert_allclose(points, check_points)
     np.testing.assert_allclose(check_colours[:, :3],
                                [LEVEL_COLOURS[LEVELS[v]] for v in verdicts], atol=1e-6)
+
+    # calibrator/heal: the knock found from the check dwells since the verdict turned, the
+    # healed model activated, and its heal kept in the store (over a restart too).
+    heal = graph.helper.create_client(Trigger, 'calibrator/heal')
+    answer = graph.call(heal, Trigger.Request(), timeout_s=120.0)
+    assert answer.success, answer.message
+    healed = json.loads(answer.message)
+    healed_id = healed['model_id']
+    assert healed['change']['kind'] == 'joint_zero' and healed['change']['joint'] == 3
+    assert healed['change']['delta'][0] == pytest.approx(KNOCK[3], abs=1.5e-3)
+    assert healed['text'].startswith('mast_pitch zero +') and healed['from_model_id'] == model_id
+    # The dwells since the change: every knocked check, and of the unchanged ones at most
+    # those of the window whose test first turned the verdict.
+    used = healed['dwell_ids']
+    assert knocked_ids <= set(used) and used == list(range(used[0], used[-1] + 1))
+    assert min(knocked_ids) - used[0] < run.watch.window()
+    assert graph.spin_until(lambda: run.watch.values().get('model_id') == healed_id, 10.0)
+    assert run.watch.values()['health/healed'] == (
+        f'healed: model {model_id} -> {healed_id} after {len(healed["dwell_ids"])} check dwells')
+    assert (tmp_path / 'data' / 'models' / f'{healed_id}.json').exists()
+    assert read_document(tmp_path / 'data' / 'model.json')['method'] == 'healed'
+    store = SampleStore(tmp_path / 'data' / 'samples.sqlite3', run.robot.joint_names,
+                        run.robot.joint_types)
+    try:
+        assert store.heal_of(healed_id)['from_model_id'] == model_id
+        # The healed model's own checks, of the knocked arm as it is: it holds.
+        graph.set_parameters('joint_state_node', after_plan='fresh')
+        assert graph.spin_until(lambda: len(store.checks(healed_id)[0]) >= 12, 180.0)
+        graph.set_parameters('joint_state_node', after_plan='hold')
+        verdicts = store.checks(healed_id)[4]
+    finally:
+        store.close()
+    assert NO_LONGER_HOLDS not in verdicts and verdicts[-1] == HOLDS, verdicts
+
+    # heal: auto. A second knock (the boom lift's zero): once the verdict turns, the
+    # calibrator heals by itself, on the dwells since.
+    graph.set_parameters('calibrator', heal='auto')
+    graph.set_parameters('tracker_bridge',
+                         twin_knock=[0.0, 0.005, 0.0, KNOCK[3], 0.0, 0.0])
+    graph.set_parameters('joint_state_node', after_plan='fresh')
+    assert graph.spin_until(lambda: run.watch.values().get('model_id') not in (
+        model_id, healed_id), 240.0), run.watch.values()
+    graph.set_parameters('joint_state_node', after_plan='hold')
+    assert run.watch.values()['health/healed'].startswith(f'healed: model {healed_id} -> ')
+    state = read_document(tmp_path / 'data' / 'model.json')['model']
+    assert state['change'] == {'kind': 'joint_zero', 'joint': 1}
+    assert state['delta'][0] == pytest.approx(0.005, abs=1.5e-3)
+    assert state['inner_method'] == 'healed'   # a heal of the heal: it nests

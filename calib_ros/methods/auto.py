@@ -416,13 +416,14 @@ class AutoCalibration:
         for row in scored:
             if row['method'] not in figures:
                 judge([row['method']])
-            if figures[row['method']] is not None:
-                row['extrapolation_rmse'] = figures[row['method']][0]
             vetoed = vetoes(figures, geometric, order).get(row['method'])
             if vetoed is None:
                 break
             row['vetoed'] = vetoed
             row['stopped'] += f'; vetoed: {vetoed}'
+        for row in scored:   # every figure measured, the geometric candidates' too
+            if figures.get(row['method']) is not None:
+                row['extrapolation_rmse'] = figures[row['method']][0]
 
     def predict(self, joints) -> np.ndarray:
         """Return the chosen method's calibrated positions."""

@@ -15,6 +15,7 @@
 """What a fitted model says of itself, in words: for the CLI's output and the HTML report."""
 
 from calib_ros.methods.contract import ChoosesCandidate, FlagsOutliers, HasResidualStage, resolved
+from calib_ros.methods.healed import HealedModel
 from calib_ros.methods.identifiability import error_names
 from calib_ros.methods.lm import BASE_NAMES
 from calib_ros.methods.roof_bolter_lm import LMCalibration
@@ -75,6 +76,10 @@ def _ranking_entry(row) -> str:
 def model_summary(model, warnings=True) -> list:
     """Return lines on how ``model`` was chosen and fitted; ``warnings``: identifiability too."""
     lines = []
+    if isinstance(model, HealedModel):
+        change = model.change.describe(model.kinematics, model.delta, model.sigma)
+        return [f'healed: {change}, on the {model.inner.method} model below',
+                *model_summary(model.inner, warnings)]
     if isinstance(model, ChoosesCandidate):
         lines.append('auto: pose-disjoint CV RMSE of each method, best first (and beyond the '
                      'trained ranges, range-disjoint CV, where judged):')

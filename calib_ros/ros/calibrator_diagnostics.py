@@ -63,15 +63,16 @@ def reach_values(reach) -> dict:
 
 
 def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dwelling_s,
-                      campaign, reach=None) -> DiagnosticStatus:
+                      campaign, reach=None, heals=None) -> DiagnosticStatus:
     """
     Return the calibrator's DiagnosticStatus.
 
     Its level and message are the health verdict's (WARN "no model yet" without a model);
     while the store cannot be written they are ERROR and "not storing: <why>", the verdict
     after it. ``model_age_s`` is None without one, ``campaign`` None before the first plan,
-    ``statistics`` the session's counts, and ``reach`` the active model's
-    (:func:`~calib_ros.workflow.reach.campaign_reach`; None: not known).
+    ``statistics`` the session's counts, ``reach`` the active model's
+    (:func:`~calib_ros.workflow.reach.campaign_reach`; None: not known), and ``heals`` the
+    heal's key-values (:meth:`~calib_ros.ros.calibrator_heal.Healer.status`).
     """
     status = DiagnosticStatus(name='calibrator', hardware_id=hardware_id)
     if health is None:
@@ -90,6 +91,7 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
     if health is not None:
         values.update(health_values(health))
     values.update(reach_values(reach))
+    values.update(heals or {})
     if campaign is not None:
         values.update(campaign_values(campaign))
     for group in ('received', 'rejected', 'pairing'):

@@ -68,6 +68,7 @@ from calib_ros.ros import qos
 from calib_ros.ros.batching import WaitThread
 from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
 from calib_ros.ros.calibrator_diagnostics import calibrator_status
+from calib_ros.ros.calibrator_heal import HEAL_CHECK_S, Healer
 from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
 from calib_ros.ros.calibrator_parameters import (
     declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
@@ -131,6 +132,7 @@ class CalibratorNode(Node):
         self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
                                  self._frame_id, lambda: self._model,
                                  lambda: self._position_variance)
+        self._healer = Healer(self, self._get('heal'))
         self._apply_parameters([])
         self._worker = OnDemandWorker(WORKER_PRELOAD, name='calibrator-solver')
         if len(self._session.store):
@@ -185,6 +187,9 @@ class CalibratorNode(Node):
             f'{self.get_name()}_solver', namespace=self.get_namespace(), context=self.context,
             cli_args=companion_args, use_global_arguments=False)
         self.solver_node.create_service(Trigger, 'calibrator/recalibrate', self._on_recalibrate)
+        # A heal solves in the worker too: beside the recalibration, one at a time.
+        self.solver_node.create_service(Trigger, 'calibrator/heal', self._on_heal)
+        self.solver_node.create_timer(HEAL_CHECK_S, self._healer.run_requested)
         # Targets -> commands on a node and executor of their own: the solver's executor is
         # held by a recalibration for the whole solve, and a machine's commands must not wait
         # for it. A solve takes milliseconds here, so it is off the sensor path too.
@@ -219,6 +224,7 @@ class CalibratorNode(Node):
                 self._session.pairer.config = self._pairing_config()
             self._session.auto_capture = self._get('auto_capture')
             self._inputs.set_publish_rate(self._get('publish_rate_hz'))
+            self._healer.policy = self._get('heal')
 
     def _method_settings(self) -> dict:
         """Return the method's keyword arguments for the parameters (:mod:`method_settings`)."""
@@ -267,6 +273,49 @@ class CalibratorNode(Node):
 
     def _health_config(self) -> HealthConfig:
         return health_config(self._get)
+
+    # -- what the heal (calibrator_heal.Healer) uses ---------------------------------------------
+    health_config = _health_config
+
+    @property
+    def session(self) -> CalibrationSession:
+        """Return the calibration session, which holds the sample store."""
+        return self._session
+
+    @property
+    def worker(self) -> OnDemandWorker:
+        """Return the solver's worker process."""
+        return self._worker
+
+    @property
+    def kinematics(self):
+        """Return the robot."""
+        return self._kinematics
+
+    @property
+    def model_path(self):
+        """Return the active model's file."""
+        return self._model_path
+
+    def active_model(self) -> tuple:
+        """Return (model id, model document) of the active model ('', None: none)."""
+        with self._health_lock:
+            return self._model_id, self._model_document
+
+    def activate_model(self, model, model_id, document) -> None:
+        """Make a healed model the active one, as a recalibration's is."""
+        self._activate(model, model_id, document)
+
+    def publish_report(self, report: dict) -> None:
+        """Publish ``report`` on calibrator/report."""
+        self._report_pub.publish(String(data=json.dumps(report)))
+
+    def _on_heal(self, request, response):
+        """Heal the active model from its check dwells since the change (calibrator_heal)."""
+        response.success, response.message = self._healer.heal()
+        if not response.success:
+            self.get_logger().warning(f'calibrator/heal: {response.message}')
+        return response
 
     def _check_model(self) -> bool:
         """Check the active model on the samples stored since; return whether any were new."""
@@ -444,7 +493,10 @@ class CalibratorNode(Node):
             getattr(self.get_logger(), level)(text)
         # New checks, or samples the markers do not show yet (one stored after the markers'
         # last read, one that is not a check): the markers show them within a period.
-        if self._check_model() or len(self._session.store) != self._markers_shown:
+        checked = self._check_model()
+        self._healer.request_if_due(self._model_id, self._health,
+                                    None if self._health is None else self._health.checks)
+        if checked or len(self._session.store) != self._markers_shown:
             self._markers_due = min(self._markers_due, time.monotonic() +
                                     self._get('markers_period_s'))
         if time.monotonic() >= self._markers_due:
@@ -466,7 +518,8 @@ class CalibratorNode(Node):
         reach = None if self._model_document is None else \
             self._model_document.get('beyond_campaign')
         status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,
-                                   statistics, dwelling_s, self._guidance.campaign, reach)
+                                   statistics, dwelling_s, self._guidance.campaign, reach,
+                                   self._healer.status(self._model_id))
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)

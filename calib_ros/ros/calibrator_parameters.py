@@ -32,6 +32,8 @@ from calib_ros.workflow.health import HealthConfig
 from calib_ros.workflow.pairing import PairingConfig
 import numpy as np
 
+#: The values of the ``heal`` parameter.
+HEAL_POLICIES = ('off', 'auto')
 PAIRING_PARAMETERS = ('dwell_s', 'joint_tolerance', 'point_tolerance', 'min_points',
                       'max_point_lag_s')
 HEALTH_PARAMETERS = {'health_window': 'window', 'health_min_checks': 'min_checks',
@@ -125,6 +127,9 @@ def declare_calibrator_parameters(params, robot_name, method_refusal) -> tuple:
     declare('health_error_alpha', defaults.error_alpha, 'Model health: false-alarm '
             'probability of ERROR "no longer holds" per test on an unchanged arm.',
             low=1e-12, high=0.5)
+    declare('heal', 'off', 'Model health: heal a knocked arm by itself (auto) from its check '
+            'dwells, once the verdict is ERROR and the update passes its test; off: only '
+            'when calibrator/heal is called.', choices=list(HEAL_POLICIES))
     guidance = GuidanceConfig()
     declare('plan_criterion', guidance.criterion, 'Campaign guidance: the next pose is '
             'the one that most cuts the predicted held-out error (i-optimal) or most '

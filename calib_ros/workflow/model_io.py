@@ -36,6 +36,7 @@ from pathlib import Path
 from calib_ros.errors import ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.factories import METHOD_CLASSES
+from calib_ros.methods.healed import HealedModel
 from calib_ros.methods.stage_cv import candidate_label
 from calib_ros.workflow.dataset import atomic_write_text
 from calib_ros.workflow.storage import storage_error
@@ -207,15 +208,27 @@ def model_from_document(document: dict, robot=None, source='model'):
     check_envelope(document, source)
     kinematics = robot if robot is not None else RoofBolterKinematics()
     method = document['method']
-    if method not in METHOD_CLASSES:
+    if method not in METHOD_CLASSES and method != HealedModel.method:
         raise ModelFileError(f'{source}: unknown method {method!r}; known: '
-                             f'{sorted(METHOD_CLASSES)}')
+                             f'{sorted([*METHOD_CLASSES, HealedModel.method])}')
     if document['robot'] != kinematics.name or \
             list(document['joint_names']) != list(kinematics.joint_names):
         raise ModelFileError(f'{source}: the model is for robot {document["robot"]!r} with '
                              f'joints {document["joint_names"]}, expected {kinematics.name!r} '
                              f'with {list(kinematics.joint_names)}')
     try:
-        return METHOD_CLASSES[method].from_dict(migrate(document)['model'], method, kinematics)
+        return _model_of(method, migrate(document)['model'], kinematics)
     except ModelFileError as err:
         raise ModelFileError(f'{source}: {err}') from err
+
+
+def _model_of(method, state, kinematics):
+    """Return the fitted method ``method`` of a model file's ``state``; a heal, by its inner."""
+    if method != HealedModel.method:
+        return METHOD_CLASSES[method].from_dict(state, method, kinematics)
+    inner_method = state.get('inner_method') if isinstance(state, dict) else None
+    if inner_method not in [*METHOD_CLASSES, HealedModel.method]:
+        raise ModelFileError(f'healed model: inner_method must name a method, got '
+                             f'{inner_method!r}')
+    return HealedModel.from_dict(state, _model_of(state['inner_method'], state['inner'],
+                                                  kinematics))

@@ -20,9 +20,10 @@ or a SIGKILL of the process. The store keeps the raw window stamps, the counts a
 of each sample and exports to the dataset CSV contract.
 
 It also keeps the model-health history (:mod:`calib_ros.workflow.health`): which model was
-activated after which sample, and each later sample's check error against that model, so that
-the history survives a restart. The two tables came after schema version 1 and are created
-where missing: a store written before them opens as it is.
+activated after which sample, each later sample's check error against that model, and each
+heal (:mod:`calib_ros.workflow.heal`: which model was healed into which, on which check
+dwells), so that the history survives a restart. The three tables came after schema version 1
+and are created where missing: a store written before them opens as it is.
 
 It fails soft on the machine's own faults (:mod:`calib_ros.workflow.storage`): a store that
 cannot be written (the disk full, the file system read-only) is opened read-only where it
@@ -58,7 +59,10 @@ _TABLES = (
     ' after_sample_id INTEGER NOT NULL)',
     'CREATE TABLE IF NOT EXISTS checks (model_id TEXT NOT NULL,'
     ' sample_id INTEGER NOT NULL, ex REAL NOT NULL, ey REAL NOT NULL, ez REAL NOT NULL,'
-    ' verdict TEXT NOT NULL, PRIMARY KEY (model_id, sample_id))')
+    ' verdict TEXT NOT NULL, PRIMARY KEY (model_id, sample_id))',
+    'CREATE TABLE IF NOT EXISTS heals (model_id TEXT PRIMARY KEY, from_model_id TEXT NOT NULL,'
+    ' first_sample_id INTEGER NOT NULL, last_sample_id INTEGER NOT NULL,'
+    ' n_dwells INTEGER NOT NULL, change TEXT NOT NULL)')
 
 
 class SampleStore:
@@ -268,6 +272,23 @@ class SampleStore:
         ids, joints, positions = self._columns(rows)
         errors = np.array([r[5:8] for r in rows], dtype=float).reshape(-1, 3)
         return ids, joints, positions, errors, [r[8] for r in rows]
+
+    def record_heal(self, model_id, from_model_id, sample_ids, change) -> None:
+        """Record that ``model_id`` is ``from_model_id`` healed on the checks ``sample_ids``."""
+        ids = [int(i) for i in sample_ids]
+        self._write('record the heal', lambda db: db.execute(
+            'INSERT OR REPLACE INTO heals VALUES (?, ?, ?, ?, ?, ?)',
+            (model_id, from_model_id, min(ids), max(ids), len(ids), change)))
+
+    def heal_of(self, model_id: str):
+        """Return the heal that made ``model_id`` as a dict, or None (not a healed model)."""
+        rows = self._read('SELECT from_model_id, first_sample_id, last_sample_id, n_dwells,'
+                          ' change FROM heals WHERE model_id = ?', (model_id,))
+        if not rows:
+            return None
+        source, first, last, count, change = rows[0]
+        return {'model_id': model_id, 'from_model_id': source, 'first_sample_id': first,
+                'last_sample_id': last, 'n_dwells': count, 'change': change}
 
     def _columns(self, rows) -> tuple:
         """Return (ids, joints, positions) of rows that start (id, joints, x, y, z)."""
