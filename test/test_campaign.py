@@ -57,6 +57,7 @@ def test_recalibrate_reports_on_held_out_poses():
     assert 'mm RMS (range-disjoint CV)' in report['warnings'][0]
     reach = report['beyond_campaign']
     assert reach == result.document['beyond_campaign'] and reach['folds'] == 6
+    assert reach['measured_by'] == 'gates'
     assert 0 < reach['predicted_rmse_beyond_m'] < 0.05
     with pytest.raises(CalibrationError, match='10 samples stored; recalibration needs at least'):
         recalibrate(dataset.subset(np.arange(10)))

@@ -415,6 +415,24 @@ class AdjointCalibration:
             if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
         return (expanded - scaler.mean_) / scaler.scale_
 
+    def beyond_range_rmse(self):
+        """
+        Return the RMS distance (m) its gates measured beyond the trained ranges, or None.
+
+        The chosen constant errors' on the range folds (linearized, as the gate judged them),
+        times what the regressions kept make of it there (:meth:`_judge_beyond_range`).
+        """
+        self._check_fitted()
+        gate = self.stage_cv_
+        rows = [] if gate is None else [row for row in gate['candidates']
+                                        if row['candidate'] == gate['chosen']]
+        if not rows or rows[0]['extrapolation_rmse'] is None:
+            return None
+        beyond = self.regression_cv_.get('extrapolation')
+        ratio = beyond['with'] / beyond['without'] if self.regression_cv_['kept'] and beyond \
+            and beyond['without'] else 1.0
+        return rows[0]['extrapolation_rmse'] * ratio
+
     def identifiability(self):
         """Return what the constant errors' stage found identifiable (None: not run)."""
         return self.identifiability_

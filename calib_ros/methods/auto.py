@@ -425,6 +425,11 @@ class AutoCalibration:
             if figures.get(row['method']) is not None:
                 row['extrapolation_rmse'] = figures[row['method']][0]
 
+    def beyond_range_rmse(self):
+        """Return the RMS distance (m) its choice was measured at beyond the ranges, or None."""
+        rows = [row for row in self.ranking_ if row['method'] == self.chosen_label_]
+        return rows[0].get('extrapolation_rmse') if rows else None
+
     def predict(self, joints) -> np.ndarray:
         """Return the chosen method's calibrated positions."""
         return self.chosen_.predict(joints)

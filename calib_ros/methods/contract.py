@@ -20,7 +20,8 @@ only some offer is named by a protocol of its own, so that a caller asks "does i
 (``isinstance(model, HasPositionCovariance)``) instead of probing attributes: the choice of a
 model that picks among candidates (``auto``), a predicted covariance, a base frame, a residual
 stage that fades, flagged outliers, an identifiability analysis, the identified geometry of a
-serial arm. :func:`resolved` is the model that makes the predictions.
+serial arm, the error its fit measured beyond the trained ranges. :func:`resolved` is the
+model that makes the predictions.
 """
 
 from typing import Protocol, runtime_checkable
@@ -116,6 +117,14 @@ class IdentifiesSerialArm(Protocol):
     base_: object              # RigidTransform: the base in the measurements' frame
     joint_range_: object       # JointRange the constant errors fade beyond (None: never)
     compliance_: object        # JointCompliance, or None
+
+
+@runtime_checkable
+class PredictsBeyondRange(Protocol):
+    """A model whose fit measured its error beyond the trained ranges (the range folds)."""
+
+    def beyond_range_rmse(self):
+        """Return its RMS distance (m) on the range-disjoint folds of its fit, or None."""
 
 
 def resolved(model) -> CalibrationModel:

@@ -270,6 +270,19 @@ class ElgaRelmCalibration:
         if not hasattr(self, 'params_'):
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
+    def beyond_range_rmse(self):
+        """
+        Return the RMS distance (m) its gate measured beyond the trained ranges, or None.
+
+        The stages it kept, on the range folds; None without a gate or without the folds.
+        """
+        self._check_fitted()
+        gate = self.stage_cv_
+        if gate is None or not gate['extrapolation']:
+            return None
+        last = gate['kept'][-1]
+        return gate['extrapolation'][f'relm {self.relm_inputs_}' if last == 'relm' else last]
+
     def predict_geometric(self, joints) -> np.ndarray:
         """Return the mast-end positions (N, 3) of the identified kinematic model."""
         self._check_fitted()

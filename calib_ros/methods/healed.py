@@ -33,7 +33,7 @@ with *one* change (:func:`changes_of`), found on the check dwells stored since t
 from dataclasses import dataclass
 
 from calib_ros.errors import CalibrationError, ModelFileError
-from calib_ros.methods.contract import PlacesBase, resolved
+from calib_ros.methods.contract import PlacesBase, PredictsBeyondRange, resolved
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -167,6 +167,11 @@ class HealedModel:
         """Raise CalibrationError: a healed model is made by a heal, not fitted."""
         raise CalibrationError('a healed model is made by a heal of an active model, not '
                                'fitted: recalibrate with a method instead')
+
+    def beyond_range_rmse(self):
+        """Return the inner model's error measured beyond the trained ranges (m), or None."""
+        inner = self.inner
+        return inner.beyond_range_rmse() if isinstance(inner, PredictsBeyondRange) else None
 
     def predict(self, joints) -> np.ndarray:
         """Return the positions (N, 3) m after the change."""

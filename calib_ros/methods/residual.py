@@ -343,9 +343,22 @@ class ResidualStage:
             judged[label] = figures(squared)
             self.residual_beyond_[label] = judged[label][0]
             if label not in vetoes(judged, geometric=('none',)):
+                self.residual_beyond_['kept'] = label
                 return row
             self.residual_beyond_.setdefault('vetoed', []).append(label)
         return None
+
+    def _beyond_range_ratio(self) -> float:
+        """
+        Return what the kept residual stage makes of the geometry's error beyond the ranges.
+
+        Its figure over none's on the range folds (:meth:`_judge_beyond_range`, both on the
+        geometry of all the poses); 1 without a residual stage or without the folds.
+        """
+        beyond = self.residual_beyond_
+        if not beyond or not beyond.get('kept') or not beyond['none']:
+            return 1.0
+        return beyond[beyond['kept']] / beyond['none']
 
     def _refit_correction(self, row, joints, geometric, residual, jacobian, train, test):
         """Return candidate ``row``'s correction (n_test, 3) of ``test``, fitted on ``train``."""

@@ -171,6 +171,20 @@ class LMCalibration(ResidualStage):
         if not hasattr(self, 'theta_'):
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
+    def beyond_range_rmse(self):
+        """
+        Return the RMS distance (m) its gates measured beyond the trained ranges, or None.
+
+        The kept geometry's (the least squares', or the rigid fit's) on the range folds,
+        times what the residual stage kept makes of it there.
+        """
+        self._check_fitted()
+        gate = self.stage_cv_
+        if gate is None or gate['extrapolation'] is None:
+            return None
+        geometry = gate['extrapolation']['least_squares' if gate['kept'] else 'rigid']
+        return geometry * self._beyond_range_ratio()
+
     def identifiability(self):
         """Return what the least squares found identifiable of its parameters."""
         return self.result_['identifiability']

@@ -148,6 +148,20 @@ class SerialLMCalibration(ResidualStage):
         if not hasattr(self, 'identified_arm_'):
             raise CalibrationError(f'{self.method}: not fitted; call fit() first')
 
+    def beyond_range_rmse(self):
+        """
+        Return the RMS distance (m) its gates measured beyond the trained ranges, or None.
+
+        The chosen constant errors' on the range folds (linearized, as the gate judged them),
+        times what the residual stage kept makes of it there.
+        """
+        self._check_fitted()
+        rows = [row for row in self.stage_cv_['candidates']
+                if row['candidate'] == self.stage_cv_['chosen']]
+        if not rows or rows[0]['extrapolation_rmse'] is None:
+            return None
+        return rows[0]['extrapolation_rmse'] * self._beyond_range_ratio()
+
     def identifiability(self):
         """Return what the constant errors' least squares found identifiable."""
         return self.constant_fit_.subspace.identifiability

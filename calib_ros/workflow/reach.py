@@ -18,13 +18,14 @@ A campaign's reach: which parts of the joints' ranges it left out, and the error
 A calibration is used over the whole workspace, but measured only where its campaign went.
 :func:`campaign_reach` says, per joint, what of its limits the training poses covered, and
 predicts the model's error beyond the trained ranges by the range-disjoint folds of
-:func:`~calib_ros.methods.selection.range_folds`: the method fitted again on each fold's
-inner poses and scored on the poses at the ends it left out. What the recalibration's
+:func:`~calib_ros.methods.selection.range_folds`: as the method's own gates measured it
+there, or the method fitted again on each fold's inner poses and scored on the poses at the
+ends it left out. What the recalibration's
 answer and ``diagnostics`` say of it comes from :func:`reach_warning`.
 """
 
 from calib_ros.errors import CalibRosError
-from calib_ros.methods.contract import ChoosesCandidate
+from calib_ros.methods.contract import PredictsBeyondRange
 from calib_ros.methods.selection import range_folds
 from calib_ros.metrics import MM
 import numpy as np
@@ -43,9 +44,10 @@ def campaign_reach(fit, joints, positions, joint_names, joint_types, joint_limit
     returns the model. ``joints`` (per joint: ``trained`` and ``limits``, rad or m, and the
     share ``covered``), ``left_out`` (the joints below :data:`REACH_COVERED`), and
     ``predicted_rmse_beyond_m``: the RMS distance (m) of the range-disjoint folds' held-out
-    poses (None without folds, or where a fold cannot be fitted: ``note`` says why). A
-    ``predicted_rmse`` (m) given is taken instead of the folds' (``auto`` measured its choice
-    there already).
+    poses (None without folds, or where a fold cannot be fitted: ``note`` says why), and
+    ``folds``. A ``predicted_rmse`` (m) given is taken instead of refitting on the folds:
+    what the method's own gates measured on the same folds (:func:`measured_beyond`);
+    ``measured_by`` says which (``gates`` or ``refits``).
     """
     joints = np.asarray(joints, dtype=float)
     limits = np.asarray(joint_limits, dtype=float)
@@ -55,12 +57,14 @@ def campaign_reach(fit, joints, positions, joint_names, joint_types, joint_limit
              'limits': [float(c), float(d)], 'covered': float(min((b - a) / span, 1.0))}
             for name, kind, a, b, (c, d), span
             in zip(joint_names, joint_types, low, high, limits, whole)]
+    folds = range_folds(joints)
     reach = {'joints': rows, 'left_out': [row['name'] for row in rows
                                           if row['covered'] < REACH_COVERED],
-             'predicted_rmse_beyond_m': predicted_rmse, 'folds': 0, 'note': None}
+             'predicted_rmse_beyond_m': predicted_rmse, 'folds': len(folds),
+             'measured_by': 'gates', 'note': None}
     if predicted_rmse is not None or not reach['left_out']:
         return reach
-    folds = range_folds(joints)
+    reach['measured_by'] = 'refits'
     squared, tested = 0.0, 0
     for train, test in folds:
         try:
@@ -72,17 +76,13 @@ def campaign_reach(fit, joints, positions, joint_names, joint_types, joint_limit
         squared += float(np.sum((model.predict(joints[test]) - positions[test]) ** 2))
         tested += len(test)
     if folds:
-        reach.update(predicted_rmse_beyond_m=float(np.sqrt(squared / tested)),
-                     folds=len(folds))
+        reach['predicted_rmse_beyond_m'] = float(np.sqrt(squared / tested))
     return reach
 
 
 def measured_beyond(model):
-    """Return what ``auto`` measured of its choice beyond the trained ranges (m), or None."""
-    if not isinstance(model, ChoosesCandidate):
-        return None
-    chosen = [row for row in model.ranking_ if row['method'] == model.chosen_label_]
-    return chosen[0].get('extrapolation_rmse') if chosen else None
+    """Return what ``model``'s fit measured of its error beyond the trained ranges (m), or None."""
+    return model.beyond_range_rmse() if isinstance(model, PredictsBeyondRange) else None
 
 
 def reach_warning(reach, held_out_rmse_mm=None):
