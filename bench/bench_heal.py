@@ -27,8 +27,9 @@ recalibrated, on the same poses. ``--false-twins`` unchanged twins are tried wit
 ``--max-dwells`` dwells each: false heals.
 
 Knocks: the twins and knocks of bench_health.py (the roof bolter with ELGA-RELM and with
-LM-RELM, its mast pitch zero +5 mrad; the iiwa with adjoint-ridge, A2 +2 mrad), the boom
-extension sensor's offset +5 mm, the tool point moved by 3 mm. Targets (issue 40): back within
+LM-RELM, its mast pitch zero +5 mrad; the iiwa with adjoint-ridge, A2 +2 mrad), and on the
+roof bolter with each of its two methods the boom extension sensor's offset +5 mm and the
+tool point moved by 3 mm. Targets (issue 40): back within
 1.1x the pre-knock error after at most 15 check dwells on every knock and seed; no false
 heal; never a healed model worse than the active one on the newest dwells.
 ``--json FILE`` writes the figures with the commit, the date and the machine.
@@ -54,8 +55,11 @@ KNOCKS = {
     'iiwa/adjoint-ridge/A2': ('kuka_lbr_iiwa_7_r800', 'adjoint-ridge', ('joint', 1, 0.002)),
     'roof_bolter/elga-relm/extension_offset': ('roof_bolter', 'elga-relm',
                                                ('joint', 2, 0.005)),
+    'roof_bolter/lm-relm/extension_offset': ('roof_bolter', 'lm-relm', ('joint', 2, 0.005)),
     'roof_bolter/elga-relm/tool_point': ('roof_bolter', 'elga-relm',
                                          ('tool', None, (0.0021, -0.0015, 0.0015))),
+    'roof_bolter/lm-relm/tool_point': ('roof_bolter', 'lm-relm',
+                                       ('tool', None, (0.0021, -0.0015, 0.0015))),
 }
 
 
@@ -198,7 +202,9 @@ def main(argv=None) -> int:
     if results['runs']:
         print(f'healed {len(healed)} of {len(results["runs"])}; within 1.1x after at most 15 '
               'dwells: ' + str(sum(row['dwells_to_heal'] <= 15 and
-                                   row['after_mm'] <= 1.1 * row['before_mm'] for row in healed)))
+                                   row['after_mm'] <= 1.1 * row['before_mm'] for row in healed))
+              + '; a healed model worse than the active one on the newest dwells: '
+              + str(sum(row['newest_healed_mm'] > row['newest_active_mm'] for row in healed)))
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
     return 0

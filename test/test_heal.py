@@ -68,7 +68,7 @@ def _reference(result):
 
 def test_a_joint_zero_knock_is_found_and_healed_back_to_the_arm_before_it(calibrated):
     twin, result = calibrated
-    joints, points = _checks(twin, 10, 1, joint_shift=[(3, 0.002)])
+    joints, points = _checks(twin, 14, 1, joint_shift=[(3, 0.002)])
     healed = heal(result.model, joints, points, _reference(result))
     assert healed.success, healed.message
     assert healed.change == Change('joint_zero', 3)
@@ -87,7 +87,7 @@ def test_a_joint_zero_knock_is_found_and_healed_back_to_the_arm_before_it(calibr
 
 def test_a_moved_tool_point_is_found(calibrated):
     twin, result = calibrated
-    joints, points = _checks(twin, 12, 4, tool_shift=(0.003, -0.002, 0.001))
+    joints, points = _checks(twin, 16, 4, tool_shift=(0.003, -0.002, 0.001))
     healed = heal(result.model, joints, points, _reference(result))
     assert healed.success and healed.change == Change('tool_point'), healed.message
     np.testing.assert_allclose(healed.delta, (0.003, -0.002, 0.001), atol=3e-4)
@@ -128,18 +128,18 @@ def test_checks_that_one_change_does_not_explain_are_left_to_a_recalibration(cal
 
 def test_a_healed_model_file_round_trips_and_a_heal_of_a_heal_nests(calibrated):
     twin, result = calibrated
-    joints, points = _checks(twin, 10, 1, joint_shift=[(3, 0.002)])
+    joints, points = _checks(twin, 14, 1, joint_shift=[(3, 0.002)])
     document, model_id, answer = heal_detached(result.document, joints, points, twin.nominal)
     assert answer['success'] and model_id.startswith('healed-')
     assert document['validation'] == result.document['validation']
-    assert document['healed_from']['n_dwells'] == 10
+    assert document['healed_from']['n_dwells'] == 14
     healed = model_from_document(document, twin.nominal)
     assert isinstance(healed, HealedModel) and healed.method == 'healed'
     np.testing.assert_allclose(healed.predict(joints),
                                result.model.predict(joints + [0, 0, 0, answer['change'][
                                    'delta'][0], 0, 0, 0]), atol=1e-12)
     # A second knock, healed on the healed model: the file holds both changes.
-    joints, points = _checks(twin, 12, 8, joint_shift=[(3, 0.002), (0, -0.003)])
+    joints, points = _checks(twin, 16, 8, joint_shift=[(3, 0.002), (0, -0.003)])
     again, _, answer = heal_detached(document, joints, points, twin.nominal)
     assert answer['success'] and answer['change']['joint'] == 0, answer['message']
     nested = model_from_document(again, twin.nominal)
@@ -162,7 +162,7 @@ def test_the_dwells_since_the_change_start_with_the_window_that_turned_the_verdi
 
 def test_a_malformed_healed_model_file_is_refused_saying_what(calibrated):
     twin, result = calibrated
-    joints, points = _checks(twin, 10, 1, joint_shift=[(3, 0.002)])
+    joints, points = _checks(twin, 14, 1, joint_shift=[(3, 0.002)])
     document, _, _ = heal_detached(result.document, joints, points, twin.nominal)
     for change, message in ((lambda state: state.update(inner_method='nonsense'),
                              "inner_method must name a method, got 'nonsense'"),

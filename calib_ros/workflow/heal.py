@@ -26,7 +26,8 @@ recalibration is accepted:
    predictions by at most :data:`PRECISION` of the model's held-out error (so that the heal
    is nearly as good as the arm before the knock, not only better than the knocked model);
    else it says how many more dwells the change's spread asks for (it falls as one over the
-   square root of their number);
+   square root of their number); and no other change explains the dwells as well while
+   predicting otherwise where the campaign trained (:data:`RIVAL_TOLERANCE`);
 2. the healed model is clearly better than the active one on dwells it did not see: its
    leave-one-out errors against the active model's errors on the same dwells, paired
    (:func:`~calib_ros.methods.selection.clearly_better`);
@@ -52,10 +53,14 @@ from threadpoolctl import threadpool_limits
 #: A change is told from none where its chi-square is beyond this false-alarm level.
 CHANGE_ALPHA = 1e-3
 #: Fewer check dwells than this tell nothing of a change.
-MIN_DWELLS = 6
+MIN_DWELLS = 12
 #: The change's spread may move the predictions by at most this share of the model's
 #: held-out RMS error (in quadrature, a few per cent more error).
 PRECISION = 0.3
+#: Two changes that the dwells cannot tell apart may differ by this share of the held-out
+#: RMS error over the workspace: healed by the wrong one, the error grows by at most a
+#: tenth (in quadrature: sqrt(1 + 0.45^2) = 1.1).
+RIVAL_TOLERANCE = 0.45
 
 
 @dataclass
@@ -188,22 +193,26 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     """
     Return a change the dwells cannot tell from ``change`` but which heals otherwise, or None.
 
-    A rival explains the dwells about as well (``change`` is not better by one standard error
-    of their paired difference, left out one at a time: :data:`RIVAL_T`) and, fitted on them,
-    predicts other points than ``change`` over the ``workspace`` (low, high): by more than
-    :data:`PRECISION` of the held-out error, RMS. Where two changes move the points alike
-    wherever the model is used (a sensor's zero and a link length along it), either heals.
+    A rival explains the dwells about as well, left out one at a time: ``change`` is not
+    better by one standard error of their paired difference (:data:`RIVAL_T`), or for a
+    change of more numbers, which fits the dwells better by its freedom alone, its error is
+    lower. And fitted on them, it predicts other points than ``change`` over the
+    ``workspace`` (low, high): by more than
+    :data:`RIVAL_TOLERANCE` of the held-out error, RMS. Where two changes move the points
+    alike wherever the model is used (a sensor's zero and a link length along it), either
+    heals.
     """
     kinematics = model.kinematics
     low, high = (np.asarray(bound, dtype=float) for bound in workspace)
     poses = np.random.default_rng(0).uniform(low, high, (WORKSPACE_POSES, len(low)))
     ours = changed(model, change, delta, poses)
     for label, (other, errors) in candidates.items():
-        if other == change or clearly_better(loo, errors, RIVAL_T):
+        if other == change or clearly_better(loo, errors, RIVAL_T) or (
+                other.size > change.size and np.sum(errors) >= np.sum(loo)):
             continue
         other_delta, _ = fit_change(model, other, joints, positions, noise)
         theirs = changed(model, other, other_delta, poses)
-        if np.sqrt(np.mean(np.sum((ours - theirs) ** 2, axis=1))) > PRECISION * held_out:
+        if np.sqrt(np.mean(np.sum((ours - theirs) ** 2, axis=1))) > RIVAL_TOLERANCE * held_out:
             return other.describe(kinematics, other_delta,
                                   np.zeros(other.size)).rsplit(' (sigma', 1)[0]
     return None
