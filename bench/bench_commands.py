@@ -33,7 +33,7 @@ import tempfile
 import time
 
 from calib_ros.ros.discovery import localhost_environment
-from common import Processes, ROOT, run_record
+from common import markdown_table, Processes, ROOT, run_record
 import numpy as np
 
 sys.path.insert(0, str(ROOT / 'test'))
@@ -90,6 +90,22 @@ def run(args) -> dict:
             'unanswered': len(targets.unanswered()), 'at_rest': rest, 'during_solve': during}
 
 
+def render(results) -> str:
+    """Return the results file's tables in Markdown (bench/render_results.py)."""
+    rest, during = results['at_rest'], results['during_solve']
+    rows = [[label, part['answered'], part['sent'], f'{part["p50_ms"]:.1f}',
+             f'{part["p99_ms"]:.1f}', f'{part["max_ms"]:.1f}', f'{part["longest_gap_s"]:.3f}']
+            for label, part in (('at rest', rest), ('during the solve', during))]
+    bound = 2 * rest['p99_ms'] + 20.0
+    return (f'{results["method"]} recalibration on {results["poses"]} stored poses, solved in '
+            f'{results["solve_s"]:.1f} s; targets at {results["rate_hz"]:g} Hz.\n\n'
+            + markdown_table(['stream', 'answered', 'sent', 'p50 (ms)', 'p99 (ms)', 'max (ms)',
+                              'longest gap (s)'], rows)
+            + f'\nUnanswered: {results["unanswered"]}. p99 during / (2 x p99 at rest + 20 ms) '
+              f'= {during["p99_ms"] / bound:.2f} (target <= 1); longest gap during the solve '
+              f'{during["longest_gap_s"]:.3f} s (target <= 0.25 s).\n')
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--method', default='auto')
@@ -101,17 +117,7 @@ def main(argv=None) -> int:
     localhost_environment()
     os.environ.setdefault('ROS_DOMAIN_ID', '78')
     result = {**run_record(), **run(args)}
-    rest, during = result['at_rest'], result['during_solve']
-    print(f'{args.method} recalibration on {args.poses} stored poses: solved in '
-          f'{result["solve_s"]:.1f} s; targets at {args.rate:g} Hz')
-    for label, part in (('at rest', rest), ('during the solve', during)):
-        print(f'  {label:17s} {part["answered"]} of {part["sent"]} answered; latency p50 '
-              f'{part["p50_ms"]:.1f} ms, p99 {part["p99_ms"]:.1f} ms, max {part["max_ms"]:.1f} '
-              f'ms; longest gap {part["longest_gap_s"]:.3f} s')
-    bound = 2 * rest['p99_ms'] + 20.0
-    print(f'every target answered: {result["unanswered"] == 0} ({result["unanswered"]} not); '
-          f'p99 during / (2 x p99 at rest + 20 ms) = {during["p99_ms"] / bound:.2f} '
-          f'(target <= 1); longest gap {during["longest_gap_s"]:.3f} s (target <= 0.25 s)')
+    print(render(result), end='')
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
     return 0

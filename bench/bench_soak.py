@@ -52,7 +52,7 @@ from bench_load import process_stats
 from calib_ros.ros.discovery import localhost_environment
 from calib_ros.sim.protocol import MotionConfig, PlanRunner
 from calib_ros.sim.twin import RoofBolterTwin
-from common import run_record
+from common import markdown_table, run_record
 
 localhost_environment()
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
@@ -214,6 +214,25 @@ def _store_bytes(data_dir) -> int:
     return sum(path.stat().st_size for path in Path(data_dir).glob('samples.sqlite3*'))
 
 
+def render(results) -> str:
+    """Return the results file's tables in Markdown (bench/render_results.py)."""
+    rss, latency = results['rss_mib'], results['latency_ms']
+    rows = [[row['samples'], f'{row["store_bytes"] / 1e6:.1f}', f'{row["answer_s"]:.1f}',
+             'yes' if row['success'] else 'no'] for row in results['recalibrations']]
+    return (f'{results["minutes"]:g} min at {results["joint_rate_hz"]:g} Hz joints + '
+            f'{results["point_rate_hz"]:g} Hz points, {results["method"]}: '
+            f'{results["samples_stored"]} of {results["dwells_sent"]} dwells stored '
+            f'({results["dwells_sent"] - results["samples_stored"]} lost); store '
+            f'{results["store_bytes"] / 1e6:.1f} MB. RSS {rss["start"]:.1f} MiB at the start, '
+            f'{rss["warm"]:.1f} warm, {rss["end"]:.1f} at the end (growth once warm '
+            f'{100 * (rss["end"] / rss["warm"] - 1):+.1f} %, target < 10 %). Dwell -> stored '
+            f'p99 {latency["start_p99"]:.1f} ms at the start, {latency["end_p99"]:.1f} ms at the '
+            f'end (end / start {latency["end_p99"] / latency["start_p99"]:.2f}, target <= '
+            '1.5).\n\n'
+            + markdown_table(['recalibration at (samples)', 'store (MB)', 'answered in (s)',
+                              'success'], rows))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--minutes', type=float, default=30.0)
@@ -226,19 +245,7 @@ def main(argv=None) -> int:
     parser.add_argument('--json', type=Path, help='write the figures to this file')
     args = parser.parse_args(argv)
     result = {**run_record(), **run(args)}
-    rss, latency = result['rss_mib'], result['latency_ms']
-    print(f'{result["minutes"]:g} min at {args.joint_rate:g} Hz joints + {args.point_rate:g} Hz '
-          f'points: {result["samples_stored"]} of {result["dwells_sent"]} dwells stored '
-          f'({result["dwells_sent"] - result["samples_stored"]} lost); store '
-          f'{result["store_bytes"] / 1e6:.1f} MB')
-    print(f'RSS MiB: start {rss["start"]:.1f}, warm {rss["warm"]:.1f}, end {rss["end"]:.1f} '
-          f'(growth once warm {100 * (rss["end"] / rss["warm"] - 1):+.1f} %, target < 10 %)')
-    ratio = latency['end_p99'] / latency['start_p99']
-    print(f'dwell -> stored p99: start {latency["start_p99"]:.1f} ms, end '
-          f'{latency["end_p99"]:.1f} ms (end / start {ratio:.2f}, target <= 1.5)')
-    for row in result['recalibrations']:
-        print(f'  recalibration at {row["samples"]} samples, store {row["store_bytes"] / 1e6:.1f} '
-              f'MB: answered in {row["answer_s"]:.1f} s')
+    print(render(result), end='')
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + '\n', encoding='utf-8')
     return 0

@@ -173,7 +173,8 @@ class _Offset:
         return np.asarray(joints)[:, :3] + self.offset
 
 
-def test_the_history_survives_a_restart_and_a_recalibration_starts_a_new_one(tmp_path):
+def test_the_history_survives_a_restart_and_a_recalibration_or_a_heal_starts_a_new_one(
+        tmp_path):
     robot = load_robot('kuka_lbr_iiwa_7_r800')
     rng = np.random.default_rng(0)
     session = CalibrationSession(tmp_path, robot)
@@ -202,6 +203,25 @@ def test_the_history_survives_a_restart_and_a_recalibration_starts_a_new_one(tmp
     np.testing.assert_allclose(errors[-1], [0.5] * 3)
     assert session.store.activate('model-b') == 13   # a recalibration: a new history
     assert session.check(_Offset([0.0] * 3), 'model-b', reference).checks == 0
+    # A heal of model-b on its checks, and its own history from the heal on.
+    for i in range(13, 16):
+        joints = rng.uniform(-1, 1, 7)
+        session.store.append(_sample(joints, joints[:3] + 0.01, i * 100))
+    assert session.check(_Offset([0.0] * 3), 'model-b', reference).checks == 3
+    session.store.record_heal('healed-c', 'model-b', [14, 15, 16], 'x zero +10 mm')
+    assert session.store.activate('healed-c') == 16
+    session.close()
+
+    session = CalibrationSession(tmp_path, robot)   # a restart after the heal
+    assert session.store.heal_of('healed-c') == {
+        'model_id': 'healed-c', 'from_model_id': 'model-b', 'first_sample_id': 14,
+        'last_sample_id': 16, 'n_dwells': 3, 'change': 'x zero +10 mm'}
+    assert session.store.heal_of('model-b') is None
+    # Both histories are kept: model-b's checks as they were; the healed model starts afresh,
+    # so no heal is ever made again on the dwells that made this one.
+    assert session.store.checks('model-b')[0].tolist() == [14, 15, 16]
+    assert session.store.activate('healed-c') == 16
+    assert session.check(_Offset([0.01] * 3), 'healed-c', reference).checks == 0
     session.close()
 
 
