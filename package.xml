@@ -19,6 +19,9 @@
   <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-can</exec_depend>
+  <!-- The machine's CAN descriptions, from pip: DBC files (cantools), CANopen EDS files. -->
+  <exec_depend>python3-cantools-pip</exec_depend>
+  <exec_depend>canopen-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- The bag libraries, from pip: rosbags, and mcap (with zstandard) under mcap-ros2-support. -->
   <exec_depend>python3-rosbags-pip</exec_depend>
@@ -47,6 +50,8 @@
   <test_depend>python3-pandas</test_depend>
   <!-- bench_elga's DEAP baseline, which test_bench_scripts runs. -->
   <test_depend>python-deap-pip</test_depend>
+  <!-- python-can's udp_multicast interface, which test_ros_can runs across processes. -->
+  <test_depend>python3-msgpack</test_depend>
   <test_depend>python3-colcon-common-extensions</test_depend>
 
   <export>

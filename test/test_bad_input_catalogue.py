@@ -46,8 +46,8 @@ def test_every_counted_reason_is_one_the_code_produces():
     sources = ''.join(path.read_text(encoding='utf-8')
                       for path in (ROOT / 'calib_ros').rglob('*.py'))
     for _, _, counted, _ in _rows():
-        for reason in re.findall(r'`(?:<topic>:|joint_states:|tracker/points:|store_failed:)?'
-                                 r'([a-z_]+)`', counted):
+        for reason in re.findall(r'`(?:<topic>:|joint_states:|tracker/points:|store_failed:|'
+                                 r'refused:)?([a-z_]+)`', counted):
             # Missed dwells are counted as f'dwell_missed_{reason}'.
             literal = reason.removeprefix('dwell_missed_')
             assert f"'{literal}'" in sources, reason

@@ -15,9 +15,9 @@
 
 """CAN maps: frame bytes to joints, and the maps that are refused."""
 
+from calib_ros.can.byte_map import parse_can_map
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.workflow.can_map import parse_can_map
 import pytest
 
 

@@ -26,10 +26,12 @@ Sources (parameter ``source``):
   newest ``calibrator/next_pose`` once the last dwell is over (holding the pose until a newer
   one comes), or fewer where ``calibrator/campaign`` says "enough" first (``stop_when_enough``).
 * ``csv``: the joint columns of a CSV with a ``stamp`` column, at their recorded spacing.
-* ``can``: CAN frames decoded by a YAML map (python-can: socketcan, virtual, ...); a decoded
-  value outside the robot's limits is not published (the rule of
-  :mod:`calib_ros.kinematics.limits`, which says when a map's scale looks like degrees or
-  millimetres).
+* ``can``: CAN frames (python-can: socketcan, virtual, udp_multicast, ...) decoded by the
+  machine's CAN description (``can_map``: a byte map, a DBC file's signals or CANopen
+  devices' EDS files, :mod:`calib_ros.can`); a decoded value outside the robot's limits is
+  not published (the rule of :mod:`calib_ros.kinematics.limits`, which says when a scale
+  looks like degrees or millimetres), nor one older than ``stale_s`` or of a device that
+  stopped; ``diagnostics`` names the joints that hold it back, every second.
 
 Joint names, types and limits come from the robot description (parameter ``robot``).
 
@@ -39,23 +41,24 @@ Joint names, types and limits come from the robot description (parameter ``robot
 from collections import Counter
 import json
 from pathlib import Path
-import threading
 import time
 
-from calib_ros.kinematics.limits import first_limit_problem
 from calib_ros.ros import qos
+from calib_ros.ros.can_source import CanSource
 from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array, MessageRejected
 from calib_ros.ros.executable import run_node
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
-from calib_ros.workflow.can_map import load_can_map
 from calib_ros.workflow.dataset import read_joint_columns
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 NS = 1_000_000_000
+#: Seconds between the CAN source's diagnostics.
+DIAGNOSTICS_PERIOD_S = 1.0
 
 
 class JointStateNode(Node):
@@ -103,10 +106,10 @@ class JointStateNode(Node):
         declare('can_interface', 'socketcan', 'python-can interface (source can).',
                 read_only=True)
         declare('can_channel', 'can0', 'python-can channel (source can).', read_only=True)
-        declare('can_map', '', 'YAML map from CAN frames to joints (source can).',
-                read_only=True)
-        declare('stale_s', 0.5, 'A CAN joint older than this stops publishing.', low=0.001,
-                read_only=True)
+        declare('can_map', '', 'CAN description (source can): a YAML byte map, or the signals '
+                'of a DBC file, or the EDS files of CANopen devices, per joint.', read_only=True)
+        declare('stale_s', 0.5, 'A CAN joint reading older than this stops publishing.',
+                low=0.001, read_only=True)
         self.add_on_set_parameters_callback(params.validate)
 
         self._publisher = self.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
@@ -115,6 +118,7 @@ class JointStateNode(Node):
         self._start_ns = self.get_clock().now().nanoseconds
         self._published = 0
         self.counts = Counter()
+        self._can = None   # the CAN source's bus and readings (source can)
         {'twin': self._start_twin, 'csv': self._start_csv, 'can': self._start_can}[source]()
 
     def _get(self, name):
@@ -272,57 +276,27 @@ class JointStateNode(Node):
 
     # -- can -------------------------------------------------------------------------------------
     def _start_can(self):
-        import can
-        self._can_map = load_can_map(self._get('can_map'), self._robot.joint_names)
-        self._can_values = {}
-        self._can_lock = threading.Lock()
-        self._bus = can.Bus(interface=self._get('can_interface'), channel=self._get('can_channel'))
-        self._notifier = can.Notifier(self._bus, [self._on_can_frame])
-        self.get_logger().info(f'can source: {self._get("can_interface")} '
-                               f'{self._get("can_channel")}, frames '
-                               f'{[hex(i) for i in self._can_map]}')
+        self._can = CanSource(self._get('can_map'), self._robot, self._get('can_interface'),
+                              self._get('can_channel'), self._get('stale_s'), self.get_logger())
+        self._diagnostics = self.create_publisher(DiagnosticArray, 'diagnostics',
+                                                  qos.DIAGNOSTICS)
         self.create_timer(1.0 / self._rate_hz, self._tick_can)
-
-    def _on_can_frame(self, frame):
-        signals = self._can_map.get(frame.arbitration_id)
-        if not signals:
-            return
-        now = time.monotonic()
-        try:
-            decoded = {signal.joint: signal.decode(bytes(frame.data)) for signal in signals}
-        except ValueError as err:
-            self.get_logger().warning(f'bad CAN frame: {err}', throttle_duration_sec=5.0)
-            return
-        with self._can_lock:
-            for joint, value in decoded.items():
-                self._can_values[joint] = (value, now)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
 
     def _tick_can(self):
-        with self._can_lock:
-            values = dict(self._can_values)
-        now = time.monotonic()
-        robot = self._robot
-        stale = [name for name in robot.joint_names
-                 if name not in values or now - values[name][1] > self._get('stale_s')]
-        if stale:
-            self.get_logger().warning(f'no fresh CAN reading of {stale}',
-                                      throttle_duration_sec=5.0)
-            return
-        positions = [values[name][0] for name in robot.joint_names]
-        problem = first_limit_problem(positions, robot.joint_names, robot.joint_types,
-                                      robot.joint_limits)
-        if problem is not None:
-            self.counts['out_of_limits'] += 1
-            self.get_logger().warning(f'CAN reading not published: {problem[2]} (check the '
-                                      'scale of the CAN map)', throttle_duration_sec=5.0)
-            return
-        self._publish(self.get_clock().now().nanoseconds, positions)
+        positions = self._can.reading()
+        if positions is not None:
+            self._publish(self.get_clock().now().nanoseconds, positions)
+
+    def _publish_diagnostics(self):
+        stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=stamp),
+                                                  status=[self._can.status()]))
 
     def destroy_node(self):
-        """Stop the CAN notifier and bus, if any, with the node."""
-        if hasattr(self, '_notifier'):
-            self._notifier.stop()
-            self._bus.shutdown()
+        """Stop the CAN source, if any, with the node."""
+        if self._can is not None:
+            self._can.close()
         return super().destroy_node()
 
 

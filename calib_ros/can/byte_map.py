@@ -13,9 +13,9 @@
 # limitations under the License.
 
 """
-Decoding joint readings from CAN frames, by a YAML map (no python-can needed here).
+The minimal CAN description: a byte map.
 
-The map names, for every joint, the frame id and where its raw integer sits::
+For every joint, the frame id and where its raw integer sits::
 
     joints:
       boom_swing: {id: 0x181, start_byte: 0, length: 2, signed: true, byte_order: little,
@@ -25,8 +25,8 @@ Several joints may share one frame id.
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 
+from calib_ros.can.frames import FrameRefused, JointDecoder
 from calib_ros.errors import ConfigError
 
 _FIELDS = {'id', 'start_byte', 'length', 'signed', 'byte_order', 'scale', 'offset'}
@@ -49,8 +49,8 @@ class CanSignal:
         """Return the joint value (rad or m) in frame payload ``data``."""
         end = self.start_byte + self.length
         if len(data) < end:
-            raise ValueError(f'{self.joint}: frame 0x{self.can_id:X} has {len(data)} bytes, '
-                             f'the signal needs {end}')
+            raise FrameRefused('dlc', f'{self.joint}: frame 0x{self.can_id:X} has {len(data)} '
+                               f'bytes, the signal needs {end}')
         raw = int.from_bytes(data[self.start_byte:end], self.byte_order, signed=self.signed)
         return raw * self.scale + self.offset
 
@@ -84,14 +84,14 @@ def parse_can_map(mapping, joint_names) -> dict:
     return by_id
 
 
-def load_can_map(path, joint_names) -> dict:
-    """Read a CAN map YAML file (safe loader)."""
-    import yaml
-    try:
-        mapping = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f'{path}: cannot read the CAN map: {err}') from err
-    try:
-        return parse_can_map(mapping, joint_names)
-    except ConfigError as err:
-        raise ConfigError(f'{path}: {err}') from err
+class ByteMap(JointDecoder):
+    """A byte map's decoder: each frame id's signals, decoded from its bytes."""
+
+    def __init__(self, mapping, joint_names):
+        self.signals = parse_can_map(mapping, joint_names)
+        self.summary = f'byte map, frames {", ".join(hex(i) for i in self.signals)}'
+
+    def decode(self, message) -> dict:
+        signals = self.signals.get(message.arbitration_id, ())
+        data = bytes(message.data)
+        return {signal.joint: signal.decode(data) for signal in signals}
