@@ -103,6 +103,7 @@ setup(
         'console_scripts': [
             'bag_replay = calib_ros.ros.entry_points:bag_replay',
             'calibrator = calib_ros.ros.entry_points:calibrator',
+            'campaign_runner = calib_ros.ros.entry_points:campaign_runner',
             'joint_state_node = calib_ros.ros.entry_points:joint_state_node',
             'tracker_bridge = calib_ros.ros.entry_points:tracker_bridge',
         ],

@@ -100,3 +100,48 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
     assert plan['samples'] == visits and plan['poses'] == visits
     np.testing.assert_allclose([plan['next_pose'][name] for name in robot.joint_names],
                                targets[-1], atol=1e-12)
+
+
+def test_an_arm_steered_by_hand_is_shown_the_way_to_the_next_pose(tmp_path, graph):
+    from calib_ros.ros.calibrator_node import CalibratorNode
+    from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array
+    from calib_ros.ros.markers import marker_layers, NEXT_POSE, NOW, TO_NEXT_POSE
+    from rclpy.parameter import Parameter
+    from visualization_msgs.msg import MarkerArray
+    robot = load_robot('roof_bolter')
+    node = graph.add(CalibratorNode(parameter_overrides=[
+        Parameter('data_dir', value=str(tmp_path)),
+        Parameter('plan_learning_curve', value=False),
+        Parameter('max_stamp_future_s', value=0.0)]))
+    proposed, campaign, markers = [], [], []
+    graph.helper.create_subscription(JointState, 'calibrator/next_pose', proposed.append,
+                                     qos.LATCHED)
+    graph.helper.create_subscription(String, 'calibrator/campaign',
+                                     lambda msg: campaign.append(json.loads(msg.data)),
+                                     qos.LATCHED)
+    graph.helper.create_subscription(MarkerArray, 'calibrator/next_pose_marker',
+                                     markers.append, qos.LATCHED)
+    joint_states = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+    assert graph.spin_until(lambda: proposed and campaign, 30.0)
+    target = joint_state_to_array(proposed[-1], robot.joint_names)[1]
+    here = np.asarray(robot.joint_limits).mean(axis=1)
+    for reading in (here, here + 0.5 * (target - here)):   # the operator moves half-way
+        def shown():
+            joint_states.publish(array_to_joint_state(
+                graph.helper.get_clock().now().nanoseconds, reading, robot.joint_names))
+            distance = campaign[-1].get('distance_to_next_pose')
+            return distance is not None and np.allclose(
+                [distance[name] for name in robot.joint_names], target - reading, atol=1e-9)
+        assert graph.spin_until(shown, 10.0), campaign[-1].get('distance_to_next_pose')
+        # The marker: where the readings put the mast end now (no model: the nominal
+        # kinematics), where the next pose puts it, and the line between.
+        expected = node._kinematics.position(np.vstack([reading, target]))
+
+        def drawn():
+            layers = marker_layers(markers[-1]) if markers else {}
+            return NOW in layers and np.allclose(layers[NOW][0][0], expected[0], atol=1e-9)
+        assert graph.spin_until(drawn, 5.0)
+        layers = marker_layers(markers[-1])
+        np.testing.assert_allclose(layers[NEXT_POSE][0][0], expected[1], atol=1e-9)
+        np.testing.assert_allclose(layers[TO_NEXT_POSE][0], expected, atol=1e-9)
+        assert all(m.header.frame_id == 'base_link' for m in markers[-1].markers)

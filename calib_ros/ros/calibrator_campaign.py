@@ -30,12 +30,14 @@ from calib_ros.errors import ConfigError
 from calib_ros.methods.selection import group_poses
 from calib_ros.ros import qos
 from calib_ros.ros.conversions import array_to_joint_state
+from calib_ros.ros.markers import next_pose_markers
 from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.guidance import CampaignGuide
 from calib_ros.workflow.recalibration import curve_point_detached
 import numpy as np
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
+from visualization_msgs.msg import MarkerArray
 
 #: What the learning curve's worker imports first: the recalibration's methods, no report.
 CURVE_PRELOAD = ('calib_ros.workflow.recalibration',)
@@ -69,6 +71,10 @@ class CampaignGuidance:
         self._next_pose_pub = node.create_publisher(JointState, 'calibrator/next_pose',
                                                     qos.LATCHED)
         self._campaign_pub = node.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
+        self._steer_pub = node.create_publisher(MarkerArray, 'calibrator/next_pose_marker',
+                                                qos.LATCHED)
+        # The readings last steered by, and each joint's distance from them to the next pose.
+        self._steered, self._distance = None, None
         self._guide = CampaignGuide(kinematics, config)
         # The latest status (calibrator/campaign's JSON as a dict); None before the first plan.
         self.campaign, self._planned_at, self._next_pose = None, None, None
@@ -107,6 +113,9 @@ class CampaignGuidance:
                     'enough_fraction': config.enough_fraction,
                     'curve_window': config.curve_window,
                     'learning_curve': [curve[n].to_dict() for n in sorted(curve)]}
+        if self._steered is not None:
+            self._distance = self._distance_to(guidance.joints, self._steered)
+            campaign['distance_to_next_pose'] = self._distance
         self.campaign = campaign
         # The status first: a guided source that hears "enough" takes no further pose.
         self._campaign_pub.publish(String(data=json.dumps(campaign)))
@@ -118,6 +127,33 @@ class CampaignGuidance:
                 self._node.get_clock().now().nanoseconds, guidance.joints,
                 self._kinematics.joint_names))
         return campaign
+
+    def steer(self, joints, positions, frame_id, tolerance):
+        """
+        Show an operator steering by hand the way to the next pose, from the readings now.
+
+        ``joints``: the newest readings (None: none yet); ``positions(joints)`` (n, 3) m: where
+        the active model (or the nominal kinematics) puts the measured point. Publishes
+        calibrator/next_pose_marker, and calibrator/campaign again with each joint's
+        ``distance_to_next_pose`` once a joint has moved by more than ``tolerance``.
+        """
+        if joints is None or self._next_pose is None or self.campaign is None:
+            return
+        distance = self._distance_to(self._next_pose, joints)
+        now, there = positions(np.vstack([joints, self._next_pose]))
+        stamp = self._node.get_clock().now().to_msg()
+        self._steer_pub.publish(next_pose_markers(Header(stamp=stamp, frame_id=frame_id),
+                                                  now, there))
+        last = self._distance
+        if last is None or max(abs(distance[j] - last[j]) for j in distance) > tolerance:
+            self._steered, self._distance = np.array(joints, dtype=float), distance
+            self.campaign = {**self.campaign, 'distance_to_next_pose': distance}
+            self._campaign_pub.publish(String(data=json.dumps(self.campaign)))
+
+    def _distance_to(self, pose, joints) -> dict:
+        """Return {joint: pose - readings} (rad or m)."""
+        return dict(zip(self._kinematics.joint_names,
+                        (np.asarray(pose, dtype=float) - np.asarray(joints)).tolist()))
 
     def _learning_curve(self, dataset, poses, window, tolerance, curve_method) -> dict:
         """

@@ -99,6 +99,9 @@ from visualization_msgs.msg import MarkerArray
 WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
 #: How often (s) the guidance looks whether a sample was stored since it last planned.
 PLAN_CHECK_S = 0.25
+#: How often (s) the way to the next pose is shown (calibrator/next_pose_marker) for an arm
+#: steered by hand.
+STEER_PERIOD_S = 0.5
 
 
 class CalibratorNode(Node):
@@ -180,6 +183,7 @@ class CalibratorNode(Node):
         self.create_timer(PLAN_CHECK_S, lambda: self._guidance.plan_if_stored(
             self._guidance_config(), self._get('pose_tolerance'),
             self._curve_method))
+        self.create_timer(STEER_PERIOD_S, self._steer)
         self.create_timer(1.0, self._publish_diagnostics)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
         # resolves alike, but not a rename of the node (launch renames every node of a process).
@@ -344,6 +348,13 @@ class CalibratorNode(Node):
         response.message = json.dumps(self._guidance.plan(
             self._guidance_config(), self._get('pose_tolerance'), self._curve_method))
         return response
+
+    def _steer(self):
+        """Show the way from the readings now to the next pose (an arm steered by hand)."""
+        model = self._model
+        self._guidance.steer(self._inputs.last_joints,
+                             self._kinematics.position if model is None else model.predict,
+                             self._frame_id, self._get('pose_tolerance'))
 
     def _publish_markers(self):
         """Publish calibrator/markers: the stored samples, and the active model's view."""

@@ -46,6 +46,11 @@ def calibrator() -> None:
     _run('calib_ros.ros.calibrator_node')
 
 
+def campaign_runner() -> None:
+    """Run ``campaign_runner``."""
+    _run('calib_ros.ros.campaign_runner')
+
+
 def joint_state_node() -> None:
     """Run ``joint_state_node``."""
     _run('calib_ros.ros.joint_state_node')

@@ -30,9 +30,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 #: The namespaces, in the array's order after the DELETEALL.
 MEASURED, PREDICTED, RESIDUALS, CHECKS = 'measured', 'predicted', 'residuals', 'checks'
+#: The namespaces of calibrator/next_pose_marker: where the arm is, where the next pose puts
+#: it, and the line between.
+NOW, NEXT_POSE, TO_NEXT_POSE = 'now', 'next_pose', 'to_next_pose'
 #: Sphere diameters (m) of the measured points, the predictions and the check dwells, and the
 #: residual lines' width (m): sized for a roof bolter's few-metre workspace.
-SIZES = {MEASURED: 0.02, PREDICTED: 0.015, CHECKS: 0.03, RESIDUALS: 0.004}
+SIZES = {MEASURED: 0.02, PREDICTED: 0.015, CHECKS: 0.03, RESIDUALS: 0.004,
+         NOW: 0.05, NEXT_POSE: 0.08, TO_NEXT_POSE: 0.01}
 LEVEL_COLOURS = {'ok': (0.1, 0.8, 0.1), 'warn': (1.0, 0.8, 0.0), 'error': (0.9, 0.1, 0.1)}
 #: A residual this many times the residuals' RMS (and beyond) is drawn red.
 RED_AT_RMS = 3.0
@@ -88,6 +92,22 @@ def build_markers(header, measured, predicted=None, scale=0.0, check_points=None
     if check_points is not None and len(check_points):
         _add(array, header, CHECKS, Marker.SPHERE_LIST, check_points,
              [LEVEL_COLOURS[LEVELS[verdict]] for verdict in check_verdicts])
+    return array
+
+
+def next_pose_markers(header, now, next_pose) -> MarkerArray:
+    """
+    Return the markers that steer an operator to the next pose: the mast end now and there.
+
+    ``now`` and ``next_pose`` (3,) m: where the present readings and the next pose put the
+    point the tracker measures; a line joins them.
+    """
+    array = MarkerArray()
+    array.markers.append(Marker(header=header, action=Marker.DELETEALL))
+    _add(array, header, NOW, Marker.SPHERE_LIST, [now], [(0.2, 0.4, 1.0)])
+    _add(array, header, NEXT_POSE, Marker.SPHERE_LIST, [next_pose], [(1.0, 0.5, 0.0)])
+    _add(array, header, TO_NEXT_POSE, Marker.LINE_LIST, [now, next_pose],
+         [(1.0, 0.5, 0.0)] * 2)
     return array
 
 
