@@ -72,3 +72,13 @@ def test_checks_are_coloured_by_the_verdict_after_each(tmp_path):
     assert all(m.header.frame_id == 'base_link' for m in array.markers)
     picture = marker_picture(layers, tmp_path / 'markers.png')
     assert picture.stat().st_size > 20_000
+
+
+def test_a_long_campaign_is_drawn_by_an_even_share_of_it_the_newest_included():
+    from calib_ros.ros.markers import MAX_SHOWN, shown_rows
+    np.testing.assert_array_equal(shown_rows(5), np.arange(5))
+    for count in (MAX_SHOWN, MAX_SHOWN + 1, 10_000, 123_457):
+        rows = shown_rows(count)
+        assert len(rows) == min(count, MAX_SHOWN) and rows[0] == 0 and rows[-1] == count - 1
+        gaps = np.diff(rows)
+        assert gaps.min() >= 1 and gaps.max() - gaps.min() <= 1, 'evenly spread'

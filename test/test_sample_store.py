@@ -49,3 +49,30 @@ def test_store_of_another_robot_is_refused(tmp_path):
     SampleStore(tmp_path / 's.sqlite3').close()
     with pytest.raises(DatasetError, match='joint_names'):
         SampleStore(tmp_path / 's.sqlite3', ('j1', 'j2'), ('revolute',) * 2)
+
+
+def test_what_is_read_while_samples_and_checks_come_in_is_what_a_fresh_read_gives(tmp_path):
+    """The reads are incremental (only the rows stored since); they must miss and repeat none."""
+    path = tmp_path / 'samples.sqlite3'
+    store = SampleStore(path)
+    rng = np.random.default_rng(3)
+    store.activate('m1')   # every sample from here on is a check of it, once checked
+    for _ in range(6):
+        for i in range(int(rng.integers(0, 4))):
+            store.append(_sample(len(store) + 1))
+        if rng.random() < 0.7:
+            ids, _, positions = store.unchecked('m1')
+            store.add_checks('m1', ids, positions * 0.0 + 1e-3, ['holds'] * len(ids))
+        # Read between the writes, as the calibrator does after every sample.
+        read = store.dataset()
+        assert len(read) == len(store)
+        fresh = SampleStore(path)
+        try:
+            assert_array_equal(read.joints, fresh.dataset().joints)
+            assert_array_equal(read.stamps, fresh.dataset().stamps)
+            for ours, theirs in zip(store.checks('m1'), fresh.checks('m1')):
+                assert_array_equal(np.asarray(ours), np.asarray(theirs))
+        finally:
+            fresh.close()
+    assert not read.joints.flags.writeable, 'shared with later reads: read-only'
+    store.close()

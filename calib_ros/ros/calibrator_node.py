@@ -75,7 +75,7 @@ from calib_ros.ros.calibrator_parameters import (
     pairing_config, PAIRING_PARAMETERS)
 from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, point_to_array
 from calib_ros.ros.executable import companion_arguments, run_node
-from calib_ros.ros.markers import build_markers
+from calib_ros.ros.markers import build_markers, shown_rows
 from calib_ros.ros.params import ParameterDeclarations
 from calib_ros.worker import OnDemandWorker, WorkerDied
 from calib_ros.workflow.compensation import solve_command
@@ -361,6 +361,7 @@ class CalibratorNode(Node):
         self._markers_due = float('inf')
         dataset = self._session.store.dataset()
         self._markers_shown = len(dataset)
+        dataset = dataset.subset(shown_rows(len(dataset)))
         header = PointStamped().header
         header.frame_id = self._frame_id
         header.stamp = self.get_clock().now().to_msg()
@@ -369,6 +370,9 @@ class CalibratorNode(Node):
             predicted = None if model is None else model.predict(dataset.joints)
             _, _, check_points, _, verdicts = self._session.store.checks(model_id) if \
                 model is not None else (None, None, None, None, ())
+        if check_points is not None:
+            rows = shown_rows(len(check_points))
+            check_points, verdicts = check_points[rows], [verdicts[i] for i in rows]
         self._markers_pub.publish(build_markers(
             header, dataset.positions, predicted,
             self._get('markers_residual_scale'), check_points, verdicts))

@@ -40,9 +40,21 @@ SIZES = {MEASURED: 0.02, PREDICTED: 0.015, CHECKS: 0.03, RESIDUALS: 0.004,
 LEVEL_COLOURS = {'ok': (0.1, 0.8, 0.1), 'warn': (1.0, 0.8, 0.0), 'error': (0.9, 0.1, 0.1)}
 #: A residual this many times the residuals' RMS (and beyond) is drawn red.
 RED_AT_RMS = 3.0
+#: The most samples (and the most checks) one array shows: beyond, an evenly spread share of
+#: them, the newest always among it. RViz draws a campaign's shape from a few thousand, and
+#: the array is made again every markers_period_s: all of 10,000 would cost 150 ms of Python
+#: objects each time, and their memory (bench/README.md, "Soak").
+MAX_SHOWN = 2000
 #: The automatic residual scale draws the residuals' RMS as this share of the points' extent:
 #: millimetres made visible beside metres, whatever the arm's size.
 RMS_SHARE_OF_EXTENT = 0.05
+
+
+def shown_rows(count, most=MAX_SHOWN) -> np.ndarray:
+    """Return the rows of ``count`` to show: all, or ``most`` evenly spread, the newest last."""
+    if count <= most:
+        return np.arange(count)
+    return np.unique(np.round(np.linspace(0, count - 1, most)).astype(int))
 
 
 def residual_scale(measured, residuals) -> float:

@@ -65,6 +65,9 @@ from scipy.spatial import cKDTree
 
 #: The criteria of the next pose.
 CRITERIA = ('i-optimal', 'd-optimal')
+#: Stored poses whose Jacobians are summed at a time: a bounded working set, whatever the
+#: campaign's size.
+SUM_CHUNK = 1000
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,8 @@ class CampaignGuide:
         # information J^T J (p, p): the same at every plan.
         self._stacked = self._jacobians.reshape(-1, len(self.names))
         self._mean_information = self._stacked.T @ self._stacked / len(self._jacobians)
+        # The stored poses summed last: (their count, the first and last, sum of J^T J).
+        self._summed = (0, None, None)
 
     def jacobians(self, joints) -> np.ndarray:
         """Return the Jacobians (N, 3, p) of the identifiable parameters at ``joints``."""
@@ -179,11 +184,28 @@ class CampaignGuide:
     def information(self, joints) -> np.ndarray:
         """Return the information matrix (p, p) of the prior and the poses ``joints``."""
         p = len(self.names)
-        information = np.eye(p) / self.config.prior_std ** 2
+        return np.eye(p) / self.config.prior_std ** 2 + \
+            self._summed_information(np.asarray(joints, dtype=float).reshape(-1, len(self.low))
+                                     ) / self.config.noise_std ** 2
+
+    def _summed_information(self, joints) -> np.ndarray:
+        """
+        Return the sum of J^T J (p, p) over ``joints``, from the last sum where they extend it.
+
+        The guidance plans after every stored sample on every sample stored: the poses it
+        summed last are kept (their count and the last of them), so that a campaign of many
+        thousand samples costs a sample's Jacobian a plan, not all of them.
+        """
+        p = len(self.names)
+        count, ends, summed = self._summed
+        if not (0 < count <= len(joints) and np.array_equal(joints[[0, count - 1]], ends)):
+            count, summed = 0, np.zeros((p, p))
+        for start in range(count, len(joints), SUM_CHUNK):
+            stacked = self.jacobians(joints[start:start + SUM_CHUNK]).reshape(-1, p)
+            summed = summed + stacked.T @ stacked
         if len(joints):
-            stacked = self.jacobians(np.atleast_2d(joints)).reshape(-1, p)
-            information += stacked.T @ stacked / self.config.noise_std ** 2
-        return information
+            self._summed = (len(joints), joints[[0, -1]].copy(), summed)
+        return summed
 
     def predicted_error(self, covariance) -> float:
         """Return the predicted RMS distance error (m) at a fresh pose, given ``covariance``."""

@@ -84,6 +84,9 @@ class SampleStore:
         # The calibrator appends from its sensor callbacks and reads from its recalibration
         # thread: one connection, used under a lock.
         self._lock = threading.Lock()
+        # What _grown has read, by query: {key: (the last id, the columns)}.
+        self._grown_lock = threading.Lock()
+        self._grown_rows = {}
         self._db, self.writable, self.failure = None, False, None
         self._holder = None
         self._open()
@@ -217,11 +220,41 @@ class SampleStore:
 
     def dataset(self) -> Dataset:
         """Return every stored sample as a :class:`Dataset` (stamp: middle of the window)."""
-        rows = self._read('SELECT id, joints, x, y, z, stamp_start_ns, stamp_end_ns FROM samples'
-                          ' ORDER BY id')
-        _, joints, positions = self._columns(rows)
-        stamps = np.array([0.5 * (r[5] + r[6]) * 1e-9 for r in rows], dtype=float)
+        def parse(rows):
+            ids, joints, positions = self._columns(rows)
+            stamps = np.array([0.5 * (r[5] + r[6]) * 1e-9 for r in rows], dtype=float)
+            return ids, stamps, joints, positions
+        _, stamps, joints, positions = self._grown(
+            'dataset', 'SELECT id, joints, x, y, z, stamp_start_ns, stamp_end_ns FROM samples'
+            ' WHERE id > ? ORDER BY id', (), parse)
         return Dataset(stamps, joints, positions, self.joint_names, self.joint_types)
+
+    def _grown(self, key, query, parameters, parse) -> tuple:
+        """
+        Return the columns of ``query``'s rows: those read before, and those after the last.
+
+        Samples and checks are only ever appended, so the rows read before are kept and only
+        those stored since are read (``query`` ends in ``id > ? ORDER BY id``, the last id
+        read after ``parameters``): the guidance, the model checks and the markers read after
+        every sample, and a campaign of 10,000 would otherwise parse them all each time.
+        ``parse(rows)`` gives the columns, the ids first; the arrays are read-only, shared
+        by what is returned until more rows come.
+        """
+        with self._grown_lock:
+            last_id, columns = self._grown_rows.get(key, (0, None))
+            rows = self._read(query, (*parameters, last_id))
+            if rows or columns is None:
+                new = parse(rows)
+                if columns is not None:
+                    new = tuple(old + fresh if isinstance(old, list) else
+                                np.concatenate([old, fresh]) for old, fresh in zip(columns, new))
+                for column in new:
+                    if isinstance(column, np.ndarray):
+                        column.flags.writeable = False
+                columns = new
+                self._grown_rows[key] = (int(columns[0][-1]) if len(columns[0]) else 0,
+                                         columns)
+            return columns
 
     def activate(self, model_id: str) -> int:
         """
@@ -265,13 +298,16 @@ class SampleStore:
 
     def checks(self, model_id: str) -> tuple:
         """Return (ids, joints, positions, errors, verdicts) of ``model_id``'s checks, in order."""
-        rows = self._read(
+        def parse(rows):
+            ids, joints, positions = self._columns(rows)
+            errors = np.array([r[5:8] for r in rows], dtype=float).reshape(-1, 3)
+            return ids, joints, positions, errors, [r[8] for r in rows]
+        ids, joints, positions, errors, verdicts = self._grown(
+            ('checks', model_id),
             'SELECT s.id, s.joints, s.x, s.y, s.z, c.ex, c.ey, c.ez, c.verdict FROM checks c'
-            ' JOIN samples s ON s.id = c.sample_id WHERE c.model_id = ? ORDER BY s.id',
-            (model_id,))
-        ids, joints, positions = self._columns(rows)
-        errors = np.array([r[5:8] for r in rows], dtype=float).reshape(-1, 3)
-        return ids, joints, positions, errors, [r[8] for r in rows]
+            ' JOIN samples s ON s.id = c.sample_id WHERE c.model_id = ? AND s.id > ?'
+            ' ORDER BY s.id', (model_id,), parse)
+        return ids, joints, positions, errors, list(verdicts)
 
     def record_heal(self, model_id, from_model_id, sample_ids, change) -> None:
         """Record that ``model_id`` is ``from_model_id`` healed on the checks ``sample_ids``."""
