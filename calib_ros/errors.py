@@ -14,6 +14,8 @@
 
 """The exceptions of calib_ros: each says what was expected and what came."""
 
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
+
 
 class CalibRosError(Exception):
     """Base class of every error calib_ros raises on purpose."""
@@ -37,6 +39,10 @@ class ConfigError(CalibRosError, ValueError):
 
 class CalibrationError(CalibRosError, RuntimeError):
     """A calibration could not be carried out (too few samples, degenerate data)."""
+
+
+class NotFittedError(CalibrationError, _SklearnNotFittedError):
+    """A model asked for what only a fit gives: scikit-learn's NotFittedError, and ours."""
 
 
 class StorageError(CalibRosError, OSError):

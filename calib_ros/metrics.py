@@ -85,3 +85,13 @@ def evaluation(before_errors, after_errors) -> dict:
     after = error_metrics(check_errors(after_errors) * MM)
     return {'n': int(np.shape(before_errors)[0]), 'units': 'mm', 'before': before,
             'after': after, 'reduction_pct': reduction_pct(before, after)}
+
+
+def flag_outliers(residuals, threshold=3.5) -> np.ndarray:
+    """Return the rows whose residual distance is beyond ``threshold`` robust deviations."""
+    distance = np.linalg.norm(residuals, axis=1)
+    median = np.median(distance)
+    mad = 1.4826 * np.median(np.abs(distance - median))
+    if mad == 0:
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(distance > median + threshold * mad)

@@ -17,6 +17,7 @@
 from pathlib import Path
 import re
 
+from calib_ros.errors import CalibRosError, NotFittedError
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.contract import (
@@ -28,6 +29,7 @@ from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError as SklearnNotFittedError
 
 
 def _campaign(robot_name):
@@ -47,12 +49,27 @@ CASES = [(robot, method) for robot in ('roof_bolter', 'kuka_lbr_iiwa_7_r800')
 
 
 @pytest.mark.parametrize('robot_name, method', CASES)
+def test_before_fit_every_method_says_it_is_not_fitted_as_scikit_learn_does(robot_name, method):
+    robot = load_robot(robot_name)
+    model = make_method(method, robot, seed=0)
+    with pytest.raises(NotFittedError, match=f'{method}: not fitted; call fit') as caught:
+        model.predict(np.zeros((2, robot.n_joints)))
+    # What scikit-learn's own callers catch, and what every calib_ros caller catches.
+    assert isinstance(caught.value, SklearnNotFittedError)
+    assert isinstance(caught.value, CalibRosError)
+
+
+@pytest.mark.parametrize('robot_name, method', CASES)
 def test_every_method_keeps_the_contract(robot_name, method):
     robot, joints, measured = _campaign(robot_name)
     settings = {'cv_folds': 3} if method == 'auto' else {}
-    model = make_method(method, robot, seed=0, **settings)
+    model = make_method(method, robot, seed=None, **settings)
     assert isinstance(model, CalibrationModel)
     assert model.fit(joints, measured) is model
+    # A fit changes no constructor argument (random_state semantics): the seed it drew is
+    # seed_, and the one drawn again from the model file.
+    assert model.seed is None
+    assert (model.seed_ is None) == (method == 'rigid')
     # auto goes by the name of the method it chose (and saves as it).
     assert model.method == (resolved(model).method if method == 'auto' else method)
     assert model.kinematics is not None

@@ -19,7 +19,8 @@ import json
 from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.methods.auto import AutoCalibration
-from calib_ros.methods.lm import EXTENDED_NAMES, ExtendedModel, identifiability, minimize_lm
+from calib_ros.methods.identifiability import identifiability
+from calib_ros.methods.lm import EXTENDED_NAMES, ExtendedModel, minimize_lm
 from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.residual import JOINT_GRID, RESIDUAL_GRID
 from calib_ros.metrics import error_metrics

@@ -111,7 +111,7 @@ def test_same_seed_same_model_file_bit_for_bit(tmp_path, monkeypatch, paper_expe
 def test_unseeded_fit_records_the_seed_it_drew(paper_experiment):
     run = paper_experiment
     model = make_method('elga').fit(run.train.readings, run.train.measured)
-    again = make_method('elga', seed=model.seed).fit(run.train.readings, run.train.measured)
+    again = make_method('elga', seed=model.seed_).fit(run.train.readings, run.train.measured)
     assert_array_equal(model.params_, again.params_)
 
 

@@ -94,7 +94,7 @@ def cmd_calibrate(args) -> int:
         robot.joint_limits, sessions, predicted_rmse=measured_beyond(model))
     save_model(document, args.out)
     # The rigid fit draws nothing: a seed it did not use is not printed.
-    seed = '' if model.seed is None else f', seed {model.seed}'
+    seed = '' if model.seed_ is None else f', seed {model.seed_}'
     print(f'{args.method} for {robot.name}: {len(dataset)} training samples{seed} '
           f'-> {args.out}')
     for text in coverage_warnings(dataset.joints, robot.joint_names, robot.joint_types,

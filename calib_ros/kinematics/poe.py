@@ -30,8 +30,8 @@ order change of the pose is a spatial twist linear in ``H = (eta_1, ..., eta_n, 
 from dataclasses import dataclass, replace
 
 from calib_ros.errors import ConfigError, ShapeError
-from calib_ros.kinematics.roof_bolter import (
-    check_joints, cumulative_transforms, RoofBolterKinematics)
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.kinematics.transforms import check_joints, cumulative_transforms
 import numpy as np
 
 

@@ -44,8 +44,8 @@ import xml.etree.ElementTree as ElementTree
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import iiwa7_arm, joint_twist, SerialArm
-from calib_ros.kinematics.roof_bolter import (
-    JOINT_TYPES, PARAMETER_NAMES, RoofBolterKinematics, rot_x, rot_z)
+from calib_ros.kinematics.roof_bolter import JOINT_TYPES, PARAMETER_NAMES, RoofBolterKinematics
+from calib_ros.kinematics.transforms import rot_x, rot_z
 import numpy as np
 from scipy.spatial.transform import Rotation
 import yaml

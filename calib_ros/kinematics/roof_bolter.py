@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import math
 
 from calib_ros.errors import ShapeError
+from calib_ros.kinematics.transforms import check_joints, rot_z
 import numpy as np
 
 JOINT_NAMES = (
@@ -181,16 +182,6 @@ def _position_of_one(pose, params) -> list:
     return [x, y, z]
 
 
-def check_joints(joints, n_joints: int = len(JOINT_NAMES)) -> np.ndarray:
-    """Return ``joints`` as a float (N, n_joints) array; raise :class:`ShapeError` if not."""
-    array = np.asarray(joints, dtype=float)
-    if array.ndim == 1:
-        array = array[np.newaxis, :]
-    if array.ndim != 2 or array.shape[1] != n_joints:
-        raise ShapeError(f'joints: expected shape (N, {n_joints}), got {np.shape(joints)}')
-    return array
-
-
 def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray:
     """Return ``params`` as a float array of shape (n_params,) or (M, n_params)."""
     array = np.asarray(params, dtype=float)
@@ -198,32 +189,6 @@ def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray
         raise ShapeError(
             f'params: expected shape ({n_params},) or (M, {n_params}), got {np.shape(params)}')
     return array
-
-
-def rot_x(theta) -> np.ndarray:
-    """Rotations about x by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
-    theta = np.asarray(theta, dtype=float)
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.zeros(theta.shape + (3, 3))
-    out[..., 0, 0] = 1.0
-    out[..., 1, 1] = c
-    out[..., 1, 2] = -s
-    out[..., 2, 1] = s
-    out[..., 2, 2] = c
-    return out
-
-
-def rot_z(theta) -> np.ndarray:
-    """Rotations about z by ``theta`` (any shape), shape ``theta.shape + (3, 3)``."""
-    theta = np.asarray(theta, dtype=float)
-    c, s = np.cos(theta), np.sin(theta)
-    out = np.zeros(theta.shape + (3, 3))
-    out[..., 0, 0] = c
-    out[..., 0, 1] = -s
-    out[..., 1, 0] = s
-    out[..., 1, 1] = c
-    out[..., 2, 2] = 1.0
-    return out
 
 
 def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
@@ -319,7 +284,7 @@ class RoofBolterKinematics:
         calibrated position), and on arrays of one pose composing them costs more than all
         the rest of the pose.
         """
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         entry = self._small_pose_entry(q)
         if entry is None:
             return Frames(self._compose_chain(q))
@@ -380,7 +345,7 @@ class RoofBolterKinematics:
             The part of the position that does not depend on the parameters (boom extension).
 
         """
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         entry = self._small_pose_entry(q)
         if entry is not None and entry.model is not None:
             return entry.model
@@ -406,7 +371,7 @@ class RoofBolterKinematics:
         ``params`` of shape (11,) gives an (N, 3) result; (M, 11) gives (M, N, 3).
         """
         params = self.design_parameters if params is None else check_parameters(params)
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         pose = self._single_pose(q) if params.ndim == 1 else None
         if pose is not None:
             return np.array([_position_of_one(pose, params.tolist())])
@@ -424,7 +389,7 @@ class RoofBolterKinematics:
         params = self.design_parameters if params is None else check_parameters(params)
         if params.ndim != 1:
             raise ShapeError('transform: params must have shape (11,)')
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         pose = self._single_pose(q)
         if pose is not None:
             (rx, ry, rz), (x, y, z) = pose[2], _position_of_one(pose, params.tolist())
@@ -445,7 +410,7 @@ class RoofBolterKinematics:
         Models that insert extra transforms between links (the twin's deflections) use them.
         """
         params = self.design_parameters if params is None else check_parameters(params)
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         n = q.shape[0]
         out = np.zeros((len(_LINKS), n, 4, 4))
         out[:, :, 3, 3] = 1.0
@@ -473,7 +438,7 @@ class RoofBolterKinematics:
         the base-frame angular velocity per unit joint rate.
         """
         params = self.design_parameters if params is None else check_parameters(params)
-        q = check_joints(joints)
+        q = check_joints(joints, len(JOINT_NAMES))
         frames = self.frames(q)
         # Origins of every frame: cumulative sum of the rotated translations.
         origins = np.zeros((q.shape[0], 3))
@@ -498,12 +463,3 @@ class RoofBolterKinematics:
                 jac[:, :3, link.joint] = np.cross(axis, tip - origin_after[k])
                 jac[:, 3:, link.joint] = axis
         return jac
-
-
-def cumulative_transforms(links) -> np.ndarray:
-    """Return the base-frame transform of every frame from the local ones, (K, N, 4, 4)."""
-    frames = np.empty_like(links)
-    frames[0] = links[0]
-    for k in range(1, len(links)):
-        frames[k] = frames[k - 1] @ links[k]
-    return frames

@@ -36,13 +36,14 @@ Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tr
 Prediction adds the modelled parameters to the identified arm at first order.
 """
 
-from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.errors import (
+    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
 from calib_ros.kinematics.poe import (
     minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
-from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
-from calib_ros.methods.lm import Identifiability
+from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import check_nominal, read_base_state, stored_arm, stored_array
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.rigid import fit_base_and_tool
@@ -105,7 +106,7 @@ class AdjointCalibration:
     tol : float
         Coordinate-descent tolerance of LASSO and Elastic Net (targets have unit variance).
     seed : int or None
-        Seeds the fold shuffling; None draws one and records it.
+        Seeds the fold shuffling; None: each fit draws one, kept as ``seed_``.
 
     """
 
@@ -169,13 +170,17 @@ class AdjointCalibration:
         position = self.nominal_arm_.position(joints)
         return position if inputs == 'position' else np.hstack([position, joints])
 
-    def fit(self, joints, measured, sessions=None) -> 'AdjointCalibration':
+    def fit(self, joints, measured, sessions=None, *, held=None) -> 'AdjointCalibration':
         """
         Run the three stages of the module docstring; return ``self``.
 
         ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
-        where there are several.
+        where there are several. ``held`` is for the fits of :meth:`_out_of_fold_cv`: what
+        they take from the fit on all the poses instead of choosing it again ({'geometry':
+        (the kept stage, the prior), 'penalties': the regressions' penalties}); None, the
+        default, chooses everything.
         """
+        self._held = held
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (joints.shape[0], 3):
@@ -183,18 +188,20 @@ class AdjointCalibration:
         if joints.shape[0] < 3:
             raise CalibrationError(f'{self.method} needs at least 3 samples, got '
                                    f'{joints.shape[0]}')
-        if self.seed is None:
-            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        # The constructor's seed stays as given (scikit-learn's random_state): the seed
+        # the fit used, drawn where none was given, is seed_ (and in the model file).
+        self.seed_ = self.seed if self.seed is not None else \
+            int(np.random.SeedSequence().generate_state(1)[0])
         # Folds of whole poses: a pose measured in several passes must not be in both parts.
         # Too few poses for them leave the regressions out (the stages below them stay).
         try:
-            folds = pose_folds(joints, self.cv_folds, self.seed)
+            folds = pose_folds(joints, self.cv_folds, self.seed_)
         except CalibrationError as err:
             folds, too_few = None, str(err)
         if self.identify_constant:
             # The constant errors are kept only if they beat the rigid fit on unseen poses.
             stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
-                                   self.estimate_tool, self.seed,
+                                   self.estimate_tool, self.seed_,
                                    candidates=None if self._held is None else
                                    (self._held['geometry'],), sessions=sessions)
             self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
@@ -230,10 +237,6 @@ class AdjointCalibration:
             # The regressions do not beat the constant errors on unseen poses: left out.
             self.regressors_ = [None] * errors.shape[1]
         return self
-
-    #: What the fits inside :meth:`_out_of_fold_cv` take from the fit on all the poses
-    #: (its prior and its penalties) instead of choosing them again; None for that fit.
-    _held = None
 
     def _judge_beyond_range(self, joints, local, errors, sessions):
         """
@@ -299,11 +302,10 @@ class AdjointCalibration:
                 (self.stage_cv_['geometry'], self.stage_cv_['prior_std']),
                 'penalties': self.penalties_}
         for train, test in folds:
-            inner = AdjointCalibration(self.arm, seed=self.seed, **settings)
-            inner._held = held
+            inner = AdjointCalibration(self.arm, seed=self.seed_, **settings)
             try:
                 inner.fit(joints[train], measured[train],
-                          None if sessions is None else np.asarray(sessions)[train])
+                          None if sessions is None else np.asarray(sessions)[train], held=held)
             except CalibrationError as err:
                 return {'with': None, 'without': None, 'kept': False,
                         'note': f'a CV fold cannot fit the regressions: {err}'}
@@ -382,7 +384,7 @@ class AdjointCalibration:
 
     def _check_fitted(self):
         if not hasattr(self, 'regressors_'):
-            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+            raise NotFittedError(f'{self.method}: not fitted; call fit() first')
 
     def error_parameters(self, joints) -> np.ndarray:
         """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
@@ -486,7 +488,7 @@ class AdjointCalibration:
         scaler = self.feature_pipeline_[-1]
         return {
             'settings': self.settings(),
-            'seed': self.seed,
+            'seed': self.seed_,
             'base': {'rotation': self.base_.rotation.tolist(),
                      'translation': self.base_.translation.tolist(),
                      'base_tool_rms': self.base_tool_rms_},
@@ -519,6 +521,7 @@ class AdjointCalibration:
             raise ModelFileError(f'{method} model: expected an object, got {type(state).__name__}')
         try:
             model = cls(arm, seed=state['seed'], **state['settings'])
+            model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings.regression {model.regression!r} does not '
                                      f'match method {method!r}')

@@ -22,7 +22,7 @@ best is fitted on all the training samples.
 from contextlib import contextmanager
 import multiprocessing
 
-from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
+from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, NotFittedError
 from calib_ros.methods.factories import FACTORIES, LM_METHODS
 from calib_ros.methods.selection import (
     clearly_better, extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
@@ -79,7 +79,7 @@ def _fold_error(auto, label, joints, measured, sessions, train, test) -> tuple:
     takes only that candidate out of the ranking.
     """
     try:
-        predicted = auto._make(label).fit(
+        predicted = auto._make(label, auto.seed_).fit(
             joints[train], measured[train], None if sessions is None else sessions[train]
         ).predict(joints[test])
     except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
@@ -272,11 +272,12 @@ class AutoCalibration:
         if self.n_jobs < 1:
             raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
 
-    def _make(self, label):
+    def _make(self, label, seed=None):
+        """Return the candidate ``label``, unfitted (``seed``: the fit's, None to look at it)."""
         name, settings = _candidate(label)
         if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
             settings = {**settings, **self.estimate}
-        return FACTORIES[name](self.robot, seed=self.seed, **settings)
+        return FACTORIES[name](self.robot, seed=seed, **settings)
 
     def _applicable(self):
         labels = []
@@ -312,8 +313,10 @@ class AutoCalibration:
         joints = np.asarray(joints, dtype=float)
         measured = np.asarray(measured, dtype=float)
         sessions = None if sessions is None else np.asarray(sessions)
-        if self.seed is None:
-            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        # The constructor's seed stays as given (scikit-learn's random_state): the seed
+        # the fit used, drawn where none was given, is seed_ (and in the model file).
+        self.seed_ = self.seed if self.seed is not None else \
+            int(np.random.SeedSequence().generate_state(1)[0])
         folds = pose_folds(joints, self.cv_folds, tolerance=self.pose_tolerance, fewer=True)
         if not folds:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
@@ -357,7 +360,8 @@ class AutoCalibration:
             if row['cv_rmse'] is None or row.get('vetoed'):
                 continue
             try:
-                self.chosen_ = self._make(row['method']).fit(joints, measured, sessions)
+                candidate = self._make(row['method'], self.seed_)
+                self.chosen_ = candidate.fit(joints, measured, sessions)
             except Exception as err:  # noqa: B902 - the next candidate is tried, said why
                 failures[row['method']] = _why(err)
                 continue
@@ -430,17 +434,22 @@ class AutoCalibration:
         rows = [row for row in self.ranking_ if row['method'] == self.chosen_label_]
         return rows[0].get('extrapolation_rmse') if rows else None
 
+    def _chosen(self):
+        if not self._fitted:
+            raise NotFittedError('auto: not fitted; call fit() first')
+        return self.chosen_
+
     def predict(self, joints) -> np.ndarray:
         """Return the chosen method's calibrated positions."""
-        return self.chosen_.predict(joints)
+        return self._chosen().predict(joints)
 
     def predict_geometric(self, joints) -> np.ndarray:
         """Return the chosen method's geometric positions."""
-        return self.chosen_.predict_geometric(joints)
+        return self._chosen().predict_geometric(joints)
 
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the nominal positions."""
-        return self.chosen_.predict_nominal(joints)
+        return self._chosen().predict_nominal(joints)
 
     def to_dict(self) -> dict:
         """Return the chosen method's state with the ranking that chose it."""

@@ -20,8 +20,10 @@ optionally the joint readings); a stage gate keeps each stage only where its pos
 CV beats the one below.
 """
 
-from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
-from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+from calib_ros.errors import (
+    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics
 from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
@@ -108,7 +110,7 @@ class ElgaRelmCalibration:
         Keep ELGA's parameters only if they beat the design values, and the RELM only if it
         beats ELGA, in a pose-disjoint CV (False: the paper's stages as they are).
     seed : int or None
-        One seed for every random stage; None draws one and records it.
+        One seed for every random stage; None: each fit draws one, kept as ``seed_``.
 
     """
 
@@ -181,9 +183,11 @@ class ElgaRelmCalibration:
         if joints.shape[0] < minimum:
             raise CalibrationError(f'{self.method} needs at least {minimum} samples, '
                                    f'got {joints.shape[0]}')
-        if self.seed is None:
-            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
-        elga_seed, relm_seed = spawn_seeds(self.seed, 2)
+        # The constructor's seed stays as given (scikit-learn's random_state): the seed
+        # the fit used, drawn where none was given, is seed_ (and in the model file).
+        self.seed_ = self.seed if self.seed is not None else \
+            int(np.random.SeedSequence().generate_state(1)[0])
+        elga_seed, relm_seed = spawn_seeds(self.seed_, 2)
         candidates = RELM_INPUTS[:-1] if self.relm_inputs == 'cv' else (self.relm_inputs,)
         self.params_, relms, self.elga_result_ = self._fit_stages(
             joints, measured, elga_seed, relm_seed, candidates)
@@ -222,7 +226,7 @@ class ElgaRelmCalibration:
         there (:func:`~calib_ros.methods.selection.vetoes`, on the extrapolation folds) is
         not kept either: ``extrapolation`` holds each stage's figure, ``vetoed`` why.
         """
-        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed_, fewer=True)
         if not folds:
             return
         kinematics = self.kinematics
@@ -268,7 +272,7 @@ class ElgaRelmCalibration:
 
     def _check_fitted(self):
         if not hasattr(self, 'params_'):
-            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+            raise NotFittedError(f'{self.method}: not fitted; call fit() first')
 
     def beyond_range_rmse(self):
         """
@@ -308,7 +312,7 @@ class ElgaRelmCalibration:
         result = self.elga_result_
         return {
             'settings': self.settings(),
-            'seed': self.seed,
+            'seed': self.seed_,
             'parameters': {'names': list(self.kinematics.parameter_names),
                            'design': self.kinematics.design_parameters.tolist(),
                            'identified': self.params_.tolist()},
@@ -327,6 +331,7 @@ class ElgaRelmCalibration:
         try:
             model = cls(kinematics, use_relm=(method == 'elga-relm'), seed=state['seed'],
                         **state['settings'])
+            model.seed_ = model.seed   # the seed its fit used
             names = list(state['parameters']['names'])
             identified = np.asarray(state['parameters']['identified'], dtype=float)
             elga = state['elga']

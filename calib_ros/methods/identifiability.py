@@ -13,7 +13,10 @@
 # limitations under the License.
 
 """
-What a set of poses can identify of a serial arm's constant Adjoint errors.
+What a set of poses can identify: any Jacobian's rank and names, a serial arm's Adjoint errors.
+
+:func:`identifiability` analyses any stacked Jacobian (the roof bolter's and the serial
+arms' least squares report it).
 
 The errors' names, the identifiable subspace of the scaled position Jacobian (orthogonal
 combinations whose estimate's standard deviation is well below the size an error may have),
@@ -25,9 +28,70 @@ from dataclasses import dataclass
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import adjoint, SerialArm
-from calib_ros.methods.lm import Identifiability
 import numpy as np
 from scipy.linalg import qr
+
+
+#: Relative singular value below which a direction counts as unidentifiable.
+RANK_TOLERANCE = 1e-8
+
+
+@dataclass
+class Identifiability:
+    """What the poses can identify: rank, condition number, unidentifiable names, warnings."""
+
+    rank: int
+    n_parameters: int
+    condition_number: float
+    unidentifiable: tuple
+    warnings: tuple
+
+    def to_dict(self) -> dict:
+        """Return JSON types."""
+        return {'rank': self.rank, 'n_parameters': self.n_parameters,
+                'condition_number': self.condition_number,
+                'unidentifiable': list(self.unidentifiable), 'warnings': list(self.warnings)}
+
+    @classmethod
+    def from_dict(cls, state) -> 'Identifiability':
+        """Read :meth:`to_dict` output (KeyError or TypeError if malformed)."""
+        return cls(int(state['rank']), int(state['n_parameters']),
+                   float(state['condition_number']), tuple(state['unidentifiable']),
+                   tuple(state['warnings']))
+
+
+def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiability:
+    """
+    Analyse a stacked Jacobian (rows, p): rank, condition number and unidentifiable names.
+
+    Columns are scaled to unit norm first, so mixed units do not decide. A parameter is named
+    unidentifiable when it carries the largest share of a null-space direction; removing it
+    and repeating names one parameter per lost rank.
+    """
+    columns = np.linalg.norm(jacobian, axis=0)
+    warnings = [f'{names[i]} has no effect on the measured points at these poses'
+                for i in np.flatnonzero(columns == 0)]
+    keep = list(np.flatnonzero(columns > 0))
+    unidentifiable = [names[i] for i in np.flatnonzero(columns == 0)]
+    scaled = jacobian / np.where(columns > 0, columns, 1.0)
+    _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
+    rank = int(np.sum(singular > tolerance * singular[0]))
+    while singular[-1] <= tolerance * singular[0]:
+        worst = keep[int(np.argmax(np.abs(vt[-1])))]
+        partners = [names[keep[j]] for j in np.flatnonzero(np.abs(vt[-1]) > 0.1)
+                    if keep[j] != worst]
+        warnings.append(f'{names[worst]} cannot be told apart from {", ".join(partners)} at '
+                        f'these poses; it is held at its start value')
+        unidentifiable.append(names[worst])
+        keep.remove(worst)
+        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
+    # The condition number of what is identified (the held parameters' zeros left out).
+    condition = float(singular[0] / singular[-1])
+    if condition > 1e4:
+        warnings.append(f'the identification is ill-conditioned (condition number '
+                        f'{condition:.3g}): poses over more of the workspace would help')
+    return Identifiability(rank, jacobian.shape[1], condition, tuple(unidentifiable),
+                           tuple(warnings))
 
 
 #: The components of one Adjoint error, in the twists' order (v, w): m, then rad.

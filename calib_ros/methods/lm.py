@@ -30,12 +30,12 @@ that lie in its null space are named and held at their start values. After the f
 covariance ``s^2 (J^T J)^-1`` gives each parameter's standard deviation and the correlations.
 """
 
-from dataclasses import dataclass
-
 from calib_ros.errors import CalibrationError, ConfigError
 from calib_ros.kinematics.poe import hat
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
-from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.kinematics.transforms import check_joints
+from calib_ros.methods.identifiability import identifiability
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -50,38 +50,12 @@ BASE_NAMES = ('base_rx', 'base_ry', 'base_rz', 'base_x', 'base_y', 'base_z')
 #: tell apart (the scale from the extension's offset, where the extensions barely spread) the
 #: identifiability analysis holds at its design value, and the stage gate judges the rest.
 DEFAULT_IDENTIFIED = EXTENDED_NAMES
-#: Relative singular value below which a direction counts as unidentifiable.
-RANK_TOLERANCE = 1e-8
 #: How far from the design values the fit may go: lengths (m), offsets (rad or m), scale,
 #: and the base's rotation (rad) and translation (m) from their registered start.
 BOUNDS = {'length': 0.5, 'offset': 0.2, 'scale': 0.1, 'base_rotation': 0.2,
           'base_translation': 0.5}
 SOLVERS = ('lm', 'trf')
 LOSSES = ('linear', 'soft_l1', 'huber', 'cauchy')
-
-
-@dataclass
-class Identifiability:
-    """What the poses can identify: rank, condition number, unidentifiable names, warnings."""
-
-    rank: int
-    n_parameters: int
-    condition_number: float
-    unidentifiable: tuple
-    warnings: tuple
-
-    def to_dict(self) -> dict:
-        """Return JSON types."""
-        return {'rank': self.rank, 'n_parameters': self.n_parameters,
-                'condition_number': self.condition_number,
-                'unidentifiable': list(self.unidentifiable), 'warnings': list(self.warnings)}
-
-    @classmethod
-    def from_dict(cls, state) -> 'Identifiability':
-        """Read :meth:`to_dict` output (KeyError or TypeError if malformed)."""
-        return cls(int(state['rank']), int(state['n_parameters']),
-                   float(state['condition_number']), tuple(state['unidentifiable']),
-                   tuple(state['warnings']))
 
 
 class ExtendedModel:
@@ -155,7 +129,8 @@ def registered_base(kinematics, readings, measured) -> np.ndarray:
     The rotation vector and translation of :class:`ExtendedModel`'s ``base``: the nominal
     registration, from which least squares refines the base with everything else.
     """
-    transform, _ = fit_rigid_transform(kinematics.position(check_joints(readings)), measured)
+    transform, _ = fit_rigid_transform(
+        kinematics.position(check_joints(readings, kinematics.n_joints)), measured)
     return np.concatenate([Rotation.from_matrix(transform.rotation).as_rotvec(),
                            transform.translation])
 
@@ -170,40 +145,6 @@ def _right_jacobian(rotation_vector) -> np.ndarray:
             + (angle - np.sin(angle)) / angle ** 3 * skew @ skew)
 
 
-def identifiability(jacobian, names, tolerance=RANK_TOLERANCE) -> Identifiability:
-    """
-    Analyse a stacked Jacobian (rows, p): rank, condition number and unidentifiable names.
-
-    Columns are scaled to unit norm first, so mixed units do not decide. A parameter is named
-    unidentifiable when it carries the largest share of a null-space direction; removing it
-    and repeating names one parameter per lost rank.
-    """
-    columns = np.linalg.norm(jacobian, axis=0)
-    warnings = [f'{names[i]} has no effect on the measured points at these poses'
-                for i in np.flatnonzero(columns == 0)]
-    keep = list(np.flatnonzero(columns > 0))
-    unidentifiable = [names[i] for i in np.flatnonzero(columns == 0)]
-    scaled = jacobian / np.where(columns > 0, columns, 1.0)
-    _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
-    rank = int(np.sum(singular > tolerance * singular[0]))
-    while singular[-1] <= tolerance * singular[0]:
-        worst = keep[int(np.argmax(np.abs(vt[-1])))]
-        partners = [names[keep[j]] for j in np.flatnonzero(np.abs(vt[-1]) > 0.1)
-                    if keep[j] != worst]
-        warnings.append(f'{names[worst]} cannot be told apart from {", ".join(partners)} at '
-                        f'these poses; it is held at its start value')
-        unidentifiable.append(names[worst])
-        keep.remove(worst)
-        _, singular, vt = np.linalg.svd(scaled[:, keep], full_matrices=False)
-    # The condition number of what is identified (the held parameters' zeros left out).
-    condition = float(singular[0] / singular[-1])
-    if condition > 1e4:
-        warnings.append(f'the identification is ill-conditioned (condition number '
-                        f'{condition:.3g}): poses over more of the workspace would help')
-    return Identifiability(rank, jacobian.shape[1], condition, tuple(unidentifiable),
-                           tuple(warnings))
-
-
 def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDENTIFIED,
                 x0=None, solver='lm', loss='linear', f_scale=1e-3):
     """
@@ -213,7 +154,7 @@ def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDE
     ``identifiability``, ``rmse``, ``nfev``, ``message``, ``residuals`` (N, 3) m, and
     ``identified`` (the names actually fitted: unidentifiable ones are held).
     """
-    readings = check_joints(readings)
+    readings = check_joints(readings, model.kinematics.n_joints)
     measured = np.asarray(measured, dtype=float)
     if solver not in SOLVERS or loss not in LOSSES:
         raise ConfigError(f'solver in {SOLVERS} and loss in {LOSSES} required; got '
@@ -261,13 +202,3 @@ def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDE
             'rmse': float(np.sqrt(np.sum(residual ** 2) / len(residual))),
             'nfev': int(solution.nfev), 'message': str(solution.message),
             'residuals': residual, 'method': method}
-
-
-def flag_outliers(residuals, threshold=3.5) -> np.ndarray:
-    """Return the rows whose residual distance is beyond ``threshold`` robust deviations."""
-    distance = np.linalg.norm(residuals, axis=1)
-    median = np.median(distance)
-    mad = 1.4826 * np.median(np.abs(distance - median))
-    if mad == 0:
-        return np.zeros(0, dtype=int)
-    return np.flatnonzero(distance > median + threshold * mad)

@@ -22,7 +22,7 @@ geometric model there, and fades out beyond the range it was trained on.
 
 import warnings
 
-from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.extrapolation import range_weight
 from calib_ros.methods.relm import relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.selection import (
@@ -231,9 +231,9 @@ class ResidualStage:
     """
     Mixin of a method with a geometric model and a CV-chosen RELM residual stage.
 
-    The method provides ``predict_geometric``, ``kinematics``, ``cv_folds`` and ``seed``;
-    after :meth:`_choose_residual` it has ``relm_`` (None: no residual stage) and
-    ``residual_cv_`` (every configuration's CV RMSE, m, none first).
+    The method provides ``predict_geometric``, ``kinematics``, ``cv_folds`` and ``seed_``
+    (the seed of the fit); after :meth:`_choose_residual` it has ``relm_`` (None: no residual
+    stage) and ``residual_cv_`` (every configuration's CV RMSE, m, none first).
     """
 
     # At most one residual model is kept; None: not that one.
@@ -275,7 +275,7 @@ class ResidualStage:
                 # One hidden layer per fold serves every penalty (RELMRegressor.fit_alphas).
                 errors = [[] for _ in alphas]
                 for train, test in folds:
-                    relms = RELMRegressor(n_hidden, random_state=self.seed % 2 ** 32).fit_alphas(
+                    relms = RELMRegressor(n_hidden, random_state=self.seed_ % 2 ** 32).fit_alphas(
                         features[train], residual[train], alphas)
                     for error, relm in zip(errors, relms):
                         error.append(residual[test] - relm.predict_unchecked(features[test]))
@@ -305,7 +305,7 @@ class ResidualStage:
         self.relm_inputs_ = best['inputs']
         features = relm_features(geometric, joints, best['inputs'])
         self.relm_ = RELMRegressor(best['n_hidden'], best['alpha'],
-                                   random_state=self.seed % 2 ** 32).fit(features, residual)
+                                   random_state=self.seed_ % 2 ** 32).fit(features, residual)
         self.input_low_, self.input_high_ = features.min(axis=0), features.max(axis=0)
 
     def _judge_beyond_range(self, ranked, joints, geometric, residual, sessions):
@@ -378,8 +378,8 @@ class ResidualStage:
             return np.einsum('nkj,nj->nk', jacobian[test], delta)
         features = relm_features(geometric, joints, row['inputs'])
         relm = RELMRegressor(row['n_hidden'], row['alpha'],
-                             random_state=self.seed % 2 ** 32).fit(features[train],
-                                                                   residual[train])
+                             random_state=self.seed_ % 2 ** 32).fit(features[train],
+                                                                    residual[train])
         weight = range_weight(features[test], features[train].min(axis=0),
                               features[train].max(axis=0))
         return weight[:, None] * relm.predict_unchecked(features[test])

@@ -19,10 +19,10 @@ The nominal arm is placed in the measurements' frame (the base), with the target
 the flange (the tool); nothing of the arm itself changes.
 """
 
-from calib_ros.errors import CalibrationError, ModelFileError
+from calib_ros.errors import CalibrationError, ModelFileError, NotFittedError
 from calib_ros.kinematics.poe import SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
-from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.model_state import arm_state, base_state, check_nominal, read_base_state
 import numpy as np
 from scipy.optimize import least_squares
@@ -112,6 +112,7 @@ class RigidCalibration:
 
     def fit(self, joints, measured, sessions=None) -> 'RigidCalibration':
         """Fit the base and the target offset (as set); return ``self`` (``sessions``: unused)."""
+        self.seed_ = self.seed   # the rigid fit draws nothing
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if (self.estimate_base or self.estimate_tool) and len(joints) < 3:
@@ -123,7 +124,7 @@ class RigidCalibration:
 
     def _check_fitted(self):
         if not hasattr(self, 'base_'):
-            raise CalibrationError('rigid: not fitted; call fit() first')
+            raise NotFittedError('rigid: not fitted; call fit() first')
 
     def predict(self, joints) -> np.ndarray:
         """Return the placed nominal arm's points (N, 3) in the measurement frame."""
@@ -145,6 +146,7 @@ class RigidCalibration:
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
         try:
             model = cls(kinematics, **state['settings'])
+            model.seed_ = model.seed   # the seed its fit used
             check_nominal(kinematics, state['nominal_arm'])
             read_base_state(model, state)
             model.identified_arm_ = model.nominal_arm_

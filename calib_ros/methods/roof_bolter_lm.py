@@ -20,17 +20,20 @@ tracker's frame), started from the design values or from ELGA's answer, then a r
 stage where its CV beats the geometric model.
 """
 
-from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
-from calib_ros.kinematics.roof_bolter import check_joints, RoofBolterKinematics
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, NotFittedError
+from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics, serial_arm
 from calib_ros.methods.elga_relm import ElgaRelmCalibration
+from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.lm import (
-    BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, flag_outliers, Identifiability, LOSSES,
-    minimize_lm, registered_base, SOLVERS)
+    BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, LOSSES, minimize_lm, registered_base,
+    SOLVERS)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
 from calib_ros.methods.stage_cv import held_out_by_stage, memoized, STAGE_FOLDS
+from calib_ros.metrics import flag_outliers
 import numpy as np
 
 
@@ -107,8 +110,10 @@ class LMCalibration(ResidualStage):
         if joints.shape[0] < 2 * self.cv_folds:
             raise CalibrationError(f'{self.method} needs at least {2 * self.cv_folds} samples, '
                                    f'got {joints.shape[0]}')
-        if self.seed is None:
-            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        # The constructor's seed stays as given (scikit-learn's random_state): the seed
+        # the fit used, drawn where none was given, is seed_ (and in the model file).
+        self.seed_ = self.seed if self.seed is not None else \
+            int(np.random.SeedSequence().generate_state(1)[0])
         base = registered_base(self.kinematics, joints, measured) if self.estimate_base else None
         self._extended = ExtendedModel(self.kinematics, base)
         identified = self.identified + (BASE_NAMES if self.estimate_base else ())
@@ -116,13 +121,13 @@ class LMCalibration(ResidualStage):
         if self.start == 'elga':
             # ELGA works in the base frame: on the points the registration brings there.
             in_base_frame = self._extended.base_transform(x0).inverse().apply(measured)
-            elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed)
+            elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed_)
             x0[:11] = elga.fit(joints, in_base_frame).params_
         # lm and lm-relm fit the same least squares and gate: on auto's folds, once.
         self.result_, self.stage_cv_ = memoized(
             lambda: self._fit_and_gate(joints, measured, identified, x0, sessions), 'lm',
             joints, measured, x0, np.zeros(0) if sessions is None else np.asarray(sessions),
-            (identified, self.solver, self.loss, self.estimate_base, self.seed))
+            (identified, self.solver, self.loss, self.estimate_base, self.seed_))
         self.theta_ = self.result_['x'] if self.stage_cv_ is None or self.stage_cv_['kept'] \
             else self._extended.design.copy()
         self.base_ = self._extended.base_transform(self.theta_)
@@ -143,7 +148,7 @@ class LMCalibration(ResidualStage):
         """
         extended, solver, loss = self._extended, self.solver, self.loss
         result = minimize_lm(extended, joints, measured, identified, x0, solver, loss)
-        folds = pose_folds(joints, STAGE_FOLDS, self.seed, fewer=True)
+        folds = pose_folds(joints, STAGE_FOLDS, self.seed_, fewer=True)
         if not folds:
             return result, None
         arm, estimate = serial_arm(self.kinematics), self.estimate_base
@@ -169,7 +174,7 @@ class LMCalibration(ResidualStage):
 
     def _check_fitted(self):
         if not hasattr(self, 'theta_'):
-            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+            raise NotFittedError(f'{self.method}: not fitted; call fit() first')
 
     def beyond_range_rmse(self):
         """
@@ -227,7 +232,7 @@ class LMCalibration(ResidualStage):
         self._check_fitted()
         result = self.result_
         return {
-            'settings': self.settings(), 'seed': self.seed,
+            'settings': self.settings(), 'seed': self.seed_,
             'parameters': {'names': list(self._extended.names),
                            'design': self._extended.design.tolist(),
                            'identified': self.theta_.tolist(),
@@ -250,6 +255,7 @@ class LMCalibration(ResidualStage):
         try:
             model = cls(roof_bolter_kinematics(kinematics), seed=state['seed'],
                         **state['settings'])
+            model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
             design = np.asarray(state['parameters']['design'], dtype=float)

@@ -21,18 +21,20 @@ combinations (:mod:`calib_ros.methods.constant_errors`), the joint compliance un
 and a RELM on what is left (:class:`~calib_ros.methods.residual.ResidualStage`).
 """
 
-from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
+from calib_ros.errors import (
+    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
 from calib_ros.kinematics.compliance import JointCompliance
 from calib_ros.kinematics.poe import SerialArm
-from calib_ros.kinematics.roof_bolter import check_joints
+from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.constant_errors import ConstantErrorFit, SOLVERS
 from calib_ros.methods.extrapolation import faded_position, JointRange, narrow_joint_range
-from calib_ros.methods.identifiability import error_names, Subspace
-from calib_ros.methods.lm import flag_outliers, Identifiability, LOSSES
+from calib_ros.methods.identifiability import error_names, Identifiability, Subspace
+from calib_ros.methods.lm import LOSSES
 from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, read_base_state, stored_arm, stored_array)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.stage_cv import fitted_stages
+from calib_ros.metrics import flag_outliers
 import numpy as np
 
 
@@ -123,10 +125,12 @@ class SerialLMCalibration(ResidualStage):
         # folds are too few for is not a candidate (ResidualStage), not an error.
         if len(joints) < 3:
             raise CalibrationError(f'{self.method} needs at least 3 samples, got {len(joints)}')
-        if self.seed is None:
-            self.seed = int(np.random.SeedSequence().generate_state(1)[0])
+        # The constructor's seed stays as given (scikit-learn's random_state): the seed
+        # the fit used, drawn where none was given, is seed_ (and in the model file).
+        self.seed_ = self.seed if self.seed is not None else \
+            int(np.random.SeedSequence().generate_state(1)[0])
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
-                               self.estimate_tool, self.seed, self.compliance,
+                               self.estimate_tool, self.seed_, self.compliance,
                                sessions=sessions, **self._fit_settings())
         self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
             stages.base_tool_rms
@@ -146,7 +150,7 @@ class SerialLMCalibration(ResidualStage):
 
     def _check_fitted(self):
         if not hasattr(self, 'identified_arm_'):
-            raise CalibrationError(f'{self.method}: not fitted; call fit() first')
+            raise NotFittedError(f'{self.method}: not fitted; call fit() first')
 
     def beyond_range_rmse(self):
         """
@@ -215,7 +219,7 @@ class SerialLMCalibration(ResidualStage):
         fit = self.constant_fit_
         names = error_names(self.arm)
         return {
-            'settings': self.settings(), 'seed': self.seed,
+            'settings': self.settings(), 'seed': self.seed_,
             'nominal_arm': arm_state(self.arm),
             **base_state(self.base_, self.tool_, self.base_tool_rms_),
             'identified_arm': arm_state(self.identified_arm_),
@@ -239,6 +243,7 @@ class SerialLMCalibration(ResidualStage):
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
         try:
             model = cls(kinematics, seed=state['seed'], **state['settings'])
+            model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
             check_nominal(kinematics, state['nominal_arm'])

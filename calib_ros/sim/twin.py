@@ -37,8 +37,8 @@ from dataclasses import dataclass, field
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import cross
-from calib_ros.kinematics.roof_bolter import (
-    cumulative_transforms, JOINT_NAMES, JOINT_TYPES, RoofBolterKinematics, rot_x, rot_z)
+from calib_ros.kinematics.roof_bolter import JOINT_NAMES, JOINT_TYPES, RoofBolterKinematics
+from calib_ros.kinematics.transforms import cumulative_transforms, rot_x, rot_z
 from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset
 import numpy as np

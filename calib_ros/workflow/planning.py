@@ -24,7 +24,8 @@ number, and the parameters' mean standard deviation per unit of measurement nois
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import SerialArm
-from calib_ros.methods.lm import DEFAULT_IDENTIFIED, ExtendedModel, identifiability
+from calib_ros.methods.identifiability import identifiability
+from calib_ros.methods.lm import DEFAULT_IDENTIFIED, ExtendedModel
 import numpy as np
 
 

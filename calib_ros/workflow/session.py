@@ -112,7 +112,7 @@ class CalibrationSession:
         return stored
 
     def recalibrate(self, **kwargs):
-        """Recalibrate on every stored sample; the arguments are those of campaign.recalibrate."""
+        """Recalibrate on every stored sample; the arguments are recalibration.recalibrate's."""
         return recalibrate(self.store.dataset(), robot=self.kinematics, **kwargs)
 
     def activate(self, model_id: str) -> bool:
