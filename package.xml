@@ -28,6 +28,7 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -18,16 +18,19 @@ Launch the calibration graph: joint_state_node, tracker_bridge and calibrator.
     ros2 launch calib_ros calibration.launch.py [params_file:=/path/to/calibration.yaml]
 
 Every node reads its parameters from ``params_file`` (default: the package's
-``config/calibration.yaml``: the digital twin in real time). Every process loads calib_ros's
+``config/calibration.yaml``: the digital twin in real time). The nodes come up through their
+managed lifecycle, one after the other: the calibrator is configured and activated first,
+then tracker_bridge, then joint_state_node (:mod:`calib_ros.ros.launch_actions`);
+``ros2 lifecycle`` takes them through their transitions from there. Every process loads calib_ros's
 localhost discovery profile (``config/fastdds_localhost.xml``) unless ``localhost_only:=false``
 (a graph that spans hosts).
 """
 
+from calib_ros.ros.launch_actions import managed_nodes
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 
@@ -35,9 +38,9 @@ def generate_launch_description():
     params_file = LaunchConfiguration('params_file')
     default_params = PathJoinSubstitution(
         [FindPackageShare('calib_ros'), 'config', 'calibration.yaml'])
-    nodes = [Node(package='calib_ros', executable=name, name=name, parameters=[params_file],
-                  output='screen')
-             for name in ('joint_state_node', 'tracker_bridge', 'calibrator')]
+    nodes = managed_nodes([(name, [params_file])
+                           for name in ('calibrator', 'tracker_bridge', 'joint_state_node')],
+                          output='screen')
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='Parameter file of the three nodes.'),

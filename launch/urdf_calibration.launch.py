@@ -22,14 +22,16 @@ The file goes through xacro, and its text reaches every node as the parameter
 ``robot_description``, as robot_state_publisher takes it, so the nodes know the arm's joint
 names, types and limits. ``source:=twin`` (the default) runs the arm's digital twin in real
 time; on the machine, set the sources and their parameters in a parameter file of your own.
-Every process loads calib_ros's localhost discovery profile unless ``localhost_only:=false``.
+The nodes come up through their managed lifecycle, the calibrator first
+(:mod:`calib_ros.ros.launch_actions`). Every process loads calib_ros's localhost discovery
+profile unless ``localhost_only:=false``.
 """
 
+from calib_ros.ros.launch_actions import managed_nodes
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition
 from launch.substitutions import Command, LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
 
@@ -59,14 +61,11 @@ def generate_launch_description():
             PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
                                   'fastdds_localhost.xml']),
             condition=IfCondition(LaunchConfiguration('localhost_only'))),
-        Node(package='calib_ros', executable='joint_state_node', name='joint_state_node',
-             parameters=[robot, {'source': source, 'wait_for_subscribers': 2,
-                                 'after_plan': 'hold'}], output='screen'),
-        Node(package='calib_ros', executable='tracker_bridge', name='tracker_bridge',
-             parameters=[robot, {'source': source, 'wait_for_subscribers': 1}],
-             output='screen'),
-        Node(package='calib_ros', executable='calibrator', name='calibrator',
-             parameters=[robot, {'method': LaunchConfiguration('method'),
-                                 'data_dir': LaunchConfiguration('data_dir')}],
-             output='screen'),
+        *managed_nodes([
+            ('calibrator', [robot, {'method': LaunchConfiguration('method'),
+                                    'data_dir': LaunchConfiguration('data_dir')}]),
+            ('tracker_bridge', [robot, {'source': source, 'wait_for_subscribers': 1}]),
+            ('joint_state_node', [robot, {'source': source, 'wait_for_subscribers': 2,
+                                          'after_plan': 'hold'}]),
+        ], output='screen'),
     ])

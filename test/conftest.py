@@ -75,6 +75,7 @@ MODULE_TIERS = {
     'test_paper_headline': ('data',),
     'test_ros2_launch': ('ros', 'process', 'build'),
     'test_ros_kill': ('ros', 'process'),
+    'test_ros_lifecycle': ('ros', 'process'),
     'test_rosdep': ('build', 'process', 'data'),
     'test_wait_thread': ('ros',),
 }

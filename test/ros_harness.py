@@ -17,7 +17,6 @@
 from pathlib import Path
 import time
 
-from calib_ros.ros.executable import companions
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -52,17 +51,15 @@ class Graph:
         self.nodes = []
 
     def add(self, node):
-        """Add ``node`` (and its companion nodes) to the executor; return it."""
-        for each in (node, *companions(node)):
-            self.executor.add_node(each)
+        """Add ``node`` to the executor (its companion nodes spin on their own); return it."""
+        self.executor.add_node(node)
         self.nodes.append(node)
         return node
 
     def remove(self, node):
         """Stop and destroy ``node`` (and its companion nodes), as a process exit would."""
         self.nodes.remove(node)
-        for each in (node, *companions(node)):
-            self.executor.remove_node(each)
+        self.executor.remove_node(node)
         node.destroy_node()
 
     def spin_until(self, condition, timeout_s=30.0):

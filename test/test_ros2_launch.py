@@ -28,11 +28,12 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros import qos
 import pytest
-from ros_harness import CalibratorWatch
+from ros_harness import CalibratorWatch, DISCOVERY_S
 from sensor_msgs.msg import JointState
 import yaml
 
@@ -110,16 +111,112 @@ def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, gr
         # call (each waits its whole spin time for discovery).
         answer = _in_kit(venv, ws, 'ros2 param dump --no-daemon --spin-time 5 /calibrator')
         assert answer.returncode == 0, answer.stdout + answer.stderr
-        dumped = yaml.safe_load(answer.stdout)['/calibrator']['ros__parameters']
+        dumped = yaml.safe_load('\n'.join(_said(answer.stdout)))
+        dumped = dumped['/calibrator']['ros__parameters']
         assert (dumped['tip_link'], dumped['method']) == ('link_6', 'adjoint-ridge'), dumped
     finally:
-        os.killpg(launch.pid, signal.SIGINT)
-        try:
-            launch.wait(timeout=60)
-        finally:
-            if launch.poll() is None:
-                os.killpg(launch.pid, signal.SIGKILL)
-            log.close()
+        _stop(launch)
+        log.close()
     output = (ws / 'launch.log').read_text(encoding='utf-8')
+    assert 'Traceback' not in output, output[-3000:]
+    assert launch.returncode == 0, output[-3000:]
+
+
+def _said(stream) -> list:
+    """
+    Return the lines of a ros2 command's output that are its own.
+
+    Fast DDS logs to the same streams ('RTPS_...': where tests run side by side, a shared
+    memory port that another process holds).
+    """
+    return [line for line in stream.splitlines() if line.strip() and 'RTPS_' not in line]
+
+
+def _stop(process):
+    """Stop a process group with SIGINT, as Ctrl-C does; SIGKILL it if it hangs."""
+    os.killpg(process.pid, signal.SIGINT)
+    try:
+        process.wait(timeout=60)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+
+
+def _lifecycle(venv, ws, command, listing=()) -> str:
+    """
+    Return what ``ros2 lifecycle <command>`` says (a failed transition: on stderr).
+
+    On a busy machine the command's discovery may not have seen the node yet ("Node not
+    found", or a listing without the ``listing`` nodes): it is asked again, for a minute.
+    """
+    deadline = time.monotonic() + DISCOVERY_S
+    while True:
+        answer = _in_kit(venv, ws, f'ros2 lifecycle {command}', timeout=120)
+        # What it says is on stdout, else (a failure) on stderr.
+        said = [_said(stream) for stream in (answer.stdout, answer.stderr)]
+        output = '\n'.join(said[0] or said[1][-1:])
+        unseen = output == 'Node not found' or not set(listing) <= set(output.split())
+        if not unseen or time.monotonic() > deadline:
+            assert answer.returncode == 0 and set(listing) <= set(output.split()), output
+            return output
+
+
+def test_the_launch_brings_the_nodes_up_through_their_lifecycle_and_ros2_lifecycle_drives_them(
+        workspace, graph, tmp_path):
+    venv, ws = workspace
+    watch = CalibratorWatch(graph)
+    environment = {key: value for key, value in os.environ.items()
+                   if key not in ('VIRTUAL_ENV', 'PYTHONPATH')}
+    parameters = tmp_path / 'calibration.yaml'
+    config = yaml.safe_load((ROOT / 'config' / 'calibration.yaml').read_text(encoding='utf-8'))
+    config['calibrator']['ros__parameters']['data_dir'] = str(tmp_path / 'data')
+    parameters.write_text(yaml.safe_dump(config), encoding='utf-8')
+    log = open(tmp_path / 'launch.log', 'w', encoding='utf-8')
+    launch = subprocess.Popen(
+        _kit_shell(venv, ws, f'exec ros2 launch calib_ros calibration.launch.py '
+                             f'params_file:={parameters}'),
+        stdout=log, stderr=subprocess.STDOUT, env=environment, start_new_session=True)
+    broken, broken_log = None, open(tmp_path / 'broken.log', 'w', encoding='utf-8')
+    try:
+        # The launch takes each node to active, the calibrator first.
+        assert graph.spin_until(lambda: 'received/joint_states' in watch.values(), 120.0), \
+            (tmp_path / 'launch.log').read_text(encoding='utf-8')[-3000:]
+        _lifecycle(venv, ws, 'nodes', listing=('/calibrator', '/joint_state_node',
+                                               '/tracker_bridge'))
+        for node in ('/calibrator', '/tracker_bridge', '/joint_state_node'):
+            assert _lifecycle(venv, ws, f'get {node}') == 'active [3]'
+        order = [(tmp_path / 'launch.log').read_text(encoding='utf-8').find(
+            f'[{node}]: robot roof_bolter' if node == 'calibrator' else f'[{node}]: twin source')
+            for node in ('calibrator', 'tracker_bridge', 'joint_state_node')]
+        assert -1 not in order and order == sorted(order), order
+        # Inactive, the calibrator says nothing; active again, it goes on.
+        assert _lifecycle(venv, ws, 'set /calibrator deactivate') == 'Transitioning successful'
+        assert _lifecycle(venv, ws, 'get /calibrator') == 'inactive [2]'
+        graph.spin_until(lambda: False, 1.5)
+        heard = len(watch.diagnostics)
+        graph.spin_until(lambda: False, 3.0)
+        assert len(watch.diagnostics) == heard, 'an inactive calibrator published diagnostics'
+        assert _lifecycle(venv, ws, 'set /calibrator activate') == 'Transitioning successful'
+        assert graph.spin_until(lambda: len(watch.diagnostics) > heard, 30.0)
+        # A node whose configure fails stays unconfigured and alive, and says why.
+        broken = subprocess.Popen(
+            _kit_shell(venv, ws, f'exec ros2 run calib_ros calibrator --ros-args -r '
+                                 f'__node:=calibrator_broken -p autostart:=false '
+                                 f'-p robot:={tmp_path / "missing.yaml"}'),
+            stdout=broken_log, stderr=subprocess.STDOUT, env=environment,
+            start_new_session=True)
+        _lifecycle(venv, ws, 'nodes', listing=('/calibrator_broken',))
+        assert _lifecycle(venv, ws, 'get /calibrator_broken') == 'unconfigured [1]'
+        assert _lifecycle(venv, ws, 'set /calibrator_broken configure') == 'Transitioning failed'
+        assert _lifecycle(venv, ws, 'get /calibrator_broken') == 'unconfigured [1]'
+        assert broken.poll() is None
+    finally:
+        for process in (launch, broken):
+            if process is not None:
+                _stop(process)
+        log.close()
+        broken_log.close()
+    assert 'cannot configure: ' in (tmp_path / 'broken.log').read_text(encoding='utf-8')
+    output = (tmp_path / 'launch.log').read_text(encoding='utf-8')
     assert 'Traceback' not in output, output[-3000:]
     assert launch.returncode == 0, output[-3000:]

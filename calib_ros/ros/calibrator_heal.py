@@ -29,7 +29,7 @@ import json
 from calib_ros.errors import CalibRosError
 from calib_ros.workflow.heal import heal_detached
 from calib_ros.workflow.health import DRIFTING, HOLDS, NO_LONGER_HOLDS
-from calib_ros.workflow.model_io import model_from_document, save_model
+from calib_ros.workflow.model_io import model_from_document
 import numpy as np
 
 #: How often (s) the solver looks whether the policy asks for a heal.
@@ -101,9 +101,7 @@ class Healer:
             return False, json.dumps(answer)
         try:
             model = model_from_document(healed, node.kinematics)
-            # As a recalibration's model: the history keeps each, model_path the active one.
-            save_model(healed, node.model_path.parent / 'models' / f'{healed_id}.json')
-            save_model(healed, node.model_path)
+            node.history.keep(healed, healed_id)   # as a recalibration's model
             store.record_heal(healed_id, model_id, ids[rows], result['text'])
         except CalibRosError as err:
             return False, f'heal failed: {err}'

@@ -63,7 +63,6 @@ import time
 from calib_ros.errors import (
     CalibrationError, CalibRosError, ConfigError, ModelFileError, StorageError)
 from calib_ros.methods.registry import check_method
-from calib_ros.reporting.pages import report_page, write_report_of
 from calib_ros.ros import qos
 from calib_ros.ros.batching import WaitThread
 from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
@@ -73,17 +72,20 @@ from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
 from calib_ros.ros.calibrator_parameters import (
     declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
     pairing_config, PAIRING_PARAMETERS)
+from calib_ros.ros.calibrator_recalibration import Recalibrator
 from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, point_to_array
-from calib_ros.ros.executable import companion_arguments, run_node
+from calib_ros.ros.executable import (
+    companion_arguments, COMPANION_STOP_S, CompanionExecutors, run_node)
+from calib_ros.ros.lifecycle import ManagedNode
 from calib_ros.ros.markers import build_markers, shown_rows
-from calib_ros.ros.params import ParameterDeclarations
-from calib_ros.worker import OnDemandWorker, WorkerDied
+from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.compensation import solve_command
 from calib_ros.workflow.guidance import GuidanceConfig
 from calib_ros.workflow.health import HealthConfig
-from calib_ros.workflow.model_io import model_from_document, read_document, save_model
+from calib_ros.workflow.model_history import ModelHistory
+from calib_ros.workflow.model_io import model_from_document, read_document
 from calib_ros.workflow.pairing import CaptureError, PairingConfig
-from calib_ros.workflow.recalibration import model_id_of, recalibrate_detached
+from calib_ros.workflow.recalibration import model_id_of
 from calib_ros.workflow.session import CalibrationSession
 from calib_ros.workflow.storage import WORDS
 from diagnostic_msgs.msg import DiagnosticArray
@@ -104,17 +106,29 @@ PLAN_CHECK_S = 0.25
 STEER_PERIOD_S = 0.5
 
 
-class CalibratorNode(Node):
-    """Pairs, stores, recalibrates, and publishes corrected poses."""
+class CalibratorNode(ManagedNode):
+    """
+    Pairs, stores, recalibrates, and publishes corrected poses.
+
+    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the robot, opens the
+    sample store and loads the model; activate subscribes, serves and starts the solver's
+    and the commands' companion nodes; deactivate stops them, after the recalibration in
+    progress has answered, and keeps the store open; cleanup closes it.
+    """
 
     def __init__(self, **kwargs):
+        # The companions share this node's remappings: those of the command line and of
+        # the caller (set before the node's own start, which may activate it).
+        self._companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
+        self._companions = CompanionExecutors()
+        self.companion_nodes = ()
         super().__init__('calibrator', **kwargs)
-        self._params = ParameterDeclarations(self)
-        self._kinematics = self._params.declare_robot()
+
+    def configure(self):
+        self._kinematics = self.params.declare_robot()
         self._frame_id, data_dir, self._model_path = declare_calibrator_parameters(
-            self._params, self._kinematics.name, self._method_refusal)
-        self.add_on_set_parameters_callback(self._params.validate)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+            self.params, self._kinematics.name, self._method_refusal)
+        self._history = ModelHistory(self._model_path)
 
         # The session (pairer, counts) is fed on the input thread and read or captured from
         # the executor's callbacks: each holds this lock.
@@ -136,24 +150,27 @@ class CalibratorNode(Node):
                                  self._frame_id, lambda: self._model,
                                  lambda: self._position_variance)
         self._healer = Healer(self, self._get('heal'))
-        self._apply_parameters([])
+        self._guidance_cached = None   # (the variances it was made with, GuidanceConfig)
+        self.parameters_changed([])
         self._worker = OnDemandWorker(WORKER_PRELOAD, name='calibrator-solver')
         if len(self._session.store):
             self._worker.start()
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
+        self._recalibrator = Recalibrator(self, self._worker_outcomes)
         self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
         self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
                                           self._worker_outcomes, self._guidance_config())
+        self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
+                                                      qos.DIAGNOSTICS)
         self._load_model()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
                                f'{data_dir}: {len(self._session.store)} samples stored; '
                                f'model_path {self._model_path}')
 
-        self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
-                                                      qos.DIAGNOSTICS)
-        companion_args = companion_arguments([*sys.argv, *(kwargs.get('cli_args') or ())])
+    def activate(self):
+        companion_args = self._companion_args
         poll_hz = self._get('input_poll_hz')
         threaded = poll_hz == 0 and self._get('input_thread')
         self.inbox_node, inputs, self._input_thread = None, self, None
@@ -206,6 +223,33 @@ class CalibratorNode(Node):
         self.commands_node.create_subscription(PointStamped, 'calibrator/target',
                                                self._on_target, qos.SENSOR_INPUT)
         self.companion_nodes = (self.solver_node, self.commands_node)
+        self._companions.start(self.companion_nodes)
+        self._markers_due = 0.0   # what configure drew, drawn again now that it is heard
+
+    def deactivate(self):
+        """Stop the input thread and the companions (a recalibration answers first)."""
+        thread, self._input_thread = getattr(self, '_input_thread', None), None
+        if thread is not None and not thread.stop():
+            self.get_logger().error('the input thread did not stop')
+        if not self._companions.stop():
+            # Destroying a node under an executor that still waits on it is a use after
+            # free in rcl: leave them to the process's exit instead.
+            self.get_logger().error(f'a companion executor did not stop within '
+                                    f'{COMPANION_STOP_S:.0f} s; leaving its node')
+        else:
+            for node in self.companion_nodes:
+                node.destroy_node()
+        self.companion_nodes = ()
+        inbox, self.inbox_node = getattr(self, 'inbox_node', None), None
+        if inbox is not None:
+            inbox.destroy_node()
+
+    def cleanup(self):
+        """Stop the workers and close the sample store."""
+        for part in ('_worker', '_guidance', '_session'):
+            if hasattr(self, part):
+                getattr(self, part).close()
+                delattr(self, part)
 
     # -- parameters ------------------------------------------------------------------------------
     def _get(self, name):
@@ -222,7 +266,8 @@ class CalibratorNode(Node):
             return str(err)
         return None
 
-    def _apply_parameters(self, parameters):
+    def parameters_changed(self, parameters):
+        self._guidance_cached = None   # read four times a second: made again when set
         with self._inputs_lock:
             if any(p.name in PAIRING_PARAMETERS for p in parameters):
                 self._session.pairer.config = self._pairing_config()
@@ -243,11 +288,7 @@ class CalibratorNode(Node):
     # -- model -----------------------------------------------------------------------------------
     def _load_model(self):
         """Load the active model; if it is corrupt, the newest good one of the history."""
-        history = sorted((self._model_path.parent / 'models').glob('*.json'),
-                         key=lambda path: path.stat().st_mtime, reverse=True)
-        for path in [self._model_path, *history]:
-            if not path.exists():
-                continue
+        for path in self._history.candidates():
             try:
                 document = read_document(path)
                 model = model_from_document(document, self._kinematics, path)
@@ -278,7 +319,7 @@ class CalibratorNode(Node):
     def _health_config(self) -> HealthConfig:
         return health_config(self._get)
 
-    # -- what the heal (calibrator_heal.Healer) uses ---------------------------------------------
+    # -- what the heal and the recalibration (Healer, Recalibrator) use --------------------------
     health_config = _health_config
 
     @property
@@ -297,18 +338,32 @@ class CalibratorNode(Node):
         return self._kinematics
 
     @property
-    def model_path(self):
-        """Return the active model's file."""
-        return self._model_path
+    def history(self) -> ModelHistory:
+        """Return the active model's file and the history of the accepted ones."""
+        return self._history
 
     def active_model(self) -> tuple:
         """Return (model id, model document) of the active model ('', None: none)."""
         with self._health_lock:
             return self._model_id, self._model_document
 
-    def activate_model(self, model, model_id, document) -> None:
-        """Make a healed model the active one, as a recalibration's is."""
+    def activate_model(self, model, model_id, document, report=None) -> None:
+        """
+        Make a recalibrated or healed model the active one.
+
+        A recalibration's ``report`` gives the held-out errors that the corrected poses'
+        covariance takes from now on.
+        """
+        if report is not None:
+            self._position_variance = _variance_of(report)
         self._activate(model, model_id, document)
+
+    def recalibration_settings(self) -> dict:
+        """Return the recalibration's keyword arguments of the parameters (recalibrate)."""
+        get = self._get
+        return {'method': get('method'), 'settings': self._method_settings(),
+                'test_fraction': get('test_fraction'), 'seed': get('seed'),
+                'min_samples': get('min_samples'), 'pose_tolerance': get('pose_tolerance')}
 
     def publish_report(self, report: dict) -> None:
         """Publish ``report`` on calibrator/report."""
@@ -338,7 +393,12 @@ class CalibratorNode(Node):
             return self._health.checks != before
 
     def _guidance_config(self) -> GuidanceConfig:
-        return guidance_config(self._get, self._position_variance)
+        """Return the guidance's configuration, made again only after a parameter or model."""
+        variance = self._position_variance.tobytes()
+        if self._guidance_cached is None or self._guidance_cached[0] != variance:
+            self._guidance_cached = (variance, guidance_config(self._get,
+                                                               self._position_variance))
+        return self._guidance_cached[1]
 
     def _on_plan_next(self, request, response):
         """Answer with the next pose, its expected gain and the predicted error, as JSON."""
@@ -413,85 +473,9 @@ class CalibratorNode(Node):
         return response
 
     def _on_recalibrate(self, request, response):
-        get = self._get
-        started = time.monotonic()
-        dataset = self._session.store.dataset()
-        reports_dir = self._model_path.parent / 'reports'
-        try:
-            # The fit runs in the worker process: in this one it would hold the GIL for the
-            # whole solve and stall the sensor callbacks, and corrected_pose with them.
-            document, report, model_id, test_rows = self._worker.submit(
-                recalibrate_detached, dataset.stamps, dataset.joints, dataset.positions,
-                incumbent_document=self._model_document, robot=self._kinematics,
-                method=get('method'), settings=self._method_settings(),
-                test_fraction=get('test_fraction'), seed=get('seed'),
-                min_samples=get('min_samples'),
-                pose_tolerance=get('pose_tolerance')).result()
-            for warning in report['warnings']:
-                self.get_logger().warning(f'recalibration data: {warning}')
-            report = {**report, 'report_html': str(report_page(reports_dir, model_id)),
-                      'solve_s': time.monotonic() - started}
-            self._write_report(document, dataset.subset(test_rows), reports_dir)
-            if not report['better_than_rigid']:
-                # Never a model worse than placing the nominal arm, not even the first one.
-                response.success = False
-                response.message = (
-                    f'not activated: the new model {model_id} validates worse than the rigid '
-                    f'fit on the held-out poses (RMSE {report["after"]["rmse_total"]:.2f} mm '
-                    f'> {report["rigid_after"]["rmse_total"]:.2f} mm); '
-                    + (f'kept model {self._model_id}' if self._model_id else 'no model active')
-                    + ''.join(f'; warning: {text}' for text in report['warnings']))
-                self.get_logger().warning(response.message)
-                return response
-            if not report.get('better_than_incumbent', True):
-                response.success = False
-                response.message = (
-                    f'kept model {self._model_id}: the new model {model_id} validates '
-                    f'worse on the same held-out poses (RMSE '
-                    f'{report["after"]["rmse_total"]:.2f} mm > '
-                    f'{report["incumbent_after"]["rmse_total"]:.2f} mm)'
-                    + ''.join(f'; warning: {text}' for text in report['warnings']))
-                self.get_logger().warning(response.message)
-                return response
-            model = model_from_document(document, self._kinematics)
-            # Every accepted model is kept; model_path names the active one.
-            save_model(document, self._model_path.parent / 'models' / f'{model_id}.json')
-            save_model(document, self._model_path)
-        except (CalibRosError, OSError) as err:
-            response.success = False
-            response.message = f'recalibration failed: {err}'
-            self.get_logger().error(response.message)
-            return response
-        self._position_variance = _variance_of(report)
-        self._activate(model, model_id, document)
-        text = json.dumps(report)
-        self._report_pub.publish(String(data=text))
-        after = report['after']['rmse']
-        self.get_logger().info(
-            f'recalibrated: model {model_id} on {report["n_train"]} samples in '
-            f'{report["solve_s"]:.2f} s; held-out RMSE x {after[0]:.2f} y {after[1]:.2f} '
-            f'z {after[2]:.2f} mm')
-        response.success, response.message = True, text
+        """Recalibrate on every stored sample (calibrator_recalibration); answer the report."""
+        response.success, response.message = self._recalibrator.recalibrate()
         return response
-
-    def _write_report(self, document, test, reports_dir):
-        """Have the worker write the HTML report, after the answer; log how it went."""
-        future = self._worker.submit(write_report_of, document, test, reports_dir,
-                                     self._kinematics)
-
-        def done(finished):
-            # This runs on the worker's answer thread, which may still run while a SIGINT
-            # shuts the context down, and rcl's logging with it; the diagnostics timer logs
-            # the outcome instead, on the node's executor, which has stopped by then.
-            try:
-                self._worker_outcomes.append(('info', f'report written: {finished.result()}'))
-            except WorkerDied:
-                self._worker_outcomes.append(('error', 'the HTML report was not written: the '
-                                              'worker process died'))
-            except (CalibRosError, OSError, ValueError) as err:
-                self._worker_outcomes.append(('error', 'the HTML report could not be written: '
-                                              f'{err}'))
-        future.add_done_callback(done)
 
     # -- diagnostics -----------------------------------------------------------------------------
     def _publish_diagnostics(self):
@@ -554,20 +538,13 @@ class CalibratorNode(Node):
 
     def interrupt_work(self):
         """Stop the input thread and the workers (a recalibration waiting fails at once)."""
-        if self._input_thread is not None and not self._input_thread.stop():
+        thread = getattr(self, '_input_thread', None)
+        if thread is not None and not thread.stop():
             self.get_logger().error('the input thread did not stop')
-        self._worker.close(timeout=1.0)
-        self._guidance.close()
-
-    def destroy_node(self):
-        """Stop the worker, destroy the solver node and close the sample store with the node."""
-        self.interrupt_work()
-        self.solver_node.destroy_node()
-        self.commands_node.destroy_node()
-        if self.inbox_node is not None:
-            self.inbox_node.destroy_node()
-        self._session.close()
-        return super().destroy_node()
+        if hasattr(self, '_worker'):
+            self._worker.close(timeout=1.0)
+        if hasattr(self, '_guidance'):
+            self._guidance.close()
 
 
 def _variance_of(report) -> np.ndarray:

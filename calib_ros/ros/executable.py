@@ -33,9 +33,10 @@ def run_node(node_class, args=None) -> None:
     """
     Build ``node_class()`` and spin it until shutdown; a bad configuration exits with 2.
 
-    The node is built before the ``try``, so a failing constructor is reported as what it is.
-    Nodes in its ``companion_nodes`` (the calibrator's solver) spin on executors of their own,
-    each in its own thread, so a long callback there never stalls this node.
+    The node is built before the ``try``, so a failing constructor (a managed node's
+    configure or activate, with ``autostart``) is reported as what it is. At the end its
+    work is interrupted (a recalibration waiting on its worker fails at once), then it is
+    destroyed, which takes it down through its lifecycle.
     """
     # A crash in the middleware (a signal, not an exception) then leaves every thread's
     # Python stack in the node's log, not only an exit status.
@@ -50,16 +51,10 @@ def run_node(node_class, args=None) -> None:
     except KeyboardInterrupt:
         rclpy.try_shutdown()   # SIGINT while the node was being built: stop, quietly
         return
-    executors = [SingleThreadedExecutor() for _ in range(1 + len(companions(node)))]
-    threads = []
-    for executor, companion in zip(executors[1:], companions(node)):
-        executor.add_node(companion)
-        threads.append(threading.Thread(target=_spin, args=(executor, node.context),
-                                        daemon=True))
-        threads[-1].start()
-    executors[0].add_node(node)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        executors[0].spin()
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -69,21 +64,41 @@ def run_node(node_class, args=None) -> None:
             raise
     finally:
         stop_taking_signals()
-        for executor in executors:
-            executor.shutdown()
-        # A callback still running on a companion (a recalibration waiting on its worker)
-        # is ended first, or the join below would wait for the solve.
+        executor.shutdown()
         getattr(node, 'interrupt_work', lambda: None)()
-        for thread in threads:
-            thread.join(timeout=COMPANION_STOP_S)
-        if any(thread.is_alive() for thread in threads):
-            # Destroying a node under an executor that still waits on it is a use after
-            # free in rcl: leave the nodes to the process's exit instead.
-            node.get_logger().error(f'a companion executor did not stop within '
-                                    f'{COMPANION_STOP_S:.0f} s; exiting without clean-up')
-        else:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()
+
+
+class CompanionExecutors:
+    """
+    Companion nodes, each spun by a single-threaded executor in a thread of its own.
+
+    A node's companions (the calibrator's solver and commands) take the callbacks that must
+    not wait for each other: a long one on a companion never stalls the node or the others.
+    """
+
+    def __init__(self):
+        self._running = []   # (executor, thread)
+
+    def start(self, nodes) -> None:
+        """Spin each of ``nodes`` on an executor and a thread of its own."""
+        for node in nodes:
+            executor = SingleThreadedExecutor(context=node.context)
+            executor.add_node(node)
+            thread = threading.Thread(target=_spin, args=(executor, node.context),
+                                      name=f'{node.get_name()}-executor', daemon=True)
+            thread.start()
+            self._running.append((executor, thread))
+
+    def stop(self, timeout_s=COMPANION_STOP_S) -> bool:
+        """Stop the executors once their callbacks end; return whether all did in time."""
+        running, self._running = self._running, []
+        for executor, _ in running:
+            executor.shutdown(timeout_sec=timeout_s)
+        for _, thread in running:
+            thread.join(timeout=timeout_s)
+        return not any(thread.is_alive() for _, thread in running)
 
 
 def stop_taking_signals() -> None:
@@ -116,11 +131,6 @@ def companion_arguments(argv) -> list:
             if rule.split(':=')[0].split(':')[-1] not in ('__node', '__name'):
                 rules += ['-r', rule]
     return ['--ros-args', *rules] if rules else []
-
-
-def companions(node) -> tuple:
-    """Return the nodes that ``node`` runs beside itself (spun by executors of their own)."""
-    return tuple(getattr(node, 'companion_nodes', ()))
 
 
 def _spin(executor, context):

@@ -28,11 +28,14 @@ import tempfile
 import rclpy
 from rclpy.parameter import Parameter
 
-#: What every rclpy node has, whatever it does: left out of the picture.
+#: What every rclpy node (and every managed node) has, whatever it does: left out of the
+#: picture.
 ROUTINE_TOPICS = {'parameter_events', 'rosout'}
 ROUTINE_SERVICES = ('describe_parameters', 'get_parameters', 'get_parameter_types',
                     'list_parameters', 'set_parameters', 'set_parameters_atomically',
-                    'get_type_description')
+                    'get_type_description', 'get_state', 'change_state',
+                    'get_available_states', 'get_available_transitions',
+                    'get_transition_graph')
 
 
 def _type_name(message_type) -> str:

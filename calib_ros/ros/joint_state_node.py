@@ -47,12 +47,11 @@ from calib_ros.ros import qos
 from calib_ros.ros.can_source import CanSource
 from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array, MessageRejected
 from calib_ros.ros.executable import run_node
-from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.ros.lifecycle import ManagedNode
 from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
 from calib_ros.workflow.dataset import read_joint_columns
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 
@@ -61,15 +60,23 @@ NS = 1_000_000_000
 DIAGNOSTICS_PERIOD_S = 1.0
 
 
-class JointStateNode(Node):
-    """Publishes ``sensor_msgs/JointState`` from the twin, a CSV file or a CAN bus."""
+class JointStateNode(ManagedNode):
+    """
+    Publishes ``sensor_msgs/JointState`` from the twin, a CSV file or a CAN bus.
+
+    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the parameters, the plan
+    or the file and opens the CAN bus; activate publishes, from where it stopped (the twin's
+    machine time stands still while the node is inactive).
+    """
 
     def __init__(self, **kwargs):
         super().__init__('joint_state_node', **kwargs)
-        params = ParameterDeclarations(self)
+
+    def configure(self):
+        params = self.params
         declare = params.declare
-        source = declare('source', 'twin', 'Where the readings come from.',
-                         choices=['twin', 'csv', 'can'], read_only=True)
+        self._source = declare('source', 'twin', 'Where the readings come from.',
+                               choices=['twin', 'csv', 'can'], read_only=True)
         self._robot = params.declare_robot()
         self._rate_hz = declare('rate_hz', 50.0, 'Readings per second of (simulated) time.',
                                 low=0.1, high=10000.0, read_only=True)
@@ -110,7 +117,6 @@ class JointStateNode(Node):
                 'of a DBC file, or the EDS files of CANopen devices, per joint.', read_only=True)
         declare('stale_s', 0.5, 'A CAN joint reading older than this stops publishing.',
                 low=0.001, read_only=True)
-        self.add_on_set_parameters_callback(params.validate)
 
         self._publisher = self.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
         self._progress_pub = self.create_publisher(String, 'joint_state_node/progress',
@@ -118,8 +124,20 @@ class JointStateNode(Node):
         self._start_ns = self.get_clock().now().nanoseconds
         self._published = 0
         self.counts = Counter()
-        self._can = None   # the CAN source's bus and readings (source can)
-        {'twin': self._start_twin, 'csv': self._start_csv, 'can': self._start_can}[source]()
+        self._last_progress = None
+        {'twin': self._configure_twin, 'csv': self._configure_csv,
+         'can': self._configure_can}[self._source]()
+
+    def activate(self):
+        if self._last_progress is not None:
+            self._progress(**self._last_progress)   # latched: what a late subscriber sees
+        {'twin': self._start_twin, 'csv': self._start_csv, 'can': self._start_can}[self._source]()
+
+    def cleanup(self):
+        """Close the CAN bus, if open."""
+        can, self._can = getattr(self, '_can', None), None
+        if can is not None:
+            can.close()
 
     def _get(self, name):
         return self.get_parameter(name).value
@@ -130,10 +148,11 @@ class JointStateNode(Node):
         self._published += 1
 
     def _progress(self, **fields):
+        self._last_progress = fields
         self._progress_pub.publish(String(data=json.dumps(fields)))
 
     # -- twin ------------------------------------------------------------------------------------
-    def _start_twin(self):
+    def _configure_twin(self):
         self._twin = make_twin(self._robot, self._get('seed'), self._get('twin_config'))
         self._motion = MotionConfig(self._get('move_s'), self._get('settle_s'),
                                     self._get('dwell_s'))
@@ -141,13 +160,21 @@ class JointStateNode(Node):
         self._guided = self._get('plan') == 'guided'
         self._target, self._visited_target, self._guided_visits = None, None, 0
         self._plan_done, self._sim_s, self._last_visit = False, 0.0, -1
-        n_visits = self._start_guided() if self._guided else self._start_protocol()
-        self._progress(visit=0, n_visits=n_visits, phase='move', done=False)
+        n_visits = self._configure_guided() if self._guided else self._configure_protocol()
+        self._last_progress = {'visit': 0, 'n_visits': n_visits, 'phase': 'move',
+                               'done': False}
         self._waiting = self._get('wait_for_subscribers') > 0 or self._get('start_delay_s') > 0
         self._matched_ns = None
+
+    def _start_twin(self):
+        if self._guided:
+            self.create_subscription(JointState, 'calibrator/next_pose', self._on_next_pose,
+                                     qos.LATCHED)
+            self.create_subscription(String, 'calibrator/campaign', self._on_campaign,
+                                     qos.LATCHED)
         self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
 
-    def _start_protocol(self) -> int:
+    def _configure_protocol(self) -> int:
         """Plan the whole campaign now (generated or plan_file); return its visits."""
         plan_file = self._get('plan_file')
         if plan_file:
@@ -162,12 +189,9 @@ class JointStateNode(Node):
             f'of machine time at {self._rate_hz:g} Hz, {self._speed:g}x real time')
         return self._runner.n_visits
 
-    def _start_guided(self) -> int:
+    def _configure_guided(self) -> int:
         """Follow calibrator/next_pose, one pose at a time; return the most visits."""
         self._runner, self._enough = None, False
-        self.create_subscription(JointState, 'calibrator/next_pose', self._on_next_pose,
-                                 qos.LATCHED)
-        self.create_subscription(String, 'calibrator/campaign', self._on_campaign, qos.LATCHED)
         n_poses = self._get('n_poses')
         self.get_logger().info(f'twin source: guided, {n_poses} visits to calibrator/next_pose '
                                f'at {self._rate_hz:g} Hz, {self._speed:g}x real time')
@@ -257,13 +281,18 @@ class JointStateNode(Node):
         self._sim_s += 1.0 / self._rate_hz
 
     # -- csv -------------------------------------------------------------------------------------
-    def _start_csv(self):
+    def _configure_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
         stamps, joints = read_joint_columns(path, self._robot)
         self._rows = (stamps - stamps[0], joints)
         self._row = 0
-        self._csv_start = time.monotonic()
         self.get_logger().info(f'csv source: {len(stamps)} rows from {path}')
+
+    def _start_csv(self):
+        # The file plays on from the row it stopped at: its next row goes now.
+        offsets = self._rows[0]
+        self._csv_start = time.monotonic() - offsets[min(self._row, len(offsets) - 1)] / \
+            self._speed
         self.create_timer(0.5 / self._rate_hz, self._tick_csv)
 
     def _tick_csv(self):
@@ -275,11 +304,13 @@ class JointStateNode(Node):
             self._row += 1
 
     # -- can -------------------------------------------------------------------------------------
-    def _start_can(self):
+    def _configure_can(self):
         self._can = CanSource(self._get('can_map'), self._robot, self._get('can_interface'),
                               self._get('can_channel'), self._get('stale_s'), self.get_logger())
         self._diagnostics = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                   qos.DIAGNOSTICS)
+
+    def _start_can(self):
         self.create_timer(1.0 / self._rate_hz, self._tick_can)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
 
@@ -292,12 +323,6 @@ class JointStateNode(Node):
         stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(DiagnosticArray(header=Header(stamp=stamp),
                                                   status=[self._can.status()]))
-
-    def destroy_node(self):
-        """Stop the CAN source, if any, with the node."""
-        if self._can is not None:
-            self._can.close()
-        return super().destroy_node()
 
 
 def main(args=None):

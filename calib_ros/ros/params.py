@@ -35,7 +35,7 @@ class ParameterDeclarations:
 
     def declare(self, name, default, description, *, low=None, high=None, read_only=False,
                 choices=None, check=None):
-        """Declare ``name`` with a descriptor; return its value."""
+        """Declare ``name`` with a descriptor (unless it is declared); return its value."""
         extra = f' One of: {", ".join(choices)}.' if choices else ''
         descriptor = ParameterDescriptor(description=description + extra, read_only=read_only)
         if low is not None or high is not None:
@@ -53,7 +53,9 @@ class ParameterDeclarations:
             self._choices[name] = tuple(choices)
         if check:
             self._checks[name] = check
-        self._node.declare_parameter(name, default, descriptor)
+        # A managed node declares at each configure: the second time, the value set stays.
+        if not self._node.has_parameter(name):
+            self._node.declare_parameter(name, default, descriptor)
         value = self._node.get_parameter(name).value
         refusal = self._refusal(name, value)
         if refusal:

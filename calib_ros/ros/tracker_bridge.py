@@ -41,12 +41,11 @@ from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
 from calib_ros.ros.cdr import JointStateReader
 from calib_ros.ros.conversions import array_to_point, joint_states_to_arrays
 from calib_ros.ros.executable import run_node
-from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.ros.lifecycle import ManagedNode
 from calib_ros.sim.protocol import make_twin
 from calib_ros.workflow.dataset import read_point_columns
 from geometry_msgs.msg import PointStamped
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 NS = 1_000_000_000
@@ -67,15 +66,23 @@ def parse_tracker_line(line: str, line_format: str, scale: float):
     return stamp, np.array(values[-3:]) * scale
 
 
-class TrackerBridge(Node):
-    """Publishes ``geometry_msgs/PointStamped`` from the twin, a TCP stream or a CSV file."""
+class TrackerBridge(ManagedNode):
+    """
+    Publishes ``geometry_msgs/PointStamped`` from the twin, a TCP stream or a CSV file.
+
+    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the parameters and the
+    source's file (or builds the twin); activate listens to the joint states, connects to the
+    tracker or plays the file on from where it stopped.
+    """
 
     def __init__(self, **kwargs):
         super().__init__('tracker_bridge', **kwargs)
-        params = ParameterDeclarations(self)
+
+    def configure(self):
+        params = self.params
         declare = params.declare
-        source = declare('source', 'twin', 'Where the points come from.',
-                         choices=['twin', 'tcp', 'csv'], read_only=True)
+        self._source = declare('source', 'twin', 'Where the points come from.',
+                               choices=['twin', 'tcp', 'csv'], read_only=True)
         self._robot = params.declare_robot()
         self._frame_id = declare('frame_id', 'base_link', 'Frame of the published points.',
                                  read_only=True)
@@ -113,13 +120,23 @@ class TrackerBridge(Node):
                 read_only=True)
         declare('real_time_factor', 1.0, 'csv: how much faster than recorded to publish.',
                 low=0.01, high=1000.0, read_only=True)
-        self.add_on_set_parameters_callback(params.validate)
-
         self.counts = Counter()
         self._publisher = self.create_publisher(PointStamped, 'tracker/points',
                                                 qos.SENSOR_OUTPUT)
-        self._stop = threading.Event()
-        {'twin': self._start_twin, 'tcp': self._start_tcp, 'csv': self._start_csv}[source]()
+        {'twin': self._configure_twin, 'tcp': self._configure_tcp,
+         'csv': self._configure_csv}[self._source]()
+
+    def activate(self):
+        {'twin': self._start_twin, 'tcp': self._start_tcp,
+         'csv': self._start_csv}[self._source]()
+
+    def deactivate(self):
+        """Stop the TCP thread, if any: the connection closes, and opens again at activate."""
+        thread = getattr(self, '_thread', None)
+        if thread is not None:
+            self._stop.set()
+            thread.join(timeout=2.0)
+            self._thread = None
 
     def _knock_refusal(self, offsets):
         """Return why ``offsets`` cannot be the twin's knock, or None."""
@@ -139,11 +156,13 @@ class TrackerBridge(Node):
         self.counts['published'] += 1
 
     # -- twin ------------------------------------------------------------------------------------
-    def _start_twin(self):
+    def _configure_twin(self):
         twin = make_twin(self._robot, self._get('seed'), self._get('twin_config'))
         self._tracker = twin.tracker()
         self._base_to_tracker = self._tracker_to_base.inverse()
         self._last_point_ns = None
+
+    def _start_twin(self):
         self.get_logger().info(f'twin source: measuring the twin at up to {self._rate_hz:g} Hz')
         if self._get('wait_for_subscribers') > 0:
             self._wait_timer = self.create_timer(0.02, self._subscribe_when_heard)
@@ -184,8 +203,11 @@ class TrackerBridge(Node):
             self.publish_tracker_point(int(stamp_ns), self._base_to_tracker.apply(point))
 
     # -- tcp -------------------------------------------------------------------------------------
-    def _start_tcp(self):
+    def _configure_tcp(self):
         self._scale = UNITS[self._get('units')]
+
+    def _start_tcp(self):
+        self._stop = threading.Event()
         self._thread = threading.Thread(target=self._tcp_loop, name='tracker_tcp', daemon=True)
         self._thread.start()
 
@@ -235,14 +257,19 @@ class TrackerBridge(Node):
                 self.publish_tracker_point(stamp_ns, point)
 
     # -- csv -------------------------------------------------------------------------------------
-    def _start_csv(self):
+    def _configure_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
         stamps, points = read_point_columns(path, scale=UNITS[self._get('units')])
         self._rows = (stamps - stamps[0], points)
         self._row = 0
-        self._csv_start = time.monotonic()
         self._start_ns = self.get_clock().now().nanoseconds
         self.get_logger().info(f'csv source: {len(stamps)} points from {path}')
+
+    def _start_csv(self):
+        # The file plays on from the row it stopped at: its next row goes now.
+        offsets = self._rows[0]
+        done = offsets[min(self._row, len(offsets) - 1)]
+        self._csv_start = time.monotonic() - done / self._get('real_time_factor')
         self.create_timer(0.005, self._tick_csv)
 
     def _tick_csv(self):
@@ -252,13 +279,6 @@ class TrackerBridge(Node):
             self.publish_tracker_point(self._start_ns + int(round(offsets[self._row] * NS)),
                                        points[self._row])
             self._row += 1
-
-    def destroy_node(self):
-        """Stop the TCP thread, if any, with the node."""
-        self._stop.set()
-        if hasattr(self, '_thread'):
-            self._thread.join(timeout=2.0)
-        return super().destroy_node()
 
 
 def main(args=None):
