@@ -21,7 +21,9 @@ short visits (``--move-s`` of motion, ``--dwell-s`` still), so that a campaign o
 ``--samples`` dwells fits the time. The calibrator stores each dwell and is recalibrated
 (``--method``) each time its store grows by ``--every`` samples. It measures:
 
-* the dwells sent against the samples stored (none may be lost);
+* the dwells sent against the samples stored (none may be lost), and for each one lost, when
+  and whether the publisher had fallen behind its schedule then (its stall, not the
+  calibrator's, then broke the dwell's joint stream, as a stalled sensor would);
 * the calibrator's resident memory, from /proc, once warm (after the first recalibration)
   and at the end, and the store's size on disk;
 * each dwell's latency from the last joint state of its window (its stamp, the wall clock
@@ -68,6 +70,8 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+#: The publisher notes where it falls this far (s) behind its schedule.
+LATE_S = 0.1
 STORED = re.compile(r'\[(\d+)\.(\d+)\] \[calibrator\]: sample (\d+) stored')
 
 
@@ -75,7 +79,9 @@ def publish_campaign(args, queue):
     """
     In a process of its own: send the campaign in real time; put each dwell's end on ``queue``.
 
-    A dwell ends with the first moving joint state after it (its time, s); None at the end.
+    ``queue`` gets ('dwell_end', wall time s, None) at the first moving joint state after each
+    dwell, ('late', wall time s, how late) where this process fell more than ``LATE_S``
+    behind its schedule, and None at the end.
 
     The messages of each second are made just before it (a campaign of an hour at 2 kHz
     would not fit in memory made at once), each stamped as it is sent.
@@ -94,7 +100,7 @@ def publish_campaign(args, queue):
     while joints_pub.get_subscription_count() < 1 or points_pub.get_subscription_count() < 1:
         time.sleep(0.01)
     time.sleep(0.5)
-    start, dwelling = time.monotonic(), False
+    start, dwelling, late_at = time.monotonic(), False, -1.0
     for second in range(int(args.minutes * 60)):
         joint_times = second + np.arange(0.0, 1.0, 1.0 / args.joint_rate)
         states = [runner.state_at(t) for t in joint_times]
@@ -113,12 +119,18 @@ def publish_campaign(args, queue):
             pause = due - (time.monotonic() - start)
             if pause > 0:
                 time.sleep(pause)
+            elif pause < -LATE_S and time.monotonic() - late_at > LATE_S:
+                # This process fell behind its schedule: its stamps have a gap that the
+                # calibrator sees as a stalled joint stream, as it would a stalled sensor.
+                late_at = time.monotonic()
+                queue.put(('late', time.time(), -pause))
             message = bytearray(data)
             stamp_into(message, time.time_ns())
             (joints_pub if kind == 0 else points_pub).publish(bytes(message))
             if kind == 0:
                 if dwelling and not is_still:
-                    queue.put(time.time())   # the motion that ends a dwell: it pairs now
+                    # The motion that ends a dwell: it pairs now.
+                    queue.put(('dwell_end', time.time(), None))
                 dwelling = is_still
     queue.put(None)
     node.destroy_node()
@@ -155,12 +167,13 @@ def run(args) -> dict:
     publisher = multiprocessing.get_context('spawn').Process(target=publish_campaign,
                                                              args=(args, queue))
     publisher.start()
-    dwell_ends, memory, recalibrations = [], [], []
+    dwell_ends, late, memory, recalibrations = [], [], [], []
     done = threading.Event()
 
     def collect():
-        while (end := queue.get()) is not None:
-            dwell_ends.append(end)
+        while (event := queue.get()) is not None:
+            kind, when, how_late = event
+            (dwell_ends.append(when) if kind == 'dwell_end' else late.append((when, how_late)))
         done.set()
     threading.Thread(target=collect, daemon=True).start()
     next_recalibration = args.every
@@ -177,7 +190,9 @@ def run(args) -> dict:
                 answer = future.result()
                 recalibrations.append({'samples': stored, 'store_bytes': size,
                                        'answer_s': time.monotonic() - started,
-                                       'success': bool(answer and answer.success)})
+                                       'success': bool(answer and answer.success),
+                                       'wall_s': (time.time() - (time.monotonic() - started),
+                                                  time.time())})
                 print(f'recalibration at {stored} samples ({size / 1e6:.1f} MB): '
                       f'{recalibrations[-1]["answer_s"]:.1f} s; '
                       + ('' if answer is None else answer.message[:120]), flush=True)
@@ -197,6 +212,10 @@ def run(args) -> dict:
     latency = np.array([stored[i] - ends[i] for i in ids])
     tenth = max(len(latency) // 10, 1)
     warm = next((rss for t, n, rss in memory if n >= args.every), memory[0][2])
+    lost = lost_dwells(dwell_ends, sorted(ends.values()), args.move_s + args.dwell_s, late,
+                       recalibrations)
+    for row in recalibrations:
+        row.pop('wall_s')
     return {'minutes': args.minutes, 'joint_rate_hz': args.joint_rate,
             'point_rate_hz': args.point_rate, 'method': args.method,
             'dwells_sent': len(dwell_ends), 'samples_stored': len(ids),
@@ -207,7 +226,32 @@ def run(args) -> dict:
                            'end_p99': float(np.percentile(latency[-tenth:], 99)) * 1e3,
                            'start_p50': float(np.percentile(latency[:tenth], 50)) * 1e3,
                            'end_p50': float(np.percentile(latency[-tenth:], 50)) * 1e3},
-            'recalibrations': recalibrations}
+            'recalibrations': recalibrations, 'lost': lost,
+            'publisher_late': {'events': len(late),
+                               'worst_s': max((how for _, how in late), default=0.0)}}
+
+
+def lost_dwells(dwell_ends, window_ends_s, visit_s, late, recalibrations) -> list:
+    """
+    Return the dwells that have no stored sample: when, and what else was happening then.
+
+    A dwell's sample is the one whose window ends within the visit before the dwell's end.
+    ``at_s`` is from the first dwell's end; ``publisher_late_s`` how far the publisher was
+    behind its schedule during the visit (0: on time, so the loss is the calibrator's);
+    ``during_recalibration`` whether a recalibration was being answered.
+    """
+    windows = np.asarray(window_ends_s)
+    lost = []
+    for end in dwell_ends:
+        index = np.searchsorted(windows, end, side='right') - 1
+        if index >= 0 and end - windows[index] <= visit_s:
+            continue
+        lost.append({'at_s': end - dwell_ends[0],
+                     'publisher_late_s': max((how for when, how in late
+                                              if end - visit_s <= when <= end), default=0.0),
+                     'during_recalibration': any(first <= end <= last for first, last in
+                                                 (row['wall_s'] for row in recalibrations))})
+    return lost
 
 
 def _store_bytes(data_dir) -> int:
@@ -222,15 +266,22 @@ def render(results) -> str:
     return (f'{results["minutes"]:g} min at {results["joint_rate_hz"]:g} Hz joints + '
             f'{results["point_rate_hz"]:g} Hz points, {results["method"]}: '
             f'{results["samples_stored"]} of {results["dwells_sent"]} dwells stored '
-            f'({results["dwells_sent"] - results["samples_stored"]} lost); store '
+            f'({results["dwells_sent"] - results["samples_stored"]} lost, '
+            f'{sum(not row["publisher_late_s"] for row in results["lost"])} of them while the '
+            'publisher kept its schedule); store '
             f'{results["store_bytes"] / 1e6:.1f} MB. RSS {rss["start"]:.1f} MiB at the start, '
             f'{rss["warm"]:.1f} warm, {rss["end"]:.1f} at the end (growth once warm '
             f'{100 * (rss["end"] / rss["warm"] - 1):+.1f} %, target < 10 %). Dwell -> stored '
             f'p99 {latency["start_p99"]:.1f} ms at the start, {latency["end_p99"]:.1f} ms at the '
             f'end (end / start {latency["end_p99"] / latency["start_p99"]:.2f}, target <= '
             '1.5).\n\n'
-            + markdown_table(['recalibration at (samples)', 'store (MB)', 'answered in (s)',
-                              'success'], rows))
+            + ''.join(f'Lost: the dwell ending at {row["at_s"]:.0f} s (publisher '
+                      f'{row["publisher_late_s"]:.2f} s behind its schedule; '
+                      f'{"during" if row["during_recalibration"] else "not during"} a '
+                      'recalibration).\n' for row in results['lost'])
+            + '\n' + markdown_table(
+                ['recalibration at (samples)', 'store (MB)', 'answered in (s)', 'success'],
+                rows))
 
 
 def main(argv=None) -> int:

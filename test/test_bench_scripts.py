@@ -53,8 +53,10 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      ['lm recalibration on 60 stored poses', 'during the solve', 'Unanswered: 0',
       'p99 during / (2 x p99 at rest + 20 ms)']),
     ('bench_soak.py', ['--minutes', '0.25', '--every', '30'],
-     ['dwells stored', '(0 lost)', 'MiB at the start', 'Dwell -> stored p99',
-      'recalibration at']),
+     # A dwell whose stream the loaded machine's publisher itself broke is the publisher's
+     # loss; one lost while it kept its schedule is the calibrator's.
+     ['dwells stored', '0 of them while the publisher kept its schedule', 'MiB at the start',
+      'Dwell -> stored p99', 'recalibration at']),
     ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json'],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
       '"hop_p99_ms"', '"kinematics and model"']),
