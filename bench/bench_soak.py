@@ -41,6 +41,7 @@ import json
 import multiprocessing
 import os
 from pathlib import Path
+from queue import Queue
 import random
 import re
 import sqlite3
@@ -71,7 +72,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
 #: The publisher notes where it falls this far (s) behind its schedule.
-LATE_S = 0.1
+LATE_S = 0.02
 STORED = re.compile(r'\[(\d+)\.(\d+)\] \[calibrator\]: sample (\d+) stored')
 
 
@@ -83,8 +84,10 @@ def publish_campaign(args, queue):
     dwell, ('late', wall time s, how late) where this process fell more than ``LATE_S``
     behind its schedule, and None at the end.
 
-    The messages of each second are made just before it (a campaign of an hour at 2 kHz
-    would not fit in memory made at once), each stamped as it is sent.
+    The messages of each second are made by a thread of their own a second or two ahead (a
+    campaign of an hour at 2 kHz would not fit in memory made at once; made just before its
+    second, the second's first messages would go late, in a burst), each stamped as it is
+    sent.
     """
     twin = RoofBolterTwin()
     rng = np.random.default_rng(0)
@@ -100,21 +103,32 @@ def publish_campaign(args, queue):
     while joints_pub.get_subscription_count() < 1 or points_pub.get_subscription_count() < 1:
         time.sleep(0.01)
     time.sleep(0.5)
+    batches = Queue(maxsize=2)
+
+    def build():
+        """Make each second's messages ahead of it, so that no second waits for its own."""
+        for second in range(int(args.minutes * 60)):
+            joint_times = second + np.arange(0.0, 1.0, 1.0 / args.joint_rate)
+            states = [runner.state_at(t) for t in joint_times]
+            readings = twin.read_sensors(np.array([state[0] for state in states]))
+            still = np.array([state[1] == 'dwell' for state in states])
+            point_times = second + np.arange(0.0, 1.0, 1.0 / args.point_rate)
+            latest = np.searchsorted(joint_times, point_times, side='right') - 1
+            with_point = still[latest]
+            measured = tracker.measure_sequence(readings[latest[with_point]])
+            batches.put(sorted(
+                [(t, 0, serialize_message(array_to_joint_state(1, r, names)), s)
+                 for t, r, s in zip(joint_times, readings, still)] +
+                [(t, 1, serialize_message(array_to_point(1, p, 'base_link')), True)
+                 for t, p in zip(point_times[with_point], measured)],
+                key=lambda item: (item[0], item[1])))
+        batches.put(None)
+    # The builder gets the interpreter between two sends, in turns short beside a dwell.
+    sys.setswitchinterval(0.0005)
+    threading.Thread(target=build, daemon=True).start()
+    stream = batches.get()
     start, dwelling, late_at = time.monotonic(), False, -1.0
-    for second in range(int(args.minutes * 60)):
-        joint_times = second + np.arange(0.0, 1.0, 1.0 / args.joint_rate)
-        states = [runner.state_at(t) for t in joint_times]
-        readings = twin.read_sensors(np.array([state[0] for state in states]))
-        still = np.array([state[1] == 'dwell' for state in states])
-        point_times = second + np.arange(0.0, 1.0, 1.0 / args.point_rate)
-        latest = np.searchsorted(joint_times, point_times, side='right') - 1
-        with_point = still[latest]
-        measured = tracker.measure_sequence(readings[latest[with_point]])
-        stream = sorted([(t, 0, serialize_message(array_to_joint_state(1, r, names)), s)
-                         for t, r, s in zip(joint_times, readings, still)] +
-                        [(t, 1, serialize_message(array_to_point(1, p, 'base_link')), True)
-                         for t, p in zip(point_times[with_point], measured)],
-                        key=lambda item: (item[0], item[1]))
+    while stream is not None:
         for due, kind, data, is_still in stream:
             pause = due - (time.monotonic() - start)
             if pause > 0:
@@ -132,6 +146,7 @@ def publish_campaign(args, queue):
                     # The motion that ends a dwell: it pairs now.
                     queue.put(('dwell_end', time.time(), None))
                 dwelling = is_still
+        stream = batches.get()
     queue.put(None)
     node.destroy_node()
     rclpy.try_shutdown()
