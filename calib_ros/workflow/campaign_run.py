@@ -92,6 +92,7 @@ class CampaignRun:
         self._since = None        # when the state began, or the arm came within tolerance
         self._within_since = None
         self._resume_state = None
+        self._reached = False     # whether the target was reached (counted) already
 
     def refusal(self, pose) -> str:
         """Return why ``pose`` cannot be commanded, or ''."""
@@ -114,6 +115,7 @@ class CampaignRun:
             return None
         self.target = np.asarray(pose, dtype=float)
         self.state, self._since, self._within_since = MOVING, now_s, None
+        self._reached = False
         self.counts['commanded'] += 1
         return Command(self.target.copy(), move_duration(joints, self.target, self.config))
 
@@ -141,7 +143,10 @@ class CampaignRun:
         if self._within_since is None:
             self._within_since = now_s
         if self.state == MOVING and now_s - self._within_since >= self.config.settle_s:
-            self.counts['reached'] += 1
+            # A pose is reached once, however often it is settled on again (after a pause, or
+            # a joint that slipped out of the tolerance while dwelling).
+            self.counts['reached'] += not self._reached
+            self._reached = True
             self.state, self._since = DWELLING, now_s
             return 'reached'
         if self.state == DWELLING and now_s - self._since >= self.config.dwell_s:
