@@ -147,6 +147,8 @@ def publish_campaign(args, queue):
                     queue.put(('dwell_end', time.time(), None))
                 dwelling = is_still
         stream = batches.get()
+    if dwelling:   # the last dwell ends with the campaign, not with a motion
+        queue.put(('dwell_end', time.time(), None))
     queue.put(None)
     node.destroy_node()
     rclpy.try_shutdown()
