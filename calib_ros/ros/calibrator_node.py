@@ -228,9 +228,8 @@ class CalibratorNode(ManagedNode):
 
     def deactivate(self):
         """Stop the input thread and the companions (a recalibration answers first)."""
-        thread, self._input_thread = getattr(self, '_input_thread', None), None
-        if thread is not None and not thread.stop():
-            self.get_logger().error('the input thread did not stop')
+        self._stop_input_thread()
+        self._input_thread = None
         if not self._companions.stop():
             # Destroying a node under an executor that still waits on it is a use after
             # free in rcl: leave them to the process's exit instead.
@@ -243,6 +242,11 @@ class CalibratorNode(ManagedNode):
         inbox, self.inbox_node = getattr(self, 'inbox_node', None), None
         if inbox is not None:
             inbox.destroy_node()
+
+    def _stop_input_thread(self):
+        thread = getattr(self, '_input_thread', None)   # none before activate, or polled
+        if thread is not None and not thread.stop():
+            self.get_logger().error('the input thread did not stop')
 
     def cleanup(self):
         """Stop the workers and close the sample store."""
@@ -538,9 +542,7 @@ class CalibratorNode(ManagedNode):
 
     def interrupt_work(self):
         """Stop the input thread and the workers (a recalibration waiting fails at once)."""
-        thread = getattr(self, '_input_thread', None)
-        if thread is not None and not thread.stop():
-            self.get_logger().error('the input thread did not stop')
+        self._stop_input_thread()
         if hasattr(self, '_worker'):
             self._worker.close(timeout=1.0)
         if hasattr(self, '_guidance'):
