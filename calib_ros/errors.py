@@ -12,9 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The exceptions of calib_ros: each says what was expected and what came."""
+"""
+The exceptions of calib_ros: each says what was expected and what came.
 
-from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
+A model asked for what only a fit gives raises
+:class:`calib_ros.methods.contract.NotFittedError`, kept with the methods: it is also
+scikit-learn's, and importing scikit-learn here would cost every process that reports an
+error (the tracker bridge, the joint-state node) a second of start-up.
+"""
 
 
 class CalibRosError(Exception):
@@ -39,10 +44,6 @@ class ConfigError(CalibRosError, ValueError):
 
 class CalibrationError(CalibRosError, RuntimeError):
     """A calibration could not be carried out (too few samples, degenerate data)."""
-
-
-class NotFittedError(CalibrationError, _SklearnNotFittedError):
-    """A model asked for what only a fit gives: scikit-learn's NotFittedError, and ours."""
 
 
 class StorageError(CalibRosError, OSError):

@@ -17,12 +17,12 @@
 from pathlib import Path
 import re
 
-from calib_ros.errors import CalibRosError, NotFittedError
+from calib_ros.errors import CalibRosError
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.contract import (
     CalibrationModel, ChoosesCandidate, FlagsOutliers, HasPositionCovariance, HasResidualStage,
-    IdentifiesSerialArm, PlacesBase, ReportsIdentifiability, resolved)
+    IdentifiesSerialArm, NotFittedError, PlacesBase, ReportsIdentifiability, resolved)
 from calib_ros.methods.registry import applicable_methods, make_method
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.sim.twin import RoofBolterTwin

@@ -52,3 +52,20 @@ def test_core_imports_without_ros():
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith('ok ')
     assert int(result.stdout.split()[1]) >= 9
+
+
+#: The nodes that convert what the machine sends: they fit nothing, so they start without
+#: scikit-learn (a second of start-up, and its memory, on the machine's controller).
+CONVERTERS = ('calib_ros.ros.tracker_bridge', 'calib_ros.ros.joint_state_node',
+              'calib_ros.ros.bag_replay', 'calib_ros.ros.campaign_runner')
+
+
+@pytest.mark.process
+@pytest.mark.parametrize('module', CONVERTERS)
+def test_the_converting_nodes_start_without_scikit_learn(module):
+    probe = (f'import sys, {module}\n'
+             "print(sorted(name for name in sys.modules if name.split('.')[0] == 'sklearn'))")
+    result = subprocess.run([sys.executable, '-c', probe], cwd=ROOT, capture_output=True,
+                            text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '[]'

@@ -37,10 +37,11 @@ Prediction adds the modelled parameters to the identified arm at first order.
 """
 
 from calib_ros.errors import (
-    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
+    CalibrationError, ConfigError, ModelFileError, ShapeError)
 from calib_ros.kinematics.poe import (
     minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
 from calib_ros.kinematics.transforms import check_joints
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.identifiability import Identifiability

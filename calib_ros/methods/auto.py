@@ -22,7 +22,8 @@ best is fitted on all the training samples.
 from contextlib import contextmanager
 import multiprocessing
 
-from calib_ros.errors import CalibrationError, CalibRosError, ConfigError, NotFittedError
+from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.factories import FACTORIES, LM_METHODS
 from calib_ros.methods.selection import (
     clearly_better, extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)

@@ -26,6 +26,13 @@ model that makes the predictions.
 
 from typing import Protocol, runtime_checkable
 
+from calib_ros.errors import CalibrationError
+from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+
+
+class NotFittedError(CalibrationError, SklearnNotFittedError):
+    """A model asked for what only a fit gives: scikit-learn's NotFittedError, and ours."""
+
 
 @runtime_checkable
 class CalibrationModel(Protocol):

@@ -21,10 +21,11 @@ CV beats the one below.
 """
 
 from calib_ros.errors import (
-    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
+    CalibrationError, ConfigError, ModelFileError, ShapeError)
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width

@@ -19,10 +19,11 @@ The nominal arm is placed in the measurements' frame (the base), with the target
 the flange (the tool); nothing of the arm itself changes.
 """
 
-from calib_ros.errors import CalibrationError, ModelFileError, NotFittedError
+from calib_ros.errors import CalibrationError, ModelFileError
 from calib_ros.kinematics.poe import SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
 from calib_ros.kinematics.transforms import check_joints
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.model_state import arm_state, base_state, check_nominal, read_base_state
 import numpy as np
 from scipy.optimize import least_squares

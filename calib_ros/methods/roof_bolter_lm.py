@@ -20,10 +20,11 @@ tracker's frame), started from the design values or from ELGA's answer, then a r
 stage where its CV beats the geometric model.
 """
 
-from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, NotFittedError
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics, serial_arm
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.elga_relm import ElgaRelmCalibration
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.lm import (

@@ -22,11 +22,12 @@ and a RELM on what is left (:class:`~calib_ros.methods.residual.ResidualStage`).
 """
 
 from calib_ros.errors import (
-    CalibrationError, ConfigError, ModelFileError, NotFittedError, ShapeError)
+    CalibrationError, ConfigError, ModelFileError, ShapeError)
 from calib_ros.kinematics.compliance import JointCompliance
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.constant_errors import ConstantErrorFit, SOLVERS
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.extrapolation import faded_position, JointRange, narrow_joint_range
 from calib_ros.methods.identifiability import error_names, Identifiability, Subspace
 from calib_ros.methods.lm import LOSSES
