@@ -1,16 +1,5 @@
 # Copyright 2026 The calib_ros Authors
-#
-# Licensed under the Apache License, Version 2.0 (the "License");
-# you may not use this file except in compliance with the License.
-# You may obtain a copy of the License at
-#
-#     http://www.apache.org/licenses/LICENSE-2.0
-#
-# Unless required by applicable law or agreed to in writing, software
-# distributed under the License is distributed on an "AS IS" BASIS,
-# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
-# See the License for the specific language governing permissions and
-# limitations under the License.
+# SPDX-License-Identifier: Apache-2.0
 
 """
 Install calib_ros as a ROS 2 ament_python package (colcon) or a plain Python package (pip).
@@ -71,6 +60,8 @@ setup(
             'pytest-xdist>=3.2',
             'hypothesis>=6',
             'import-linter>=2',
+            # scikit-learn's estimator checks (test_relm) check DataFrame inputs too; without
+            # pandas they skip.
             'pandas',
             'flake8>=6',
             'flake8-blind-except',
