@@ -32,7 +32,7 @@ URDF = ROOT.parent / 'shared' / 'data' / 'abb-irb120-faro' / 'irb120_model.urdf'
 
 @pytest.fixture(scope='module')
 def workspace(tmp_path_factory):
-    """Return (kit venv, colcon workspace) with calib_ros built and installed."""
+    """Yield (kit venv, colcon workspace) with calib_ros built and installed."""
     if not URDF.exists():
         pytest.fail(f'{URDF} is missing: the suite needs ../shared beside the checkout')
     kit = subprocess.run(['bash', str(ROOT / 'scripts' / 'ros2cli-kit')], capture_output=True,
@@ -48,7 +48,10 @@ def workspace(tmp_path_factory):
             shutil.copy2(ROOT / name, workspace / 'src' / 'calib_ros' / name)
     build = _in_kit(venv, workspace, 'colcon build --packages-select calib_ros', timeout=600)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    return venv, workspace
+    yield venv, workspace
+    # `ros2 lifecycle` starts the ROS 2 daemon of this worker's domain, as it would on a
+    # machine, and the daemon outlives it: stopped here, so that no run leaves one behind.
+    _in_kit(venv, workspace, 'ros2 daemon stop')
 
 
 def _kit_shell(venv, workspace, command) -> list:
