@@ -18,7 +18,6 @@ import random
 
 from calib_ros.methods.elga import minimize_elga, PAPER_BIT_WIDTHS
 from calib_ros.methods.registry import make_method
-from calib_ros.methods.stage_cv import forget_memoized
 from common import markdown_table, median_seconds, paper_problem, run_record
 from deap import algorithms, base, creator, tools
 import numpy as np
@@ -114,7 +113,6 @@ def main(argv=None):
     train = experiment.train
 
     def fit(name):
-        forget_memoized()   # a repeated fit would time the memo's lookup, not the fit
         return make_method(name, seed=0).fit(train.readings, train.measured)
 
     with threadpool_limits(1):

@@ -153,9 +153,7 @@ def recorded_choices(monkeypatch):
         return chosen, vetoed
 
     monkeypatch.setattr(stage_cv, 'choose', recording)
-    stage_cv.forget_memoized()
-    yield calls
-    stage_cv.forget_memoized()
+    return calls
 
 
 @pytest.mark.parametrize('chunk', range(4))

@@ -11,6 +11,7 @@ range, a handful of poses).
 """
 
 from dataclasses import replace
+import pickle
 
 from calib_ros.kinematics.poe import twist_exp, with_tool_offset
 from calib_ros.kinematics.robot import arm_from_description
@@ -19,7 +20,7 @@ from calib_ros.methods.identifiability import error_names, rigid_directions
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better
-from calib_ros.methods.stage_cv import forget_memoized, held_out_errors, memoized, PRIOR_STDS
+from calib_ros.methods.stage_cv import held_out_errors, PRIOR_STDS, StageMemory
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import recalibrate
@@ -314,15 +315,36 @@ def test_the_stage_gate_chooses_the_prior_by_poses_it_left_out():
     assert gate['constant_errors'] < gate['rigid']
 
 
-def test_a_memoized_fit_is_remembered_until_the_memo_is_forgotten():
+def test_a_stage_memory_remembers_by_value_keeps_the_newest_and_pickles_empty():
     calls = []
 
     def compute():
         calls.append(1)
         return len(calls)
 
-    key = ('a fit only this test makes', np.arange(3.0))
-    assert memoized(compute, *key) == 1
-    assert memoized(compute, *key) == 1
-    forget_memoized()
-    assert memoized(compute, *key) == 2
+    memory = StageMemory(maxsize=2)
+    key = ('a fit', np.arange(3.0))
+    assert memory(compute, *key) == 1
+    assert memory(compute, 'a fit', np.arange(3.0)) == 1     # an equal array: the same key
+    assert memory(compute, 'a fit', np.arange(3.0) + 1) == 2
+    assert memory(compute, 'another fit', np.arange(3.0)) == 3
+    assert len(memory) == 2
+    assert memory(compute, *key) == 4                         # the oldest went first
+    copied = pickle.loads(pickle.dumps(memory))
+    assert len(copied) == 0 and copied.maxsize == 2
+    assert StageMemory()(compute, *key) == 5                  # each memory its own
+
+
+def test_lm_and_lm_relm_given_one_memory_fit_the_stages_once():
+    rng = np.random.default_rng(3)
+    arm = random_dh_arm(rng, 5)
+    joints = random_poses(rng, arm, 30, 'none')
+    measured = measure(rng, arm, joints, noise=1e-4)
+    memory = StageMemory()
+    lm = make_method('lm', arm, seed=0, memory=memory).fit(joints, measured)
+    held = len(memory)
+    relm = make_method('lm-relm', arm, seed=0, memory=memory).fit(joints, measured)
+    assert len(memory) == held and relm.constant_fit_ is lm.constant_fit_
+    alone = make_method('lm', arm, seed=0).fit(joints, measured)
+    assert alone.constant_fit_ is not lm.constant_fit_
+    np.testing.assert_allclose(alone.predict(joints), lm.predict(joints), atol=1e-12)

@@ -39,7 +39,7 @@ from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import (
     clearly_better, extrapolation_folds, group_poses, held_out_by_pose, pose_folds, vetoes)
-from calib_ros.methods.stage_cv import fitted_stages
+from calib_ros.methods.stage_cv import fitted_stages, StageMemory
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.pipeline import make_pipeline
@@ -97,6 +97,9 @@ class AdjointCalibration:
         Coordinate-descent tolerance of LASSO and Elastic Net (targets have unit variance).
     seed : int or None
         Seeds the fold shuffling; None: each fit draws one, kept as ``seed_``.
+    memory : StageMemory or None
+        Remembers the stages for fits that share them (auto's candidates, the out-of-fold
+        CV's); None: each fit uses one of its own.
 
     """
 
@@ -106,8 +109,9 @@ class AdjointCalibration:
     def __init__(self, arm=None, regression='elasticnet', degree=2, inputs='position+joints',
                  features='powers', identify_constant=True, cv_folds=5, n_alphas=30,
                  l1_ratios=(0.1, 0.5, 0.9, 1.0), estimate_base=False, estimate_tool=False,
-                 tol=1e-3, seed=None):
+                 tol=1e-3, seed=None, memory=None):
         self.arm = arm if arm is not None else roof_bolter_arm()
+        self.memory = memory
         self.regression = regression
         self.degree = int(degree)
         self.inputs = inputs
@@ -171,6 +175,7 @@ class AdjointCalibration:
         default, chooses everything.
         """
         self._held = held
+        memory = StageMemory() if self.memory is None else self.memory
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (joints.shape[0], 3):
@@ -193,7 +198,8 @@ class AdjointCalibration:
             stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                    self.estimate_tool, self.seed_,
                                    candidates=None if self._held is None else
-                                   (self._held['geometry'],), sessions=sessions)
+                                   (self._held['geometry'],), sessions=sessions,
+                                   memory=memory)
             self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
                 stages.base_tool_rms
             self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
@@ -220,7 +226,8 @@ class AdjointCalibration:
             self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
                                    'note': f'too few poses for the regressions: {too_few}'}
         elif self._held is None:
-            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds, sessions)
+            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds, sessions,
+                                                       memory)
             if self.regression_cv_['kept']:
                 self._judge_beyond_range(joints, local, errors, sessions)
         if not self.regression_cv_['kept'] and self._held is None:
@@ -274,7 +281,7 @@ class AdjointCalibration:
         if 'with' in vetoed:
             self.regression_cv_.update(kept=False, note='the regressions are ' + vetoed['with'])
 
-    def _out_of_fold_cv(self, joints, measured, folds, sessions=None) -> dict:
+    def _out_of_fold_cv(self, joints, measured, folds, sessions, memory) -> dict:
         """
         Return the CV RMS distance (m) with and without the regressions, out of fold.
 
@@ -292,7 +299,7 @@ class AdjointCalibration:
                 (self.stage_cv_['geometry'], self.stage_cv_['prior_std']),
                 'penalties': self.penalties_}
         for train, test in folds:
-            inner = AdjointCalibration(self.arm, seed=self.seed_, **settings)
+            inner = AdjointCalibration(self.arm, seed=self.seed_, memory=memory, **settings)
             try:
                 inner.fit(joints[train], measured[train],
                           None if sessions is None else np.asarray(sessions)[train], held=held)

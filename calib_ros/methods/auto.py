@@ -16,6 +16,7 @@ from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.factories import FACTORIES, LM_METHODS
 from calib_ros.methods.selection import (
     clearly_better, extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
+from calib_ros.methods.stage_cv import StageMemory
 import numpy as np
 
 
@@ -60,7 +61,7 @@ def _why(error) -> str:
         f'{type(error).__name__}: {error}'
 
 
-def _fold_error(auto, label, joints, measured, sessions, train, test) -> tuple:
+def _fold_error(auto, label, memory, joints, measured, sessions, train, test) -> tuple:
     """
     Fit an ``auto`` candidate on one fold; return (squared errors (n_test,), None).
 
@@ -69,7 +70,7 @@ def _fold_error(auto, label, joints, measured, sessions, train, test) -> tuple:
     takes only that candidate out of the ranking.
     """
     try:
-        predicted = auto._make(label, auto.seed_).fit(
+        predicted = auto._make(label, auto.seed_, memory).fit(
             joints[train], measured[train], None if sessions is None else sessions[train]
         ).predict(joints[test])
     except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
@@ -83,12 +84,12 @@ def _fold_errors(job) -> list:
     """
     Fit ``auto``'s candidates ``labels`` on one fold; return each one's :func:`_fold_error`.
 
-    In one process, so that the candidates share the stages they have in common (the memo of
-    :func:`~calib_ros.methods.stage_cv.memoized`): split over processes, each would fit them
-    again.
+    In one process, so that the candidates share the stages they have in common (their
+    :class:`~calib_ros.methods.stage_cv.StageMemory`): split over processes, each would fit
+    them again.
     """
-    auto, labels, joints, measured, sessions, train, test = job
-    return [_fold_error(auto, label, joints, measured, sessions, train, test)
+    auto, labels, memory, joints, measured, sessions, train, test = job
+    return [_fold_error(auto, label, memory, joints, measured, sessions, train, test)
             for label in labels]
 
 
@@ -239,13 +240,16 @@ class AutoCalibration:
     processes (the same ranking; for a process with no other threads, such as the command
     line): the folds that need no decision of the race between them (the first
     :data:`FIRST_DROP`, and a resumed candidate's) a fold a process, the candidates of a fold
-    alone split over the processes.
+    alone split over the processes. The candidates share ``memory`` (a
+    :class:`~calib_ros.methods.stage_cv.StageMemory`; None: one for each fit): on a fold, lm
+    and lm-relm fit the same least squares, and Method B the constant errors of lm.
     """
 
     def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5,
                  pose_tolerance=POSE_TOLERANCE, estimate_base=False, estimate_tool=False,
-                 n_jobs=1, seed=None):
+                 n_jobs=1, seed=None, memory=None):
         self.robot = robot
+        self.memory = memory
         self.n_jobs = int(n_jobs)
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
         self.estimate = {'estimate_base': bool(estimate_base),
@@ -262,11 +266,17 @@ class AutoCalibration:
         if self.n_jobs < 1:
             raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
 
-    def _make(self, label, seed=None):
-        """Return the candidate ``label``, unfitted (``seed``: the fit's, None to look at it)."""
+    def _make(self, label, seed=None, memory=None):
+        """
+        Return the candidate ``label``, unfitted (``seed``: the fit's, None to look at it).
+
+        ``memory``: the fit's StageMemory, for the candidates that fit stages.
+        """
         name, settings = _candidate(label)
         if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
             settings = {**settings, **self.estimate}
+        if name.startswith('adjoint-') or name in LM_METHODS:
+            settings['memory'] = memory
         return FACTORIES[name](self.robot, seed=seed, **settings)
 
     def _applicable(self):
@@ -312,6 +322,7 @@ class AutoCalibration:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
         labels = self._applicable()
         race = _Race(labels, [len(test) for _, test in folds])
+        memory = StageMemory() if self.memory is None else self.memory
         processes = min(self.n_jobs, max(len(folds), len(labels)))   # more would idle
         with _fold_pool(processes) as pool:
             def run(batch):
@@ -321,7 +332,7 @@ class AutoCalibration:
                 # that share stages together).
                 pieces = max(1, processes // len(batch))
                 parts = [(fold, part) for fold, names in batch for part in _runs(names, pieces)]
-                jobs = [(self, names, joints, measured, sessions, *folds[fold])
+                jobs = [(self, names, memory, joints, measured, sessions, *folds[fold])
                         for fold, names in parts]
                 for (fold, names), results in zip(parts, pool(_fold_errors, jobs)):
                     for label, result in zip(names, results):
@@ -343,13 +354,15 @@ class AutoCalibration:
                 run([(fold, pending) for fold in range(len(folds))
                      if (pending := [label for label in resumed if race.needs(label, fold)])])
             self.ranking_ = race.ranking()
-            self._judge_beyond_range(pool, joints, measured, sessions)
+            self._judge_beyond_range(pool, joints, measured, sessions, memory)
         self._fitted, self.chosen_, self.chosen_label_ = False, None, None
         failures = {}
         for row in self.ranking_:
             if row['cv_rmse'] is None or row.get('vetoed'):
                 continue
             try:
+                # A memory of its own: the model keeps its constructor's, and should not
+                # keep every fold's stages alive.
                 candidate = self._make(row['method'], self.seed_)
                 self.chosen_ = candidate.fit(joints, measured, sessions)
             except Exception as err:  # noqa: B902 - the next candidate is tried, said why
@@ -375,7 +388,7 @@ class AutoCalibration:
                           'the rigid fit')
         return self
 
-    def _judge_beyond_range(self, pool, joints, measured, sessions):
+    def _judge_beyond_range(self, pool, joints, measured, sessions, memory):
         """
         Veto the candidates clearly worse beyond the trained ranges than the best geometric.
 
@@ -396,7 +409,8 @@ class AutoCalibration:
         figures = {}
 
         def judge(labels):
-            jobs = [(self, labels, joints, measured, sessions, *fold) for fold in folds]
+            jobs = [(self, labels, memory, joints, measured, sessions, *fold)
+                    for fold in folds]
             by_fold = pool(_fold_errors, jobs)
             for index, label in enumerate(labels):
                 results = [results[index] for results in by_fold]

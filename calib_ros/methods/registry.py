@@ -34,6 +34,9 @@ def evaluate_model(model, dataset) -> dict:
 
 #: Method name -> factory taking the robot and the method's settings as keyword arguments.
 METHODS = {**FACTORIES, 'auto': AutoCalibration}
+#: The methods that fit stages, and take a ``memory`` (a StageMemory) that fits share.
+SHARES_STAGES = ('lm', 'lm-relm', 'elga-lm-relm', 'adjoint-ridge', 'adjoint-lasso',
+                 'adjoint-elasticnet', 'auto')
 
 
 def applicable_methods(robot=None) -> list:
@@ -60,8 +63,15 @@ def check_method(name: str, robot=None) -> None:
                           f'methods that do: {", ".join(applicable_methods(robot))}') from err
 
 
-def make_method(name: str, robot=None, **settings):
-    """Build the calibration method ``name`` for ``robot`` with ``settings``."""
+def make_method(name: str, robot=None, memory=None, **settings):
+    """
+    Build the calibration method ``name`` for ``robot`` with ``settings``.
+
+    ``memory``: a :class:`~calib_ros.methods.stage_cv.StageMemory` for methods fitted on the
+    same samples to share, given to those that fit stages (:data:`SHARES_STAGES`).
+    """
     if name not in METHODS:
         raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
+    if memory is not None and name in SHARES_STAGES:
+        settings['memory'] = memory
     return METHODS[name](robot, **settings)

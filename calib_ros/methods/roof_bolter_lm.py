@@ -22,7 +22,7 @@ from calib_ros.methods.lm import (
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
-from calib_ros.methods.stage_cv import held_out_by_stage, memoized, STAGE_FOLDS
+from calib_ros.methods.stage_cv import held_out_by_stage, STAGE_FOLDS, StageMemory
 from calib_ros.metrics import flag_outliers
 import numpy as np
 
@@ -53,12 +53,15 @@ class LMCalibration(ResidualStage):
         ``least_squares`` settings; a robust loss uses the trust-region solver.
     cv_folds : int
     seed : int or None
+    memory : StageMemory or None
+        Remembers the least squares and its gate for fits that share them (auto's lm and
+        lm-relm); None: each fit uses one of its own.
 
     """
 
     def __init__(self, kinematics=None, residual=True, start='design',
                  identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='lm',
-                 loss='linear', cv_folds=5, seed=None):
+                 loss='linear', cv_folds=5, seed=None, memory=None):
         self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
         self.residual = bool(residual)
         self.start = start
@@ -68,6 +71,7 @@ class LMCalibration(ResidualStage):
         self.loss = loss
         self.cv_folds = int(cv_folds)
         self.seed = seed
+        self.memory = memory
         if start not in ('design', 'elga') or solver not in SOLVERS or loss not in LOSSES:
             raise ConfigError(f"start in ('design', 'elga'), solver in {SOLVERS} and loss in "
                               f'{LOSSES} required; got {start!r}, {solver!r}, {loss!r}')
@@ -114,7 +118,8 @@ class LMCalibration(ResidualStage):
             elga = ElgaRelmCalibration(self.kinematics, use_relm=False, seed=self.seed_)
             x0[:11] = elga.fit(joints, in_base_frame).params_
         # lm and lm-relm fit the same least squares and gate: on auto's folds, once.
-        self.result_, self.stage_cv_ = memoized(
+        memory = StageMemory() if self.memory is None else self.memory
+        self.result_, self.stage_cv_ = memory(
             lambda: self._fit_and_gate(joints, measured, identified, x0, sessions), 'lm',
             joints, measured, x0, np.zeros(0) if sessions is None else np.asarray(sessions),
             (identified, self.solver, self.loss, self.estimate_base, self.seed_))

@@ -55,13 +55,17 @@ class SerialLMCalibration(ResidualStage):
     cv_folds : int
         Folds of the stage gates and of the residual stage's choice.
     seed : int or None
+    memory : StageMemory or None
+        Remembers the stages for fits that share them (auto's candidates); None: each fit
+        uses one of its own.
 
     """
 
     def __init__(self, arm, residual=False, estimate_base=False, estimate_tool=False,
                  fixed=(), compliance=True, noise_std=None, solver='trf', loss='linear',
-                 cv_folds=5, seed=None):
+                 cv_folds=5, seed=None, memory=None):
         self.arm = arm
+        self.memory = memory
         self.residual = bool(residual)
         self.estimate_base = bool(estimate_base)
         self.estimate_tool = bool(estimate_tool)
@@ -121,7 +125,8 @@ class SerialLMCalibration(ResidualStage):
             int(np.random.SeedSequence().generate_state(1)[0])
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                self.estimate_tool, self.seed_, self.compliance,
-                               sessions=sessions, **self._fit_settings())
+                               sessions=sessions, memory=self.memory,
+                               **self._fit_settings())
         self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
             stages.base_tool_rms
         self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified

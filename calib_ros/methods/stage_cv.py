@@ -73,7 +73,7 @@ def candidate_label(geometry, prior_std=None) -> str:
 
 
 def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                      estimate_tool, compliance, candidates=None, sessions=None,
+                      estimate_tool, compliance, candidates=None, sessions=None, memory=None,
                       **fit_settings) -> dict:
     """
     Choose the constant errors' candidate and gate the stages by cross-validation.
@@ -96,8 +96,10 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
     ``candidates`` holds every candidate's figures and ``prior_cv`` the priors'. With
     ``compliance``, the constant errors and the joint compliance identified together are
     compared with the constant errors alone on ``folds``, the same folds for both
-    (``compliance`` and ``compliance_without``; ``compliance_kept``).
+    (``compliance`` and ``compliance_without``; ``compliance_kept``). ``memory``: the
+    :class:`StageMemory` of the fits (default: one of this call's own).
     """
+    memory = StageMemory() if memory is None else memory
     groups = group_poses(joints)
     names = error_names(arm)
     free = np.array([name not in fit_settings.get('fixed', ()) for name in names])
@@ -131,8 +133,9 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
     labels = {candidate: candidate_label(*candidate) for candidate in candidates}
     fits = {('rigid', None): None}
     for geometry, std in candidates[1:]:
-        fits[geometry, std] = constant_fit(nominal, joints, local, fit_settings, prior_std=std,
-                                           flat_prior=flat, full=geometry == 'full')
+        fits[geometry, std] = constant_fit(nominal, joints, local, fit_settings, memory,
+                                           prior_std=std, flat_prior=flat,
+                                           full=geometry == 'full')
     # The first noise estimate is every candidate's (it comes before any pass).
     noise = next(fit.prior_noise for fit in fits.values() if fit is not None)
     pose_cv, extrapolation_cv, dof = {}, {}, {}
@@ -174,9 +177,9 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
         def fit_stages(train_joints, train_measured):
             base, _, _, nominal, local = placed(arm, train_joints, train_measured,
                                                 estimate_base, estimate_tool)
-            fit = constant_fit(nominal, train_joints, local, fit_settings, **prior)
-            loaded = constant_fit(nominal, train_joints, local, fit_settings, compliance=True,
-                                  **prior)
+            fit = constant_fit(nominal, train_joints, local, fit_settings, memory, **prior)
+            loaded = constant_fit(nominal, train_joints, local, fit_settings, memory,
+                                  compliance=True, **prior)
             return [lambda q: base.apply(fit.arm.position(q)),
                     lambda q: base.apply(loaded.arm.position(q + loaded.compliance.delta(q)))]
 
@@ -238,14 +241,14 @@ def held_out_errors(columns, penalty, residual, groups, held_out) -> np.ndarray:
     return squared[tested]
 
 
-def constant_fit(nominal, joints, local, fit_settings, compliance=False,
+def constant_fit(nominal, joints, local, fit_settings, memory, compliance=False,
                  prior_std=None, flat_prior=(), full=False) -> ConstantErrorFit:
-    """Return :func:`fit_constant_errors`, memoized: lm and Method B share these fits."""
-    return memoized(lambda: fit_constant_errors(nominal, joints, local, compliance=compliance,
-                                                prior_std=prior_std, flat_prior=flat_prior,
-                                                full=full, **fit_settings),
-                    'constant', nominal.twists, nominal.g_st0, joints, local,
-                    (sorted(fit_settings.items()), compliance, prior_std, flat_prior, full))
+    """Return :func:`fit_constant_errors`, remembered by ``memory``: lm and Method B share it."""
+    return memory(lambda: fit_constant_errors(nominal, joints, local, compliance=compliance,
+                                              prior_std=prior_std, flat_prior=flat_prior,
+                                              full=full, **fit_settings),
+                  'constant', nominal.twists, nominal.g_st0, joints, local,
+                  (sorted(fit_settings.items()), compliance, prior_std, flat_prior, full))
 
 
 #: The priors that the constant errors' stage CV chooses among (:func:`fit_constant_errors`):
@@ -263,9 +266,52 @@ CONSTANT_CANDIDATES = (('combinations', None),
 #: Folds of the stage gates that refit on each fold: the compliance's here, and those of
 #: ELGA and the roof bolter's least squares (fewer where there are fewer poses).
 STAGE_FOLDS = 3
-#: How many results :func:`memoized` keeps (auto asks for each one many times).
-STAGE_CACHE_SIZE = 128
-_stage_cache = OrderedDict()
+#: How many results a :class:`StageMemory` keeps (auto asks for each one many times).
+STAGE_MEMORY_SIZE = 128
+
+
+class StageMemory:
+    """
+    The stages fitted on some arrays with some settings, remembered: ``memory=`` of a fit.
+
+    As scikit-learn's pipelines take a ``memory``: the fits that share one compute what
+    they have in common once. auto gives one to all of its candidates, which fit the same
+    stages on each fold (lm and lm-relm the same least squares, Method B the constant errors
+    of lm); a fit given none uses one of its own, for what it asks for twice. Kept are the
+    ``maxsize`` results asked for last. The results are not copied: callers must not change
+    them. A memory is its process's: pickled (to a worker, with a model that holds it), it
+    arrives empty.
+    """
+
+    def __init__(self, maxsize=STAGE_MEMORY_SIZE):
+        self.maxsize = int(maxsize)
+        self._results = OrderedDict()
+
+    def __call__(self, compute, *key):
+        """Return ``compute()``, remembered by ``key`` (arrays and plain values)."""
+        digest = hashlib.blake2b(digest_size=16)
+        for part in key:
+            digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray)
+                          else repr(part).encode())
+        digest = digest.digest()
+        if digest in self._results:
+            self._results.move_to_end(digest)
+            return self._results[digest]
+        value = compute()
+        self._results[digest] = value
+        while len(self._results) > self.maxsize:
+            self._results.popitem(last=False)
+        return value
+
+    def __len__(self) -> int:
+        """Return how many results it holds."""
+        return len(self._results)
+
+    def __getstate__(self) -> dict:
+        return {'maxsize': self.maxsize}
+
+    def __setstate__(self, state):
+        self.__init__(state['maxsize'])
 
 
 @dataclass
@@ -287,18 +333,19 @@ class Stages:
 
 
 def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                  compliance=False, candidates=None, sessions=None,
+                  compliance=False, candidates=None, sessions=None, memory=None,
                   **fit_settings) -> Stages:
     """
     Fit the rigid stage and the constant errors on all of ``joints``, and gate them by CV.
 
     With ``compliance``, the constant errors with the joint compliance too. ``candidates``:
     what the gate chooses from besides the rigid fit (default :data:`CONSTANT_CANDIDATES`).
-    ``sessions`` (N,) labels the samples'
-    sessions, for the gate's session-disjoint folds. Memoized on the arrays and settings:
-    ``auto`` fits the same stages for each of its least-squares and Adjoint candidates on a
-    fold, and they are the same fits.
+    ``sessions`` (N,) labels the samples' sessions, for the gate's session-disjoint folds.
+    Remembered by ``memory`` (a :class:`StageMemory`; None: one of this call's own) on the
+    arrays and settings: ``auto`` fits the same stages for each of its least-squares and
+    Adjoint candidates on a fold, and they are the same fits.
     """
+    memory = StageMemory() if memory is None else memory
     joints = np.ascontiguousarray(joints, dtype=float)
     measured = np.ascontiguousarray(measured, dtype=float)
     # The defaults spelled out, so that a call that names them hits the same fit.
@@ -307,59 +354,31 @@ def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
     fit_settings['fixed'] = tuple(fit_settings['fixed'])
     candidates = CONSTANT_CANDIDATES if candidates is None else tuple(candidates)
     sessions = None if sessions is None else np.ascontiguousarray(sessions)
-    return memoized(
+    return memory(
         lambda: _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed,
-                            compliance, candidates, sessions, fit_settings),
+                            compliance, candidates, sessions, fit_settings, memory),
         'stages', arm.twists, arm.g_st0, joints, measured,
         np.zeros(0) if sessions is None else sessions,
         (estimate_base, estimate_tool, seed, compliance, candidates,
          sorted(fit_settings.items())))
 
 
-def memoized(compute, *key):
-    """
-    Return ``compute()``, remembered by ``key`` (arrays and plain values).
-
-    For the fits that ``auto`` asks for again and again: its candidates share stages, so
-    on a fold they fit the same arrays with the same settings. The results are not copied:
-    callers must not change them.
-    """
-    digest = hashlib.blake2b(digest_size=16)
-    for part in key:
-        digest.update(np.ascontiguousarray(part).tobytes() if isinstance(part, np.ndarray)
-                      else repr(part).encode())
-    digest = digest.digest()
-    if digest in _stage_cache:
-        _stage_cache.move_to_end(digest)
-        return _stage_cache[digest]
-    value = compute()
-    _stage_cache[digest] = value
-    while len(_stage_cache) > STAGE_CACHE_SIZE:
-        _stage_cache.popitem(last=False)
-    return value
-
-
-def forget_memoized() -> None:
-    """Empty the memo of :func:`memoized`: the next fits compute again (what a bench times)."""
-    _stage_cache.clear()
-
-
 def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compliance,
-                candidates, sessions, fit_settings):
+                candidates, sessions, fit_settings, memory):
     base, tool, rms, nominal, local = placed(arm, joints, measured, estimate_base,
                                              estimate_tool)
     folds = pose_folds(joints, STAGE_FOLDS, seed, fewer=True)
     if not folds:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                                 estimate_tool, compliance, candidates, sessions,
+                                 estimate_tool, compliance, candidates, sessions, memory,
                                  **fit_settings)
     prior = {'prior_std': stage_cv['prior_std'], 'full': stage_cv['geometry'] == 'full',
              'flat_prior': placed_frames(estimate_base, estimate_tool)}
-    constant = constant_fit(nominal, joints, local, fit_settings, **prior)
+    constant = constant_fit(nominal, joints, local, fit_settings, memory, **prior)
     loaded = None
     if compliance:
-        loaded = constant_fit(nominal, joints, local, fit_settings, True, **prior)
+        loaded = constant_fit(nominal, joints, local, fit_settings, memory, True, **prior)
         # The compliance is solved from a projection, linear in it: a deflection too large
         # for that (the poses cannot tell it from the errors) trains worse than none.
         stage_cv = {**stage_cv, 'compliance_kept': stage_cv['compliance_kept']

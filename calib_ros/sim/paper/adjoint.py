@@ -10,6 +10,7 @@ transform and the target offset on its training poses (the paper aligned the tra
 """
 
 from calib_ros.methods.adjoint import AdjointCalibration, REGRESSIONS
+from calib_ros.methods.stage_cv import StageMemory
 from calib_ros.metrics import MM
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
@@ -51,8 +52,10 @@ def table2(config: ArmTwinConfig = None, n_train=60, regressions=REGRESSIONS) ->
     order = np.random.default_rng(config.seed).permutation(len(joints))
     train, test = order[:n_train], order[n_train:]
     distances = {}
+    memory = StageMemory()   # the regressions' constant errors are the same fit
     for regression in regressions:
-        model = _fit(twin.nominal, regression, joints[train], measured[train], config.seed)
+        model = _fit(twin.nominal, regression, joints[train], measured[train], config.seed,
+                     memory=memory)
         if not distances:
             # Stage 1 alone (the rigid fit) and stages 1-2 are the same for every regression.
             distances['measured'] = _distance_mm(model.predict_nominal(joints[test]),
@@ -92,9 +95,10 @@ def table3(config: ArmTwinConfig = None, sizes=TRAINING_SIZES, repeats=1, folds=
             pool = np.flatnonzero(assignment != fold)
             for size in sizes:
                 train = rng.choice(pool, size, replace=False)
+                memory = StageMemory()   # the regressions' constant errors are the same fit
                 for name in regressions:
                     model = _fit(twin.nominal, name, joints[train], measured[train],
-                                 config.seed + repeat)
+                                 config.seed + repeat, memory=memory)
                     errors[(size, name)].append(_distance_mm(model.predict(joints[test]),
                                                              measured[test]))
     rows = [{'size': size, **{name: _stats(np.concatenate(errors[(size, name)]))

@@ -17,6 +17,7 @@ from calib_ros.methods.elga import minimize_elga
 from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.relm import RELMRegressor
+from calib_ros.methods.stage_cv import StageMemory
 from calib_ros.metrics import error_metrics, MM, rms_maxe
 from calib_ros.sim.twin import error_floor, RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
@@ -51,8 +52,10 @@ def table4(config: TwinConfig = None, split=None, auto=False, **method_settings)
     # Method B on the same split too (the prismatic boom is a twist like any other).
     others = (*(f'adjoint-{regression}' for regression in REGRESSIONS), 'lm', 'lm-relm',
               *(('auto',) if auto else ()))
+    memory = StageMemory()   # lm and lm-relm fit the same least squares, Method B alike
     for name in others:
-        other = make_method(name, seed=config.seed).fit(train.readings, train.measured)
+        other = make_method(name, seed=config.seed, memory=memory).fit(train.readings,
+                                                                       train.measured)
         rows[name if name != 'auto' else f'auto ({other.chosen_label_})'] = error_metrics(
             (test.measured - other.predict(test.readings)) * MM)
     rows['floor'] = error_metrics(error_floor(test) * MM)
@@ -246,8 +249,10 @@ def table6(config: TwinConfig = None, methods=('elga-relm', 'lm-relm')) -> dict:
     start = workspace.mean(axis=1)
     targets = iii_trajectory(twin.kinematics.position(start[None])[0])
     predictors = {'nominal': twin.kinematics.position}
+    memory = StageMemory()
     for name in methods:
-        model = make_method(name, seed=config.seed).fit(train.readings, train.measured)
+        model = make_method(name, seed=config.seed, memory=memory).fit(train.readings,
+                                                                       train.measured)
         predictors[name] = model.predict
     rows = {}
     for name, predict in predictors.items():
@@ -273,8 +278,10 @@ def residual_value(configs: dict, seeds=(0, 1, 2), methods=('lm', 'lm-relm', 'el
             train, test = experiment.train, experiment.test
             row = {'twin': label, 'seed': seed,
                    'floor': error_metrics(error_floor(test) * MM)['rmse_total']}
+            memory = StageMemory()
             for name in methods:
-                model = make_method(name, seed=seed).fit(train.readings, train.measured)
+                model = make_method(name, seed=seed, memory=memory).fit(train.readings,
+                                                                        train.measured)
                 row[name] = error_metrics((test.measured - model.predict(test.readings))
                                           * MM)['rmse_total']
             rows.append(row)
