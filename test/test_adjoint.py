@@ -7,8 +7,9 @@ import json
 
 from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.poe import iiwa7_arm
-from calib_ros.methods.adjoint import AdjointCalibration, INPUTS, power_features
+from calib_ros.methods.adjoint import AdjointCalibration, INPUTS
 from calib_ros.methods.constant_errors import fit_constant_errors
+from calib_ros.methods.error_regressions import power_features
 from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
@@ -233,7 +234,7 @@ def test_error_parameters_are_each_regression_s_own_prediction(campaign, feature
     modelled = [column for column, regressor in enumerate(model.regressors_)
                 if regressor is not None]
     assert 0 < len(modelled) < len(model.regressors_)   # some are constant: left out
-    x = model.feature_pipeline_.transform(model._regression_inputs(joints[60:70]))
+    x = model.feature_pipeline_.transform(model.regression_inputs(joints[60:70]))
     expected = np.zeros((10, len(model.regressors_)))
     for column in modelled:
         expected[:, column] = model.regressors_[column].predict(x)

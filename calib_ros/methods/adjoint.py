@@ -25,45 +25,28 @@ Stages of :meth:`AdjointCalibration.fit` (positions measured, as with a laser tr
 Prediction adds the modelled parameters to the identified arm at first order.
 """
 
-from calib_ros.errors import (
-    CalibrationError, ConfigError, ModelFileError, ShapeError)
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.kinematics.poe import (
     minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.contract import NotFittedError
+from calib_ros.methods.error_regressions import (
+    feature_pipeline, FEATURES, linear_model, MIN_TARGET_STD, out_of_fold_cv, r_squared,
+    regression_cv, transformed, veto_beyond_range)
 from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import check_nominal, read_base_state, stored_arm, stored_array
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.rigid import fit_base_and_tool
-from calib_ros.methods.selection import (
-    clearly_better, extrapolation_folds, group_poses, held_out_by_pose, pose_folds, vetoes)
+from calib_ros.methods.selection import pose_folds
 from calib_ros.methods.stage_cv import fitted_stages, StageMemory
 import numpy as np
-from sklearn.linear_model import ElasticNet, Lasso, Ridge
-from sklearn.pipeline import make_pipeline
-from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
 
 REGRESSIONS = ('ridge', 'lasso', 'elasticnet')
 INPUTS = ('position+joints', 'position', 'joints')
 #: ``inputs`` may also be 'cv': each of :data:`INPUTS` is tried, the pose-disjoint CV chooses.
 INPUT_CHOICES = (*INPUTS, 'cv')
-FEATURES = ('powers', 'polynomial')
-#: Error parameters whose per-pose values vary less than this are not modelled (zero).
-MIN_TARGET_STD = 1e-12
-
-
-def power_features(x, degree):
-    """Return the paper's polynomial inputs ``[x_1, x_1^2, ..., x_1^p, ..., x_n^p]``."""
-    x = np.asarray(x, dtype=float)
-    return np.hstack([x ** power for power in range(1, degree + 1)])
-
-
-def _feature_pipeline(kind, degree):
-    expand = (PolynomialFeatures(degree, include_bias=False) if kind == 'polynomial'
-              else FunctionTransformer(power_features, kw_args={'degree': degree}))
-    return make_pipeline(expand, StandardScaler())
 
 
 class AdjointCalibration:
@@ -156,7 +139,7 @@ class AdjointCalibration:
                 'l1_ratios': list(self.l1_ratios), 'estimate_base': self.estimate_base,
                 'estimate_tool': self.estimate_tool, 'tol': self.tol}
 
-    def _regression_inputs(self, joints, inputs=None):
+    def regression_inputs(self, joints, inputs=None):
         """Return the regressions' inputs at ``joints``: ``inputs``, or the fitted ones."""
         inputs = inputs or self.inputs_
         if inputs == 'joints':
@@ -169,10 +152,10 @@ class AdjointCalibration:
         Run the three stages of the module docstring; return ``self``.
 
         ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
-        where there are several. ``held`` is for the fits of :meth:`_out_of_fold_cv`: what
-        they take from the fit on all the poses instead of choosing it again ({'geometry':
-        (the kept stage, the prior), 'penalties': the regressions' penalties}); None, the
-        default, chooses everything.
+        where there are several. ``held`` is for the fits of
+        :func:`~calib_ros.methods.error_regressions.out_of_fold_cv`: what they take from the
+        fit on all the poses instead of choosing it again ({'geometry': (the kept stage, the
+        prior), 'penalties': the regressions' penalties}); None, the default, chooses all.
         """
         self._held = held
         memory = StageMemory() if self.memory is None else self.memory
@@ -226,101 +209,18 @@ class AdjointCalibration:
             self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
                                    'note': f'too few poses for the regressions: {too_few}'}
         elif self._held is None:
-            self.regression_cv_ = self._out_of_fold_cv(joints, measured, folds, sessions,
-                                                       memory)
+            self.regression_cv_ = out_of_fold_cv(self, joints, measured, folds, sessions, memory)
             if self.regression_cv_['kept']:
-                self._judge_beyond_range(joints, local, errors, sessions)
+                veto_beyond_range(self, joints, local, errors, sessions)
         if not self.regression_cv_['kept'] and self._held is None:
             # The regressions do not beat the constant errors on unseen poses: left out.
             self.regressors_ = [None] * errors.shape[1]
         return self
 
-    def _judge_beyond_range(self, joints, local, errors, sessions):
-        """
-        Leave the regressions out where they are clearly worse beyond the trained ranges.
-
-        On each extrapolation fold (:func:`~calib_ros.methods.selection.extrapolation_folds`)
-        the regressions are fitted again with their penalties on the fold's training poses
-        and predict its test poses as :meth:`predict` does, faded beyond the fold's training
-        inputs; on the arm identified from all the poses, with and without them (a fold's
-        geometry is the same for both). ``regression_cv_['extrapolation']`` holds both
-        figures; the regressions stay only where :func:`~calib_ros.methods.selection.choose`
-        does not veto them against the geometry alone.
-        """
-        folds = extrapolation_folds(joints, sessions)
-        modelled = [column for column, regressor in enumerate(self.regressors_)
-                    if regressor is not None]
-        if not folds or not modelled:
-            return
-        inputs = self._regression_inputs(joints)
-        features = self._features(inputs)
-        scales = np.std(errors[:, modelled], axis=0)
-        jacobian = self.identified_arm_.position_error_jacobian(joints)
-        residual = local - self.identified_arm_.position(joints)
-        with_squared, without_squared = [], []
-        for train, test in folds:
-            fit = fit_fixed_penalties(self.regression, features[train],
-                                      errors[np.ix_(train, modelled)] / scales,
-                                      [self.penalties_[column] for column in modelled],
-                                      self.tol)
-            predicted = np.zeros((len(test), errors.shape[1]))
-            predicted[:, modelled] = (features[test] @ fit.coef.T + fit.intercept) * scales
-            predicted *= range_weight(inputs[test], inputs[train].min(axis=0),
-                                      inputs[train].max(axis=0))[:, None]
-            corrected = residual[test] - np.einsum('nij,nj->ni', jacobian[test], predicted)
-            with_squared.append(np.sum(corrected ** 2, axis=1))
-            without_squared.append(np.sum(residual[test] ** 2, axis=1))
-        n_tested = sum(len(test) for _, test in folds)
-        beyond = {label: held_out_by_pose(squared, joints, folds)
-                  for label, squared in (('with', with_squared), ('without', without_squared))}
-        figures = {label: (float(np.sqrt(np.sum(value) / n_tested)), value)
-                   for label, value in beyond.items()}
-        self.regression_cv_['extrapolation'] = {label: rms for label, (rms, _) in
-                                                figures.items()}
-        vetoed = vetoes(figures, geometric=('without',))
-        if 'with' in vetoed:
-            self.regression_cv_.update(kept=False, note='the regressions are ' + vetoed['with'])
-
-    def _out_of_fold_cv(self, joints, measured, folds, sessions, memory) -> dict:
-        """
-        Return the CV RMS distance (m) with and without the regressions, out of fold.
-
-        Each fold fits the method again on its training poses (the rigid fit, the constant
-        errors and the regressions, with the inputs, the prior and the penalties chosen on
-        all the poses) and predicts its test poses with and without the regressions: both
-        figures are of unseen poses, on the same folds. The regressions are kept only where
-        they are better pose by pose (:func:`~calib_ros.methods.selection.clearly_better`): on
-        noise alone a penalty that all but zeroes them still wins by a hair. A fold too
-        small for the method leaves the regressions out, said in ``note``.
-        """
-        with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
-        settings = {**self.settings(), 'inputs': self.inputs_}
-        held = {'geometry': None if self.stage_cv_ is None else
-                (self.stage_cv_['geometry'], self.stage_cv_['prior_std']),
-                'penalties': self.penalties_}
-        for train, test in folds:
-            inner = AdjointCalibration(self.arm, seed=self.seed_, memory=memory, **settings)
-            try:
-                inner.fit(joints[train], measured[train],
-                          None if sessions is None else np.asarray(sessions)[train], held=held)
-            except CalibrationError as err:
-                return {'with': None, 'without': None, 'kept': False,
-                        'note': f'a CV fold cannot fit the regressions: {err}'}
-            with_squared[test] = np.sum((inner.predict(joints[test]) - measured[test]) ** 2,
-                                        axis=1)
-            without_squared[test] = np.sum((inner.predict_geometric(joints[test])
-                                            - measured[test]) ** 2, axis=1)
-        poses = group_poses(joints)
-        by_pose = [np.bincount(poses, weights=squared)
-                   for squared in (with_squared, without_squared)]
-        return {'with': float(np.sqrt(np.mean(with_squared))),
-                'without': float(np.sqrt(np.mean(without_squared))),
-                'kept': clearly_better(*by_pose)}
-
     def _fit_regressions(self, inputs_name, joints, local, errors, folds) -> dict:
         """Fit the regressions on one input set; return the fitted attributes by name."""
-        pipeline = _feature_pipeline(self.features, self.degree)
-        inputs = self._regression_inputs(joints, inputs_name)
+        pipeline = feature_pipeline(self.features, self.degree)
+        inputs = self.regression_inputs(joints, inputs_name)
         x = pipeline.fit_transform(inputs)
         varying = np.std(errors, axis=0) >= MIN_TARGET_STD
         if folds is None:
@@ -346,11 +246,11 @@ class AdjointCalibration:
         # With nothing modelled, the identified arm explains every pose: nothing to regress.
         for index, (column, scale) in enumerate(zip(modelled, scales)):
             # The plain model with the chosen penalty is what the model file stores.
-            model = _linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
-                                  fit.coef[index] * scale, fit.intercept[index] * scale)
+            model = linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
+                                 fit.coef[index] * scale, fit.intercept[index] * scale)
             regressors[column] = model
             penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
-            r2[column] = _r2(errors[:, column], x @ model.coef_ + model.intercept_)
+            r2[column] = r_squared(errors[:, column], x @ model.coef_ + model.intercept_)
         if modelled.size:
             unconverged = fit.unconverged
         # The CV of the regressions: each pose corrected by the fold that held it out.
@@ -358,26 +258,8 @@ class AdjointCalibration:
                 'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
                 'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
                 'penalties_': penalties,
-                'regression_cv_': self._regression_cv(joints, local, held_out)}
-
-    def _regression_cv(self, joints, local, held_out) -> dict:
-        """
-        Return the position RMSE (m) of the identified arm with and without the regressions.
-
-        ``held_out`` (N, 6 (n + 1)) are the error parameters of each pose as predicted by the
-        fold that did not train on it, on the arm identified from all the poses: what
-        chooses the regressions' inputs. Whether the regressions are kept is decided out of
-        fold (:meth:`_out_of_fold_cv`).
-        """
-        jacobian = self.identified_arm_.position_error_jacobian(joints)
-        residual = local - self.identified_arm_.position(joints)
-        corrected = residual - np.einsum('nij,nj->ni', jacobian, held_out)
-
-        def rms(values):
-            return float(np.sqrt(np.sum(values ** 2) / len(values)))
-
-        with_rms, without_rms = rms(corrected), rms(residual)
-        return {'with': with_rms, 'without': without_rms, 'kept': with_rms < without_rms}
+                'regression_cv_': regression_cv(self.identified_arm_, joints, local,
+                                                held_out)}
 
     def _check_fitted(self):
         if not hasattr(self, 'regressors_'):
@@ -387,8 +269,8 @@ class AdjointCalibration:
         """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
-        inputs = self._regression_inputs(joints)
-        x = self._features(inputs)
+        inputs = self.regression_inputs(joints)
+        x = self.regression_features(inputs)
         out = np.zeros((joints.shape[0], len(self.regressors_)))
         columns = [column for column, regressor in enumerate(self.regressors_)
                    if regressor is not None]
@@ -401,25 +283,17 @@ class AdjointCalibration:
         # Polynomials extrapolate wildly: the correction fades out beyond the trained range.
         return out * range_weight(inputs, self.input_low_, self.input_high_)[:, None]
 
-    def _features(self, inputs) -> np.ndarray:
-        """
-        Return ``feature_pipeline_.transform(inputs)`` for float inputs this class made.
-
-        The same operations less scikit-learn's checks of the input at each of the two
-        steps, which cost more than the operations: a corrected pose makes one call
-        (bench/bench_correction.py measures the pose's time).
-        """
-        expand, scaler = self.feature_pipeline_[0], self.feature_pipeline_[-1]
-        expanded = expand.func(inputs, **expand.kw_args) \
-            if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
-        return (expanded - scaler.mean_) / scaler.scale_
+    def regression_features(self, inputs) -> np.ndarray:
+        """Return the fitted regressions' features of ``inputs`` (``transformed``)."""
+        return transformed(self.feature_pipeline_, inputs)
 
     def beyond_range_rmse(self):
         """
         Return the RMS distance (m) its gates measured beyond the trained ranges, or None.
 
         The chosen constant errors' on the range folds (linearized, as the gate judged them),
-        times what the regressions kept make of it there (:meth:`_judge_beyond_range`).
+        times what the regressions kept make of it there
+        (:func:`~calib_ros.methods.error_regressions.veto_beyond_range`).
         """
         self._check_fitted()
         gate = self.stage_cv_
@@ -447,7 +321,7 @@ class AdjointCalibration:
         joints = check_joints(joints, self.arm.n_joints)
         if not self.has_residual():
             return np.zeros(len(joints))
-        return range_weight(self._regression_inputs(joints), self.input_low_, self.input_high_)
+        return range_weight(self.regression_inputs(joints), self.input_low_, self.input_high_)
 
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the nominal points (N, 3) in the measurement frame (stage 1 only)."""
@@ -535,7 +409,7 @@ class AdjointCalibration:
             if model.inputs_ not in INPUTS:
                 raise ModelFileError(f'inputs: expected one of {INPUTS}, got {model.inputs_!r}')
             model.input_cv_ = list(state['input_cv'])
-            model.feature_pipeline_ = _feature_pipeline(model.features, model.degree)
+            model.feature_pipeline_ = feature_pipeline(model.features, model.degree)
             n_inputs = int(state['scaler']['n_inputs'])
             model.input_low_ = stored_array(state['input_range']['low'], (n_inputs,))
             model.input_high_ = stored_array(state['input_range']['high'], (n_inputs,))
@@ -547,7 +421,7 @@ class AdjointCalibration:
             stored = state['regressors']
             if not isinstance(stored, list) or len(stored) != 6 * (n + 1):
                 raise ModelFileError(f'regressors: expected a list of {6 * (n + 1)}')
-            model.regressors_ = [None if item is None else _linear_model(
+            model.regressors_ = [None if item is None else linear_model(
                 model.regression, float(item['alpha']), float(item['l1_ratio']),
                 stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
             model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
@@ -562,23 +436,7 @@ class AdjointCalibration:
             raise
         except (KeyError, TypeError, ValueError, ConfigError) as err:
             raise ModelFileError(f'{method} model: malformed ({err!r})') from err
-        if n_inputs != model._regression_inputs(np.zeros((1, n))).shape[1]:
+        if n_inputs != model.regression_inputs(np.zeros((1, n))).shape[1]:
             raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
                                  f'{model.inputs_!r}')
         return model
-
-
-def _r2(target, predicted) -> float:
-    """Return the coefficient of determination, as ``r2_score`` of one varying target."""
-    return float(1.0 - np.sum((target - predicted) ** 2) / np.sum((target - target.mean()) ** 2))
-
-
-def _linear_model(regression, alpha, l1_ratio, coef, intercept):
-    """Return a plain Ridge, Lasso or ElasticNet with the given penalty and fitted weights."""
-    alpha = float(alpha)
-    model = {'ridge': lambda: Ridge(alpha=alpha), 'lasso': lambda: Lasso(alpha=alpha),
-             'elasticnet': lambda: ElasticNet(alpha=alpha, l1_ratio=float(l1_ratio))}[
-        regression]()
-    model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
-    model.n_features_in_ = model.coef_.size
-    return model

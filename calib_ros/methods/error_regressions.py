@@ -1,0 +1,174 @@
+# Copyright 2026 The calib_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Method B's regressions of the error parameters: their features, and the gates that keep them.
+
+:func:`feature_pipeline` makes the inputs' polynomial features; :func:`linear_model` the
+plain Ridge, Lasso or ElasticNet that the model file stores. The gates of
+:class:`~calib_ros.methods.adjoint.AdjointCalibration`: :func:`regression_cv` chooses the
+regressions' inputs, :func:`out_of_fold_cv` keeps the regressions only where they beat the
+identified geometry on unseen poses, and :func:`veto_beyond_range` leaves them out where
+they are clearly worse beyond the trained ranges.
+"""
+
+from calib_ros.errors import CalibrationError
+from calib_ros.methods.extrapolation import range_weight
+from calib_ros.methods.penalized import fit_fixed_penalties
+from calib_ros.methods.selection import (
+    clearly_better, extrapolation_folds, group_poses, held_out_by_pose, vetoes)
+import numpy as np
+from sklearn.linear_model import ElasticNet, Lasso, Ridge
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import FunctionTransformer, PolynomialFeatures, StandardScaler
+
+FEATURES = ('powers', 'polynomial')
+#: Error parameters whose per-pose values vary less than this are not modelled (zero).
+MIN_TARGET_STD = 1e-12
+
+
+def power_features(x, degree):
+    """Return the paper's polynomial inputs ``[x_1, x_1^2, ..., x_1^p, ..., x_n^p]``."""
+    x = np.asarray(x, dtype=float)
+    return np.hstack([x ** power for power in range(1, degree + 1)])
+
+
+def feature_pipeline(kind, degree):
+    """Return the regressions' features of ``kind`` (:data:`FEATURES`), standardized."""
+    expand = (PolynomialFeatures(degree, include_bias=False) if kind == 'polynomial'
+              else FunctionTransformer(power_features, kw_args={'degree': degree}))
+    return make_pipeline(expand, StandardScaler())
+
+
+def transformed(pipeline, inputs) -> np.ndarray:
+    """
+    Return ``pipeline.transform(inputs)`` of a :func:`feature_pipeline`, for float inputs.
+
+    The same operations less scikit-learn's checks of the input at each of the two steps,
+    which cost more than the operations: a corrected pose makes one call
+    (bench/bench_correction.py measures the pose's time).
+    """
+    expand, scaler = pipeline[0], pipeline[-1]
+    expanded = expand.func(inputs, **expand.kw_args) \
+        if isinstance(expand, FunctionTransformer) else expand.transform(inputs)
+    return (expanded - scaler.mean_) / scaler.scale_
+
+
+def r_squared(target, predicted) -> float:
+    """Return the coefficient of determination, as ``r2_score`` of one varying target."""
+    return float(1.0 - np.sum((target - predicted) ** 2) / np.sum((target - target.mean()) ** 2))
+
+
+def linear_model(regression, alpha, l1_ratio, coef, intercept):
+    """Return a plain Ridge, Lasso or ElasticNet with the given penalty and fitted weights."""
+    alpha = float(alpha)
+    model = {'ridge': lambda: Ridge(alpha=alpha), 'lasso': lambda: Lasso(alpha=alpha),
+             'elasticnet': lambda: ElasticNet(alpha=alpha, l1_ratio=float(l1_ratio))}[
+        regression]()
+    model.coef_, model.intercept_ = np.asarray(coef, dtype=float), float(intercept)
+    model.n_features_in_ = model.coef_.size
+    return model
+
+
+def regression_cv(arm, joints, local, held_out) -> dict:
+    """
+    Return the position RMSE (m) of the identified arm with and without the regressions.
+
+    ``held_out`` (N, 6 (n + 1)) are the error parameters of each pose as predicted by the
+    fold that did not train on it, on the arm identified from all the poses: what
+    chooses the regressions' inputs. Whether the regressions are kept is decided out of
+    fold (:func:`out_of_fold_cv`).
+    """
+    jacobian = arm.position_error_jacobian(joints)
+    residual = local - arm.position(joints)
+    corrected = residual - np.einsum('nij,nj->ni', jacobian, held_out)
+
+    def rms(values):
+        return float(np.sqrt(np.sum(values ** 2) / len(values)))
+
+    with_rms, without_rms = rms(corrected), rms(residual)
+    return {'with': with_rms, 'without': without_rms, 'kept': with_rms < without_rms}
+
+
+def out_of_fold_cv(model, joints, measured, folds, sessions, memory) -> dict:
+    """
+    Return the CV RMS distance (m) with and without the regressions, out of fold.
+
+    Each fold fits the method again on its training poses (the rigid fit, the constant
+    errors and the regressions, with the inputs, the prior and the penalties chosen on
+    all the poses) and predicts its test poses with and without the regressions: both
+    figures are of unseen poses, on the same folds. The regressions are kept only where
+    they are better pose by pose (:func:`~calib_ros.methods.selection.clearly_better`): on
+    noise alone a penalty that all but zeroes them still wins by a hair. A fold too
+    small for the method leaves the regressions out, said in ``note``.
+    """
+    with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
+    settings = {**model.settings(), 'inputs': model.inputs_}
+    held = {'geometry': None if model.stage_cv_ is None else
+            (model.stage_cv_['geometry'], model.stage_cv_['prior_std']),
+            'penalties': model.penalties_}
+    for train, test in folds:
+        inner = type(model)(model.arm, seed=model.seed_, memory=memory, **settings)
+        try:
+            inner.fit(joints[train], measured[train],
+                      None if sessions is None else np.asarray(sessions)[train], held=held)
+        except CalibrationError as err:
+            return {'with': None, 'without': None, 'kept': False,
+                    'note': f'a CV fold cannot fit the regressions: {err}'}
+        with_squared[test] = np.sum((inner.predict(joints[test]) - measured[test]) ** 2,
+                                    axis=1)
+        without_squared[test] = np.sum((inner.predict_geometric(joints[test])
+                                        - measured[test]) ** 2, axis=1)
+    poses = group_poses(joints)
+    by_pose = [np.bincount(poses, weights=squared)
+               for squared in (with_squared, without_squared)]
+    return {'with': float(np.sqrt(np.mean(with_squared))),
+            'without': float(np.sqrt(np.mean(without_squared))),
+            'kept': clearly_better(*by_pose)}
+
+
+def veto_beyond_range(model, joints, local, errors, sessions):
+    """
+    Leave the regressions out where they are clearly worse beyond the trained ranges.
+
+    On each extrapolation fold (:func:`~calib_ros.methods.selection.extrapolation_folds`)
+    the regressions are fitted again with their penalties on the fold's training poses
+    and predict its test poses as the model's ``predict`` does, faded beyond the fold's
+    training inputs; on the arm identified from all the poses, with and without them (a fold's
+    geometry is the same for both). ``regression_cv_['extrapolation']`` holds both
+    figures; the regressions stay only where :func:`~calib_ros.methods.selection.choose`
+    does not veto them against the geometry alone.
+    """
+    folds = extrapolation_folds(joints, sessions)
+    modelled = [column for column, regressor in enumerate(model.regressors_)
+                if regressor is not None]
+    if not folds or not modelled:
+        return
+    inputs = model.regression_inputs(joints)
+    features = model.regression_features(inputs)
+    scales = np.std(errors[:, modelled], axis=0)
+    jacobian = model.identified_arm_.position_error_jacobian(joints)
+    residual = local - model.identified_arm_.position(joints)
+    with_squared, without_squared = [], []
+    for train, test in folds:
+        fit = fit_fixed_penalties(model.regression, features[train],
+                                  errors[np.ix_(train, modelled)] / scales,
+                                  [model.penalties_[column] for column in modelled],
+                                  model.tol)
+        predicted = np.zeros((len(test), errors.shape[1]))
+        predicted[:, modelled] = (features[test] @ fit.coef.T + fit.intercept) * scales
+        predicted *= range_weight(inputs[test], inputs[train].min(axis=0),
+                                  inputs[train].max(axis=0))[:, None]
+        corrected = residual[test] - np.einsum('nij,nj->ni', jacobian[test], predicted)
+        with_squared.append(np.sum(corrected ** 2, axis=1))
+        without_squared.append(np.sum(residual[test] ** 2, axis=1))
+    n_tested = sum(len(test) for _, test in folds)
+    beyond = {label: held_out_by_pose(squared, joints, folds)
+              for label, squared in (('with', with_squared), ('without', without_squared))}
+    figures = {label: (float(np.sqrt(np.sum(value) / n_tested)), value)
+               for label, value in beyond.items()}
+    model.regression_cv_['extrapolation'] = {label: rms for label, (rms, _) in
+                                             figures.items()}
+    vetoed = vetoes(figures, geometric=('without',))
+    if 'with' in vetoed:
+        model.regression_cv_.update(kept=False, note='the regressions are ' + vetoed['with'])
