@@ -6,7 +6,8 @@
 from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.methods import factories
-from calib_ros.methods.auto import _Race, AutoCalibration
+from calib_ros.methods.auto import AutoCalibration
+from calib_ros.methods.race import Race
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
@@ -76,7 +77,7 @@ def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch
 def _race(errors_by_label):
     """Run a race on per-fold squared errors (equal folds of 10 samples) as auto does."""
     n_folds = len(next(iter(errors_by_label.values())))
-    race = _Race(list(errors_by_label), [10] * n_folds)
+    race = Race(list(errors_by_label), [10] * n_folds)
     for fold in range(n_folds):
         for label in race.running():
             race.record(label, fold, errors_by_label[label][fold], None)

@@ -47,8 +47,8 @@ from calib_ros.kinematics.poe import hat, SerialArm
 from calib_ros.methods.identifiability import (
     base_parameters, error_names, identifiable_subspace, orthogonal_projector, rigid_directions,
     STRUCTURAL_TOLERANCE, Subspace)
+from calib_ros.methods.joint_space import joint_jacobian
 from calib_ros.methods.lm import LOSSES
-from calib_ros.methods.residual import joint_jacobian
 import numpy as np
 from scipy.optimize import least_squares
 
