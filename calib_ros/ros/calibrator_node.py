@@ -44,6 +44,7 @@ single-threaded executors deliver all of them (bench/README.md, Figures behind d
 """
 
 from collections import deque
+from contextlib import contextmanager
 import json
 import sys
 import threading
@@ -58,6 +59,7 @@ from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
 from calib_ros.ros.calibrator_diagnostics import calibrator_status
 from calib_ros.ros.calibrator_heal import HEAL_CHECK_S, Healer
 from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
+from calib_ros.ros.calibrator_markers import CalibratorMarkers
 from calib_ros.ros.calibrator_parameters import (
     declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
     pairing_config, PAIRING_PARAMETERS)
@@ -66,7 +68,6 @@ from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, poi
 from calib_ros.ros.executable import (
     companion_arguments, COMPANION_STOP_S, CompanionExecutors, run_node)
 from calib_ros.ros.lifecycle import ManagedNode
-from calib_ros.ros.markers import build_markers, shown_rows
 from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.compensation import solve_command
 from calib_ros.workflow.guidance import GuidanceConfig
@@ -84,7 +85,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
 
 #: What the worker imports before its first job, so that the first answer comes in seconds.
 WORKER_PRELOAD = ('calib_ros.workflow.recalibration', 'calib_ros.reporting.report')
@@ -132,7 +132,6 @@ class CalibratorNode(ManagedNode):
         self._health_lock = threading.Lock()
         self._health_reference = None
         self._health = None
-        self._markers_due, self._markers_shown = float('inf'), 0
         self._store_failed_logged = 0
         self._position_variance = np.zeros(3)
         self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
@@ -146,7 +145,8 @@ class CalibratorNode(ManagedNode):
             self._worker.start()
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
         self._recalibrator = Recalibrator(self, self._worker_outcomes)
-        self._markers_pub = self.create_publisher(MarkerArray, 'calibrator/markers', qos.LATCHED)
+        self._markers = CalibratorMarkers(self, self._session.store, self._frame_id,
+                                          self._active_snapshot, self._get)
         self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
                                           self._worker_outcomes, self._guidance_config())
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
@@ -213,7 +213,7 @@ class CalibratorNode(ManagedNode):
                                                self._on_target, qos.SENSOR_INPUT)
         self.companion_nodes = (self.solver_node, self.commands_node)
         self._companions.start(self.companion_nodes)
-        self._markers_due = 0.0   # what configure drew, drawn again now that it is heard
+        self._markers.draw_soon()   # what configure drew, drawn again now that it is heard
 
     def deactivate(self):
         """Stop the input thread and the companions (a recalibration answers first)."""
@@ -295,7 +295,7 @@ class CalibratorNode(ManagedNode):
             self._activate(model, model_id, document)
             self.get_logger().info(f'loaded model {model_id} from {path}')
             return
-        self._publish_markers()
+        self._markers.publish()
 
     def _activate(self, model, model_id, document):
         """Make ``model`` the active one: its checks start (or go on) from here."""
@@ -307,7 +307,7 @@ class CalibratorNode(ManagedNode):
             self._health = None
             self._session.activate(model_id)   # where the store cannot yet, check() will
         self._check_model()
-        self._publish_markers()
+        self._markers.publish()
 
     def _health_config(self) -> HealthConfig:
         return health_config(self._get)
@@ -334,6 +334,12 @@ class CalibratorNode(ManagedNode):
     def history(self) -> ModelHistory:
         """Return the active model's file and the history of the accepted ones."""
         return self._history
+
+    @contextmanager
+    def _active_snapshot(self):
+        """Yield (model, model id) with the activations held off (the markers' snapshot)."""
+        with self._health_lock:
+            yield self._model, self._model_id
 
     def active_model(self) -> tuple:
         """Return (model id, model document) of the active model ('', None: none)."""
@@ -409,27 +415,6 @@ class CalibratorNode(ManagedNode):
                              self._kinematics.position if model is None else model.predict,
                              self._frame_id, self._get('pose_tolerance'))
 
-    def _publish_markers(self):
-        """Publish calibrator/markers: the stored samples, and the active model's view."""
-        self._markers_due = float('inf')
-        dataset = self._session.store.dataset()
-        self._markers_shown = len(dataset)
-        dataset = dataset.subset(shown_rows(len(dataset)))
-        header = PointStamped().header
-        header.frame_id = self._frame_id
-        header.stamp = self.get_clock().now().to_msg()
-        with self._health_lock:
-            model, model_id = self._model, self._model_id
-            predicted = None if model is None else model.predict(dataset.joints)
-            _, _, check_points, _, verdicts = self._session.store.checks(model_id) if \
-                model is not None else (None, None, None, None, ())
-        if check_points is not None:
-            rows = shown_rows(len(check_points))
-            check_points, verdicts = check_points[rows], [verdicts[i] for i in rows]
-        self._markers_pub.publish(build_markers(
-            header, dataset.positions, predicted,
-            self._get('markers_residual_scale'), check_points, verdicts))
-
     # -- inputs ----------------------------------------------------------------------------------
     def _on_target(self, msg):
         """Publish the joint command whose calibrated mast end reaches the target point."""
@@ -488,11 +473,8 @@ class CalibratorNode(ManagedNode):
         checked = self._check_model()
         self._healer.request_if_due(self._model_id, self._health,
                                     None if self._health is None else self._health.checks)
-        if checked or len(self._session.store) != self._markers_shown:
-            self._markers_due = min(self._markers_due, time.monotonic() +
-                                    self._get('markers_period_s'))
-        if time.monotonic() >= self._markers_due:
-            self._publish_markers()
+        self._markers.note(checked)
+        self._markers.publish_if_due()
         age = None if self._model_loaded_at is None else \
             time.monotonic() - self._model_loaded_at
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
