@@ -34,5 +34,5 @@ def test_copyright():
     assert files, 'no Python sources found'
     missing = [str(path.relative_to(ROOT)) for path in files
                if not path.read_text(encoding='utf-8').startswith(HEADER)]
-    assert not missing, 'files without the Apache-2.0 header:\n' + '\n'.join(missing)
+    assert not missing, 'files without the copyright and SPDX header:\n' + '\n'.join(missing)
     assert (ROOT / 'LICENSE').read_text(encoding='utf-8').lstrip().startswith('Apache License')

@@ -12,6 +12,7 @@ LINT = 'import sys; from ament_flake8.main import main; sys.exit(main([]))'
 
 @pytest.mark.flake8
 @pytest.mark.linter
+@pytest.mark.process
 def test_flake8():
     # In a process of its own: flake8 forks its checkers, and a fork of a pytest worker that
     # ran a live test before (the middleware's threads still in it) can crash or hang.
