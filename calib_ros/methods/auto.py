@@ -13,7 +13,7 @@ import multiprocessing
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
 from calib_ros.methods.contract import NotFittedError
-from calib_ros.methods.factories import FACTORIES, LM_METHODS
+from calib_ros.methods.factories import FACTORIES, LM_METHODS, SHARES_STAGES
 from calib_ros.methods.race import Race
 from calib_ros.methods.selection import (
     extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
@@ -170,7 +170,7 @@ class AutoCalibration:
         name, settings = _candidate(label)
         if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
             settings = {**settings, **self.estimate}
-        if name.startswith('adjoint-') or name in LM_METHODS:
+        if name in SHARES_STAGES:
             settings['memory'] = memory
         return FACTORIES[name](self.robot, seed=seed, **settings)
 

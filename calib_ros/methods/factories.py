@@ -80,6 +80,9 @@ FACTORIES = {'rigid': _rigid, 'elga': _elga, 'elga-relm': _elga_relm,
              'lm': _least_squares(False), 'lm-relm': _least_squares(True),
              'elga-lm-relm': _elga_lm_relm, 'adjoint-ridge': _adjoint('ridge'),
              'adjoint-lasso': _adjoint('lasso'), 'adjoint-elasticnet': _adjoint('elasticnet')}
+#: The methods that fit stages (stage_cv), and take a ``memory`` (a StageMemory) that fits of
+#: the same samples share.
+SHARES_STAGES = (*LM_METHODS, 'adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet')
 #: Method name -> class with ``from_dict(state, method, robot)``.
 METHOD_CLASSES = {'rigid': _RigidFile, 'elga': ElgaRelmCalibration,
                   'elga-relm': ElgaRelmCalibration, 'lm': _LeastSquaresFile,

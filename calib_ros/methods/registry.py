@@ -16,7 +16,7 @@ calibrator node and the experiments choose one by name:
 from calib_ros.errors import ConfigError
 from calib_ros.methods.auto import AutoCalibration
 from calib_ros.methods.contract import ReportsIdentifiability, resolved
-from calib_ros.methods.factories import FACTORIES
+from calib_ros.methods.factories import FACTORIES, SHARES_STAGES
 from calib_ros.metrics import evaluation
 
 
@@ -34,9 +34,6 @@ def evaluate_model(model, dataset) -> dict:
 
 #: Method name -> factory taking the robot and the method's settings as keyword arguments.
 METHODS = {**FACTORIES, 'auto': AutoCalibration}
-#: The methods that fit stages, and take a ``memory`` (a StageMemory) that fits share.
-SHARES_STAGES = ('lm', 'lm-relm', 'elga-lm-relm', 'adjoint-ridge', 'adjoint-lasso',
-                 'adjoint-elasticnet', 'auto')
 
 
 def applicable_methods(robot=None) -> list:
@@ -68,10 +65,12 @@ def make_method(name: str, robot=None, memory=None, **settings):
     Build the calibration method ``name`` for ``robot`` with ``settings``.
 
     ``memory``: a :class:`~calib_ros.methods.stage_cv.StageMemory` for methods fitted on the
-    same samples to share, given to those that fit stages (:data:`SHARES_STAGES`).
+    same samples to share, given to those that fit stages
+    (:data:`~calib_ros.methods.factories.SHARES_STAGES`) and to auto, which shares it among
+    its candidates.
     """
     if name not in METHODS:
         raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
-    if memory is not None and name in SHARES_STAGES:
+    if memory is not None and (name in SHARES_STAGES or name == 'auto'):
         settings['memory'] = memory
     return METHODS[name](robot, **settings)

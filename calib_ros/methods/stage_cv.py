@@ -73,7 +73,7 @@ def candidate_label(geometry, prior_std=None) -> str:
 
 
 def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                      estimate_tool, compliance, candidates=None, sessions=None, memory=None,
+                      estimate_tool, compliance, memory, candidates=None, sessions=None,
                       **fit_settings) -> dict:
     """
     Choose the constant errors' candidate and gate the stages by cross-validation.
@@ -97,9 +97,8 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
     ``compliance``, the constant errors and the joint compliance identified together are
     compared with the constant errors alone on ``folds``, the same folds for both
     (``compliance`` and ``compliance_without``; ``compliance_kept``). ``memory``: the
-    :class:`StageMemory` of the fits (default: one of this call's own).
+    :class:`StageMemory` of the fits.
     """
-    memory = StageMemory() if memory is None else memory
     groups = group_poses(joints)
     names = error_names(arm)
     free = np.array([name not in fit_settings.get('fixed', ()) for name in names])
@@ -371,7 +370,7 @@ def _fit_stages(arm, joints, measured, estimate_base, estimate_tool, seed, compl
     if not folds:
         raise CalibrationError('the stage gate needs samples at 2 or more poses')
     stage_cv = constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_base,
-                                 estimate_tool, compliance, candidates, sessions, memory,
+                                 estimate_tool, compliance, memory, candidates, sessions,
                                  **fit_settings)
     prior = {'prior_std': stage_cv['prior_std'], 'full': stage_cv['geometry'] == 'full',
              'flat_prior': placed_frames(estimate_base, estimate_tool)}
