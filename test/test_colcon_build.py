@@ -82,6 +82,8 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     summary = results.stdout.strip().splitlines()[-1]
     tests, errors, failures, skipped = (int(n) for n in re.findall(r'(\d+) \w+', summary))
     assert errors == failures == 0 and tests - skipped >= 30, results.stdout
-    # The fast tier's selection: the live test of model health, selected, is not among them.
+    # The fast tier's selection: the lint tests and test_relm are among them, the live test
+    # of model health, selected, is not.
     report = (tmp_path / 'build' / 'calib_ros' / 'pytest.xml').read_text(encoding='utf-8')
     assert 'test_ros_health' not in report and 'test_relm' in report
+    assert all(f'test_{lint}' in report for lint in ('flake8', 'pep257', 'copyright'))
