@@ -49,14 +49,17 @@ def group_poses(joints, tolerance: float = POSE_TOLERANCE) -> np.ndarray:
     """
     joints = np.asarray(joints, dtype=float)
     labels = np.full(len(joints), -1)
-    representatives = np.zeros((0, joints.shape[1] if joints.ndim == 2 else 0))
+    representatives = np.zeros((len(joints), joints.shape[1] if joints.ndim == 2 else 0))
+    n_poses = 0
     for row, reading in enumerate(joints):
-        close = np.flatnonzero(np.max(np.abs(representatives - reading), axis=1) <= tolerance)
+        close = np.flatnonzero(np.max(np.abs(representatives[:n_poses] - reading), axis=1)
+                               <= tolerance)
         if close.size:
             labels[row] = close[0]
         else:
-            labels[row] = len(representatives)
-            representatives = np.vstack([representatives, reading])
+            labels[row] = n_poses
+            representatives[n_poses] = reading
+            n_poses += 1
     return labels
 
 

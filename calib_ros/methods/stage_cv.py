@@ -225,19 +225,55 @@ def held_out_errors(columns, penalty, residual, groups, held_out) -> np.ndarray:
     least. One pose a fold is leave-one-pose-out CV. The entries are the poses that some
     fold holds out, in the order of their labels, each summed over the folds that do.
     """
-    gram = columns.T @ columns + penalty
-    inverse = np.linalg.pinv(gram, rcond=STRUCTURAL_TOLERANCE, hermitian=True)
+    # The hat is W W^T, W = columns G^-1/2 with G^-1 the penalized Gram's pseudo-inverse (as
+    # numpy's pinv cuts it): a fold's block of it is its rows of W.
+    values, vectors = np.linalg.eigh(columns.T @ columns + penalty)
+    kept = values > STRUCTURAL_TOLERANCE * np.max(np.abs(values), initial=0.0)
+    whitened = columns @ (vectors[:, kept] / np.sqrt(values[kept]))
     coordinates = np.repeat(groups, 3)
     squared = np.zeros(int(groups.max()) + 1)
     tested = np.zeros(squared.size, dtype=bool)
+    # Each pose's rows, from one sort; a fold's are its poses' in the order of the rows.
+    order = np.argsort(coordinates, kind='stable')
+    bounds = np.searchsorted(coordinates[order], np.arange(squared.size + 1))
+    by_size = {}
     for fold in held_out:
-        rows = np.flatnonzero(np.isin(coordinates, fold))
-        block = columns[rows]
-        leverage = np.eye(rows.size) - block @ inverse @ block.T
-        error = np.linalg.lstsq(leverage, residual[rows], rcond=1e-9)[0] ** 2
-        squared += np.bincount(coordinates[rows], weights=error, minlength=squared.size)
+        rows = np.sort(np.concatenate([order[bounds[pose]:bounds[pose + 1]] for pose in fold]))
+        by_size.setdefault(rows.size, []).append(rows)
         tested[fold] = True
+    # The folds with as many rows at once: leave-one-pose-out has hundreds of small ones.
+    for rows in map(np.stack, by_size.values()):                 # (k, m)
+        error = _leverage_solutions(whitened[rows], residual[rows]) ** 2
+        squared += np.bincount(coordinates[rows].ravel(), weights=error.ravel(),
+                               minlength=squared.size)
     return squared[tested]
+
+
+def _leverage_solutions(block, targets, rcond=1e-9) -> np.ndarray:
+    """
+    Return ``(I - B B^T)^+ r`` (k, m) for blocks ``B`` (k, m, r) and targets ``r`` (k, m).
+
+    The least-squares solution of least norm, as :func:`numpy.linalg.lstsq` with ``rcond``
+    gives it (eigenvalues at most ``rcond`` times the largest in size taken as zero), from the
+    eigenvalues of ``I - B B^T``: ``1 - s^2`` along ``B``'s left singular vectors, 1 across
+    them. A block of more rows than columns (a fold of many poses) is solved in its r
+    columns, not its m rows.
+    """
+    if block.shape[2] == 0:
+        return targets          # nothing fitted: the held-out poses keep their residual
+    if block.shape[1] <= block.shape[2]:
+        leverage = np.eye(block.shape[1]) - block @ block.transpose(0, 2, 1)
+        eigenvalues, left = np.linalg.eigh(leverage)
+        across, largest = np.zeros(targets.shape), np.max(np.abs(eigenvalues), axis=1)
+    else:
+        left, singular, _ = np.linalg.svd(block, full_matrices=False)
+        eigenvalues = 1.0 - singular ** 2
+        across = targets - np.einsum('kmi,ki->km', left, np.einsum('kmi,km->ki', left, targets))
+        largest = np.max(np.abs(eigenvalues), axis=1, initial=1.0)
+    usable = np.abs(eigenvalues) > rcond * largest[:, np.newaxis]
+    inverse = np.where(usable, 1.0 / np.where(usable, eigenvalues, 1.0), 0.0)
+    along = np.einsum('kmi,ki->km', left, inverse * np.einsum('kmi,km->ki', left, targets))
+    return along + across
 
 
 def constant_fit(nominal, joints, local, fit_settings, memory, compliance=False,
