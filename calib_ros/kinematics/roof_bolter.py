@@ -17,10 +17,12 @@ so evaluating thousands of candidate parameter vectors is a matrix product.
 Units are SI throughout: metres and radians.
 """
 
-from dataclasses import dataclass
 import math
 
 from calib_ros.errors import ShapeError
+from calib_ros.kinematics.roof_bolter_chain import (
+    LINKS, one_pose, PARAMETER_AXES, PARAMETER_LINKS, PARAMETER_NAMES, position_of_one,
+    SLIDING_LINKS, translation_matrix, TURN_JOINTS, TURN_TERMS, TURNING_LINKS)
 from calib_ros.kinematics.transforms import check_joints, rot_z
 import numpy as np
 
@@ -28,7 +30,6 @@ JOINT_NAMES = (
     'boom_swing', 'boom_lift', 'boom_extension', 'mast_pitch', 'mast_swing', 'mast_roll',
 )
 JOINT_TYPES = ('revolute', 'revolute', 'prismatic', 'revolute', 'revolute', 'revolute')
-PARAMETER_NAMES = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h', 'x6', 'y6', 'z6')
 
 #: Design values of the eleven geometric parameters, metres (paper, section 3.1).
 DESIGN_PARAMETERS = np.array(
@@ -49,128 +50,6 @@ _I3 = np.eye(3)
 POSE_CACHE_ROWS = 64
 
 
-@dataclass(frozen=True)
-class _Link:
-    """One factor ``Trans(t) @ fixed_rotation @ motion`` of the chain."""
-
-    fixed_rotation: np.ndarray
-    # Parameter index feeding each translation component (x, y, z), or -1 for a zero component.
-    translation_params: tuple
-    # Index into the joint vector of the joint this link moves with, or -1 for a fixed link.
-    joint: int = -1
-    # For a prismatic joint: the translation direction in the parent frame.
-    slide_axis: tuple = ()
-
-
-def _rot(rows):
-    return np.array(rows, dtype=float)
-
-
-_LINKS = (
-    _Link(_I3, (-1, -1, -1), joint=0),
-    _Link(_rot([[1, 0, 0], [0, 0, 1], [0, -1, 0]]), (0, -1, 1), joint=1),
-    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (2, 3, -1), joint=2, slide_axis=(1., 0., 0.)),
-    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (-1, -1, -1), joint=3),
-    _Link(_rot([[1, 0, 0], [0, 0, -1], [0, 1, 0]]), (4, 5, -1), joint=4),
-    _Link(_rot([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]), (6, -1, 7), joint=5),
-    _Link(_rot([[0, 0, -1], [0, 1, 0], [1, 0, 0]]), (8, 9, 10)),
-)
-
-
-def _parameter_places() -> tuple:
-    """Return each parameter's link and axis: each moves one translation component of one link."""
-    links = np.full(len(PARAMETER_NAMES), -1)
-    axes = np.full(len(PARAMETER_NAMES), -1)
-    for k, link in enumerate(_LINKS):
-        for axis, index in enumerate(link.translation_params):
-            if index >= 0:
-                if links[index] >= 0:
-                    raise AssertionError(f'parameter {PARAMETER_NAMES[index]} moves two links')
-                links[index], axes[index] = k, axis
-    if (links < 0).any():
-        raise AssertionError('every geometric parameter must move one link')
-    return links, axes
-
-
-#: Per parameter: the link whose translation it moves, and the axis (x, y, z) it moves.
-_PARAMETER_LINKS, _PARAMETER_AXES = _parameter_places()
-_SLIDING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.slide_axis)
-#: The links that turn with a revolute joint, and those joints.
-_TURNING_LINKS = tuple(k for k, link in enumerate(_LINKS) if link.joint >= 0 and
-                       not link.slide_axis)
-_TURN_JOINTS = np.array([_LINKS[k].joint for k in _TURNING_LINKS])
-#: Rz(theta) = Z + cos(theta) C + sin(theta) S; here R_fixed @ Z, @ C, @ S of each turning link.
-_TURN_TERMS = tuple(
-    np.array([_LINKS[k].fixed_rotation @ term for k in _TURNING_LINKS])
-    for term in (np.diag([0.0, 0.0, 1.0]), np.diag([1.0, 1.0, 0.0]),
-                 np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])))
-
-
-def _signed_permutation_columns(rotation) -> tuple:
-    """Return, per column of a signed permutation matrix, the (row, sign) of its one entry."""
-    columns = []
-    for column in np.asarray(rotation).T:
-        (rows,) = np.nonzero(column)
-        if len(rows) != 1 or abs(column[rows[0]]) != 1.0:
-            raise AssertionError(f'fixed rotation {rotation.tolist()} is not a signed permutation')
-        columns.append((int(rows[0]), float(column[rows[0]])))
-    return tuple(columns)
-
-
-#: Per link, per column of its fixed rotation: the (row, sign) of its one entry, so that
-#: ``R @ R_fixed`` on plain floats picks (and negates) columns of ``R``.
-_FIXED_COLUMNS = tuple(_signed_permutation_columns(link.fixed_rotation) for link in _LINKS)
-#: Per link, the joint whose Rz(theta) follows its fixed rotation, or -1.
-_TURN_OF_LINK = tuple(link.joint if k in _TURNING_LINKS else -1 for k, link in enumerate(_LINKS))
-#: Per parameter, as plain ints: (link, axis) of :data:`_PARAMETER_LINKS`, ``_PARAMETER_AXES``.
-_PARAMETER_PLACES = tuple(zip(_PARAMETER_LINKS.tolist(), _PARAMETER_AXES.tolist()))
-
-
-def _scaled(column, factor) -> tuple:
-    return column if factor == 1.0 else \
-        (factor * column[0], factor * column[1], factor * column[2])
-
-
-def _one_pose(q) -> tuple:
-    """
-    Return one pose's A (its columns) and b of :meth:`position_model`, and R's columns.
-
-    ``q`` is a list of six finite floats. Plain floats: on one pose, a quarter of the time of
-    the array code, which a corrected pose waits for; the property tests hold both to the
-    same answers.
-    """
-    columns = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    parents = []
-    for fixed, turn in zip(_FIXED_COLUMNS, _TURN_OF_LINK):
-        parents.append(columns)
-        turned = [_scaled(columns[row], sign) for row, sign in fixed]
-        if turn >= 0:
-            # R @ Rz(theta): the first two columns turn, the third stays.
-            c, s = math.cos(q[turn]), math.sin(q[turn])
-            x, y, z = turned
-            turned = ((c * x[0] + s * y[0], c * x[1] + s * y[1], c * x[2] + s * y[2]),
-                      (c * y[0] - s * x[0], c * y[1] - s * x[1], c * y[2] - s * x[2]), z)
-        columns = tuple(turned)
-    design = tuple(parents[k][axis] for k, axis in _PARAMETER_PLACES)
-    offset = [0.0, 0.0, 0.0]
-    for k in _SLIDING_LINKS:
-        link = _LINKS[k]
-        for axis, weight in enumerate(link.slide_axis):
-            if weight:
-                step = _scaled(parents[k][axis], weight * q[link.joint])
-                offset = [total + part for total, part in zip(offset, step)]
-    return design, tuple(offset), columns
-
-
-def _position_of_one(pose, params) -> list:
-    """Return the position [x, y, z] of :func:`_one_pose`'s ``pose`` for 11 float params."""
-    design, offset, _ = pose
-    x, y, z = offset
-    for value, (ax, ay, az) in zip(params, design):
-        x, y, z = x + value * ax, y + value * ay, z + value * az
-    return [x, y, z]
-
-
 def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray:
     """Return ``params`` as a float array of shape (n_params,) or (M, n_params)."""
     array = np.asarray(params, dtype=float)
@@ -178,15 +57,6 @@ def check_parameters(params, n_params: int = len(PARAMETER_NAMES)) -> np.ndarray
         raise ShapeError(
             f'params: expected shape ({n_params},) or (M, {n_params}), got {np.shape(params)}')
     return array
-
-
-def _translation_matrix(link: _Link, n_params: int) -> np.ndarray:
-    """Return S (3, n_params) with ``t = S @ params``, the link's parameter translation."""
-    selector = np.zeros((3, n_params))
-    for axis, index in enumerate(link.translation_params):
-        if index >= 0:
-            selector[axis, index] = 1.0
-    return selector
 
 
 class _PoseEntry:
@@ -257,7 +127,7 @@ class RoofBolterKinematics:
             raise ShapeError(f'{self.name}: expected {len(JOINT_NAMES)} joint names and limits '
                              f'(6, 2), got {len(self.joint_names)} and {self.joint_limits.shape}')
         n_params = len(PARAMETER_NAMES)
-        self._selectors = tuple(_translation_matrix(link, n_params) for link in _LINKS)
+        self._selectors = tuple(translation_matrix(link, n_params) for link in LINKS)
 
     @property
     def n_joints(self) -> int:
@@ -287,13 +157,13 @@ class RoofBolterKinematics:
     def _compose_chain(q) -> np.ndarray:
         # Every turning link's R_fixed @ Rz(theta) at once, from the premultiplied terms of
         # Rz: on one pose, half the time of composing them link by link.
-        fixed, cos_term, sin_term = _TURN_TERMS
-        theta = q[:, _TURN_JOINTS, np.newaxis, np.newaxis]
+        fixed, cos_term, sin_term = TURN_TERMS
+        theta = q[:, TURN_JOINTS, np.newaxis, np.newaxis]
         turned = fixed + np.cos(theta) * cos_term + np.sin(theta) * sin_term
-        local = dict(zip(_TURNING_LINKS, turned.swapaxes(0, 1)))
-        chain = np.empty((len(_LINKS) + 1, q.shape[0], 3, 3))
+        local = dict(zip(TURNING_LINKS, turned.swapaxes(0, 1)))
+        chain = np.empty((len(LINKS) + 1, q.shape[0], 3, 3))
         chain[0] = _I3
-        for k, link in enumerate(_LINKS):
+        for k, link in enumerate(LINKS):
             np.matmul(chain[k], local.get(k, link.fixed_rotation), out=chain[k + 1])
         return chain
 
@@ -309,7 +179,7 @@ class RoofBolterKinematics:
         return entry
 
     def _single_pose(self, q) -> 'tuple | None':
-        """Return :func:`_one_pose` of (N, 6) ``q`` if N is 1 and q is finite (kept); else None."""
+        """Return :func:`one_pose` of (N, 6) ``q`` if N is 1 and q is finite (kept); else None."""
         if len(q) != 1:
             return None
         row = q[0].tolist()
@@ -317,7 +187,7 @@ class RoofBolterKinematics:
             return None   # the arrays give NaN where math.cos of an infinity raises
         entry = self._small_pose_entry(q)
         if entry.one is None:
-            entry.one = _one_pose(row)
+            entry.one = one_pose(row)
         return entry.one
 
     def position_model(self, joints, frames=None):
@@ -343,10 +213,10 @@ class RoofBolterKinematics:
         # its column of A is that column of the parent rotation.
         parents = frames.parent_rotations
         design = np.ascontiguousarray(
-            parents[_PARAMETER_LINKS, :, :, _PARAMETER_AXES].transpose(1, 2, 0))
+            parents[PARAMETER_LINKS, :, :, PARAMETER_AXES].transpose(1, 2, 0))
         offset = np.zeros((q.shape[0], 3))
-        for k in _SLIDING_LINKS:
-            link = _LINKS[k]
+        for k in SLIDING_LINKS:
+            link = LINKS[k]
             offset += (parents[k] @ np.asarray(link.slide_axis)) * q[:, link.joint, np.newaxis]
         if entry is not None:
             _read_only(design, offset)
@@ -363,7 +233,7 @@ class RoofBolterKinematics:
         q = check_joints(joints, len(JOINT_NAMES))
         pose = self._single_pose(q) if params.ndim == 1 else None
         if pose is not None:
-            return np.array([_position_of_one(pose, params.tolist())])
+            return np.array([position_of_one(pose, params.tolist())])
         design, offset = self.position_model(q)
         if params.ndim == 1:
             return design @ params + offset
@@ -381,7 +251,7 @@ class RoofBolterKinematics:
         q = check_joints(joints, len(JOINT_NAMES))
         pose = self._single_pose(q)
         if pose is not None:
-            (rx, ry, rz), (x, y, z) = pose[2], _position_of_one(pose, params.tolist())
+            (rx, ry, rz), (x, y, z) = pose[2], position_of_one(pose, params.tolist())
             return np.array([[[rx[0], ry[0], rz[0], x], [rx[1], ry[1], rz[1], y],
                               [rx[2], ry[2], rz[2], z], [0.0, 0.0, 0.0, 1.0]]])
         frames = self.frames(q)
@@ -401,9 +271,9 @@ class RoofBolterKinematics:
         params = self.design_parameters if params is None else check_parameters(params)
         q = check_joints(joints, len(JOINT_NAMES))
         n = q.shape[0]
-        out = np.zeros((len(_LINKS), n, 4, 4))
+        out = np.zeros((len(LINKS), n, 4, 4))
         out[:, :, 3, 3] = 1.0
-        for k, link in enumerate(_LINKS):
+        for k, link in enumerate(LINKS):
             translation = np.broadcast_to(self._selectors[k] @ params, (n, 3)).copy()
             if link.slide_axis:
                 translation += np.asarray(link.slide_axis) * q[:, link.joint, np.newaxis]
@@ -432,7 +302,7 @@ class RoofBolterKinematics:
         # Origins of every frame: cumulative sum of the rotated translations.
         origins = np.zeros((q.shape[0], 3))
         origin_after = []
-        for k, link in enumerate(_LINKS):
+        for k, link in enumerate(LINKS):
             parent = frames.parent_rotations[k]
             step = parent @ (self._selectors[k] @ params)
             if link.slide_axis:
@@ -441,7 +311,7 @@ class RoofBolterKinematics:
             origin_after.append(origins)
         tip = origin_after[-1]
         jac = np.zeros((q.shape[0], 6, len(JOINT_NAMES)))
-        for k, link in enumerate(_LINKS):
+        for k, link in enumerate(LINKS):
             if link.joint < 0:
                 continue
             if link.slide_axis:
