@@ -16,6 +16,7 @@ from calib_ros.ros.calibrator_node import CalibratorNode, PLAN_CHECK_S
 from calib_ros.ros.conversions import (
     array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
 from calib_ros.sim.twin import RoofBolterTwin
+from calib_ros.workflow.model_io import model_from_document
 from calib_ros.workflow.pairing import Sample
 from calib_ros.workflow.sample_store import SampleStore
 from diagnostic_msgs.msg import DiagnosticArray
@@ -142,7 +143,7 @@ def test_a_dwell_becomes_one_stored_sample_and_poses_flow(graph, tmp_path, input
     io.dwell(np.full(6, 0.1), [3.7, -0.1, 1.5], start_s=1.0)
     io.dwell(np.full(6, 0.2), [3.6, -0.2, 1.6], start_s=3.0)
     assert graph.spin_until(lambda: io.diagnostics().get('samples_stored') == '2')
-    dataset = node._session.store.dataset()
+    dataset = node.session.store.dataset()
     np.testing.assert_allclose(dataset.positions, [[3.7, -0.1, 1.5], [3.6, -0.2, 1.6]])
     # A nominal pose for every joint state, with its stamp; no corrected pose without a model.
     assert graph.spin_until(lambda: len(io.received['nominal']) == 60)
@@ -246,7 +247,7 @@ def test_invalid_parameters_are_refused_and_the_old_value_kept(graph, tmp_path):
     result = node.set_parameters([Parameter('data_dir', value='/elsewhere')])[0]
     assert not result.successful
     assert node.set_parameters([Parameter('dwell_s', value=0.5)])[0].successful
-    assert node._session.pairer.config.dwell_s == 0.5
+    assert node.session.pairer.config.dwell_s == 0.5
 
 
 def test_recalibrate_with_too_few_samples_says_so(graph, tmp_path):
@@ -304,7 +305,7 @@ def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
     model_id = report['model_id']
     graph.remove(node)
     restarted = _calibrator(graph, tmp_path)
-    assert restarted._model_id == model_id and len(restarted._session.store) == 480
+    assert restarted.active_model()[0] == model_id and len(restarted.session.store) == 480
 
 
 def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):
@@ -344,7 +345,7 @@ def test_a_worse_model_never_replaces_the_active_one(graph, tmp_path):
     assert not second.success
     assert second.message.startswith(f'kept model {model_id}: the new model')
     assert 'validates worse on the same held-out poses' in second.message
-    assert node._model_id == model_id
+    assert node.active_model()[0] == model_id
     assert (tmp_path / 'data' / 'model.json').read_bytes() == active
     assert [p.stem for p in (tmp_path / 'data' / 'models').iterdir()] == [model_id]
 
@@ -369,7 +370,8 @@ def test_not_even_the_first_model_is_activated_if_it_validates_worse_than_the_no
     assert answer.message.startswith('not activated: the new model elga-relm-')
     assert 'validates worse than the rigid fit on the held-out poses' in answer.message
     assert 'no model active' in answer.message
-    assert node._model is None and not (tmp_path / 'data' / 'model.json').exists()
+    assert node.active_model() == ('', None)
+    assert not (tmp_path / 'data' / 'model.json').exists()
 
 
 def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, tmp_path):
@@ -383,8 +385,8 @@ def test_a_corrupt_active_model_is_reported_and_the_last_good_one_loads(graph, t
     path = tmp_path / 'data' / 'model.json'
     path.write_bytes(path.read_bytes()[:200])    # cut off, as a full disk would leave it
     restarted = _calibrator(graph, tmp_path)
-    assert restarted._model_id == model_id
-    assert restarted._session.rejected['model_file_invalid'] == 1
+    assert restarted.active_model()[0] == model_id
+    assert restarted.session.rejected['model_file_invalid'] == 1
 
 
 def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better(
@@ -421,7 +423,8 @@ def test_method_b_chosen_at_run_time_replaces_elga_relm_when_it_validates_better
     assert 'Errors (Table 4)' in page.read_text(encoding='utf-8')
     assert (page.parent / 'distance_histograms.png').stat().st_size > 10_000
     assert report['after']['rmse_total'] < report['incumbent_after']['rmse_total']
-    assert node._model_id == report['model_id'] and node._model.method == 'adjoint-ridge'
+    assert node.active_model()[0] == report['model_id']
+    assert node.active_model()[1]['method'] == 'adjoint-ridge'
     document = json.loads((tmp_path / 'data' / 'model.json').read_text(encoding='utf-8'))
     assert document['method'] == 'adjoint-ridge'
     result = node.set_parameters([Parameter('adjoint_inputs', value='torques')])[0]
@@ -448,8 +451,8 @@ def test_a_target_point_gets_the_compensated_joint_command(graph, tmp_path):
     assert graph.spin_until(lambda: len(commands) == 1, 10.0)
     assert stamp_to_ns(commands[0].header.stamp) == 2 * NS
     command = joint_state_to_array(commands[0], JOINT_NAMES)[1]
-    np.testing.assert_allclose(node._model.predict(command[None])[0], [3.5, 0.2, 1.8],
-                               atol=1e-4)
+    model = model_from_document(node.active_model()[1], node.kinematics)
+    np.testing.assert_allclose(model.predict(command[None])[0], [3.5, 0.2, 1.8], atol=1e-4)
     assert graph.spin_until(
         lambda: io.diagnostics().get('rejected/calibrator/target:unreachable') == '1', 10.0)
 

@@ -19,9 +19,9 @@ JSON), both transient local, and answers ``calibrator/plan_next`` (std_srvs/Trig
 them. Its parameters are declared in :mod:`calib_ros.ros.calibrator_parameters`, its
 ``diagnostics`` status made in :mod:`calib_ros.ros.calibrator_diagnostics`.
 
-Every sample stored after a model is activated is a check of it (:mod:`calib_ros.workflow.health`):
-its error and the verdict after it go to the store, the verdict to ``diagnostics`` and to
-``calibrator/verify``'s answer.
+Every sample stored after a model is activated is a check of it
+(:mod:`calib_ros.ros.calibrator_model`): its error and the verdict after it go to the store,
+the verdict to ``diagnostics`` and to ``calibrator/verify``'s answer.
 
 Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
 it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
@@ -44,43 +44,37 @@ single-threaded executors deliver all of them (bench/README.md, Figures behind d
 """
 
 from collections import deque
-from contextlib import contextmanager
 import json
 import sys
 import threading
-import time
 
-from calib_ros.errors import (
-    CalibrationError, CalibRosError, ConfigError, ModelFileError, StorageError)
+from calib_ros.errors import ConfigError, StorageError
 from calib_ros.methods.registry import check_method
 from calib_ros.ros import qos
 from calib_ros.ros.batching import WaitThread
 from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
+from calib_ros.ros.calibrator_commands import CommandPath
 from calib_ros.ros.calibrator_diagnostics import calibrator_status
 from calib_ros.ros.calibrator_heal import HEAL_CHECK_S, Healer
 from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
 from calib_ros.ros.calibrator_markers import CalibratorMarkers
+from calib_ros.ros.calibrator_model import ActiveModel
 from calib_ros.ros.calibrator_parameters import (
-    declare_calibrator_parameters, guidance_config, health_config, method_settings_of,
+    declare_calibrator_parameters, guidance_config, health_config_of, method_settings_of,
     pairing_config, PAIRING_PARAMETERS)
 from calib_ros.ros.calibrator_recalibration import Recalibrator
-from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, point_to_array
 from calib_ros.ros.executable import (
     companion_arguments, COMPANION_STOP_S, CompanionExecutors, run_node)
 from calib_ros.ros.lifecycle import ManagedNode
 from calib_ros.worker import OnDemandWorker
-from calib_ros.workflow.compensation import solve_command
 from calib_ros.workflow.guidance import GuidanceConfig
 from calib_ros.workflow.health import HealthConfig
 from calib_ros.workflow.model_history import ModelHistory
-from calib_ros.workflow.model_io import model_from_document, read_document
 from calib_ros.workflow.pairing import CaptureError, PairingConfig
-from calib_ros.workflow.recalibration import model_id_of
 from calib_ros.workflow.session import CalibrationSession
 from calib_ros.workflow.storage import WORDS
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -117,7 +111,6 @@ class CalibratorNode(ManagedNode):
         self._kinematics = self.params.declare_robot()
         self._frame_id, data_dir, self._model_path = declare_calibrator_parameters(
             self.params, self._kinematics.name, self._method_refusal)
-        self._history = ModelHistory(self._model_path)
 
         # The session (pairer, counts) is fed on the input thread and read or captured from
         # the executor's callbacks: each holds this lock.
@@ -125,20 +118,14 @@ class CalibratorNode(ManagedNode):
         # The calibrator alone writes its data directory: a second one is refused at start.
         self._session = CalibrationSession(data_dir, self._kinematics, self._pairing_config(),
                                            self._get('auto_capture'), exclusive=True)
-        self._model, self._model_id, self._model_loaded_at = None, '', None
-        self._model_document = None
-        # The active model's held-out pose errors and its latest verdict; the lock orders an
-        # activation (the solver's thread) against a check (the executor's).
-        self._health_lock = threading.Lock()
-        self._health_reference = None
-        self._health = None
+        self._active = ActiveModel(self._session, ModelHistory(self._model_path),
+                                   self._kinematics, self.get_logger(), self.health_config,
+                                   lambda: self._markers.publish())
         self._store_failed_logged = 0
-        self._position_variance = np.zeros(3)
         self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
-                                 self._frame_id, lambda: self._model,
-                                 lambda: self._position_variance)
+                                 self._frame_id, lambda: self._active.model,
+                                 lambda: self._active.position_variance)
         self._healer = Healer(self, self._get('heal'))
-        self._guidance_cached = None   # (the variances it was made with, GuidanceConfig)
         self.parameters_changed([])
         self._worker = OnDemandWorker(WORKER_PRELOAD, name='calibrator-solver')
         if len(self._session.store):
@@ -146,13 +133,14 @@ class CalibratorNode(ManagedNode):
         self._worker_outcomes = deque()   # (level, text) from the worker's answer thread
         self._recalibrator = Recalibrator(self, self._worker_outcomes)
         self._markers = CalibratorMarkers(self, self._session.store, self._frame_id,
-                                          self._active_snapshot, self._get)
+                                          self._active.snapshot, self._get)
         self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
                                           self._worker_outcomes, self._guidance_config())
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
                                                       qos.DIAGNOSTICS)
-        self._load_model()
+        if not self._active.load():
+            self._markers.publish()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
                                f'{", ".join(self._kinematics.joint_names)}); data_dir '
                                f'{data_dir}: {len(self._session.store)} samples stored; '
@@ -200,17 +188,14 @@ class CalibratorNode(ManagedNode):
         # A heal solves in the worker too: beside the recalibration, one at a time.
         self.solver_node.create_service(Trigger, 'calibrator/heal', self._on_heal)
         self.solver_node.create_timer(HEAL_CHECK_S, self._healer.run_requested)
-        # Targets -> commands on a node and executor of their own: the solver's executor is
-        # held by a recalibration for the whole solve, and a machine's commands must not wait
-        # for it. A solve takes milliseconds here, so it is off the sensor path too.
+        # Targets -> commands on a node and executor of their own (calibrator_commands). A
+        # solve takes milliseconds here, so it is off the sensor path too.
         self.commands_node = Node(
             f'{self.get_name()}_commands', namespace=self.get_namespace(),
             context=self.context, cli_args=companion_args, use_global_arguments=False,
             start_parameter_services=False)
-        self._command_pub = self.commands_node.create_publisher(
-            JointState, 'calibrator/compensated_command', qos.POSE_OUTPUT)
-        self.commands_node.create_subscription(PointStamped, 'calibrator/target',
-                                               self._on_target, qos.SENSOR_INPUT)
+        CommandPath(self.commands_node, self._kinematics, self._frame_id, self._inputs,
+                    lambda: self._active.model)
         self.companion_nodes = (self.solver_node, self.commands_node)
         self._companions.start(self.companion_nodes)
         self._markers.draw_soon()   # what configure drew, drawn again now that it is heard
@@ -261,6 +246,7 @@ class CalibratorNode(ManagedNode):
 
     def parameters_changed(self, parameters):
         self._guidance_cached = None   # read four times a second: made again when set
+        self._health_cached = None     # read at each check
         with self._inputs_lock:
             if any(p.name in PAIRING_PARAMETERS for p in parameters):
                 self._session.pairer.config = self._pairing_config()
@@ -278,42 +264,12 @@ class CalibratorNode(ManagedNode):
             return None
         return CurveMethod(self._get('method'), self._method_settings(), self._get('seed'))
 
-    # -- model -----------------------------------------------------------------------------------
-    def _load_model(self):
-        """Load the active model; if it is corrupt, the newest good one of the history."""
-        for path in self._history.candidates():
-            try:
-                document = read_document(path)
-                model = model_from_document(document, self._kinematics, path)
-            except ModelFileError as err:
-                self._session.rejected['model_file_invalid'] += 1
-                self.get_logger().error(f'not using the model file: {err}')
-                continue
-            model_id = model_id_of(document)
-            # Until a recalibration reports held-out errors, the training errors stand in.
-            self._position_variance = _variance_of(document.get('training'))
-            self._activate(model, model_id, document)
-            self.get_logger().info(f'loaded model {model_id} from {path}')
-            return
-        self._markers.publish()
-
-    def _activate(self, model, model_id, document):
-        """Make ``model`` the active one: its checks start (or go on) from here."""
-        reference = (document.get('validation') or {}).get('pose_errors_m')
-        with self._health_lock:
-            self._model, self._model_id, self._model_document = model, model_id, document
-            self._model_loaded_at = time.monotonic()
-            self._health_reference = None if not reference else np.asarray(reference, float)
-            self._health = None
-            self._session.activate(model_id)   # where the store cannot yet, check() will
-        self._check_model()
-        self._markers.publish()
-
-    def _health_config(self) -> HealthConfig:
-        return health_config(self._get)
-
     # -- what the heal and the recalibration (Healer, Recalibrator) use --------------------------
-    health_config = _health_config
+    def health_config(self) -> HealthConfig:
+        """Return the model health's configuration, made again only after a parameter set."""
+        if self._health_cached is None:
+            self._health_cached = health_config_of(self._get)
+        return self._health_cached
 
     @property
     def session(self) -> CalibrationSession:
@@ -333,29 +289,15 @@ class CalibratorNode(ManagedNode):
     @property
     def history(self) -> ModelHistory:
         """Return the active model's file and the history of the accepted ones."""
-        return self._history
-
-    @contextmanager
-    def _active_snapshot(self):
-        """Yield (model, model id) with the activations held off (the markers' snapshot)."""
-        with self._health_lock:
-            yield self._model, self._model_id
+        return self._active.history
 
     def active_model(self) -> tuple:
         """Return (model id, model document) of the active model ('', None: none)."""
-        with self._health_lock:
-            return self._model_id, self._model_document
+        return self._active.identity()
 
     def activate_model(self, model, model_id, document, report=None) -> None:
-        """
-        Make a recalibrated or healed model the active one.
-
-        A recalibration's ``report`` gives the held-out errors that the corrected poses'
-        covariance takes from now on.
-        """
-        if report is not None:
-            self._position_variance = _variance_of(report)
-        self._activate(model, model_id, document)
+        """Make a recalibrated or healed model the active one (:meth:`ActiveModel.activate`)."""
+        self._active.activate(model, model_id, document, report)
 
     def recalibration_settings(self) -> dict:
         """Return the recalibration's keyword arguments of the parameters (recalibrate)."""
@@ -375,28 +317,11 @@ class CalibratorNode(ManagedNode):
             self.get_logger().warning(f'calibrator/heal: {response.message}')
         return response
 
-    def _check_model(self) -> bool:
-        """Check the active model on the samples stored since; return whether any were new."""
-        with self._health_lock:
-            if self._model is None:
-                return False
-            before = None if self._health is None else self._health.checks
-            try:
-                self._health = self._session.check(self._model, self._model_id,
-                                                   self._health_reference, self._health_config())
-            except CalibRosError as err:
-                # The checks wait in the store (StorageError): the next tick takes them up.
-                self.get_logger().error(f'model health: the checks could not be stored: {err}',
-                                        throttle_duration_sec=10.0)
-                return False
-            return self._health.checks != before
-
     def _guidance_config(self) -> GuidanceConfig:
         """Return the guidance's configuration, made again only after a parameter or model."""
-        variance = self._position_variance.tobytes()
-        if self._guidance_cached is None or self._guidance_cached[0] != variance:
-            self._guidance_cached = (variance, guidance_config(self._get,
-                                                               self._position_variance))
+        variance = self._active.position_variance
+        if self._guidance_cached is None or self._guidance_cached[0] != variance.tobytes():
+            self._guidance_cached = (variance.tobytes(), guidance_config(self._get, variance))
         return self._guidance_cached[1]
 
     def _on_plan_next(self, request, response):
@@ -410,30 +335,10 @@ class CalibratorNode(ManagedNode):
 
     def _steer(self):
         """Show the way from the readings now to the next pose (an arm steered by hand)."""
-        model = self._model
+        model = self._active.model
         self._guidance.steer(self._inputs.last_joints,
                              self._kinematics.position if model is None else model.predict,
                              self._frame_id, self._get('pose_tolerance'))
-
-    # -- inputs ----------------------------------------------------------------------------------
-    def _on_target(self, msg):
-        """Publish the joint command whose calibrated mast end reaches the target point."""
-        robot = self._kinematics
-        try:
-            stamp_ns, target = point_to_array(msg, self._frame_id, *self._inputs.stamp_check())
-            if self._model is None:
-                raise MessageRejected('no_model', 'no calibration model yet: recalibrate first')
-            start = self._inputs.last_joints if self._inputs.last_joints is not None else \
-                robot.joint_limits.mean(axis=1)
-            try:
-                command, _, _ = solve_command(self._model.predict, target, start,
-                                              robot.joint_limits)
-            except CalibrationError as err:
-                raise MessageRejected('unreachable', str(err)) from err
-        except MessageRejected as err:
-            self._inputs.reject('calibrator/target', err)
-            return
-        self._command_pub.publish(array_to_joint_state(stamp_ns, command, robot.joint_names))
 
     # -- services --------------------------------------------------------------------------------
     def _on_capture(self, request, response):
@@ -470,13 +375,12 @@ class CalibratorNode(ManagedNode):
             getattr(self.get_logger(), level)(text)
         # New checks, or samples the markers do not show yet (one stored after the markers'
         # last read, one that is not a check): the markers show them within a period.
-        checked = self._check_model()
-        self._healer.request_if_due(self._model_id, self._health,
-                                    None if self._health is None else self._health.checks)
+        active = self._active
+        checked = active.check()
+        health, model_id = active.health, active.model_id
+        self._healer.request_if_due(model_id, health, None if health is None else health.checks)
         self._markers.note(checked)
         self._markers.publish_if_due()
-        age = None if self._model_loaded_at is None else \
-            time.monotonic() - self._model_loaded_at
         with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
             if self._inputs.pending_age() >= MAX_DEFER_S:
                 self._inputs.process_pending()   # the inputs went quiet: nothing else will
@@ -489,11 +393,10 @@ class CalibratorNode(ManagedNode):
                 f'{failed} not stored so far ({self._session.store.path}); storing resumes '
                 'by itself once the store can be written', throttle_duration_sec=10.0)
             self._store_failed_logged = failed
-        reach = None if self._model_document is None else \
-            self._model_document.get('beyond_campaign')
-        status = calibrator_status(self._kinematics.name, self._health, self._model_id, age,
+        reach = None if active.document is None else active.document.get('beyond_campaign')
+        status = calibrator_status(self._kinematics.name, health, model_id, active.age(),
                                    statistics, dwelling_s, self._guidance.campaign, reach,
-                                   self._healer.status(self._model_id))
+                                   self._healer.status(model_id))
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(array)
@@ -502,13 +405,7 @@ class CalibratorNode(ManagedNode):
         """Answer with the active model's health verdict as JSON (checks up to the call)."""
         with self._inputs_lock:
             self._inputs.process_pending()   # the samples up to the call are checked
-        self._check_model()
-        health = self._health
-        if health is None:
-            response.success, response.message = False, 'no model yet: recalibrate first'
-            return response
-        response.success = True
-        response.message = json.dumps({'model_id': self._model_id, **health.to_dict()})
+        response.success, response.message = self._active.verdict()
         return response
 
     def interrupt_work(self):
@@ -518,15 +415,6 @@ class CalibratorNode(ManagedNode):
             self._worker.close(timeout=1.0)
         if hasattr(self, '_guidance'):
             self._guidance.close()
-
-
-def _variance_of(report) -> np.ndarray:
-    """Return per-axis variances (3,) m^2 from a report's ``after.rmse`` (mm); else zeros."""
-    try:
-        rmse = np.asarray(report['after']['rmse'], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        return np.zeros(3)
-    return (rmse / 1000.0) ** 2 if rmse.shape == (3,) else np.zeros(3)
 
 
 def main(args=None):

@@ -161,7 +161,7 @@ def pairing_config(get) -> PairingConfig:
     return PairingConfig(**{name: get(name) for name in PAIRING_PARAMETERS})
 
 
-def health_config(get) -> HealthConfig:
+def health_config_of(get) -> HealthConfig:
     """Return the model health's configuration of the parameters' values ``get(name)``."""
     values = {field: get(name) for name, field in HEALTH_PARAMETERS.items()}
     # A window below the fewest checks tested would never test: the window gives way.
