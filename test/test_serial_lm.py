@@ -224,24 +224,27 @@ def test_the_calibrator_never_activates_a_model_worse_than_the_nominal():
     assert report['better_than_rigid'] is False
 
 
-def _leave_one_pose_out_by_refits(columns, penalty, target, groups):
-    """Refit without each pose and predict it: the definition."""
-    squared = []
+def _held_out_by_refits(columns, penalty, target, groups, folds):
+    """Refit without each fold's poses and predict them: the definition, pose by pose."""
+    squared = np.zeros(groups.max() + 1)
     rows = np.repeat(groups, 3)
-    for pose in np.unique(groups):
-        kept = rows != pose
+    for fold in folds:
+        kept = ~np.isin(rows, fold)
         weights = np.linalg.lstsq(np.vstack([columns[kept], np.linalg.cholesky(
             penalty + 1e-300 * np.eye(len(penalty))).T]), np.concatenate(
             [target[kept], np.zeros(len(penalty))]), rcond=None)[0]
-        squared.append(float(np.sum((target[~kept] - columns[~kept] @ weights) ** 2)))
-    return np.array(squared)
+        squared += np.bincount(rows[~kept], (target[~kept] - columns[~kept] @ weights) ** 2,
+                               minlength=squared.size)
+    return squared[np.unique(np.concatenate(folds))]
 
 
-@pytest.mark.parametrize('seed', range(6))
-def test_leave_one_pose_out_errors_are_those_of_refitting_without_each_pose(seed):
+@pytest.mark.parametrize('seed', range(12))
+def test_held_out_errors_are_those_of_refitting_without_each_fold(seed):
+    """One pose a fold (3-9 rows, fewer than the columns), or folds of many poses (more)."""
     rng = np.random.default_rng(seed)
-    n_poses, k = int(rng.integers(6, 20)), int(rng.integers(2, 9))
-    groups = np.repeat(np.arange(n_poses), rng.integers(1, 4, n_poses))
+    n_poses, k = int(rng.integers(6, 40)), int(rng.integers(2, 9))
+    # The samples of a pose interleaved with the others', as a campaign's revisits are.
+    groups = rng.permutation(np.repeat(np.arange(n_poses), rng.integers(1, 4, n_poses)))
     columns = rng.normal(size=(3 * len(groups), k))
     target = columns @ rng.normal(size=k) + rng.normal(0, 0.3, 3 * len(groups))
     # Some columns free, the others under a random positive definite penalty.
@@ -249,9 +252,10 @@ def test_leave_one_pose_out_errors_are_those_of_refitting_without_each_pose(seed
     penalty = factor @ factor.T + np.diag(rng.random(k) < 0.6) * 0.5
     penalty += 1e-9 * np.eye(k)
     weights = np.linalg.solve(columns.T @ columns + penalty, columns.T @ target)
-    fitted = held_out_errors(columns, penalty, target - columns @ weights, groups,
-                             [[pose] for pose in np.unique(groups)])
-    expected = _leave_one_pose_out_by_refits(columns, penalty, target, groups)
+    folds = [[pose] for pose in range(n_poses)] if seed % 2 else \
+        np.array_split(rng.permutation(n_poses), 3)[:2]
+    fitted = held_out_errors(columns, penalty, target - columns @ weights, groups, folds)
+    expected = _held_out_by_refits(columns, penalty, target, groups, folds)
     assert np.allclose(fitted, expected, rtol=1e-6, atol=1e-12)
 
 
