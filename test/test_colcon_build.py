@@ -64,10 +64,10 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     assert probe.stdout.strip().startswith(str(site))
 
     # colcon test runs the fast tier (test/conftest.py) from the package: here a part of it,
-    # the lint tests and one module, for the suite's time (the README says what all of it
+    # two lint tests and one module, for the suite's time (the README says what all of it
     # runs), and a live test that the tier must leave out. Its results are colcon's own, read
-    # with colcon test-result.
-    selected = 'flake8 or pep257 or copyright or test_relm or test_ros_health'
+    # with colcon test-result. flake8, which the fast tier runs already, is seen selected.
+    selected = 'pep257 or copyright or test_relm or test_ros_health'
     result = subprocess.run(
         [str(colcon), 'test', '--base-paths', str(tmp_path / 'src'),
          '--build-base', str(tmp_path / 'build'), '--install-base', str(tmp_path / 'install'),
@@ -86,4 +86,12 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     # of model health, selected, is not.
     report = (tmp_path / 'build' / 'calib_ros' / 'pytest.xml').read_text(encoding='utf-8')
     assert 'test_ros_health' not in report and 'test_relm' in report
-    assert all(f'test_{lint}' in report for lint in ('flake8', 'pep257', 'copyright'))
+    assert all(f'test_{lint}' in report for lint in ('pep257', 'copyright'))
+    collected = subprocess.run(
+        [sys.executable, '-m', 'pytest', '--collect-only', '-q', '-p', 'no:randomly',
+         '-p', 'no:cacheprovider', 'test/test_flake8.py', 'test/test_ros_health.py'],
+        cwd=source, capture_output=True, text=True, env={**env, 'COLCON': '1'}, timeout=120,
+        check=False)
+    assert collected.returncode == 0, collected.stdout + collected.stderr
+    tests = [line for line in collected.stdout.splitlines() if '::' in line]
+    assert tests == ['test/test_flake8.py::test_flake8'], collected.stdout
