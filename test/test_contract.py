@@ -16,6 +16,8 @@ from calib_ros.methods.registry import applicable_methods, make_method
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
+from calib_ros.workflow.dataset import Dataset
+from calib_ros.workflow.model_io import model_document, model_from_document
 import numpy as np
 import pytest
 from sklearn.exceptions import NotFittedError as SklearnNotFittedError
@@ -95,6 +97,14 @@ def test_every_method_keeps_the_contract(robot_name, method):
     assert isinstance(chosen, IdentifiesSerialArm) == isinstance(chosen.kinematics, SerialArm)
     if isinstance(chosen, IdentifiesSerialArm):
         assert chosen.identified_arm_.n_joints == len(joints[0])
+    # A stage gate says what it kept one way, whatever the method: the stages, from the base.
+    gate = getattr(chosen, 'stage_cv_', None)
+    if gate is not None:
+        assert isinstance(gate['kept'], list) and gate['kept'][0] in ('rigid', 'nominal')
+        assert all(isinstance(stage, str) for stage in gate['kept'])
+        assert model_from_document(model_document(chosen, Dataset(
+            np.arange(len(joints)) * 1e9, joints, measured, robot.joint_names,
+            robot.joint_types), {}), robot).stage_cv_['kept'] == gate['kept']
 
 
 #: A probe of a fitted attribute (trailing underscore) of another object than ``self``.

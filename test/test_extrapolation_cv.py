@@ -180,7 +180,7 @@ def test_the_constant_errors_are_kept_whenever_a_candidate_clearly_beats_the_rig
         beats_rigid = [label for label in allowed if label != 'rigid' and
                        clearly_better(pose_cv[label][1], pose_cv['rigid'][1])]
         if beats_rigid:
-            assert model.stage_cv_['kept'], (case, beats_rigid)
+            assert model.stage_cv_['kept'] == ['rigid', 'constant_errors'], (case, beats_rigid)
         assert not any(clearly_better(pose_cv[other][1], pose_cv[chosen][1])
                        for other in allowed), case
         rows = {row['candidate']: row for row in model.stage_cv_['candidates']}
@@ -202,7 +202,8 @@ def test_the_gate_fits_the_full_identifiable_geometry_as_a_candidate():
     # far better than the rigid fit on poses left out.
     assert rows['full']['cv_rmse'] < 0.05 * rows['rigid']['cv_rmse']
     assert rows['full']['dof'] > rows['prior 0.1 mm']['dof']
-    assert model.stage_cv_['kept'] and model.stage_cv_['extrapolation_folds'] > 0
+    assert model.stage_cv_['kept'] == ['rigid', 'constant_errors']
+    assert model.stage_cv_['extrapolation_folds'] > 0
 
 
 class _Plane:

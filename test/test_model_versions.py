@@ -7,8 +7,9 @@ Model files of older versions, as calib_ros wrote them, still load and predict w
 ``test/data/model_v1/`` holds files written by earlier commits of calib_ros (each names its
 commit), before the stage gates, the CV's choice of inputs, the least squares' prior and the
 same-fold compliance comparison; ``test/data/model_v2/`` files of version 2, before the gates
-judged beyond the trained ranges. Each with the points its commit's code predicted at 8
-readings.
+judged beyond the trained ranges; ``test/data/model_v3/`` files of version 3, whose gates
+said true or false where ELGA's listed the stages kept. Each with the points its commit's
+code predicted at 8 readings.
 """
 
 import copy
@@ -24,8 +25,8 @@ from numpy.testing import assert_allclose
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FILES = sorted((ROOT / 'test' / 'data' / 'model_v1').glob('*.json')) + sorted(
-    (ROOT / 'test' / 'data' / 'model_v2').glob('*.json'))
+FILES = [path for version in (1, 2, 3)
+         for path in sorted((ROOT / 'test' / 'data' / f'model_v{version}').glob('*.json'))]
 
 
 def _name(path) -> str:
@@ -57,8 +58,11 @@ def test_migrate_brings_an_older_file_to_the_current_layout_and_leaves_the_file_
     before = copy.deepcopy(document)
     migrated = migrate(document)
     assert document == before   # a copy: the caller's document is not changed
-    assert migrated['version'] == VERSION == 3
-    assert 'stage_cv' in migrated['model']
+    assert migrated['version'] == VERSION == 4
+    gate = migrated['model']['stage_cv']
+    # Every gate lists the stages it kept, from the base stage up.
+    assert gate is None or (isinstance(gate['kept'], list)
+                            and gate['kept'][0] in ('rigid', 'nominal'))
     assert migrate(migrated) is migrated   # a current file goes through as it is
 
 
@@ -67,5 +71,18 @@ def test_a_current_file_is_read_strictly(tmp_path):
     fixture, robot = _fixture(next(p for p in FILES if p.stem == 'elga-relm'))
     document = migrate(fixture['model_file'])
     del document['model']['stage_cv']
+    with pytest.raises(ModelFileError, match='malformed'):
+        model_from_document(document, robot)
+
+
+def test_a_version_3_gate_that_kept_nothing_lists_the_rigid_fit_alone():
+    fixture, robot = _fixture(ROOT / 'test' / 'data' / 'model_v3' / 'lm.json')
+    document = copy.deepcopy(fixture['model_file'])
+    gate = document['model']['stage_cv']
+    assert gate['kept'] is True
+    assert migrate(document)['model']['stage_cv']['kept'] == ['rigid', 'constant_errors']
+    gate['kept'] = False
+    assert migrate(document)['model']['stage_cv']['kept'] == ['rigid']
+    del gate['kept']
     with pytest.raises(ModelFileError, match='malformed'):
         model_from_document(document, robot)

@@ -128,7 +128,7 @@ def test_errors_are_recovered_exactly_without_noise():
     model.fit(joints, measured)
     assert rms(model.predict(joints) - measured) < 1e-9
     # Unseen poses (the CV's): the identified arm is the true one.
-    assert model.stage_cv_['kept']
+    assert model.stage_cv_['kept'] == ['rigid', 'constant_errors']
     assert model.stage_cv_['constant_errors'] < 1e-4 * model.stage_cv_['rigid']
 
 
@@ -315,7 +315,7 @@ def test_the_stage_gate_chooses_the_prior_by_poses_it_left_out():
     assert [row['prior_std'] for row in gate['prior_cv']] == list(PRIOR_STDS)
     chosen = [row['cv_rmse'] for row in gate['prior_cv']
               if row['prior_std'] == gate['prior_std']]
-    assert chosen == [gate['constant_errors']] and gate['kept']
+    assert chosen == [gate['constant_errors']] and gate['kept'] == ['rigid', 'constant_errors']
     assert gate['constant_errors'] < gate['rigid']
 
 

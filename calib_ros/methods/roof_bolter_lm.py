@@ -123,8 +123,8 @@ class LMCalibration(ResidualStage):
             lambda: self._fit_and_gate(joints, measured, identified, x0, sessions), 'lm',
             joints, measured, x0, np.zeros(0) if sessions is None else np.asarray(sessions),
             (identified, self.solver, self.loss, self.estimate_base, self.seed_))
-        self.theta_ = self.result_['x'] if self.stage_cv_ is None or self.stage_cv_['kept'] \
-            else self._extended.design.copy()
+        kept = self.stage_cv_ is None or 'least_squares' in self.stage_cv_['kept']
+        self.theta_ = self.result_['x'] if kept else self._extended.design.copy()
         self.base_ = self._extended.base_transform(self.theta_)
         self.outliers_ = flag_outliers(self.result_['residuals'])
         geometric = self.predict_geometric(joints)
@@ -162,7 +162,7 @@ class LMCalibration(ResidualStage):
         extrapolation = None if beyond is None else dict(zip(stages, beyond))
         chosen, vetoed = choose(pose_cv, extrapolation)
         return result, {**{stage: rms for stage, (rms, _) in pose_cv.items()},
-                        'kept': chosen == 'least_squares',
+                        'kept': list(stages[:stages.index(chosen) + 1]),
                         'extrapolation': None if beyond is None else
                         {stage: rms for stage, (rms, _) in extrapolation.items()},
                         'vetoed': vetoed.get('least_squares')}
@@ -182,7 +182,7 @@ class LMCalibration(ResidualStage):
         gate = self.stage_cv_
         if gate is None or gate['extrapolation'] is None:
             return None
-        geometry = gate['extrapolation']['least_squares' if gate['kept'] else 'rigid']
+        geometry = gate['extrapolation'][gate['kept'][-1]]
         return geometry * self._beyond_range_ratio()
 
     def identifiability(self):

@@ -201,7 +201,7 @@ class SerialLMCalibration(ResidualStage):
         """
         joints = check_joints(joints, self.arm.n_joints)
         fit = self.constant_fit_
-        if self.stage_cv_['kept']:
+        if 'constant_errors' in self.stage_cv_['kept']:
             rotation = self.base_.rotation
             return self._with_unexplained(
                 rotation @ fit.position_covariance(joints) @ rotation.T, joints, fit.rmse)
@@ -260,7 +260,8 @@ class SerialLMCalibration(ResidualStage):
             gate = state['stage_cv']
             model.stage_cv_ = {'rigid': float(gate['rigid']),
                                'constant_errors': float(gate['constant_errors']),
-                               'kept': bool(gate['kept']), 'chosen': str(gate['chosen']),
+                               'kept': [str(stage) for stage in gate['kept']],
+                               'chosen': str(gate['chosen']),
                                'geometry': str(gate['geometry']),
                                'prior_std': gate['prior_std'],
                                'candidates': list(gate['candidates']),

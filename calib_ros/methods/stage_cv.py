@@ -158,7 +158,7 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
         key=lambda candidate: pose_cv[labels[candidate]][0], default=candidates[1])
     gate = {'rigid': pose_cv['rigid'][0], 'constant_errors': pose_cv[labels[constant]][0],
             'chosen': chosen, 'geometry': constant[0], 'prior_std': constant[1],
-            'kept': chosen != 'rigid',
+            'kept': ['rigid'] if chosen == 'rigid' else ['rigid', 'constant_errors'],
             'candidates': [{'candidate': label, 'cv_rmse': pose_cv[label][0],
                             'extrapolation_rmse': extrapolation_cv[label][0]
                             if label in extrapolation_cv else None,
@@ -184,7 +184,7 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
 
         without, loaded_cv = cv_by_stage(fit_stages, joints, measured, folds)
         gate.update(compliance=loaded_cv, compliance_without=without,
-                    compliance_kept=gate['kept'] and loaded_cv < without)
+                    compliance_kept='constant_errors' in gate['kept'] and loaded_cv < without)
     return gate
 
 
@@ -364,7 +364,7 @@ class Stages:
     @property
     def identified(self) -> SerialArm:
         """Return the arm the gate lets through: the constant errors' or the rigid fit's."""
-        return self.constant.arm if self.stage_cv['kept'] else self.nominal
+        return self.constant.arm if 'constant_errors' in self.stage_cv['kept'] else self.nominal
 
 
 def fitted_stages(arm, joints, measured, estimate_base, estimate_tool, seed,

@@ -121,7 +121,7 @@ def _least_squares_summary(model, warnings) -> list:
     beyond = '' if gate is None or gate['extrapolation'] is None else (
         f'; beyond the trained ranges {gate["extrapolation"]["least_squares"] * MM:.3f} mm '
         f'against {gate["extrapolation"]["rigid"] * MM:.3f} mm')
-    if gate is not None and not gate['kept']:
+    if gate is not None and 'least_squares' not in gate['kept']:
         why = gate['vetoed'] or 'it did not beat the rigid fit in pose-disjoint CV'
         lines.append(f'least squares left out: {why} ({gate["least_squares"] * MM:.3f} mm '
                      f'against {gate["rigid"] * MM:.3f} mm{beyond})')
@@ -150,7 +150,7 @@ def _identifiability_lines(identifiability, stage_cv, warnings) -> list:
     lines.append('constant errors ' + (
         f'kept ({chosen}): leave-one-pose-out CV RMSE {stage_cv["constant_errors"] * MM:.3f} '
         f'mm{beyond(chosen)}; rigid fit {stage_cv["rigid"] * MM:.3f} mm{beyond("rigid")}'
-        if stage_cv['kept'] else
+        if 'constant_errors' in stage_cv['kept'] else
         f'left out: the rigid fit won the gate (leave-one-pose-out CV RMSE '
         f'{stage_cv["rigid"] * MM:.3f} mm{beyond("rigid")}; the best other candidate '
         f'{stage_cv["constant_errors"] * MM:.3f} mm)'))
@@ -204,7 +204,7 @@ def _serial_least_squares_summary(model, warnings) -> list:
 def _compliance_lines(model) -> list:
     """Return whether the joint compliance stage was kept, and by which CV errors."""
     gate = model.stage_cv_
-    if gate.get('compliance') is None or not gate['kept']:
+    if gate.get('compliance') is None or 'constant_errors' not in gate['kept']:
         return []   # not asked for (--no-compliance), or no constant errors to sit on
     without = gate['compliance_without']
     if model.compliance_ is None:

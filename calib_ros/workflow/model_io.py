@@ -10,10 +10,11 @@ same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 f
 the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
 method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
 
-Version 3 holds every key of a method's state, null where a stage did not run. Older files,
-written before some stages existed, lack the keys of those stages; :func:`migrate` alone
-knows which, and brings them to version 3 as they are read, a version at a time, so the
-methods read one layout.
+Version 4 holds every key of a method's state, null where a stage did not run, and a stage
+gate's ``kept`` is the list of the stages it kept, whatever the method. Older files, written
+before some stages existed, lack the keys of those stages; :func:`migrate` alone knows which,
+and brings them to version 4 as they are read, a version at a time, so the methods read one
+layout.
 """
 
 import copy
@@ -31,8 +32,8 @@ from calib_ros.workflow.dataset import atomic_write_text
 from calib_ros.workflow.storage import storage_error
 
 FORMAT = 'calib_ros-model'
-VERSION = 3
-SUPPORTED_VERSIONS = (1, 2, 3)
+VERSION = 4
+SUPPORTED_VERSIONS = (1, 2, 3, 4)
 UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
 
 
@@ -167,8 +168,25 @@ def _from_version_2(document: dict) -> None:
         gate.setdefault('vetoed', {} if 'nominal' in gate else None)
 
 
+def _from_version_3(document: dict) -> None:
+    """
+    Bring a version-3 model file to version 4, in place.
+
+    A version-3 gate of the serial arms' constant errors, or of the roof bolter's least
+    squares, said whether its stage was kept (true or false); ELGA's listed its stages. Version
+    4 lists the kept stages in every gate. A healed model's inner model is brought too.
+    """
+    method, state = document['method'], document['model']
+    while method == HealedModel.method:
+        method, state = state['inner_method'], state['inner']
+    gate = state.get('stage_cv')
+    if gate is not None and isinstance(gate['kept'], bool):
+        stage = 'constant_errors' if 'constant_errors' in gate else 'least_squares'
+        gate['kept'] = ['rigid', stage] if gate['kept'] else ['rigid']
+
+
 #: Each version's step to the next.
-_MIGRATIONS = {1: _from_version_1, 2: _from_version_2}
+_MIGRATIONS = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3}
 
 
 def migrate(document: dict) -> dict:
@@ -206,7 +224,12 @@ def model_from_document(document: dict, robot=None, source='model'):
                              f'joints {document["joint_names"]}, expected {kinematics.name!r} '
                              f'with {list(kinematics.joint_names)}')
     try:
-        return _model_of(method, migrate(document)['model'], kinematics)
+        state = migrate(document)['model']
+    except (KeyError, TypeError, AttributeError) as err:
+        raise ModelFileError(f'{source}: malformed model file of version '
+                             f'{document["version"]}: {err!r} missing or wrong') from err
+    try:
+        return _model_of(method, state, kinematics)
     except ModelFileError as err:
         raise ModelFileError(f'{source}: {err}') from err
 
