@@ -70,6 +70,19 @@ def test_a_setting_changes_the_methods_it_applies_to_and_no_other(method):
 
 
 @pytest.mark.parametrize('method', sorted(METHODS))
+def test_each_setting_reaches_its_methods_as_the_argument_the_table_names(method):
+    """The table's third name of a setting is the methods' keyword that takes its value."""
+    for setting in applicable(method):
+        value = other_value(setting)
+        arguments = method_settings(method, {setting.name: value})
+        if setting.argument:
+            assert arguments[setting.argument] == value, setting.name
+        else:   # paper_stages: what it turns off
+            assert not arguments[{'elga': 'stage_gate', 'elga-relm': 'stage_gate'}.get(
+                method, 'identify_constant')], setting.name
+
+
+@pytest.mark.parametrize('method', sorted(METHODS))
 def test_the_command_lines_defaults_are_the_tables(method):
     args = build_parser().parse_args(cli_arguments(method, {}))
     settings = method_settings_of(args)

@@ -41,8 +41,8 @@ def add_setting_options(command) -> None:
 
 def settings_reference() -> str:
     """Return the method settings as docs/cli.md tabulates them (test_docs checks it)."""
-    rows = ['| option | parameter (calibrator) | methods | default | meaning |',
-            '|---|---|---|---|---|']
+    rows = ['| option | parameter (calibrator) | argument (methods) | methods | default | '
+            'meaning |', '|---|---|---|---|---|---|']
     for setting in SETTINGS:
         if setting.value_type is bool:
             default = '(flag)'
@@ -53,8 +53,9 @@ def settings_reference() -> str:
                 f'`{setting.default}`'
         units = f' ({setting.cli_units})' if setting.cli_units else ''
         choices = f' One of: {", ".join(setting.choices)}.' if setting.choices else ''
-        rows.append(f'| `{setting.cli}`{units} | `{setting.name}` | {setting.applies_to} | '
-                    f'{default} | {setting.meaning}{choices} |')
+        argument = f'`{setting.argument}`' if setting.argument else '(see meaning)'
+        rows.append(f'| `{setting.cli}`{units} | `{setting.name}` | {argument} | '
+                    f'{setting.applies_to} | {default} | {setting.meaning}{choices} |')
     return '\n'.join(rows) + '\n'
 
 

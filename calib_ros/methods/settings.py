@@ -5,8 +5,9 @@
 The calibration methods' settings, in one table, and what they make of a method.
 
 Each :class:`Setting` has a name (the calibrator's ROS parameter), a type and default, its
-allowed values or range, its unit, its help, the methods it applies to and its command-line
-option. The command line's options (:func:`calib_ros.cli.parser.build_parser`), the calibrator's
+allowed values or range, its unit, its help, the methods it applies to, its command-line
+option and the methods' constructor argument it sets: the three names of one setting, in one
+place. The command line's options (:func:`calib_ros.cli.parser.build_parser`), the calibrator's
 parameters with their descriptors and the parameter table of ``msg_docs/nodes.md`` are all
 made from :data:`SETTINGS`, and :func:`method_settings` alone turns the chosen values into a
 method's keyword arguments, so the same choices give the same model from either.
@@ -45,6 +46,8 @@ class Setting:
     ``cli_per_unit``: the command line's units in one of the setting's (1000: mm for m).
     ``cli_default``: where the command line's default differs for a reason of its own, a
     function that returns it.
+    ``argument``: the keyword argument of the methods' constructors that it sets; empty where
+    :func:`method_settings` derives the methods' arguments from it.
     """
 
     name: str
@@ -52,6 +55,7 @@ class Setting:
     meaning: str
     methods: tuple
     cli: str
+    argument: str
     choices: tuple = ()
     low: float = None
     high: float = None
@@ -114,51 +118,52 @@ def _short(methods) -> list:
 #: Every method setting; the calibrator's parameters and the command line are made from it.
 SETTINGS = (
     Setting('elga_pop_size', 30, 'the ELGA population.', ELGA_METHODS, '--pop-size',
-            low=2, high=100000),
+            'pop_size', low=2, high=100000),
     Setting('elga_generations', 50, 'the ELGA generations.', ELGA_METHODS, '--generations',
-            low=1, high=100000),
+            'maxiter', low=1, high=100000),
     Setting('elga_error_limit', 0.1, 'the ELGA error limit (fitness = limit - RMSE).',
-            ELGA_METHODS, '--error-limit', low=1e-6, high=100.0, units='m', cli_units='mm',
-            cli_per_unit=1000.0),
+            ELGA_METHODS, '--error-limit', 'error_limit', low=1e-6, high=100.0, units='m',
+            cli_units='mm', cli_per_unit=1000.0),
     Setting('elga_resolution', 0.001, 'the ELGA coding resolution of the parameters.',
-            ELGA_METHODS, '--resolution', low=1e-9, high=1.0, units='m', cli_units='mm',
-            cli_per_unit=1000.0),
+            ELGA_METHODS, '--resolution', 'resolution', low=1e-9, high=1.0, units='m',
+            cli_units='mm', cli_per_unit=1000.0),
     Setting('relm_hidden_nodes', 140, 'the RELM hidden nodes.', ('elga-relm',), '--hidden-nodes',
-            low=1, high=100000),
+            'n_hidden', low=1, high=100000),
     Setting('relm_lambda', 1.0, 'the RELM regularization (0: plain ELM).', ('elga-relm',),
-            '--lambda', low=0.0),
+            '--lambda', 'alpha', low=0.0),
     Setting('relm_activation', 'sigmoid', 'the RELM activation.', ('elga-relm',), '--activation',
-            choices=tuple(ACTIVATIONS)),
+            'activation', choices=tuple(ACTIVATIONS)),
     Setting('relm_inputs', 'cv', 'the RELM inputs (cv: the position, as the paper, or with the '
-            'readings, by pose-disjoint CV).', ('elga-relm',), '--relm-inputs',
+            'readings, by pose-disjoint CV).', ('elga-relm',), '--relm-inputs', 'relm_inputs',
             choices=tuple(RELM_INPUTS)),
     Setting('lm_solver', 'lm', "scipy's least_squares method (trf with "
-            'bounds).', LM_METHODS, '--solver', choices=tuple(SOLVERS)),
+            'bounds).', LM_METHODS, '--solver', 'solver', choices=tuple(SOLVERS)),
     Setting('lm_loss', 'linear', 'the robust loss (other than linear: the trf '
-            'solver).', LM_METHODS, '--loss', choices=tuple(LOSSES)),
+            'solver).', LM_METHODS, '--loss', 'loss', choices=tuple(LOSSES)),
     Setting('lm_compliance', True, "identify a serial arm's joint compliance under "
             'gravity too (false: leave it out).', ('lm', 'lm-relm'),
-            '--no-compliance', refused_elsewhere='has no joint compliance stage'),
+            '--no-compliance', 'compliance', refused_elsewhere='has no joint compliance stage'),
     Setting('estimate_base', False, "the tracker points are in the tracker's frame; fit the "
             'base-from-tracker transform too.', PLACING_METHODS, '--estimate-base',
-            refused_elsewhere='works in the base frame'),
+            'estimate_base', refused_elsewhere='works in the base frame'),
     Setting('estimate_tool', False, "fit the target's offset on the flange too (the roof "
-            "bolter's lm* always do).", PLACING_METHODS, '--estimate-tool',
+            "bolter's lm* always do).", PLACING_METHODS, '--estimate-tool', 'estimate_tool',
             refused_elsewhere='works in the base frame'),
     Setting('adjoint_degree', 2, 'the polynomial degree of the error-parameter regressions.',
-            ADJOINT_METHODS, '--degree', low=1, high=5),
+            ADJOINT_METHODS, '--degree', 'degree', low=1, high=5),
     Setting('adjoint_inputs', 'position+joints', 'the inputs of the regressions (cv: chosen by '
-            'pose-disjoint CV).', ADJOINT_METHODS, '--regression-inputs',
+            'pose-disjoint CV).', ADJOINT_METHODS, '--regression-inputs', 'inputs',
             choices=tuple(INPUT_CHOICES)),
     Setting('adjoint_features', 'powers', "the regressions' features: the paper's powers, or "
-            'all monomials.', ADJOINT_METHODS, '--features', choices=tuple(FEATURES)),
+            'all monomials.', ADJOINT_METHODS, '--features', 'features', choices=tuple(FEATURES)),
     Setting('paper_stages', False, "the paper's stages as they are: adjoint-* without the "
             'constant-error stage; elga* without the CV gate that keeps ELGA and the RELM '
             "only where they beat the stage below (relm_inputs cv becomes the paper's "
-            'position).', (*ELGA_METHODS, *ADJOINT_METHODS), '--paper-stages'),
+            'position).', (*ELGA_METHODS, *ADJOINT_METHODS), '--paper-stages', ''),
     Setting('auto_jobs', 1, "processes that fit auto's folds, a fold's candidates in one (on "
             'the machine, more than 1 takes cores from the sensor path while it runs).',
-            ('auto',), '--jobs', low=1, high=64, cli_default=lambda: os.cpu_count() or 1),
+            ('auto',), '--jobs', 'n_jobs', low=1, high=64,
+            cli_default=lambda: os.cpu_count() or 1),
 )
 BY_NAME = {setting.name: setting for setting in SETTINGS}
 
@@ -187,23 +192,20 @@ def method_settings(method, values=None) -> dict:
                 chosen[setting.name] != setting.default:
             raise ConfigError(f'{setting.name} ({setting.cli}) is for {setting.applies_to}; '
                               f'{method} {setting.refused_elsewhere}')
-    placing = {'estimate_base': chosen['estimate_base'],
-               'estimate_tool': chosen['estimate_tool']}
+    arguments = {setting.argument: chosen[setting.name] for setting in SETTINGS
+                 if setting.argument and method in setting.methods}
+    if arguments.get('compliance') is True:
+        # Only a choice to leave it out: the roof bolter's least squares has no such stage.
+        del arguments['compliance']
     paper = chosen['paper_stages']
     if method in ADJOINT_METHODS:
-        return {'degree': chosen['adjoint_degree'], 'inputs': chosen['adjoint_inputs'],
-                'features': chosen['adjoint_features'], 'identify_constant': not paper,
-                **placing}
-    if method == 'auto':
-        return {**placing, 'n_jobs': chosen['auto_jobs']}
-    if method == 'rigid':
-        return placing
-    if method in LM_METHODS:
-        settings = {'solver': chosen['lm_solver'], 'loss': chosen['lm_loss'], **placing}
-        # Only a choice to leave it out: the roof bolter's least squares has no such stage.
-        if not chosen['lm_compliance']:
-            settings['compliance'] = False
-        return settings
+        arguments['identify_constant'] = not paper
+    elif method in ELGA_METHODS:
+        arguments['stage_gate'] = not paper
+        if paper and arguments.get('relm_inputs') == 'cv':
+            # The paper's stages have no CV to choose the inputs by: its own, the position.
+            arguments['relm_inputs'] = 'position'
+    return arguments
     settings = {'pop_size': chosen['elga_pop_size'], 'maxiter': chosen['elga_generations'],
                 'error_limit': chosen['elga_error_limit'],
                 'resolution': chosen['elga_resolution'], 'stage_gate': not paper}
