@@ -20,6 +20,7 @@ from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 import numpy as np
 import pytest
+from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError as SklearnNotFittedError
 
 
@@ -37,6 +38,26 @@ def _campaign(robot_name):
 
 CASES = [(robot, method) for robot in ('roof_bolter', 'kuka_lbr_iiwa_7_r800')
          for method in applicable_methods(load_robot(robot))]
+
+
+@pytest.mark.parametrize('robot_name, method', CASES)
+def test_every_method_is_a_scikit_learn_estimator_that_clones_and_refits_alike(
+        robot_name, method):
+    robot, joints, measured = _campaign(robot_name)
+    settings = {'cv_folds': 3, 'candidates': ('rigid', 'lm', 'adjoint-ridge')} \
+        if method == 'auto' else {}
+    model = make_method(method, robot, seed=0, **settings)
+    assert isinstance(model, BaseEstimator)
+    copy = clone(model)   # raises where a constructor changed what it was given
+    params, copied = model.get_params(deep=False), copy.get_params(deep=False)
+    assert type(copy) is type(model) and params.keys() == copied.keys()
+    assert 'seed' in params and copied['seed'] == 0
+    assert copy.set_params(seed=1) is copy and copy.seed == 1 and model.seed == 0
+    copy.set_params(seed=0)
+    np.testing.assert_array_equal(copy.fit(joints, measured).predict(joints),
+                                  model.fit(joints, measured).predict(joints))
+    with pytest.raises(NotFittedError):
+        clone(model).predict(joints)   # a clone is unfitted, whatever the original
 
 
 @pytest.mark.parametrize('robot_name, method', CASES)

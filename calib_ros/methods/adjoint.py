@@ -36,12 +36,14 @@ from calib_ros.methods.error_regressions import (
 from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.identifiability import Identifiability
-from calib_ros.methods.model_state import check_nominal, read_base_state, stored_arm, stored_array
+from calib_ros.methods.model_state import (
+    check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import pose_folds
 from calib_ros.methods.stage_cv import fitted_stages, StageMemory
 import numpy as np
+from sklearn.base import BaseEstimator
 
 REGRESSIONS = ('ridge', 'lasso', 'elasticnet')
 INPUTS = ('position+joints', 'position', 'joints')
@@ -49,7 +51,7 @@ INPUTS = ('position+joints', 'position', 'joints')
 INPUT_CHOICES = (*INPUTS, 'cv')
 
 
-class AdjointCalibration:
+class AdjointCalibration(BaseEstimator):
     """
     Method B: Adjoint error parameters modelled by Ridge, LASSO or Elastic Net regression.
 
@@ -102,7 +104,7 @@ class AdjointCalibration:
         self.identify_constant = bool(identify_constant)
         self.cv_folds = int(cv_folds)
         self.n_alphas = int(n_alphas)
-        self.l1_ratios = tuple(float(ratio) for ratio in l1_ratios)
+        self.l1_ratios = l1_ratios   # as given (scikit-learn's clone)
         self.estimate_base = bool(estimate_base)
         self.estimate_tool = bool(estimate_tool)
         self.tol = float(tol)
@@ -132,12 +134,8 @@ class AdjointCalibration:
             raise ConfigError(f'l1_ratios: expected values in (0, 1], got {self.l1_ratios}')
 
     def settings(self) -> dict:
-        """Return the constructor arguments (but the arm) as JSON types."""
-        return {'regression': self.regression, 'degree': self.degree, 'inputs': self.inputs,
-                'features': self.features, 'identify_constant': self.identify_constant,
-                'cv_folds': self.cv_folds, 'n_alphas': self.n_alphas,
-                'l1_ratios': list(self.l1_ratios), 'estimate_base': self.estimate_base,
-                'estimate_tool': self.estimate_tool, 'tol': self.tol}
+        """Return the constructor arguments (the model file keeps them) as JSON types."""
+        return constructor_settings(self)
 
     def regression_inputs(self, joints, inputs=None):
         """Return the regressions' inputs at ``joints``: ``inputs``, or the fitted ones."""

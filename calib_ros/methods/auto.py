@@ -19,6 +19,7 @@ from calib_ros.methods.selection import (
     extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
 from calib_ros.methods.stage_cv import StageMemory
 import numpy as np
+from sklearn.base import BaseEstimator
 
 
 #: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
@@ -113,7 +114,7 @@ def _fold_pool(n_jobs):
         yield lambda function, jobs: pool.map(function, jobs, chunksize=1)
 
 
-class AutoCalibration:
+class AutoCalibration(BaseEstimator):
     """
     Method ``auto``: every applicable method, ranked by pose-disjoint cross-validation.
 
@@ -147,8 +148,8 @@ class AutoCalibration:
         self.memory = memory
         self.n_jobs = int(n_jobs)
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
-        self.estimate = {'estimate_base': bool(estimate_base),
-                         'estimate_tool': bool(estimate_tool)}
+        self.estimate_base = bool(estimate_base)
+        self.estimate_tool = bool(estimate_tool)
         self.candidates = tuple(candidates)
         self.cv_folds = int(cv_folds)
         self.pose_tolerance = float(pose_tolerance)
@@ -169,7 +170,8 @@ class AutoCalibration:
         """
         name, settings = _candidate(label)
         if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
-            settings = {**settings, **self.estimate}
+            settings = {**settings, 'estimate_base': self.estimate_base,
+                        'estimate_tool': self.estimate_tool}
         if name in SHARES_STAGES:
             settings['memory'] = memory
         return FACTORIES[name](self.robot, seed=seed, **settings)
@@ -177,7 +179,8 @@ class AutoCalibration:
     def _applicable(self):
         labels = []
         for label in self.candidates:
-            if any(self.estimate.values()) and _candidate(label)[0] in ('elga', 'elga-relm'):
+            if (self.estimate_base or self.estimate_tool) and \
+                    _candidate(label)[0] in ('elga', 'elga-relm'):
                 continue   # ELGA's model has neither the tracker frame nor all of the tool
             try:
                 self._make(label)

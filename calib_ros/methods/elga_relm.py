@@ -16,11 +16,13 @@ from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics
 from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
+from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width
 from calib_ros.methods.selection import extrapolation_folds, pose_folds, vetoes
 from calib_ros.methods.stage_cv import cv_by_stage, held_out_by_stage, STAGE_FOLDS
 import numpy as np
+from sklearn.base import BaseEstimator
 
 
 #: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
@@ -77,7 +79,7 @@ def spawn_seeds(seed, count):
             for child in np.random.SeedSequence(seed).spawn(count)]
 
 
-class ElgaRelmCalibration:
+class ElgaRelmCalibration(BaseEstimator):
     """
     Method A: ELGA geometric identification, then (``use_relm``) RELM compensation.
 
@@ -114,7 +116,7 @@ class ElgaRelmCalibration:
         self.maxiter = int(maxiter)
         self.error_limit = float(error_limit)
         self.resolution = float(resolution)
-        self.bit_widths = tuple(int(width) for width in bit_widths)
+        self.bit_widths = bit_widths   # as given (scikit-learn's clone); ints where used
         self.strategy = strategy
         self.identified = tuple(identified)
         self.n_hidden = int(n_hidden)
@@ -130,11 +132,14 @@ class ElgaRelmCalibration:
         """Return the method's name in :data:`~calib_ros.methods.registry.METHODS`."""
         return 'elga-relm' if self.use_relm else 'elga'
 
+    def _widths(self) -> tuple:
+        return tuple(int(width) for width in self.bit_widths)
+
     def _validate(self):
         if len(self.bit_widths) != len(self.identified):
             raise ConfigError(f'bit_widths: expected one width per identified parameter '
                               f'({len(self.identified)}), got {len(self.bit_widths)}')
-        BinaryCoding(self.bit_widths, self.resolution)
+        BinaryCoding(self._widths(), self.resolution)
         if self.strategy not in STRATEGIES:
             raise ConfigError(f'strategy: expected one of {STRATEGIES}, got {self.strategy!r}')
         if self.relm_inputs not in RELM_INPUTS:
@@ -152,13 +157,8 @@ class ElgaRelmCalibration:
                               f'{self.maxiter}')
 
     def settings(self) -> dict:
-        """Return the constructor arguments as JSON types."""
-        return {'pop_size': self.pop_size, 'maxiter': self.maxiter,
-                'error_limit': self.error_limit, 'resolution': self.resolution,
-                'bit_widths': list(self.bit_widths), 'strategy': self.strategy,
-                'identified': list(self.identified), 'n_hidden': self.n_hidden,
-                'alpha': self.alpha, 'activation': self.activation,
-                'relm_inputs': self.relm_inputs, 'stage_gate': self.stage_gate}
+        """Return the constructor arguments as JSON types (the method's name says use_relm)."""
+        return constructor_settings(self, leave_out=('use_relm',))
 
     def fit(self, joints, measured, sessions=None) -> 'ElgaRelmCalibration':
         """
@@ -195,7 +195,7 @@ class ElgaRelmCalibration:
     def _fit_stages(self, joints, measured, elga_seed, relm_seed, candidates) -> tuple:
         """Return (parameters, {inputs: RELM} (none for elga), ELGA's result) on these samples."""
         objective = GeometricObjective(self.kinematics, joints, measured, self.identified)
-        result = minimize_elga(objective, self.bit_widths, self.resolution, self.error_limit,
+        result = minimize_elga(objective, self._widths(), self.resolution, self.error_limit,
                                self.pop_size, self.maxiter, self.strategy, rng=elga_seed)
         params = objective.parameters(result.x)
         relms = {}

@@ -11,6 +11,23 @@ from calib_ros.kinematics.registration import RigidTransform
 import numpy as np
 
 
+#: Constructor arguments that a model file does not keep among the settings: the robot (kept
+#: on its own), the fit's memory, and the seed (the file keeps the fit's own, ``seed_``).
+NOT_SETTINGS = ('arm', 'kinematics', 'robot', 'memory', 'seed')
+
+
+def constructor_settings(estimator, leave_out=()) -> dict:
+    """
+    Return ``estimator``'s constructor arguments as JSON types: a model file's settings.
+
+    scikit-learn's ``get_params``, without :data:`NOT_SETTINGS` and ``leave_out``; sequences
+    as lists.
+    """
+    return {name: list(value) if isinstance(value, (tuple, list)) else value
+            for name, value in estimator.get_params(deep=False).items()
+            if name not in NOT_SETTINGS and name not in leave_out}
+
+
 def stored_array(value, shape) -> np.ndarray:
     """Return a model file's array as floats of ``shape``; ModelFileError unless finite."""
     array = np.asarray(value, dtype=float)

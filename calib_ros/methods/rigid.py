@@ -13,10 +13,12 @@ from calib_ros.kinematics.poe import SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.contract import NotFittedError
-from calib_ros.methods.model_state import arm_state, base_state, check_nominal, read_base_state
+from calib_ros.methods.model_state import (
+    arm_state, base_state, check_nominal, constructor_settings, read_base_state)
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
+from sklearn.base import BaseEstimator
 
 
 def fit_base_and_tool(arm: SerialArm, joints, measured, estimate_base=True,
@@ -71,7 +73,7 @@ def placed_frames(estimate_base, estimate_tool) -> tuple:
                  if placed)
 
 
-class RigidCalibration:
+class RigidCalibration(BaseEstimator):
     """
     Method ``rigid``: the nominal arm, placed by the base and the target offset only.
 
@@ -97,8 +99,8 @@ class RigidCalibration:
         return self.arm
 
     def settings(self) -> dict:
-        """Return the constructor arguments (but the arm) as JSON types."""
-        return {'estimate_base': self.estimate_base, 'estimate_tool': self.estimate_tool}
+        """Return the constructor arguments (the model file keeps them) as JSON types."""
+        return constructor_settings(self)
 
     def fit(self, joints, measured, sessions=None) -> 'RigidCalibration':
         """Fit the base and the target offset (as set); return ``self`` (``sessions``: unused)."""

@@ -19,15 +19,17 @@ from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.lm import (
     BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, LOSSES, minimize_lm, registered_base,
     SOLVERS)
+from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
 from calib_ros.methods.stage_cv import held_out_by_stage, STAGE_FOLDS, StageMemory
 from calib_ros.metrics import flag_outliers
 import numpy as np
+from sklearn.base import BaseEstimator
 
 
-class LMCalibration(ResidualStage):
+class LMCalibration(ResidualStage, BaseEstimator):
     """
     Methods ``lm``, ``lm-relm`` and ``elga-lm-relm``: least squares, then a residual stage.
 
@@ -87,10 +89,8 @@ class LMCalibration(ResidualStage):
         return 'lm-relm' if self.residual else 'lm'
 
     def settings(self) -> dict:
-        """Return the constructor arguments as JSON types."""
-        return {'residual': self.residual, 'start': self.start,
-                'identified': list(self.identified), 'estimate_base': self.estimate_base,
-                'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
+        """Return the constructor arguments (the model file keeps them) as JSON types."""
+        return constructor_settings(self)
 
     def fit(self, joints, measured, sessions=None) -> 'LMCalibration':
         """

@@ -21,14 +21,16 @@ from calib_ros.methods.extrapolation import faded_position, JointRange, narrow_j
 from calib_ros.methods.identifiability import error_names, Identifiability, Subspace
 from calib_ros.methods.lm import LOSSES
 from calib_ros.methods.model_state import (
-    arm_state, base_state, check_nominal, read_base_state, stored_arm, stored_array)
+    arm_state, base_state, check_nominal, constructor_settings, read_base_state, stored_arm,
+    stored_array)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.stage_cv import fitted_stages
 from calib_ros.metrics import flag_outliers
 import numpy as np
+from sklearn.base import BaseEstimator
 
 
-class SerialLMCalibration(ResidualStage):
+class SerialLMCalibration(ResidualStage, BaseEstimator):
     """
     Methods ``lm`` and ``lm-relm`` for any serial arm: least squares on constant errors.
 
@@ -94,11 +96,8 @@ class SerialLMCalibration(ResidualStage):
         return self.arm
 
     def settings(self) -> dict:
-        """Return the constructor arguments (but the arm) as JSON types."""
-        return {'residual': self.residual, 'estimate_base': self.estimate_base,
-                'estimate_tool': self.estimate_tool, 'fixed': list(self.fixed),
-                'compliance': self.compliance, 'noise_std': self.noise_std,
-                'solver': self.solver, 'loss': self.loss, 'cv_folds': self.cv_folds}
+        """Return the constructor arguments (the model file keeps them) as JSON types."""
+        return constructor_settings(self)
 
     def _fit_settings(self) -> dict:
         return {'noise_std': self.noise_std, 'fixed': self.fixed, 'solver': self.solver,
