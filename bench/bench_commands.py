@@ -79,19 +79,26 @@ def run(args) -> dict:
             'unanswered': len(targets.unanswered()), 'at_rest': rest, 'during_solve': during}
 
 
+def _ms(value) -> str:
+    """Return a latency (ms) as the tables print it; '-' where no target was answered."""
+    return '-' if value is None else f'{value:.1f}'
+
+
 def render(results) -> str:
     """Return the results file's tables in Markdown (bench/render_results.py)."""
     rest, during = results['at_rest'], results['during_solve']
-    rows = [[label, part['answered'], part['sent'], f'{part["p50_ms"]:.1f}',
-             f'{part["p99_ms"]:.1f}', f'{part["max_ms"]:.1f}', f'{part["longest_gap_s"]:.3f}']
+    rows = [[label, part['answered'], part['sent'], _ms(part['p50_ms']), _ms(part['p99_ms']),
+             _ms(part['max_ms']), f'{part["longest_gap_s"]:.3f}']
             for label, part in (('at rest', rest), ('during the solve', during))]
-    bound = 2 * rest['p99_ms'] + 20.0
+    # A solve shorter than the targets' period may see none: then there is no ratio to give.
+    ratio = 'no target answered during the solve' if during['p99_ms'] is None or \
+        rest['p99_ms'] is None else f'{during["p99_ms"] / (2 * rest["p99_ms"] + 20.0):.2f}'
     return (f'{results["method"]} recalibration on {results["poses"]} stored poses, solved in '
             f'{results["solve_s"]:.1f} s; targets at {results["rate_hz"]:g} Hz.\n\n'
             + markdown_table(['stream', 'answered', 'sent', 'p50 (ms)', 'p99 (ms)', 'max (ms)',
                               'longest gap (s)'], rows)
             + f'\nUnanswered: {results["unanswered"]}. p99 during / (2 x p99 at rest + 20 ms) '
-              f'= {during["p99_ms"] / bound:.2f} (target <= 1); longest gap during the solve '
+              f'= {ratio} (target <= 1); longest gap during the solve '
               f'{during["longest_gap_s"]:.3f} s (target <= 0.25 s).\n')
 
 

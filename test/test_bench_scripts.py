@@ -38,7 +38,8 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('bench_extrapolation.py', ['--cases', 'torso,roof_bolter', '--sets', '1', '--methods',
                                 'lm,elga'],
      ['**torso**', '**roof_bolter**', 'plain fit', 'out / plain fit', '`lm`', '`elga`']),
-    ('bench_commands.py', ['--method', 'lm', '--poses', '60', '--rest', '2'],
+    # lm's solve on 60 poses takes some 50 ms: targets at 100 Hz fall in it.
+    ('bench_commands.py', ['--method', 'lm', '--poses', '60', '--rest', '2', '--rate', '100'],
      ['lm recalibration on 60 stored poses', 'during the solve', 'Unanswered: 0',
       'p99 during / (2 x p99 at rest + 20 ms)']),
     ('bench_soak.py', ['--minutes', '0.25', '--every', '30'],
