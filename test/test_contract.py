@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError as SklearnNotFittedError
+from sklearn.utils import estimator_checks
 
 
 def _campaign(robot_name):
@@ -58,6 +59,23 @@ def test_every_method_is_a_scikit_learn_estimator_that_clones_and_refits_alike(
                                   model.fit(joints, measured).predict(joints))
     with pytest.raises(NotFittedError):
         clone(model).predict(joints)   # a clone is unfitted, whatever the original
+
+
+#: scikit-learn's estimator checks that apply to estimators of a robot's readings and points.
+#: Not yet kept: check_parameters_default_constructible (a default robot is made in the
+#: constructor, not in fit) and check_do_not_raise_errors_in_init_or_set_params (the
+#: constructors refuse bad settings at once).
+ESTIMATOR_CHECKS = (estimator_checks.check_get_params_invariance,
+                    estimator_checks.check_set_params,
+                    estimator_checks.check_no_attributes_set_in_init,
+                    estimator_checks.check_estimator_repr)
+
+
+@pytest.mark.parametrize('robot_name, method', CASES)
+@pytest.mark.parametrize('check', ESTIMATOR_CHECKS, ids=lambda check: check.__name__)
+def test_every_method_passes_the_scikit_learn_checks_that_apply(robot_name, method, check):
+    model = make_method(method, load_robot(robot_name), seed=0)
+    check(type(model).__name__, model)
 
 
 @pytest.mark.parametrize('robot_name, method', CASES)
