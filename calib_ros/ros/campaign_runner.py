@@ -169,6 +169,13 @@ class CampaignRunner(Node):
             return self._finish('the calibrator has enough')
         if self._visits >= self._n_poses:
             return self._finish(f'{self._visits} poses visited')
+        if self._controller.get_subscription_count() == 0:
+            # The commands are volatile: one sent before the controller's subscription is
+            # matched is lost, and the arm would never move (its joint states coming in say
+            # nothing of the other direction).
+            self.get_logger().info(f'waiting for the controller on '
+                                   f'{self._controller.topic_name}', throttle_duration_sec=5.0)
+            return None
         if self._plan == 'file':
             pose = self._poses[self._visits]
         elif self._next_pose is None or self._next_pose[0] == self._visited_stamp:
