@@ -264,16 +264,17 @@ def _leverage_solutions(block, targets, rcond=1e-9) -> np.ndarray:
     if block.shape[1] <= block.shape[2]:
         leverage = np.eye(block.shape[1]) - block @ block.transpose(0, 2, 1)
         eigenvalues, left = np.linalg.eigh(leverage)
-        across, largest = np.zeros(targets.shape), np.max(np.abs(eigenvalues), axis=1)
+        projected = np.einsum('kmi,km->ki', left, targets)
+        across, largest = 0.0, np.max(np.abs(eigenvalues), axis=1)
     else:
         left, singular, _ = np.linalg.svd(block, full_matrices=False)
         eigenvalues = 1.0 - singular ** 2
-        across = targets - np.einsum('kmi,ki->km', left, np.einsum('kmi,km->ki', left, targets))
+        projected = np.einsum('kmi,km->ki', left, targets)
+        across = targets - np.einsum('kmi,ki->km', left, projected)
         largest = np.max(np.abs(eigenvalues), axis=1, initial=1.0)
     usable = np.abs(eigenvalues) > rcond * largest[:, np.newaxis]
     inverse = np.where(usable, 1.0 / np.where(usable, eigenvalues, 1.0), 0.0)
-    along = np.einsum('kmi,ki->km', left, inverse * np.einsum('kmi,km->ki', left, targets))
-    return along + across
+    return np.einsum('kmi,ki->km', left, inverse * projected) + across
 
 
 def constant_fit(nominal, joints, local, fit_settings, memory, compliance=False,

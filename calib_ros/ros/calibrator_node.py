@@ -320,8 +320,9 @@ class CalibratorNode(ManagedNode):
     def _guidance_config(self) -> GuidanceConfig:
         """Return the guidance's configuration, made again only after a parameter or model."""
         variance = self._active.position_variance
-        if self._guidance_cached is None or self._guidance_cached[0] != variance.tobytes():
-            self._guidance_cached = (variance.tobytes(), guidance_config(self._get, variance))
+        key = variance.tobytes()
+        if self._guidance_cached is None or self._guidance_cached[0] != key:
+            self._guidance_cached = (key, guidance_config(self._get, variance))
         return self._guidance_cached[1]
 
     def _on_plan_next(self, request, response):
