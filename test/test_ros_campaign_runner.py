@@ -237,3 +237,52 @@ def test_the_runner_ends_the_campaign_where_the_calibrator_says_enough(graph):
     next_pose.publish(array_to_joint_state(stamp + 1, pose + 0.01, ROBOT.joint_names))
     graph.spin_until(lambda: publish_at(pose) and False, 1.0)
     assert len(trajectories) == 1 and runner._run.state == 'done'
+
+
+def test_a_guided_pose_is_left_only_once_its_sample_is_stored_and_the_next_planned_with_it(
+        graph):
+    # The calibrator stored a sample where the arm stood before its first move, and planned
+    # anew, while the arm was on its way to the first pose: that plan is not the next visit.
+    runner = graph.add(CampaignRunner(parameter_overrides=[
+        Parameter('plan', value='guided'), Parameter('settle_s', value=0.1),
+        Parameter('dwell_s', value=0.2)]))
+    progress = Progress(graph)
+    joint_states = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
+    next_pose = graph.helper.create_publisher(JointState, 'calibrator/next_pose', qos.LATCHED)
+    campaign = graph.helper.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
+    trajectories = []
+    from trajectory_msgs.msg import JointTrajectory
+    graph.helper.create_subscription(JointTrajectory,
+                                     'joint_trajectory_controller/joint_trajectory',
+                                     trajectories.append, qos.COMMAND)
+    start = np.asarray(ROBOT.joint_limits).mean(axis=1)
+    first, stale, planned = start + 0.05, start - 0.05, start + 0.08
+    stamp = graph.helper.get_clock().now().nanoseconds
+
+    def publish_at(joints):
+        joint_states.publish(array_to_joint_state(graph.helper.get_clock().now().nanoseconds,
+                                                  joints, ROBOT.joint_names))
+
+    def plan(samples, pose, offset):
+        campaign.publish(String(data=json.dumps({
+            'enough': False, 'samples': samples,
+            'next_pose': dict(zip(ROBOT.joint_names, pose.tolist()))})))
+        if offset is not None:
+            next_pose.publish(array_to_joint_state(stamp + offset, pose, ROBOT.joint_names))
+
+    plan(0, first, 0)
+    assert graph.spin_until(lambda: publish_at(start) or trajectories, 10.0)
+    plan(1, stale, 1)
+    assert graph.spin_until(lambda: publish_at(start) or runner._stored == 1, 10.0)
+    assert graph.spin_until(lambda: publish_at(first) or any(
+        m['event'] == 'dwelt' for m in progress.messages), 10.0), progress.last()
+    graph.spin_until(lambda: publish_at(first) and False, 1.0)
+    assert len(trajectories) == 1, 'left the first pose on a plan made before its sample'
+    # The sample of the first pose is stored; its plan's next_pose is still on its way.
+    plan(2, planned, None)
+    graph.spin_until(lambda: publish_at(first) and False, 0.5)
+    assert len(trajectories) == 1
+    next_pose.publish(array_to_joint_state(stamp + 2, planned, ROBOT.joint_names))
+    assert graph.spin_until(lambda: publish_at(first) or len(trajectories) == 2, 10.0)
+    assert list(trajectories[1].points[0].positions) == pytest.approx(planned.tolist())
+    assert progress.last()['counts']['dwelt'] == 1

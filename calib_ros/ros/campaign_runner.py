@@ -10,8 +10,12 @@ each newest ``calibrator/next_pose``, is sent to ``controller_topic`` as a one-p
 trajectory at ``velocity_scale`` of the joints' ``max_velocities``; once ``joint_states``
 has settled within ``settle_tolerance`` of it for ``settle_s`` the arm dwells ``dwell_s``
 (the calibrator stores its sample there), and the next pose is taken
-(:mod:`calib_ros.workflow.campaign_run`). It stops by itself at the end of the plan, after
-``n_poses`` visits, or where ``calibrator/campaign`` says "enough" (``stop_when_enough``).
+(:mod:`calib_ros.workflow.campaign_run`). A guided pose is left only once
+``calibrator/campaign`` counts a sample more than when the arm got there, and the next is the
+one planned with it: a plan heard before, made on a sample of some other pose (where the arm
+stood before the first move), would skip this one. It stops by itself at the end of the plan,
+after ``n_poses`` visits, or where ``calibrator/campaign`` says "enough"
+(``stop_when_enough``).
 
 ``campaign_runner/pause``, ``resume`` and ``abort`` (std_srvs/Trigger) are the operator's:
 pause and abort command the arm to hold where it is. ``campaign_runner/progress``
@@ -100,6 +104,9 @@ class CampaignRunner(Node):
         self._joints = None          # the newest reading
         self._next_pose = None       # (stamp ns, joints) of the newest calibrator/next_pose
         self._visited_stamp = None   # the stamp of the guided pose visited last
+        # calibrator/campaign's newest samples and next_pose, and its samples where the arm
+        # reached the guided pose it visits (None before the first is reached).
+        self._stored, self._planned, self._stored_on_arrival = 0, None, None
         self._visits, self._enough, self._reason = 0, False, ''
         self._trajectories = 0
         self._controller = self.create_publisher(JointTrajectory, controller, qos.COMMAND)
@@ -145,8 +152,13 @@ class CampaignRunner(Node):
 
     def _on_campaign(self, msg):
         try:
-            self._enough = bool(json.loads(msg.data)['enough'])
-        except (ValueError, KeyError, TypeError):
+            campaign = json.loads(msg.data)
+            self._enough = bool(campaign['enough'])
+            self._stored = int(campaign.get('samples', self._stored))
+            planned = campaign.get('next_pose')
+            self._planned = None if planned is None else \
+                [float(planned[name]) for name in self._robot.joint_names]
+        except (ValueError, KeyError, TypeError, AttributeError):
             self.get_logger().warning('calibrator/campaign unreadable', throttle_duration_sec=5.0)
 
     # -- the run ---------------------------------------------------------------------------------
@@ -158,6 +170,9 @@ class CampaignRunner(Node):
         if self._joints is None or run.state in (DONE, ABORTED, PAUSED):
             return
         event = run.update(self._joints, self._now_s())
+        if event == 'reached' and self._stored_on_arrival is None:
+            # Once per visit: a sample stored while the arm crept and settled again counts.
+            self._stored_on_arrival = self._stored
         if event:
             self._publish_progress(event)
         if run.state == WAITING:
@@ -178,10 +193,11 @@ class CampaignRunner(Node):
             return None
         if self._plan == 'file':
             pose = self._poses[self._visits]
-        elif self._next_pose is None or self._next_pose[0] == self._visited_stamp:
+        elif not self._guided_pose_due():
             return None   # the calibrator plans the next pose once the sample is stored
         else:
             self._visited_stamp, pose = self._next_pose
+            self._stored_on_arrival = None
         self._visits += 1
         command = run.start_pose(pose, self._joints, self._now_s())
         if command is None:
@@ -191,6 +207,15 @@ class CampaignRunner(Node):
         self._send(command)
         self._publish_progress('commanded')
         return None
+
+    def _guided_pose_due(self) -> bool:
+        """Whether the newest next_pose is a new visit, planned on this pose's sample."""
+        if self._next_pose is None or self._next_pose[0] == self._visited_stamp:
+            return False
+        if self._stored_on_arrival is None:
+            return True   # the first pose, or one left unreached: nothing to wait for
+        return self._stored > self._stored_on_arrival and (
+            self._planned is None or list(self._next_pose[1]) == self._planned)
 
     def _finish(self, reason):
         self._run.finish()
