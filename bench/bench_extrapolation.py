@@ -42,7 +42,6 @@ from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods import extrapolation
 from calib_ros.methods.contract import resolved
 from calib_ros.methods.registry import make_method
-from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.sim.twin import error_floor, RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
@@ -119,7 +118,7 @@ def evaluate(case, methods, seed, ranking=False) -> dict:
             row['chose'][method] = models[method].chosen_label_
             if ranking:
                 print(f'auto on {case.label}, set {seed}:\n'
-                      + '\n'.join(model_summary(models[method], False)))
+                      + '\n'.join(models[method].summary_lines(False)))
     for name, (test_joints, test_measured, in_range) in case.test_sets.items():
         if name in case.floors:
             floor = case.floors[name]

@@ -23,7 +23,6 @@ import time
 
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
-from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from common import IRB120_DATA as DATA, irb120_dataset, markdown_table, ROOT, run_record
 import numpy as np
@@ -65,7 +64,7 @@ def irb120_sets(n_sets, methods, ranking):
             if method == 'auto':
                 row['auto chose'] = model.chosen_label_
                 if ranking and index == 0:
-                    print('auto on IRB120 set 0:\n' + '\n'.join(model_summary(model, False)))
+                    print('auto on IRB120 set 0:\n' + '\n'.join(model.summary_lines(False)))
         rows.append(row)
         print(' '.join(f'{key} {value:.3f}' if isinstance(value, float) else f'{key} {value}'
                        for key, value in row.items() if not key.endswith(' s')), flush=True)
@@ -89,7 +88,7 @@ def torso_arm_twins(n_seeds, methods, ranking):
                 row['auto chose'] = model.chosen_label_
                 if ranking and seed == 0:
                     print('auto on the 8-joint twin, seed 0:\n'
-                          + '\n'.join(model_summary(model, False)))
+                          + '\n'.join(model.summary_lines(False)))
         rows.append(row)
         print(' '.join(f'{key} {value:.3f}' if isinstance(value, float) else f'{key} {value}'
                        for key, value in row.items() if not key.endswith(' s')), flush=True)

@@ -9,7 +9,6 @@ from calib_ros.methods import factories
 from calib_ros.methods.auto import AutoCalibration
 from calib_ros.methods.race import Race
 from calib_ros.methods.rigid import RigidCalibration
-from calib_ros.reporting.summary import model_summary
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
 import pytest
@@ -44,7 +43,7 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
     assert rows['broken']['stopped'] == ('failed in fold 1: IndexError: index 0 is out of '
                                          'bounds for axis 1 with size 0')
     assert auto.chosen_label_ == 'adjoint-ridge'
-    text = '\n'.join(model_summary(auto))
+    text = '\n'.join(auto.summary_lines())
     assert 'broken: no CV; failed in fold 1: IndexError' in text
 
 

@@ -18,7 +18,6 @@ from pathlib import Path
 
 from calib_ros.errors import ModelFileError
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.reporting.summary import model_summary
 from calib_ros.workflow.model_io import migrate, model_from_document, VERSION
 import numpy as np
 from numpy.testing import assert_allclose
@@ -48,7 +47,7 @@ def test_an_older_file_predicts_what_its_commit_predicted(path):
     model = model_from_document(document, robot)
     assert_allclose(model.predict(np.array(fixture['joints'])), fixture['predicted'],
                     rtol=0, atol=1e-12)
-    assert model_summary(model)   # the summary reads the migrated state too
+    assert model.summary_lines()   # the summary reads the migrated state too
 
 
 @pytest.mark.parametrize('path', FILES, ids=_name)

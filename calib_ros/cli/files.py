@@ -20,7 +20,7 @@ from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.methods.registry import check_method, evaluate_model, make_method
 from calib_ros.methods.selection import session_labels
 from calib_ros.metrics import error_metrics, MM
-from calib_ros.reporting.summary import fade_notes, model_summary, outlier_rows
+from calib_ros.reporting.summary import fade_notes, outlier_rows
 from calib_ros.reporting.tables import format_table
 from calib_ros.sim.twin import error_floor, RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
@@ -92,7 +92,7 @@ def cmd_calibrate(args) -> int:
     reach = reach_warning(document['beyond_campaign'])
     if reach:
         print(f'warning: {reach}')
-    print('\n'.join(model_summary(model)))
+    print('\n'.join(model.summary_lines()))
     print(format_table(metric_headers(), [
         metric_row('training, before (mm)', training['before']),
         metric_row('training, after (mm)', training['after'])]))

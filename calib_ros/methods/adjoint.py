@@ -39,9 +39,11 @@ from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import (
     check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
 from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
+from calib_ros.methods.report_lines import identifiability_lines, narrow_lines
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import pose_folds
 from calib_ros.methods.stage_cv import fitted_stages, StageMemory
+from calib_ros.metrics import MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
@@ -350,6 +352,33 @@ class AdjointCalibration(BaseEstimator):
             start = self.nominal_arm_.position(joints)
             position = start + weight * (position - start)
         return self.base_.apply(position + np.einsum('nij,nj->ni', jacobian, errors))
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines: the frame fit, the regressions, the constant errors."""
+        self._check_fitted()
+        modelled = sum(regressor is not None for regressor in self.regressors_)
+        r2 = [value for value in self.r2_ if value is not None]
+        cv = self.regression_cv_
+        if cv['with'] is None:
+            verdict = f'left out: {cv.get("note", "no out-of-fold CV")}'
+        elif cv['kept']:
+            verdict = (f'kept: out-of-fold pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm '
+                       f'with them, {cv["without"] * MM:.3f} mm without, on the same folds')
+        else:
+            verdict = ('left out: they were not clearly better in out-of-fold pose-disjoint '
+                       f'CV ({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm '
+                       'without, on the same folds)')
+        inputs = self.inputs_ + (' (by pose-disjoint CV: ' + ', '.join(
+            f'{row["inputs"]} {row["cv_rmse"] * MM:.3f} mm' for row in self.input_cv_) + ')'
+            if len(self.input_cv_) > 1 else '')
+        return [f'base+target fit RMS {self.base_tool_rms_ * MM:.3f} mm, target offset '
+                f'{np.round(self.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
+                f'modelled on {inputs} (regressions {verdict}), training R^2 median '
+                f'{np.median(r2) if r2 else float("nan"):.2f}'
+                + (f'; {self.unconverged_fits_} CV fits stopped at the iteration limit'
+                   if self.unconverged_fits_ else ''),
+                *identifiability_lines(self.identifiability_, self.stage_cv_, warnings),
+                *narrow_lines(self)]
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""

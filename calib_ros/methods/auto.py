@@ -18,6 +18,7 @@ from calib_ros.methods.race import Race
 from calib_ros.methods.selection import (
     extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
 from calib_ros.methods.stage_cv import StageMemory
+from calib_ros.metrics import MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
@@ -52,6 +53,15 @@ def _candidate(label) -> tuple:
         else:
             settings[key] = int(value) if value.isdigit() else value
     return name, settings
+
+
+def _ranking_entry(row) -> str:
+    """Return one candidate of the ranking as text: its CV RMSE (mm) and why it stopped."""
+    cv = row['cv_rmse'] if row['cv_rmse'] is not None else row.get('cv_rmse_partial')
+    figure = f'{cv * MM:.3f} mm on {row["folds"]} folds' if cv is not None else 'no CV'
+    if row.get('extrapolation_rmse') is not None:
+        figure += f', {row["extrapolation_rmse"] * MM:.3f} mm beyond the trained ranges'
+    return f'  {row["method"]}: {figure}; {row["stopped"]}'
 
 
 def _why(error) -> str:
@@ -352,6 +362,17 @@ class AutoCalibration(BaseEstimator):
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the nominal positions."""
         return self._chosen().predict_nominal(joints)
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the ranking (mm), the choice, and the chosen method's own lines."""
+        chosen = self._chosen()
+        lines = ['auto: pose-disjoint CV RMSE of each method, best first (and beyond the '
+                 'trained ranges, range-disjoint CV, where judged):',
+                 *(_ranking_entry(row) for row in self.ranking_),
+                 f'auto: chosen {self.chosen_label_}']
+        if self.note_:
+            lines.append(f'auto: {self.note_}')
+        return lines + chosen.summary_lines(warnings)
 
     def to_dict(self) -> dict:
         """Return the chosen method's state with the ranking that chose it."""

@@ -53,6 +53,9 @@ class CalibrationModel(Protocol):
     def to_dict(self) -> dict:
         """Return the model's state for the model file (its class reads it with from_dict)."""
 
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines on the fit (mm); ``warnings``: identifiability too."""
+
 
 @runtime_checkable
 class ChoosesCandidate(Protocol):

@@ -21,6 +21,7 @@ from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RE
 from calib_ros.methods.residual import relm_features, relm_width
 from calib_ros.methods.selection import extrapolation_folds, pose_folds, vetoes
 from calib_ros.methods.stage_cv import cv_by_stage, held_out_by_stage, STAGE_FOLDS
+from calib_ros.metrics import MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
@@ -295,6 +296,28 @@ class ElgaRelmCalibration(BaseEstimator):
             return geometric
         return geometric + self.relm_.predict_unchecked(
             relm_features(geometric, joints, self.relm_inputs_))
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines: ELGA's corrections and the stages the gate kept (mm)."""
+        self._check_fitted()
+        names = self.kinematics.parameter_names
+        delta = (self.params_ - self.kinematics.design_parameters) * MM
+        lines = ['ELGA training RMSE {:.2f} mm; identified corrections (mm): '.format(
+            self.elga_result_.fun * MM) + ', '.join(
+                f'Δ{name} {value:+.0f}' for name, value in zip(names, delta)
+                if name in self.identified)]
+        gate = self.stage_cv_
+        if gate is not None:
+            lines.append('stages kept by pose-disjoint CV: ' + ' -> '.join(gate['kept']) + ' ('
+                         + ', '.join(f'{name} {gate[name] * MM:.2f} mm' for name in
+                                     ('nominal', 'elga', 'relm') if name in gate) + ')')
+            beyond = gate['extrapolation']
+            if beyond:
+                lines.append('beyond the trained ranges (range-disjoint CV RMSE, mm): '
+                             + ', '.join(f'{label} {value * MM:.2f}'
+                                         + (' (vetoed)' * (label in gate['vetoed']))
+                                         for label, value in beyond.items()))
+        return lines
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""

@@ -175,6 +175,12 @@ class HealedModel:
         return changed(self.inner, self.change, self.delta, np.atleast_2d(joints),
                        self.inner.predict_geometric)
 
+    def summary_lines(self, warnings=True) -> list:
+        """Return the change, and the inner model's lines."""
+        change = self.change.describe(self.kinematics, self.delta, self.sigma)
+        return [f'healed: {change}, on the {self.inner.method} model below',
+                *self.inner.summary_lines(warnings)]
+
     def to_dict(self) -> dict:
         """Return the inner model's method and state, and the change."""
         return {'inner_method': self.inner.method, 'inner': self.inner.to_dict(),

@@ -15,6 +15,7 @@ from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, constructor_settings, read_base_state)
+from calib_ros.metrics import MM
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -126,6 +127,12 @@ class RigidCalibration(BaseEstimator):
 
     predict_nominal = predict
     predict_geometric = predict
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines on the fit (mm)."""
+        self._check_fitted()
+        return [f'rigid: base and target fit RMS {self.base_tool_rms_ * MM:.3f} mm, target '
+                f'offset {np.round(self.tool_ * MM, 2).tolist()} mm; the arm at nominal']
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""

@@ -20,11 +20,12 @@ from calib_ros.methods.lm import (
     BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, LOSSES, minimize_lm, registered_base,
     SOLVERS)
 from calib_ros.methods.model_state import constructor_settings
+from calib_ros.methods.report_lines import parameter_unit, residual_line
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
 from calib_ros.methods.stage_cv import held_out_by_stage, STAGE_FOLDS, StageMemory
-from calib_ros.metrics import flag_outliers
+from calib_ros.metrics import flag_outliers, MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
@@ -221,6 +222,31 @@ class LMCalibration(ResidualStage, BaseEstimator):
         """Return the calibrated positions (N, 3): identified model plus faded residual."""
         joints = check_joints(joints, self.kinematics.n_joints)
         return self._with_residual(joints)
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines: the fit, its sigmas, the gate's verdict, the residual."""
+        self._check_fitted()
+        result = self.result_
+        std = dict(zip(result['identified'], np.asarray(result['std']) * MM))
+        lines = [f'{self.method}: LM training RMSE {result["rmse"] * MM:.2f} mm; '
+                 + ', '.join(f'{name} ±{value:.2f} {parameter_unit(name)}'
+                             for name, value in std.items()) + ' (1 sigma)']
+        if warnings:
+            lines.extend(f'warning: {text}' for text in result['identifiability'].warnings)
+        gate = self.stage_cv_
+        beyond = '' if gate is None or gate['extrapolation'] is None else (
+            f'; beyond the trained ranges {gate["extrapolation"]["least_squares"] * MM:.3f} mm '
+            f'against {gate["extrapolation"]["rigid"] * MM:.3f} mm')
+        if gate is not None and 'least_squares' not in gate['kept']:
+            why = gate['vetoed'] or 'it did not beat the rigid fit in pose-disjoint CV'
+            lines.append(f'least squares left out: {why} ({gate["least_squares"] * MM:.3f} mm '
+                         f'against {gate["rigid"] * MM:.3f} mm{beyond})')
+        elif gate is not None:
+            lines.append('least squares kept: pose-disjoint CV RMSE '
+                         f'{gate["least_squares"] * MM:.3f} mm against the rigid fit\'s '
+                         f'{gate["rigid"] * MM:.3f} mm{beyond}')
+        lines.append(residual_line(self))
+        return lines
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""

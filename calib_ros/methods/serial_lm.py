@@ -23,9 +23,11 @@ from calib_ros.methods.lm import LOSSES
 from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, constructor_settings, read_base_state, stored_arm,
     stored_array)
+from calib_ros.methods.report_lines import (
+    compliance_lines, identifiability_lines, narrow_lines, parameter_unit, residual_line)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.stage_cv import fitted_stages
-from calib_ros.metrics import flag_outliers
+from calib_ros.metrics import flag_outliers, MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
@@ -206,6 +208,26 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
                 rotation @ fit.position_covariance(joints) @ rotation.T, joints, fit.rmse)
         return self._with_unexplained(np.zeros((len(joints), 3, 3)), joints,
                                       self.stage_cv_['rigid'])
+
+    def summary_lines(self, warnings=True) -> list:
+        """Return the report's lines: the fit, its largest sigmas, the stages kept (mm)."""
+        self._check_fitted()
+        fit = self.constant_fit_
+        names = error_names(self.arm)
+        free = [i for i, name in enumerate(names) if name not in self.fixed]
+        largest = sorted(free, key=lambda i: -fit.std[i])[:3]
+        lines = [f'{self.method}: training RMSE {fit.rmse * MM:.3f} mm (rigid fit '
+                 f'{fit.rmse_start * MM:.3f} mm), noise {fit.noise_std * MM:.3f} mm per '
+                 'coordinate; largest sigmas ' + ', '.join(
+                     f'{names[i]} ±{fit.std[i] * MM:.2f} {parameter_unit(names[i])}'
+                     for i in largest)]
+        lines.extend(identifiability_lines(fit.subspace.identifiability, self.stage_cv_,
+                                           warnings))
+        lines.extend(compliance_lines(self))
+        lines.extend(narrow_lines(self))
+        if self.residual:
+            lines.append(residual_line(self))
+        return lines
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""

@@ -19,9 +19,10 @@ import html
 from pathlib import Path
 
 from calib_ros.methods.contract import resolved
+from calib_ros.methods.report_lines import parameter_unit
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.metrics import AXES, evaluation, MM
-from calib_ros.reporting.summary import fade_notes, model_summary, parameter_unit
+from calib_ros.reporting.summary import fade_notes
 from calib_ros.workflow.dataset import atomic_write_text
 from matplotlib.figure import Figure
 import numpy as np
@@ -198,7 +199,7 @@ def write_report(model, dataset, out_dir, title='Calibration report') -> Path:
     headers = ['', *(f'{metric} {axis}' for metric in ('RMSE', 'MAE', 'MAXE') for axis in AXES),
                'distance mean', 'distance max']
     parameters, warnings, outliers = _parameter_section(state)
-    notes = model_summary(model, warnings=False) + fade_notes(model, dataset.joints)
+    notes = model.summary_lines(warnings=False) + fade_notes(model, dataset.joints)
     notes_html = ''.join(f'<li>{html.escape(text)}</li>' for text in notes)
     # Only the least-squares methods analyse identifiability and flag outliers.
     analysed = 'identifiability' in state
