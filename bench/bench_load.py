@@ -40,7 +40,7 @@ import tempfile
 import threading
 import time
 
-from calib_ros.methods.registry import METHODS
+from calib_ros.methods.registry import method_names
 from calib_ros.ros.discovery import localhost_environment
 from calib_ros.sim.protocol import MotionConfig, PlanRunner
 from calib_ros.sim.twin import RoofBolterTwin
@@ -390,7 +390,7 @@ def main(argv=None) -> int:
                         help="the calibrator's input_poll_hz (0: a wake-up per message)")
     parser.add_argument('--executor-inputs', action='store_true',
                         help="the calibrator's input_thread false: inputs through its executor")
-    parser.add_argument('--method', default='elga-relm', choices=sorted(METHODS),
+    parser.add_argument('--method', default='elga-relm', choices=method_names(),
                         help="the calibrator's method (lm*: a covariance per pose)")
     calibrator = parser.add_mutually_exclusive_group()
     calibrator.add_argument('--stages', action='store_true', help='time each stage of a pose '

@@ -5,10 +5,11 @@
 
 from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.poe import iiwa7_arm
-from calib_ros.methods import factories
+from calib_ros.methods import catalog
 from calib_ros.methods.auto import AutoCalibration
 from calib_ros.methods.race import Race
 from calib_ros.methods.rigid import RigidCalibration
+from calib_ros.methods.spec import MethodSpec
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 import numpy as np
 import pytest
@@ -23,6 +24,16 @@ class _BrokenInFold(RigidCalibration):
         return super().fit(joints, measured)
 
 
+@pytest.fixture
+def broken():
+    """Register the method 'broken' (a placing method, as the rigid fit) for one test."""
+    catalog.register(MethodSpec('broken', lambda robot=None, **kw: _BrokenInFold(
+        robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)),
+        RigidCalibration.from_dict, places_frames=True))
+    yield
+    catalog.unregister('broken')
+
+
 @pytest.fixture(scope='module')
 def campaign():
     twin = ArmTwin(ArmTwinConfig(n_poses=30, seed=4, tracker_rotation=(0.1, 0.0, 0.5),
@@ -31,10 +42,8 @@ def campaign():
 
 
 def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its_reason(
-        campaign, monkeypatch):
+        campaign, broken):
     arm, joints, measured = campaign
-    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(
-        robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
     auto = AutoCalibration(arm, candidates=('broken', 'rigid', 'adjoint-ridge'),
                            estimate_base=True, estimate_tool=True, seed=0, cv_folds=3)
     auto.fit(joints[:24], measured[:24])
@@ -47,11 +56,9 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
     assert 'broken: no CV; failed in fold 1: IndexError' in text
 
 
-def test_forked_processes_rank_and_choose_as_one_process_does(campaign, monkeypatch):
+def test_forked_processes_rank_and_choose_as_one_process_does(campaign, broken):
     """n_jobs > 1 (the command line's --jobs): the same ranking, choice and failures."""
     arm, joints, measured = campaign
-    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(
-        robot, kw.get('estimate_base', False), kw.get('estimate_tool', False)))
     fitted = {}
     for jobs in (1, 2):
         fitted[jobs] = AutoCalibration(
@@ -65,9 +72,8 @@ def test_forked_processes_rank_and_choose_as_one_process_does(campaign, monkeypa
     np.testing.assert_array_equal(fitted[2].predict(joints), fitted[1].predict(joints))
 
 
-def test_when_every_candidate_fails_auto_says_why_each_did(campaign, monkeypatch):
+def test_when_every_candidate_fails_auto_says_why_each_did(campaign, broken):
     arm, joints, measured = campaign
-    monkeypatch.setitem(factories.FACTORIES, 'broken', lambda robot, **kw: _BrokenInFold(robot))
     auto = AutoCalibration(arm, candidates=('broken',), seed=0, cv_folds=3)
     with pytest.raises(CalibrationError, match='broken: failed in fold 1: IndexError'):
         auto.fit(joints[:24], measured[:24])

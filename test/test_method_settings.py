@@ -7,13 +7,13 @@ from calib_ros.cli.common import method_settings_of
 from calib_ros.cli.parser import build_parser
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods.registry import make_method, METHODS
-from calib_ros.methods.settings import BY_NAME, method_settings, SETTINGS
+from calib_ros.methods.registry import make_method, method_names
+from calib_ros.methods.settings import method_settings, setting_named, settings_table
 import pytest
 
 #: A robot each method applies to: the roof bolter for Method A, a serial arm for the rest.
 ROBOTS = {name: 'roof_bolter' if name.startswith('elga') else 'kuka_lbr_iiwa_7_r800'
-          for name in METHODS}
+          for name in method_names()}
 
 
 def other_value(setting):
@@ -30,7 +30,7 @@ def cli_arguments(method, values) -> list:
     """Return the command line that chooses ``values`` (SI) for ``method``."""
     arguments = ['calibrate', '--data', 'train.csv', '--out', 'model.json', '--method', method]
     for name, value in values.items():
-        setting = BY_NAME[name]
+        setting = setting_named(name)
         if setting.value_type is bool:
             arguments += [setting.cli] if value != setting.default else []
         else:
@@ -39,10 +39,10 @@ def cli_arguments(method, values) -> list:
 
 
 def applicable(method):
-    return [setting for setting in SETTINGS if method in setting.methods]
+    return [setting for setting in settings_table() if method in setting.methods]
 
 
-@pytest.mark.parametrize('method', sorted(METHODS))
+@pytest.mark.parametrize('method', method_names())
 def test_every_method_is_built_with_its_default_and_its_other_settings(method):
     robot = load_robot(ROBOTS[method])
     make_method(method, robot, **method_settings(method))
@@ -55,10 +55,10 @@ def test_every_method_is_built_with_its_default_and_its_other_settings(method):
     make_method(method, robot, **method_settings(method, chosen))
 
 
-@pytest.mark.parametrize('method', sorted(METHODS))
+@pytest.mark.parametrize('method', method_names())
 def test_a_setting_changes_the_methods_it_applies_to_and_no_other(method):
     defaults = method_settings(method)
-    for setting in SETTINGS:
+    for setting in settings_table():
         value = other_value(setting)
         if method in setting.methods:
             assert method_settings(method, {setting.name: value}) != defaults, setting.name
@@ -69,7 +69,7 @@ def test_a_setting_changes_the_methods_it_applies_to_and_no_other(method):
             assert method_settings(method, {setting.name: value}) == defaults, setting.name
 
 
-@pytest.mark.parametrize('method', sorted(METHODS))
+@pytest.mark.parametrize('method', method_names())
 def test_each_setting_reaches_its_methods_as_the_argument_the_table_names(method):
     """The table's third name of a setting is the methods' keyword that takes its value."""
     for setting in applicable(method):
@@ -82,7 +82,7 @@ def test_each_setting_reaches_its_methods_as_the_argument_the_table_names(method
                 method, 'identify_constant')], setting.name
 
 
-@pytest.mark.parametrize('method', sorted(METHODS))
+@pytest.mark.parametrize('method', method_names())
 def test_the_command_lines_defaults_are_the_tables(method):
     args = build_parser().parse_args(cli_arguments(method, {}))
     settings = method_settings_of(args)

@@ -13,8 +13,8 @@ from calib_ros.cli.common import method_settings_of
 from calib_ros.cli.parser import build_parser
 from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.methods.registry import METHODS
-from calib_ros.methods.settings import SETTINGS
+from calib_ros.methods.registry import method_names
+from calib_ros.methods.settings import settings_table
 from calib_ros.ros import qos
 from calib_ros.ros.calibrator_node import CalibratorNode
 from calib_ros.ros.conversions import (
@@ -322,11 +322,11 @@ def test_the_method_settings_are_the_same_from_the_command_line_and_as_parameter
     node = CalibratorNode(parameter_overrides=_params(data_dir=str(tmp_path)))
     graph.add(node)
     docs = (ROOT / 'msg_docs' / 'nodes.md').read_text(encoding='utf-8').splitlines()
-    for setting in SETTINGS:   # the parameter tables are the settings table's
+    for setting in settings_table():   # the parameter tables are the settings table's
         assert _row(node, setting.name) in docs, _row(node, setting.name)
-    for method in sorted(METHODS):
+    for method in method_names():
         for chosen in ({}, {s.name: other_value(s) for s in applicable(method)}):
-            values = {s.name: chosen.get(s.name, s.default) for s in SETTINGS}
+            values = {s.name: chosen.get(s.name, s.default) for s in settings_table()}
             result = node.set_parameters(_params(method=method, **values))
             assert all(r.successful for r in result), [r.reason for r in result]
             args = build_parser().parse_args(cli_arguments(method, chosen))

@@ -9,7 +9,7 @@ tables' metric columns.
 """
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods.settings import method_settings, SETTINGS
+from calib_ros.methods.settings import method_settings, settings_table
 from calib_ros.metrics import AXES
 from calib_ros.sim.twin_config import TwinConfig
 
@@ -35,7 +35,7 @@ def metric_row(label, metrics):
 def method_settings_of(args) -> dict:
     """Return the method's keyword arguments for the options given (:mod:`method_settings`)."""
     values = {setting.name: setting.from_cli(getattr(args, setting.name))
-              for setting in SETTINGS}
+              for setting in settings_table()}
     settings = method_settings(args.method, values)
     if args.method != 'rigid':   # the rigid fit draws nothing: no seed to record
         settings['seed'] = args.seed

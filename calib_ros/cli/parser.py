@@ -5,7 +5,7 @@
 The command line's parser: every command and its options.
 
 The method settings' options are made from their one table
-(:data:`calib_ros.methods.settings.SETTINGS`), which docs/cli.md tabulates
+(:func:`calib_ros.methods.settings.settings_table`), which docs/cli.md tabulates
 (:func:`settings_reference`).
 """
 
@@ -17,13 +17,13 @@ from calib_ros.cli.files import (
     cmd_report, cmd_simulate)
 from calib_ros.cli.graph import cmd_demo, cmd_record, cmd_record_twin, cmd_replay
 from calib_ros.kinematics.robot import BUILT_IN
-from calib_ros.methods.registry import METHODS
-from calib_ros.methods.settings import SETTINGS
+from calib_ros.methods.registry import method_names
+from calib_ros.methods.settings import settings_table
 
 
 def add_setting_options(command) -> None:
-    """Add an option for each method setting (:data:`SETTINGS`), in the command line's units."""
-    for setting in SETTINGS:
+    """Add an option for each method setting (``settings_table``), in the command line's units."""
+    for setting in settings_table():
         units = f' ({setting.cli_units})' if setting.cli_units else \
             f' ({setting.units})' if setting.units else ''
         text = f'{setting.applies_to}: {setting.meaning}{units}'
@@ -43,7 +43,7 @@ def settings_reference() -> str:
     """Return the method settings as docs/cli.md tabulates them (test_docs checks it)."""
     rows = ['| option | parameter (calibrator) | argument (methods) | methods | default | '
             'meaning |', '|---|---|---|---|---|---|']
-    for setting in SETTINGS:
+    for setting in settings_table():
         if setting.value_type is bool:
             default = '(flag)'
         elif setting.cli_default:
@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
     def method_options(command):
-        command.add_argument('--method', default='elga-relm', choices=sorted(METHODS))
+        command.add_argument('--method', default='elga-relm', choices=method_names())
         command.add_argument('--seed', type=int, default=None,
                              help='seed of every random stage (default: drawn and recorded)')
         add_setting_options(command)
@@ -221,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument('--guided', action='store_true', help='the campaign follows the '
                       "calibrator's next poses (at most --poses) until it says enough")
     demo.add_argument('--out', help='directory for the node logs and data (default: temp)')
-    demo.add_argument('--method', default=None, choices=sorted(METHODS),
+    demo.add_argument('--method', default=None, choices=method_names(),
                       help="the calibrator's method (default: elga-relm for the roof bolter, "
                            'adjoint-ridge for another arm)')
     robot_option(demo)

@@ -29,19 +29,20 @@ from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, Shap
 from calib_ros.kinematics.poe import (
     minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
 from calib_ros.kinematics.transforms import check_joints
+from calib_ros.methods.arm_forms import serial_arm
 from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.error_regressions import (
-    feature_pipeline, FEATURES, linear_model, MIN_TARGET_STD, out_of_fold_cv, r_squared,
-    regression_cv, transformed, veto_beyond_range)
+    feature_pipeline, FEATURES, fit_regressions, out_of_fold_cv, read_regressors,
+    regression_verdict, regressors_state, transformed, veto_beyond_range)
 from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import (
     check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
-from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.report_lines import identifiability_lines, narrow_lines
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import pose_folds
+from calib_ros.methods.spec import MethodSpec, PAPER_STAGES, PLACING_SETTINGS, RaceEntry, Setting
 from calib_ros.methods.stage_cv import fitted_stages, StageMemory
 from calib_ros.metrics import MM
 import numpy as np
@@ -157,7 +158,6 @@ class AdjointCalibration(BaseEstimator):
         fit on all the poses instead of choosing it again ({'geometry': (the kept stage, the
         prior), 'penalties': the regressions' penalties}); None, the default, chooses all.
         """
-        self._held = held
         memory = StageMemory() if self.memory is None else self.memory
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
@@ -180,8 +180,8 @@ class AdjointCalibration(BaseEstimator):
             # The constant errors are kept only if they beat the rigid fit on unseen poses.
             stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                    self.estimate_tool, self.seed_,
-                                   candidates=None if self._held is None else
-                                   (self._held['geometry'],), sessions=sessions,
+                                   candidates=None if held is None else
+                                   (held['geometry'],), sessions=sessions,
                                    memory=memory)
             self.base_, tool, self.base_tool_rms_ = stages.base, stages.tool, \
                 stages.base_tool_rms
@@ -198,7 +198,7 @@ class AdjointCalibration(BaseEstimator):
         local = self.base_.inverse().apply(measured)
         errors = minimum_norm_errors(self.identified_arm_, joints, local)
         candidates = INPUTS if self.inputs == 'cv' else (self.inputs,)
-        fitted = [self._fit_regressions(inputs, joints, local, errors, folds)
+        fitted = [fit_regressions(self, inputs, joints, local, errors, folds, held)
                   for inputs in candidates]
         self.input_cv_ = [{'inputs': inputs, 'cv_rmse': result['regression_cv_']['with']}
                           for inputs, result in zip(candidates, fitted)]
@@ -208,58 +208,14 @@ class AdjointCalibration(BaseEstimator):
         if folds is None:
             self.regression_cv_ = {'with': None, 'without': None, 'kept': False,
                                    'note': f'too few poses for the regressions: {too_few}'}
-        elif self._held is None:
+        elif held is None:
             self.regression_cv_ = out_of_fold_cv(self, joints, measured, folds, sessions, memory)
             if self.regression_cv_['kept']:
                 veto_beyond_range(self, joints, local, errors, sessions)
-        if not self.regression_cv_['kept'] and self._held is None:
+        if not self.regression_cv_['kept'] and held is None:
             # The regressions do not beat the constant errors on unseen poses: left out.
             self.regressors_ = [None] * errors.shape[1]
         return self
-
-    def _fit_regressions(self, inputs_name, joints, local, errors, folds) -> dict:
-        """Fit the regressions on one input set; return the fitted attributes by name."""
-        pipeline = feature_pipeline(self.features, self.degree)
-        inputs = self.regression_inputs(joints, inputs_name)
-        x = pipeline.fit_transform(inputs)
-        varying = np.std(errors, axis=0) >= MIN_TARGET_STD
-        if folds is None:
-            varying[:] = False
-        elif self._held is not None:
-            # A fold of the out-of-fold CV models what the fit on all the poses modelled.
-            varying &= np.array([penalty is not None for penalty in self._held['penalties']])
-        modelled = np.flatnonzero(varying)
-        # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
-        # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
-        scales = np.std(errors[:, modelled], axis=0)
-        regressors, r2, penalties = ([None] * errors.shape[1] for _ in range(3))
-        held_out = np.zeros_like(errors)
-        unconverged = 0
-        if modelled.size and self._held is None:
-            fit = fit_penalized(self.regression, x, errors[:, modelled] / scales, folds,
-                                self.n_alphas, self.l1_ratios, self.tol)
-            held_out[:, modelled] = fit.cv_predictions * scales
-        elif modelled.size:
-            fit = fit_fixed_penalties(self.regression, x, errors[:, modelled] / scales,
-                                      [self._held['penalties'][column] for column in modelled],
-                                      self.tol)
-        # With nothing modelled, the identified arm explains every pose: nothing to regress.
-        for index, (column, scale) in enumerate(zip(modelled, scales)):
-            # The plain model with the chosen penalty is what the model file stores.
-            model = linear_model(self.regression, fit.alpha[index], fit.l1_ratio[index],
-                                 fit.coef[index] * scale, fit.intercept[index] * scale)
-            regressors[column] = model
-            penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
-            r2[column] = r_squared(errors[:, column], x @ model.coef_ + model.intercept_)
-        if modelled.size:
-            unconverged = fit.unconverged
-        # The CV of the regressions: each pose corrected by the fold that held it out.
-        return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
-                'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
-                'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
-                'penalties_': penalties,
-                'regression_cv_': regression_cv(self.identified_arm_, joints, local,
-                                                held_out)}
 
     def _check_fitted(self):
         if not hasattr(self, 'regressors_'):
@@ -358,23 +314,13 @@ class AdjointCalibration(BaseEstimator):
         self._check_fitted()
         modelled = sum(regressor is not None for regressor in self.regressors_)
         r2 = [value for value in self.r2_ if value is not None]
-        cv = self.regression_cv_
-        if cv['with'] is None:
-            verdict = f'left out: {cv.get("note", "no out-of-fold CV")}'
-        elif cv['kept']:
-            verdict = (f'kept: out-of-fold pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm '
-                       f'with them, {cv["without"] * MM:.3f} mm without, on the same folds')
-        else:
-            verdict = ('left out: they were not clearly better in out-of-fold pose-disjoint '
-                       f'CV ({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm '
-                       'without, on the same folds)')
         inputs = self.inputs_ + (' (by pose-disjoint CV: ' + ', '.join(
             f'{row["inputs"]} {row["cv_rmse"] * MM:.3f} mm' for row in self.input_cv_) + ')'
             if len(self.input_cv_) > 1 else '')
         return [f'base+target fit RMS {self.base_tool_rms_ * MM:.3f} mm, target offset '
                 f'{np.round(self.tool_ * MM, 2).tolist()} mm; {modelled} error parameters '
-                f'modelled on {inputs} (regressions {verdict}), training R^2 median '
-                f'{np.median(r2) if r2 else float("nan"):.2f}'
+                f'modelled on {inputs} (regressions {regression_verdict(self.regression_cv_)}),'
+                f' training R^2 median {np.median(r2) if r2 else float("nan"):.2f}'
                 + (f'; {self.unconverged_fits_} CV fits stopped at the iteration limit'
                    if self.unconverged_fits_ else ''),
                 *identifiability_lines(self.identifiability_, self.stage_cv_, warnings),
@@ -404,11 +350,7 @@ class AdjointCalibration(BaseEstimator):
             'unconverged_fits': self.unconverged_fits_,
             'inputs': self.inputs_, 'input_cv': self.input_cv_,
             'regression_cv': self.regression_cv_,
-            'regressors': [None if regressor is None else {
-                'alpha': float(regressor.alpha),
-                'l1_ratio': float(getattr(regressor, 'l1_ratio', 1.0)),
-                'coef': regressor.coef_.tolist(), 'intercept': float(regressor.intercept_),
-                'r2_train': r2} for regressor, r2 in zip(self.regressors_, self.r2_)],
+            'regressors': regressors_state(self.regressors_, self.r2_),
         }
 
     @classmethod
@@ -445,13 +387,8 @@ class AdjointCalibration(BaseEstimator):
             n_features = scaler.mean_.size
             scaler.mean_ = stored_array(state['scaler']['mean'], (n_features,))
             scaler.scale_ = stored_array(state['scaler']['scale'], (n_features,))
-            stored = state['regressors']
-            if not isinstance(stored, list) or len(stored) != 6 * (n + 1):
-                raise ModelFileError(f'regressors: expected a list of {6 * (n + 1)}')
-            model.regressors_ = [None if item is None else linear_model(
-                model.regression, float(item['alpha']), float(item['l1_ratio']),
-                stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
-            model.r2_ = [None if item is None else float(item['r2_train']) for item in stored]
+            model.regressors_, model.r2_ = read_regressors(
+                model.regression, state['regressors'], 6 * (n + 1), n_features)
             model.unconverged_fits_ = int(state['unconverged_fits'])
             cv = state['regression_cv']
             model.regression_cv_ = {'with': None if cv['with'] is None else float(cv['with']),
@@ -467,3 +404,46 @@ class AdjointCalibration(BaseEstimator):
             raise ModelFileError(f'scaler.n_inputs: {n_inputs} does not fit inputs '
                                  f'{model.inputs_!r}')
         return model
+
+
+ADJOINT_SETTINGS = (
+    Setting('adjoint_degree', 2, 'the polynomial degree of the error-parameter regressions.',
+            '--degree', 'degree', low=1, high=5),
+    Setting('adjoint_inputs', 'position+joints', 'the inputs of the regressions (cv: chosen by '
+            'pose-disjoint CV).', '--regression-inputs', 'inputs', choices=INPUT_CHOICES),
+    Setting('adjoint_features', 'powers', "the regressions' features: the paper's powers, or "
+            'all monomials.', '--features', 'features', choices=FEATURES))
+
+
+def _arguments(chosen, arguments) -> dict:
+    arguments['identify_constant'] = not chosen['paper_stages']
+    return arguments
+
+
+def _maker(regression):
+    def make(robot=None, **arguments) -> AdjointCalibration:
+        return AdjointCalibration(serial_arm(robot), regression=regression, **arguments)
+    return make
+
+
+def _from_version_1(state) -> None:
+    """Give a version-1 state the constant errors and the inputs' CV, which it had not."""
+    state.setdefault('identifiability', None)
+    state.setdefault('inputs', state['settings']['inputs'])
+    state.setdefault('input_cv', [])
+
+
+def _spec(regression, *race) -> MethodSpec:
+    return MethodSpec(f'adjoint-{regression}', _maker(regression), AdjointCalibration.from_dict,
+                      settings=(*ADJOINT_SETTINGS, *PLACING_SETTINGS, PAPER_STAGES),
+                      arguments=_arguments, migrations={1: _from_version_1}, race=race,
+                      family='adjoint-*', places_frames=True, shares_stages=True)
+
+
+#: Method B with each regression. In auto's race LASSO's exact path has 2 inner folds and
+#: Elastic Net one l1_ratio: on every data set here they came within 0.05 mm of Ridge at 5
+#: to 20 times its cost. Ridge with its inputs chosen by an inner CV is not raced: it tied
+#: with Ridge on every data set here at three times its cost.
+SPECS = (_spec('ridge', RaceEntry(2), RaceEntry(3, (('degree', 3),))),
+         _spec('lasso', RaceEntry(7, (('cv_folds', 2),))),
+         _spec('elasticnet', RaceEntry(8, (('cv_folds', 3), ('l1_ratios', (0.5,))))))

@@ -10,36 +10,38 @@ best is fitted on all the training samples.
 
 from contextlib import contextmanager
 import multiprocessing
+import os
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
+from calib_ros.methods.catalog import single_methods
 from calib_ros.methods.contract import NotFittedError
-from calib_ros.methods.factories import FACTORIES, LM_METHODS, SHARES_STAGES
 from calib_ros.methods.race import Race
 from calib_ros.methods.selection import (
     extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
+from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, Setting
 from calib_ros.methods.stage_cv import StageMemory
 from calib_ros.metrics import MM
 import numpy as np
 from sklearn.base import BaseEstimator
 
 
-#: The methods ``auto`` compares, in this order (ties go to the earlier one, the fast ones
-#: come first, the rigid fit first of all: nothing is chosen that does not beat it); a name
-#: with settings after a colon is that method so configured. The inner CVs that choose a
-#: residual stage or a penalty use fewer folds than the methods alone (3; LASSO's exact path
-#: 2; Elastic Net one l1_ratio): the outer CV judges each configuration as a whole, and on
-#: every data set here LASSO and Elastic Net came within 0.05 mm of Ridge at 5 to 20 times
-#: its cost. Ridge with its inputs chosen by an inner CV is not among them: it tied with
-#: Ridge on every data set here at three times its cost.
-AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-ridge:degree=3', 'elga-relm',
-                   'lm-relm:cv_folds=3', 'elga-lm-relm:cv_folds=3', 'adjoint-lasso:cv_folds=2',
-                   'adjoint-elasticnet:cv_folds=3,l1_ratios=0.5')
-#: The candidates that are a geometric model alone: what a learned candidate must not be
-#: clearly worse than beyond the trained ranges.
-GEOMETRIC = ('rigid', 'lm', 'elga')
 #: How many folds the race runs before it first drops a candidate (before, too few folds for
 #: a paired test over them).
 FIRST_DROP = 3
+
+
+def race_candidates() -> tuple:
+    """
+    Return the labels of the candidates auto races by default: every method's race entries.
+
+    In the order of the entries (:class:`~calib_ros.methods.spec.RaceEntry`): ties go to the
+    earlier one, the fast ones come first, the rigid fit first of all, since nothing is
+    chosen that does not beat it. The inner CVs that choose a residual stage or a penalty
+    use fewer folds than the methods alone: the outer CV judges each configuration whole.
+    """
+    entries = [(entry.order, entry.label(name)) for name, spec in single_methods().items()
+               for entry in spec.race]
+    return tuple(label for _, label in sorted(entries, key=lambda item: item[0]))
 
 
 def _candidate(label) -> tuple:
@@ -151,7 +153,7 @@ class AutoCalibration(BaseEstimator):
     and lm-relm fit the same least squares, and Method B the constant errors of lm.
     """
 
-    def __init__(self, robot=None, candidates=AUTO_CANDIDATES, cv_folds=5,
+    def __init__(self, robot=None, candidates=None, cv_folds=5,
                  pose_tolerance=POSE_TOLERANCE, estimate_base=False, estimate_tool=False,
                  n_jobs=1, seed=None, memory=None):
         self.robot = robot
@@ -160,17 +162,22 @@ class AutoCalibration(BaseEstimator):
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
         self.estimate_base = bool(estimate_base)
         self.estimate_tool = bool(estimate_tool)
-        self.candidates = tuple(candidates)
+        self.candidates = candidates   # None: race_candidates() when fitted
         self.cv_folds = int(cv_folds)
         self.pose_tolerance = float(pose_tolerance)
         self.seed = seed
         self._fitted = False   # chosen_ and the rest are there once fit() has chosen
-        unknown = [label for label in self.candidates
-                   if _candidate(label)[0] not in FACTORIES]
-        if unknown or not self.candidates:
-            raise ConfigError(f'candidates: unknown {unknown}; choose from {AUTO_CANDIDATES}')
         if self.n_jobs < 1:
             raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
+
+    def _labels(self) -> tuple:
+        """Return the candidates' labels; ConfigError for a method that is not registered."""
+        labels = race_candidates() if self.candidates is None else tuple(self.candidates)
+        methods = single_methods()
+        unknown = [label for label in labels if _candidate(label)[0] not in methods]
+        if unknown or not labels:
+            raise ConfigError(f'candidates: unknown {unknown}; choose from {sorted(methods)}')
+        return labels
 
     def _make(self, label, seed=None, memory=None):
         """
@@ -179,18 +186,19 @@ class AutoCalibration(BaseEstimator):
         ``memory``: the fit's StageMemory, for the candidates that fit stages.
         """
         name, settings = _candidate(label)
-        if name.startswith('adjoint-') or name in LM_METHODS or name == 'rigid':
+        spec = single_methods()[name]
+        if spec.places_frames:
             settings = {**settings, 'estimate_base': self.estimate_base,
                         'estimate_tool': self.estimate_tool}
-        if name in SHARES_STAGES:
+        if spec.shares_stages:
             settings['memory'] = memory
-        return FACTORIES[name](self.robot, seed=seed, **settings)
+        return spec.make(self.robot, seed=seed, **settings)
 
     def _applicable(self):
         labels = []
-        for label in self.candidates:
+        for label in self._labels():
             if (self.estimate_base or self.estimate_tool) and \
-                    _candidate(label)[0] in ('elga', 'elga-relm'):
+                    not single_methods()[_candidate(label)[0]].places_frames:
                 continue   # ELGA's model has neither the tracker frame nor all of the tool
             try:
                 self._make(label)
@@ -300,8 +308,8 @@ class AutoCalibration(BaseEstimator):
         """
         Veto the candidates clearly worse beyond the trained ranges than the best geometric.
 
-        The geometric candidates (:data:`GEOMETRIC`) and then the others, best of the ranking
-        first, are fitted on each extrapolation fold
+        The geometric candidates (``geometric`` in their specs) and then the others, best of
+        the ranking first, are fitted on each extrapolation fold
         (:func:`~calib_ros.methods.selection.extrapolation_folds`) until one is not vetoed
         (:func:`~calib_ros.methods.selection.vetoes`): that one is the choice, and the rows
         below it are not judged. A row judged gets ``extrapolation_rmse`` (m), and
@@ -312,7 +320,8 @@ class AutoCalibration(BaseEstimator):
         if not folds or not scored:
             return
         order = [row['method'] for row in scored]
-        geometric = [label for label in order if _candidate(label)[0] in GEOMETRIC]
+        methods = single_methods()
+        geometric = [label for label in order if methods[_candidate(label)[0]].geometric]
         n_tested = sum(len(test) for _, test in folds)
         figures = {}
 
@@ -378,3 +387,18 @@ class AutoCalibration(BaseEstimator):
         """Return the chosen method's state with the ranking that chose it."""
         return {**self.chosen_.to_dict(), 'auto_ranking': self.ranking_,
                 'auto_note': self.note_}
+
+
+AUTO_JOBS = Setting('auto_jobs', 1, "processes that fit auto's folds, a fold's candidates in "
+                    'one (on the machine, more than 1 takes cores from the sensor path while '
+                    'it runs).', '--jobs', 'n_jobs', low=1, high=64,
+                    cli_default=lambda: os.cpu_count() or 1)
+
+
+def _make(robot=None, **arguments) -> AutoCalibration:
+    return AutoCalibration(robot, **arguments)
+
+
+#: Method ``auto``; its model files are those of the method it chose.
+SPEC = MethodSpec('auto', _make, None, settings=(*PLACING_SETTINGS, AUTO_JOBS),
+                  places_frames=True, shares_stages=True)

@@ -20,6 +20,7 @@ from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width
 from calib_ros.methods.selection import extrapolation_folds, pose_folds, vetoes
+from calib_ros.methods.spec import MethodSpec, PAPER_STAGES, RaceEntry, Setting
 from calib_ros.methods.stage_cv import cv_by_stage, held_out_by_stage, STAGE_FOLDS
 from calib_ros.metrics import MM
 import numpy as np
@@ -390,3 +391,58 @@ class _StoredElgaResult:
         self.message = str(state['message'])
         self.history = {key: np.asarray(value, dtype=float)
                         for key, value in state['history'].items()}
+
+
+ELGA_SETTINGS = (
+    Setting('elga_pop_size', 30, 'the ELGA population.', '--pop-size', 'pop_size', low=2,
+            high=100000),
+    Setting('elga_generations', 50, 'the ELGA generations.', '--generations', 'maxiter',
+            low=1, high=100000),
+    Setting('elga_error_limit', 0.1, 'the ELGA error limit (fitness = limit - RMSE).',
+            '--error-limit', 'error_limit', low=1e-6, high=100.0, units='m', cli_units='mm',
+            cli_per_unit=1000.0),
+    Setting('elga_resolution', 0.001, 'the ELGA coding resolution of the parameters.',
+            '--resolution', 'resolution', low=1e-9, high=1.0, units='m', cli_units='mm',
+            cli_per_unit=1000.0))
+RELM_SETTINGS = (
+    Setting('relm_hidden_nodes', 140, 'the RELM hidden nodes.', '--hidden-nodes', 'n_hidden',
+            low=1, high=100000),
+    Setting('relm_lambda', 1.0, 'the RELM regularization (0: plain ELM).', '--lambda',
+            'alpha', low=0.0),
+    Setting('relm_activation', 'sigmoid', 'the RELM activation.', '--activation',
+            'activation', choices=tuple(ACTIVATIONS)),
+    Setting('relm_inputs', 'cv', 'the RELM inputs (cv: the position, as the paper, or with the '
+            'readings, by pose-disjoint CV).', '--relm-inputs', 'relm_inputs',
+            choices=RELM_INPUTS))
+
+
+def _arguments(chosen, arguments) -> dict:
+    paper = chosen['paper_stages']
+    arguments['stage_gate'] = not paper
+    if paper and arguments.get('relm_inputs') == 'cv':
+        # The paper's stages have no CV to choose the inputs by: its own, the position.
+        arguments['relm_inputs'] = 'position'
+    return arguments
+
+
+def _maker(use_relm):
+    def make(robot=None, **arguments) -> ElgaRelmCalibration:
+        return ElgaRelmCalibration(roof_bolter_kinematics(robot), use_relm=use_relm,
+                                   **arguments)
+    return make
+
+
+def _from_version_1(state) -> None:
+    """Name the RELM's inputs, which a version-1 file left to its settings."""
+    if state.get('residual') is not None:
+        state['residual'].setdefault('inputs', state['settings']['relm_inputs'])
+
+
+#: Methods ``elga`` (the paper's geometric stage alone) and ``elga-relm`` (Method A).
+SPECS = (
+    MethodSpec('elga', _maker(False), ElgaRelmCalibration.from_dict,
+               settings=(*ELGA_SETTINGS, PAPER_STAGES), arguments=_arguments,
+               migrations={1: _from_version_1}, geometric=True),
+    MethodSpec('elga-relm', _maker(True), ElgaRelmCalibration.from_dict,
+               settings=(*ELGA_SETTINGS, *RELM_SETTINGS, PAPER_STAGES), arguments=_arguments,
+               migrations={1: _from_version_1}, race=(RaceEntry(4),)))

@@ -12,11 +12,13 @@ identified geometry on unseen poses, and :func:`veto_beyond_range` leaves them o
 they are clearly worse beyond the trained ranges.
 """
 
-from calib_ros.errors import CalibrationError
+from calib_ros.errors import CalibrationError, ModelFileError
 from calib_ros.methods.extrapolation import range_weight
-from calib_ros.methods.penalized import fit_fixed_penalties
+from calib_ros.methods.model_state import stored_array
+from calib_ros.methods.penalized import fit_fixed_penalties, fit_penalized
 from calib_ros.methods.selection import (
     clearly_better, extrapolation_folds, group_poses, held_out_by_pose, vetoes)
+from calib_ros.metrics import MM
 import numpy as np
 from sklearn.linear_model import ElasticNet, Lasso, Ridge
 from sklearn.pipeline import make_pipeline
@@ -172,3 +174,83 @@ def veto_beyond_range(model, joints, local, errors, sessions):
     vetoed = vetoes(figures, geometric=('without',))
     if 'with' in vetoed:
         model.regression_cv_.update(kept=False, note='the regressions are ' + vetoed['with'])
+
+
+def fit_regressions(model, inputs_name, joints, local, errors, folds, held=None) -> dict:
+    """
+    Fit ``model``'s regressions on one input set; return the fitted attributes by name.
+
+    ``errors`` (N, 6 (n + 1)): the per-pose error parameters on the identified arm; ``held``:
+    the penalties of the fit on all the poses, for a fold of the out-of-fold CV (None:
+    chosen by CV on ``folds``).
+    """
+    pipeline = feature_pipeline(model.features, model.degree)
+    inputs = model.regression_inputs(joints, inputs_name)
+    x = pipeline.fit_transform(inputs)
+    varying = np.std(errors, axis=0) >= MIN_TARGET_STD
+    if folds is None:
+        varying[:] = False
+    elif held is not None:
+        # A fold of the out-of-fold CV models what the fit on all the poses modelled.
+        varying &= np.array([penalty is not None for penalty in held['penalties']])
+    modelled = np.flatnonzero(varying)
+    # Unit-variance targets: the coordinate-descent tolerance is relative to |y|^2, and
+    # error parameters of 1e-5 would make it chase round-off. Weights are scaled back.
+    scales = np.std(errors[:, modelled], axis=0)
+    regressors, r2, penalties = ([None] * errors.shape[1] for _ in range(3))
+    held_out = np.zeros_like(errors)
+    unconverged = 0
+    if modelled.size and held is None:
+        fit = fit_penalized(model.regression, x, errors[:, modelled] / scales, folds,
+                            model.n_alphas, model.l1_ratios, model.tol)
+        held_out[:, modelled] = fit.cv_predictions * scales
+    elif modelled.size:
+        fit = fit_fixed_penalties(model.regression, x, errors[:, modelled] / scales,
+                                  [held['penalties'][column] for column in modelled],
+                                  model.tol)
+    # With nothing modelled, the identified arm explains every pose: nothing to regress.
+    for index, (column, scale) in enumerate(zip(modelled, scales)):
+        # The plain model with the chosen penalty is what the model file stores.
+        regressor = linear_model(model.regression, fit.alpha[index], fit.l1_ratio[index],
+                                 fit.coef[index] * scale, fit.intercept[index] * scale)
+        regressors[column] = regressor
+        penalties[column] = (float(fit.alpha[index]), float(fit.l1_ratio[index]))
+        r2[column] = r_squared(errors[:, column], x @ regressor.coef_ + regressor.intercept_)
+    if modelled.size:
+        unconverged = fit.unconverged
+    # The CV of the regressions: each pose corrected by the fold that held it out.
+    return {'inputs_': inputs_name, 'feature_pipeline_': pipeline,
+            'input_low_': inputs.min(axis=0), 'input_high_': inputs.max(axis=0),
+            'unconverged_fits_': unconverged, 'regressors_': regressors, 'r2_': r2,
+            'penalties_': penalties,
+            'regression_cv_': regression_cv(model.identified_arm_, joints, local, held_out)}
+
+
+def regressors_state(regressors, r2) -> list:
+    """Return the fitted regressions as the model file keeps them (None: not modelled)."""
+    return [None if regressor is None else {
+        'alpha': float(regressor.alpha), 'l1_ratio': float(getattr(regressor, 'l1_ratio', 1.0)),
+        'coef': regressor.coef_.tolist(), 'intercept': float(regressor.intercept_),
+        'r2_train': value} for regressor, value in zip(regressors, r2)]
+
+
+def read_regressors(regression, stored, count, n_features) -> tuple:
+    """Return (regressions, training R^2) of a model file's ``stored`` list of ``count``."""
+    if not isinstance(stored, list) or len(stored) != count:
+        raise ModelFileError(f'regressors: expected a list of {count}')
+    regressors = [None if item is None else linear_model(
+        regression, float(item['alpha']), float(item['l1_ratio']),
+        stored_array(item['coef'], (n_features,)), item['intercept']) for item in stored]
+    return regressors, [None if item is None else float(item['r2_train']) for item in stored]
+
+
+def regression_verdict(cv) -> str:
+    """Return whether the regressions were kept, and by which out-of-fold CV (mm)."""
+    if cv['with'] is None:
+        return f'left out: {cv.get("note", "no out-of-fold CV")}'
+    if cv['kept']:
+        return (f'kept: out-of-fold pose-disjoint CV RMSE {cv["with"] * MM:.3f} mm with them, '
+                f'{cv["without"] * MM:.3f} mm without, on the same folds')
+    return ('left out: they were not clearly better in out-of-fold pose-disjoint CV '
+            f'({cv["with"] * MM:.3f} mm with, {cv["without"] * MM:.3f} mm without, on the '
+            'same folds)')

@@ -2,8 +2,10 @@
 # SPDX-License-Identifier: Apache-2.0
 
 """
-The calibration methods by name: :data:`METHODS`, and the calls that build and check them.
+The calibration methods by name, and the calls that build and check them.
 
+The methods are their specs (:mod:`calib_ros.methods.spec`): those of the methods that fit
+one model (:mod:`calib_ros.methods.catalog`, where one more is registered) and ``auto``'s.
 Every method has the same shape (:mod:`calib_ros.methods.contract`), so the CLI, the
 calibrator node and the experiments choose one by name:
 
@@ -14,9 +16,10 @@ calibrator node and the experiments choose one by name:
 """
 
 from calib_ros.errors import ConfigError
-from calib_ros.methods.auto import AutoCalibration
+from calib_ros.methods import auto
+from calib_ros.methods.catalog import single_methods
 from calib_ros.methods.contract import ReportsIdentifiability, resolved
-from calib_ros.methods.factories import FACTORIES, SHARES_STAGES
+from calib_ros.methods.spec import MethodSpec
 from calib_ros.metrics import evaluation
 
 
@@ -32,16 +35,30 @@ def evaluate_model(model, dataset) -> dict:
                       dataset.positions - model.predict(dataset.joints))
 
 
-#: Method name -> factory taking the robot and the method's settings as keyword arguments.
-METHODS = {**FACTORIES, 'auto': AutoCalibration}
+def method_specs() -> dict:
+    """Return {name: MethodSpec} of every method: the registered ones, then ``auto``."""
+    return {**single_methods(), auto.SPEC.name: auto.SPEC}
+
+
+def method_names() -> list:
+    """Return the names of every method, sorted."""
+    return sorted(method_specs())
+
+
+def spec_of(name: str) -> MethodSpec:
+    """Return the spec of the method ``name``; ConfigError, naming the methods, if unknown."""
+    specs = method_specs()
+    if name not in specs:
+        raise ConfigError(f'method: expected one of {sorted(specs)}, got {name!r}')
+    return specs[name]
 
 
 def applicable_methods(robot=None) -> list:
-    """Return the names of the methods of :data:`METHODS` that can calibrate ``robot``."""
+    """Return the names of the methods that can calibrate ``robot``, sorted."""
     names = []
-    for name in sorted(METHODS):
+    for name, spec in sorted(method_specs().items()):
         try:
-            METHODS[name](robot)
+            spec.make(robot)
         except ConfigError:
             continue
         names.append(name)
@@ -50,10 +67,9 @@ def applicable_methods(robot=None) -> list:
 
 def check_method(name: str, robot=None) -> None:
     """Raise ConfigError, with the reason and the methods that do, unless ``name`` applies."""
-    if name not in METHODS:
-        raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
+    spec = spec_of(name)
     try:
-        METHODS[name](robot)
+        spec.make(robot)
     except ConfigError as err:
         robot_name = 'roof_bolter' if robot is None else robot.name
         raise ConfigError(f'method {name} does not apply to robot {robot_name!r}: {err}; '
@@ -65,12 +81,10 @@ def make_method(name: str, robot=None, memory=None, **settings):
     Build the calibration method ``name`` for ``robot`` with ``settings``.
 
     ``memory``: a :class:`~calib_ros.methods.stage_cv.StageMemory` for methods fitted on the
-    same samples to share, given to those that fit stages
-    (:data:`~calib_ros.methods.factories.SHARES_STAGES`) and to auto, which shares it among
-    its candidates.
+    same samples to share, given to those that fit stages (``shares_stages`` in their specs),
+    auto among them, which shares it among its candidates.
     """
-    if name not in METHODS:
-        raise ConfigError(f'method: expected one of {sorted(METHODS)}, got {name!r}')
-    if memory is not None and (name in SHARES_STAGES or name == 'auto'):
+    spec = spec_of(name)
+    if memory is not None and spec.shares_stages:
         settings['memory'] = memory
-    return METHODS[name](robot, **settings)
+    return spec.make(robot, **settings)

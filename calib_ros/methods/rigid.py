@@ -12,9 +12,11 @@ from calib_ros.errors import CalibrationError, ModelFileError
 from calib_ros.kinematics.poe import SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
 from calib_ros.kinematics.transforms import check_joints
+from calib_ros.methods.arm_forms import serial_arm
 from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, constructor_settings, read_base_state)
+from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, RaceEntry
 from calib_ros.metrics import MM
 import numpy as np
 from scipy.optimize import least_squares
@@ -154,3 +156,16 @@ class RigidCalibration(BaseEstimator):
         except (KeyError, TypeError, ValueError) as err:
             raise ModelFileError(f'{method} model: malformed ({err!r})') from err
         return model
+
+
+def _make(robot=None, **arguments) -> RigidCalibration:
+    return RigidCalibration(serial_arm(robot), **arguments)
+
+
+def _read(state, method, kinematics=None) -> RigidCalibration:
+    return RigidCalibration.from_dict(state, method, serial_arm(kinematics))
+
+
+#: Method ``rigid``: the first of auto's candidates, which every other must beat.
+SPECS = (MethodSpec('rigid', _make, _read, settings=PLACING_SETTINGS, race=(RaceEntry(0),),
+                    places_frames=True, geometric=True),)

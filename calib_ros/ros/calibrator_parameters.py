@@ -5,17 +5,17 @@
 The calibrator's ROS parameters: their declarations, and the configurations read from them.
 
 Every parameter is declared here with its descriptor; the method settings come from their
-one table (:data:`calib_ros.methods.settings.SETTINGS`), which the command line's options are
-made from too. The readers take ``get(name)``, the parameter's current value, so that a
+one table (:func:`calib_ros.methods.settings.settings_table`), which the command line's
+options are made from too. The readers take ``get(name)``, the parameter's current value, so that a
 configuration is read afresh each time: parameters may change at run time.
 """
 
 import os
 from pathlib import Path
 
-from calib_ros.methods.registry import METHODS
+from calib_ros.methods.registry import method_names
 from calib_ros.methods.selection import POSE_TOLERANCE
-from calib_ros.methods.settings import method_settings, SETTINGS
+from calib_ros.methods.settings import method_settings, settings_table
 from calib_ros.workflow.guidance import CRITERIA, GuidanceConfig
 from calib_ros.workflow.health import HealthConfig
 from calib_ros.workflow.pairing import PairingConfig
@@ -89,13 +89,12 @@ def declare_calibrator_parameters(params, robot_name, method_refusal) -> tuple:
                          '(empty: data_dir/model.json).', read_only=True)
     model_path = Path(model_path).expanduser().resolve() if model_path else \
         data_dir / 'model.json'
-    declare('method', 'elga-relm', 'Calibration method (Method A: elga, elga-relm; Method B: '
-            'adjoint-*; least squares: lm, lm-relm, elga-lm-relm; rigid: base and target '
-            'only; auto: chosen by CV); one that does not apply to the robot is refused.',
-            choices=sorted(METHODS), check=method_refusal)
+    declare('method', 'elga-relm', 'Calibration method (docs/cli.md says what each is); '
+            'one that does not apply to the robot is refused.',
+            choices=method_names(), check=method_refusal)
     declare('seed', 0, 'Seed of every random stage of a recalibration.', low=0)
     # The method settings, from their one table (the command line's options too).
-    for setting in SETTINGS:
+    for setting in settings_table():
         declare(setting.name, setting.default, setting.description, low=setting.low,
                 high=setting.high, choices=list(setting.choices) or None)
     declare('test_fraction', 0.2, 'Fraction of the poses held out for the test report.',
@@ -189,4 +188,4 @@ def guidance_config(get, position_variance) -> GuidanceConfig:
 def method_settings_of(get) -> dict:
     """Return the method's keyword arguments of the parameters' values ``get(name)``."""
     return method_settings(get('method'), {setting.name: get(setting.name)
-                                           for setting in SETTINGS})
+                                           for setting in settings_table()})

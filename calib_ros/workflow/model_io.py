@@ -12,9 +12,9 @@ method's own state: settings, seed, identified parameters, ELGA summary, residua
 
 Version 4 holds every key of a method's state, null where a stage did not run, and a stage
 gate's ``kept`` is the list of the stages it kept, whatever the method. Older files, written
-before some stages existed, lack the keys of those stages; :func:`migrate` alone knows which,
-and brings them to version 4 as they are read, a version at a time, so the methods read one
-layout.
+before some stages existed, lack the keys of those stages; :func:`migrate` brings them to
+version 4 as they are read, a version at a time, by the file's own steps and by its method's
+(the ``migrations`` of its spec), so the methods read one layout.
 """
 
 import copy
@@ -25,8 +25,8 @@ from pathlib import Path
 
 from calib_ros.errors import ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
-from calib_ros.methods.factories import METHOD_CLASSES
 from calib_ros.methods.healed import HealedModel
+from calib_ros.methods.registry import method_specs
 from calib_ros.methods.stage_cv import candidate_label
 from calib_ros.workflow.dataset import atomic_write_text
 from calib_ros.workflow.storage import storage_error
@@ -113,32 +113,15 @@ def _from_version_1(document: dict) -> None:
     Bring a version-1 model file to version 2, in place.
 
     A version-1 file lacks what the stages added since wrote: the stage gates' CV
-    (``stage_cv``: none, as no gate ran), the CV's choice of residual inputs (the settings
-    named them), a serial arm's identifiability and trained joint range (a range that fades
-    nothing), the least squares' prior (none) and the compliance's comparison on the same
-    folds (the constant errors' own CV, which it was compared with then).
+    (``stage_cv``: none, as no gate ran) and a serial arm's trained joint range (a range that
+    fades nothing); what each method's own stages added, its spec's step for version 1 adds.
     """
-    state, method = document['model'], document['method']
+    state = document['model']
     n_joints = len(document['joint_names'])
     state.setdefault('stage_cv', None)
-    if method in ('elga', 'elga-relm') and state.get('residual') is not None:
-        state['residual'].setdefault('inputs', state['settings']['relm_inputs'])
-    if method.startswith('adjoint-'):
-        state.setdefault('identifiability', None)
-        state.setdefault('inputs', state['settings']['inputs'])
-        state.setdefault('input_cv', [])
     if 'nominal_arm' in state:   # a serial arm's model: trained ranges were added later
         state.setdefault('joint_range', {'low': [0.0] * n_joints, 'high': [0.0] * n_joints,
                                          'narrow': [False] * n_joints})
-    gate = state['stage_cv']
-    if method in ('lm', 'lm-relm') and 'nominal_arm' in state and gate is not None:
-        gate.setdefault('prior_std', None)
-        gate.setdefault('prior_cv', [])
-        gate.setdefault('compliance', None)
-        gate.setdefault('compliance_kept', False)
-        if gate['compliance'] is not None:
-            gate.setdefault('compliance_without', gate['constant_errors'])
-        state.setdefault('compliance', None)
 
 
 def _from_version_2(document: dict) -> None:
@@ -189,13 +172,21 @@ def _from_version_3(document: dict) -> None:
 _MIGRATIONS = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3}
 
 
+def _readable() -> dict:
+    """Return {method: MethodSpec} of the methods whose model files are their own."""
+    return {name: spec for name, spec in method_specs().items() if spec.read is not None}
+
+
 def migrate(document: dict) -> dict:
     """Return ``document`` as a model file of :data:`VERSION` (a copy, if it was older)."""
     if document.get('version') == VERSION:
         return document
     document = copy.deepcopy(document)
+    own = _readable().get(document['method'])
     while document['version'] != VERSION:
         _MIGRATIONS[document['version']](document)
+        if own is not None and document['version'] in own.migrations:
+            own.migrations[document['version']](document['model'])
         document['version'] += 1
     return document
 
@@ -215,9 +206,9 @@ def model_from_document(document: dict, robot=None, source='model'):
     check_envelope(document, source)
     kinematics = robot if robot is not None else RoofBolterKinematics()
     method = document['method']
-    if method not in METHOD_CLASSES and method != HealedModel.method:
+    if method not in _readable() and method != HealedModel.method:
         raise ModelFileError(f'{source}: unknown method {method!r}; known: '
-                             f'{sorted([*METHOD_CLASSES, HealedModel.method])}')
+                             f'{sorted([*_readable(), HealedModel.method])}')
     if document['robot'] != kinematics.name or \
             list(document['joint_names']) != list(kinematics.joint_names):
         raise ModelFileError(f'{source}: the model is for robot {document["robot"]!r} with '
@@ -237,9 +228,9 @@ def model_from_document(document: dict, robot=None, source='model'):
 def _model_of(method, state, kinematics):
     """Return the fitted method ``method`` of a model file's ``state``; a heal, by its inner."""
     if method != HealedModel.method:
-        return METHOD_CLASSES[method].from_dict(state, method, kinematics)
+        return _readable()[method].read(state, method, kinematics)
     inner_method = state.get('inner_method') if isinstance(state, dict) else None
-    if inner_method not in [*METHOD_CLASSES, HealedModel.method]:
+    if inner_method not in [*_readable(), HealedModel.method]:
         raise ModelFileError(f'healed model: inner_method must name a method, got '
                              f'{inner_method!r}')
     return HealedModel.from_dict(state, _model_of(state['inner_method'], state['inner'],

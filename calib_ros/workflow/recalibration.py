@@ -13,8 +13,8 @@ import hashlib
 
 from calib_ros.errors import CalibrationError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
-from calib_ros.methods.factories import LM_METHODS
-from calib_ros.methods.registry import evaluate_model, identifiability_of, make_method
+from calib_ros.methods.registry import (
+    evaluate_model, identifiability_of, make_method, spec_of)
 from calib_ros.methods.selection import group_poses, POSE_TOLERANCE, session_labels
 from calib_ros.workflow.dataset import coverage_warnings, Dataset
 from calib_ros.workflow.health import pose_errors
@@ -136,7 +136,7 @@ def rigid_settings(method, settings) -> dict:
     estimate_base = bool(settings.get('estimate_base', False))
     # The least-squares methods of the roof bolter fit the target's offset with the base.
     estimate_tool = bool(settings.get('estimate_tool', False)) or (
-        estimate_base and method in LM_METHODS)
+        estimate_base and spec_of(method).tool_with_base)
     return {'estimate_base': estimate_base, 'estimate_tool': estimate_tool}
 
 

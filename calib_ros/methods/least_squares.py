@@ -1,0 +1,92 @@
+# Copyright 2026 The calib_ros Authors
+# SPDX-License-Identifier: Apache-2.0
+
+"""
+Methods ``lm``, ``lm-relm`` and ``elga-lm-relm``: least squares of the identifiable geometry.
+
+On the roof bolter they fit its Appendix-A parameters and sensor errors
+(:class:`~calib_ros.methods.roof_bolter_lm.LMCalibration`); on any other serial arm its
+constant errors (:class:`~calib_ros.methods.serial_lm.SerialLMCalibration`). ``-relm`` adds
+the residual stage; ``elga-lm-relm`` starts the roof bolter's least squares from ELGA.
+"""
+
+from calib_ros.errors import ConfigError
+from calib_ros.kinematics.poe import SerialArm
+from calib_ros.methods.arm_forms import roof_bolter_kinematics
+from calib_ros.methods.lm import LOSSES, SOLVERS
+from calib_ros.methods.roof_bolter_lm import LMCalibration
+from calib_ros.methods.serial_lm import SerialLMCalibration
+from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, RaceEntry, Setting
+
+LEAST_SQUARES_SETTINGS = (
+    Setting('lm_solver', 'lm', "scipy's least_squares method (trf with bounds).", '--solver',
+            'solver', choices=SOLVERS),
+    Setting('lm_loss', 'linear', 'the robust loss (other than linear: the trf solver).',
+            '--loss', 'loss', choices=LOSSES))
+COMPLIANCE = Setting('lm_compliance', True, "identify a serial arm's joint compliance under "
+                     'gravity too (false: leave it out).', '--no-compliance', 'compliance',
+                     refused_elsewhere='has no joint compliance stage')
+
+
+def _arguments(chosen, arguments) -> dict:
+    if arguments.get('compliance') is True:
+        # Only a choice to leave it out: the roof bolter's least squares has no such stage.
+        del arguments['compliance']
+    return arguments
+
+
+def _maker(residual):
+    def make(robot=None, **arguments):
+        if isinstance(robot, SerialArm):
+            return SerialLMCalibration(robot, residual=residual, **arguments)
+        # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
+        arguments.pop('estimate_tool', None)
+        if 'compliance' in arguments:
+            raise ConfigError("the roof bolter's least squares has no joint compliance stage "
+                              '(its Appendix-A parameters are what it fits)')
+        return LMCalibration(roof_bolter_kinematics(robot), residual=residual, **arguments)
+    return make
+
+
+def _read(state, method, kinematics=None):
+    if isinstance(kinematics, SerialArm):
+        return SerialLMCalibration.from_dict(state, method, kinematics)
+    return LMCalibration.from_dict(state, method, kinematics)
+
+
+def _elga_lm_relm(robot=None, **arguments) -> LMCalibration:
+    arguments.pop('estimate_tool', None)
+    return LMCalibration(roof_bolter_kinematics(robot), residual=True, start='elga',
+                         **arguments)
+
+
+def _from_version_1(state) -> None:
+    """Give a serial arm's gate of version 1 its prior and compliance, which it had not."""
+    gate = state['stage_cv']
+    if 'nominal_arm' not in state or gate is None:
+        return
+    gate.setdefault('prior_std', None)
+    gate.setdefault('prior_cv', [])
+    gate.setdefault('compliance', None)
+    gate.setdefault('compliance_kept', False)
+    if gate['compliance'] is not None:
+        # The compliance was compared then with the constant errors' own CV.
+        gate.setdefault('compliance_without', gate['constant_errors'])
+    state.setdefault('compliance', None)
+
+
+_SHARED = {'arguments': _arguments, 'family': 'lm*', 'places_frames': True,
+           'tool_with_base': True, 'shares_stages': True}
+#: The least-squares methods; the inner CVs of auto's residual candidates use 3 folds.
+SPECS = (
+    MethodSpec('lm', _maker(False), _read,
+               settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
+               migrations={1: _from_version_1}, race=(RaceEntry(1),), geometric=True,
+               **_SHARED),
+    MethodSpec('lm-relm', _maker(True), _read,
+               settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
+               migrations={1: _from_version_1}, race=(RaceEntry(5, (('cv_folds', 3),)),),
+               **_SHARED),
+    MethodSpec('elga-lm-relm', _elga_lm_relm, LMCalibration.from_dict,
+               settings=(*LEAST_SQUARES_SETTINGS, *PLACING_SETTINGS),
+               race=(RaceEntry(6, (('cv_folds', 3),)),), **_SHARED))
