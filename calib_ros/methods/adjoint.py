@@ -116,7 +116,7 @@ class AdjointCalibration(BaseEstimator):
 
     @property
     def method(self) -> str:
-        """Return the method's name in :data:`calib_ros.methods.registry.METHODS`."""
+        """Return the method's name (its spec's, in :data:`SPECS`)."""
         return f'adjoint-{self.regression}'
 
     @property

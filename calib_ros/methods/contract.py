@@ -4,12 +4,13 @@
 """
 The contract of a calibration model: what every fitted method offers, and its named options.
 
-Every method of :data:`calib_ros.methods.registry.METHODS` is a :class:`CalibrationModel`. What
-only some offer is named by a protocol of its own, so that a caller asks "does it?" by name
-(``isinstance(model, HasPositionCovariance)``) instead of probing attributes: the choice of a
-model that picks among candidates (``auto``), a predicted covariance, a base frame, a residual
-stage that fades, flagged outliers, an identifiability analysis, the identified geometry of a
-serial arm, the error its fit measured beyond the trained ranges. :func:`resolved` is the
+Every method of :func:`calib_ros.methods.registry.method_specs` is a
+:class:`CalibrationModel`. What only some offer is named by a protocol of its own, so that a
+caller asks "does it?" by name (``isinstance(model, HasPositionCovariance)``) instead of
+probing attributes: the choice of a model that picks among candidates (``auto``), a
+predicted covariance, a base frame, a residual stage that fades, flagged outliers, an
+identifiability analysis, the identified geometry of a serial arm, the error its fit
+measured beyond the trained ranges. :func:`resolved` is the
 model that makes the predictions.
 """
 
@@ -36,6 +37,9 @@ class CalibrationModel(Protocol):
     def fit(self, joints, measured, sessions=None):
         """
         Fit on readings (N, n) and measured positions (N, 3) m; return the model.
+
+        The fit sets ``seed_``: the seed of its random choices (the constructor's ``seed``, or
+        one drawn where that is None; a fit that draws nothing may leave it None).
 
         ``sessions`` (N,) labels each sample's measurement session
         (:func:`~calib_ros.methods.selection.session_labels`), or None for one session.

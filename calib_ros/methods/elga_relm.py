@@ -131,7 +131,7 @@ class ElgaRelmCalibration(BaseEstimator):
 
     @property
     def method(self) -> str:
-        """Return the method's name in :data:`~calib_ros.methods.registry.METHODS`."""
+        """Return the method's name (its spec's, in :data:`SPECS`)."""
         return 'elga-relm' if self.use_relm else 'elga'
 
     def _widths(self) -> tuple:
