@@ -14,7 +14,8 @@ import tempfile
 import time
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
+from calib_ros.methods.elga import GeometricObjective
+from calib_ros.methods.elga_relm import ElgaRelmCalibration
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import read_csv

@@ -10,6 +10,7 @@ from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.methods.adjoint import AdjointCalibration, INPUTS
 from calib_ros.methods.constant_errors import fit_constant_errors
 from calib_ros.methods.error_regressions import power_features
+from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.registry import evaluate_model, make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig, GRAVITY
@@ -120,7 +121,8 @@ def test_model_file_round_trip_and_refusals(campaign, tmp_path):
     save_model(model_document(model, dataset, evaluate_model(model, dataset)), path)
     loaded = load_model(path, arm)
     assert np.array_equal(loaded.predict(joints), model.predict(joints))
-    assert loaded.method == 'adjoint-lasso' and loaded.settings() == model.settings()
+    assert loaded.method == 'adjoint-lasso'
+    assert constructor_settings(loaded) == constructor_settings(model)
     with pytest.raises(ModelFileError, match="expected 'roof_bolter'"):
         load_model(path)
     other = iiwa7_arm()
@@ -142,10 +144,14 @@ def test_model_file_round_trip_and_refusals(campaign, tmp_path):
 
 
 def test_settings_and_sample_count_are_checked():
+    # Settings are checked by fit (scikit-learn's convention: the constructor only keeps them).
+    joints, measured = np.zeros((10, 6)), np.zeros((10, 3))
     with pytest.raises(ConfigError, match='regression: expected one of'):
-        AdjointCalibration(regression='svm')
+        AdjointCalibration(regression='svm').fit(joints, measured)
     with pytest.raises(ConfigError, match='degree in 1..5'):
-        AdjointCalibration(degree=0)
+        AdjointCalibration(degree=0).fit(joints, measured)
+    with pytest.raises(ConfigError, match='a setting of the wrong type'):
+        AdjointCalibration(l1_ratios=0.5).fit(joints, measured)
     model = AdjointCalibration(iiwa7_arm(), 'ridge')
     with pytest.raises(CalibrationError, match='at least 3 samples, got 2'):
         model.fit(np.zeros((2, 7)), np.zeros((2, 3)))

@@ -61,14 +61,14 @@ def test_every_method_is_a_scikit_learn_estimator_that_clones_and_refits_alike(
         clone(model).predict(joints)   # a clone is unfitted, whatever the original
 
 
-#: scikit-learn's estimator checks that apply to estimators of a robot's readings and points.
-#: Not yet kept: check_parameters_default_constructible (a default robot is made in the
-#: constructor, not in fit) and check_do_not_raise_errors_in_init_or_set_params (the
-#: constructors refuse bad settings at once).
+#: scikit-learn's estimator checks that apply to estimators of a robot's readings and points
+#: (the rest feed 2-D features and 1-D targets, which are not samples of an arm).
 ESTIMATOR_CHECKS = (estimator_checks.check_get_params_invariance,
                     estimator_checks.check_set_params,
                     estimator_checks.check_no_attributes_set_in_init,
-                    estimator_checks.check_estimator_repr)
+                    estimator_checks.check_estimator_repr,
+                    estimator_checks.check_parameters_default_constructible,
+                    estimator_checks.check_do_not_raise_errors_in_init_or_set_params)
 
 
 @pytest.mark.parametrize('robot_name, method', CASES)

@@ -4,7 +4,8 @@
 """Method A end to end on the twin: the paper's claims, the floor, and the model file."""
 
 from calib_ros.errors import CalibrationError, ConfigError
-from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
+from calib_ros.methods.elga import GeometricObjective
+from calib_ros.methods.elga_relm import ElgaRelmCalibration
 from calib_ros.methods.registry import make_method
 from calib_ros.metrics import error_metrics
 from calib_ros.sim.twin import error_floor, RoofBolterTwin
@@ -109,7 +110,8 @@ def test_too_few_samples_and_unknown_method():
         make_method('elga-relm').fit(np.zeros((2, 6)), np.zeros((2, 3)))
     with pytest.raises(ConfigError, match="method: expected one of .*'elga-relm'"):
         make_method('neural')
+    # Settings are checked by fit (scikit-learn's convention: the constructor only keeps them).
     with pytest.raises(ConfigError, match='one width per identified parameter'):
-        ElgaRelmCalibration(bit_widths=(7, 7))
+        ElgaRelmCalibration(bit_widths=(7, 7)).fit(np.zeros((10, 6)), np.zeros((10, 3)))
     with pytest.raises(CalibrationError, match='not fitted'):
         make_method('elga').predict(np.zeros((1, 6)))

@@ -27,10 +27,10 @@ Prediction adds the modelled parameters to the identified arm at first order.
 
 from calib_ros.errors import CalibrationError, ConfigError, ModelFileError, ShapeError
 from calib_ros.kinematics.poe import (
-    minimum_norm_errors, roof_bolter_arm, SerialArm, with_tool_offset)
+    minimum_norm_errors, SerialArm, with_tool_offset)
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import serial_arm
-from calib_ros.methods.contract import NotFittedError
+from calib_ros.methods.contract import check_settings, NotFittedError
 from calib_ros.methods.error_regressions import (
     feature_pipeline, FEATURES, fit_regressions, out_of_fold_cv, read_regressors,
     regression_verdict, regressors_state, transformed, veto_beyond_range)
@@ -38,7 +38,7 @@ from calib_ros.methods.extrapolation import (
     faded_position, JointRange, narrow_joint_range, range_weight)
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import (
-    check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
+    arm_state, check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
 from calib_ros.methods.report_lines import identifiability_lines, narrow_lines
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import pose_folds
@@ -98,21 +98,21 @@ class AdjointCalibration(BaseEstimator):
                  features='powers', identify_constant=True, cv_folds=5, n_alphas=30,
                  l1_ratios=(0.1, 0.5, 0.9, 1.0), estimate_base=False, estimate_tool=False,
                  tol=1e-3, seed=None, memory=None):
-        self.arm = arm if arm is not None else roof_bolter_arm()
+        # As given (scikit-learn's convention): fit and from_dict check them.
+        self.arm = arm
         self.memory = memory
         self.regression = regression
-        self.degree = int(degree)
+        self.degree = degree
         self.inputs = inputs
         self.features = features
-        self.identify_constant = bool(identify_constant)
-        self.cv_folds = int(cv_folds)
-        self.n_alphas = int(n_alphas)
-        self.l1_ratios = l1_ratios   # as given (scikit-learn's clone)
-        self.estimate_base = bool(estimate_base)
-        self.estimate_tool = bool(estimate_tool)
-        self.tol = float(tol)
+        self.identify_constant = identify_constant
+        self.cv_folds = cv_folds
+        self.n_alphas = n_alphas
+        self.l1_ratios = l1_ratios
+        self.estimate_base = estimate_base
+        self.estimate_tool = estimate_tool
+        self.tol = tol
         self.seed = seed
-        self._validate()
 
     @property
     def method(self) -> str:
@@ -121,10 +121,14 @@ class AdjointCalibration(BaseEstimator):
 
     @property
     def kinematics(self) -> SerialArm:
-        """Return the nominal arm (the model file names its robot and joints)."""
-        return self.arm
+        """Return the nominal arm (``arm``; None: the roof bolter's POE form)."""
+        return serial_arm(self.arm)
 
     def _validate(self):
+        """Raise ConfigError for settings the method cannot take."""
+        check_settings(self, self._check_settings)
+
+    def _check_settings(self):
         for name, value, allowed in (('regression', self.regression, REGRESSIONS),
                                      ('inputs', self.inputs, INPUT_CHOICES),
                                      ('features', self.features, FEATURES)):
@@ -135,10 +139,6 @@ class AdjointCalibration(BaseEstimator):
                               f'{self.degree}, {self.cv_folds}, {self.n_alphas}')
         if not self.l1_ratios or not all(0 < ratio <= 1 for ratio in self.l1_ratios):
             raise ConfigError(f'l1_ratios: expected values in (0, 1], got {self.l1_ratios}')
-
-    def settings(self) -> dict:
-        """Return the constructor arguments (the model file keeps them) as JSON types."""
-        return constructor_settings(self)
 
     def regression_inputs(self, joints, inputs=None):
         """Return the regressions' inputs at ``joints``: ``inputs``, or the fitted ones."""
@@ -158,8 +158,9 @@ class AdjointCalibration(BaseEstimator):
         fit on all the poses instead of choosing it again ({'geometry': (the kept stage, the
         prior), 'penalties': the regressions' penalties}); None, the default, chooses all.
         """
+        self._validate()
         memory = StageMemory() if self.memory is None else self.memory
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (joints.shape[0], 3):
             raise ShapeError(f'measured: expected ({joints.shape[0]}, 3), got {measured.shape}')
@@ -178,7 +179,7 @@ class AdjointCalibration(BaseEstimator):
             folds, too_few = None, str(err)
         if self.identify_constant:
             # The constant errors are kept only if they beat the rigid fit on unseen poses.
-            stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
+            stages = fitted_stages(self.kinematics, joints, measured, self.estimate_base,
                                    self.estimate_tool, self.seed_,
                                    candidates=None if held is None else
                                    (held['geometry'],), sessions=sessions,
@@ -190,11 +191,11 @@ class AdjointCalibration(BaseEstimator):
             self.stage_cv_ = stages.stage_cv
         else:
             self.base_, tool, self.base_tool_rms_ = fit_base_and_tool(
-                self.arm, joints, measured, self.estimate_base, self.estimate_tool)
-            self.nominal_arm_ = self.identified_arm_ = with_tool_offset(self.arm, tool)
+                self.kinematics, joints, measured, self.estimate_base, self.estimate_tool)
+            self.nominal_arm_ = self.identified_arm_ = with_tool_offset(self.kinematics, tool)
             self.identifiability_, self.stage_cv_ = None, None
         self.tool_ = tool
-        self.joint_range_ = narrow_joint_range(self.arm, joints)
+        self.joint_range_ = narrow_joint_range(self.kinematics, joints)
         local = self.base_.inverse().apply(measured)
         errors = minimum_norm_errors(self.identified_arm_, joints, local)
         candidates = INPUTS if self.inputs == 'cv' else (self.inputs,)
@@ -224,7 +225,7 @@ class AdjointCalibration(BaseEstimator):
     def error_parameters(self, joints) -> np.ndarray:
         """Return the modelled per-pose error parameters (N, 6 (n + 1)) on the identified arm."""
         self._check_fitted()
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         inputs = self.regression_inputs(joints)
         x = self.regression_features(inputs)
         out = np.zeros((joints.shape[0], len(self.regressors_)))
@@ -274,7 +275,7 @@ class AdjointCalibration(BaseEstimator):
     def residual_weight(self, joints) -> np.ndarray:
         """Return the weight (N,) of the regressions' correction: 1 inside the trained range."""
         self._check_fitted()
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         if not self.has_residual():
             return np.zeros(len(joints))
         return range_weight(self.regression_inputs(joints), self.input_low_, self.input_high_)
@@ -282,7 +283,7 @@ class AdjointCalibration(BaseEstimator):
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the nominal points (N, 3) in the measurement frame (stage 1 only)."""
         self._check_fitted()
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         return self.base_.apply(self.nominal_arm_.position(joints))
 
     def predict_geometric(self, joints) -> np.ndarray:
@@ -294,13 +295,13 @@ class AdjointCalibration(BaseEstimator):
         :meth:`~calib_ros.methods.serial_lm.SerialLMCalibration.predict_geometric`.
         """
         self._check_fitted()
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
                                                self.joint_range_))
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated points (N, 3) in the measurement frame (all stages)."""
-        joints = check_joints(joints, self.arm.n_joints)
+        joints = check_joints(joints, self.kinematics.n_joints)
         errors = self.error_parameters(joints)
         position, jacobian = self.identified_arm_.position_and_error_jacobian(joints)
         weight = self.joint_range_.weight(joints)[:, None]
@@ -331,15 +332,14 @@ class AdjointCalibration(BaseEstimator):
         self._check_fitted()
         scaler = self.feature_pipeline_[-1]
         return {
-            'settings': self.settings(),
+            'settings': constructor_settings(self),
             'seed': self.seed_,
             'base': {'rotation': self.base_.rotation.tolist(),
                      'translation': self.base_.translation.tolist(),
                      'base_tool_rms': self.base_tool_rms_},
             'tool': self.tool_.tolist(),
-            'nominal_arm': {'twists': self.arm.twists.tolist(), 'g_st0': self.arm.g_st0.tolist()},
-            'identified_arm': {'twists': self.identified_arm_.twists.tolist(),
-                               'g_st0': self.identified_arm_.g_st0.tolist()},
+            'nominal_arm': arm_state(self.kinematics),
+            'identified_arm': arm_state(self.identified_arm_),
             'identifiability': (None if self.identifiability_ is None
                                 else self.identifiability_.to_dict()),
             'stage_cv': self.stage_cv_,
@@ -356,11 +356,12 @@ class AdjointCalibration(BaseEstimator):
     @classmethod
     def from_dict(cls, state: dict, method: str, kinematics=None) -> 'AdjointCalibration':
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
-        arm = kinematics if isinstance(kinematics, SerialArm) else roof_bolter_arm(kinematics)
+        arm = serial_arm(kinematics)
         if not isinstance(state, dict):
             raise ModelFileError(f'{method} model: expected an object, got {type(state).__name__}')
         try:
             model = cls(arm, seed=state['seed'], **state['settings'])
+            model._validate()
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings.regression {model.regression!r} does not '

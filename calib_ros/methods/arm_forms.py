@@ -8,15 +8,28 @@ Method A and the roof bolter's least squares model the Appendix-A kinematics; ev
 method a product-of-exponentials serial arm, which the roof bolter has an exact form of.
 """
 
+from functools import lru_cache
+
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import roof_bolter_arm, SerialArm
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 
 
+@lru_cache(maxsize=1)
+def _built_in() -> RoofBolterKinematics:
+    """Return the built-in roof bolter: one object, as no method changes a robot it is given."""
+    return RoofBolterKinematics()
+
+
+@lru_cache(maxsize=1)
+def _built_in_arm() -> SerialArm:
+    return roof_bolter_arm(_built_in())
+
+
 def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
     """Return the Appendix-A kinematics of ``robot`` (None: the built-in); ConfigError if not."""
     if robot is None:
-        return RoofBolterKinematics()
+        return _built_in()
     if isinstance(robot, RoofBolterKinematics):
         return robot
     raise ConfigError(f'Method A (elga*) models the roof bolter of Appendix A only; robot '
@@ -27,4 +40,4 @@ def serial_arm(robot=None) -> SerialArm:
     """Return ``robot`` as a POE arm (the roof bolter's exact POE form by default)."""
     if isinstance(robot, SerialArm):
         return robot
-    return roof_bolter_arm(roof_bolter_kinematics(robot))
+    return _built_in_arm() if robot is None else roof_bolter_arm(roof_bolter_kinematics(robot))

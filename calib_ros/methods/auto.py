@@ -156,22 +156,23 @@ class AutoCalibration(BaseEstimator):
     def __init__(self, robot=None, candidates=None, cv_folds=5,
                  pose_tolerance=POSE_TOLERANCE, estimate_base=False, estimate_tool=False,
                  n_jobs=1, seed=None, memory=None):
+        # As given (scikit-learn's convention): fit checks them.
         self.robot = robot
         self.memory = memory
-        self.n_jobs = int(n_jobs)
+        self.n_jobs = n_jobs
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
-        self.estimate_base = bool(estimate_base)
-        self.estimate_tool = bool(estimate_tool)
+        self.estimate_base = estimate_base
+        self.estimate_tool = estimate_tool
         self.candidates = candidates   # None: race_candidates() when fitted
-        self.cv_folds = int(cv_folds)
-        self.pose_tolerance = float(pose_tolerance)
+        self.cv_folds = cv_folds
+        self.pose_tolerance = pose_tolerance
         self.seed = seed
         self._fitted = False   # chosen_ and the rest are there once fit() has chosen
-        if self.n_jobs < 1:
-            raise ConfigError(f'n_jobs: expected >= 1, got {self.n_jobs}')
 
     def _labels(self) -> tuple:
         """Return the candidates' labels; ConfigError for a method that is not registered."""
+        if not isinstance(self.n_jobs, int) or self.n_jobs < 1:
+            raise ConfigError(f'n_jobs: expected an int >= 1, got {self.n_jobs!r}')
         labels = race_candidates() if self.candidates is None else tuple(self.candidates)
         methods = single_methods()
         unknown = [label for label in labels if _candidate(label)[0] not in methods]

@@ -16,12 +16,27 @@ model that makes the predictions.
 
 from typing import Protocol, runtime_checkable
 
-from calib_ros.errors import CalibrationError
+from calib_ros.errors import CalibrationError, ConfigError
 from sklearn.exceptions import NotFittedError as SklearnNotFittedError
 
 
 class NotFittedError(CalibrationError, SklearnNotFittedError):
     """A model asked for what only a fit gives: scikit-learn's NotFittedError, and ours."""
+
+
+def check_settings(model, check) -> None:
+    """
+    Run ``check()``, which raises ConfigError for a setting ``model`` cannot take.
+
+    The constructors keep their arguments as given (scikit-learn's convention), and fit and
+    ``from_dict`` check them: a setting of a type the check cannot compare is a ConfigError
+    too, not the TypeError of the comparison.
+    """
+    try:
+        check()
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f'{type(model).__name__}: a setting of the wrong type ({err})') \
+            from err
 
 
 @runtime_checkable

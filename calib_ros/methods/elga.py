@@ -23,7 +23,8 @@ elitism) are ``strategy='ga'`` and ``strategy='ga-elitist'``.
 
 from dataclasses import dataclass, field
 
-from calib_ros.errors import ConfigError
+from calib_ros.errors import ConfigError, ShapeError
+from calib_ros.kinematics.transforms import check_joints
 import numpy as np
 
 #: The paper's bit widths, sign bit included, for Δa, Δb, Δc, Δd, Δe, Δf, Δg, Δh.
@@ -231,3 +232,49 @@ def _single_point_crossover(parents, pc, rng):
     children[0::2] = np.where(swap, second, first)
     children[1::2] = np.where(swap, first, second)
     return children
+
+
+#: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
+PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
+
+
+class GeometricObjective:
+    """
+    Vectorized training RMSE (Eq. 2) of parameter corrections, in metres.
+
+    Because the mast-end position is affine in the parameters, the squared error of a
+    correction ``delta`` is the quadratic form ``(r.r - 2 g.delta + delta.H.delta) / n`` with
+    ``H = A^T A`` and ``g = A^T r`` precomputed: a whole population costs one small product.
+    """
+
+    def __init__(self, kinematics, joints, measured, identified=PAPER_IDENTIFIED, base=None):
+        joints = check_joints(joints, kinematics.n_joints)
+        measured = np.asarray(measured, dtype=float)
+        if measured.shape != (joints.shape[0], 3):
+            raise ShapeError(f'measured: expected shape ({joints.shape[0]}, 3), '
+                             f'got {measured.shape}')
+        names = list(kinematics.parameter_names)
+        unknown = [name for name in identified if name not in names]
+        if unknown:
+            raise ConfigError(f'identified: unknown parameters {unknown}; known: {names}')
+        self.indices = np.array([names.index(name) for name in identified])
+        self.base = kinematics.design_parameters if base is None else np.asarray(base, float)
+        design, offset = kinematics.position_model(joints)
+        residual = (measured - design @ self.base - offset).reshape(-1)
+        columns = design[:, :, self.indices].reshape(-1, self.indices.size)
+        self.n_samples = joints.shape[0]
+        self._rr = float(residual @ residual)
+        self._g = columns.T @ residual
+        self._h = columns.T @ columns
+
+    def __call__(self, deltas) -> np.ndarray:
+        """RMSE (M,) of corrections ``deltas`` (M, k) of the identified parameters."""
+        deltas = np.atleast_2d(deltas)
+        sse = self._rr - 2.0 * deltas @ self._g + np.einsum('mi,ij,mj->m', deltas, self._h, deltas)
+        return np.sqrt(np.maximum(sse, 0.0) / self.n_samples)
+
+    def parameters(self, delta) -> np.ndarray:
+        """Return the full parameter vector for a correction of the identified ones."""
+        params = self.base.copy()
+        params[self.indices] += delta
+        return params

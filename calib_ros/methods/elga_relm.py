@@ -9,13 +9,14 @@ optionally the joint readings); a stage gate keeps each stage only where its pos
 CV beats the one below.
 """
 
-from calib_ros.errors import (
-    CalibrationError, ConfigError, ModelFileError, ShapeError)
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics
-from calib_ros.methods.contract import NotFittedError
-from calib_ros.methods.elga import BinaryCoding, minimize_elga, PAPER_BIT_WIDTHS, STRATEGIES
+from calib_ros.methods.contract import check_settings, NotFittedError
+from calib_ros.methods.elga import (
+    BinaryCoding, GeometricObjective, minimize_elga, PAPER_BIT_WIDTHS, PAPER_IDENTIFIED,
+    STRATEGIES)
 from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.relm import ACTIVATIONS, relm_from_dict, relm_to_dict, RELMRegressor
 from calib_ros.methods.residual import relm_features, relm_width
@@ -27,52 +28,8 @@ import numpy as np
 from sklearn.base import BaseEstimator
 
 
-#: The eight parameters the paper identifies (x6, y6, z6 are measured with the tracker).
-PAPER_IDENTIFIED = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
 #: A RELM's inputs; 'cv': the stage gate's pose-disjoint CV chooses between the other two.
 RELM_INPUTS = ('position', 'position+joints', 'cv')
-
-
-class GeometricObjective:
-    """
-    Vectorized training RMSE (Eq. 2) of parameter corrections, in metres.
-
-    Because the mast-end position is affine in the parameters, the squared error of a
-    correction ``delta`` is the quadratic form ``(r.r - 2 g.delta + delta.H.delta) / n`` with
-    ``H = A^T A`` and ``g = A^T r`` precomputed: a whole population costs one small product.
-    """
-
-    def __init__(self, kinematics, joints, measured, identified=PAPER_IDENTIFIED, base=None):
-        joints = check_joints(joints, kinematics.n_joints)
-        measured = np.asarray(measured, dtype=float)
-        if measured.shape != (joints.shape[0], 3):
-            raise ShapeError(f'measured: expected shape ({joints.shape[0]}, 3), '
-                             f'got {measured.shape}')
-        names = list(kinematics.parameter_names)
-        unknown = [name for name in identified if name not in names]
-        if unknown:
-            raise ConfigError(f'identified: unknown parameters {unknown}; known: {names}')
-        self.indices = np.array([names.index(name) for name in identified])
-        self.base = kinematics.design_parameters if base is None else np.asarray(base, float)
-        design, offset = kinematics.position_model(joints)
-        residual = (measured - design @ self.base - offset).reshape(-1)
-        columns = design[:, :, self.indices].reshape(-1, self.indices.size)
-        self.n_samples = joints.shape[0]
-        self._rr = float(residual @ residual)
-        self._g = columns.T @ residual
-        self._h = columns.T @ columns
-
-    def __call__(self, deltas) -> np.ndarray:
-        """RMSE (M,) of corrections ``deltas`` (M, k) of the identified parameters."""
-        deltas = np.atleast_2d(deltas)
-        sse = self._rr - 2.0 * deltas @ self._g + np.einsum('mi,ij,mj->m', deltas, self._h, deltas)
-        return np.sqrt(np.maximum(sse, 0.0) / self.n_samples)
-
-    def parameters(self, delta) -> np.ndarray:
-        """Return the full parameter vector for a correction of the identified ones."""
-        params = self.base.copy()
-        params[self.indices] += delta
-        return params
 
 
 def spawn_seeds(seed, count):
@@ -87,7 +44,7 @@ class ElgaRelmCalibration(BaseEstimator):
 
     Parameters
     ----------
-    kinematics : RoofBolterKinematics, optional
+    robot : RoofBolterKinematics, optional
     use_relm : bool
         False gives the method ``elga`` (geometric model alone).
     pop_size, maxiter, error_limit, resolution, bit_widths, strategy
@@ -108,26 +65,31 @@ class ElgaRelmCalibration(BaseEstimator):
 
     """
 
-    def __init__(self, kinematics=None, use_relm=True, pop_size=30, maxiter=50,
+    def __init__(self, robot=None, use_relm=True, pop_size=30, maxiter=50,
                  error_limit=0.1, resolution=1e-3, bit_widths=PAPER_BIT_WIDTHS, strategy='elga',
                  identified=PAPER_IDENTIFIED, n_hidden=140, alpha=1.0, activation='sigmoid',
                  relm_inputs='cv', stage_gate=True, seed=None):
-        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
-        self.use_relm = bool(use_relm)
-        self.pop_size = int(pop_size)
-        self.maxiter = int(maxiter)
-        self.error_limit = float(error_limit)
-        self.resolution = float(resolution)
-        self.bit_widths = bit_widths   # as given (scikit-learn's clone); ints where used
+        # As given (scikit-learn's convention): fit and from_dict check them.
+        self.robot = robot
+        self.use_relm = use_relm
+        self.pop_size = pop_size
+        self.maxiter = maxiter
+        self.error_limit = error_limit
+        self.resolution = resolution
+        self.bit_widths = bit_widths
         self.strategy = strategy
-        self.identified = tuple(identified)
-        self.n_hidden = int(n_hidden)
-        self.alpha = float(alpha)
+        self.identified = identified
+        self.n_hidden = n_hidden
+        self.alpha = alpha
         self.activation = activation
         self.relm_inputs = relm_inputs
-        self.stage_gate = bool(stage_gate)
+        self.stage_gate = stage_gate
         self.seed = seed
-        self._validate()
+
+    @property
+    def kinematics(self) -> RoofBolterKinematics:
+        """Return the Appendix-A kinematics of ``robot`` (None: the built-in roof bolter)."""
+        return roof_bolter_kinematics(self.robot)
 
     @property
     def method(self) -> str:
@@ -138,6 +100,10 @@ class ElgaRelmCalibration(BaseEstimator):
         return tuple(int(width) for width in self.bit_widths)
 
     def _validate(self):
+        """Raise ConfigError for settings the method cannot take."""
+        check_settings(self, self._check_settings)
+
+    def _check_settings(self):
         if len(self.bit_widths) != len(self.identified):
             raise ConfigError(f'bit_widths: expected one width per identified parameter '
                               f'({len(self.identified)}), got {len(self.bit_widths)}')
@@ -158,10 +124,6 @@ class ElgaRelmCalibration(BaseEstimator):
                               f'required; got {self.n_hidden}, {self.alpha}, {self.pop_size}, '
                               f'{self.maxiter}')
 
-    def settings(self) -> dict:
-        """Return the constructor arguments as JSON types (the method's name says use_relm)."""
-        return constructor_settings(self, leave_out=('use_relm',))
-
     def fit(self, joints, measured, sessions=None) -> 'ElgaRelmCalibration':
         """
         Identify the geometric parameters, then fit the residual model; return ``self``.
@@ -169,6 +131,7 @@ class ElgaRelmCalibration(BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions: the stage gate also holds each
         session out where there are several.
         """
+        self._validate()
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         minimum = 2 if not self.use_relm else 3
@@ -325,7 +288,7 @@ class ElgaRelmCalibration(BaseEstimator):
         self._check_fitted()
         result = self.elga_result_
         return {
-            'settings': self.settings(),
+            'settings': constructor_settings(self, leave_out=('use_relm',)),
             'seed': self.seed_,
             'parameters': {'names': list(self.kinematics.parameter_names),
                            'design': self.kinematics.design_parameters.tolist(),
@@ -345,6 +308,7 @@ class ElgaRelmCalibration(BaseEstimator):
         try:
             model = cls(kinematics, use_relm=(method == 'elga-relm'), seed=state['seed'],
                         **state['settings'])
+            model._validate()
             model.seed_ = model.seed   # the seed its fit used
             names = list(state['parameters']['names'])
             identified = np.asarray(state['parameters']['identified'], dtype=float)
@@ -352,7 +316,7 @@ class ElgaRelmCalibration(BaseEstimator):
             residual = state['residual']
             stage_cv = state['stage_cv']
             inputs = model.relm_inputs if residual is None else residual['inputs']
-        except (KeyError, TypeError, ValueError) as err:
+        except (KeyError, TypeError, ValueError, ConfigError) as err:
             raise ModelFileError(f'{method} model: malformed ({err!r})') from err
         if names != list(model.kinematics.parameter_names):
             raise ModelFileError(f'parameters.names: expected '

@@ -105,12 +105,15 @@ def out_of_fold_cv(model, joints, measured, folds, sessions, memory) -> dict:
     small for the method leaves the regressions out, said in ``note``.
     """
     with_squared, without_squared = np.zeros(len(joints)), np.zeros(len(joints))
-    settings = {**model.settings(), 'inputs': model.inputs_}
+    # The model's own constructor arguments but the inputs it chose (as clone() and
+    # set_params() would give, without copying the robot and the memory).
+    settings = {**model.get_params(deep=False), 'inputs': model.inputs_, 'memory': memory,
+                'seed': model.seed_}
     held = {'geometry': None if model.stage_cv_ is None else
             (model.stage_cv_['geometry'], model.stage_cv_['prior_std']),
             'penalties': model.penalties_}
     for train, test in folds:
-        inner = type(model)(model.arm, seed=model.seed_, memory=memory, **settings)
+        inner = type(model)(**settings)
         try:
             inner.fit(joints[train], measured[train],
                       None if sessions is None else np.asarray(sessions)[train], held=held)

@@ -13,7 +13,7 @@ import numpy as np
 
 #: Constructor arguments that a model file does not keep among the settings: the robot (kept
 #: on its own), the fit's memory, and the seed (the file keeps the fit's own, ``seed_``).
-NOT_SETTINGS = ('arm', 'kinematics', 'robot', 'memory', 'seed')
+NOT_SETTINGS = ('arm', 'robot', 'memory', 'seed')
 
 
 def constructor_settings(estimator, leave_out=()) -> dict:

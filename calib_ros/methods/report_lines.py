@@ -67,7 +67,8 @@ def identifiability_lines(identifiability, stage_cv, warnings) -> list:
 def narrow_lines(model) -> list:
     """Return the sentence on the joints beyond whose trained range the errors fade."""
     joint_range = model.joint_range_
-    names = [name for name, narrow in zip(model.arm.joint_names, joint_range.narrow) if narrow]
+    names = [name for name, narrow in zip(model.kinematics.joint_names, joint_range.narrow)
+             if narrow]
     if not names:
         return []
     return [f'the training poses barely move {", ".join(names)}: beyond their trained range '

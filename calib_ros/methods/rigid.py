@@ -8,7 +8,7 @@ The nominal arm is placed in the measurements' frame (the base), with the target
 the flange (the tool); nothing of the arm itself changes.
 """
 
-from calib_ros.errors import CalibrationError, ModelFileError
+from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.poe import SerialArm, with_tool_offset
 from calib_ros.kinematics.registration import fit_rigid_transform, RigidTransform
 from calib_ros.kinematics.transforms import check_joints
@@ -91,9 +91,10 @@ class RigidCalibration(BaseEstimator):
     compliance_ = None
 
     def __init__(self, arm, estimate_base=False, estimate_tool=False, seed=None):
+        # As given (scikit-learn's convention): fit and from_dict check them.
         self.arm = arm
-        self.estimate_base = bool(estimate_base)
-        self.estimate_tool = bool(estimate_tool)
+        self.estimate_base = estimate_base
+        self.estimate_tool = estimate_tool
         self.seed = seed
 
     @property
@@ -101,12 +102,10 @@ class RigidCalibration(BaseEstimator):
         """Return the robot (its POE form for the roof bolter's description)."""
         return self.arm
 
-    def settings(self) -> dict:
-        """Return the constructor arguments (the model file keeps them) as JSON types."""
-        return constructor_settings(self)
-
     def fit(self, joints, measured, sessions=None) -> 'RigidCalibration':
         """Fit the base and the target offset (as set); return ``self`` (``sessions``: unused)."""
+        if not isinstance(self.arm, SerialArm):
+            raise ConfigError(f'rigid: arm: expected a SerialArm, got {type(self.arm).__name__}')
         self.seed_ = self.seed   # the rigid fit draws nothing
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
@@ -139,7 +138,7 @@ class RigidCalibration(BaseEstimator):
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types."""
         self._check_fitted()
-        return {'settings': self.settings(), 'nominal_arm': arm_state(self.arm),
+        return {'settings': constructor_settings(self), 'nominal_arm': arm_state(self.arm),
                 **base_state(self.base_, self.tool_, self.base_tool_rms_)}
 
     @classmethod

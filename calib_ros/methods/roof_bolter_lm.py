@@ -13,12 +13,12 @@ from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.arm_forms import roof_bolter_kinematics, serial_arm
-from calib_ros.methods.contract import NotFittedError
+from calib_ros.methods.contract import check_settings, NotFittedError
 from calib_ros.methods.elga_relm import ElgaRelmCalibration
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.lm import (
-    BASE_NAMES, DEFAULT_IDENTIFIED, ExtendedModel, LOSSES, minimize_lm, registered_base,
-    SOLVERS)
+    BASE_NAMES, DEFAULT_IDENTIFIED, EXTENDED_NAMES, ExtendedModel, LOSSES, minimize_lm,
+    registered_base, SOLVERS)
 from calib_ros.methods.model_state import constructor_settings
 from calib_ros.methods.report_lines import parameter_unit, residual_line
 from calib_ros.methods.residual import ResidualStage
@@ -36,7 +36,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
 
     Parameters
     ----------
-    kinematics : RoofBolterKinematics, optional
+    robot : RoofBolterKinematics, optional
     residual : bool
         Consider a RELM residual stage: chosen and tuned by ``cv_folds``-fold cross-validation
         over whole poses of the training set among
@@ -62,25 +62,41 @@ class LMCalibration(ResidualStage, BaseEstimator):
 
     """
 
-    def __init__(self, kinematics=None, residual=True, start='design',
+    def __init__(self, robot=None, residual=True, start='design',
                  identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='lm',
                  loss='linear', cv_folds=5, seed=None, memory=None):
-        self.kinematics = kinematics if kinematics is not None else RoofBolterKinematics()
-        self.residual = bool(residual)
+        # As given (scikit-learn's convention): fit and from_dict check them.
+        self.robot = robot
+        self.residual = residual
         self.start = start
-        self.identified = tuple(identified)
-        self.estimate_base = bool(estimate_base)
+        self.identified = identified
+        self.estimate_base = estimate_base
         self.solver = solver
         self.loss = loss
-        self.cv_folds = int(cv_folds)
+        self.cv_folds = cv_folds
         self.seed = seed
         self.memory = memory
-        if start not in ('design', 'elga') or solver not in SOLVERS or loss not in LOSSES:
+
+    @property
+    def kinematics(self) -> RoofBolterKinematics:
+        """Return the Appendix-A kinematics of ``robot`` (None: the built-in roof bolter)."""
+        return roof_bolter_kinematics(self.robot)
+
+    def _validate(self):
+        """Raise ConfigError for settings the method cannot take."""
+        check_settings(self, self._check_settings)
+
+    def _check_settings(self):
+        if self.start not in ('design', 'elga') or self.solver not in SOLVERS or \
+                self.loss not in LOSSES:
             raise ConfigError(f"start in ('design', 'elga'), solver in {SOLVERS} and loss in "
-                              f'{LOSSES} required; got {start!r}, {solver!r}, {loss!r}')
-        if self.cv_folds < 2:
-            raise ConfigError(f'cv_folds: expected >= 2, got {self.cv_folds}')
-        self._extended = ExtendedModel(self.kinematics)
+                              f'{LOSSES} required; got {self.start!r}, {self.solver!r}, '
+                              f'{self.loss!r}')
+        if not isinstance(self.cv_folds, int) or self.cv_folds < 2:
+            raise ConfigError(f'cv_folds: expected an int >= 2, got {self.cv_folds!r}')
+        unknown = sorted(set(self.identified) - set(EXTENDED_NAMES))
+        if unknown:
+            raise ConfigError(f'identified: {unknown} are not of {list(EXTENDED_NAMES)}')
 
     @property
     def method(self) -> str:
@@ -89,10 +105,6 @@ class LMCalibration(ResidualStage, BaseEstimator):
             return 'elga-lm-relm'
         return 'lm-relm' if self.residual else 'lm'
 
-    def settings(self) -> dict:
-        """Return the constructor arguments (the model file keeps them) as JSON types."""
-        return constructor_settings(self)
-
     def fit(self, joints, measured, sessions=None) -> 'LMCalibration':
         """
         Identify the parameters, then choose the residual stage by CV; return ``self``.
@@ -100,6 +112,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
         where there are several.
         """
+        self._validate()
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         if joints.shape[0] < 2 * self.cv_folds:
@@ -111,7 +124,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
             int(np.random.SeedSequence().generate_state(1)[0])
         base = registered_base(self.kinematics, joints, measured) if self.estimate_base else None
         self._extended = ExtendedModel(self.kinematics, base)
-        identified = self.identified + (BASE_NAMES if self.estimate_base else ())
+        identified = tuple(self.identified) + (BASE_NAMES if self.estimate_base else ())
         x0 = self._extended.design.copy()
         if self.start == 'elga':
             # ELGA works in the base frame: on the points the registration brings there.
@@ -192,6 +205,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
 
     def predict_nominal(self, joints) -> np.ndarray:
         """Return the design model's positions (N, 3), registered if the base is fitted."""
+        self._check_fitted()
         joints = check_joints(joints, self.kinematics.n_joints)
         return self._extended.position(joints, self._extended.design)
 
@@ -253,7 +267,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
         self._check_fitted()
         result = self.result_
         return {
-            'settings': self.settings(), 'seed': self.seed_,
+            'settings': constructor_settings(self), 'seed': self.seed_,
             'parameters': {'names': list(self._extended.names),
                            'design': self._extended.design.tolist(),
                            'identified': self.theta_.tolist(),
@@ -276,6 +290,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
         try:
             model = cls(roof_bolter_kinematics(kinematics), seed=state['seed'],
                         **state['settings'])
+            model._validate()
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')

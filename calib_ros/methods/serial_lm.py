@@ -16,7 +16,7 @@ from calib_ros.kinematics.compliance import JointCompliance
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.constant_errors import ConstantErrorFit, SOLVERS
-from calib_ros.methods.contract import NotFittedError
+from calib_ros.methods.contract import check_settings, NotFittedError
 from calib_ros.methods.extrapolation import faded_position, JointRange, narrow_joint_range
 from calib_ros.methods.identifiability import error_names, Identifiability, Subspace
 from calib_ros.methods.lm import LOSSES
@@ -68,24 +68,35 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
     def __init__(self, arm, residual=False, estimate_base=False, estimate_tool=False,
                  fixed=(), compliance=True, noise_std=None, solver='trf', loss='linear',
                  cv_folds=5, seed=None, memory=None):
+        # As given (scikit-learn's convention): fit and from_dict check them.
         self.arm = arm
         self.memory = memory
-        self.residual = bool(residual)
-        self.estimate_base = bool(estimate_base)
-        self.estimate_tool = bool(estimate_tool)
-        self.fixed = tuple(fixed)
-        self.compliance = bool(compliance)
-        self.noise_std = None if noise_std is None else float(noise_std)
+        self.residual = residual
+        self.estimate_base = estimate_base
+        self.estimate_tool = estimate_tool
+        self.fixed = fixed
+        self.compliance = compliance
+        self.noise_std = noise_std
         self.solver = solver
         self.loss = loss
-        self.cv_folds = int(cv_folds)
+        self.cv_folds = cv_folds
         self.seed = seed
-        unknown = sorted(set(self.fixed) - set(error_names(arm)))
-        if unknown or solver not in SOLVERS or loss not in LOSSES or self.cv_folds < 2:
-            raise ConfigError(f'fixed must name errors of {arm.name} (e.g. '
-                              f'{error_names(arm)[0]}), solver one of {SOLVERS}, loss one of '
-                              f'{LOSSES} and cv_folds >= 2; got unknown {unknown}, '
-                              f'{solver!r}, {loss!r}, {self.cv_folds}')
+
+    def _validate(self):
+        """Raise ConfigError for settings the method cannot take."""
+        check_settings(self, self._check_settings)
+
+    def _check_settings(self):
+        if not isinstance(self.arm, SerialArm):
+            raise ConfigError(f'arm: expected a SerialArm, got {type(self.arm).__name__}')
+        names = error_names(self.arm)
+        unknown = sorted(set(self.fixed) - set(names))
+        if unknown or self.solver not in SOLVERS or self.loss not in LOSSES or \
+                not isinstance(self.cv_folds, int) or self.cv_folds < 2:
+            raise ConfigError(f'fixed must name errors of {self.arm.name} (e.g. {names[0]}), '
+                              f'solver one of {SOLVERS}, loss one of {LOSSES} and cv_folds an '
+                              f'int >= 2; got unknown {unknown}, {self.solver!r}, '
+                              f'{self.loss!r}, {self.cv_folds!r}')
 
     @property
     def method(self) -> str:
@@ -97,12 +108,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         """Return the nominal arm."""
         return self.arm
 
-    def settings(self) -> dict:
-        """Return the constructor arguments (the model file keeps them) as JSON types."""
-        return constructor_settings(self)
-
     def _fit_settings(self) -> dict:
-        return {'noise_std': self.noise_std, 'fixed': self.fixed, 'solver': self.solver,
+        return {'noise_std': self.noise_std, 'fixed': tuple(self.fixed), 'solver': self.solver,
                 'loss': self.loss}
 
     def fit(self, joints, measured, sessions=None) -> 'SerialLMCalibration':
@@ -112,6 +119,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions (:func:`~calib_ros.methods.selection.
         session_labels`): the gates also hold each session out where there are several.
         """
+        self._validate()
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (len(joints), 3):
@@ -235,7 +243,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         fit = self.constant_fit_
         names = error_names(self.arm)
         return {
-            'settings': self.settings(), 'seed': self.seed_,
+            'settings': constructor_settings(self), 'seed': self.seed_,
             'nominal_arm': arm_state(self.arm),
             **base_state(self.base_, self.tool_, self.base_tool_rms_),
             'identified_arm': arm_state(self.identified_arm_),
@@ -259,6 +267,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
         try:
             model = cls(kinematics, seed=state['seed'], **state['settings'])
+            model._validate()
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')

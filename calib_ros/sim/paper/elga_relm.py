@@ -13,8 +13,8 @@ import warnings
 
 from calib_ros.kinematics.roof_bolter import JOINT_LIMITS
 from calib_ros.methods.adjoint import REGRESSIONS
-from calib_ros.methods.elga import minimize_elga
-from calib_ros.methods.elga_relm import ElgaRelmCalibration, GeometricObjective
+from calib_ros.methods.elga import GeometricObjective, minimize_elga
+from calib_ros.methods.elga_relm import ElgaRelmCalibration
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.relm import RELMRegressor
 from calib_ros.methods.stage_cv import StageMemory
