@@ -103,7 +103,7 @@ def test_the_training_error_never_rises_above_the_rigid_fit(chunk):
                                   flat_prior=('base', 'tool'))
         assert fit.rmse_start == pytest.approx(rigid_rms, rel=1e-9, abs=1e-12), case
         assert fit.rmse <= rigid_rms * (1 + 1e-9) + 1e-12, (case, degenerate)
-        assert np.all(np.isfinite(fit.errors)) and np.all(np.isfinite(fit.std)), case
+        assert np.all(np.isfinite(fit.x)) and np.all(np.isfinite(fit.std)), case
 
 
 @pytest.mark.parametrize('seed', range(8))

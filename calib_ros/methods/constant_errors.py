@@ -46,11 +46,11 @@ from calib_ros.kinematics.compliance import JointCompliance
 from calib_ros.kinematics.poe import hat, SerialArm
 from calib_ros.methods.identifiability import (
     base_parameters, error_names, identifiable_subspace, orthogonal_projector, rigid_directions,
-    STRUCTURAL_TOLERANCE, Subspace)
+    STRUCTURAL_TOLERANCE)
 from calib_ros.methods.joint_space import joint_jacobian
 from calib_ros.methods.lm import LOSSES
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, OptimizeResult
 
 
 #: At most this many linearizations (passes of least squares), and the least relative
@@ -76,22 +76,18 @@ SOLVERS = ('trf', 'lm')
 MAX_EVALUATIONS = 10
 
 
-@dataclass
-class ConstantErrorFit:
-    """The result of :func:`fit_constant_errors`, like scipy's OptimizeResult."""
+class ConstantErrorFit(OptimizeResult):
+    """
+    The result of :func:`fit_constant_errors`: scipy's OptimizeResult, as every solver's here.
 
-    arm: SerialArm              # the identified arm
-    errors: np.ndarray          # (6 (n + 1),) the passes' Adjoint errors, summed (first order)
-    std: np.ndarray             # (6 (n + 1),) their sigma (0 where held at nominal)
-    correlation: np.ndarray     # (6 (n + 1), 6 (n + 1))
-    subspace: Subspace
-    noise_std: float            # m per coordinate: the threshold's noise
-    rmse_start: float           # m, the start arm's RMS distance
-    rmse: float                 # m, the identified arm's
-    nfev: int
-    message: str
-    compliance: JointCompliance = None  # identified with the errors, if asked for
-    prior_noise: float = None   # m per coordinate: the first noise estimate, the prior's
+    Its fields: ``arm`` (the identified arm), ``x`` (6 (n + 1),) the passes' Adjoint errors,
+    summed (first order), ``std`` their sigma (0 where held at nominal) and ``correlation``;
+    ``subspace`` (the identifiable combinations), ``noise_std`` (m per coordinate, the
+    threshold's noise), ``rmse_start`` and ``rmse`` (m, the RMS distance of the start arm and
+    of the identified one), ``nfev``, ``success``, ``message``; ``compliance`` (identified with
+    the errors, if asked for) and ``prior_noise`` (m per coordinate: the first noise
+    estimate, the prior's), None where not.
+    """
 
     def position_covariance(self, joints) -> np.ndarray:
         """Return the identified arm's position covariance (N, 3, 3) m^2 from the errors'."""
@@ -187,10 +183,13 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         residual = (current.position(joints + loads.delta(joints)) - points).reshape(-1)
     std, correlation = _error_covariance(solution, solved.basis, residual,
                                          projection.rank)
-    return ConstantErrorFit(current, errors, std, correlation, solved, noise, rmse_start,
-                            _rms_distance(residual), nfev, 'no identifiable combination'
-                            if solution is None else str(solution.message), loads,
-                            prior_noise)
+    return ConstantErrorFit(arm=current, x=errors, std=std, correlation=correlation,
+                            subspace=solved, noise_std=noise, rmse_start=rmse_start,
+                            rmse=_rms_distance(residual), nfev=nfev,
+                            success=solution is not None and bool(solution.success),
+                            message='no identifiable combination' if solution is None
+                            else str(solution.message), compliance=loads,
+                            prior_noise=prior_noise)
 
 
 class _Projection:

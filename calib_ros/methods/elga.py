@@ -21,35 +21,14 @@ The plain GA variants of the paper's Fig. 5a/5b (fixed PC = 0.9, PM = 0.1, witho
 elitism) are ``strategy='ga'`` and ``strategy='ga-elitist'``.
 """
 
-from dataclasses import dataclass, field
-
 from calib_ros.errors import ConfigError, ShapeError
 from calib_ros.kinematics.transforms import check_joints
 import numpy as np
+from scipy.optimize import OptimizeResult
 
 #: The paper's bit widths, sign bit included, for Δa, Δb, Δc, Δd, Δe, Δf, Δg, Δh.
 PAPER_BIT_WIDTHS = (7, 6, 8, 6, 7, 7, 7, 7)
 STRATEGIES = ('elga', 'ga', 'ga-elitist')
-
-
-@dataclass
-class ELGAResult:
-    """
-    The outcome of :func:`minimize_elga`, in the manner of ``scipy.optimize.OptimizeResult``.
-
-    ``history`` holds one entry per generation (the curves of the paper's Fig. 5):
-    ``average``, ``optimal`` and ``global_optimal`` fitness, and the ``optimal_rmse``.
-    """
-
-    x: np.ndarray
-    fun: float
-    fitness: float
-    nit: int
-    nfev: int
-    success: bool
-    message: str
-    bits: np.ndarray
-    history: dict = field(default_factory=dict)
 
 
 class BinaryCoding:
@@ -108,7 +87,7 @@ def _adaptive(base, fitness, best, worst):
 
 def minimize_elga(fun, bit_widths=PAPER_BIT_WIDTHS, resolution=1.0, error_limit=100.0,
                   pop_size=30, maxiter=50, strategy='elga', crossover_rate=0.9,
-                  mutation_rate=0.1, rng=None, callback=None) -> ELGAResult:
+                  mutation_rate=0.1, rng=None, callback=None) -> OptimizeResult:
     """
     Minimize a vectorized RMSE objective with the error-limited genetic algorithm.
 
@@ -133,6 +112,14 @@ def minimize_elga(fun, bit_widths=PAPER_BIT_WIDTHS, resolution=1.0, error_limit=
         Seed or generator; the same seed gives the same result, bit for bit.
     callback : callable, optional
         ``callback(generation, best_x, best_rmse)``; returning True stops the search.
+
+    Returns
+    -------
+    OptimizeResult
+        scipy's result, as every solver here returns: ``x``, ``fun`` (its RMSE), ``nit``,
+        ``nfev``, ``success``, ``message``, and ELGA's own ``fitness``, ``bits`` and
+        ``history``, one entry per generation (the curves of the paper's Fig. 5):
+        ``average``, ``optimal`` and ``global_optimal`` fitness, and the ``optimal_rmse``.
 
     """
     if strategy not in STRATEGIES:
@@ -205,9 +192,9 @@ def minimize_elga(fun, bit_widths=PAPER_BIT_WIDTHS, resolution=1.0, error_limit=
         children = children[:n_children]
         population = np.vstack([population[elite][None], children]) if elitist else children
     x = coding.decode(best_bits[None])[0]
-    return ELGAResult(x=x, fun=float(best_rmse), fitness=float(best_fitness), nit=nit,
-                      nfev=nfev, success=bool(best_fitness > 0), message=message,
-                      bits=best_bits, history={k: v[:nit] for k, v in history.items()})
+    return OptimizeResult(x=x, fun=float(best_rmse), fitness=float(best_fitness), nit=nit,
+                          nfev=nfev, success=bool(best_fitness > 0), message=message,
+                          bits=best_bits, history={k: v[:nit] for k, v in history.items()})
 
 
 def _roulette(fitness, count, rng):

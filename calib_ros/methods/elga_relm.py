@@ -25,6 +25,7 @@ from calib_ros.methods.spec import MethodSpec, PAPER_STAGES, RaceEntry, Setting
 from calib_ros.methods.stage_cv import cv_by_stage, held_out_by_stage, STAGE_FOLDS
 from calib_ros.metrics import MM
 import numpy as np
+from scipy.optimize import OptimizeResult
 from sklearn.base import BaseEstimator
 
 
@@ -324,7 +325,7 @@ class ElgaRelmCalibration(BaseEstimator):
         if identified.shape != (len(names),) or not np.all(np.isfinite(identified)):
             raise ModelFileError(f'parameters.identified: expected {len(names)} finite values')
         model.params_ = identified
-        model.elga_result_ = _StoredElgaResult(elga)
+        model.elga_result_ = _stored_elga_result(elga)
         model.stage_cv_ = stage_cv
         if not model.use_relm and residual is not None:
             raise ModelFileError(f'{method} model: residual must be null')
@@ -344,17 +345,13 @@ class ElgaRelmCalibration(BaseEstimator):
         return model
 
 
-class _StoredElgaResult:
-    """The ELGA summary read back from a model file (no bits: they are not stored)."""
-
-    def __init__(self, state):
-        self.fun = float(state['rmse'])
-        self.fitness = float(state['fitness'])
-        self.nit = int(state['nit'])
-        self.nfev = int(state['nfev'])
-        self.message = str(state['message'])
-        self.history = {key: np.asarray(value, dtype=float)
-                        for key, value in state['history'].items()}
+def _stored_elga_result(state) -> OptimizeResult:
+    """Return the ELGA summary a model file keeps (no x and no bits: they are not stored)."""
+    return OptimizeResult(fun=float(state['rmse']), fitness=float(state['fitness']),
+                          nit=int(state['nit']), nfev=int(state['nfev']),
+                          message=str(state['message']),
+                          history={key: np.asarray(value, dtype=float)
+                                   for key, value in state['history'].items()})
 
 
 ELGA_SETTINGS = (

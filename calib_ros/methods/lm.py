@@ -26,7 +26,7 @@ from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.identifiability import identifiability
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares, OptimizeResult
 from scipy.spatial.transform import Rotation
 
 JOINT_OFFSET_NAMES = ('offset_boom_swing', 'offset_boom_lift', 'offset_boom_extension',
@@ -137,11 +137,12 @@ def _right_jacobian(rotation_vector) -> np.ndarray:
 def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDENTIFIED,
                 x0=None, solver='lm', loss='linear', f_scale=1e-3):
     """
-    Identify the ``identified`` parameters; return a dict like scipy's OptimizeResult.
+    Identify the ``identified`` parameters; return scipy's OptimizeResult.
 
-    Keys: ``x`` (all the model's parameters), ``std`` and ``correlation`` (of the identified ones),
-    ``identifiability``, ``rmse``, ``nfev``, ``message``, ``residuals`` (N, 3) m, and
-    ``identified`` (the names actually fitted: unidentifiable ones are held).
+    Its fields: ``x`` (all the model's parameters), ``std`` and ``correlation`` (of the
+    identified ones), ``identifiability``, ``rmse``, ``nfev``, ``success``, ``message``,
+    ``residuals`` (N, 3) m, ``method`` (the solver), and ``identified`` (the names actually
+    fitted: unidentifiable ones are held).
     """
     readings = check_joints(readings, model.kinematics.n_joints)
     measured = np.asarray(measured, dtype=float)
@@ -186,8 +187,8 @@ def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDE
     covariance = variance * np.linalg.pinv(jac.T @ jac)
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     correlation = covariance / np.outer(np.where(std > 0, std, 1), np.where(std > 0, std, 1))
-    return {'x': theta, 'identified': tuple(model.names[i] for i in free), 'std': std,
-            'correlation': correlation, 'identifiability': analysis,
-            'rmse': float(np.sqrt(np.sum(residual ** 2) / len(residual))),
-            'nfev': int(solution.nfev), 'message': str(solution.message),
-            'residuals': residual, 'method': method}
+    return OptimizeResult(x=theta, identified=tuple(model.names[i] for i in free), std=std,
+                          correlation=correlation, identifiability=analysis,
+                          rmse=float(np.sqrt(np.sum(residual ** 2) / len(residual))),
+                          nfev=int(solution.nfev), success=bool(solution.success),
+                          message=str(solution.message), residuals=residual, method=method)

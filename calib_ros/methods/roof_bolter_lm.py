@@ -27,6 +27,7 @@ from calib_ros.methods.selection import choose, extrapolation_folds, pose_folds
 from calib_ros.methods.stage_cv import held_out_by_stage, STAGE_FOLDS, StageMemory
 from calib_ros.metrics import flag_outliers, MM
 import numpy as np
+from scipy.optimize import OptimizeResult
 from sklearn.base import BaseEstimator
 
 
@@ -305,13 +306,12 @@ class LMCalibration(ResidualStage, BaseEstimator):
                                      'finite values each')
             model.theta_ = theta
             model.base_ = model._extended.base_transform(theta)
-            model.result_ = {'identified': tuple(state['parameters']['fitted']),
-                             'std': np.asarray(state['parameters']['std'], dtype=float),
-                             'correlation': np.asarray(state['parameters']['correlation'],
-                                                       dtype=float),
-                             'identifiability': Identifiability.from_dict(
-                                 state['identifiability']),
-                             'residuals': np.zeros((0, 3)), **state['lm']}
+            model.result_ = OptimizeResult(
+                identified=tuple(state['parameters']['fitted']),
+                std=np.asarray(state['parameters']['std'], dtype=float),
+                correlation=np.asarray(state['parameters']['correlation'], dtype=float),
+                identifiability=Identifiability.from_dict(state['identifiability']),
+                residuals=np.zeros((0, 3)), **state['lm'])
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
             model.stage_cv_ = state['stage_cv']
             model._read_residual_state(state)

@@ -248,7 +248,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
             **base_state(self.base_, self.tool_, self.base_tool_rms_),
             'identified_arm': arm_state(self.identified_arm_),
             'parameters': {'names': list(names), 'design': [0.0] * len(names),
-                           'identified': fit.errors.tolist(),
+                           'identified': fit.x.tolist(),
                            'fitted': [name for name in names if name not in self.fixed],
                            'std': fit.std[[name not in self.fixed for name in names]].tolist(),
                            'correlation': fit.correlation.tolist()},
@@ -282,11 +282,13 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
             identifiability = Identifiability.from_dict(state['identifiability'])
             lm = state['lm']
             model.constant_fit_ = ConstantErrorFit(
-                model.identified_arm_, stored_array(parameters['identified'], (len(names),)),
-                std, stored_array(parameters['correlation'], (len(names), len(names))),
-                Subspace(np.zeros((len(names), 0)), np.zeros(0), identifiability),
-                float(lm['noise_std']), float(lm['rmse_start']), float(lm['rmse']),
-                int(lm['nfev']), str(lm['message']))
+                arm=model.identified_arm_,
+                x=stored_array(parameters['identified'], (len(names),)), std=std,
+                correlation=stored_array(parameters['correlation'], (len(names), len(names))),
+                subspace=Subspace(np.zeros((len(names), 0)), np.zeros(0), identifiability),
+                noise_std=float(lm['noise_std']), rmse_start=float(lm['rmse_start']),
+                rmse=float(lm['rmse']), nfev=int(lm['nfev']), message=str(lm['message']),
+                compliance=None, prior_noise=None)
             gate = state['stage_cv']
             model.stage_cv_ = {'rigid': float(gate['rigid']),
                                'constant_errors': float(gate['constant_errors']),
