@@ -21,7 +21,7 @@ import sys
 import tempfile
 import time
 
-from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.framework.discovery import localhost_environment
 from common import markdown_table, Processes, ROOT, run_record
 import numpy as np
 

@@ -31,7 +31,7 @@ import sys
 import tempfile
 
 from calib_ros.methods.selection import group_poses, POSE_TOLERANCE
-from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.framework.discovery import localhost_environment
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.sim.twin_config import TwinConfig
 from calib_ros.workflow.dataset import Dataset

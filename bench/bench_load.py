@@ -41,7 +41,7 @@ import threading
 import time
 
 from calib_ros.methods.registry import method_names
-from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.framework.discovery import localhost_environment
 from calib_ros.sim.protocol import MotionConfig, PlanRunner
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.workflow.pairing import Sample
@@ -51,9 +51,9 @@ localhost_environment()   # before rclpy: Fast DDS reads the profile at particip
 # A domain of its own (unless one is set), so that no other graph on the host hears the load.
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
 
-from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on purpose
-from calib_ros.ros.cdr import header_stamp_ns, stamp_into  # noqa: E402
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point, NS  # noqa: E402
+from calib_ros.ros.wire import qos  # noqa: E402,I100 - after the environment, on purpose
+from calib_ros.ros.wire.cdr import header_stamp_ns, stamp_into  # noqa: E402
+from calib_ros.ros.wire.conversions import array_to_joint_state, array_to_point, NS  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import (  # noqa: E402
     PointStamped, PoseStamped, PoseWithCovarianceStamped)

@@ -41,7 +41,7 @@ import threading
 import time
 
 from bench_load import process_stats
-from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.framework.discovery import localhost_environment
 from calib_ros.sim.protocol import MotionConfig, PlanRunner
 from calib_ros.sim.twin import RoofBolterTwin
 from common import markdown_table, run_record
@@ -49,9 +49,9 @@ from common import markdown_table, run_record
 localhost_environment()
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.SystemRandom().randint(101, 200)))
 
-from calib_ros.ros import qos  # noqa: E402,I100 - after the environment, on purpose
-from calib_ros.ros.cdr import stamp_into  # noqa: E402
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point  # noqa: E402
+from calib_ros.ros.wire import qos  # noqa: E402,I100 - after the environment, on purpose
+from calib_ros.ros.wire.cdr import stamp_into  # noqa: E402
+from calib_ros.ros.wire.conversions import array_to_joint_state, array_to_point  # noqa: E402
 from geometry_msgs.msg import PointStamped  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402

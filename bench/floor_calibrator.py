@@ -11,8 +11,8 @@ that joint state's stamp, and no covariance or nominal pose. Its latency is the 
 the calibrator's: two DDS hops and the path of a Python node, with no work for the pose.
 """
 
-import calib_ros.ros.calibrator_inputs as calibrator_inputs
-import calib_ros.ros.calibrator_node as calibrator_node
+import calib_ros.ros.calibrator.inputs as calibrator_inputs
+import calib_ros.ros.nodes.calibrator as calibrator_node
 import numpy as np
 
 POSITION = np.zeros(3)

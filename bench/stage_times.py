@@ -15,11 +15,11 @@ import json
 import os
 import time
 
-import calib_ros.ros.batching as batching
-from calib_ros.ros.batching import take_queued
-import calib_ros.ros.calibrator_inputs as calibrator_inputs
-import calib_ros.ros.calibrator_node as calibrator_node
-from calib_ros.ros.cdr import header_stamp_ns
+import calib_ros.ros.calibrator.inputs as calibrator_inputs
+import calib_ros.ros.nodes.calibrator as calibrator_node
+import calib_ros.ros.wire.batching as batching
+from calib_ros.ros.wire.batching import take_queued
+from calib_ros.ros.wire.cdr import header_stamp_ns
 import rclpy.publisher
 
 #: Per pose: the joint state's stamp; its reception by this process's middleware; the input

@@ -9,13 +9,13 @@ Launch the calibration graph: joint_state_node, tracker_bridge and calibrator.
 Every node reads its parameters from ``params_file`` (default: the package's
 ``config/calibration.yaml``: the digital twin in real time). The nodes come up through their
 managed lifecycle, one after the other: the calibrator is configured and activated first,
-then tracker_bridge, then joint_state_node (:mod:`calib_ros.ros.launch_actions`);
+then tracker_bridge, then joint_state_node (:mod:`calib_ros.ros.tools.launch_actions`);
 ``ros2 lifecycle`` takes them through their transitions from there. Every process loads calib_ros's
 localhost discovery profile (``config/fastdds_localhost.xml``) unless ``localhost_only:=false``
 (a graph that spans hosts).
 """
 
-from calib_ros.ros.launch_actions import managed_nodes
+from calib_ros.ros.tools.launch_actions import managed_nodes
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition

@@ -12,11 +12,11 @@ The file goes through xacro, and its text reaches every node as the parameter
 names, types and limits. ``source:=twin`` (the default) runs the arm's digital twin in real
 time; on the machine, set the sources and their parameters in a parameter file of your own.
 The nodes come up through their managed lifecycle, the calibrator first
-(:mod:`calib_ros.ros.launch_actions`). Every process loads calib_ros's localhost discovery
+(:mod:`calib_ros.ros.tools.launch_actions`). Every process loads calib_ros's localhost discovery
 profile unless ``localhost_only:=false``.
 """
 
-from calib_ros.ros.launch_actions import managed_nodes
+from calib_ros.ros.tools.launch_actions import managed_nodes
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
 from launch.conditions import IfCondition

@@ -10,7 +10,7 @@ import signal
 import subprocess
 import sys
 
-from calib_ros.ros.discovery import localhost_environment
+from calib_ros.ros.framework.discovery import localhost_environment
 import pytest
 
 # One BLAS thread a process: the suite runs a pytest-xdist worker per core, and two BLAS

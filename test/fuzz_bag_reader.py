@@ -6,7 +6,7 @@ Fuzz the bag reader and the message path with mutated copies of an MCAP file.
 
 ``python fuzz_bag_reader.py SOURCE.mcap WORKDIR CASES SEED`` runs CASES mutated files
 through the headless replay's feed (each reads or fails with a BagError), then CASES mutated
-messages through :func:`calib_ros.ros.headless_replay.feed_message` (each is fed or counted
+messages through :func:`calib_ros.ros.tools.headless_replay.feed_message` (each is fed or counted
 rejected) and through the calibrator's own CDR readers and conversions (each is a view the
 conversions accept or reject, or a CdrError), and prints one JSON line: the outcomes and the
 slowest case. Anything else (another exception, a crash, a hang, unbounded memory) is a bug.
@@ -21,9 +21,9 @@ import time
 
 from calib_ros.bags.rosbag2 import BagError, BagReader
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
-from calib_ros.ros.cdr import CdrError, JointStateReader, read_point_stamped
-from calib_ros.ros.conversions import joint_states_to_arrays, points_to_arrays
-from calib_ros.ros.headless_replay import feed_bag, feed_message
+from calib_ros.ros.tools.headless_replay import feed_bag, feed_message
+from calib_ros.ros.wire.cdr import CdrError, JointStateReader, read_point_stamped
+from calib_ros.ros.wire.conversions import joint_states_to_arrays, points_to_arrays
 from calib_ros.workflow.session import CalibrationSession
 import numpy as np
 

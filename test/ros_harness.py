@@ -97,7 +97,7 @@ class CalibratorWatch:
     def __init__(self, graph):
         from diagnostic_msgs.msg import DiagnosticArray
         from std_msgs.msg import String
-        from calib_ros.ros import qos
+        from calib_ros.ros.wire import qos
         self.diagnostics, self.progress = [], []
         graph.helper.create_subscription(DiagnosticArray, 'diagnostics',
                                          self.diagnostics.append, qos.DIAGNOSTICS)
@@ -262,7 +262,7 @@ class TargetStream:
     """
 
     def __init__(self, graph, twin, rate_hz=20.0, frame_id='base_link', seed=0):
-        from calib_ros.ros import qos
+        from calib_ros.ros.wire import qos
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import JointState
         self.node, self.frame_id = graph.helper, frame_id
@@ -335,7 +335,7 @@ class Dwells:
     """
 
     def __init__(self, graph, joint_names, twin=None, seed=0):
-        from calib_ros.ros import qos
+        from calib_ros.ros.wire import qos
         from geometry_msgs.msg import PointStamped
         from sensor_msgs.msg import JointState
         self.graph, self.joint_names, self.sent = graph, tuple(joint_names), 0
@@ -358,7 +358,7 @@ class Dwells:
 
     def send(self, count=1):
         """Send ``count`` more dwells."""
-        from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+        from calib_ros.ros.wire.conversions import array_to_joint_state, array_to_point
         for _ in range(count):
             pose = self.sent
             for step in range(30):

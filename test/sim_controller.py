@@ -35,8 +35,8 @@ def main(argv=None):
 
     import rclpy
     from calib_ros.kinematics.robot import load_robot
-    from calib_ros.ros import qos
-    from calib_ros.ros.conversions import array_to_joint_state
+    from calib_ros.ros.wire import qos
+    from calib_ros.ros.wire.conversions import array_to_joint_state
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 

@@ -11,8 +11,8 @@ import subprocess
 import sys
 
 from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize
-from calib_ros.ros.headless_replay import replay_headless
-from calib_ros.ros.recording import Faults, record_twin
+from calib_ros.ros.tools.headless_replay import replay_headless
+from calib_ros.ros.tools.recording import Faults, record_twin
 import pytest
 import yaml
 
@@ -79,7 +79,7 @@ def test_sqlite3_bags_read(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from calib_ros.bags.rosbag2 import serialize, typestore
     from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-    from calib_ros.ros.conversions import array_to_joint_state
+    from calib_ros.ros.wire.conversions import array_to_joint_state
     path = tmp_path / 'old_bag'
     with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
         connection = writer.add_connection('joint_states', 'sensor_msgs/msg/JointState',
@@ -190,7 +190,7 @@ def test_record_round_trip_replays_identical_messages(tmp_path):
     ('', 'RELIABLE', 'VOLATILE'),
 ])
 def test_offered_qos_of_jazzy_and_older_bags(profiles, reliability, durability):
-    from calib_ros.ros.bag_replay import offered_qos
+    from calib_ros.ros.nodes.bag_replay import offered_qos
     profile = offered_qos(profiles)
     assert profile.reliability.name == reliability and profile.durability.name == durability
     assert profile.depth == (5 if profiles else 100)

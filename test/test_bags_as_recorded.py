@@ -13,7 +13,7 @@ replays headless into every dwell with the same metrics.
 from pathlib import Path
 
 from calib_ros.bags.rosbag2 import BagError
-from calib_ros.ros.headless_replay import replay_headless
+from calib_ros.ros.tools.headless_replay import replay_headless
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores

@@ -3,7 +3,7 @@
 
 """calib_ros's own CDR bytes against the serializers of others: rclpy's and rosbags'."""
 
-from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
+from calib_ros.ros.wire.cdr import JointStateReader, PoseWriter, read_point_stamped
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 import pytest

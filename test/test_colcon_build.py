@@ -57,7 +57,7 @@ def test_colcon_build_installs_the_ros2_run_layout(tmp_path):
     # The installed package runs from the install space (as ros2 run would start it).
     site = next(prefix.glob('lib/python3*/site-packages'))
     probe = subprocess.run(
-        [sys.executable, '-c', 'import calib_ros.ros.calibrator_node as m; print(m.__file__)'],
+        [sys.executable, '-c', 'import calib_ros.ros.nodes.calibrator as m; print(m.__file__)'],
         cwd=tmp_path, capture_output=True, text=True, check=False,
         env={**os.environ, 'PYTHONPATH': str(site)})
     assert probe.returncode == 0, probe.stderr

@@ -45,8 +45,8 @@ def test_core_imports_without_ros():
 
 #: The nodes that convert what the machine sends: they fit nothing, so they start without
 #: scikit-learn (a second of start-up, and its memory, on the machine's controller).
-CONVERTERS = ('calib_ros.ros.tracker_bridge', 'calib_ros.ros.joint_state_node',
-              'calib_ros.ros.bag_replay', 'calib_ros.ros.campaign_runner')
+CONVERTERS = ('calib_ros.ros.nodes.tracker_bridge', 'calib_ros.ros.nodes.joint_state_node',
+              'calib_ros.ros.nodes.bag_replay', 'calib_ros.ros.nodes.campaign_runner')
 
 
 @pytest.mark.process

@@ -9,7 +9,7 @@ import resource
 import subprocess
 import sys
 
-from calib_ros.ros.recording import record_twin
+from calib_ros.ros.tools.recording import record_twin
 
 HERE = Path(__file__).resolve().parent
 CASES = 150

@@ -14,7 +14,7 @@ import copy
 from calib_ros.errors import CalibrationError, ModelFileError
 from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.methods.healed import Change, HealedModel
-from calib_ros.ros.calibrator_heal import change_dwells
+from calib_ros.ros.calibrator.heal import change_dwells
 from calib_ros.sim.protocol import make_twin
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.heal import heal, heal_detached, MIN_DWELLS

@@ -15,7 +15,7 @@ from types import SimpleNamespace
 from calib_ros.errors import DatasetError
 from calib_ros.kinematics.limits import first_limit_problem, LIMIT_MARGIN, unit_hint
 from calib_ros.kinematics.robot import load_robot, robot_from_description
-from calib_ros.ros.conversions import joint_state_to_array, MessageRejected, ns_to_stamp
+from calib_ros.ros.wire.conversions import joint_state_to_array, MessageRejected, ns_to_stamp
 from calib_ros.workflow.dataset import check_joint_values, Dataset, read_csv
 from hypothesis import assume, given, settings, strategies as st
 import numpy as np

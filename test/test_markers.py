@@ -4,7 +4,7 @@
 """calibrator/markers, built from arrays and read back as a subscriber reads them."""
 
 from calib_ros.reporting.plots import marker_picture
-from calib_ros.ros.markers import (
+from calib_ros.ros.wire.markers import (
     build_markers, LEVEL_COLOURS, marker_layers, residual_redness, residual_scale,
     RMS_SHARE_OF_EXTENT)
 from calib_ros.workflow.health import DRIFTING, HOLDS, NO_LONGER_HOLDS, UNCHECKED
@@ -64,7 +64,7 @@ def test_checks_are_coloured_by_the_verdict_after_each(tmp_path):
 
 
 def test_a_long_campaign_is_drawn_by_an_even_share_of_it_the_newest_included():
-    from calib_ros.ros.markers import MAX_SHOWN, shown_rows
+    from calib_ros.ros.wire.markers import MAX_SHOWN, shown_rows
     np.testing.assert_array_equal(shown_rows(5), np.arange(5))
     for count in (MAX_SHOWN, MAX_SHOWN + 1, 10_000, 123_457):
         rows = shown_rows(count)

@@ -9,10 +9,10 @@ from types import SimpleNamespace
 from calib_ros.errors import DatasetError
 from calib_ros.kinematics.limits import accepted_bounds
 from calib_ros.kinematics.roof_bolter import JOINT_LIMITS, JOINT_NAMES, JOINT_TYPES
-from calib_ros.ros.conversions import (
+from calib_ros.ros.nodes.tracker_bridge import parse_tracker_line
+from calib_ros.ros.wire.conversions import (
     checked_stamp, joint_state_to_array, joint_states_to_arrays, MessageRejected, NS, ns_to_stamp,
     point_to_array, points_to_arrays, stamp_to_ns)
-from calib_ros.ros.tracker_bridge import parse_tracker_line
 from calib_ros.workflow.dataset import Dataset, MAX_POSITION_M, read_csv
 from hypothesis import given, settings, strategies as st
 import numpy as np

@@ -20,7 +20,7 @@ import sys
 import time
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.ros import qos
+from calib_ros.ros.wire import qos
 import pytest
 from ros_harness import CalibratorWatch, DISCOVERY_S
 from sensor_msgs.msg import JointState

@@ -24,8 +24,8 @@ from pathlib import Path
 
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.rigid import fit_base_and_tool
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import stamp_to_ns
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import stamp_to_ns
 from calib_ros.sim.protocol import make_twin
 from geometry_msgs.msg import PoseStamped
 import numpy as np

@@ -10,10 +10,10 @@ import re
 import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.ros import qos
-from calib_ros.ros.calibrator_campaign import CURVE_NICE
-from calib_ros.ros.calibrator_node import CalibratorNode, PLAN_CHECK_S
-from calib_ros.ros.conversions import (
+from calib_ros.ros.calibrator.campaign import CURVE_NICE
+from calib_ros.ros.nodes.calibrator import CalibratorNode, PLAN_CHECK_S
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import (
     array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.workflow.model_io import model_from_document
@@ -321,7 +321,7 @@ def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):
 
 
 def test_companion_arguments_drop_only_renames():
-    from calib_ros.ros.executable import companion_arguments
+    from calib_ros.ros.framework.executable import companion_arguments
     argv = ['calibrator', '--ros-args', '-r', '__node:=a', '-r', '__ns:=/robot', '-p', 'x:=1',
             '--remap', 'joint_states:=js', '-r', 'calibrator:__node:=b', '--', '-r', 'y:=z']
     assert companion_arguments(argv) == ['--ros-args', '-r', '__ns:=/robot', '-r',

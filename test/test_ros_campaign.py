@@ -6,7 +6,7 @@
 import json
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.ros import qos
+from calib_ros.ros.wire import qos
 from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
 from ros_harness import CalibratorWatch
@@ -92,9 +92,9 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
 
 
 def test_an_arm_steered_by_hand_is_shown_the_way_to_the_next_pose(tmp_path, graph):
-    from calib_ros.ros.calibrator_node import CalibratorNode
-    from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array
-    from calib_ros.ros.markers import marker_layers, NEXT_POSE, NOW, TO_NEXT_POSE
+    from calib_ros.ros.nodes.calibrator import CalibratorNode
+    from calib_ros.ros.wire.conversions import array_to_joint_state, joint_state_to_array
+    from calib_ros.ros.wire.markers import marker_layers, NEXT_POSE, NOW, TO_NEXT_POSE
     from rclpy.parameter import Parameter
     from visualization_msgs.msg import MarkerArray
     robot = load_robot('roof_bolter')

@@ -21,9 +21,9 @@ import subprocess
 import sys
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.ros import qos
-from calib_ros.ros.campaign_runner import CampaignRunner
-from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array
+from calib_ros.ros.nodes.campaign_runner import CampaignRunner
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import array_to_joint_state, joint_state_to_array
 from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
 import pytest
@@ -32,6 +32,7 @@ from ros_harness import CalibratorWatch
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 ROBOT = load_robot('roof_bolter')
 HERE = Path(__file__).parent
@@ -204,19 +205,28 @@ def test_pause_resume_abort_and_a_refused_pose_with_a_plan_file(
     assert not graph.call(service['resume'], Trigger.Request()).success
 
 
-def test_the_runner_ends_the_campaign_where_the_calibrator_says_enough(graph):
+def _guided_runner(graph) -> tuple:
+    """Return an in-process guided runner, its progress, and the trajectories it sends."""
     runner = graph.add(CampaignRunner(parameter_overrides=[
         Parameter('plan', value='guided'), Parameter('settle_s', value=0.1),
         Parameter('dwell_s', value=0.2)]))
-    progress = Progress(graph)
-    joint_states = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
-    next_pose = graph.helper.create_publisher(JointState, 'calibrator/next_pose', qos.LATCHED)
-    campaign = graph.helper.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
     trajectories = []
-    from trajectory_msgs.msg import JointTrajectory
     graph.helper.create_subscription(JointTrajectory,
                                      'joint_trajectory_controller/joint_trajectory',
                                      trajectories.append, qos.COMMAND)
+    return runner, Progress(graph), trajectories
+
+
+def _calibrator_and_arm(graph) -> tuple:
+    """Return publishers of what the runner hears: the joint states, next_pose, campaign."""
+    return (graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT),
+            graph.helper.create_publisher(JointState, 'calibrator/next_pose', qos.LATCHED),
+            graph.helper.create_publisher(String, 'calibrator/campaign', qos.LATCHED))
+
+
+def test_the_runner_ends_the_campaign_where_the_calibrator_says_enough(graph):
+    runner, progress, trajectories = _guided_runner(graph)
+    joint_states, next_pose, campaign = _calibrator_and_arm(graph)
     pose = np.asarray(ROBOT.joint_limits).mean(axis=1) + 0.05
     stamp = graph.helper.get_clock().now().nanoseconds
 
@@ -243,18 +253,8 @@ def test_a_guided_pose_is_left_only_once_its_sample_is_stored_and_the_next_plann
         graph):
     # The calibrator stored a sample where the arm stood before its first move, and planned
     # anew, while the arm was on its way to the first pose: that plan is not the next visit.
-    runner = graph.add(CampaignRunner(parameter_overrides=[
-        Parameter('plan', value='guided'), Parameter('settle_s', value=0.1),
-        Parameter('dwell_s', value=0.2)]))
-    progress = Progress(graph)
-    joint_states = graph.helper.create_publisher(JointState, 'joint_states', qos.SENSOR_OUTPUT)
-    next_pose = graph.helper.create_publisher(JointState, 'calibrator/next_pose', qos.LATCHED)
-    campaign = graph.helper.create_publisher(String, 'calibrator/campaign', qos.LATCHED)
-    trajectories = []
-    from trajectory_msgs.msg import JointTrajectory
-    graph.helper.create_subscription(JointTrajectory,
-                                     'joint_trajectory_controller/joint_trajectory',
-                                     trajectories.append, qos.COMMAND)
+    runner, progress, trajectories = _guided_runner(graph)
+    joint_states, next_pose, campaign = _calibrator_and_arm(graph)
     start = np.asarray(ROBOT.joint_limits).mean(axis=1)
     first, stale, planned = start + 0.05, start - 0.05, start + 0.08
     stamp = graph.helper.get_clock().now().nanoseconds

@@ -16,8 +16,8 @@ import math
 import random
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import joint_state_to_array
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import joint_state_to_array
 import can
 from can_devices import DATA, Drive, e35_description, E35_RAW
 import cantools

@@ -17,8 +17,8 @@ import json
 from pathlib import Path
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import joint_state_to_array, stamp_to_ns
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import joint_state_to_array, stamp_to_ns
 from calib_ros.sim.protocol import make_twin
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped

@@ -13,8 +13,8 @@ Method B; bench/bench_heal.py the heal, with the core alone.)
 
 import json
 
-from calib_ros.ros import qos
-from calib_ros.ros.markers import LEVEL_COLOURS, marker_layers, residual_redness
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.markers import LEVEL_COLOURS, marker_layers, residual_redness
 from calib_ros.workflow.health import DRIFTING, HOLDS, LEVELS, NO_LONGER_HOLDS, UNCHECKED
 from calib_ros.workflow.model_io import model_from_document, read_document
 from calib_ros.workflow.sample_store import SampleStore

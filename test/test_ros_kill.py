@@ -13,8 +13,8 @@ import sys
 import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.ros import qos
-from calib_ros.ros.calibrator_campaign import CURVE_NICE
+from calib_ros.ros.calibrator.campaign import CURVE_NICE
+from calib_ros.ros.wire import qos
 from calib_ros.workflow.model_io import read_document
 from calib_ros.workflow.sample_store import SampleStore
 import numpy as np

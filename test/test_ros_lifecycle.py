@@ -16,7 +16,7 @@ import subprocess
 import sys
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.ros import qos
+from calib_ros.ros.wire import qos
 from calib_ros.workflow.sample_store import SampleStore
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped

@@ -15,7 +15,7 @@ command, those sent during the solve are answered during it, and ``verify``,
 import json
 import time
 
-from calib_ros.ros import qos
+from calib_ros.ros.wire import qos
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from ros_harness import stored_campaign, TargetStream

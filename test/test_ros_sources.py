@@ -15,13 +15,13 @@ from calib_ros.kinematics.registration import RigidTransform
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.methods.registry import method_names
 from calib_ros.methods.settings import settings_table
-from calib_ros.ros import qos
-from calib_ros.ros.calibrator_node import CalibratorNode
-from calib_ros.ros.conversions import (
+from calib_ros.ros.nodes.calibrator import CalibratorNode
+from calib_ros.ros.nodes.joint_state_node import JointStateNode
+from calib_ros.ros.nodes.tracker_bridge import parse_tracker_line, TrackerBridge
+from calib_ros.ros.tools.graph_picture import campaign_graph, mermaid
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import (
     array_to_joint_state, joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
-from calib_ros.ros.graph_picture import campaign_graph, mermaid
-from calib_ros.ros.joint_state_node import JointStateNode
-from calib_ros.ros.tracker_bridge import parse_tracker_line, TrackerBridge
 from calib_ros.sim.twin import RoofBolterTwin
 import can
 from geometry_msgs.msg import PointStamped
@@ -292,7 +292,7 @@ def test_readings_outside_the_joint_limits_are_rejected_with_a_unit_hint(joint, 
 
 
 def test_stamps_zero_or_far_ahead_of_the_clock_are_rejected():
-    from calib_ros.ros.conversions import checked_stamp, ns_to_stamp
+    from calib_ros.ros.wire.conversions import checked_stamp, ns_to_stamp
     now = 1_800_000_000 * NS
     with pytest.raises(MessageRejected, match='stamp_zero'):
         checked_stamp(ns_to_stamp(0), now)

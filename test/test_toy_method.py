@@ -22,7 +22,7 @@ from calib_ros.methods.auto import AutoCalibration, race_candidates
 from calib_ros.methods.registry import method_names
 from calib_ros.methods.spec import MethodSpec, RaceEntry, Setting
 from calib_ros.metrics import MM
-from calib_ros.ros.calibrator_node import CalibratorNode
+from calib_ros.ros.nodes.calibrator import CalibratorNode
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.workflow.dataset import read_csv
 from calib_ros.workflow.model_io import load_model

@@ -5,8 +5,8 @@
 
 import time
 
-from calib_ros.ros import qos
-from calib_ros.ros.batching import MAX_BATCH, take_queued, WaitThread
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.batching import MAX_BATCH, take_queued, WaitThread
 from geometry_msgs.msg import PointStamped
 import rclpy
 from sensor_msgs.msg import JointState

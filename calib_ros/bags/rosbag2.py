@@ -10,7 +10,7 @@ whose metadata lists topics in another order than the MCAP channels (a known tra
 reader lists the messages but yields none) replays all the same, and so do bare ``.mcap`` and
 ``.db3`` files. Messages come out raw (CDR bytes) with their topic, type and stamp;
 :func:`deserialize` turns them into rosbags dataclasses, which the conversions in
-``calib_ros.ros.conversions`` read like rclpy messages. Writing uses rosbags' rosbag2 writer:
+``calib_ros.ros.wire.conversions`` read like rclpy messages. Writing uses rosbags' rosbag2 writer:
 MCAP storage, zstd chunks, Jazzy type hashes.
 """
 

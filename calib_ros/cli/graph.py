@@ -16,7 +16,7 @@ from calib_ros.reporting.tables import format_table
 
 
 def cmd_record_twin(args) -> int:
-    from calib_ros.ros.recording import FAULTS, Faults, record_twin
+    from calib_ros.ros.tools.recording import FAULTS, Faults, record_twin
     counts = record_twin(args.out, seed=args.seed, n_poses=args.poses, repeats=args.repeats,
                          joint_rate_hz=args.joint_rate, tracker_rate_hz=args.tracker_rate,
                          faults=FAULTS if args.faulty else Faults(), robot=robot_of(args),
@@ -28,7 +28,7 @@ def cmd_record_twin(args) -> int:
 
 
 def cmd_record(args) -> int:
-    from calib_ros.ros.recorder import record
+    from calib_ros.ros.tools.recorder import record
     counts = record(args.out, args.topics, args.duration, stream=sys.stdout)
     print(f'wrote {args.out}: ' + ', '.join(f'{topic} {n}' for topic, n in counts.items()))
     return 0
@@ -38,7 +38,7 @@ def cmd_replay(args) -> int:
     if not args.headless:
         raise CalibRosError('replay without --headless is the live player: '
                             'ros2 run calib_ros bag_replay --ros-args -p bag:=BAG')
-    from calib_ros.ros.headless_replay import replay_headless
+    from calib_ros.ros.tools.headless_replay import replay_headless
     settings = method_settings_of(args)
     settings.pop('seed', None)
     report = replay_headless(args.bag, args.method, settings, args.data_dir,
@@ -63,6 +63,6 @@ def cmd_replay(args) -> int:
 
 def cmd_demo(args) -> int:
     # Imported here: every other command runs without ROS installed.
-    from calib_ros.ros.demo import run_demo
+    from calib_ros.ros.tools.demo import run_demo
     return run_demo(args.real_time_factor, args.poses, args.repeats, args.fresh, args.out,
                     robot=args.robot, method=args.method, guided=args.guided)

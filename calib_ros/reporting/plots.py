@@ -50,7 +50,7 @@ def marker_picture(layers: dict, path, title='calibrator/markers') -> Path:
     Write a 3-D view of the calibrator's RViz markers, as RViz draws them, to ``path`` (PNG).
 
     ``layers``: {namespace: (points (n, 3) m, colours (n, 4) RGBA)}, as
-    :func:`calib_ros.ros.markers.marker_layers` reads a received marker array.
+    :func:`calib_ros.ros.wire.markers.marker_layers` reads a received marker array.
     """
     figure = Figure(figsize=(7.0, 6.0), dpi=110)
     axes = figure.add_subplot(projection='3d')

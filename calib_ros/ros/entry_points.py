@@ -27,24 +27,24 @@ def _run(module: str) -> None:
 
 def bag_replay() -> None:
     """Run ``bag_replay``."""
-    _run('calib_ros.ros.bag_replay')
+    _run('calib_ros.ros.nodes.bag_replay')
 
 
 def calibrator() -> None:
     """Run ``calibrator``."""
-    _run('calib_ros.ros.calibrator_node')
+    _run('calib_ros.ros.nodes.calibrator')
 
 
 def campaign_runner() -> None:
     """Run ``campaign_runner``."""
-    _run('calib_ros.ros.campaign_runner')
+    _run('calib_ros.ros.nodes.campaign_runner')
 
 
 def joint_state_node() -> None:
     """Run ``joint_state_node``."""
-    _run('calib_ros.ros.joint_state_node')
+    _run('calib_ros.ros.nodes.joint_state_node')
 
 
 def tracker_bridge() -> None:
     """Run ``tracker_bridge``."""
-    _run('calib_ros.ros.tracker_bridge')
+    _run('calib_ros.ros.nodes.tracker_bridge')

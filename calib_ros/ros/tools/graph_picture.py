@@ -4,7 +4,7 @@
 """
 The picture of the graph, drawn from what the nodes declare: nodes, topics, services.
 
-``python -m calib_ros.ros.graph_picture`` builds the three nodes of a campaign on the twin
+``python -m calib_ros.ros.tools.graph_picture`` builds the three nodes of a campaign on the twin
 (``joint_state_node`` following the guidance, ``tracker_bridge``, ``calibrator``) in this
 process, reads their publishers, subscriptions and services from rclpy, and prints the
 Mermaid flowchart that the README shows; ``test_ros_sources`` compares the two, so the
@@ -87,9 +87,9 @@ def mermaid(executables: dict) -> str:
 
 def campaign_graph() -> dict:
     """Build the campaign's three nodes here (rclpy initialized); return their interfaces."""
-    from calib_ros.ros.calibrator_node import CalibratorNode
-    from calib_ros.ros.joint_state_node import JointStateNode
-    from calib_ros.ros.tracker_bridge import TrackerBridge
+    from calib_ros.ros.nodes.calibrator import CalibratorNode
+    from calib_ros.ros.nodes.joint_state_node import JointStateNode
+    from calib_ros.ros.nodes.tracker_bridge import TrackerBridge
     calibrator = CalibratorNode(parameter_overrides=[
         Parameter('data_dir', value=tempfile.mkdtemp(prefix='calib_ros_graph_'))])
     joint_state_node = JointStateNode(parameter_overrides=[Parameter('plan', value='guided')])

@@ -32,11 +32,12 @@ import json
 from pathlib import Path
 import time
 
-from calib_ros.ros import qos
-from calib_ros.ros.can_source import CanSource
-from calib_ros.ros.conversions import array_to_joint_state, joint_state_to_array, MessageRejected
-from calib_ros.ros.executable import run_node
-from calib_ros.ros.lifecycle import ManagedNode
+from calib_ros.ros.framework.executable import run_node
+from calib_ros.ros.framework.lifecycle import ManagedNode
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.can_source import CanSource
+from calib_ros.ros.wire.conversions import (
+    array_to_joint_state, joint_state_to_array, MessageRejected)
 from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
 from calib_ros.workflow.dataset import read_joint_columns
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,9 +54,9 @@ class JointStateNode(ManagedNode):
     """
     Publishes ``sensor_msgs/JointState`` from the twin, a CSV file or a CAN bus.
 
-    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the parameters, the plan
-    or the file and opens the CAN bus; activate publishes, from where it stopped (the twin's
-    machine time stands still while the node is inactive).
+    A managed node (:mod:`calib_ros.ros.framework.lifecycle`): configure reads the
+    parameters, the plan or the file and opens the CAN bus; activate publishes, from where it
+    stopped (the twin's machine time stands still while the node is inactive).
     """
 
     def __init__(self, **kwargs):

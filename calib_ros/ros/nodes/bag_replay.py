@@ -23,8 +23,8 @@ import time
 from builtin_interfaces.msg import Time
 from calib_ros.bags.rosbag2 import BagReader, message_class, qualified
 from calib_ros.errors import ConfigError
-from calib_ros.ros.executable import run_node
-from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.ros.framework.executable import run_node
+from calib_ros.ros.framework.params import ParameterDeclarations
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock

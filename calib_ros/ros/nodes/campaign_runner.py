@@ -26,12 +26,11 @@ import json
 
 from builtin_interfaces.msg import Duration
 from calib_ros.errors import ConfigError
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import joint_state_to_array, MessageRejected
-from calib_ros.ros.executable import run_node
-from calib_ros.ros.params import ParameterDeclarations
-from calib_ros.workflow.campaign_run import (
-    ABORTED, CampaignRun, DONE, PAUSED, RunConfig, WAITING)
+from calib_ros.ros.framework.executable import run_node
+from calib_ros.ros.framework.params import ParameterDeclarations
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import joint_state_to_array, MessageRejected
+from calib_ros.workflow.campaign_run import ABORTED, CampaignRun, DONE, PAUSED, RunConfig, WAITING
 from calib_ros.workflow.dataset import read_joint_columns
 from rclpy.node import Node
 from sensor_msgs.msg import JointState

@@ -43,7 +43,7 @@ def change_dwells(ids, verdicts, window) -> np.ndarray:
 
 
 class Healer:
-    """The heal of a :class:`~calib_ros.ros.calibrator_node.CalibratorNode`, and its policy."""
+    """The heal of a :class:`~calib_ros.ros.nodes.calibrator.CalibratorNode`, and its policy."""
 
     def __init__(self, node, policy):
         self._node = node

@@ -9,7 +9,7 @@ the message's work, and at 1 kHz a noticeable share of a core (bench/README.md, 
 design choices). The calibrator subscribes raw and reads
 the fields it needs here in a few microseconds: the header stamp and frame, the joint names
 (decoded once per distinct name block) and the positions, or a point. The views it returns
-have the messages' field names, so :mod:`calib_ros.ros.conversions` reads them as it reads
+have the messages' field names, so :mod:`calib_ros.ros.wire.conversions` reads them as it reads
 rclpy messages.
 
 The layout is plain CDR (XCDR1, what rmw_fastrtps writes), either byte order, as the 4-byte

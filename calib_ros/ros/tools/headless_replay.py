@@ -21,8 +21,8 @@ import time
 
 from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize, qualified
 from calib_ros.errors import CalibRosError
-from calib_ros.ros.cdr import CdrError, JointStateReader, read_point_stamped
-from calib_ros.ros.conversions import joint_states_to_arrays, points_to_arrays
+from calib_ros.ros.wire.cdr import CdrError, JointStateReader, read_point_stamped
+from calib_ros.ros.wire.conversions import joint_states_to_arrays, points_to_arrays
 from calib_ros.workflow.pairing import PairingConfig
 from calib_ros.workflow.session import CalibrationSession
 

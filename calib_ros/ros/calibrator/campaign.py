@@ -17,9 +17,9 @@ import threading
 
 from calib_ros.errors import ConfigError
 from calib_ros.methods.selection import group_poses
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_joint_state
-from calib_ros.ros.markers import next_pose_markers
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import array_to_joint_state
+from calib_ros.ros.wire.markers import next_pose_markers
 from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.guidance import CampaignGuide
 from calib_ros.workflow.recalibration import curve_point_detached

@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 
 #: calib_ros's Fast DDS 2.14 profile for a graph on one host (see the file's comments).
-PROFILE = Path(__file__).resolve().parents[1] / 'data' / 'fastdds_localhost.xml'
+PROFILE = Path(__file__).resolve().parents[2] / 'data' / 'fastdds_localhost.xml'
 PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 

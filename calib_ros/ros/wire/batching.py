@@ -8,14 +8,14 @@ rclpy's executor wakes up, builds its wait set and calls back once per message; 
 alone costs as much as the rest of a message's work, and building each message as a Python
 object (85 us for a JointState) more. A node that must keep up subscribes raw, takes whatever
 has queued (:func:`take_queued`) and reads the lot (:func:`read_views`) with
-:mod:`calib_ros.ros.cdr`, from a callback or, cheaper, from a :class:`WaitThread` that waits on
-its subscriptions alone.
+:mod:`calib_ros.ros.wire.cdr`, from a callback or, cheaper, from a :class:`WaitThread`
+that waits on its subscriptions alone.
 """
 
 from contextlib import ExitStack
 import threading
 
-from calib_ros.ros.cdr import CdrError
+from calib_ros.ros.wire.cdr import CdrError
 from rclpy.exceptions import InvalidHandle
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.serialization import deserialize_message

@@ -15,8 +15,8 @@ import time
 
 from calib_ros.bags.rosbag2 import BagWriter, message_class
 from calib_ros.errors import CalibRosError
-from calib_ros.ros import qos
-from calib_ros.ros.executable import stop_taking_signals
+from calib_ros.ros.framework.executable import stop_taking_signals
+from calib_ros.ros.wire import qos
 import rclpy
 
 

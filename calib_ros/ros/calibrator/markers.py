@@ -4,7 +4,7 @@
 """
 The calibrator's ``calibrator/markers``: the stored samples and the active model's view.
 
-The markers (:mod:`calib_ros.ros.markers` builds them) are latched, and drawn again within
+The markers (:mod:`calib_ros.ros.wire.markers` builds them) are latched, and drawn again within
 ``markers_period_s`` of a change (a sample stored, a check made), at once when the active
 model changes, and when the node is activated (what configure drew, drawn for those who
 hear it now).
@@ -12,8 +12,8 @@ hear it now).
 
 import time
 
-from calib_ros.ros import qos
-from calib_ros.ros.markers import build_markers, shown_rows
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.markers import build_markers, shown_rows
 from geometry_msgs.msg import PointStamped
 from visualization_msgs.msg import MarkerArray
 

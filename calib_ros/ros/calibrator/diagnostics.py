@@ -61,7 +61,7 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
     after it. ``model_age_s`` is None without one, ``campaign`` None before the first plan,
     ``statistics`` the session's counts, ``reach`` the active model's
     (:func:`~calib_ros.workflow.reach.campaign_reach`; None: not known), and ``heals`` the
-    heal's key-values (:meth:`~calib_ros.ros.calibrator_heal.Healer.status`).
+    heal's key-values (:meth:`~calib_ros.ros.calibrator.heal.Healer.status`).
     """
     status = DiagnosticStatus(name='calibrator', hardware_id=hardware_id)
     if health is None:

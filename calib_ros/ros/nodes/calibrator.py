@@ -12,22 +12,22 @@ each recalibration, ``calibrator/markers`` (visualization_msgs/MarkerArray, tran
 and ``diagnostics``; serves ``calibrator/capture``, ``calibrator/recalibrate`` and
 ``calibrator/verify`` (std_srvs/Trigger). See msg_docs/ for every interface.
 
-It guides the campaign (:mod:`calib_ros.ros.calibrator_campaign`): after each stored sample
+It guides the campaign (:mod:`calib_ros.ros.calibrator.campaign`): after each stored sample
 it publishes the pose that would tell most now on ``calibrator/next_pose``
 (sensor_msgs/JointState) and the campaign's status on ``calibrator/campaign`` (std_msgs/String,
 JSON), both transient local, and answers ``calibrator/plan_next`` (std_srvs/Trigger) with
-them. Its parameters are declared in :mod:`calib_ros.ros.calibrator_parameters`, its
-``diagnostics`` status made in :mod:`calib_ros.ros.calibrator_diagnostics`.
+them. Its parameters are declared in :mod:`calib_ros.ros.calibrator.parameters`, its
+``diagnostics`` status made in :mod:`calib_ros.ros.calibrator.diagnostics`.
 
 Every sample stored after a model is activated is a check of it
-(:mod:`calib_ros.ros.calibrator_model`): its error and the verdict after it go to the store,
+(:mod:`calib_ros.ros.calibrator.model`): its error and the verdict after it go to the store,
 the verdict to ``diagnostics`` and to ``calibrator/verify``'s answer.
 
 Every message is paired. The inputs are taken on a thread of their own (``input_thread``):
 it waits on the two subscriptions alone, not through the executor, whose rebuild of its wait
 set at each message costs as much as the rest of the message's work; each time it drains what
-has queued up on both inputs (:mod:`calib_ros.ros.batching`) and hands it to the sensor path
-(:mod:`calib_ros.ros.calibrator_inputs`), which publishes the poses of the newest joint state
+has queued up on both inputs (:mod:`calib_ros.ros.wire.batching`) and hands it to the sensor path
+(:mod:`calib_ros.ros.calibrator.inputs`), which publishes the poses of the newest joint state
 when they are due and pairs the messages in batches, under the lock that the executor's
 callbacks (capture, diagnostics, parameters) take too.
 
@@ -50,22 +50,22 @@ import threading
 
 from calib_ros.errors import ConfigError, StorageError
 from calib_ros.methods.registry import check_method
-from calib_ros.ros import qos
-from calib_ros.ros.batching import WaitThread
-from calib_ros.ros.calibrator_campaign import CampaignGuidance, CurveMethod
-from calib_ros.ros.calibrator_commands import CommandPath
-from calib_ros.ros.calibrator_diagnostics import calibrator_status
-from calib_ros.ros.calibrator_heal import HEAL_CHECK_S, Healer
-from calib_ros.ros.calibrator_inputs import InputPath, MAX_DEFER_S
-from calib_ros.ros.calibrator_markers import CalibratorMarkers
-from calib_ros.ros.calibrator_model import ActiveModel
-from calib_ros.ros.calibrator_parameters import (
+from calib_ros.ros.calibrator.campaign import CampaignGuidance, CurveMethod
+from calib_ros.ros.calibrator.commands import CommandPath
+from calib_ros.ros.calibrator.diagnostics import calibrator_status
+from calib_ros.ros.calibrator.heal import HEAL_CHECK_S, Healer
+from calib_ros.ros.calibrator.inputs import InputPath, MAX_DEFER_S
+from calib_ros.ros.calibrator.markers import CalibratorMarkers
+from calib_ros.ros.calibrator.model import ActiveModel
+from calib_ros.ros.calibrator.parameters import (
     declare_calibrator_parameters, guidance_config, health_config_of, method_settings_of,
     pairing_config, PAIRING_PARAMETERS)
-from calib_ros.ros.calibrator_recalibration import Recalibrator
-from calib_ros.ros.executable import (
+from calib_ros.ros.calibrator.recalibration import Recalibrator
+from calib_ros.ros.framework.executable import (
     companion_arguments, COMPANION_STOP_S, CompanionExecutors, run_node)
-from calib_ros.ros.lifecycle import ManagedNode
+from calib_ros.ros.framework.lifecycle import ManagedNode
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.batching import WaitThread
 from calib_ros.worker import OnDemandWorker
 from calib_ros.workflow.guidance import GuidanceConfig
 from calib_ros.workflow.health import HealthConfig
@@ -93,7 +93,7 @@ class CalibratorNode(ManagedNode):
     """
     Pairs, stores, recalibrates, and publishes corrected poses.
 
-    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the robot, opens the
+    A managed node (:mod:`calib_ros.ros.framework.lifecycle`): configure reads the robot, opens the
     sample store and loads the model; activate subscribes, serves and starts the solver's
     and the commands' companion nodes; deactivate stops them, after the recalibration in
     progress has answered, and keeps the store open; cleanup closes it.

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from calib_ros.bags.rosbag2 import BagWriter, serialize
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.ros.conversions import array_to_joint_state, array_to_point
+from calib_ros.ros.wire.conversions import array_to_joint_state, array_to_point
 from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
 import numpy as np
 

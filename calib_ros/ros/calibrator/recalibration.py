@@ -23,7 +23,7 @@ from calib_ros.workflow.recalibration import recalibrate_detached
 
 
 class Recalibrator:
-    """The recalibration of a :class:`~calib_ros.ros.calibrator_node.CalibratorNode`."""
+    """The recalibration of a :class:`~calib_ros.ros.nodes.calibrator.CalibratorNode`."""
 
     def __init__(self, node, outcomes):
         self._node = node

@@ -25,12 +25,12 @@ import threading
 import time
 
 from calib_ros.kinematics.registration import RigidTransform
-from calib_ros.ros import qos
-from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
-from calib_ros.ros.cdr import JointStateReader
-from calib_ros.ros.conversions import array_to_point, joint_states_to_arrays
-from calib_ros.ros.executable import run_node
-from calib_ros.ros.lifecycle import ManagedNode
+from calib_ros.ros.framework.executable import run_node
+from calib_ros.ros.framework.lifecycle import ManagedNode
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.batching import MAX_BATCH, read_views, take_queued
+from calib_ros.ros.wire.cdr import JointStateReader
+from calib_ros.ros.wire.conversions import array_to_point, joint_states_to_arrays
 from calib_ros.sim.protocol import make_twin
 from calib_ros.workflow.dataset import read_point_columns
 from geometry_msgs.msg import PointStamped
@@ -59,9 +59,9 @@ class TrackerBridge(ManagedNode):
     """
     Publishes ``geometry_msgs/PointStamped`` from the twin, a TCP stream or a CSV file.
 
-    A managed node (:mod:`calib_ros.ros.lifecycle`): configure reads the parameters and the
-    source's file (or builds the twin); activate listens to the joint states, connects to the
-    tracker or plays the file on from where it stopped.
+    A managed node (:mod:`calib_ros.ros.framework.lifecycle`): configure reads the
+    parameters and the source's file (or builds the twin); activate listens to the joint
+    states, connects to the tracker or plays the file on from where it stopped.
     """
 
     def __init__(self, **kwargs):

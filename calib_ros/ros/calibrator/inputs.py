@@ -8,7 +8,7 @@ The inputs are taken where they queued (the input thread, a poll timer or the ex
 node decides); the poses of the newest joint state are computed and published as soon as it
 is read, and the messages are checked at once with numpy and fed to the pairing in stamp order
 in batches, half-way between two poses (bench/README.md, "Poses first, pairing in batches").
-The poses are written as CDR bytes (:class:`calib_ros.ros.cdr.PoseWriter`).
+The poses are written as CDR bytes (:class:`calib_ros.ros.wire.cdr.PoseWriter`).
 """
 
 import os
@@ -16,10 +16,11 @@ import time
 
 from calib_ros.kinematics.registration import quaternions_xyzw
 from calib_ros.methods.contract import HasPositionCovariance, PlacesBase, resolved
-from calib_ros.ros import qos
-from calib_ros.ros.batching import MAX_BATCH, read_views, take_queued
-from calib_ros.ros.cdr import JointStateReader, PoseWriter, read_point_stamped
-from calib_ros.ros.conversions import joint_states_to_arrays, MessageRejected, points_to_arrays
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.batching import MAX_BATCH, read_views, take_queued
+from calib_ros.ros.wire.cdr import JointStateReader, PoseWriter, read_point_stamped
+from calib_ros.ros.wire.conversions import (
+    joint_states_to_arrays, MessageRejected, points_to_arrays)
 from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -58,7 +59,7 @@ class InputPath:
             PoseWithCovarianceStamped, 'calibrator/corrected_pose_cov', qos.POSE_OUTPUT)
         self._nominal_pub = node.create_publisher(PoseStamped, 'calibrator/nominal_pose',
                                                   qos.POSE_OUTPUT)
-        # Raw: the bytes are read by calib_ros.ros.cdr, not built into rclpy messages.
+        # Raw: the bytes are read by calib_ros.ros.wire.cdr, not built into rclpy messages.
         self._joint_reader = JointStateReader()
         self._pose_writer = PoseWriter(frame_id)
         self._joint_sub = self._point_sub = None

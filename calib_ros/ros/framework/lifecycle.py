@@ -22,15 +22,15 @@ reason in its log (``cannot configure: ...``), and what it had made taken away a
 
 The parameter ``autostart`` (default true) takes the node through configure and activate as it
 starts, so ``ros2 run`` gives a working node as a plain one would; a failure there is the
-node's ``cannot start: ...`` (:func:`calib_ros.ros.executable.run_node`). With ``autostart``
-false the node waits, unconfigured, for ``ros2 lifecycle set`` or a launch file's
-``ChangeState`` events (``launch/calibration.launch.py``).
+node's ``cannot start: ...`` (:func:`calib_ros.ros.framework.executable.run_node`). With
+``autostart`` false the node waits, unconfigured, for ``ros2 lifecycle set`` or a launch
+file's ``ChangeState`` events (``launch/calibration.launch.py``).
 """
 
 import traceback
 
 from calib_ros.errors import CalibRosError, ConfigError
-from calib_ros.ros.params import ParameterDeclarations
+from calib_ros.ros.framework.params import ParameterDeclarations
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.lifecycle.publisher import LifecyclePublisher

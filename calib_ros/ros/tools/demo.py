@@ -30,12 +30,12 @@ from calib_ros.kinematics.robot import load_robot
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 from calib_ros.metrics import AXES
 from calib_ros.reporting.tables import format_table
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import (
+from calib_ros.ros.framework.discovery import localhost_environment
+from calib_ros.ros.framework.executable import stop_taking_signals
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import (
     joint_state_to_array, MessageRejected, point_to_array, stamp_to_ns)
-from calib_ros.ros.discovery import localhost_environment
-from calib_ros.ros.executable import stop_taking_signals
-from calib_ros.ros.markers import marker_layers
+from calib_ros.ros.wire.markers import marker_layers
 from calib_ros.workflow.pairing import PairingConfig, SamplePairer
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -57,9 +57,9 @@ POINT_LAG_S = 0.5
 SETTLE_S = 15.0
 
 
-def node_command(module: str, parameters: dict) -> list:
-    """Return the command line that runs ``calib_ros.ros.<module>`` with ROS parameters."""
-    command = [sys.executable, '-m', f'calib_ros.ros.{module}', '--ros-args']
+def node_command(executable: str, parameters: dict) -> list:
+    """Return the command line that runs the node ``executable`` with ROS parameters."""
+    command = [sys.executable, '-m', f'calib_ros.ros.nodes.{executable}', '--ros-args']
     for name, value in parameters.items():
         text = str(value).lower() if isinstance(value, bool) else str(value)
         command += ['-p', f'{name}:={text}']
@@ -184,7 +184,7 @@ def run_demo(real_time_factor=30.0, n_poses=80, repeats=6, fresh_poses=5, out=No
         # The twin runs faster than the clock, so its stamps run ahead of it by design, and
         # the half second of stamps that tracker points may lag is 17 ms of wall time at 30x:
         # the lag is allowed in wall time instead, as on the machine.
-        'calibrator': node_command('calibrator_node', {
+        'calibrator': node_command('calibrator', {
             'data_dir': workdir / 'data', 'max_stamp_future_s': 0.0, 'robot': robot,
             'method': method, 'publish_rate_hz': DEMO_PUBLISH_RATE_HZ,
             'max_point_lag_s': POINT_LAG_S * real_time_factor}),

@@ -13,8 +13,8 @@ must not wait for it.
 """
 
 from calib_ros.errors import CalibrationError
-from calib_ros.ros import qos
-from calib_ros.ros.conversions import array_to_joint_state, MessageRejected, point_to_array
+from calib_ros.ros.wire import qos
+from calib_ros.ros.wire.conversions import array_to_joint_state, MessageRejected, point_to_array
 from calib_ros.workflow.compensation import solve_command
 from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
@@ -24,7 +24,7 @@ class CommandPath:
     """
     Answers ``calibrator/target`` on ``node`` with compensated commands.
 
-    ``inputs`` is the sensor path (:class:`~calib_ros.ros.calibrator_inputs.InputPath`): its
+    ``inputs`` is the sensor path (:class:`~calib_ros.ros.calibrator.inputs.InputPath`): its
     newest readings start the solve, and it counts a refused target. ``model`` returns the
     active model (None: none yet).
     """
