@@ -105,3 +105,11 @@ def test_values_a_setting_cannot_take_are_refused_by_name(values, match):
         method_settings('elga-relm', values)
     with pytest.raises(ConfigError, match='expected one of'):
         method_settings('newton', {})
+
+
+@pytest.mark.parametrize('method', method_names())
+def test_the_tables_defaults_are_the_methods_own(method):
+    """With no setting given, make_method builds what the command line and the node build."""
+    robot = load_robot(ROBOTS[method])
+    bare = make_method(method, robot).get_params(deep=False)
+    assert make_method(method, robot, **method_settings(method)).get_params(deep=False) == bare

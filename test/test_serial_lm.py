@@ -20,7 +20,9 @@ from calib_ros.methods.identifiability import error_names, rigid_directions
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import clearly_better
+from calib_ros.methods.settings import method_settings
 from calib_ros.methods.stage_cv import held_out_errors, PRIOR_STDS, StageMemory
+from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import recalibrate
@@ -352,3 +354,14 @@ def test_lm_and_lm_relm_given_one_memory_fit_the_stages_once():
     alone = make_method('lm', arm, seed=0).fit(joints, measured)
     assert alone.constant_fit_ is not lm.constant_fit_
     np.testing.assert_allclose(alone.predict(joints), lm.predict(joints), atol=1e-12)
+
+
+def test_the_same_seed_gives_the_same_gate_twice_in_one_process():
+    # The full geometry's unbounded MINPACK solve on 40 poses stopped where the last bits of
+    # the arithmetic took it (0.156 to 0.166 mm, 26 or 27 degrees of freedom, run to run):
+    # with the trust region, the default, it converges to one answer.
+    twin = ArmTwin(ArmTwinConfig(n_poses=40, seed=7))
+    joints, measured = twin.experiment()
+    gates = [make_method('lm', twin.nominal, seed=1, **method_settings('lm')).fit(
+        joints, measured).stage_cv_ for _ in range(2)]
+    assert gates[0] == gates[1]

@@ -19,8 +19,8 @@ from calib_ros.methods.serial_lm import SerialLMCalibration
 from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, RaceEntry, Setting
 
 LEAST_SQUARES_SETTINGS = (
-    Setting('lm_solver', 'lm', "scipy's least_squares method (trf with bounds).", '--solver',
-            'solver', choices=SOLVERS),
+    Setting('lm_solver', 'trf', "scipy's least_squares method: trf (bounded) or lm (MINPACK, "
+            'unbounded).', '--solver', 'solver', choices=SOLVERS),
     Setting('lm_loss', 'linear', 'the robust loss (other than linear: the trf solver).',
             '--loss', 'loss', choices=LOSSES))
 COMPLIANCE = Setting('lm_compliance', True, "identify a serial arm's joint compliance under "

@@ -135,7 +135,7 @@ def _right_jacobian(rotation_vector) -> np.ndarray:
 
 
 def minimize_lm(model: ExtendedModel, readings, measured, identified=DEFAULT_IDENTIFIED,
-                x0=None, solver='lm', loss='linear', f_scale=1e-3):
+                x0=None, solver='trf', loss='linear', f_scale=1e-3):
     """
     Identify the ``identified`` parameters; return scipy's OptimizeResult.
 

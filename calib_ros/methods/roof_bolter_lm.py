@@ -64,7 +64,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
     """
 
     def __init__(self, robot=None, residual=True, start='design',
-                 identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='lm',
+                 identified=DEFAULT_IDENTIFIED, estimate_base=False, solver='trf',
                  loss='linear', cv_folds=5, seed=None, memory=None):
         # As given (scikit-learn's convention): fit and from_dict check them.
         self.robot = robot
