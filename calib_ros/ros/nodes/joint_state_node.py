@@ -40,6 +40,7 @@ from calib_ros.ros.wire.conversions import (
     array_to_joint_state, joint_state_to_array, MessageRejected)
 from calib_ros.sim.protocol import make_twin, MotionConfig, PlanRunner
 from calib_ros.workflow.dataset import read_joint_columns
+from calib_ros.workflow.playback import RowPlayer
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -274,24 +275,16 @@ class JointStateNode(ManagedNode):
     def _configure_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
         stamps, joints = read_joint_columns(path, self._robot)
-        self._rows = (stamps - stamps[0], joints)
-        self._row = 0
+        self._player = RowPlayer(stamps, joints, self._speed)
         self.get_logger().info(f'csv source: {len(stamps)} rows from {path}')
 
     def _start_csv(self):
-        # The file plays on from the row it stopped at: its next row goes now.
-        offsets = self._rows[0]
-        self._csv_start = time.monotonic() - offsets[min(self._row, len(offsets) - 1)] / \
-            self._speed
+        self._player.resume(time.monotonic())
         self.create_timer(0.5 / self._rate_hz, self._tick_csv)
 
     def _tick_csv(self):
-        offsets, joints = self._rows
-        elapsed = (time.monotonic() - self._csv_start) * self._speed
-        while self._row < len(offsets) and offsets[self._row] <= elapsed:
-            self._publish(self._start_ns + int(round(offsets[self._row] * NS)),
-                          joints[self._row])
-            self._row += 1
+        for offset_s, joints in self._player.due(time.monotonic()):
+            self._publish(self._start_ns + int(round(offset_s * NS)), joints)
 
     # -- can -------------------------------------------------------------------------------------
     def _configure_can(self):

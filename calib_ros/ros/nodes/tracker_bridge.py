@@ -33,6 +33,7 @@ from calib_ros.ros.wire.cdr import JointStateReader
 from calib_ros.ros.wire.conversions import array_to_point, joint_states_to_arrays
 from calib_ros.sim.protocol import make_twin
 from calib_ros.workflow.dataset import read_point_columns
+from calib_ros.workflow.playback import RowPlayer
 from geometry_msgs.msg import PointStamped
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -249,25 +250,17 @@ class TrackerBridge(ManagedNode):
     def _configure_csv(self):
         path = Path(self._get('csv_path')).expanduser().resolve()
         stamps, points = read_point_columns(path, scale=UNITS[self._get('units')])
-        self._rows = (stamps - stamps[0], points)
-        self._row = 0
+        self._player = RowPlayer(stamps, points, self._get('real_time_factor'))
         self._start_ns = self.get_clock().now().nanoseconds
         self.get_logger().info(f'csv source: {len(stamps)} points from {path}')
 
     def _start_csv(self):
-        # The file plays on from the row it stopped at: its next row goes now.
-        offsets = self._rows[0]
-        done = offsets[min(self._row, len(offsets) - 1)]
-        self._csv_start = time.monotonic() - done / self._get('real_time_factor')
+        self._player.resume(time.monotonic())
         self.create_timer(0.005, self._tick_csv)
 
     def _tick_csv(self):
-        offsets, points = self._rows
-        elapsed = (time.monotonic() - self._csv_start) * self._get('real_time_factor')
-        while self._row < len(offsets) and offsets[self._row] <= elapsed:
-            self.publish_tracker_point(self._start_ns + int(round(offsets[self._row] * NS)),
-                                       points[self._row])
-            self._row += 1
+        for offset_s, point in self._player.due(time.monotonic()):
+            self.publish_tracker_point(self._start_ns + int(round(offset_s * NS)), point)
 
 
 def main(args=None):
