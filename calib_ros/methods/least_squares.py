@@ -35,16 +35,20 @@ def _arguments(chosen, arguments) -> dict:
     return arguments
 
 
+def _roof_bolter_lm(robot=None, **arguments) -> LMCalibration:
+    # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
+    arguments.pop('estimate_tool', None)
+    if 'compliance' in arguments:
+        raise ConfigError("the roof bolter's least squares has no joint compliance stage "
+                          '(its Appendix-A parameters are what it fits)')
+    return LMCalibration(roof_bolter_kinematics(robot), **arguments)
+
+
 def _maker(residual):
     def make(robot=None, **arguments):
         if isinstance(robot, SerialArm):
             return SerialLMCalibration(robot, residual=residual, **arguments)
-        # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
-        arguments.pop('estimate_tool', None)
-        if 'compliance' in arguments:
-            raise ConfigError("the roof bolter's least squares has no joint compliance stage "
-                              '(its Appendix-A parameters are what it fits)')
-        return LMCalibration(roof_bolter_kinematics(robot), residual=residual, **arguments)
+        return _roof_bolter_lm(robot, residual=residual, **arguments)
     return make
 
 
@@ -55,9 +59,7 @@ def _read(state, method, kinematics=None):
 
 
 def _elga_lm_relm(robot=None, **arguments) -> LMCalibration:
-    arguments.pop('estimate_tool', None)
-    return LMCalibration(roof_bolter_kinematics(robot), residual=True, start='elga',
-                         **arguments)
+    return _roof_bolter_lm(robot, residual=True, start='elga', **arguments)
 
 
 def _from_version_1(state) -> None:
