@@ -3,11 +3,13 @@
 
 """auto: a candidate that fails is ranked out with its reason, and the race is by the whole CV."""
 
-from calib_ros.errors import CalibrationError
+from calib_ros.errors import CalibrationError, ConfigError
 from calib_ros.kinematics.poe import iiwa7_arm
 from calib_ros.methods import catalog
 from calib_ros.methods.auto import AutoCalibration
+from calib_ros.methods.contract import NotFittedError
 from calib_ros.methods.race import Race
+from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import RigidCalibration
 from calib_ros.methods.spec import MethodSpec
 from calib_ros.sim.arm_twin import ArmTwin, ArmTwinConfig
@@ -72,6 +74,34 @@ def test_forked_processes_rank_and_choose_as_one_process_does(campaign, broken):
     np.testing.assert_array_equal(fitted[2].predict(joints), fitted[1].predict(joints))
 
 
+def test_a_candidate_is_an_estimator_that_each_fit_clones_with_autos_settings(campaign):
+    arm, joints, measured = campaign
+    cubic = make_method('adjoint-ridge', arm, degree=3)
+    auto = AutoCalibration(arm, candidates=(('cubic', cubic),), estimate_base=True,
+                           estimate_tool=True, seed=7, cv_folds=3).fit(joints, measured)
+    assert auto.chosen_label_ == 'cubic' and [row['method'] for row in auto.ranking_] == [
+        'cubic']
+    chosen = auto.chosen_.get_params()
+    assert (chosen['degree'], chosen['seed'], chosen['estimate_base'],
+            chosen['estimate_tool']) == (3, 7, True, True)
+    # The estimator given is left as it was given: each fit is on a clone of it.
+    assert cubic.get_params()['seed'] is None and cubic.get_params()['estimate_base'] is False
+    with pytest.raises(NotFittedError):
+        cubic.predict(joints)
+
+
+@pytest.mark.parametrize('candidates, message', [
+    (('nope',), "'nope' is neither a method nor a"),
+    ((('mine', object()),), 'is neither a method nor a'),
+    (('rigid', ('rigid', RigidCalibration(iiwa7_arm()))), 'a label given twice'),
+    (('elga', 'elga-relm'), 'none of'),
+])
+def test_candidates_that_are_not_methods_are_refused_by_name(campaign, candidates, message):
+    arm, joints, measured = campaign
+    with pytest.raises(ConfigError, match=message):
+        AutoCalibration(arm, candidates=candidates, cv_folds=3).fit(joints, measured)
+
+
 def test_when_every_candidate_fails_auto_says_why_each_did(campaign, broken):
     arm, joints, measured = campaign
     auto = AutoCalibration(arm, candidates=('broken',), seed=0, cv_folds=3)
@@ -125,8 +155,9 @@ def test_a_dropped_candidate_better_than_the_choice_where_they_overlap_runs_agai
 def test_no_dropped_candidate_beats_the_choice_on_the_folds_they_share():
     twin = ArmTwin(ArmTwinConfig(n_poses=60, seed=1))
     joints, measured = twin.experiment()
-    auto = AutoCalibration(iiwa7_arm(), candidates=('rigid', 'lm', 'adjoint-ridge',
-                                                    'adjoint-ridge:degree=3'), seed=0)
+    arm = iiwa7_arm()
+    cubic = ('adjoint-ridge:degree=3', make_method('adjoint-ridge', arm, degree=3))
+    auto = AutoCalibration(arm, candidates=('rigid', 'lm', 'adjoint-ridge', cubic), seed=0)
     auto.fit(joints, measured)
     chosen = auto.ranking_[0]
     assert chosen['method'] == auto.chosen_label_ and chosen['folds'] == 5

@@ -171,8 +171,9 @@ def test_lm_with_the_base_fits_points_in_the_tracker_frame(pose_split_experiment
 def test_auto_with_the_base_keeps_the_least_squares_methods():
     auto = AutoCalibration(candidates=('lm', 'elga-lm-relm', 'elga-relm', 'adjoint-ridge'),
                            estimate_base=True, seed=0)
-    assert auto._applicable() == ['lm', 'elga-lm-relm', 'adjoint-ridge']
-    assert auto._make('elga-lm-relm').estimate_base
+    candidates = auto._candidates()
+    assert list(candidates) == ['lm', 'elga-lm-relm', 'adjoint-ridge']
+    assert auto._configured(candidates['elga-lm-relm'], 0, None).estimate_base
 
 
 def test_a_residual_stage_on_the_joints_alone_survives_its_model_file(
@@ -212,7 +213,7 @@ def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split_experiment)
 def test_auto_on_another_arm_leaves_out_the_roof_bolter_methods():
     auto = AutoCalibration(iiwa7_arm(), candidates=('lm', 'elga-relm', 'elga-lm-relm',
                                                     'adjoint-ridge', 'rigid'))
-    assert auto._applicable() == ['lm', 'adjoint-ridge', 'rigid']
+    assert list(auto._candidates()) == ['lm', 'adjoint-ridge', 'rigid']
 
 
 def test_calibrate_reports_outliers_by_stamp_and_can_refit_without_them(tmp_path, capsys):

@@ -32,8 +32,8 @@ AUTO_EVERY = 17
 CHUNKS = 32
 #: auto's candidates here: each method is drawn on its own in the other cases, so auto is
 #: tested for what is its own (folds, the race, a failing candidate ranked out) on a few
-#: of them, at a fraction of the cost of all nine.
-AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge', 'adjoint-lasso:cv_folds=2')
+#: of them, at a fraction of the cost of all nine (with LASSO on 2 inner folds, below).
+AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge')
 DEGENERATE = ('none', 'frozen', 'narrow', 'clustered', 'one_joint', 'repeated')
 
 
@@ -116,7 +116,10 @@ def fit_case(case):
     measured = measure(rng, arm, joints, estimate_base or rng.random() < 0.2)
     others = [name for name in applicable_methods(arm) if name != 'auto']
     method = 'auto' if case % AUTO_EVERY == 0 else others[case % len(others)]
-    settings = {'cv_folds': 3, 'candidates': AUTO_CANDIDATES} if method == 'auto' else {}
+    settings = {}
+    if method == 'auto':
+        lasso = ('adjoint-lasso:cv_folds=2', make_method('adjoint-lasso', arm, cv_folds=2))
+        settings = {'cv_folds': 3, 'candidates': (*AUTO_CANDIDATES, lasso)}
     where = (f'case {case}: {method} on a {arm.n_joints}-joint {arm.name} arm, {n_poses} '
              f'poses ({kind}), estimate_base {estimate_base}, estimate_tool {estimate_tool}')
     try:

@@ -126,8 +126,9 @@ def test_the_toy_method_is_an_option_a_model_file_and_lines_of_the_report(
 
 
 def test_the_toy_method_races_in_auto_and_clones_as_an_estimator(toy):
-    assert race_candidates()[:2] == ('rigid', 'toy-offset')
     twin = ArmTwin(ArmTwinConfig(n_poses=30, seed=5))
+    labels = [label for label, _ in race_candidates(twin.nominal)]
+    assert labels[:2] == ['rigid', 'toy-offset']
     joints, measured = twin.experiment()
     auto = AutoCalibration(twin.nominal, candidates=('rigid', 'toy-offset', 'lm'), seed=0,
                            cv_folds=3).fit(joints, measured)

@@ -22,7 +22,7 @@ from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, Setting
 from calib_ros.methods.stage_cv import StageMemory
 from calib_ros.metrics import MM
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, clone
 
 
 #: How many folds the race runs before it first drops a candidate (before, too few folds for
@@ -30,31 +30,27 @@ from sklearn.base import BaseEstimator
 FIRST_DROP = 3
 
 
-def race_candidates() -> tuple:
+def race_candidates(robot=None) -> list:
     """
-    Return the labels of the candidates auto races by default: every method's race entries.
+    Return auto's default candidates for ``robot``: every applicable method's race entries.
 
-    In the order of the entries (:class:`~calib_ros.methods.spec.RaceEntry`): ties go to the
-    earlier one, the fast ones come first, the rigid fit first of all, since nothing is
-    chosen that does not beat it. The inner CVs that choose a residual stage or a penalty
-    use fewer folds than the methods alone: the outer CV judges each configuration whole.
+    Each is a ``(label, estimator)`` pair, as scikit-learn's ensembles name theirs: the
+    method so configured, unfitted, and its label (``lm-relm:cv_folds=3``). In the order of
+    the entries (:class:`~calib_ros.methods.spec.RaceEntry`): ties go to the earlier one,
+    the fast ones come first, the rigid fit first of all, since nothing is chosen that does
+    not beat it. The inner CVs that choose a residual stage or a penalty use fewer folds
+    than the methods alone: the outer CV judges each configuration whole.
     """
-    entries = [(entry.order, entry.label(name)) for name, spec in single_methods().items()
-               for entry in spec.race]
-    return tuple(label for _, label in sorted(entries, key=lambda item: item[0]))
-
-
-def _candidate(label) -> tuple:
-    """Split an auto candidate label into (method name, settings)."""
-    name, _, options = label.partition(':')
-    settings = {}
-    for option in filter(None, options.split(',')):
-        key, _, value = option.partition('=')
-        if key == 'l1_ratios':
-            settings[key] = tuple(float(ratio) for ratio in value.split('/'))
-        else:
-            settings[key] = int(value) if value.isdigit() else value
-    return name, settings
+    entries = sorted(((entry.order, name, entry) for name, spec in single_methods().items()
+                      for entry in spec.race), key=lambda item: item[0])
+    candidates = []
+    for _, name, entry in entries:
+        try:
+            estimator = single_methods()[name].make(robot, **dict(entry.settings))
+        except ConfigError:
+            continue   # Method A on another arm
+        candidates.append((entry.label(name), estimator))
+    return candidates
 
 
 def _ranking_entry(row) -> str:
@@ -72,16 +68,16 @@ def _why(error) -> str:
         f'{type(error).__name__}: {error}'
 
 
-def _fold_error(auto, label, memory, joints, measured, sessions, train, test) -> tuple:
+def _fold_error(auto, estimator, memory, joints, measured, sessions, train, test) -> tuple:
     """
-    Fit an ``auto`` candidate on one fold; return (squared errors (n_test,), None).
+    Fit one of ``auto``'s candidates on one fold; return (squared errors (n_test,), None).
 
     A candidate that cannot be fitted on the fold returns (None, why): a CalibRosError's
     message, or the type and text of any other exception, so that one candidate's failure
     takes only that candidate out of the ranking.
     """
     try:
-        predicted = auto._make(label, auto.seed_, memory).fit(
+        predicted = auto._configured(estimator, auto.seed_, memory).fit(
             joints[train], measured[train], None if sessions is None else sessions[train]
         ).predict(joints[test])
     except Exception as err:  # noqa: B902 - any failure of a candidate ranks it out, said why
@@ -93,15 +89,15 @@ def _fold_error(auto, label, memory, joints, measured, sessions, train, test) ->
 
 def _fold_errors(job) -> list:
     """
-    Fit ``auto``'s candidates ``labels`` on one fold; return each one's :func:`_fold_error`.
+    Fit ``auto``'s candidates ``estimators`` on one fold; return each one's :func:`_fold_error`.
 
     In one process, so that the candidates share the stages they have in common (their
     :class:`~calib_ros.methods.stage_cv.StageMemory`): split over processes, each would fit
     them again.
     """
-    auto, labels, memory, joints, measured, sessions, train, test = job
-    return [_fold_error(auto, label, memory, joints, measured, sessions, train, test)
-            for label in labels]
+    auto, estimators, memory, joints, measured, sessions, train, test = job
+    return [_fold_error(auto, estimator, memory, joints, measured, sessions, train, test)
+            for estimator in estimators]
 
 
 def _runs(items, pieces) -> list:
@@ -133,7 +129,12 @@ class AutoCalibration(BaseEstimator):
     The training samples are grouped by pose and split by :class:`~sklearn.model_selection.
     GroupKFold`, so a method is scored on poses it never saw. The best is fitted on all the
     training samples and is what this object predicts with and saves (its own method name);
-    ``ranking_`` lists every candidate's CV RMSE (m).
+    ``ranking_`` lists every candidate's CV RMSE (m), by its label.
+
+    ``candidates``: None for :func:`race_candidates`, or a sequence of method names (each
+    with its defaults) and ``(label, estimator)`` pairs (``('lm-relm:cv_folds=3',
+    make_method('lm-relm', robot, cv_folds=3))``), as scikit-learn's ensembles take theirs.
+    Each fold fits a clone, its seed, frames and memory set as auto's (:meth:`_configured`).
 
     The candidates race through the folds together (:class:`~calib_ros.methods.race.Race`):
     after the third fold and each one after it but the last, a candidate clearly worse than
@@ -163,50 +164,66 @@ class AutoCalibration(BaseEstimator):
         # Measurements in the tracker's frame: only the methods that fit the frame apply.
         self.estimate_base = estimate_base
         self.estimate_tool = estimate_tool
-        self.candidates = candidates   # None: race_candidates() when fitted
+        self.candidates = candidates   # None: race_candidates(robot) when fitted
         self.cv_folds = cv_folds
         self.pose_tolerance = pose_tolerance
         self.seed = seed
         self._fitted = False   # chosen_ and the rest are there once fit() has chosen
 
-    def _labels(self) -> tuple:
-        """Return the candidates' labels; ConfigError for a method that is not registered."""
+    def _candidates(self) -> dict:
+        """
+        Return {label: unfitted estimator} of the candidates that apply, in racing order.
+
+        ConfigError for a name that is not a registered method, a pair that is not
+        (label, a registered method's estimator), or a label given twice. A method named
+        that does not apply to the robot (Method A on another arm), or that cannot place
+        the frames where the measurements need it, is left out.
+        """
         if not isinstance(self.n_jobs, int) or self.n_jobs < 1:
             raise ConfigError(f'n_jobs: expected an int >= 1, got {self.n_jobs!r}')
-        labels = race_candidates() if self.candidates is None else tuple(self.candidates)
         methods = single_methods()
-        unknown = [label for label in labels if _candidate(label)[0] not in methods]
-        if unknown or not labels:
-            raise ConfigError(f'candidates: unknown {unknown}; choose from {sorted(methods)}')
-        return labels
+        if self.candidates is None:
+            given = race_candidates(self.robot)
+        else:
+            given = []
+            for item in self.candidates:
+                if isinstance(item, str) and item in methods:
+                    try:
+                        given.append((item, methods[item].make(self.robot)))
+                    except ConfigError:
+                        continue   # Method A on another arm
+                elif isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str) \
+                        and getattr(item[1], 'method', None) in methods:
+                    given.append(item)
+                else:
+                    raise ConfigError(f'candidates: {item!r} is neither a method nor a (label, '
+                                      f'estimator) pair of one; methods: {sorted(methods)}')
+        labels = [label for label, _ in given]
+        if len(set(labels)) < len(labels):
+            raise ConfigError(f'candidates: a label given twice in {labels}')
+        placing = self.estimate_base or self.estimate_tool
+        # ELGA's model has neither the tracker frame nor all of the tool.
+        candidates = {label: estimator for label, estimator in given
+                      if not placing or methods[estimator.method].places_frames}
+        if not candidates:
+            raise ConfigError(f'candidates: none of {labels} applies to this robot and frame')
+        return candidates
 
-    def _make(self, label, seed=None, memory=None):
+    def _configured(self, estimator, seed, memory):
         """
-        Return the candidate ``label``, unfitted (``seed``: the fit's, None to look at it).
+        Return a clone of the candidate ``estimator`` with the fit's settings, unfitted.
 
-        ``memory``: the fit's StageMemory, for the candidates that fit stages.
+        Those of its constructor's arguments that it takes, as scikit-learn's ensembles set
+        their members' ``random_state``: ``seed``, the fit's; the frames, as auto's own
+        ``estimate_base`` and ``estimate_tool`` place them (the roof bolter's least squares
+        has no ``estimate_tool``: it always fits the target's offset); ``memory``, the fit's
+        StageMemory, for those that fit stages.
         """
-        name, settings = _candidate(label)
-        spec = single_methods()[name]
-        if spec.places_frames:
-            settings = {**settings, 'estimate_base': self.estimate_base,
-                        'estimate_tool': self.estimate_tool}
-        if spec.shares_stages:
-            settings['memory'] = memory
-        return spec.make(self.robot, seed=seed, **settings)
-
-    def _applicable(self):
-        labels = []
-        for label in self._labels():
-            if (self.estimate_base or self.estimate_tool) and \
-                    not single_methods()[_candidate(label)[0]].places_frames:
-                continue   # ELGA's model has neither the tracker frame nor all of the tool
-            try:
-                self._make(label)
-            except ConfigError:
-                continue   # Method A on another arm
-            labels.append(label)
-        return labels
+        settings = {'seed': seed, 'estimate_base': self.estimate_base,
+                    'estimate_tool': self.estimate_tool, 'memory': memory}
+        taken = estimator.get_params(deep=False)
+        return clone(estimator).set_params(
+            **{name: value for name, value in settings.items() if name in taken})
 
     @property
     def method(self) -> str:
@@ -218,7 +235,7 @@ class AutoCalibration(BaseEstimator):
         """Return the chosen method's robot once fitted, else the robot's nominal model."""
         if self._fitted:
             return self.chosen_.kinematics
-        return self._make(self._applicable()[0]).kinematics
+        return next(iter(self._candidates().values())).kinematics
 
     def fit(self, joints, measured, sessions=None) -> 'AutoCalibration':
         """
@@ -237,10 +254,10 @@ class AutoCalibration(BaseEstimator):
         folds = pose_folds(joints, self.cv_folds, tolerance=self.pose_tolerance, fewer=True)
         if not folds:
             raise CalibrationError('auto needs samples at 2 or more poses to cross-validate')
-        labels = self._applicable()
-        race = Race(labels, [len(test) for _, test in folds])
+        candidates = self._candidates()
+        race = Race(list(candidates), [len(test) for _, test in folds])
         memory = StageMemory() if self.memory is None else self.memory
-        processes = min(self.n_jobs, max(len(folds), len(labels)))   # more would idle
+        processes = min(self.n_jobs, max(len(folds), len(candidates)))   # more would idle
         with _fold_pool(processes) as pool:
             def run(batch):
                 """Fit each (fold, candidates) of ``batch``; record the results in order."""
@@ -249,8 +266,8 @@ class AutoCalibration(BaseEstimator):
                 # that share stages together).
                 pieces = max(1, processes // len(batch))
                 parts = [(fold, part) for fold, names in batch for part in _runs(names, pieces)]
-                jobs = [(self, names, memory, joints, measured, sessions, *folds[fold])
-                        for fold, names in parts]
+                jobs = [(self, [candidates[label] for label in names], memory, joints,
+                         measured, sessions, *folds[fold]) for fold, names in parts]
                 for (fold, names), results in zip(parts, pool(_fold_errors, jobs)):
                     for label, result in zip(names, results):
                         # Out once it failed a fold: its later folds of the batch do not count.
@@ -271,7 +288,7 @@ class AutoCalibration(BaseEstimator):
                 run([(fold, pending) for fold in range(len(folds))
                      if (pending := [label for label in resumed if race.needs(label, fold)])])
             self.ranking_ = race.ranking()
-            self._judge_beyond_range(pool, joints, measured, sessions, memory)
+            self._judge_beyond_range(pool, candidates, joints, measured, sessions, memory)
         self._fitted, self.chosen_, self.chosen_label_ = False, None, None
         failures = {}
         for row in self.ranking_:
@@ -280,7 +297,7 @@ class AutoCalibration(BaseEstimator):
             try:
                 # A memory of its own: the model keeps its constructor's, and should not
                 # keep every fold's stages alive.
-                candidate = self._make(row['method'], self.seed_)
+                candidate = self._configured(candidates[row['method']], self.seed_, None)
                 self.chosen_ = candidate.fit(joints, measured, sessions)
             except Exception as err:  # noqa: B902 - the next candidate is tried, said why
                 failures[row['method']] = _why(err)
@@ -297,7 +314,7 @@ class AutoCalibration(BaseEstimator):
         scored = [row for row in self.ranking_ if row['cv_rmse'] is not None]
         self._fitted = True
         self.note_ = None
-        if _candidate(self.chosen_label_)[0] == 'rigid' and len(scored) > 1:
+        if self.chosen_.method == 'rigid' and len(scored) > 1:
             self.note_ = ('the candidates that beat the rigid fit in pose-disjoint CV were '
                           'clearly worse beyond the trained ranges: auto returns the rigid fit'
                           if any(row.get('vetoed') for row in scored) else
@@ -305,7 +322,7 @@ class AutoCalibration(BaseEstimator):
                           'the rigid fit')
         return self
 
-    def _judge_beyond_range(self, pool, joints, measured, sessions, memory):
+    def _judge_beyond_range(self, pool, candidates, joints, measured, sessions, memory):
         """
         Veto the candidates clearly worse beyond the trained ranges than the best geometric.
 
@@ -322,13 +339,13 @@ class AutoCalibration(BaseEstimator):
             return
         order = [row['method'] for row in scored]
         methods = single_methods()
-        geometric = [label for label in order if methods[_candidate(label)[0]].geometric]
+        geometric = [label for label in order if methods[candidates[label].method].geometric]
         n_tested = sum(len(test) for _, test in folds)
         figures = {}
 
         def judge(labels):
-            jobs = [(self, labels, memory, joints, measured, sessions, *fold)
-                    for fold in folds]
+            jobs = [(self, [candidates[label] for label in labels], memory, joints, measured,
+                     sessions, *fold) for fold in folds]
             by_fold = pool(_fold_errors, jobs)
             for index, label in enumerate(labels):
                 results = [results[index] for results in by_fold]
