@@ -4,14 +4,17 @@
 """
 The calibrator's ``diagnostics`` status: the model's health, the campaign's, the inputs' counts.
 
-Pure functions of the node's state, so that what a ``ros2 topic echo /diagnostics`` shows is
-made in one place (msg_docs/diagnostics.md lists the keys).
+:func:`calibrator_status` is a pure function of the node's state, so that what a ``ros2 topic
+echo /diagnostics`` shows is made in one place (msg_docs/diagnostics.md lists the keys);
+:class:`CalibratorDiagnostics` gathers that state from the calibrator's parts and publishes
+it.
 """
 
 from calib_ros.metrics import MM
+from calib_ros.ros.wire import qos
 from calib_ros.workflow.health import HealthVerdict
 from calib_ros.workflow.storage import WORDS
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 
 #: The diagnostics level of each health level.
@@ -89,3 +92,42 @@ def calibrator_status(hardware_id, health, model_id, model_age_s, statistics, dw
                    for cause, n in sorted(statistics['store_failed'].items())})
     status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
     return status
+
+
+class CalibratorDiagnostics:
+    """
+    Publishes the calibrator's status on ``diagnostics``, gathered from its parts.
+
+    ``session`` (its counts, read under ``inputs_lock``: the input thread feeds it meanwhile),
+    ``active`` (the active model and its health), ``guidance`` (the campaign's status) and
+    ``healer`` (the heals' key-values). A store that cannot be written is logged too, once
+    for each new sample it could not store (throttled), with why and where.
+    """
+
+    def __init__(self, node, session, inputs_lock, active, guidance, healer):
+        self._node, self._session, self._inputs_lock = node, session, inputs_lock
+        self._active, self._guidance, self._healer = active, guidance, healer
+        self._publisher = node.create_publisher(DiagnosticArray, 'diagnostics', qos.DIAGNOSTICS)
+        self._store_failed_logged = 0
+
+    def publish(self):
+        """Publish the status now."""
+        with self._inputs_lock:   # a snapshot of the counts and the pairer's dwell
+            statistics = self._session.statistics()
+            dwelling_s = self._session.pairer.dwelling_s
+        failed = sum(statistics['store_failed'].values())
+        if failed > self._store_failed_logged:
+            self._node.get_logger().error(
+                f'not storing samples: {WORDS[statistics["store_failure"] or "io"]}; '
+                f'{failed} not stored so far ({self._session.store.path}); storing resumes '
+                'by itself once the store can be written', throttle_duration_sec=10.0)
+            self._store_failed_logged = failed
+        active = self._active
+        reach = None if active.document is None else active.document.get('beyond_campaign')
+        status = calibrator_status(self._session.kinematics.name, active.health,
+                                   active.model_id, active.age(), statistics, dwelling_s,
+                                   self._guidance.campaign, reach,
+                                   self._healer.status(active.model_id))
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self._publisher.publish(array)

@@ -52,7 +52,7 @@ from calib_ros.errors import ConfigError, StorageError
 from calib_ros.methods.registry import check_method
 from calib_ros.ros.calibrator.campaign import CampaignGuidance, CurveMethod
 from calib_ros.ros.calibrator.commands import CommandPath
-from calib_ros.ros.calibrator.diagnostics import calibrator_status
+from calib_ros.ros.calibrator.diagnostics import CalibratorDiagnostics
 from calib_ros.ros.calibrator.heal import HEAL_CHECK_S, Healer
 from calib_ros.ros.calibrator.inputs import InputPath, MAX_DEFER_S
 from calib_ros.ros.calibrator.markers import CalibratorMarkers
@@ -72,8 +72,6 @@ from calib_ros.workflow.health import HealthConfig
 from calib_ros.workflow.model_history import ModelHistory
 from calib_ros.workflow.pairing import CaptureError, PairingConfig
 from calib_ros.workflow.session import CalibrationSession
-from calib_ros.workflow.storage import WORDS
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -121,7 +119,6 @@ class CalibratorNode(ManagedNode):
         self._active = ActiveModel(self._session, ModelHistory(self._model_path),
                                    self._kinematics, self.get_logger(), self.health_config,
                                    lambda: self._markers.publish())
-        self._store_failed_logged = 0
         self._inputs = InputPath(self, self._session, self._inputs_lock, self._kinematics,
                                  self._frame_id, lambda: self._active.model,
                                  lambda: self._active.position_variance)
@@ -137,8 +134,8 @@ class CalibratorNode(ManagedNode):
         self._guidance = CampaignGuidance(self, self._kinematics, self._session.store,
                                           self._worker_outcomes, self._guidance_config())
         self._report_pub = self.create_publisher(String, 'calibrator/report', qos.LATCHED)
-        self._diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics',
-                                                      qos.DIAGNOSTICS)
+        self._diagnostics = CalibratorDiagnostics(self, self._session, self._inputs_lock,
+                                                  self._active, self._guidance, self._healer)
         if not self._active.load():
             self._markers.publish()
         self.get_logger().info(f'robot {self._kinematics.name} (joints '
@@ -178,7 +175,7 @@ class CalibratorNode(ManagedNode):
             self._guidance_config(), self._get('pose_tolerance'),
             self._curve_method))
         self.create_timer(STEER_PERIOD_S, self._steer)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, self._each_second)
         # The solver shares this node's namespace and remappings, so 'calibrator/recalibrate'
         # resolves alike, but not a rename of the node (launch renames every node of a process).
         self.solver_node = Node(
@@ -362,7 +359,8 @@ class CalibratorNode(ManagedNode):
         return response
 
     # -- diagnostics -----------------------------------------------------------------------------
-    def _publish_diagnostics(self):
+    def _each_second(self):
+        """Warm the worker, log its outcomes, check the model, then publish ``diagnostics``."""
         if self._input_thread is not None and self._input_thread.error is not None:
             raise self._input_thread.error   # the input thread has stopped: so does the node
         if not self._worker.started and len(self._session.store):
@@ -378,29 +376,15 @@ class CalibratorNode(ManagedNode):
         # last read, one that is not a check): the markers show them within a period.
         active = self._active
         checked = active.check()
-        health, model_id = active.health, active.model_id
-        self._healer.request_if_due(model_id, health, None if health is None else health.checks)
+        health = active.health
+        self._healer.request_if_due(active.model_id, health,
+                                    None if health is None else health.checks)
         self._markers.note(checked)
         self._markers.publish_if_due()
-        with self._inputs_lock:   # a snapshot: the input thread feeds the session meanwhile
+        with self._inputs_lock:
             if self._inputs.pending_age() >= MAX_DEFER_S:
                 self._inputs.process_pending()   # the inputs went quiet: nothing else will
-            statistics = self._session.statistics()
-            dwelling_s = self._session.pairer.dwelling_s
-        failed = sum(statistics['store_failed'].values())
-        if failed > self._store_failed_logged:
-            self.get_logger().error(
-                f'not storing samples: {WORDS[statistics["store_failure"] or "io"]}; '
-                f'{failed} not stored so far ({self._session.store.path}); storing resumes '
-                'by itself once the store can be written', throttle_duration_sec=10.0)
-            self._store_failed_logged = failed
-        reach = None if active.document is None else active.document.get('beyond_campaign')
-        status = calibrator_status(self._kinematics.name, health, model_id, active.age(),
-                                   statistics, dwelling_s, self._guidance.campaign, reach,
-                                   self._healer.status(model_id))
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self._diagnostics_pub.publish(array)
+        self._diagnostics.publish()
 
     def _on_verify(self, request, response):
         """Answer with the active model's health verdict as JSON (checks up to the call)."""
