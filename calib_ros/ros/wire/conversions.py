@@ -138,14 +138,7 @@ def joint_states_to_arrays(messages, joint_names, limits=None, kinds=None, now_n
             kind = kinds[i] if kinds else None
             problems.setdefault(row, MessageRejected('out_of_limits', limit_problem(
                 joint_names[i], float(values[row, i]), kind, low[i], high[i])))
-    for row in bad_stamps:
-        problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
-    keep = np.ones(len(rows), dtype=bool)
-    for row, err in problems.items():
-        keep[row] = False
-        rejected.append((rows[row], err))
-    rejected.sort(key=lambda item: item[0])
-    return np.array(rows, dtype=int)[keep], stamps[keep], values[keep], rejected
+    return _kept(rows, stamps, values, problems, bad_stamps, rejected, now_ns, max_future_s)
 
 
 def _accepted_alone(msg, joint_names, limits, now_ns, max_future_s) -> 'tuple | None':
@@ -209,6 +202,23 @@ def _stamp_rejection(stamp_ns, now_ns, max_future_s) -> MessageRejected:
                                               f'this clock (at most {max_future_s:g} s)')
 
 
+def _kept(rows, stamps, values, problems, bad_stamps, rejected, now_ns, max_future_s) -> tuple:
+    """
+    Return (rows, stamps, values, rejected) of a batch without its rows that have problems.
+
+    ``problems``: {row: MessageRejected} found so far; a bad stamp is a row's problem where
+    it has no other. Each left out row joins ``rejected`` as (its row, why), in row order.
+    """
+    for row in bad_stamps:
+        problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
+    keep = np.ones(len(rows), dtype=bool)
+    for row, err in problems.items():
+        keep[row] = False
+        rejected.append((rows[row], err))
+    rejected.sort(key=lambda item: item[0])
+    return np.array(rows, dtype=int)[keep], stamps[keep], values[keep], rejected
+
+
 def joint_state_to_array(msg, joint_names, limits=None, kinds=None, now_ns=None,
                          max_future_s=MAX_FUTURE_S) -> tuple:
     """Return (stamp_ns, positions in ``joint_names`` order) of one message, as above."""
@@ -263,14 +273,7 @@ def points_to_arrays(messages, frame_id: str, now_ns=None,
         problems.setdefault(row, MessageRejected('not_metres', f'point {points[row].tolist()} '
                                                                f'is beyond {MAX_POSITION_M:g} '
                                                                'm: millimetres?'))
-    for row in bad_stamps:
-        problems.setdefault(row, _stamp_rejection(int(stamps[row]), now_ns, max_future_s))
-    keep = np.ones(len(rows), dtype=bool)
-    for row, err in problems.items():
-        keep[row] = False
-        rejected.append((rows[row], err))
-    rejected.sort(key=lambda item: item[0])
-    return np.array(rows, dtype=int)[keep], stamps[keep], points[keep], rejected
+    return _kept(rows, stamps, points, problems, bad_stamps, rejected, now_ns, max_future_s)
 
 
 def point_to_array(msg, frame_id: str, now_ns=None, max_future_s=MAX_FUTURE_S) -> tuple:
