@@ -15,10 +15,9 @@ localhost discovery profile (``config/fastdds_localhost.xml``) unless ``localhos
 (a graph that spans hosts).
 """
 
-from calib_ros.ros.tools.launch_actions import managed_nodes
+from calib_ros.ros.tools.launch_actions import localhost_discovery, managed_nodes
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.conditions import IfCondition
+from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.substitutions import FindPackageShare
 
@@ -33,12 +32,6 @@ def generate_launch_description():
     return LaunchDescription([
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='Parameter file of the three nodes.'),
-        DeclareLaunchArgument('localhost_only', default_value='true',
-                              description="Load calib_ros's localhost discovery profile."),
-        SetEnvironmentVariable(
-            'FASTRTPS_DEFAULT_PROFILES_FILE',
-            PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
-                                  'fastdds_localhost.xml']),
-            condition=IfCondition(LaunchConfiguration('localhost_only'))),
+        *localhost_discovery(),
         *nodes,
     ])

@@ -16,13 +16,11 @@ The nodes come up through their managed lifecycle, the calibrator first
 profile unless ``localhost_only:=false``.
 """
 
-from calib_ros.ros.tools.launch_actions import managed_nodes
+from calib_ros.ros.tools.launch_actions import localhost_discovery, managed_nodes
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.conditions import IfCondition
-from launch.substitutions import Command, LaunchConfiguration, PathJoinSubstitution
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import Command, LaunchConfiguration
 from launch_ros.parameter_descriptions import ParameterValue
-from launch_ros.substitutions import FindPackageShare
 
 
 def generate_launch_description():
@@ -43,13 +41,7 @@ def generate_launch_description():
                               description='Source of joint states and tracker points.'),
         DeclareLaunchArgument('data_dir', default_value='',
                               description="The calibrator's data_dir (empty: its default)."),
-        DeclareLaunchArgument('localhost_only', default_value='true',
-                              description="Load calib_ros's localhost discovery profile."),
-        SetEnvironmentVariable(
-            'FASTRTPS_DEFAULT_PROFILES_FILE',
-            PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
-                                  'fastdds_localhost.xml']),
-            condition=IfCondition(LaunchConfiguration('localhost_only'))),
+        *localhost_discovery(),
         *managed_nodes([
             ('calibrator', [robot, {'method': LaunchConfiguration('method'),
                                     'data_dir': LaunchConfiguration('data_dir')}]),

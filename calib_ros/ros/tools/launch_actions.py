@@ -9,13 +9,18 @@ Each node starts with ``autostart`` false and is configured, then activated, by 
 calibrator comes first, so it listens before the sources publish: nothing they send is
 missed, whichever process starts fastest. A node whose configure fails stays unconfigured,
 the reason in its log, and the nodes after it wait for it (``ros2 lifecycle set`` retries).
+:func:`localhost_discovery` gives the processes calib_ros's localhost discovery profile.
 """
 
-from launch.actions import EmitEvent, RegisterEventHandler
+from launch.actions import (
+    DeclareLaunchArgument, EmitEvent, RegisterEventHandler, SetEnvironmentVariable)
+from launch.conditions import IfCondition
 from launch.events import matches_action
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import LifecycleNode
 from launch_ros.event_handlers import OnStateTransition
 from launch_ros.events.lifecycle import ChangeState
+from launch_ros.substitutions import FindPackageShare
 from lifecycle_msgs.msg import Transition
 
 
@@ -48,3 +53,20 @@ def managed_nodes(nodes, **node_options) -> list:
 def _transition(action, transition_id):
     return EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(action),
                                        transition_id=transition_id))
+
+
+def localhost_discovery() -> list:
+    """
+    Return the argument ``localhost_only`` (default true) and the profile it loads.
+
+    With it, every process of the launch loads ``config/fastdds_localhost.xml``; false is for
+    a graph that spans hosts.
+    """
+    return [
+        DeclareLaunchArgument('localhost_only', default_value='true',
+                              description="Load calib_ros's localhost discovery profile."),
+        SetEnvironmentVariable(
+            'FASTRTPS_DEFAULT_PROFILES_FILE',
+            PathJoinSubstitution([FindPackageShare('calib_ros'), 'config',
+                                  'fastdds_localhost.xml']),
+            condition=IfCondition(LaunchConfiguration('localhost_only')))]
