@@ -124,11 +124,8 @@ class AdjointCalibration(BaseEstimator):
         """Return the nominal arm (``arm``; None: the roof bolter's POE form)."""
         return serial_arm(self.arm)
 
-    def _validate(self):
-        """Raise ConfigError for settings the method cannot take."""
-        check_settings(self, self._check_settings)
-
     def _check_settings(self):
+        """Raise ConfigError for a setting it cannot take (through contract.check_settings)."""
         for name, value, allowed in (('regression', self.regression, REGRESSIONS),
                                      ('inputs', self.inputs, INPUT_CHOICES),
                                      ('features', self.features, FEATURES)):
@@ -158,7 +155,7 @@ class AdjointCalibration(BaseEstimator):
         fit on all the poses instead of choosing it again ({'geometry': (the kept stage, the
         prior), 'penalties': the regressions' penalties}); None, the default, chooses all.
         """
-        self._validate()
+        check_settings(self, self._check_settings)
         memory = StageMemory() if self.memory is None else self.memory
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
@@ -361,7 +358,7 @@ class AdjointCalibration(BaseEstimator):
             raise ModelFileError(f'{method} model: expected an object, got {type(state).__name__}')
         try:
             model = cls(arm, seed=state['seed'], **state['settings'])
-            model._validate()
+            check_settings(model, model._check_settings)
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings.regression {model.regression!r} does not '

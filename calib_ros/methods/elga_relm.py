@@ -100,11 +100,8 @@ class ElgaRelmCalibration(BaseEstimator):
     def _widths(self) -> tuple:
         return tuple(int(width) for width in self.bit_widths)
 
-    def _validate(self):
-        """Raise ConfigError for settings the method cannot take."""
-        check_settings(self, self._check_settings)
-
     def _check_settings(self):
+        """Raise ConfigError for a setting it cannot take (through contract.check_settings)."""
         if len(self.bit_widths) != len(self.identified):
             raise ConfigError(f'bit_widths: expected one width per identified parameter '
                               f'({len(self.identified)}), got {len(self.bit_widths)}')
@@ -132,7 +129,7 @@ class ElgaRelmCalibration(BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions: the stage gate also holds each
         session out where there are several.
         """
-        self._validate()
+        check_settings(self, self._check_settings)
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         minimum = 2 if not self.use_relm else 3
@@ -309,7 +306,7 @@ class ElgaRelmCalibration(BaseEstimator):
         try:
             model = cls(kinematics, use_relm=(method == 'elga-relm'), seed=state['seed'],
                         **state['settings'])
-            model._validate()
+            check_settings(model, model._check_settings)
             model.seed_ = model.seed   # the seed its fit used
             names = list(state['parameters']['names'])
             identified = np.asarray(state['parameters']['identified'], dtype=float)

@@ -83,11 +83,8 @@ class LMCalibration(ResidualStage, BaseEstimator):
         """Return the Appendix-A kinematics of ``robot`` (None: the built-in roof bolter)."""
         return roof_bolter_kinematics(self.robot)
 
-    def _validate(self):
-        """Raise ConfigError for settings the method cannot take."""
-        check_settings(self, self._check_settings)
-
     def _check_settings(self):
+        """Raise ConfigError for a setting it cannot take (through contract.check_settings)."""
         if self.start not in ('design', 'elga') or self.solver not in SOLVERS or \
                 self.loss not in LOSSES:
             raise ConfigError(f"start in ('design', 'elga'), solver in {SOLVERS} and loss in "
@@ -113,7 +110,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions: the gates also hold each session out
         where there are several.
         """
-        self._validate()
+        check_settings(self, self._check_settings)
         joints = check_joints(joints, self.kinematics.n_joints)
         measured = np.asarray(measured, dtype=float)
         if joints.shape[0] < 2 * self.cv_folds:
@@ -291,7 +288,7 @@ class LMCalibration(ResidualStage, BaseEstimator):
         try:
             model = cls(roof_bolter_kinematics(kinematics), seed=state['seed'],
                         **state['settings'])
-            model._validate()
+            check_settings(model, model._check_settings)
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')

@@ -82,11 +82,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         self.cv_folds = cv_folds
         self.seed = seed
 
-    def _validate(self):
-        """Raise ConfigError for settings the method cannot take."""
-        check_settings(self, self._check_settings)
-
     def _check_settings(self):
+        """Raise ConfigError for a setting it cannot take (through contract.check_settings)."""
         if not isinstance(self.arm, SerialArm):
             raise ConfigError(f'arm: expected a SerialArm, got {type(self.arm).__name__}')
         names = error_names(self.arm)
@@ -119,7 +116,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         ``sessions`` (N,) labels the samples' sessions (:func:`~calib_ros.methods.selection.
         session_labels`): the gates also hold each session out where there are several.
         """
-        self._validate()
+        check_settings(self, self._check_settings)
         joints = check_joints(joints, self.arm.n_joints)
         measured = np.asarray(measured, dtype=float)
         if measured.shape != (len(joints), 3):
@@ -267,7 +264,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         """Rebuild a fitted method from :meth:`to_dict` output; raise ModelFileError if bad."""
         try:
             model = cls(kinematics, seed=state['seed'], **state['settings'])
-            model._validate()
+            check_settings(model, model._check_settings)
             model.seed_ = model.seed   # the seed its fit used
             if model.method != method:
                 raise ModelFileError(f'settings give {model.method!r}, not {method!r}')
