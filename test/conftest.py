@@ -42,7 +42,8 @@ if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
 
 
 #: The suite's tiers, as pytest markers. ``./scripts/test --fast`` (and ``colcon test``) runs
-#: the tests in none of FAST_EXCLUDES: no process, no middleware, no build, in about a minute.
+#: the tests in none of FAST_EXCLUDES: no process, no middleware, no build, no fit of seconds,
+#: in about a minute.
 TIERS = {
     'ros': 'talks over the ROS 2 middleware in this process (rclpy)',
     'process': 'starts processes: nodes, the command line, a worker, a converter',
@@ -50,8 +51,9 @@ TIERS = {
     'bench': 'runs the benchmark scripts',
     'data': 'reads the shared data beside the checkout (../shared)',
     'sweep': 'a wide property sweep over random arms and pose sets',
+    'heavy': "fits of several seconds each: auto's race, whole campaigns through the CLI",
 }
-FAST_EXCLUDES = ('ros', 'process', 'build', 'bench', 'sweep')
+FAST_EXCLUDES = ('ros', 'process', 'build', 'bench', 'sweep', 'heavy')
 #: The tiers of every test in a module; the fixtures add theirs (``graph``: ros,
 #: ``processes``: process), and a test may carry its own marker.
 MODULE_TIERS = {

@@ -43,6 +43,7 @@ def campaign():
     return twin.nominal, *twin.experiment()
 
 
+@pytest.mark.heavy
 def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its_reason(
         campaign, broken):
     arm, joints, measured = campaign
@@ -58,6 +59,7 @@ def test_a_candidate_that_fails_a_fold_with_any_exception_is_ranked_out_with_its
     assert 'broken: no CV; failed in fold 1: IndexError' in text
 
 
+@pytest.mark.heavy
 def test_forked_processes_rank_and_choose_as_one_process_does(campaign, broken):
     """n_jobs > 1 (the command line's --jobs): the same ranking, choice and failures."""
     arm, joints, measured = campaign
@@ -74,6 +76,7 @@ def test_forked_processes_rank_and_choose_as_one_process_does(campaign, broken):
     np.testing.assert_array_equal(fitted[2].predict(joints), fitted[1].predict(joints))
 
 
+@pytest.mark.heavy
 def test_a_candidate_is_an_estimator_that_each_fit_clones_with_autos_settings(campaign):
     arm, joints, measured = campaign
     cubic = make_method('adjoint-ridge', arm, degree=3)
@@ -152,6 +155,7 @@ def test_a_dropped_candidate_better_than_the_choice_where_they_overlap_runs_agai
     assert ranking[0]['method'] == 'steady' and ranking[0]['folds'] == 5
 
 
+@pytest.mark.heavy
 def test_no_dropped_candidate_beats_the_choice_on_the_folds_they_share():
     twin = ArmTwin(ArmTwinConfig(n_poses=60, seed=1))
     joints, measured = twin.experiment()

@@ -116,6 +116,7 @@ def test_the_compliance_stage_does_no_harm_where_the_arm_does_not_sag(sagging_ar
         plain.predict(fresh) - truth.position(fresh)) + 0.05
 
 
+@pytest.mark.heavy
 def test_the_cli_says_what_the_compliance_stage_did_and_can_leave_it_out(
         sagging_arm, tmp_path, capsys):
     arm, measure = sagging_arm

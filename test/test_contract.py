@@ -39,9 +39,12 @@ def _campaign(robot_name):
 
 CASES = [(robot, method) for robot in ('roof_bolter', 'kuka_lbr_iiwa_7_r800')
          for method in applicable_methods(load_robot(robot))]
+#: CASES, where the fit is auto's race (seconds each) in the heavy tier.
+FITTED_CASES = [pytest.param(*case, marks=pytest.mark.heavy) if case[1] == 'auto' else case
+                for case in CASES]
 
 
-@pytest.mark.parametrize('robot_name, method', CASES)
+@pytest.mark.parametrize('robot_name, method', FITTED_CASES)
 def test_every_method_is_a_scikit_learn_estimator_that_clones_and_refits_alike(
         robot_name, method):
     robot, joints, measured = _campaign(robot_name)
@@ -89,7 +92,7 @@ def test_before_fit_every_method_says_it_is_not_fitted_as_scikit_learn_does(robo
     assert isinstance(caught.value, CalibRosError)
 
 
-@pytest.mark.parametrize('robot_name, method', CASES)
+@pytest.mark.parametrize('robot_name, method', FITTED_CASES)
 def test_every_method_keeps_the_contract(robot_name, method):
     robot, joints, measured = _campaign(robot_name)
     settings = {'cv_folds': 3} if method == 'auto' else {}

@@ -109,7 +109,7 @@ def _degenerate_splits(dataset):
 
 
 @pytest.mark.parametrize('method', ['lm', 'lm-relm', 'adjoint-ridge', 'adjoint-elasticnet',
-                                    'auto'])
+                                    pytest.param('auto', marks=pytest.mark.heavy)])
 def test_no_method_harms_on_degenerate_training_sets(split, method):
     """Item 4 of issue 13: held-out error at most 10 % above the rigid fit's."""
     dataset = read_csv(split[0] / 'all.csv', load_robot(EXAMPLE / 'irb120.yaml'))
@@ -120,6 +120,7 @@ def test_no_method_harms_on_degenerate_training_sets(split, method):
         assert _held_out_rms(method, train, test) <= 1.10 * rigid, name
 
 
+@pytest.mark.heavy
 def test_least_squares_and_auto_on_the_normal_split(split, base_and_target_only):
     _, train, test = split
     # The geometry alone stops at 0.52 mm (its README's quick identification, and lm

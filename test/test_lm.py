@@ -189,6 +189,7 @@ def test_a_residual_stage_on_the_joints_alone_survives_its_model_file(
     assert np.array_equal(load_model(path).predict(test.readings), model.predict(test.readings))
 
 
+@pytest.mark.heavy
 def test_auto_ranks_by_pose_disjoint_cv_and_fits_the_best(pose_split_experiment):
     train = pose_split_experiment.train
     auto = AutoCalibration(candidates=('lm', 'lm-relm', 'elga-relm'), seed=0)

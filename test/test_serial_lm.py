@@ -189,6 +189,7 @@ def test_a_model_file_round_trips_with_its_identifiability():
                 model.constant_fit_.subspace.identifiability.unidentifiable)
 
 
+@pytest.mark.heavy
 def test_auto_returns_the_rigid_fit_when_nothing_beats_it_and_says_so():
     rng = np.random.default_rng(21)
     arm = random_dh_arm(rng, n_joints=6)

@@ -33,7 +33,8 @@ def test_the_urdf_is_a_prismatic_torso_and_seven_revolute_joints():
     assert arm.joint_types == ('prismatic',) + ('revolute',) * 7
 
 
-@pytest.mark.parametrize('method', ['lm', 'lm-relm', 'auto'])
+@pytest.mark.parametrize('method', ['lm', 'lm-relm',
+                                    pytest.param('auto', marks=pytest.mark.heavy)])
 def test_every_least_squares_method_comes_within_1_3x_of_the_noise_floor(campaign, method):
     arm, train, measured, test, truth, floor = campaign
     model = make_method(method, arm, seed=0, estimate_base=True, estimate_tool=True)

@@ -125,6 +125,7 @@ def test_the_toy_method_is_an_option_a_model_file_and_lines_of_the_report(
     assert 'toy-offset: constant offset' in (report / 'index.html').read_text(encoding='utf-8')
 
 
+@pytest.mark.heavy
 def test_the_toy_method_races_in_auto_and_clones_as_an_estimator(toy):
     twin = ArmTwin(ArmTwinConfig(n_poses=30, seed=5))
     labels = [label for label, _ in race_candidates(twin.nominal)]
