@@ -14,7 +14,7 @@ import os
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
 from calib_ros.methods.catalog import single_methods
-from calib_ros.methods.contract import NotFittedError
+from calib_ros.methods.contract import CalibrationModel, NotFittedError
 from calib_ros.methods.race import Race
 from calib_ros.methods.selection import (
     extrapolation_folds, held_out_by_pose, pose_folds, POSE_TOLERANCE, vetoes)
@@ -41,12 +41,12 @@ def race_candidates(robot=None) -> list:
     not beat it. The inner CVs that choose a residual stage or a penalty use fewer folds
     than the methods alone: the outer CV judges each configuration whole.
     """
-    entries = sorted(((entry.order, name, entry) for name, spec in single_methods().items()
+    entries = sorted(((entry.order, name, spec, entry) for name, spec in single_methods().items()
                       for entry in spec.race), key=lambda item: item[0])
     candidates = []
-    for _, name, entry in entries:
+    for _, name, spec, entry in entries:
         try:
-            estimator = single_methods()[name].make(robot, **dict(entry.settings))
+            estimator = spec.make(robot, **dict(entry.settings))
         except ConfigError:
             continue   # Method A on another arm
         candidates.append((entry.label(name), estimator))
@@ -193,7 +193,7 @@ class AutoCalibration(BaseEstimator):
                     except ConfigError:
                         continue   # Method A on another arm
                 elif isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str) \
-                        and getattr(item[1], 'method', None) in methods:
+                        and isinstance(item[1], CalibrationModel) and item[1].method in methods:
                     given.append(item)
                 else:
                     raise ConfigError(f'candidates: {item!r} is neither a method nor a (label, '
