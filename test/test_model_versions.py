@@ -8,8 +8,10 @@ Model files of older versions, as calib_ros wrote them, still load and predict w
 commit), before the stage gates, the CV's choice of inputs, the least squares' prior and the
 same-fold compliance comparison; ``test/data/model_v2/`` files of version 2, before the gates
 judged beyond the trained ranges; ``test/data/model_v3/`` files of version 3, whose gates
-said true or false where ELGA's listed the stages kept. Each with the points its commit's
-code predicted at 8 readings.
+said true or false where ELGA's listed the stages kept; ``test/data/model_v4/`` files of
+version 4 of arms with a prismatic joint (the torso arm, and the roof bolter's POE arm),
+whose constant errors held its scale at nominal, one of them healed. Each with the points
+its commit's code predicted at 8 readings.
 """
 
 import copy
@@ -24,7 +26,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FILES = [path for version in (1, 2, 3)
+FILES = [path for version in (1, 2, 3, 4)
          for path in sorted((ROOT / 'test' / 'data' / f'model_v{version}').glob('*.json'))]
 
 
@@ -57,8 +59,11 @@ def test_migrate_brings_an_older_file_to_the_current_layout_and_leaves_the_file_
     before = copy.deepcopy(document)
     migrated = migrate(document)
     assert document == before   # a copy: the caller's document is not changed
-    assert migrated['version'] == VERSION == 4
-    gate = migrated['model']['stage_cv']
+    assert migrated['version'] == VERSION == 5
+    state = migrated['model']
+    while migrated['method'] == 'healed' and 'inner' in state:
+        state = state['inner']   # a healed model's inner model is brought too
+    gate = state['stage_cv']
     # Every gate lists the stages it kept, from the base stage up.
     assert gate is None or (isinstance(gate['kept'], list)
                             and gate['kept'][0] in ('rigid', 'nominal'))
@@ -85,3 +90,18 @@ def test_a_version_3_gate_that_kept_nothing_lists_the_rigid_fit_alone():
     del gate['kept']
     with pytest.raises(ModelFileError, match='malformed'):
         model_from_document(document, robot)
+
+
+def test_a_version_4_serial_arm_gains_each_prismatic_joints_scale_held_at_nominal():
+    fixture, robot = _fixture(ROOT / 'test' / 'data' / 'model_v4' / 'lm-torso.json')
+    old = fixture['model_file']['model']['parameters']
+    parameters = migrate(fixture['model_file'])['model']['parameters']
+    scale = f'{robot.joint_names[0]}.scale'
+    assert robot.joint_types[0] == 'prismatic' and scale not in old['names']
+    assert parameters['names'] == old['names'] + [scale]
+    assert parameters['identified'][-1] == 0.0 and parameters['std'][-1] == 0.0
+    correlation = np.array(parameters['correlation'])
+    assert_allclose(correlation[:-1, :-1], old['correlation'])
+    assert correlation[-1, -1] == 1.0 and not correlation[-1, :-1].any()
+    model = model_from_document(fixture['model_file'], robot)
+    assert model.constant_fit_.x.size == len(parameters['names'])

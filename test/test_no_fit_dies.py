@@ -8,10 +8,11 @@ The arms are drawn here: standard DH, modified DH and URDF chains of 4 to 8 join
 quarter of them prismatic, with random link geometry. The training sets hold 8 to 60 poses,
 drawn over the limits, or degenerate: a joint that never moves, one within 2.5 % of its
 range, poses clustered about a few configurations, a single joint moving, each pose visited
-four times. The points carry random geometric errors, noise from none to 1 mm, a target
-offset, and sit in a random tracker frame (or in the base frame, as ``--estimate-base``
-off says, most of the time). Whatever comes, a fit returns a model that trains no worse
-than the rigid fit, or raises a CalibRosError that says why: never another exception.
+four times. The points carry random geometric errors (the prismatic joints' scales among
+them), noise from none to 1 mm, a target offset, and sit in a random tracker frame (or in
+the base frame, as ``--estimate-base`` off says, most of the time). Whatever comes, a fit
+returns a model that trains no worse than the rigid fit, or raises a CalibRosError that says
+why: never another exception.
 """
 
 from collections import Counter
@@ -91,9 +92,9 @@ def random_poses(rng, arm, n_poses, kind):
 
 def measure(rng, arm, joints, in_tracker_frame):
     """Return the points of a perturbed ``arm`` with a target offset, noise and a frame."""
-    errors = rng.normal(0.0, float(rng.choice([1e-4, 3e-3])), 6 * (arm.n_joints + 1))
-    twists, g_st0 = arm.with_errors(errors)
-    poses = arm.transform(joints, twists, g_st0)
+    errors = rng.normal(0.0, float(rng.choice([1e-4, 3e-3])),
+                        6 * (arm.n_joints + 1) + len(arm.prismatic_joints))
+    poses = arm.with_geometry(errors).transform(joints)
     tool = rng.uniform(-0.3, 0.3, 3) * rng.random()
     points = poses[:, :3, 3] + poses[:, :3, :3] @ tool
     if in_tracker_frame:

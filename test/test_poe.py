@@ -152,12 +152,51 @@ def test_minimum_norm_errors_explain_each_pose(position_only):
     assert np.max(residual) < 0.01 * np.max(deviation)
 
 
+@pytest.mark.parametrize('arm', [roof_bolter_arm(), iiwa7_arm()], ids=lambda arm: arm.name)
+def test_the_geometry_jacobian_is_the_derivative_of_with_geometry(arm):
+    rng = np.random.default_rng(2)
+    low, high = arm.joint_limits.T
+    joints = rng.uniform(low, high, (5, arm.n_joints))
+    n_errors = 6 * (arm.n_joints + 1) + len(arm.prismatic_joints)
+    assert len(arm.prismatic_joints) == arm.joint_types.count('prismatic')
+    at = arm.with_geometry(rng.normal(0.0, 1e-3, n_errors))
+    position, jacobian = at.position_and_geometry_jacobian(joints)
+    assert jacobian.shape == (5, 3, n_errors)
+    assert_allclose(position, at.position(joints))
+    # The Adjoint columns are position_error_jacobian's; a scale's is its own derivative.
+    assert_allclose(jacobian[:, :, :6 * (arm.n_joints + 1)], at.position_error_jacobian(joints))
+    step = 1e-7
+    for column in range(6 * (arm.n_joints + 1), n_errors):
+        errors = np.zeros(n_errors)
+        errors[column] = step
+        moved = (at.with_geometry(errors).position(joints) - position) / step
+        assert_allclose(moved, jacobian[:, :, column], atol=1e-6)
+
+
+def test_a_prismatic_joints_scale_is_its_twists_length_and_its_readings_gain():
+    arm = roof_bolter_arm()
+    joint = int(arm.prismatic_joints[0])
+    errors = np.zeros(6 * (arm.n_joints + 1) + 1)
+    errors[-1] = 0.004
+    scaled = arm.with_geometry(errors)
+    assert np.linalg.norm(scaled.twists[joint, :3]) == pytest.approx(1.004, abs=1e-12)
+    readings = np.tile(arm.joint_limits.mean(axis=1), (3, 1))
+    readings[:, joint] = [0.2, 0.5, 0.9]
+    longer = readings.copy()
+    longer[:, joint] *= 1.004
+    assert_allclose(scaled.position(readings), arm.position(longer), atol=1e-12)
+    with pytest.raises(ShapeError, match='one per prismatic joint'):
+        arm.with_geometry(errors[:-1])
+
+
 def test_bad_arms_and_inputs_are_refused():
     arm = iiwa7_arm()
     with pytest.raises(ConfigError, match='needs a unit axis'):
         SerialArm('bad', ('j',), ('revolute',), [[0, 0, 0, 0, 0, 2.0]], np.eye(4), [[-1, 1]])
     with pytest.raises(ConfigError, match='prismatic joint j needs w = 0'):
         SerialArm('bad', ('j',), ('prismatic',), [[0, 0, 1, 0, 0, 1.0]], np.eye(4), [[0, 1]])
+    with pytest.raises(ConfigError, match='prismatic joint j needs w = 0 and a direction'):
+        SerialArm('bad', ('j',), ('prismatic',), np.zeros((1, 6)), np.eye(4), [[0, 1]])
     with pytest.raises(ShapeError, match='expected 1 twists'):
         SerialArm('bad', ('j',), ('revolute',), np.zeros((2, 6)), np.eye(4), [[-1, 1]])
     with pytest.raises(ShapeError, match=r'expected \(2, 3\) positions'):

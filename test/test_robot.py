@@ -112,6 +112,17 @@ def test_bad_joints_are_refused_with_their_index(joint_change, message):
         arm_from_description(document)
 
 
+def test_a_prismatic_joints_twist_in_a_description_is_a_unit_direction():
+    # A scale other than 1 is what a calibration identifies, not what a description gives.
+    document = description_of(roof_bolter_arm())
+    extension = document['joints'][2]
+    assert extension['type'] == 'prismatic'
+    extension['twist'] = [2.0 * value for value in extension['twist']]
+    with pytest.raises(ConfigError, match=r'joints\[2\].twist: a prismatic joint needs a unit '
+                                          r'direction v, got \|v\| = 2'):
+        arm_from_description(document)
+
+
 def test_missing_or_unreadable_robot_files_name_the_path(tmp_path):
     with pytest.raises(ConfigError, match='neither a built-in robot'):
         load_robot(tmp_path / 'nowhere.yaml')

@@ -280,14 +280,39 @@ def test_the_rigid_directions_move_the_base_and_the_target_and_nothing_else(seed
     joints = random_poses(rng, arm, 30, 'none')
     base, tool = rigid_directions(arm, ('base',)), rigid_directions(arm, ('tool',))
     xi = rng.normal(0.0, 1e-3, 6)
-    twists, g_st0 = arm.with_errors(base @ xi)
     moved = np.einsum('ij,njk->nik', twist_exp(xi, 1.0)[0], arm.transform(joints))
-    assert np.allclose(arm.transform(joints, twists, g_st0), moved, atol=1e-12)
+    assert np.allclose(arm.with_geometry(base @ xi).transform(joints), moved, atol=1e-12)
     offset = rng.normal(0.0, 1e-3, 3)
-    twists, g_st0 = arm.with_errors(tool @ offset)
     poses = arm.transform(joints)
     shifted = poses[:, :3, 3] + poses[:, :3, :3] @ offset
-    assert np.allclose(arm.transform(joints, twists, g_st0)[:, :3, 3], shifted, atol=1e-8)
+    assert np.allclose(arm.with_geometry(tool @ offset).position(joints), shifted, atol=1e-8)
+
+
+@pytest.mark.parametrize('seed', range(3))
+def test_a_prismatic_joints_scale_is_identified_within_its_sigma(seed):
+    # A linear sensor's gain: no Adjoint error stretches a twist, so it is an error of its own.
+    rng = np.random.default_rng(seed)
+    arm = random_dh_arm(rng, n_joints=5)
+    arm = arm_from_description({
+        'name': 'with_a_slide', 'convention': 'poe', 'g_st0': arm.g_st0.tolist(),
+        'joints': [{'name': name, 'type': 'prismatic' if index == 1 else kind,
+                    'twist': [0.0, 0.6, 0.8, 0.0, 0.0, 0.0] if index == 1 else twist.tolist(),
+                    'limits': [0.0, 0.8] if index == 1 else limits.tolist()}
+                   for index, (name, kind, twist, limits) in enumerate(zip(
+                       arm.joint_names, arm.joint_types, arm.twists, arm.joint_limits))]})
+    names, slides = error_names(arm), arm.prismatic_joints
+    n_adjoint = 6 * (arm.n_joints + 1)
+    assert names[n_adjoint:] == tuple(f'{arm.joint_names[j]}.scale' for j in slides)
+    assert 1 in slides
+    truth = np.concatenate([rng.normal(0.0, 1e-3, n_adjoint),
+                            rng.normal(0.0, 5e-3, len(slides))])
+    joints = random_poses(rng, arm, 60, 'none')
+    points = arm.with_geometry(truth).position(joints) + rng.normal(0.0, 2e-5, (60, 3))
+    fit = fit_constant_errors(arm, joints, points, full=True)
+    found = np.linalg.norm(fit.arm.twists[slides, :3], axis=1) - 1.0
+    sigma = fit.std[n_adjoint:]
+    assert np.all(sigma > 0) and np.all(np.abs(found - truth[n_adjoint:]) < 4 * sigma + 1e-5)
+    assert fit.rmse < 3 * 2e-5 * np.sqrt(3)
 
 
 def test_a_weak_prior_is_what_the_poses_cannot_tell_and_nothing_else():

@@ -155,6 +155,36 @@ def test_the_exported_urdf_gives_the_models_geometry(tmp_path, capsys, arm_kind,
         assert 'cannot go into a URDF' in printed
 
 
+def test_a_prismatic_joints_scale_is_a_note_and_the_urdf_holds_the_rest(tmp_path, capsys):
+    # The torso's linear sensor reads 0.4 % short: no URDF element scales a joint's reading.
+    urdf = ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf'
+    robot = load_robot(urdf)
+    rng = np.random.default_rng(5)
+    errors = np.concatenate([rng.normal(0.0, 5e-4, 6 * (robot.n_joints + 1)), [4e-3]])
+    true_arm = robot.with_geometry(errors)
+    low, high = robot.joint_limits.T
+    joints = rng.uniform(low, high, (60, robot.n_joints))
+    points = true_arm.position(joints) + rng.normal(0.0, 2e-5, (60, 3))
+    model_path, out = tmp_path / 'model.json', tmp_path / 'calibrated.urdf'
+    assert main(['calibrate', '--data', str(_csv(tmp_path, robot, joints, points)), '--out',
+                 str(model_path), '--method', 'lm', '--no-compliance', '--robot',
+                 str(urdf)]) == 0
+    capsys.readouterr()
+    assert main(['export-urdf', '--model', str(model_path), '--urdf', str(urdf), '--out',
+                 str(out), '--robot', str(urdf)]) == 0
+    printed = capsys.readouterr().out
+    from calib_ros.workflow.model_io import load_model
+    model = load_model(model_path, robot)
+    scale = np.linalg.norm(model.identified_arm_.twists[0, :3])
+    assert scale == pytest.approx(1.004, abs=5e-4)
+    assert f'torso_lift_joint {scale:.6f} cannot go into a URDF' in printed
+    fresh = rng.uniform(low, high, (30, robot.n_joints))
+    read = fresh.copy()
+    read[:, 0] *= scale    # the joint states as the note says
+    target = urdf_fk(out.read_text(encoding='utf-8'), 'calibration_target', read)[:, :3, 3]
+    assert np.max(np.abs(target - model.predict_geometric(fresh))) < 1e-6
+
+
 def _csv(tmp_path, robot, joints, points):
     path = tmp_path / 'train.csv'
     Dataset(np.arange(len(joints)) * 1e9, joints, points, robot.joint_names,

@@ -115,7 +115,13 @@ def adjoint(g) -> np.ndarray:
 
 @dataclass
 class SerialArm:
-    """A serial arm in POE form: twists (n, 6) as (v, w), the tool frame at zero, limits."""
+    """
+    A serial arm in POE form: twists (n, 6) as (v, w), the tool frame at zero, limits.
+
+    A revolute joint's axis ``w`` is a unit vector. A prismatic joint's ``v`` is its direction
+    times its reading's scale: a reading of q moves the joint by ``|v| q``. A robot
+    description's is a unit vector; a calibration identifies the scale (:meth:`with_geometry`).
+    """
 
     name: str
     joint_names: tuple
@@ -140,9 +146,9 @@ class SerialArm:
             if kind == 'revolute' and abs(w - 1.0) > 1e-9:
                 raise ConfigError(f'{self.name}: revolute joint {name} needs a unit axis w, '
                                   f'got |w| = {w:g}')
-            if kind == 'prismatic' and (w > 1e-12 or abs(np.linalg.norm(twist[:3]) - 1) > 1e-9):
+            if kind == 'prismatic' and (w > 1e-12 or np.linalg.norm(twist[:3]) < 1e-12):
                 raise ConfigError(f'{self.name}: prismatic joint {name} needs w = 0 and a '
-                                  'unit direction v')
+                                  'direction v')
 
     @property
     def n_joints(self) -> int:
@@ -196,10 +202,10 @@ class SerialArm:
         ``delta = sum_i Ad_{P_(i-1)} (I - Ad_{exp(xi_i q_i)}) eta_i + Ad_{P_n} eta_st``, the
         first-order change ``(g_a g_n^-1 - I)^vee`` of the tool pose (Eq. 9-11).
         """
-        return self._error_jacobian(joints)[1]
+        return self._chain_jacobian(joints)[2]
 
-    def _error_jacobian(self, joints) -> tuple:
-        """Return the tool poses (N, 4, 4) and J_H, from one pass over the chain."""
+    def _chain_jacobian(self, joints) -> tuple:
+        """Return the running products, the tool poses (N, 4, 4) and J_H, in one pass."""
         products, exponentials = self._products_and_exponentials(joints)
         n = self.n_joints
         n_poses = products[0].shape[0]
@@ -208,7 +214,7 @@ class SerialArm:
                                  ad_products[n:]])
         # Block i of (n + 1, N, 6, 6) becomes columns 6 i .. 6 i + 5 of (N, 6, 6 (n + 1)).
         jac = blocks.transpose(1, 2, 0, 3).reshape(n_poses, 6, 6 * (n + 1))
-        return products[n] @ self.g_st0, jac
+        return products, products[n] @ self.g_st0, jac
 
     def position_error_jacobian(self, joints) -> np.ndarray:
         """Return d(position) / dH (N, 3, 6 (n + 1)): ``[I, -hat(p)]`` of the spatial twist."""
@@ -216,9 +222,54 @@ class SerialArm:
 
     def position_and_error_jacobian(self, joints) -> tuple:
         """Return the tool positions (N, 3) and :meth:`position_error_jacobian`, in one pass."""
-        poses, jac = self._error_jacobian(joints)
+        _, poses, jac = self._chain_jacobian(joints)
         p = poses[:, :3, 3]
         return p, jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
+
+    @property
+    def prismatic_joints(self) -> np.ndarray:
+        """Return the indices of the prismatic joints: each one's scale is a geometry error."""
+        return np.flatnonzero(np.asarray(self.joint_types) == 'prismatic')
+
+    def with_geometry(self, errors) -> 'SerialArm':
+        """
+        Return the arm with geometry ``errors`` (6 (n + 1) + k,) applied.
+
+        They are the Adjoint errors (:meth:`with_errors`), then the relative scale errors
+        ``s`` of the k prismatic joints: each one's twist becomes ``(1 + s) xi``, its reading
+        ``q`` moving it by ``(1 + s) q``. The Adjoint errors turn twists and keep their lengths,
+        so a scale is a geometry of its own: a linear sensor's gain.
+        """
+        errors = np.asarray(errors, dtype=float).reshape(-1)
+        size, scaled = 6 * (self.n_joints + 1), self.prismatic_joints
+        if errors.size != size + scaled.size:
+            raise ShapeError(f'{self.name}: expected {size + scaled.size} geometry errors '
+                             f'(6 per joint and the tool, one per prismatic joint), got '
+                             f'{errors.size}')
+        twists, g_st0 = self.with_errors(errors[:size])
+        twists[scaled] *= (1.0 + errors[size:])[:, np.newaxis]
+        return replace(self, twists=twists, g_st0=g_st0)
+
+    def position_and_geometry_jacobian(self, joints) -> tuple:
+        """
+        Return the tool positions (N, 3) and d(position) / d(geometry errors) (N, 3, p).
+
+        The columns are :meth:`with_geometry`'s errors: the Adjoint errors'
+        (:meth:`position_error_jacobian`), then each prismatic joint's scale, whose change
+        moves the tool along the joint's direction in space by its reading, ``R_(j-1) v_j q_j``.
+        """
+        products, poses, jac = self._chain_jacobian(joints)
+        q = check_joints(joints, self.n_joints)
+        p = poses[:, :3, 3]
+        scales = [products[j][:, :3, :3] @ self.twists[j, :3] * q[:, j, np.newaxis]
+                  for j in self.prismatic_joints]
+        return p, np.concatenate([jac[:, :3, :] - hat(p) @ jac[:, 3:, :],
+                                  np.stack(scales, axis=2) if scales
+                                  else np.zeros((len(q), 3, 0))], axis=2)
+
+    def geometry_jacobian(self, joints) -> np.ndarray:
+        """Return d(position) / d(geometry errors) (N, 3, 6 (n + 1) + k) of the arm."""
+        return self.position_and_geometry_jacobian(joints)[1]
 
 
 def with_tool_offset(arm: SerialArm, tool) -> SerialArm:

@@ -191,6 +191,11 @@ def arm_from_description(document) -> SerialArm:
         if g_st0.shape != (4, 4) or not np.all(np.isfinite(g_st0)):
             raise ConfigError('g_st0: expected a 4x4 matrix of finite numbers')
         twists = np.array(rows)
+        for index, (kind, twist) in enumerate(zip(kinds, twists)):
+            # A scale other than 1 is what a calibration finds, never a description's.
+            if kind == 'prismatic' and abs(np.linalg.norm(twist[:3]) - 1.0) > 1e-9:
+                raise ConfigError(f'joints[{index}].twist: a prismatic joint needs a unit '
+                                  f'direction v, got |v| = {np.linalg.norm(twist[:3]):g}')
     else:
         tool = _number_list(document['tool'], 3, 'tool')
         twists, g_st0 = dh_to_poe(np.array(rows), kinds, tool,

@@ -11,8 +11,10 @@ constant Adjoint errors ``eta`` of the registered arm, six per joint and six for
 frame: ``xi_i' = Ad(exp(eta_i)) xi_i`` and ``g_st0' = exp(eta_st) g_st0``. They are a
 complete and redundant description of the geometry: joint offsets, the link parameters of
 any convention (DH, modified DH, URDF joint origins) and base corrections are all
-combinations of them. So the arm's convention does not matter, and what the poses can
-identify is decided on the combinations:
+combinations of them. An Adjoint keeps a twist's length, so each prismatic joint has one
+error more, its reading's scale (a linear sensor's gain: ``xi_i' = (1 + s_i) xi_i``,
+:meth:`~calib_ros.kinematics.poe.SerialArm.with_geometry`). So the arm's convention does not
+matter, and what the poses can identify is decided on the combinations:
 
 * **Identifiable subspace** (:mod:`calib_ros.methods.identifiability`). The position
   Jacobian's columns are scaled by the size an error may have (``PRIOR_SCALE``), and its SVD
@@ -91,7 +93,7 @@ class ConstantErrorFit(OptimizeResult):
 
     def position_covariance(self, joints) -> np.ndarray:
         """Return the identified arm's position covariance (N, 3, 3) m^2 from the errors'."""
-        jacobian = self.arm.position_error_jacobian(joints)
+        jacobian = self.arm.geometry_jacobian(joints)
         covariance = self.correlation * np.outer(self.std, self.std)
         return jacobian @ covariance @ np.swapaxes(jacobian, 1, 2)
 
@@ -152,8 +154,7 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         # Each pass linearizes at the arm the last one ended with: the combinations that
         # positions cannot see turn as the arm changes, and a basis fixed at the start would
         # leave second-order errors (micrometres per mrad squared) unreachable.
-        jacobian = projection.apply(current.position_error_jacobian(joints)
-                                    .reshape(-1, len(names)))
+        jacobian = projection.apply(current.geometry_jacobian(joints).reshape(-1, len(names)))
         subspace = base_parameters(jacobian, names, free) if full and prior is None else \
             identifiable_subspace(jacobian, names, noise, free, prior is not None)
         if prior is not None:
@@ -163,8 +164,7 @@ def fit_constant_errors(arm: SerialArm, joints, points, noise_std=None, fixed=()
         if passed is None:
             break
         step = subspace.basis @ z
-        twists, g_st0 = current.with_errors(step)
-        current, errors = replace(current, twists=twists, g_st0=g_st0), errors + step
+        current, errors = current.with_geometry(step), errors + step
         solution, solved = passed, subspace
         if estimated:
             # The noise from the calibrated residual, its degrees of freedom counted.
@@ -233,7 +233,7 @@ def _linearized_noise(arm, joints, residual, free, projection) -> float:
     A first estimate for the threshold: the rigid fit's residual would hold all the
     geometric error too (100 mm on the roof bolter), and admit almost nothing.
     """
-    jacobian = projection.apply(arm.position_error_jacobian(joints)
+    jacobian = projection.apply(arm.geometry_jacobian(joints)
                                 .reshape(len(residual), -1))[:, free]
     step, _, rank, _ = np.linalg.lstsq(jacobian, -residual, rcond=STRUCTURAL_TOLERANCE)
     left = residual + jacobian @ step
@@ -269,14 +269,14 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
         solver = 'trf'
 
     last = {}
+    n_adjoint = 6 * (arm.n_joints + 1)
 
     def current(z):
         # The solvers ask for the Jacobian where they last asked for the residuals: the arm
         # there, and the twist terms it keeps, are made once.
         key = z.tobytes()
         if last.get('z') != key:
-            twists, g_st0 = arm.with_errors(basis @ z)
-            last.update(z=key, arm=replace(arm, twists=twists, g_st0=g_st0))
+            last.update(z=key, arm=arm.with_geometry(basis @ z))
         return last['arm']
 
     def residuals(z):
@@ -288,11 +288,15 @@ def _solve(arm, joints, points, basis, z0, solver, loss, f_scale, projection,
 
     def jacobian(z):
         # The error Jacobian at the current arm is for errors composed on top of it; the
-        # left Jacobian of SE(3) maps a change of the errors themselves onto those.
-        left = _left_jacobians((basis @ z).reshape(-1, 6))      # (n + 1, 6, 6)
-        error_jacobian = current(z).position_error_jacobian(joints).reshape(
-            -1, len(left), 6)
-        composed = np.einsum('mbi,bij->mbj', error_jacobian, left).reshape(-1, basis.shape[0])
+        # left Jacobian of SE(3) maps a change of the errors themselves onto those, and a
+        # scale's column is per unit of the twist it started from, (1 + s) shorter.
+        step = basis @ z
+        left = _left_jacobians(step[:n_adjoint].reshape(-1, 6))      # (n + 1, 6, 6)
+        geometry = current(z).geometry_jacobian(joints).reshape(-1, basis.shape[0])
+        composed = np.hstack([
+            np.einsum('mbi,bij->mbj', geometry[:, :n_adjoint].reshape(-1, len(left), 6),
+                      left).reshape(-1, n_adjoint),
+            geometry[:, n_adjoint:] / (1.0 + step[n_adjoint:])])
         fitted = projection.apply(composed @ basis)
         if prior is None:
             return fitted

@@ -100,9 +100,15 @@ NAMED_COMPONENTS = 3
 
 
 def error_names(arm: SerialArm) -> tuple:
-    """Return the names of the 6 (n + 1) Adjoint errors: ``<joint>.<component>``, ``tool.*``."""
+    """
+    Return the names of the geometry errors: ``SerialArm.with_geometry``'s.
+
+    The 6 (n + 1) Adjoint errors, ``<joint>.<component>`` and ``tool.*``, then each prismatic
+    joint's scale, ``<joint>.scale``.
+    """
+    scales = tuple(f'{arm.joint_names[joint]}.scale' for joint in arm.prismatic_joints)
     return tuple(f'{owner}.{component}' for owner in (*arm.joint_names, 'tool')
-                 for component in ERROR_COMPONENTS)
+                 for component in ERROR_COMPONENTS) + scales
 
 
 def describe_combination(direction, names) -> str:
@@ -206,23 +212,26 @@ def base_parameters(jacobian, names, free=None) -> Subspace:
 
 def rigid_directions(arm: SerialArm, frames=('base', 'tool')) -> np.ndarray:
     """
-    Return the Adjoint errors (6 (n + 1), k) that move ``frames`` of ``arm`` rigidly.
+    Return the geometry errors (:func:`error_names`, k) that move ``frames`` of ``arm`` rigidly.
 
     A base motion ``exp(xi)`` is the same error ``xi`` on every twist and on the tool frame;
     a target offset ``t`` in the tool frame is the tool frame's error ``Ad(g_st0) (t, 0)``.
+    Neither changes a prismatic joint's scale.
     """
     unknown = sorted(set(frames) - {'base', 'tool'})
     if unknown:
         raise ConfigError(f"flat_prior: expected 'base' and/or 'tool', got {unknown}")
-    n = arm.n_joints
-    columns = []
+    n, n_params = arm.n_joints, len(error_names(arm))
+    columns = [np.zeros((n_params, 0))]
     if 'base' in frames:
-        columns.append(np.tile(np.eye(6), (n + 1, 1)))
+        base = np.zeros((n_params, 6))
+        base[:6 * (n + 1)] = np.tile(np.eye(6), (n + 1, 1))
+        columns.append(base)
     if 'tool' in frames:
-        tool = np.zeros((6 * (n + 1), 3))
-        tool[6 * n:] = adjoint(arm.g_st0)[:, :3]
+        tool = np.zeros((n_params, 3))
+        tool[6 * n:6 * (n + 1)] = adjoint(arm.g_st0)[:, :3]
         columns.append(tool)
-    return np.hstack(columns) if columns else np.zeros((6 * (n + 1), 0))
+    return np.hstack(columns)
 
 
 def orthogonal_projector(directions) -> np.ndarray:

@@ -17,6 +17,7 @@ from calib_ros.methods.lm import LOSSES, SOLVERS
 from calib_ros.methods.roof_bolter_lm import LMCalibration
 from calib_ros.methods.serial_lm import SerialLMCalibration
 from calib_ros.methods.spec import MethodSpec, PLACING_SETTINGS, RaceEntry, Setting
+import numpy as np
 
 LEAST_SQUARES_SETTINGS = (
     Setting('lm_solver', 'trf', "scipy's least_squares method: trf (bounded) or lm (MINPACK, "
@@ -77,17 +78,42 @@ def _from_version_1(state) -> None:
     state.setdefault('compliance', None)
 
 
+def _from_version_4(state) -> None:
+    """
+    Give a serial arm's constant errors of version 4 each prismatic joint's scale.
+
+    Version 5 identifies it with the Adjoint errors (``<joint>.scale``, last); a version-4 fit
+    held it at nominal: zero, with no sigma and no correlation.
+    """
+    if 'nominal_arm' not in state:
+        return
+    parameters = state['parameters']
+    names = parameters['names']
+    twists = np.asarray(state['nominal_arm']['twists'], dtype=float)
+    scales = [f"{names[6 * joint].rsplit('.', 1)[0]}.scale"
+              for joint, twist in enumerate(twists) if np.linalg.norm(twist[3:]) < 1e-12]
+    if not scales or scales[0] in names:
+        return
+    correlation = np.eye(len(names) + len(scales))
+    correlation[:len(names), :len(names)] = parameters['correlation']
+    zeros = [0.0] * len(scales)
+    parameters.update(names=names + scales, design=parameters['design'] + zeros,
+                      identified=parameters['identified'] + zeros,
+                      fitted=parameters['fitted'] + scales, std=parameters['std'] + zeros,
+                      correlation=correlation.tolist())
+
+
+_MIGRATIONS = {1: _from_version_1, 4: _from_version_4}
 _SHARED = {'arguments': _arguments, 'family': 'lm*', 'places_frames': True,
            'tool_with_base': True, 'shares_stages': True}
 #: The least-squares methods; the inner CVs of auto's residual candidates use 3 folds.
 SPECS = (
     MethodSpec('lm', _maker(False), _read,
                settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
-               migrations={1: _from_version_1}, race=(RaceEntry(1),), geometric=True,
-               **_SHARED),
+               migrations=_MIGRATIONS, race=(RaceEntry(1),), geometric=True, **_SHARED),
     MethodSpec('lm-relm', _maker(True), _read,
                settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
-               migrations={1: _from_version_1}, race=(RaceEntry(5, (('cv_folds', 3),)),),
+               migrations=_MIGRATIONS, race=(RaceEntry(5, (('cv_folds', 3),)),),
                **_SHARED),
     MethodSpec('elga-lm-relm', _elga_lm_relm, LMCalibration.from_dict,
                settings=(*LEAST_SQUARES_SETTINGS, *PLACING_SETTINGS),

@@ -21,7 +21,7 @@ def parameter_unit(name) -> str:
     """Return the unit of a parameter's value times 1000: 'mm', 'mrad' or '‰'."""
     if name in ANGLE_PARAMETERS or name.endswith(('.wx', '.wy', '.wz')):
         return 'mrad'
-    return '‰' if name.startswith('scale_') else 'mm'
+    return '‰' if name.startswith('scale_') or name.endswith('.scale') else 'mm'
 
 
 def identifiability_lines(identifiability, stage_cv, warnings) -> list:

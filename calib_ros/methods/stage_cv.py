@@ -116,7 +116,7 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
         rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
         if geometry == 'rigid':
             return rigid, np.zeros((rigid.shape[1],) * 2), residual
-        errors = fitted_arm.position_error_jacobian(joints).reshape(residual.size, -1)[:, free]
+        errors = fitted_arm.geometry_jacobian(joints).reshape(residual.size, -1)[:, free]
         if geometry == 'prior':
             return errors, Prior.weight_of(noise, prior_std) ** 2 * beyond, residual
         subspace = base_parameters(errors, free_names) if geometry == 'full' else \

@@ -10,11 +10,12 @@ same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 f
 the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
 method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
 
-Version 4 holds every key of a method's state, null where a stage did not run, and a stage
-gate's ``kept`` is the list of the stages it kept, whatever the method. Older files, written
-before some stages existed, lack the keys of those stages; :func:`migrate` brings them to
-version 4 as they are read, a version at a time, by the file's own steps and by its method's
-(the ``migrations`` of its spec), so the methods read one layout.
+Version 5 holds every key of a method's state, null where a stage did not run; a stage
+gate's ``kept`` is the list of the stages it kept, whatever the method; a serial arm's
+constant errors hold each prismatic joint's scale. Older files, written before some stages
+existed, lack the keys of those stages; :func:`migrate` brings them to version 5 as they are
+read, a version at a time, by the file's own steps and by its method's (the ``migrations``
+of its spec, for a healed model's inner models too), so the methods read one layout.
 """
 
 import copy
@@ -32,8 +33,8 @@ from calib_ros.workflow.dataset import atomic_write_text
 from calib_ros.workflow.storage import storage_error
 
 FORMAT = 'calib_ros-model'
-VERSION = 4
-SUPPORTED_VERSIONS = (1, 2, 3, 4)
+VERSION = 5
+SUPPORTED_VERSIONS = (1, 2, 3, 4, 5)
 UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
 
 
@@ -159,17 +160,26 @@ def _from_version_3(document: dict) -> None:
     squares, said whether its stage was kept (true or false); ELGA's listed its stages. Version
     4 lists the kept stages in every gate. A healed model's inner model is brought too.
     """
-    method, state = document['method'], document['model']
-    while method == HealedModel.method:
-        method, state = state['inner_method'], state['inner']
+    state = _method_states(document)[-1][1]
     gate = state.get('stage_cv')
     if gate is not None and isinstance(gate['kept'], bool):
         stage = 'constant_errors' if 'constant_errors' in gate else 'least_squares'
         gate['kept'] = ['rigid', stage] if gate['kept'] else ['rigid']
 
 
-#: Each version's step to the next.
+#: Each version's step to the next, where the file's layout changed (a method's own steps
+#: are its spec's).
 _MIGRATIONS = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3}
+
+
+def _method_states(document) -> list:
+    """Return [(method, state)] of the file's model and of each model a healed one wraps."""
+    method, state = document['method'], document['model']
+    states = [(method, state)]
+    while method == HealedModel.method:
+        method, state = state['inner_method'], state['inner']
+        states.append((method, state))
+    return states
 
 
 def _readable() -> dict:
@@ -182,11 +192,14 @@ def migrate(document: dict) -> dict:
     if document.get('version') == VERSION:
         return document
     document = copy.deepcopy(document)
-    own = _readable().get(document['method'])
+    readable = _readable()
     while document['version'] != VERSION:
-        _MIGRATIONS[document['version']](document)
-        if own is not None and document['version'] in own.migrations:
-            own.migrations[document['version']](document['model'])
+        if document['version'] in _MIGRATIONS:
+            _MIGRATIONS[document['version']](document)
+        for method, state in _method_states(document):
+            own = readable.get(method)
+            if own is not None and document['version'] in own.migrations:
+                own.migrations[document['version']](state)
         document['version'] += 1
     return document
 

@@ -28,14 +28,15 @@ def identifiable_jacobians(robot, joints, columns=None) -> tuple:
     """
     Return (Jacobians (N, 3, p), names, columns) of the parameters ``joints`` can identify.
 
-    The parameters are a serial arm's Adjoint errors, or the roof bolter's identified set of
-    Appendix A; ``columns`` (as returned before) takes those parameters instead of judging
-    them again at ``joints``.
+    The parameters are a serial arm's geometry errors (the Adjoint errors, then each prismatic
+    joint's scale), or the roof bolter's identified set of Appendix A; ``columns`` (as returned
+    before) takes those parameters instead of judging them again at ``joints``.
     """
     if isinstance(robot, SerialArm):
-        full = robot.position_error_jacobian(joints)
+        full = robot.geometry_jacobian(joints)
         names = [f'{kind}{axis}_{index + 1}' for index in range(robot.n_joints + 1)
-                 for kind in ('v', 'w') for axis in 'xyz']
+                 for kind in ('v', 'w') for axis in 'xyz'] + \
+            [f'scale_{index + 1}' for index in robot.prismatic_joints]
     else:
         model = ExtendedModel(robot)
         mask = [name in DEFAULT_IDENTIFIED for name in model.names]

@@ -101,7 +101,9 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
         frame = np.eye(4)
         axis = nominal_frame[:3, :3] @ joint_axis(joint)
         if joint.get('type') == 'prismatic':
-            frame[:3, :3] = _smallest_rotation(axis, v) @ nominal_frame[:3, :3]
+            # Its length is the reading's scale (the notes): the URDF's axis is a direction.
+            frame[:3, :3] = _smallest_rotation(axis, v / np.linalg.norm(v)) @ \
+                nominal_frame[:3, :3]
             frame[:3, 3] = nominal_frame[:3, 3]
         else:
             frame[:3, :3] = _smallest_rotation(axis, w) @ nominal_frame[:3, :3]
@@ -126,6 +128,13 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
     if chosen.compliance_ is not None:
         notes.append(f"the {chosen.method} model's joint compliance under gravity cannot go "
                      'into a URDF: the URDF has the unloaded geometry')
+    scales = np.linalg.norm(identified.twists[identified.prismatic_joints, :3], axis=1)
+    scaled = [f'{identified.joint_names[joint]} {scale:.6f}'
+              for joint, scale in zip(identified.prismatic_joints, scales)
+              if abs(scale - 1.0) > MATCH_TOLERANCE]
+    if scaled:
+        notes.append('the identified scale of the readings of ' + ', '.join(scaled)
+                     + ' cannot go into a URDF: multiply those joint states by it')
     joint_range = chosen.joint_range_
     if joint_range is not None and joint_range.narrow.any():
         notes.append('the model fades its correction beyond the trained range of '
