@@ -6,7 +6,7 @@
 import json
 
 from calib_ros.errors import CalibrationError, ConfigError, ModelFileError
-from calib_ros.kinematics.poe import iiwa7_arm
+from calib_ros.kinematics.poe import iiwa7_arm, roof_bolter_arm
 from calib_ros.methods.adjoint import AdjointCalibration, INPUTS
 from calib_ros.methods.constant_errors import fit_constant_errors
 from calib_ros.methods.error_regressions import power_features
@@ -175,6 +175,23 @@ def test_roof_bolter_with_method_b_beats_elga_relm_on_the_same_pose_split(
         model = make_method(method, seed=0).fit(train.readings, train.measured)
         errors[method] = np.sqrt(np.mean((model.predict(test.readings) - test.measured) ** 2))
     assert errors['adjoint-ridge'] < errors['elga-relm'] < 0.03
+
+
+def test_method_b_identifies_the_boom_extension_sensors_scale_and_says_it():
+    # The roof bolter's extension reads 0.5 % long: an Adjoint error cannot stretch a twist.
+    arm = roof_bolter_arm()
+    rng = np.random.default_rng(8)
+    errors = np.concatenate([rng.normal(0.0, 1e-3, 6 * (arm.n_joints + 1)), [-5e-3]])
+    low, high = arm.joint_limits.T
+    joints = rng.uniform(low, high, (120, arm.n_joints))
+    points = arm.with_geometry(errors).position(joints) + rng.normal(0.0, 1e-4, (120, 3))
+    model = make_method('adjoint-ridge', arm, seed=0).fit(joints, points)
+    scale = np.linalg.norm(model.identified_arm_.twists[2, :3])
+    assert arm.joint_types[2] == 'prismatic' and scale == pytest.approx(0.995, abs=5e-4)
+    assert any(f'boom_extension {scale:.5f}' in line for line in model.summary_lines())
+    fresh = rng.uniform(low, high, (200, arm.n_joints))
+    truth = arm.with_geometry(errors).position(fresh)
+    assert np.sqrt(np.mean(np.sum((model.predict(fresh) - truth) ** 2, axis=1))) < 3e-4
 
 
 def test_adjoint_tables_have_the_papers_rows():

@@ -178,6 +178,7 @@ def test_a_prismatic_joints_scale_is_a_note_and_the_urdf_holds_the_rest(tmp_path
     scale = np.linalg.norm(model.identified_arm_.twists[0, :3])
     assert scale == pytest.approx(1.004, abs=5e-4)
     assert f'torso_lift_joint {scale:.6f} cannot go into a URDF' in printed
+    assert any(f'torso_lift_joint {scale:.5f}' in line for line in model.summary_lines())
     fresh = rng.uniform(low, high, (30, robot.n_joints))
     read = fresh.copy()
     read[:, 0] *= scale    # the joint states as the note says

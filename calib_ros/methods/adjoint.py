@@ -39,7 +39,7 @@ from calib_ros.methods.extrapolation import (
 from calib_ros.methods.identifiability import Identifiability
 from calib_ros.methods.model_state import (
     arm_state, check_nominal, constructor_settings, read_base_state, stored_arm, stored_array)
-from calib_ros.methods.report_lines import identifiability_lines, narrow_lines
+from calib_ros.methods.report_lines import identifiability_lines, narrow_lines, scale_lines
 from calib_ros.methods.rigid import fit_base_and_tool
 from calib_ros.methods.selection import pose_folds
 from calib_ros.methods.spec import MethodSpec, PAPER_STAGES, PLACING_SETTINGS, RaceEntry, Setting
@@ -322,7 +322,7 @@ class AdjointCalibration(BaseEstimator):
                 + (f'; {self.unconverged_fits_} CV fits stopped at the iteration limit'
                    if self.unconverged_fits_ else ''),
                 *identifiability_lines(self.identifiability_, self.stage_cv_, warnings),
-                *narrow_lines(self)]
+                *scale_lines(self), *narrow_lines(self)]
 
     def to_dict(self) -> dict:
         """Return the fitted method as JSON types (the model file's method part)."""

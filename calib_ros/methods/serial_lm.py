@@ -24,7 +24,8 @@ from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, constructor_settings, read_base_state, stored_arm,
     stored_array)
 from calib_ros.methods.report_lines import (
-    compliance_lines, identifiability_lines, narrow_lines, parameter_unit, residual_line)
+    compliance_lines, identifiability_lines, narrow_lines, parameter_unit, residual_line,
+    scale_lines)
 from calib_ros.methods.residual import ResidualStage
 from calib_ros.methods.stage_cv import fitted_stages
 from calib_ros.metrics import flag_outliers, MM
@@ -228,6 +229,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
                      for i in largest)]
         lines.extend(identifiability_lines(fit.subspace.identifiability, self.stage_cv_,
                                            warnings))
+        lines.extend(scale_lines(self))
         lines.extend(compliance_lines(self))
         lines.extend(narrow_lines(self))
         if self.residual:
