@@ -141,14 +141,20 @@ class SerialArm:
             raise ShapeError(f'{self.name}: expected {n} twists (n, 6), types and limits '
                              f'(n, 2) and a 4x4 g_st0; got twists {self.twists.shape}, '
                              f'limits {self.joint_limits.shape}, g_st0 {self.g_st0.shape}')
-        for name, kind, twist in zip(self.joint_names, self.joint_types, self.twists):
-            w = np.linalg.norm(twist[3:])
-            if kind == 'revolute' and abs(w - 1.0) > 1e-9:
+        # All the joints at once: a least-squares fit makes an arm at every evaluation.
+        kinds = np.asarray(self.joint_types)
+        v = np.linalg.norm(self.twists[:, :3], axis=1)
+        w = np.linalg.norm(self.twists[:, 3:], axis=1)
+        revolute = (kinds == 'revolute') & (np.abs(w - 1.0) > 1e-9)
+        prismatic = (kinds == 'prismatic') & ((w > 1e-12) | (v < 1e-12))
+        if revolute.any() or prismatic.any():
+            joint = int(np.argmax(revolute | prismatic))
+            name = self.joint_names[joint]
+            if revolute[joint]:
                 raise ConfigError(f'{self.name}: revolute joint {name} needs a unit axis w, '
-                                  f'got |w| = {w:g}')
-            if kind == 'prismatic' and (w > 1e-12 or np.linalg.norm(twist[:3]) < 1e-12):
-                raise ConfigError(f'{self.name}: prismatic joint {name} needs w = 0 and a '
-                                  'direction v')
+                                  f'got |w| = {w[joint]:g}')
+            raise ConfigError(f'{self.name}: prismatic joint {name} needs w = 0 and a '
+                              'direction v')
 
     @property
     def n_joints(self) -> int:
