@@ -11,6 +11,7 @@ from calib_ros.cli import main
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.rigid import fit_base_and_tool
+from calib_ros.methods.stage_cv import StageMemory
 from calib_ros.workflow.dataset import read_csv
 import numpy as np
 import pytest
@@ -87,11 +88,14 @@ def test_converter_refuses_a_missing_directory(tmp_path, capsys):
     assert 'cannot read' in capsys.readouterr().err
 
 
-def _held_out_rms(method, train, test):
+def _held_out_rms(method, train, test, memory=None):
+    """Return ``method``'s held-out RMS (mm); ``memory``: a StageMemory the fits share."""
     arm = load_robot(EXAMPLE / 'irb120.yaml')
     # auto with three folds instead of its five: the suite's time (it still picks lm here).
     # In one process: the suite runs a test per core already (test_auto tests the fork pool).
     settings = {'cv_folds': 3} if method == 'auto' else {}
+    if memory is not None:
+        settings['memory'] = memory
     model = make_method(method, arm, seed=0, estimate_base=True, estimate_tool=True,
                         **settings).fit(train.joints, train.positions)
     return rms_mm(model.predict(test.joints), test.positions)
@@ -138,7 +142,11 @@ def test_least_squares_on_37_pose_campaigns_is_near_the_best_and_never_above_rig
         rows = rng.choice(len(dataset), 37, replace=False)
         train = dataset.subset(rows)
         test = dataset.subset(np.setdiff1d(np.arange(len(dataset)), rows))
-        held_out = {method: _held_out_rms(method, train, test)
+        # One memory for the set, as auto gives its candidates: lm, lm-relm and Method B fit
+        # the same rigid stage and constant errors on it, and the results are the same fits.
+        memory = StageMemory()
+        held_out = {method: _held_out_rms(method, train, test,
+                                          None if method == 'rigid' else memory)
                     for method in ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'adjoint-lasso')}
         assert held_out['lm'] <= held_out['rigid'], (index, held_out)
         assert held_out['lm'] <= 1.05 * min(held_out.values()), (index, held_out)
