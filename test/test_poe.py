@@ -180,6 +180,8 @@ def test_a_prismatic_joints_scale_is_its_twists_length_and_its_readings_gain():
     errors[-1] = 0.004
     scaled = arm.with_geometry(errors)
     assert np.linalg.norm(scaled.twists[joint, :3]) == pytest.approx(1.004, abs=1e-12)
+    assert_allclose(scaled.reading_scales, [1.004], atol=1e-12)
+    assert_allclose(arm.reading_scales, [1.0], atol=1e-12)
     readings = np.tile(arm.joint_limits.mean(axis=1), (3, 1))
     readings[:, joint] = [0.2, 0.5, 0.9]
     longer = readings.copy()

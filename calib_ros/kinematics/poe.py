@@ -228,14 +228,23 @@ class SerialArm:
 
     def position_and_error_jacobian(self, joints) -> tuple:
         """Return the tool positions (N, 3) and :meth:`position_error_jacobian`, in one pass."""
-        _, poses, jac = self._chain_jacobian(joints)
+        return self._position_jacobian(joints)[1:]
+
+    def _position_jacobian(self, joints) -> tuple:
+        """Return the running products, the tool positions and d(position) / dH, in one pass."""
+        products, poses, jac = self._chain_jacobian(joints)
         p = poses[:, :3, 3]
-        return p, jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
+        return products, p, jac[:, :3, :] - hat(p) @ jac[:, 3:, :]
 
     @property
     def prismatic_joints(self) -> np.ndarray:
         """Return the indices of the prismatic joints: each one's scale is a geometry error."""
         return np.flatnonzero(np.asarray(self.joint_types) == 'prismatic')
+
+    @property
+    def reading_scales(self) -> np.ndarray:
+        """Return each prismatic joint's reading scale (k,): its twist's length, 1 nominal."""
+        return np.linalg.norm(self.twists[self.prismatic_joints, :3], axis=1)
 
     def with_geometry(self, errors) -> 'SerialArm':
         """
@@ -264,13 +273,11 @@ class SerialArm:
         (:meth:`position_error_jacobian`), then each prismatic joint's scale, whose change
         moves the tool along the joint's direction in space by its reading, ``R_(j-1) v_j q_j``.
         """
-        products, poses, jac = self._chain_jacobian(joints)
+        products, p, adjoint_columns = self._position_jacobian(joints)
         q = check_joints(joints, self.n_joints)
-        p = poses[:, :3, 3]
         scales = [products[j][:, :3, :3] @ self.twists[j, :3] * q[:, j, np.newaxis]
                   for j in self.prismatic_joints]
-        return p, np.concatenate([jac[:, :3, :] - hat(p) @ jac[:, 3:, :],
-                                  np.stack(scales, axis=2) if scales
+        return p, np.concatenate([adjoint_columns, np.stack(scales, axis=2) if scales
                                   else np.zeros((len(q), 3, 0))], axis=2)
 
     def geometry_jacobian(self, joints) -> np.ndarray:

@@ -10,7 +10,6 @@ are the ones it builds them from. Figures are printed in mm, mrad and per mille.
 
 from calib_ros.methods.lm import BASE_NAMES
 from calib_ros.metrics import MM
-import numpy as np
 
 #: The parameters that are angles (the rest are lengths, and the extension scale); their
 #: SI values times 1000 are mrad (angles), mm (lengths) and per mille (the scale).
@@ -71,10 +70,9 @@ def scale_lines(model) -> list:
     if model.stage_cv_ is None or 'constant_errors' not in model.stage_cv_['kept'] or \
             not len(arm.prismatic_joints):
         return []
-    scales = np.linalg.norm(arm.twists[arm.prismatic_joints, :3], axis=1)
     return ['reading scale identified (a joint moves scale x its reading): ' + ', '.join(
         f'{arm.joint_names[joint]} {scale:.5f} ({(scale - 1.0) * MM:+.2f} ‰)'
-        for joint, scale in zip(arm.prismatic_joints, scales))]
+        for joint, scale in zip(arm.prismatic_joints, arm.reading_scales))]
 
 
 def narrow_lines(model) -> list:

@@ -128,9 +128,8 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
     if chosen.compliance_ is not None:
         notes.append(f"the {chosen.method} model's joint compliance under gravity cannot go "
                      'into a URDF: the URDF has the unloaded geometry')
-    scales = np.linalg.norm(identified.twists[identified.prismatic_joints, :3], axis=1)
     scaled = [f'{identified.joint_names[joint]} {scale:.6f}'
-              for joint, scale in zip(identified.prismatic_joints, scales)
+              for joint, scale in zip(identified.prismatic_joints, identified.reading_scales)
               if abs(scale - 1.0) > MATCH_TOLERANCE]
     if scaled:
         notes.append('the identified scale of the readings of ' + ', '.join(scaled)
