@@ -17,13 +17,23 @@ from rclpy.parameter_client import AsyncParameterClient
 DISCOVERY_S = 60.0
 
 
-def worker_pids(pid) -> list:
-    """Return the calib_ros.worker processes among ``pid``'s children (Linux /proc)."""
+def worker_pids(pid, preload=None) -> list:
+    """
+    Return the calib_ros.worker processes among ``pid``'s children (Linux /proc).
+
+    ``preload``: only the workers started to import these modules (``Worker(preload)``), which
+    tells the solver's worker from the learning curve's whatever their niceness: the parent
+    sets that just after the start, so a worker read at once may still be at 0.
+    """
     workers = []
     for task in Path(f'/proc/{pid}/task').iterdir():
         try:   # a thread or a child may end while it is read
             for child in (task / 'children').read_text().split():
-                if b'calib_ros.worker' in Path(f'/proc/{child}/cmdline').read_bytes():
+                command = Path(f'/proc/{child}/cmdline').read_bytes().split(b'\0')[:-1]
+                if len(command) < 5 or b'calib_ros.worker' not in command[2]:
+                    continue
+                # python -c <serve> <pipe fd> <parent pid> <preload...>
+                if preload is None or command[5:] == [name.encode() for name in preload]:
                     workers.append(int(child))
         except (FileNotFoundError, ProcessLookupError):
             continue

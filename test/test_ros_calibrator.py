@@ -10,8 +10,8 @@ import re
 import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
-from calib_ros.ros.calibrator.campaign import CURVE_NICE
-from calib_ros.ros.nodes.calibrator import CalibratorNode, PLAN_CHECK_S
+from calib_ros.ros.calibrator.campaign import CURVE_PRELOAD
+from calib_ros.ros.nodes.calibrator import CalibratorNode, PLAN_CHECK_S, WORKER_PRELOAD
 from calib_ros.ros.wire import qos
 from calib_ros.ros.wire.conversions import (
     array_to_joint_state, array_to_point, joint_state_to_array, stamp_to_ns)
@@ -77,20 +77,12 @@ class _Io:
         return {kv.key: kv.value for kv in status.values}
 
 
-def _workers_at(niceness) -> list:
-    """Return this process's workers at ``niceness``: 0 the solver's, CURVE_NICE the curve's."""
-    found = []
-    for pid in worker_pids(os.getpid()):
-        try:
-            if os.getpriority(os.PRIO_PROCESS, pid) == niceness:
-                found.append(pid)
-        except ProcessLookupError:
-            continue   # an earlier test's worker, reaped meanwhile
-    return found
-
-
 def _solver_workers() -> list:
-    return _workers_at(0)
+    return worker_pids(os.getpid(), WORKER_PRELOAD)
+
+
+def _curve_workers() -> list:
+    return worker_pids(os.getpid(), CURVE_PRELOAD)
 
 
 def test_the_solver_worker_starts_with_the_first_stored_sample_not_before(graph, tmp_path):
@@ -112,7 +104,7 @@ def test_without_the_learning_curve_no_curve_worker_runs_and_the_campaign_never_
     # plan_learning_curve false (a bag replayed in CI): the campaign is planned on the stored
     # samples as before, with no curve and no background process (test_ros_campaign has
     # the curve measured live).
-    earlier = set(_workers_at(CURVE_NICE))   # an earlier test's, ending
+    earlier = set(_curve_workers())   # an earlier test's, ending
     node = _calibrator(graph, tmp_path, publish_rate_hz=0.0, plan_learning_curve=False)
     io = _Io(graph)
     campaign = []
@@ -125,7 +117,7 @@ def test_without_the_learning_curve_no_curve_worker_runs_and_the_campaign_never_
     assert graph.spin_until(lambda: campaign and campaign[-1]['samples'] == 2)
     graph.spin_until(lambda: False, 3 * PLAN_CHECK_S + 1.0)
     assert campaign[-1]['learning_curve'] == [] and not campaign[-1]['enough'], campaign[-1]
-    assert set(_workers_at(CURVE_NICE)) <= earlier
+    assert set(_curve_workers()) <= earlier
     assert graph.spin_until(lambda: len(_solver_workers()) == 1, 5.0), 'the solver starts'
     # Read only: a curve cannot be turned on under a campaign that was planned without one.
     refused = node.set_parameters([Parameter('plan_learning_curve', value=True)])

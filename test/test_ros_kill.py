@@ -14,6 +14,7 @@ import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros.calibrator.campaign import CURVE_NICE
+from calib_ros.ros.nodes.calibrator import WORKER_PRELOAD
 from calib_ros.ros.wire import qos
 from calib_ros.workflow.model_io import read_document
 from calib_ros.workflow.sample_store import SampleStore
@@ -249,13 +250,17 @@ def test_ctrl_c_of_the_process_group_mid_solve_stops_everything_quietly(tmp_path
         try:
             recalibrate = graph.helper.create_client(Trigger, 'calibrator/recalibrate')
             assert recalibrate.wait_for_service(timeout_sec=60.0)
+            assert graph.spin_until(
+                lambda: len(worker_pids(process.pid, WORKER_PRELOAD)) == 1, 30.0), \
+                'the solve runs in a worker process'
+            solvers = worker_pids(process.pid, WORKER_PRELOAD)
             workers = worker_pids(process.pid)
-            # The solve's worker; the learning curve's may run beside it, at the lowest priority
-            # (calib_ros.worker sets it with os.setpriority).
-            niceness = {pid: os.getpriority(os.PRIO_PROCESS, pid) for pid in workers}
-            solvers = [pid for pid in workers if niceness[pid] == 0]
-            assert len(solvers) == 1, 'the solve runs in a worker process'
-            assert all(niceness[pid] == CURVE_NICE for pid in set(workers) - set(solvers))
+            assert os.getpriority(os.PRIO_PROCESS, solvers[0]) == 0
+            # The learning curve's may run beside it, at the lowest priority, which its parent
+            # sets just after starting it (calib_ros.worker, os.setpriority).
+            assert graph.spin_until(lambda: all(
+                os.getpriority(os.PRIO_PROCESS, pid) == CURVE_NICE
+                for pid in set(workers) - set(solvers)), 5.0)
             started = _cpu_seconds(solvers[0])
             recalibrate.call_async(Trigger.Request())
             # Mid-solve: the worker has worked a second on it.
