@@ -42,6 +42,8 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     # subscription is best effort (it takes any publisher, as the sensor inputs do), so on the
     # suite's busy machine a target may be lost: the bench counts them, the test does not (a
     # fresh clone's CI at a load of 3.8 lost some).
+    ('bench_harmonic_floor.py', ['--cases', 'torso', '--sets', '1', '--sigmas', '1'],
+     ['torso 0: chosen', 'sigma 1 mrad', 'all / plain fit', 'chosen by LOO']),
     ('bench_commands.py', ['--method', 'lm', '--poses', '60', '--rest', '2', '--rate', '100'],
      ['lm recalibration on 60 stored poses', 'during the solve', 'Unanswered: ',
       'p99 during / (2 x p99 at rest + 20 ms)']),
