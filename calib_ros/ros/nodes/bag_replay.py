@@ -10,7 +10,9 @@ files. Messages go out as recorded bytes, with the QoS the bag says they were of
 Parameters: ``rate`` (timing scale), ``loop``, ``wait_for_subscribers`` (start once every topic
 has that many), ``delay`` (seconds to wait then, as ``ros2 bag play --delay``), ``topics``
 (only these), ``start_offset`` (seconds into the bag), ``clock`` (publish ``/clock`` for
-``use_sim_time``). Topics go out under their recorded names, as ``ros2 bag play`` does: a
+``use_sim_time``), ``wait_for_all_acked`` (seconds to wait at the end for the reliable
+topics' subscribers to acknowledge every message, as ``ros2 bag play --wait-for-all-acked``).
+Topics go out under their recorded names, as ``ros2 bag play`` does: a
 fully qualified name (``/bolter1/joint_states``, what ``ros2 bag record`` writes) as it is, a
 relative one in the node's namespace. They are remapped the ROS way:
 ``--ros-args -r /tracker/points:=/points``.
@@ -25,6 +27,7 @@ from calib_ros.bags.rosbag2 import BagReader, message_class, qualified
 from calib_ros.errors import ConfigError
 from calib_ros.ros.framework.executable import run_node
 from calib_ros.ros.framework.params import ParameterDeclarations
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -79,6 +82,11 @@ class BagReplay(Node):
                                       low=0.0, read_only=True) * NS)
         self._publish_clock = declare('clock', False, 'Publish /clock from the recorded '
                                       'times.', read_only=True)
+        self._acked_s = declare('wait_for_all_acked', 10.0, 'At the end, seconds to wait for '
+                                'every subscriber to acknowledge what went out on reliable '
+                                'topics before exiting (0: exit at once, as ros2 bag play '
+                                'without --wait-for-all-acked).', low=0.0, high=3600.0,
+                                read_only=True)
         self.add_on_set_parameters_callback(params.validate)
 
         self._reader = BagReader(bag)
@@ -143,7 +151,25 @@ class BagReplay(Node):
                 self.published += 1
             if not self._loop:
                 break
+        self._wait_for_acknowledgements()
         self.get_logger().info(f'done: {self.published} messages published')
+
+    def _wait_for_acknowledgements(self):
+        """Wait up to ``wait_for_all_acked`` s for the reliable topics' subscribers."""
+        # A node that exits as soon as it has sent its last messages takes the ones still
+        # unacknowledged with it: a reliable subscriber on a busy machine lost the last point.
+        deadline = time.monotonic() + self._acked_s
+        publishers = {**self._topic_publishers, '/clock': self._clock_publisher}
+        unacknowledged = []
+        for name, publisher in publishers.items():
+            if publisher is None or not self.context.ok():
+                continue
+            left = max(deadline - time.monotonic(), 0.0)
+            if not publisher.wait_for_all_acked(Duration(seconds=left)):
+                unacknowledged.append(name)
+        if unacknowledged and self._acked_s > 0:
+            self.get_logger().warning(f'{sorted(unacknowledged)}: not every subscriber '
+                                      f'acknowledged every message within {self._acked_s:g} s')
 
 
 def main(args=None):
