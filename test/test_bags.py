@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 from calib_ros.bags.rosbag2 import BagError, BagReader, deserialize
 from calib_ros.ros.tools.headless_replay import replay_headless
@@ -237,6 +238,50 @@ def test_bag_replay_filters_remaps_offsets_and_publishes_clock(tmp_path):
     finally:
         graph.close()
         rclpy.shutdown()
+
+
+#: A reliable subscriber of ``acked_points`` that says when its first message came.
+_SUBSCRIBER = """
+import rclpy
+from geometry_msgs.msg import PointStamped
+rclpy.init()
+node = rclpy.create_node('stopped_subscriber')
+node.create_subscription(PointStamped, 'acked_points',
+                         lambda message: print('received', flush=True), 100)
+rclpy.spin_once(node)
+while True:
+    rclpy.spin_once(node)
+"""
+
+
+@pytest.mark.parametrize('acked_s', [0.0, 3.0])
+def test_bag_replay_waits_for_its_subscribers_acknowledgements_then_says_who_did_not(acked_s):
+    # A subscriber that stops acknowledging (stopped by SIGSTOP after its first message, as
+    # a frozen process would be) holds the player's exit by wait_for_all_acked at most, and
+    # the player says which topic it left unacknowledged; 0 exits at once, saying nothing.
+    subscriber = subprocess.Popen([sys.executable, '-c', _SUBSCRIBER], stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+    # The bag's 2280 points over 3.6 s: most of them come after the subscriber stopped.
+    player = subprocess.Popen(
+        [str(BIN / 'bag_replay'), '--ros-args', '-p', f'bag:={BAGS / "short"}', '-p',
+         'rate:=50.0', '-p', 'topics:=[tracker/points]', '-r', 'tracker/points:=acked_points',
+         '-p', 'wait_for_subscribers:=1', '-p', f'wait_for_all_acked:={acked_s}'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert subscriber.stdout.readline().strip() == 'received'
+        subscriber.send_signal(signal.SIGSTOP)
+        started = time.monotonic()
+        output, _ = player.communicate(timeout=120)
+        waited = time.monotonic() - started
+    finally:
+        for process in (player, subscriber):
+            process.kill()
+            process.wait()
+    assert player.returncode == 0, output
+    assert re.search(r'done: 2280 messages published', output), output
+    said = "['/acked_points']: not every subscriber acknowledged every message within"
+    assert (said in output) == bool(acked_s), output
+    assert waited >= acked_s, (waited, output)
 
 
 def test_bags_carry_the_jazzy_type_hashes(graph):

@@ -159,14 +159,13 @@ class BagReplay(Node):
         # A node that exits as soon as it has sent its last messages takes the ones still
         # unacknowledged with it: a reliable subscriber on a busy machine lost the last point.
         deadline = time.monotonic() + self._acked_s
-        publishers = {**self._topic_publishers, '/clock': self._clock_publisher}
         unacknowledged = []
-        for name, publisher in publishers.items():
+        for publisher in [*self._topic_publishers.values(), self._clock_publisher]:
             if publisher is None or not self.context.ok():
                 continue
             left = max(deadline - time.monotonic(), 0.0)
             if not publisher.wait_for_all_acked(Duration(seconds=left)):
-                unacknowledged.append(name)
+                unacknowledged.append(publisher.topic_name)   # as remapped
         if unacknowledged and self._acked_s > 0:
             self.get_logger().warning(f'{sorted(unacknowledged)}: not every subscriber '
                                       f'acknowledged every message within {self._acked_s:g} s')
