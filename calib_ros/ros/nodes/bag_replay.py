@@ -157,7 +157,7 @@ class BagReplay(Node):
     def _wait_for_acknowledgements(self):
         """Wait up to ``wait_for_all_acked`` s for the reliable topics' subscribers."""
         # A node that exits as soon as it has sent its last messages takes the ones still
-        # unacknowledged with it: a reliable subscriber on a busy machine lost the last point.
+        # unacknowledged with it (on a busy machine a reliable subscriber got 1139 of 1140).
         deadline = time.monotonic() + self._acked_s
         unacknowledged = []
         for publisher in [*self._topic_publishers.values(), self._clock_publisher]:
