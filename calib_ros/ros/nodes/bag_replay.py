@@ -158,6 +158,8 @@ class BagReplay(Node):
         """Wait up to ``wait_for_all_acked`` s for the reliable topics' subscribers."""
         # A node that exits as soon as it has sent its last messages takes the ones still
         # unacknowledged with it (on a busy machine a reliable subscriber got 1139 of 1140).
+        if not self._acked_s:
+            return
         deadline = time.monotonic() + self._acked_s
         unacknowledged = []
         for publisher in [*self._topic_publishers.values(), self._clock_publisher]:
@@ -166,7 +168,7 @@ class BagReplay(Node):
             left = max(deadline - time.monotonic(), 0.0)
             if not publisher.wait_for_all_acked(Duration(seconds=left)):
                 unacknowledged.append(publisher.topic_name)   # as remapped
-        if unacknowledged and self._acked_s > 0:
+        if unacknowledged:
             self.get_logger().warning(f'{sorted(unacknowledged)}: not every subscriber '
                                       f'acknowledged every message within {self._acked_s:g} s')
 
