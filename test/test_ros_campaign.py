@@ -30,6 +30,9 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
                                      qos.LATCHED)
     processes('calibrator', data_dir=tmp_path / 'data', max_stamp_future_s=0.0,
               max_point_lag_s=15.0, min_samples=10)
+    # The proposals are latched one deep: this test hears every one only once it has the
+    # first, before the twin moves (CI's busy machine once matched it two poses late).
+    assert graph.spin_until(lambda: proposed, 60.0), 'no first pose proposed'
     processes('tracker_bridge', wait_for_subscribers=1)
     processes('joint_state_node', plan='guided', n_poses=16, real_time_factor=30.0,
               rate_hz=10.0, wait_for_subscribers=2, start_delay_s=0.5, after_plan='hold')
