@@ -49,3 +49,13 @@ def test_a_changed_figure_makes_the_docs_stale_until_rendered(tmp_path, monkeypa
     assert render_results.main(['--check']) == 0
     for path in (results / 'README.md', docs):
         assert ' 999, 32, 34, 33, 30 |' in path.read_text()
+
+
+def test_table4_over_seeds_gives_each_rows_mean_range_and_seeds():
+    experiments = importlib.import_module('bench_experiments')
+    tables = [{'rows': {'lm': {'rmse_total': value}, 'floor': {'rmse_total': 4.0}}}
+              for value in (3.0, 4.5, 3.6)]
+    rows = experiments.over_seeds(tables)
+    assert rows['lm'] == {'mean': pytest.approx(3.7), 'min': 3.0, 'max': 4.5,
+                          'per_seed': [3.0, 4.5, 3.6]}
+    assert rows['floor']['min'] == rows['floor']['max'] == 4.0
