@@ -13,6 +13,7 @@ xacro as ``robot_description``: they come up with the URDF's joints.
 
 import os
 from pathlib import Path
+import re
 import shutil
 import signal
 import subprocess
@@ -20,6 +21,7 @@ import sys
 import time
 
 from calib_ros.kinematics.robot import load_robot
+from calib_ros.ros.framework.executable import STACK_DUMP_SIGNAL
 from calib_ros.ros.wire import qos
 import pytest
 from ros_harness import CalibratorWatch, DISCOVERY_S
@@ -72,6 +74,23 @@ def _in_kit(venv, workspace, command, timeout=120):
                           timeout=timeout, check=False, env=environment)
 
 
+def _where_the_nodes_are(log_path) -> str:
+    """
+    Return the launch's log after every node it started printed its threads' stacks.
+
+    For a bring-up that did not come: the log then says where each node was waiting
+    (STACK_DUMP_SIGNAL; a node that is gone is said to be).
+    """
+    for pid in re.findall(r'process started with pid \[(\d+)\]',
+                          log_path.read_text(encoding='utf-8')):
+        try:
+            os.kill(int(pid), STACK_DUMP_SIGNAL)
+        except ProcessLookupError:
+            pass
+    time.sleep(2.0)
+    return log_path.read_text(encoding='utf-8')[-12000:]
+
+
 def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, graph):
     venv, ws = workspace
     robot = load_robot(URDF, 'base_link', 'link_6')
@@ -92,8 +111,7 @@ def test_the_urdf_launch_brings_up_the_nodes_with_the_urdfs_joints(workspace, gr
                              f'data_dir:={ws / "data"}'),
         stdout=log, stderr=subprocess.STDOUT, env=environment, start_new_session=True)
     try:
-        assert graph.spin_until(lambda: joints, 120.0), \
-            (ws / 'launch.log').read_text(encoding='utf-8')[-3000:]
+        assert graph.spin_until(lambda: joints, 120.0), _where_the_nodes_are(ws / 'launch.log')
         # joint_state_node publishes the URDF's joints, and the calibrator takes them.
         assert tuple(joints[-1].name) == robot.joint_names
         assert graph.spin_until(lambda: 'received/joint_states' in watch.values(), 60.0)
@@ -172,7 +190,7 @@ def test_the_launch_brings_the_nodes_up_through_their_lifecycle_and_ros2_lifecyc
     try:
         # The launch takes each node to active, the calibrator first.
         assert graph.spin_until(lambda: 'received/joint_states' in watch.values(), 120.0), \
-            (tmp_path / 'launch.log').read_text(encoding='utf-8')[-3000:]
+            _where_the_nodes_are(tmp_path / 'launch.log')
         _lifecycle(venv, ws, 'nodes', listing=('/calibrator', '/joint_state_node',
                                                '/tracker_bridge'))
         for node in ('/calibrator', '/tracker_bridge', '/joint_state_node'):

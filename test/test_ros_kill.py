@@ -14,6 +14,7 @@ import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
 from calib_ros.ros.calibrator.campaign import CURVE_NICE
+from calib_ros.ros.framework.executable import STACK_DUMP_SIGNAL
 from calib_ros.ros.nodes.calibrator import WORKER_PRELOAD
 from calib_ros.ros.wire import qos
 from calib_ros.workflow.model_io import read_document
@@ -184,6 +185,37 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
     # 130: stopped while importing; 0: a clean shutdown of the running node.
     assert returncode == (130 if phase == 'importing' else 0), log_path.read_text(
         encoding='utf-8')
+
+
+def test_sigusr1_prints_where_every_thread_of_a_running_node_is_and_it_runs_on(tmp_path):
+    # kill -USR1: how a node that hangs on the machine shows where, without being stopped.
+    log_path = tmp_path / 'node.log'
+    with open(log_path, 'w', encoding='utf-8') as log:
+        process = subprocess.Popen(
+            [str(BIN / 'joint_state_node'), '--ros-args', '-p', 'real_time_factor:=30.0'],
+            stdout=log, stderr=subprocess.STDOUT)
+        try:
+            deadline = time.monotonic() + 30.0
+            while 'twin source' not in log_path.read_text(encoding='utf-8'):
+                assert time.monotonic() < deadline and process.poll() is None
+                time.sleep(0.1)
+            process.send_signal(STACK_DUMP_SIGNAL)
+            while 'in run_node' not in log_path.read_text(encoding='utf-8'):
+                assert time.monotonic() < deadline and process.poll() is None, \
+                    log_path.read_text(encoding='utf-8')
+                time.sleep(0.1)
+            time.sleep(0.5)
+            assert process.poll() is None   # it runs on
+            process.send_signal(signal.SIGINT)
+            returncode = process.wait(timeout=20)
+        finally:
+            if process.poll() is None:
+                process.kill()
+    text = log_path.read_text(encoding='utf-8')
+    # The main thread's stack, where it waits: in the executor's spin, under run_node.
+    dump = text[text.index('Current thread 0x'):]
+    assert 'in spin' in dump and dump.index('in spin') < dump.index('in run_node'), dump
+    assert returncode == 0, text
 
 
 @pytest.fixture(scope='module')

@@ -16,6 +16,9 @@ from rclpy.signals import uninstall_signal_handlers
 #: How long a companion executor's thread may take to stop after its shutdown (s): its
 #: callbacks are done by then, so only a loaded machine's scheduling delays it.
 COMPANION_STOP_S = 30.0
+#: The signal on which a running node prints every thread's Python stack to its stderr (the
+#: launch's or the terminal's output) and runs on.
+STACK_DUMP_SIGNAL = signal.SIGUSR1
 
 
 def run_node(node_class, args=None) -> None:
@@ -28,8 +31,10 @@ def run_node(node_class, args=None) -> None:
     destroyed, which takes it down through its lifecycle.
     """
     # A crash in the middleware (a signal, not an exception) then leaves every thread's
-    # Python stack in the node's log, not only an exit status.
+    # Python stack in the node's log, not only an exit status; and a node that hangs on the
+    # machine shows where, without being stopped: ``kill -USR1 <pid>`` (STACK_DUMP_SIGNAL).
     faulthandler.enable()
+    faulthandler.register(STACK_DUMP_SIGNAL, all_threads=True)
     rclpy.init(args=args)
     try:
         node = node_class()
