@@ -79,7 +79,7 @@ def _where_the_nodes_are(log_path) -> str:
     Return the launch's log after every node it started printed its threads' stacks.
 
     For a bring-up that did not come: the log then says where each node was waiting
-    (STACK_DUMP_SIGNAL; a node that is gone is said to be).
+    (STACK_DUMP_SIGNAL). A node already gone is skipped; the log says how it ended.
     """
     for pid in re.findall(r'process started with pid \[(\d+)\]',
                           log_path.read_text(encoding='utf-8')):

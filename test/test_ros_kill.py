@@ -187,8 +187,9 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
         encoding='utf-8')
 
 
-def test_sigusr1_prints_where_every_thread_of_a_running_node_is_and_it_runs_on(tmp_path):
-    # kill -USR1: how a node that hangs on the machine shows where, without being stopped.
+def test_sigusr1_prints_where_a_running_node_waits_and_it_runs_on(tmp_path):
+    # kill -USR1: how a node that hangs on the machine shows where, without being stopped
+    # (every Python thread's stack; joint_state_node has one).
     log_path = tmp_path / 'node.log'
     with open(log_path, 'w', encoding='utf-8') as log:
         process = subprocess.Popen(
