@@ -12,8 +12,9 @@ until a heal is accepted (at most ``--max-dwells``). It prints, per knock and se
 dwells it took, the change it found, and the held-out error (200 fresh poses of the knocked
 arm) after the heal over the error before the knock (200 fresh poses of the arm as
 calibrated); the baseline in the same run is a full new campaign on the knocked arm,
-recalibrated, on the same poses. ``--false-twins`` unchanged twins are tried with
-``--max-dwells`` dwells each: false heals.
+recalibrated, on the same poses. ``--false-twins`` unchanged twins get ``--max-dwells``
+check dwells each, and the heal is tried after each from the fourth, as ``heal: auto`` tries
+it after each new dwell: a false heal is one accepted at any of them.
 
 Knocks: the twins and knocks of bench_health.py (the roof bolter with ELGA-RELM and with
 LM-RELM, its mast pitch zero +5 mrad; the iiwa with adjoint-ridge, A2 +2 mrad), and on the
@@ -126,7 +127,7 @@ def knocked_run(name, seed, args) -> dict:
 
 
 def false_heals(args) -> dict:
-    """Try to heal unchanged roof bolters (ELGA-RELM) on ``--max-dwells`` dwells each."""
+    """Try to heal unchanged roof bolters (ELGA-RELM) after each of their check dwells."""
     refusals, heals = [], 0
     for seed in range(args.false_twins):
         twin = KnockedTwin('roof_bolter', 100 + seed)
@@ -134,12 +135,16 @@ def false_heals(args) -> dict:
                              seed=seed, robot=twin.robot)
         reference = np.array(result.document['validation']['pose_errors_m'])
         checks = twin.poses(args.max_dwells)
-        healed = heal(result.model, checks, twin.measure(checks, False), reference,
-                      workspace=trained_ranges(result.document))
+        measured = twin.measure(checks, False)
+        for count in range(4, args.max_dwells + 1):
+            healed = heal(result.model, checks[:count], measured[:count], reference,
+                          workspace=trained_ranges(result.document))
+            if healed.success:
+                break
         heals += healed.success
         refusals.append(healed.message)
-    return {'twins': args.false_twins, 'dwells': args.max_dwells, 'false_heals': heals,
-            'refusals': refusals}
+    return {'twins': args.false_twins, 'dwells': args.max_dwells, 'tried': 'after each dwell',
+            'false_heals': heals, 'refusals': refusals}
 
 
 def render(results) -> str:
@@ -156,8 +161,9 @@ def render(results) -> str:
                            'healed / before', 'new campaign / before'], rows)
     false = results.get('false')
     if false:
+        tried = ', the heal tried after each' if false.get('tried') else ''
         text += (f'\nFalse heals on {false["twins"]} unchanged roof bolters ({false["dwells"]} '
-                 f'check dwells each): {false["false_heals"]}.\n')
+                 f'check dwells each{tried}): {false["false_heals"]}.\n')
     return text
 
 
