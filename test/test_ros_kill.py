@@ -155,6 +155,14 @@ def _catches_sigint(pid) -> bool:
     return bool(caught & (1 << (signal.SIGINT - 1)))
 
 
+def _until_logged(log_path, process, text, deadline) -> None:
+    """Wait until ``text`` is in the node's log, failing if it ends or ``deadline`` passes."""
+    while text not in log_path.read_text(encoding='utf-8'):
+        assert time.monotonic() < deadline and process.poll() is None, \
+            log_path.read_text(encoding='utf-8')
+        time.sleep(0.1)
+
+
 @pytest.mark.parametrize('phase', ['importing', 'running'])
 def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
     # A background job of a non-interactive shell starts with SIGINT ignored. rclpy.init
@@ -174,9 +182,7 @@ def test_sigint_stops_a_node_started_with_sigint_ignored(tmp_path, phase):
                 assert 'rclpy' not in Path(f'/proc/{process.pid}/maps').read_text(
                     encoding='utf-8')
             else:
-                while 'twin source' not in log_path.read_text(encoding='utf-8'):
-                    assert time.monotonic() < deadline and process.poll() is None
-                    time.sleep(0.1)
+                _until_logged(log_path, process, 'twin source', deadline)
             process.send_signal(signal.SIGINT)
             returncode = process.wait(timeout=20)
         finally:
@@ -197,14 +203,9 @@ def test_sigusr1_prints_where_a_running_node_waits_and_it_runs_on(tmp_path):
             stdout=log, stderr=subprocess.STDOUT)
         try:
             deadline = time.monotonic() + 30.0
-            while 'twin source' not in log_path.read_text(encoding='utf-8'):
-                assert time.monotonic() < deadline and process.poll() is None
-                time.sleep(0.1)
+            _until_logged(log_path, process, 'twin source', deadline)
             process.send_signal(STACK_DUMP_SIGNAL)
-            while 'in run_node' not in log_path.read_text(encoding='utf-8'):
-                assert time.monotonic() < deadline and process.poll() is None, \
-                    log_path.read_text(encoding='utf-8')
-                time.sleep(0.1)
+            _until_logged(log_path, process, 'in run_node', deadline)
             time.sleep(0.5)
             assert process.poll() is None   # it runs on
             process.send_signal(signal.SIGINT)
