@@ -94,13 +94,31 @@ def _rms_mm(model, readings, measured) -> float:
         * 1e3
 
 
+#: The heal is tried from this many check dwells on (fewer tell nothing of a change).
+FIRST_TRY = 4
+
+
+def heal_attempts(result, checks, measured):
+    """
+    Yield (count, heal result) on the first ``count`` check dwells, for each count in turn.
+
+    As ``heal: auto`` tries it after each new dwell, from :data:`FIRST_TRY` dwells on; the
+    caller stops at the first heal.
+    """
+    model, workspace = result.model, trained_ranges(result.document)
+    reference = np.array(result.document['validation']['pose_errors_m'])
+    for count in range(FIRST_TRY, len(checks) + 1):
+        yield count, heal(model, checks[:count], measured[:count], reference,
+                          workspace=workspace)
+
+
 def knocked_run(name, seed, args) -> dict:
     """Calibrate, knock and heal one twin; return its figures."""
     robot, method, knock = KNOCKS[name]
     twin = KnockedTwin(robot, seed, knock)
     result = recalibrate(twin.campaign(args.poses, args.repeats, False), method, seed=seed,
                          robot=twin.robot)
-    model, reference = result.model, np.array(result.document['validation']['pose_errors_m'])
+    model = result.model
     test = twin.poses(200)
     before = _rms_mm(model, test, twin.measure(test, False))
     knocked_test = twin.measure(test, True)
@@ -109,9 +127,7 @@ def knocked_run(name, seed, args) -> dict:
     measured = twin.measure(checks, True)
     row = {'knock': name, 'seed': seed, 'before_mm': before, 'knocked_mm': knocked_active,
            'dwells_to_heal': None}
-    for count in range(4, args.max_dwells + 1):
-        healed = heal(model, checks[:count], measured[:count], reference,
-                      workspace=trained_ranges(result.document))
+    for count, healed in heal_attempts(result, checks, measured):
         if healed.success:
             newest = slice(max(0, count - 5), count)
             row.update(dwells_to_heal=count, change=healed.text,
@@ -133,18 +149,14 @@ def false_heals(args) -> dict:
         twin = KnockedTwin('roof_bolter', 100 + seed)
         result = recalibrate(twin.campaign(args.poses, args.repeats, False), 'elga-relm',
                              seed=seed, robot=twin.robot)
-        reference = np.array(result.document['validation']['pose_errors_m'])
         checks = twin.poses(args.max_dwells)
-        measured = twin.measure(checks, False)
-        for count in range(4, args.max_dwells + 1):
-            healed = heal(result.model, checks[:count], measured[:count], reference,
-                          workspace=trained_ranges(result.document))
+        for _, healed in heal_attempts(result, checks, twin.measure(checks, False)):
             if healed.success:
                 break
         heals += healed.success
         refusals.append(healed.message)
-    return {'twins': args.false_twins, 'dwells': args.max_dwells, 'tried': 'after each dwell',
-            'false_heals': heals, 'refusals': refusals}
+    return {'twins': args.false_twins, 'dwells': args.max_dwells, 'false_heals': heals,
+            'refusals': refusals}
 
 
 def render(results) -> str:
@@ -161,9 +173,8 @@ def render(results) -> str:
                            'healed / before', 'new campaign / before'], rows)
     false = results.get('false')
     if false:
-        tried = ', the heal tried after each' if false.get('tried') else ''
         text += (f'\nFalse heals on {false["twins"]} unchanged roof bolters ({false["dwells"]} '
-                 f'check dwells each{tried}): {false["false_heals"]}.\n')
+                 f'check dwells each, the heal tried after each): {false["false_heals"]}.\n')
     return text
 
 
