@@ -72,10 +72,11 @@ NOISE_FLOOR = 1e-5
 BOUND_SCALES = 50.0
 SOLVERS = ('trf', 'lm')
 #: A pass stops after this many evaluations per combination (and one): a well-posed pass
-#: converges in a few, and one that crawls along a nearly flat valley (a few poses, many
-#: combinations) gains nothing measurable from the rest. Each step lowers the cost, so the
-#: training error never rises for stopping early.
-MAX_EVALUATIONS = 10
+#: converges in a fraction of that (bench/README.md, Figures behind design choices), and one
+#: that crawls along a nearly flat valley (a few poses, many combinations) gains nothing
+#: measurable from the rest. Each step lowers the cost, so the training error never rises
+#: for stopping early.
+MAX_EVALUATIONS = 1
 
 
 class ConstantErrorFit(OptimizeResult):
