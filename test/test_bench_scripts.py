@@ -11,6 +11,10 @@ import sys
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / 'bench'
+#: bench_load.py's joint states and tracker points (Hz) here: a fifth of its 1 kHz. The figures
+#: at full load are the bench's own runs'; here, the CPU they take would slow the suite's
+#: other tests.
+LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
 
 
 @pytest.mark.parametrize('script, arguments, expected', [
@@ -52,7 +56,8 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
      # loss; one lost while it kept its schedule is the calibrator's.
      ['dwells stored', '0 of them while the publisher kept its schedule', 'MiB at the start',
       'Dwell -> stored p99', 'recalibration at']),
-    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json'],
+    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json',
+                       *LIGHT_LOAD],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
       '"hop_p99_ms"', '"kinematics and model"']),
 ])
@@ -67,7 +72,7 @@ def test_bench_script_runs(script, arguments, expected):
 def test_bench_load_floor_replaces_the_pose_alone():
     """``--floor``: the node sends fixed corrected poses, and no pose that needs the model."""
     result = subprocess.run([sys.executable, str(BENCH / 'bench_load.py'), '--duration', '6',
-                             '--method', 'lm', '--floor', '--json'], cwd=BENCH,
+                             '--method', 'lm', '--floor', '--json', *LIGHT_LOAD], cwd=BENCH,
                             capture_output=True, text=True, check=False, timeout=300)
     assert result.returncode == 0, result.stderr
     line = json.loads(result.stdout.splitlines()[-1])

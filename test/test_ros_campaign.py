@@ -9,6 +9,7 @@ from calib_ros.kinematics.robot import load_robot
 from calib_ros.ros.wire import qos
 from calib_ros.workflow.sample_store import SampleStore
 import numpy as np
+from rclpy.qos import QoSProfile
 from ros_harness import CalibratorWatch
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -16,6 +17,12 @@ from std_srvs.srv import Trigger
 
 #: How far (rad or m) the twin's hydraulic positioning may land from a commanded pose.
 POSITIONING = 0.02
+#: How this test hears the proposals: as the calibrator publishes them (qos.LATCHED), with a
+#: history deep enough to keep two that arrive between two spins of its own executor. One
+#: deep, a loaded machine's test lost two proposals that the twin had visited.
+EVERY_PROPOSAL = QoSProfile(history=qos.LATCHED.history, depth=100,
+                            reliability=qos.LATCHED.reliability,
+                            durability=qos.LATCHED.durability)
 
 
 def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
@@ -24,7 +31,7 @@ def test_a_guided_twin_visits_each_next_pose_and_every_visit_is_stored(
     watch = CalibratorWatch(graph)
     proposed, campaign = [], []
     graph.helper.create_subscription(JointState, 'calibrator/next_pose', proposed.append,
-                                     qos.LATCHED)
+                                     EVERY_PROPOSAL)
     graph.helper.create_subscription(String, 'calibrator/campaign',
                                      lambda msg: campaign.append(json.loads(msg.data)),
                                      qos.LATCHED)
@@ -107,7 +114,7 @@ def test_an_arm_steered_by_hand_is_shown_the_way_to_the_next_pose(tmp_path, grap
         Parameter('max_stamp_future_s', value=0.0)]))
     proposed, campaign, markers = [], [], []
     graph.helper.create_subscription(JointState, 'calibrator/next_pose', proposed.append,
-                                     qos.LATCHED)
+                                     EVERY_PROPOSAL)
     graph.helper.create_subscription(String, 'calibrator/campaign',
                                      lambda msg: campaign.append(json.loads(msg.data)),
                                      qos.LATCHED)
