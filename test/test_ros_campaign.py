@@ -114,7 +114,7 @@ def test_an_arm_steered_by_hand_is_shown_the_way_to_the_next_pose(tmp_path, grap
         Parameter('max_stamp_future_s', value=0.0)]))
     proposed, campaign, markers = [], [], []
     graph.helper.create_subscription(JointState, 'calibrator/next_pose', proposed.append,
-                                     EVERY_PROPOSAL)
+                                     qos.LATCHED)
     graph.helper.create_subscription(String, 'calibrator/campaign',
                                      lambda msg: campaign.append(json.loads(msg.data)),
                                      qos.LATCHED)
