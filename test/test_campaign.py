@@ -10,6 +10,7 @@ from calib_ros.errors import CalibrationError
 from calib_ros.sim.twin import RoofBolterTwin
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.recalibration import group_poses, recalibrate, split_by_pose
+from hypothesis import given, settings, strategies as st
 import numpy as np
 from numpy.testing import assert_array_equal
 import pytest
@@ -26,6 +27,40 @@ def test_group_and_split_by_pose():
     assert len(set(labels[test])) == 2 and len(train) + len(test) == 30
     with pytest.raises(CalibrationError, match='at least 2 distinct poses'):
         split_by_pose(np.zeros(5, dtype=int), 0.2, seed=0)
+
+
+def first_fit_poses(joints, tolerance):
+    """
+    Return the pose labels by their definition, one reading after the other.
+
+    A reading joins the first pose within ``tolerance`` of the reading that opened it, else
+    opens the next pose.
+    """
+    labels, opened = [], []
+    for reading in joints:
+        close = [pose for pose, first in enumerate(opened)
+                 if np.max(np.abs(first - reading)) <= tolerance]
+        labels.append(close[0] if close else len(opened))
+        if not close:
+            opened.append(reading)
+    return np.array(labels, dtype=int)
+
+
+# Readings a few tolerances apart, on a grid of the tolerance's fractions and at exact
+# multiples of it: the boundary cases of a pose's reach, and repeated visits of a pose.
+grid_readings = st.integers(1, 6).flatmap(lambda joints: st.lists(
+    st.lists(st.sampled_from([0.0, 0.005, 0.01, 0.0199999, 0.02, 0.0200001, 0.03, 0.04, 1.0]),
+             min_size=joints, max_size=joints), max_size=40).map(
+        lambda rows: np.array(rows, dtype=float).reshape(len(rows), joints)))
+
+
+@settings(max_examples=150, deadline=None)
+@given(grid_readings, st.sampled_from([0.0, 0.01, 0.02, 0.5]),
+       st.sampled_from([None, 0, 7]))
+def test_poses_are_grouped_as_their_first_fit_definition_says(joints, tolerance, nan_row):
+    if nan_row is not None and nan_row < len(joints):
+        joints[nan_row, 0] = np.nan   # a reading that is within no tolerance of any
+    assert_array_equal(group_poses(joints, tolerance), first_fit_poses(joints, tolerance))
 
 
 def test_recalibrate_reports_on_held_out_poses():

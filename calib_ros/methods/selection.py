@@ -15,6 +15,7 @@ that is clearly worse on the second than the best there.
 
 from calib_ros.errors import CalibrationError
 import numpy as np
+from scipy.spatial import cKDTree
 from sklearn.model_selection import GroupKFold
 
 
@@ -48,19 +49,32 @@ def group_poses(joints, tolerance: float = POSE_TOLERANCE) -> np.ndarray:
     (mrad); distinct poses differ by far more. Labels are in order of first appearance.
     """
     joints = np.asarray(joints, dtype=float)
-    labels = np.full(len(joints), -1)
-    representatives = np.zeros((len(joints), joints.shape[1] if joints.ndim == 2 else 0))
-    n_poses = 0
-    for row, reading in enumerate(joints):
-        close = np.flatnonzero(np.max(np.abs(representatives[:n_poses] - reading), axis=1)
+    # A reading with no other within the tolerance is a pose of its own, and no other reading
+    # is ever labelled by it: only the others are compared, one after the other, with the
+    # poses made of them. A campaign of distinct poses thus needs no comparison at all (cross-
+    # validation labels its training poses hundreds of times per fit).
+    alone = np.zeros(len(joints), dtype=bool)
+    if len(joints) > 1 and np.all(np.isfinite(joints)):
+        # The distance to the nearest other reading (the nearest of all is the reading
+        # itself).
+        nearest, _ = cKDTree(joints).query(joints, k=2, p=np.inf)
+        alone = nearest[:, 1] > tolerance
+    first_of_pose = alone.copy()
+    belongs_to = np.arange(len(joints))
+    compared = np.flatnonzero(~alone)
+    representatives, readings, n_poses = np.zeros(len(compared), dtype=int), \
+        np.zeros((len(compared), *joints.shape[1:])), 0
+    for row in compared:
+        close = np.flatnonzero(np.max(np.abs(readings[:n_poses] - joints[row]), axis=1)
                                <= tolerance)
         if close.size:
-            labels[row] = close[0]
+            belongs_to[row] = representatives[close[0]]
         else:
-            labels[row] = n_poses
-            representatives[n_poses] = reading
+            first_of_pose[row] = True
+            representatives[n_poses], readings[n_poses] = row, joints[row]
             n_poses += 1
-    return labels
+    # Poses numbered in order of their first reading.
+    return (np.cumsum(first_of_pose) - 1)[belongs_to]
 
 
 def pose_folds(joints, n_folds, seed=None, tolerance=POSE_TOLERANCE, fewer=False) -> list:
