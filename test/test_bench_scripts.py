@@ -24,8 +24,6 @@ LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
      ['RELM fit (1 BLAS thread)', 'MLPRegressor / RELM', 'RELM, λ by sixfold CV']),
     ('bench_correction.py', ['--calls', '20'],
      ['nominal pose', 'lm-relm', 'adjoint-ridge', '% of 5 ms']),
-    ('bench_auto.py', ['--repeats', '1'],
-     ['calibrate --method lm', '--method auto', 'auto / lm =']),
     # ELGA-RELM: the fastest fits, for the learning curve of the stopping rule.
     ('bench_campaign.py', ['--seeds', '1', '--cases', 'roof_bolter/elga-relm', '--sizes',
                            '10,80'],
@@ -67,6 +65,20 @@ def test_bench_script_runs(script, arguments, expected):
     assert result.returncode == 0, result.stderr
     for text in expected:
         assert text in result.stdout
+
+
+def test_bench_auto_times_both_commands_on_a_campaign_given_to_it(tmp_path):
+    """``--data``: a campaign of 30 training poses, as ``simulate`` writes one for a user."""
+    config = tmp_path / 'twin.yaml'
+    config.write_text('n_poses: 40\nrepeats: 2\nn_train: 60\nn_test: 20\n', encoding='utf-8')
+    subprocess.run([sys.executable, '-m', 'calib_ros', 'simulate', '--config', str(config),
+                    '--out', str(tmp_path)], check=True, capture_output=True, timeout=120)
+    result = subprocess.run([sys.executable, str(BENCH / 'bench_auto.py'), '--repeats', '1',
+                             '--data', str(tmp_path / 'train.csv')], cwd=BENCH,
+                            capture_output=True, text=True, check=False, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert '60 samples, roof_bolter: calibrate --method lm' in result.stdout
+    assert '--method auto' in result.stdout and 'auto / lm =' in result.stdout
 
 
 def test_bench_load_floor_replaces_the_pose_alone():
