@@ -41,40 +41,74 @@ def clearly_better(candidate, reference, threshold=CLEARLY_BETTER_T) -> bool:
 POSE_TOLERANCE = 0.02
 
 
+#: Readings compared at once with the poses opened before them and with each other: at most
+#: this many a block, and at most COMPARISONS_PER_BLOCK comparisons (reading, pose) with the
+#: poses (the memory of one comparison of a long soak's readings).
+READINGS_PER_BLOCK = 512
+COMPARISONS_PER_BLOCK = 2 ** 18
+
+
+def _within(readings, firsts, tolerance) -> np.ndarray:
+    """Return whether each reading (A, n) is within ``tolerance`` of each of ``firsts`` (B, n)."""
+    within = np.ones((len(readings), len(firsts)), dtype=bool)
+    for joint in range(readings.shape[1]):
+        within &= np.abs(readings[:, joint, np.newaxis] - firsts[np.newaxis, :, joint]) \
+            <= tolerance
+    return within
+
+
 def group_poses(joints, tolerance: float = POSE_TOLERANCE) -> np.ndarray:
     """
     Label samples by pose: readings within ``tolerance`` (rad or m, every joint) of a pose.
 
     Repeated visits of one commanded pose differ by the arm's positioning repeatability
-    (mrad); distinct poses differ by far more. Labels are in order of first appearance.
+    (mrad); distinct poses differ by far more. A reading joins the first pose (in order of
+    their first readings) whose first reading it is within ``tolerance`` of, else opens the
+    next pose: labels are in order of first appearance.
     """
     joints = np.asarray(joints, dtype=float)
-    # A reading with no other within the tolerance is a pose of its own, and no other reading
-    # is ever labelled by it: only the others are compared, one after the other, with the
-    # poses made of them. A campaign of distinct poses thus needs no comparison at all (cross-
-    # validation labels its training poses hundreds of times per fit).
+    # Cross-validation labels its training poses hundreds of times per fit, so the readings
+    # are compared in blocks, not one at a time. A reading with no other within the tolerance
+    # opens a pose that no other joins: those are found at once, by a k-d tree, and only the
+    # others are compared.
     alone = np.zeros(len(joints), dtype=bool)
     if len(joints) > 1 and np.all(np.isfinite(joints)):
         # The distance to the nearest other reading (the nearest of all is the reading
         # itself).
         nearest, _ = cKDTree(joints).query(joints, k=2, p=np.inf)
         alone = nearest[:, 1] > tolerance
-    first_of_pose = alone.copy()
+    opens = alone.copy()
     belongs_to = np.arange(len(joints))
     compared = np.flatnonzero(~alone)
-    representatives, readings, n_poses = np.zeros(len(compared), dtype=int), \
-        np.zeros((len(compared), *joints.shape[1:])), 0
-    for row in compared:
-        close = np.flatnonzero(np.max(np.abs(readings[:n_poses] - joints[row]), axis=1)
-                               <= tolerance)
-        if close.size:
-            belongs_to[row] = representatives[close[0]]
-        else:
-            first_of_pose[row] = True
-            representatives[n_poses], readings[n_poses] = row, joints[row]
-            n_poses += 1
+    firsts = np.zeros(0, dtype=int)   # the compared readings that opened a pose, in order
+    start = 0
+    while start < len(compared):
+        size = min(READINGS_PER_BLOCK, COMPARISONS_PER_BLOCK // max(1, len(firsts)))
+        rows = compared[start:start + max(1, size)]
+        start += len(rows)
+        owner = np.full(len(rows), -1)
+        if len(firsts):
+            within = _within(joints[rows], joints[firsts], tolerance)
+            joined = within.any(axis=1)
+            owner[joined] = firsts[within[joined].argmax(axis=1)]
+        unowned = owner < 0
+        if unowned.any():
+            # In order, the block's first reading that joined no pose opens one, which the
+            # block's later readings that joined none yet join if they are within reach.
+            among = _within(joints[rows], joints[rows], tolerance)
+            opened = []
+            for position in np.flatnonzero(unowned):
+                if unowned[position]:
+                    # Itself included: a reading that is not a number is within no reach.
+                    joining = among[position] & unowned
+                    joining[position] = True
+                    owner[joining], unowned[joining] = rows[position], False
+                    opened.append(rows[position])
+            opens[opened] = True
+            firsts = np.concatenate([firsts, opened])
+        belongs_to[rows] = owner
     # Poses numbered in order of their first reading.
-    return (np.cumsum(first_of_pose) - 1)[belongs_to]
+    return (np.cumsum(opens) - 1)[belongs_to]
 
 
 def pose_folds(joints, n_folds, seed=None, tolerance=POSE_TOLERANCE, fewer=False) -> list:
