@@ -6,7 +6,7 @@
 from pathlib import Path
 import re
 
-from calib_ros.errors import CalibRosError
+from calib_ros.errors import CalibRosError, ConfigError
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.robot import load_robot
 from calib_ros.methods.contract import (
@@ -37,11 +37,35 @@ def _campaign(robot_name):
     return robot, poses, twin.measure(poses, rng)
 
 
+#: A robot description file: the URDF of an 8-joint arm with a prismatic torso.
+TORSO_URDF = Path(__file__).resolve().parents[1] / 'examples' / 'torso_arm' / 'torso_arm.urdf'
+
 CASES = [(robot, method) for robot in ('roof_bolter', 'kuka_lbr_iiwa_7_r800')
          for method in applicable_methods(load_robot(robot))]
 #: CASES, where the fit is auto's race (seconds each) in the heavy tier.
 FITTED_CASES = [pytest.param(*case, marks=pytest.mark.heavy) if case[1] == 'auto' else case
                 for case in CASES]
+
+
+@pytest.mark.parametrize('robot_name', ['roof_bolter', 'kuka_lbr_iiwa_7_r800',
+                                        str(TORSO_URDF)])
+def test_a_robot_is_given_by_name_or_file_as_the_command_line_gives_it(robot_name):
+    robot = load_robot(robot_name)
+    assert applicable_methods(robot_name) == applicable_methods(robot)
+    for method in applicable_methods(robot):
+        by_name = make_method(method, robot_name)
+        assert type(by_name) is type(make_method(method, robot)), method
+
+
+@pytest.mark.parametrize('robot', ['no_such_robot', 5])
+def test_what_is_no_robot_is_refused_by_every_entry_point(robot):
+    from calib_ros.methods.auto import AutoCalibration
+    joints = np.random.default_rng(0).uniform(-1.0, 1.0, (12, 6))
+    for call in (lambda: applicable_methods(robot), lambda: make_method('lm', robot),
+                 lambda: make_method('auto', robot),
+                 lambda: AutoCalibration(robot).fit(joints, joints[:, :3])):
+        with pytest.raises(ConfigError, match=re.escape(repr(robot))):
+            call()
 
 
 @pytest.mark.parametrize('robot_name, method', FITTED_CASES)

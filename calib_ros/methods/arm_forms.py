@@ -9,9 +9,11 @@ method a product-of-exponentials serial arm, which the roof bolter has an exact 
 """
 
 from functools import lru_cache
+import os
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import roof_bolter_arm, SerialArm
+from calib_ros.kinematics.robot import load_robot
 from calib_ros.kinematics.roof_bolter import RoofBolterKinematics
 
 
@@ -26,8 +28,24 @@ def _built_in_arm() -> SerialArm:
     return roof_bolter_arm(_built_in())
 
 
+def robot_of(robot):
+    """
+    Return ``robot`` as a robot of calib_ros.kinematics, or None; ConfigError if it is not one.
+
+    A built-in robot's name or a description file is loaded (:func:`load_robot`), as the
+    command line's ``--robot`` is.
+    """
+    if isinstance(robot, (str, os.PathLike)):
+        return load_robot(robot)
+    if robot is not None and not isinstance(robot, (SerialArm, RoofBolterKinematics)):
+        raise ConfigError(f"robot: expected a built-in robot's name, a description file or "
+                          f'a robot of calib_ros.kinematics; got {robot!r}')
+    return robot
+
+
 def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
     """Return the Appendix-A kinematics of ``robot`` (None: the built-in); ConfigError if not."""
+    robot = robot_of(robot)
     if robot is None:
         return _built_in()
     if isinstance(robot, RoofBolterKinematics):
@@ -38,6 +56,7 @@ def roof_bolter_kinematics(robot=None) -> RoofBolterKinematics:
 
 def serial_arm(robot=None) -> SerialArm:
     """Return ``robot`` as a POE arm (the roof bolter's exact POE form by default)."""
+    robot = robot_of(robot)
     if isinstance(robot, SerialArm):
         return robot
     return _built_in_arm() if robot is None else roof_bolter_arm(roof_bolter_kinematics(robot))

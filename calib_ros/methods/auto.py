@@ -13,6 +13,7 @@ import multiprocessing
 import os
 
 from calib_ros.errors import CalibrationError, CalibRosError, ConfigError
+from calib_ros.methods.arm_forms import robot_of
 from calib_ros.methods.catalog import single_methods
 from calib_ros.methods.contract import CalibrationModel, NotFittedError
 from calib_ros.methods.race import Race
@@ -41,6 +42,7 @@ def race_candidates(robot=None) -> list:
     not beat it. The inner CVs that choose a residual stage or a penalty use fewer folds
     than the methods alone: the outer CV judges each configuration whole.
     """
+    robot = robot_of(robot)
     entries = sorted(((entry.order, name, spec, entry) for name, spec in single_methods().items()
                       for entry in spec.race), key=lambda item: item[0])
     candidates = []

@@ -17,6 +17,7 @@ calibrator node and the experiments choose one by name:
 
 from calib_ros.errors import ConfigError
 from calib_ros.methods import auto
+from calib_ros.methods.arm_forms import robot_of
 from calib_ros.methods.catalog import single_methods
 from calib_ros.methods.contract import ReportsIdentifiability, resolved
 from calib_ros.methods.spec import MethodSpec
@@ -55,6 +56,7 @@ def spec_of(name: str) -> MethodSpec:
 
 def applicable_methods(robot=None) -> list:
     """Return the names of the methods that can calibrate ``robot``, sorted."""
+    robot = robot_of(robot)
     names = []
     for name, spec in sorted(method_specs().items()):
         try:
@@ -67,7 +69,7 @@ def applicable_methods(robot=None) -> list:
 
 def check_method(name: str, robot=None) -> None:
     """Raise ConfigError, with the reason and the methods that do, unless ``name`` applies."""
-    spec = spec_of(name)
+    spec, robot = spec_of(name), robot_of(robot)
     try:
         spec.make(robot)
     except ConfigError as err:
@@ -80,6 +82,9 @@ def make_method(name: str, robot=None, memory=None, **settings):
     """
     Build the calibration method ``name`` for ``robot`` with ``settings``.
 
+    ``robot``: a robot of calib_ros.kinematics, a built-in robot's name or a description file
+    (:func:`~calib_ros.kinematics.robot.load_robot`, as ``--robot`` takes it); None: the roof
+    bolter.
     ``memory``: a :class:`~calib_ros.methods.stage_cv.StageMemory` for methods fitted on the
     same samples to share, given to those that fit stages (``shares_stages`` in their specs),
     auto among them, which shares it among its candidates.
@@ -87,4 +92,4 @@ def make_method(name: str, robot=None, memory=None, **settings):
     spec = spec_of(name)
     if memory is not None and spec.shares_stages:
         settings['memory'] = memory
-    return spec.make(robot, **settings)
+    return spec.make(robot_of(robot), **settings)
