@@ -35,6 +35,7 @@ import subprocess
 import sys
 import threading
 import time
+import traceback
 
 from calib_ros.errors import CalibRosError
 
@@ -189,6 +190,16 @@ class OnDemandWorker:
             worker.close(timeout)
 
 
+def fault_report(err) -> tuple:
+    """
+    Return (answer, log) for a job's exception that is not the package's: a fault, not a refusal.
+
+    The answer names the exception; the log adds where the worker raised it, to report.
+    """
+    answer = f'unexpected {type(err).__name__}: {err}'
+    return answer, f'{answer}\n{getattr(err, "worker_traceback", "")}'.rstrip()
+
+
 def serve():
     """Run as the worker (``sys.argv``: the pipe's descriptor, the parent's pid, preloads)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent says when to stop
@@ -207,6 +218,10 @@ def serve():
         try:
             answer = (job, True, function(*args, **kwargs))
         except Exception as err:  # noqa: B902 - every failure goes back to the caller
+            try:   # where it failed, for the caller's log: a pickled exception has no traceback
+                err.worker_traceback = traceback.format_exc()
+            except AttributeError:   # an exception type without attributes of its own
+                pass
             answer = (job, False, err)
         try:
             connection.send(answer)

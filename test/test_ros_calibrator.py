@@ -4,12 +4,14 @@
 """The calibrator node in-process: pairing, storage, services, diagnostics, parameters."""
 
 import json
+import math
 import os
 from pathlib import Path
 import re
 import time
 
 from calib_ros.kinematics.roof_bolter import JOINT_NAMES
+from calib_ros.ros.calibrator import heal, recalibration
 from calib_ros.ros.calibrator.campaign import CURVE_PRELOAD
 from calib_ros.ros.nodes.calibrator import CalibratorNode, PLAN_CHECK_S, WORKER_PRELOAD
 from calib_ros.ros.wire import qos
@@ -298,6 +300,33 @@ def test_recalibrate_swaps_in_a_model_that_survives_a_restart(graph, tmp_path):
     graph.remove(node)
     restarted = _calibrator(graph, tmp_path)
     assert restarted.active_model()[0] == model_id and len(restarted.session.store) == 480
+
+
+def test_a_fault_of_the_solver_is_answered_and_the_services_serve_on(
+        graph, tmp_path, monkeypatch):
+    """A job that raises what is no error of the package (a bug) fails its call alone."""
+    _preload(tmp_path / 'data', count=120)
+    _calibrator(graph, tmp_path, publish_rate_hz=0.0)
+    io = _Io(graph)
+    heal_client = graph.helper.create_client(Trigger, 'calibrator/heal')
+    # A solver with a bug: called as the recalibration's and the heal's jobs, math.sqrt
+    # raises a TypeError in the worker process.
+    monkeypatch.setattr(recalibration, 'recalibrate_detached', math.sqrt)
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert answer is not None and not answer.success
+    assert answer.message.startswith('recalibration failed: unexpected TypeError: '), \
+        answer.message
+    monkeypatch.undo()
+    answer = graph.call(io.recalibrate, Trigger.Request())
+    assert answer is not None and answer.success, answer and answer.message
+    monkeypatch.setattr(heal, 'heal_detached', math.sqrt)
+    answer = graph.call(heal_client, Trigger.Request())
+    assert answer is not None and not answer.success
+    assert answer.message.startswith('heal failed: unexpected TypeError: '), answer.message
+    monkeypatch.undo()
+    answer = graph.call(heal_client, Trigger.Request())
+    assert answer is not None and not answer.success   # no check dwells yet: refused, said why
+    assert 'check dwells' in json.loads(answer.message)['message'], answer.message
 
 
 def test_solver_shares_remappings_but_not_a_rename(graph, tmp_path):

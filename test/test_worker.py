@@ -4,6 +4,7 @@
 """The warm worker process: jobs in order, its priority, a close that does not wait, on demand."""
 
 from concurrent.futures import ThreadPoolExecutor
+import math
 import os
 import signal
 import time
@@ -19,6 +20,19 @@ def test_a_background_worker_runs_at_its_niceness_and_answers_in_order():
         assert os.getpriority(os.PRIO_PROCESS, worker.pid) == 19
         futures = [worker.submit(pow, 2, n) for n in range(5)]
         assert [future.result(timeout=30) for future in futures] == [1, 2, 4, 8, 16]
+    finally:
+        worker.close()
+
+
+@pytest.mark.process
+def test_a_failing_job_raises_its_exception_with_where_the_worker_raised_it():
+    worker = Worker(name='test-fault')
+    try:
+        with pytest.raises(ValueError, match='math domain error') as raised:
+            worker.submit(math.sqrt, -1.0).result(timeout=30)
+        assert raised.value.worker_traceback.startswith('Traceback (most recent call last)')
+        assert 'ValueError: math domain error' in raised.value.worker_traceback
+        assert worker.submit(pow, 2, 3).result(timeout=30) == 8   # and it serves on
     finally:
         worker.close()
 

@@ -16,6 +16,7 @@ come: it never heals twice on the same dwells.
 import json
 
 from calib_ros.errors import CalibRosError
+from calib_ros.worker import fault_report
 from calib_ros.workflow.heal import heal_detached
 from calib_ros.workflow.health import DRIFTING, HOLDS, NO_LONGER_HOLDS
 from calib_ros.workflow.model_io import model_from_document
@@ -81,6 +82,10 @@ class Healer:
                 node.health_config()).result()
         except CalibRosError as err:
             return False, f'heal failed: {err}'
+        except Exception as err:  # noqa: B902 - a fault is answered, and the service serves on
+            answer, log = fault_report(err)
+            node.get_logger().error(f'heal failed: {log}')
+            return False, f'heal failed: {answer}'
         answer = {**result, 'from_model_id': model_id, 'model_id': healed_id,
                   'dwell_ids': [int(i) for i in ids[rows]]}
         if healed is None:

@@ -16,7 +16,7 @@ import time
 
 from calib_ros.errors import CalibRosError
 from calib_ros.reporting.pages import report_page, write_report_of
-from calib_ros.worker import WorkerDied
+from calib_ros.worker import fault_report, WorkerDied
 from calib_ros.workflow.model_history import activation_refusal
 from calib_ros.workflow.model_io import model_from_document
 from calib_ros.workflow.recalibration import recalibrate_detached
@@ -59,6 +59,10 @@ class Recalibrator:
             message = f'recalibration failed: {err}'
             node.get_logger().error(message)
             return False, message
+        except Exception as err:  # noqa: B902 - a fault is answered, and the service serves on
+            answer, log = fault_report(err)
+            node.get_logger().error(f'recalibration failed: {log}')
+            return False, f'recalibration failed: {answer}'
         node.activate_model(model, model_id, document, report)
         node.publish_report(report)
         after = report['after']['rmse']
