@@ -3,6 +3,7 @@
 
 """Signals: SIGKILL mid-collection or mid-recalibration loses nothing; SIGINT always stops."""
 
+import itertools
 import json
 import os
 from pathlib import Path
@@ -204,8 +205,19 @@ def test_sigusr1_prints_where_a_running_node_waits_and_it_runs_on(tmp_path):
         try:
             deadline = time.monotonic() + 30.0
             _until_logged(log_path, process, 'twin source', deadline)
-            process.send_signal(STACK_DUMP_SIGNAL)
-            _until_logged(log_path, process, 'in run_node', deadline)
+            # Logged while it configures: on a loaded machine the first dump may come before
+            # the executor spins, and shows the configuration. It is asked again until a dump
+            # shows the spin (each ends with the main thread's module frame).
+            for dumps in itertools.count(1):
+                process.send_signal(STACK_DUMP_SIGNAL)
+                while log_path.read_text(encoding='utf-8').count(' in <module>') < dumps:
+                    assert time.monotonic() < deadline and process.poll() is None
+                    time.sleep(0.1)
+                text = log_path.read_text(encoding='utf-8')
+                dump = text[text.rindex('Current thread 0x'):]
+                if 'in spin' in dump or time.monotonic() > deadline:
+                    break
+                time.sleep(0.2)
             time.sleep(0.5)
             assert process.poll() is None   # it runs on
             process.send_signal(signal.SIGINT)
@@ -215,7 +227,6 @@ def test_sigusr1_prints_where_a_running_node_waits_and_it_runs_on(tmp_path):
                 process.kill()
     text = log_path.read_text(encoding='utf-8')
     # The main thread's stack, where it waits: in the executor's spin, under run_node.
-    dump = text[text.index('Current thread 0x'):]
     assert 'in spin' in dump and dump.index('in spin') < dump.index('in run_node'), dump
     assert returncode == 0, text
 
