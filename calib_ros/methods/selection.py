@@ -41,9 +41,9 @@ def clearly_better(candidate, reference, threshold=CLEARLY_BETTER_T) -> bool:
 POSE_TOLERANCE = 0.02
 
 
-#: Readings compared at once with the poses opened before them and with each other: at most
-#: this many a block, and at most COMPARISONS_PER_BLOCK comparisons (reading, pose) with the
-#: poses (the memory of one comparison of a long soak's readings).
+#: group_poses compares readings in blocks, with the poses opened before them and with each
+#: other: at most READINGS_PER_BLOCK readings a block, and at most COMPARISONS_PER_BLOCK pairs
+#: (reading, pose), which bounds the memory on the thousands of readings of a long soak.
 READINGS_PER_BLOCK = 512
 COMPARISONS_PER_BLOCK = 2 ** 18
 
