@@ -63,7 +63,8 @@ def test_what_is_no_robot_is_refused_by_every_entry_point(robot):
     joints = np.random.default_rng(0).uniform(-1.0, 1.0, (12, 6))
     for call in (lambda: applicable_methods(robot), lambda: make_method('lm', robot),
                  lambda: make_method('auto', robot),
-                 lambda: AutoCalibration(robot).fit(joints, joints[:, :3])):
+                 lambda: AutoCalibration(robot).fit(joints, joints[:, :3]),
+                 lambda: AutoCalibration(robot, candidates=('lm',)).fit(joints, joints[:, :3])):
         with pytest.raises(ConfigError, match=re.escape(repr(robot))):
             call()
 

@@ -183,15 +183,15 @@ class AutoCalibration(BaseEstimator):
         """
         if not isinstance(self.n_jobs, int) or self.n_jobs < 1:
             raise ConfigError(f'n_jobs: expected an int >= 1, got {self.n_jobs!r}')
-        methods = single_methods()
+        methods, robot = single_methods(), robot_of(self.robot)
         if self.candidates is None:
-            given = race_candidates(self.robot)
+            given = race_candidates(robot)
         else:
             given = []
             for item in self.candidates:
                 if isinstance(item, str) and item in methods:
                     try:
-                        given.append((item, methods[item].make(self.robot)))
+                        given.append((item, methods[item].make(robot)))
                     except ConfigError:
                         continue   # Method A on another arm
                 elif isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str) \

@@ -12,7 +12,7 @@ the residual stage; ``elga-lm-relm`` starts the roof bolter's least squares from
 
 from calib_ros.errors import ConfigError
 from calib_ros.kinematics.poe import SerialArm
-from calib_ros.methods.arm_forms import robot_of, roof_bolter_kinematics
+from calib_ros.methods.arm_forms import roof_bolter_kinematics
 from calib_ros.methods.lm import LOSSES, SOLVERS
 from calib_ros.methods.roof_bolter_lm import LMCalibration
 from calib_ros.methods.serial_lm import SerialLMCalibration
@@ -47,7 +47,6 @@ def _roof_bolter_lm(robot=None, **arguments) -> LMCalibration:
 
 def _maker(residual):
     def make(robot=None, **arguments):
-        robot = robot_of(robot)
         if isinstance(robot, SerialArm):
             return SerialLMCalibration(robot, residual=residual, **arguments)
         return _roof_bolter_lm(robot, residual=residual, **arguments)
