@@ -25,32 +25,39 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_serial_lm import random_poses as serial_arm_poses
 
-#: Cases, and how many of them go to auto: every AUTO_EVERY-th, spread over the chunks.
-CASES = 320
-AUTO_EVERY = 17
+#: The drawn arm's conventions and the pose sets' kinds. Each case is one (method, kind,
+#: convention) triple, each triple once: CASES of them, in that order of the digits, so that
+#: every method meets every kind of pose set on every convention (drawn at random, even 320
+#: cases leave about one triple in twenty out). Everything else about a case (the
+#: number of joints, which are prismatic, the geometry, the poses' count, the errors, the
+#: noise, the frames) is drawn from its seed.
+CONVENTIONS = ('standard_dh', 'modified_dh', 'urdf')
+DEGENERATE = ('none', 'frozen', 'narrow', 'clustered', 'one_joint', 'repeated')
+METHODS = ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'adjoint-lasso', 'adjoint-elasticnet',
+           'auto')
+CASES = len(METHODS) * len(DEGENERATE) * len(CONVENTIONS)
 #: Tests of CASES / CHUNKS cases each: short, so that the two workers of ./scripts/test end
-#: together rather than one waiting on the other's last long chunk.
-CHUNKS = 32
+#: together rather than one waiting on the other's last long chunk; and six cases, so that
+#: one refusal in a chunk passes its check that most cases give a model.
+CHUNKS = 21
 #: auto's candidates here: each method is drawn on its own in the other cases, so auto is
 #: tested for what is its own (folds, the race, a failing candidate ranked out) on a few
 #: of them, at a fraction of the cost of all nine (with LASSO on 2 inner folds, below).
 AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge')
-DEGENERATE = ('none', 'frozen', 'narrow', 'clustered', 'one_joint', 'repeated')
 
 
-def random_arm(rng):
-    """Return a random 4-8 joint arm: standard or modified DH, or a URDF chain."""
+def random_arm(rng, convention):
+    """Return a random 4-8 joint arm of a ``CONVENTIONS`` convention."""
     n_joints = int(rng.integers(4, 9))
     kinds = ['prismatic' if rng.random() < 0.25 else 'revolute' for _ in range(n_joints)]
-    style = str(rng.choice(['standard_dh', 'modified_dh', 'urdf']))
-    if style != 'urdf':
+    if convention != 'urdf':
         joints = [{'name': f'j{index + 1}', 'type': kind, 'a': float(rng.uniform(-0.4, 0.4)),
                    'alpha': float(rng.choice([0.0, np.pi / 2, -np.pi / 2]) + rng.normal(0, 0.05)),
                    'd': float(rng.uniform(-0.3, 0.4)),
                    'theta_offset': float(rng.uniform(-np.pi, np.pi)),
                    'limits': [-0.3, 0.3] if kind == 'prismatic' else [-2.5, 2.5]}
                   for index, kind in enumerate(kinds)]
-        return arm_from_description({'name': 'random', 'convention': style, 'joints': joints,
+        return arm_from_description({'name': 'random', 'convention': convention, 'joints': joints,
                                      'tool': [0.0, 0.0, 0.0]})
     links = ''.join(f'<link name="l{index}"/>' for index in range(n_joints + 2))
     chain = []
@@ -108,15 +115,16 @@ def rms(residual):
 
 def fit_case(case):
     """Fit one drawn case; return (method, what happened: 'model' or the error's message)."""
+    method_index, rest = divmod(case, len(DEGENERATE) * len(CONVENTIONS))
+    kind_index, convention_index = divmod(rest, len(CONVENTIONS))
+    method, kind = METHODS[method_index], DEGENERATE[kind_index]
     rng = np.random.default_rng(case)
-    arm = random_arm(rng)
+    arm = random_arm(rng, CONVENTIONS[convention_index])
     n_poses = int(rng.integers(8, 61))
-    kind = str(rng.choice(DEGENERATE))
     joints = random_poses(rng, arm, n_poses, kind)
     estimate_base, estimate_tool = bool(rng.random() < 0.6), bool(rng.random() < 0.6)
     measured = measure(rng, arm, joints, estimate_base or rng.random() < 0.2)
-    others = [name for name in applicable_methods(arm) if name != 'auto']
-    method = 'auto' if case % AUTO_EVERY == 0 else others[case % len(others)]
+    assert method in applicable_methods(arm), f'case {case}: {method} not for {arm.name}'
     settings = {}
     if method == 'auto':
         lasso = ('adjoint-lasso:cv_folds=2', make_method('adjoint-lasso', arm, cv_folds=2))
