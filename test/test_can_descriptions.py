@@ -245,8 +245,11 @@ def test_a_canopen_drive_s_pdos_are_decoded_by_its_file_s_mapping_on_sync(bus_an
         assert decoder.problems(time.monotonic()) == {}
         assert drive.node.nmt.state == 'OPERATIONAL'
         decoder.stop()
-        syncs = drive.syncs
+        # A SYNC sent before stop() may reach the drive after it (the virtual bus's threads,
+        # on a loaded machine): counted after a settle, none may come in 20 periods more.
         time.sleep(0.1)
+        syncs = drive.syncs
+        time.sleep(0.2)
         assert drive.syncs == syncs   # stop() stopped the SYNC
     finally:
         notifier.stop()

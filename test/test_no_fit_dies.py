@@ -46,10 +46,12 @@ CHUNKS = 21
 AUTO_CANDIDATES = ('rigid', 'lm', 'adjoint-ridge')
 
 
-def random_arm(rng, convention):
-    """Return a random 4-8 joint arm of a ``CONVENTIONS`` convention."""
+def random_arm(rng, convention=None):
+    """Return a random 4-8 joint arm of a ``CONVENTIONS`` convention (None: drawn)."""
     n_joints = int(rng.integers(4, 9))
     kinds = ['prismatic' if rng.random() < 0.25 else 'revolute' for _ in range(n_joints)]
+    if convention is None:
+        convention = str(rng.choice(CONVENTIONS))
     if convention != 'urdf':
         joints = [{'name': f'j{index + 1}', 'type': kind, 'a': float(rng.uniform(-0.4, 0.4)),
                    'alpha': float(rng.choice([0.0, np.pi / 2, -np.pi / 2]) + rng.normal(0, 0.05)),
