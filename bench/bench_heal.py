@@ -12,9 +12,13 @@ until a heal is accepted (at most ``--max-dwells``). It prints, per knock and se
 dwells it took, the change it found, and the held-out error (200 fresh poses of the knocked
 arm) after the heal over the error before the knock (200 fresh poses of the arm as
 calibrated); the baseline in the same run is a full new campaign on the knocked arm,
-recalibrated, on the same poses. ``--false-twins`` unchanged twins get ``--max-dwells``
-check dwells each, and the heal is tried after each from the fourth, as ``heal: auto`` tries
-it after each new dwell: a false heal is one accepted at any of them.
+recalibrated, on the same poses. The floor, per knock and seed: the knock itself applied as
+the heal's change (a perfect heal, which no fit on a few dwells beats), and the fewest first
+check dwells on which it is clearly better than the active model by the paired test that a
+heal must pass (as a recalibration must): on fewer, the test cannot accept even it.
+``--false-twins`` unchanged twins get ``--max-dwells`` check dwells each, and the heal is
+tried after each from the fourth, as ``heal: auto`` tries it after each new dwell: a false
+heal is one accepted at any of them.
 
 Knocks: the twins and knocks of bench_health.py (the roof bolter with ELGA-RELM and with
 LM-RELM, its mast pitch zero +5 mrad; the iiwa with adjoint-ridge, A2 +2 mrad), and on the
@@ -27,13 +31,16 @@ heal; never a healed model worse than the active one on the newest dwells.
 
 import argparse
 import json
+import math
 from pathlib import Path
 import sys
 
 from calib_ros.kinematics.robot import load_robot
+from calib_ros.methods.healed import Change, HealedModel
+from calib_ros.methods.selection import clearly_better
 from calib_ros.sim.protocol import make_twin
 from calib_ros.workflow.dataset import Dataset
-from calib_ros.workflow.heal import heal, trained_ranges
+from calib_ros.workflow.heal import heal, MIN_DWELLS, trained_ranges
 from calib_ros.workflow.recalibration import recalibrate
 from common import markdown_table, run_record
 import numpy as np
@@ -96,6 +103,8 @@ def _rms_mm(model, readings, measured) -> float:
 
 #: The heal is tried from this many check dwells on (fewer tell nothing of a change).
 FIRST_TRY = 4
+#: The target: back within 1.1x the error before the knock after at most this many dwells.
+TARGET_DWELLS = 15
 
 
 def heal_attempts(result, checks, measured):
@@ -112,6 +121,31 @@ def heal_attempts(result, checks, measured):
                           workspace=workspace)
 
 
+def perfect_heal(model, knock) -> HealedModel:
+    """Return ``model`` healed by the knock itself, exactly: the floor of every heal."""
+    kind, joint, size = knock
+    if kind == 'joint':
+        change, delta = Change('joint_zero', joint), np.array([size])
+    else:
+        change, delta = Change('tool_point'), np.asarray(size, dtype=float)
+    return HealedModel(model, change, delta, np.zeros(change.size))
+
+
+def first_clearly_better(healed, active, checks, measured):
+    """
+    Return the fewest first check dwells on which ``healed`` is clearly better, or None.
+
+    Clearly better than ``active`` on the same dwells, paired, as a heal must be; counted
+    from :data:`~calib_ros.workflow.heal.MIN_DWELLS`, the fewest a heal is tried on.
+    """
+    ours, theirs = (np.sum((model.predict(checks) - measured) ** 2, axis=1)
+                    for model in (healed, active))
+    for count in range(MIN_DWELLS, len(checks) + 1):
+        if clearly_better(ours[:count], theirs[:count]):
+            return count
+    return None
+
+
 def knocked_run(name, seed, args) -> dict:
     """Calibrate, knock and heal one twin; return its figures."""
     robot, method, knock = KNOCKS[name]
@@ -125,7 +159,10 @@ def knocked_run(name, seed, args) -> dict:
     knocked_active = _rms_mm(model, test, knocked_test)
     checks = twin.poses(args.max_dwells)
     measured = twin.measure(checks, True)
+    perfect = perfect_heal(model, knock)
     row = {'knock': name, 'seed': seed, 'before_mm': before, 'knocked_mm': knocked_active,
+           'perfect_heal_mm': _rms_mm(perfect, test, knocked_test),
+           'perfect_clear_at': first_clearly_better(perfect, model, checks, measured),
            'dwells_to_heal': None}
     for count, healed in heal_attempts(result, checks, measured):
         if healed.success:
@@ -166,11 +203,13 @@ def render(results) -> str:
              f'{row["before_mm"]:.2f}', f'{row["knocked_mm"]:.2f}',
              f'{row["after_mm"]:.2f}' if row['dwells_to_heal'] else '',
              f'{row["after_mm"] / row["before_mm"]:.3f}' if row['dwells_to_heal'] else '',
-             f'{row["new_campaign_mm"] / row["before_mm"]:.3f}']
+             f'{row["new_campaign_mm"] / row["before_mm"]:.3f}',
+             row.get('perfect_clear_at') or 'never']
             for row in results['runs']]
     text = markdown_table(['knock', 'seed', 'dwells to heal', 'change found',
                            'before the knock (mm)', 'knocked, active (mm)', 'healed (mm)',
-                           'healed / before', 'new campaign / before'], rows)
+                           'healed / before', 'new campaign / before',
+                           'a perfect heal clearly better from'], rows)
     false = results.get('false')
     if false:
         text += (f'\nFalse heals on {false["twins"]} unchanged roof bolters ({false["dwells"]} '
@@ -199,18 +238,25 @@ def main(argv=None) -> int:
                   f'({row.get("change", row.get("last_refusal"))}); before the knock '
                   f'{row["before_mm"]:.2f} mm, knocked {row["knocked_mm"]:.2f} mm, healed / '
                   f'before {ratio:.3f}, new campaign / before '
-                  f'{row["new_campaign_mm"] / row["before_mm"]:.3f}', flush=True)
+                  f'{row["new_campaign_mm"] / row["before_mm"]:.3f}; a perfect heal '
+                  f'{row["perfect_heal_mm"] / row["before_mm"]:.3f}, clearly better from '
+                  f'{row["perfect_clear_at"]} dwells', flush=True)
     if args.false_twins:
         results['false'] = false_heals(args)
         print(f'false heals: {results["false"]["false_heals"]} of {args.false_twins} unchanged '
               'twins')
     healed = [row for row in results['runs'] if row['dwells_to_heal']]
     if results['runs']:
-        print(f'healed {len(healed)} of {len(results["runs"])}; within 1.1x after at most 15 '
-              'dwells: ' + str(sum(row['dwells_to_heal'] <= 15 and
-                                   row['after_mm'] <= 1.1 * row['before_mm'] for row in healed))
-              + '; a healed model worse than the active one on the newest dwells: '
-              + str(sum(row['newest_healed_mm'] > row['newest_active_mm'] for row in healed)))
+        on_target = sum(row['dwells_to_heal'] <= TARGET_DWELLS
+                        and row['after_mm'] <= 1.1 * row['before_mm'] for row in healed)
+        worse = sum(row['newest_healed_mm'] > row['newest_active_mm'] for row in healed)
+        floor = sum((row['perfect_clear_at'] or math.inf) <= TARGET_DWELLS
+                    for row in results['runs'])
+        print(f'healed {len(healed)} of {len(results["runs"])}; within 1.1x after at most '
+              f'{TARGET_DWELLS} dwells: {on_target}; a healed model worse than the active one '
+              f'on the newest dwells: {worse}')
+        print('the floor: a perfect heal clearly better than the active model within '
+              f'{TARGET_DWELLS} dwells: {floor} of {len(results["runs"])}')
     if args.json:
         args.json.write_text(json.dumps(results, indent=1) + '\n', encoding='utf-8')
     return 0

@@ -37,6 +37,11 @@ LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
                          '--offline-repeats', '2'],
      ['offline, 2 unchanged roof bolters (40 poses x 2, 60 fresh dwells each): WARN or ERROR',
       'tests']),
+    # The iiwa's knock: its adjoint-ridge fits are the cheapest of the bench's.
+    ('bench_heal.py', ['--knocks', 'iiwa/adjoint-ridge/A2', '--seeds', '1', '--poses', '40',
+                       '--max-dwells', '14', '--false-twins', '1'],
+     ['iiwa/adjoint-ridge/A2 seed 0: healed after', 'a perfect heal', 'false heals: 0 of 1',
+      'the floor: a perfect heal clearly better than the active model within 15 dwells: 1 of 1']),
     ('bench_extrapolation.py', ['--cases', 'torso,roof_bolter', '--sets', '1', '--methods',
                                 'lm,elga'],
      ['**torso**', '**roof_bolter**', 'plain fit', 'out / plain fit', '`lm`', '`elga`']),

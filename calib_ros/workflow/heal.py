@@ -5,10 +5,12 @@
 Heal a knocked arm from its check dwells, with no new campaign: the choice and the test.
 
 The changes a knock makes and their fits are :mod:`calib_ros.methods.healed`'s. :func:`heal`
-takes the simplest candidate that no other is clearly better than on the check dwells left
-out one at a time (:func:`~calib_ros.methods.selection.choose`: a joint's zero first, then
-the tool point, then the base), and heals only where all of these hold, as strictly as a
-recalibration is accepted:
+takes the candidate of the lowest error on the check dwells left out one at a time (of equal
+errors, the one of fewer numbers: a joint's zero, then the tool point, then the base). Left
+out, a change of more numbers pays for its freedom already; made to beat the simpler ones
+clearly besides, the tool point lost to a joint's zero that explained a moved tool point
+only in part (``bench/bench_heal.py``). It heals only where all of these hold, as strictly as
+a recalibration is accepted:
 
 1. the dwells are enough (:data:`MIN_DWELLS`), the change is told above its own spread (a
    chi-square test at :data:`CHANGE_ALPHA`), and that spread moves the healed model's
@@ -32,7 +34,7 @@ import math
 
 from calib_ros.methods.healed import (
     changed, changes_of, fit_change, HealedModel, loo_errors)
-from calib_ros.methods.selection import choose, clearly_better
+from calib_ros.methods.selection import clearly_better
 from calib_ros.workflow.health import assess, HealthConfig, NO_LONGER_HOLDS
 from calib_ros.workflow.model_io import model_document, model_from_document
 from calib_ros.workflow.recalibration import model_id_of
@@ -104,15 +106,9 @@ def heal(model, joints, positions, reference, health_config=None,
     active = np.sum((model.predict(joints) - positions) ** 2, axis=1)
     rows = [(change, loo_errors(model, change, joints, positions, noise))
             for change in changes_of(kinematics)]
-    # The simplest change that no other explains the dwells clearly better than (a joint's
-    # zero before the tool point's three numbers, those before the base's six; of one size,
-    # the lower leave-one-out error first).
-    rows.sort(key=lambda row: (row[0].size, float(np.sum(row[1]))))
+    rows.sort(key=lambda row: (float(np.sum(row[1])), row[0].size))
     by_label = {change.label(kinematics): (change, loo) for change, loo in rows}
-    figures = {label: (float(np.sqrt(np.mean(loo))), loo) for label, (_, loo) in
-               by_label.items()}
-    chosen, _ = choose(figures)
-    change, loo = by_label[chosen]
+    change, loo = rows[0]
     delta, covariance = fit_change(model, change, joints, positions, noise)
     sigma = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     result = HealResult(False, '', None, change, delta, sigma,
@@ -182,11 +178,11 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     """
     Return a change the dwells cannot tell from ``change`` but which heals otherwise, or None.
 
-    A rival explains the dwells about as well, left out one at a time: ``change`` is not
-    better by one standard error of their paired difference (:data:`RIVAL_T`), or for a
-    change of more numbers, which fits the dwells better by its freedom alone, its error is
-    lower. And fitted on them, it predicts other points than ``change`` over the
-    ``workspace`` (low, high): by more than
+    ``change`` is the one of the lowest error left out. A rival, of no more numbers, explains
+    the dwells about as well, left out one at a time: ``change`` is not better by one
+    standard error of their paired difference (:data:`RIVAL_T`). (One of more numbers and no
+    lower error is ``change`` with freedom to spare.) And fitted on them, it predicts other
+    points than ``change`` over the ``workspace`` (low, high): by more than
     :data:`RIVAL_TOLERANCE` of the held-out error, RMS. Where two changes move the points
     alike wherever the model is used (a sensor's zero and a link length along it), either
     heals.
@@ -196,8 +192,8 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     poses = np.random.default_rng(0).uniform(low, high, (WORKSPACE_POSES, len(low)))
     ours = changed(model, change, delta, poses)
     for label, (other, errors) in candidates.items():
-        if other == change or clearly_better(loo, errors, RIVAL_T) or (
-                other.size > change.size and np.sum(errors) >= np.sum(loo)):
+        if other == change or other.size > change.size or \
+                clearly_better(loo, errors, RIVAL_T):
             continue
         other_delta, _ = fit_change(model, other, joints, positions, noise)
         theirs = changed(model, other, other_delta, poses)
