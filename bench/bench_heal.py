@@ -13,9 +13,9 @@ dwells it took, the change it found, and the held-out error (200 fresh poses of 
 arm) after the heal over the error before the knock (200 fresh poses of the arm as
 calibrated); the baseline in the same run is a full new campaign on the knocked arm,
 recalibrated, on the same poses. The floor, per knock and seed: the knock itself applied as
-the heal's change (a perfect heal, which no fit on a few dwells beats), and the fewest first
-check dwells on which it is clearly better than the active model by the paired test that a
-heal must pass (as a recalibration must): on fewer, the test cannot accept even it.
+the heal's change (a perfect heal, which a fit on a few dwells beats only by chance), and the
+fewest first check dwells on which it is clearly better than the active model by the paired
+test that a heal must pass (as a recalibration must): what that test's power allows.
 ``--false-twins`` unchanged twins get ``--max-dwells`` check dwells each, and the heal is
 tried after each from the fourth, as ``heal: auto`` tries it after each new dwell: a false
 heal is one accepted at any of them.
