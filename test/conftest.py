@@ -3,6 +3,7 @@
 
 """Test configuration shared by the whole suite."""
 
+import gc
 import os
 from pathlib import Path
 import random
@@ -164,6 +165,13 @@ def graph():
     yield graph
     graph.close()
     rclpy.shutdown()
+    # A node's callbacks hold it in reference cycles, and it holds its context, whose DDS
+    # participant ends only when the context is freed: by the cycle collector, whenever it
+    # runs. Uncollected, each test's participant lives on in the worker and takes a
+    # participant id of the domain; beyond 32 (the localhost profile's maxInitialPeersRange)
+    # a test's graph no longer discovers the processes it starts (test_ros2_launch after
+    # test_ros_calibrator on one worker).
+    gc.collect()
 
 
 @pytest.fixture
