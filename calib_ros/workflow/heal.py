@@ -107,7 +107,6 @@ def heal(model, joints, positions, reference, health_config=None,
     rows = [(change, loo_errors(model, change, joints, positions, noise))
             for change in changes_of(kinematics)]
     rows.sort(key=lambda row: (float(np.sum(row[1])), row[0].size))
-    by_label = {change.label(kinematics): (change, loo) for change, loo in rows}
     change, loo = rows[0]
     delta, covariance = fit_change(model, change, joints, positions, noise)
     sigma = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
@@ -142,7 +141,7 @@ def heal(model, joints, positions, reference, health_config=None,
             + (f'about {result.dwells_needed} more are needed' if math.isfinite(needed) else
                'no change is seen yet'))
         return result
-    rival = _rival(model, change, delta, loo, by_label, joints, positions, noise, held_out,
+    rival = _rival(model, change, delta, loo, rows, joints, positions, noise, held_out,
                    kinematics.joint_limits.T if workspace is None else workspace)
     if rival is not None:
         result.message = (f'too few check dwells to heal: they cannot tell the best change, '
@@ -178,7 +177,8 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     """
     Return a change the dwells cannot tell from ``change`` but which heals otherwise, or None.
 
-    ``change`` is the one of the lowest error left out. A rival, of no more numbers, explains
+    ``candidates``: (change, leave-one-out squared errors) pairs, ``change``'s among them, the
+    one of the lowest error left out. A rival, of no more numbers, explains
     the dwells about as well, left out one at a time: ``change`` is not better by one
     standard error of their paired difference (:data:`RIVAL_T`). (One of more numbers and no
     lower error is ``change`` with freedom to spare.) And fitted on them, it predicts other
@@ -191,7 +191,7 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     low, high = (np.asarray(bound, dtype=float) for bound in workspace)
     poses = np.random.default_rng(0).uniform(low, high, (WORKSPACE_POSES, len(low)))
     ours = changed(model, change, delta, poses)
-    for label, (other, errors) in candidates.items():
+    for other, errors in candidates:
         if other == change or other.size > change.size or \
                 clearly_better(loo, errors, RIVAL_T):
             continue
