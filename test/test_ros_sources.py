@@ -55,7 +55,11 @@ def test_twin_source_runs_the_plan_at_its_rate(graph):
     node = graph.add(JointStateNode(parameter_overrides=_params(
         n_poses=3, repeats=2, rate_hz=10.0, real_time_factor=200.0, wait_for_subscribers=1)))
     assert graph.spin_until(lambda: progress and json.loads(progress[-1].data)['done'], 20.0)
-    # 6 visits x 4 s of machine time at 10 Hz; the stamps advance in machine time.
+    # 6 visits x 4 s of machine time at 10 Hz; the stamps advance in machine time. At 2 kHz
+    # the twin publishes 20 readings a wake (MAX_READINGS_PER_WAKE); this executor takes
+    # them one at a time, and may take the progress that says done before the last of them.
+    assert graph.spin_until(lambda: len(joints) >= 240, 10.0), len(joints)
+    graph.spin_until(lambda: False, 0.5)   # and no reading after the plan's end
     assert len(joints) == 240
     stamps = np.array([stamp_to_ns(m.header.stamp) for m in joints])
     assert_allclose(np.diff(stamps), 0.1 * NS, atol=1)

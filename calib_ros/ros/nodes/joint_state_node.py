@@ -9,7 +9,8 @@ Sources (parameter ``source``):
 * ``twin`` (default): drives the digital twin of ``robot`` (the roof bolter's, or a serial
   arm's) through a pose plan, move, settle, dwell, next (the paper's 80 poses x 6 passes, or
   ``plan_file``), sampled at ``rate_hz`` of simulated
-  time and run ``real_time_factor`` times faster than real time. ``after_plan`` says what
+  time and run ``real_time_factor`` times faster than real time (beyond :data:`MAX_WAKES_HZ`
+  readings a second of wall time, several readings a wake). ``after_plan`` says what
   follows: stop publishing, hold the last pose, or visit fresh poses for ever. With ``plan``
   ``guided`` the plan is the calibrator's guidance instead: ``n_poses`` visits, each to the
   newest ``calibrator/next_pose`` once the last dwell is over (holding the pose until a newer
@@ -29,6 +30,7 @@ Joint names, types and limits come from the robot description (parameter ``robot
 
 from collections import Counter
 import json
+import math
 from pathlib import Path
 import time
 
@@ -49,6 +51,16 @@ from std_msgs.msg import Header, String
 NS = 1_000_000_000
 #: Seconds between the CAN source's diagnostics.
 DIAGNOSTICS_PERIOD_S = 1.0
+
+
+#: The twin's timer wakes at most this often (Hz of wall time), and each wake publishes the
+#: readings due since the last: a wake of rclpy's executor costs about a millisecond of CPU
+#: whatever it does, and its subscribers take a wake's readings in one batch too.
+MAX_WAKES_HZ = 50.0
+#: A wake publishes at most this many readings: a fifth of the publisher's keep-last depth
+#: (qos.SENSOR_OUTPUT), so that no burst overwrites one a reliable subscriber has not taken.
+#: Faster than MAX_WAKES_HZ times this, the twin's machine time runs slower than asked.
+MAX_READINGS_PER_WAKE = 20
 
 
 class JointStateNode(ManagedNode):
@@ -163,7 +175,10 @@ class JointStateNode(ManagedNode):
                                      qos.LATCHED)
             self.create_subscription(String, 'calibrator/campaign', self._on_campaign,
                                      qos.LATCHED)
-        self.create_timer(1.0 / (self._rate_hz * self._speed), self._tick_twin)
+        readings_hz = self._rate_hz * self._speed
+        self._readings_per_wake = min(max(1, math.ceil(readings_hz / MAX_WAKES_HZ)),
+                                      MAX_READINGS_PER_WAKE)
+        self.create_timer(self._readings_per_wake / readings_hz, self._tick_twin)
 
     def _configure_protocol(self) -> int:
         """Plan the whole campaign now (generated or plan_file); return its visits."""
@@ -228,21 +243,26 @@ class JointStateNode(ManagedNode):
         return self._runner is not None
 
     def _tick_twin(self):
+        for _ in range(self._readings_per_wake):
+            if not self._twin_reading():
+                return
+
+    def _twin_reading(self) -> bool:
         if self._waiting:
             wanted = self._get('wait_for_subscribers')
             now_ns = self.get_clock().now().nanoseconds
             if self._matched_ns is None:
                 if self._publisher.get_subscription_count() < wanted:
-                    return
+                    return False
                 self._matched_ns = now_ns
                 self.get_logger().info(f'{wanted} subscribers matched')
             if now_ns - self._matched_ns < self._get('start_delay_s') * NS:
-                return
+                return False
             self._waiting = False
             self._start_ns = now_ns
             self.get_logger().info('starting the plan')
         if self._guided and not self._next_guided_visit():
-            return   # no guided pose yet: nothing to publish
+            return False   # no guided pose yet: nothing to publish
         actual, phase, visit = self._runner.state_at(self._sim_s)
         if self._guided and phase == 'done' and self._guided_visits < self._guided_limit():
             phase = 'hold'   # until the next guided pose
@@ -256,7 +276,7 @@ class JointStateNode(ManagedNode):
                 self.get_logger().info(f'plan done after {self._published} joint states; '
                                        f'after_plan: {after}')
             if after == 'stop':
-                return
+                return False
             if after == 'fresh':
                 # New poses, never in the plan, from where the arm stands.
                 poses = self._twin.plan_poses(10, self._plan_rng)
@@ -270,6 +290,7 @@ class JointStateNode(ManagedNode):
         stamp_ns = self._start_ns + int(round(self._sim_s * NS))
         self._publish(stamp_ns, self._twin.read_sensors(actual))
         self._sim_s += 1.0 / self._rate_hz
+        return True
 
     # -- csv -------------------------------------------------------------------------------------
     def _configure_csv(self):
