@@ -132,6 +132,37 @@ def _fast_tier_starts_no_process(monkeypatch):
         AssertionError('the fast tier started rclpy: mark the test `ros`')))
 
 
+#: Installed for the tests alone (setup.py's ``test`` extra), never by calib_ros's own
+#: dependencies: the processes the tests start do not see them.
+TEST_ONLY_PACKAGES = ('pandas',)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def _started_processes_see_only_the_runtime_dependencies(tmp_path_factory):
+    """
+    Hide the test-only packages from the processes the tests start, as a user's install has none.
+
+    scikit-learn imports pandas whenever it finds it (a fifth of a second at every start of a
+    node, a worker or the command line), and a process of calib_ros that came to need it
+    would fail here as on the machine. The tests' own process keeps it (scikit-learn's
+    estimator checks check DataFrame inputs with it), and so do the workers of the nodes it
+    runs itself, which take its import path.
+    """
+    hidden = tmp_path_factory.mktemp('test-only-packages-hidden')
+    for name in TEST_ONLY_PACKAGES:
+        (hidden / name).mkdir()
+        (hidden / name / '__init__.py').write_text(
+            f'raise ImportError("{name} is installed for the tests alone; the processes '
+            'they start run without it")\n', encoding='utf-8')
+    path = os.environ.get('PYTHONPATH')
+    os.environ['PYTHONPATH'] = os.pathsep.join(filter(None, [str(hidden), path]))
+    yield
+    if path is None:
+        del os.environ['PYTHONPATH']
+    else:
+        os.environ['PYTHONPATH'] = path
+
+
 def _read_only(experiment):
     """Return ``experiment`` with every array read-only: a test that changes one fails."""
     for part in (experiment.train, experiment.test, experiment.all_samples):

@@ -30,6 +30,9 @@ for module in pkgutil.walk_packages(calib_ros.__path__, 'calib_ros.'):
         importlib.import_module(module.name)
         count += 1
 assert 'rclpy' not in sys.modules
+# conftest hides the test-only packages from the processes the tests start: all of the core
+# imports without them, as on a user's install.
+assert 'pandas' not in sys.modules
 print('ok', count)
 """
 
