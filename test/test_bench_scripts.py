@@ -15,6 +15,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
 #: at full load are the bench's own runs'; here, the CPU they take would slow the suite's
 #: other tests.
 LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
+#: bench_load.py's method here: the rigid fit, whose two fits of the 480 stored samples (the
+#: model it starts with, the recalibration half-way) take no time; lm's took 11 s of CPU a run.
+LIGHT_METHOD = ('--method', 'rigid')
 
 
 @pytest.mark.parametrize('script, arguments, expected', [
@@ -62,7 +65,7 @@ LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
      # loss; one lost while it kept its schedule is the calibrator's.
      ['dwells stored', '0 of them while the publisher kept its schedule', 'MiB at the start',
       'Dwell -> stored p99', 'recalibration at']),
-    ('bench_load.py', ['--duration', '6', '--method', 'lm', '--stages', '--json',
+    ('bench_load.py', ['--duration', '6', *LIGHT_METHOD, '--stages', '--json',
                        *LIGHT_LOAD],
      ['"dwells_planned"', '"dwells_stored"', '"calibrator_cpu_pct"', '"latency_p99_ms"',
       '"hop_p99_ms"', '"kinematics and model"']),
@@ -92,7 +95,7 @@ def test_bench_auto_times_both_commands_on_a_campaign_given_to_it(tmp_path):
 def test_bench_load_floor_replaces_the_pose_alone():
     """``--floor``: the node sends fixed corrected poses, and no pose that needs the model."""
     result = subprocess.run([sys.executable, str(BENCH / 'bench_load.py'), '--duration', '6',
-                             '--method', 'lm', '--floor', '--json', *LIGHT_LOAD], cwd=BENCH,
+                             *LIGHT_METHOD, '--floor', '--json', *LIGHT_LOAD], cwd=BENCH,
                             capture_output=True, text=True, check=False, timeout=300)
     assert result.returncode == 0, result.stderr
     line = json.loads(result.stdout.splitlines()[-1])
