@@ -54,8 +54,8 @@ DIAGNOSTICS_PERIOD_S = 1.0
 
 
 #: The twin's timer wakes at most this often (Hz of wall time), and each wake publishes the
-#: readings due since the last: a wake of rclpy's executor costs about a millisecond of CPU
-#: whatever it does, and its subscribers take a wake's readings in one batch too.
+#: readings due since the last: every wake of rclpy's executor costs CPU whatever it does, in
+#: this node and in its subscribers, which take a wake's readings as one batch.
 MAX_WAKES_HZ = 50.0
 #: A wake publishes at most this many readings: a fifth of the publisher's keep-last depth
 #: (qos.SENSOR_OUTPUT), so that no burst overwrites one a reliable subscriber has not taken.
@@ -248,6 +248,7 @@ class JointStateNode(ManagedNode):
                 return
 
     def _twin_reading(self) -> bool:
+        """Publish the twin's next reading; return False where there is none to publish now."""
         if self._waiting:
             wanted = self._get('wait_for_subscribers')
             now_ns = self.get_clock().now().nanoseconds
