@@ -11,9 +11,9 @@ import sys
 import pytest
 
 BENCH = Path(__file__).resolve().parents[1] / 'bench'
-#: bench_load.py's joint states and tracker points (Hz) here: a fifth of its 1 kHz. The figures
-#: at full load are the bench's own runs'; here, the CPU they take would slow the suite's
-#: other tests.
+#: bench_load.py's and bench_soak.py's joint states and tracker points (Hz) here: a fifth of
+#: their 1 kHz. The figures at full load are the benches' own runs'; here, the CPU they take
+#: would slow the suite's other tests.
 LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
 #: bench_load.py's method here: the rigid fit, whose two fits of the 480 stored samples (the
 #: model it starts with, the recalibration half-way) take no time; lm's took 11 s of CPU a run.
@@ -60,7 +60,7 @@ LIGHT_METHOD = ('--method', 'rigid')
     ('bench_commands.py', ['--method', 'lm', '--poses', '60', '--rest', '2', '--rate', '100'],
      ['lm recalibration on 60 stored poses', 'during the solve', 'Unanswered: ',
       'p99 during / (2 x p99 at rest + 20 ms)']),
-    ('bench_soak.py', ['--minutes', '0.25', '--every', '30'],
+    ('bench_soak.py', ['--minutes', '0.25', '--every', '30', *LIGHT_LOAD],
      # A dwell whose stream the loaded machine's publisher itself broke is the publisher's
      # loss; one lost while it kept its schedule is the calibrator's.
      ['dwells stored', '0 of them while the publisher kept its schedule', 'MiB at the start',
