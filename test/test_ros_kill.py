@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from ros_harness import acknowledged, Dwells, worker_pids
+from ros_harness import acknowledged, DISCOVERY_S, Dwells, worker_pids
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -42,7 +42,7 @@ def _start(tmp_path, name):
 def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
     process, log = _start(tmp_path, 'first.log')
     dwells = Dwells(graph, JOINT_NAMES)
-    dwells.wait_for_calibrator(20.0)
+    dwells.wait_for_calibrator()
     killed = False
     for _ in range(40):
         dwells.send()
@@ -71,7 +71,7 @@ def test_sigkill_mid_collection_loses_no_acknowledged_sample(tmp_path, graph):
         def started():
             return re.search(r'(\d+) samples stored',
                              (tmp_path / 'second.log').read_text(encoding='utf-8'))
-        assert graph.spin_until(started, 20.0)
+        assert graph.spin_until(started, DISCOVERY_S)
         assert int(started().group(1)) >= max(stored)
     finally:
         restarted.send_signal(signal.SIGINT)
@@ -138,7 +138,7 @@ def test_sigkill_mid_recalibration_keeps_the_previous_model(tmp_path, graph):
     restarted, log = _start(tmp_path, 'second.log')
     try:
         assert graph.spin_until(lambda: 'loaded model' in (tmp_path / 'second.log').read_text(
-            encoding='utf-8'), 20.0)
+            encoding='utf-8'), DISCOVERY_S)
         assert f'loaded model {model_id}' in (tmp_path / 'second.log').read_text(
             encoding='utf-8')
     finally:
