@@ -15,8 +15,9 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
 #: their 1 kHz. The figures at full load are the benches' own runs'; here, the CPU they take
 #: would slow the suite's other tests.
 LIGHT_LOAD = ('--joint-rate', '200', '--point-rate', '200')
-#: bench_load.py's method here: the rigid fit, whose two fits of the 480 stored samples (the
-#: model it starts with, the recalibration half-way) take no time; lm's took 11 s of CPU a run.
+#: bench_load.py's method here: the rigid fit. The test asserts the script's figures, not a
+#: fit's, and lm's two fits of the 480 stored samples (the model it starts with, the
+#: recalibration half-way) cost seconds of CPU.
 LIGHT_METHOD = ('--method', 'rigid')
 
 
