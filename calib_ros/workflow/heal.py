@@ -178,10 +178,10 @@ def _rival(model, change, delta, loo, candidates, joints, positions, noise, held
     Return a change the dwells cannot tell from ``change`` but which heals otherwise, or None.
 
     ``candidates``: (change, leave-one-out squared errors) pairs, ``change``'s among them, the
-    one of the lowest error left out. A rival, of no more numbers, explains
-    the dwells about as well, left out one at a time: ``change`` is not better by one
-    standard error of their paired difference (:data:`RIVAL_T`). (One of more numbers and no
-    lower error is ``change`` with freedom to spare.) And fitted on them, it predicts other
+    one of the lowest error left out. A rival, of no more numbers, explains the dwells about
+    as well, left out one at a time: ``change`` is not better by one standard error of their
+    paired difference (:data:`RIVAL_T`). (One of more numbers and no lower error is
+    ``change`` with freedom to spare.) And fitted on them, it predicts other
     points than ``change`` over the ``workspace`` (low, high): by more than
     :data:`RIVAL_TOLERANCE` of the held-out error, RMS. Where two changes move the points
     alike wherever the model is used (a sensor's zero and a link length along it), either

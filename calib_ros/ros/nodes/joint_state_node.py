@@ -57,10 +57,10 @@ DIAGNOSTICS_PERIOD_S = 1.0
 #: readings due since the last: every wake of rclpy's executor costs CPU whatever it does, in
 #: this node and in its subscribers, which take a wake's readings as one batch.
 MAX_WAKES_HZ = 50.0
-#: A wake publishes at most this many readings: a fifth of the publisher's keep-last depth
-#: (qos.SENSOR_OUTPUT), so that no burst overwrites one a reliable subscriber has not taken.
-#: Faster than MAX_WAKES_HZ times this, the twin's machine time runs slower than asked.
-MAX_READINGS_PER_WAKE = 20
+#: A wake publishes at most this many readings: a fifth of the publisher's keep-last depth,
+#: so that no burst overwrites one a reliable subscriber has not taken. Faster than
+#: MAX_WAKES_HZ times this, the twin's machine time runs slower than asked.
+MAX_READINGS_PER_WAKE = qos.SENSOR_OUTPUT.depth // 5
 
 
 class JointStateNode(ManagedNode):
