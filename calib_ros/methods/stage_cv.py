@@ -83,73 +83,40 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
 
     The candidates (the rigid fit, then ``candidates``: (geometry, prior_std) pairs, default
     :data:`CONSTANT_CANDIDATES`; see :func:`fit_constant_errors`) are fitted on all the poses
-    and judged
-    alike: by leave-one-pose-out CV (the problem linearized at each candidate's fit, which
-    is exact for a linear model, and leaving one pose out moves the fit little), and on the
-    extrapolation folds (:func:`~calib_ros.methods.selection.extrapolation_folds`: the poses
-    at the ends of each joint's trained range held out, and each session where ``sessions``
-    labels several), linearized the same way. The chosen candidate is the lowest in the first
-    among those not clearly worse in the second than the best there
-    (:func:`~calib_ros.methods.selection.choose`). ``chosen`` names it; ``geometry`` and
-    ``prior_std`` say which constant errors the method fits (the chosen ones, or where the
-    rigid fit won the best of the others, for the report); ``kept`` whether they are used;
-    ``candidates`` holds every candidate's figures and ``prior_cv`` the priors'. With
-    ``compliance``, the constant errors and the joint compliance identified together are
+    and judged alike, linearized at each one's fit (:class:`LinearizedGate`: leaving one pose
+    out moves the fit little), by leave-one-pose-out CV and on the extrapolation folds. The
+    chosen candidate is the lowest in the first among those not clearly worse in the second
+    than the best there (:func:`~calib_ros.methods.selection.choose`). ``chosen`` names it;
+    ``geometry`` and ``prior_std`` say which constant errors the method fits (the chosen ones,
+    or where the rigid fit won the best of the others, for the report); ``kept`` whether they
+    are used; ``candidates`` holds every candidate's figures and ``prior_cv`` the priors'.
+    With ``compliance``, the constant errors and the joint compliance identified together are
     compared with the constant errors alone on ``folds``, the same folds for both
     (``compliance`` and ``compliance_without``; ``compliance_kept``). ``memory``: the
     :class:`StageMemory` of the fits.
     """
-    groups = group_poses(joints)
-    names = error_names(arm)
-    free = np.array([name not in fit_settings.get('fixed', ()) for name in names])
-    free_names = [name for name, is_free in zip(names, free) if is_free]
-
-    flat = placed_frames(estimate_base, estimate_tool)
-    beyond = orthogonal_projector(rigid_directions(nominal, flat))[np.ix_(free, free)]
-    poses = [np.array([pose]) for pose in np.unique(groups)]
-    extrapolation = [np.unique(groups[test])
-                     for _, test in extrapolation_folds(joints, sessions)]
-
-    def linear_problem(fitted_arm, geometry, noise=None, prior_std=None):
-        """Return (columns, penalty, residual) of a candidate linearized at its fit."""
-        residual = (local - fitted_arm.position(joints)).reshape(-1)
-        rigid = _rigid_jacobian(fitted_arm, joints, estimate_base, estimate_tool)
-        if geometry == 'rigid':
-            return rigid, np.zeros((rigid.shape[1],) * 2), residual
-        errors = fitted_arm.geometry_jacobian(joints).reshape(residual.size, -1)[:, free]
-        if geometry == 'prior':
-            return errors, Prior.weight_of(noise, prior_std) ** 2 * beyond, residual
-        subspace = base_parameters(errors, free_names) if geometry == 'full' else \
-            identifiable_subspace(errors, free_names, noise)
-        columns = np.hstack([rigid, errors @ subspace.basis])
-        return columns, np.zeros((columns.shape[1],) * 2), residual
-
-    def rms(squared, n_samples):
-        return float(np.sqrt(np.sum(squared) / n_samples))
-
+    linear = LinearizedGate(nominal, joints, local, estimate_base, estimate_tool,
+                            fit_settings.get('fixed', ()), sessions)
     candidates = [('rigid', None), *(CONSTANT_CANDIDATES if candidates is None
                                      else candidates)]
     labels = {candidate: candidate_label(*candidate) for candidate in candidates}
     fits = {('rigid', None): None}
     for geometry, std in candidates[1:]:
         fits[geometry, std] = constant_fit(nominal, joints, local, fit_settings, memory,
-                                           prior_std=std, flat_prior=flat,
+                                           prior_std=std, flat_prior=linear.flat,
                                            full=geometry == 'full')
     # The first noise estimate is every candidate's (it comes before any pass).
     noise = next(fit.prior_noise for fit in fits.values() if fit is not None)
     pose_cv, extrapolation_cv, dof = {}, {}, {}
-    n_extrapolated = sum(int(np.isin(groups, fold).sum()) for fold in extrapolation)
     for candidate in candidates:
         fit = fits[candidate]
-        problem = linear_problem(nominal if fit is None else fit.arm, candidate[0], noise,
+        problem = linear.problem(nominal if fit is None else fit.arm, candidate[0], noise,
                                  candidate[1])
         label = labels[candidate]
         dof[label] = effective_dof(*problem[:2])
-        errors = held_out_errors(*problem, groups, poses)
-        pose_cv[label] = (rms(errors, len(joints)), errors)
-        if extrapolation:
-            errors = held_out_errors(*problem, groups, extrapolation)
-            extrapolation_cv[label] = (rms(errors, n_extrapolated), errors)
+        pose_cv[label], beyond = linear.held_out(problem)
+        if beyond is not None:
+            extrapolation_cv[label] = beyond
     chosen, vetoed = choose(pose_cv, extrapolation_cv, order=[
         labels[candidate] for candidate in (*candidates[1:], candidates[0])])
     by_label = {label: candidate for candidate, label in labels.items()}
@@ -164,13 +131,13 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
                             if label in extrapolation_cv else None,
                             'dof': dof[label], 'vetoed': vetoed.get(label)}
                            for label in labels.values()],
-            'extrapolation_folds': len(extrapolation),
+            'extrapolation_folds': len(linear.extrapolation),
             'prior_cv': [{'prior_std': std, 'cv_rmse': pose_cv[labels[geometry, std]][0]}
                          for geometry, std in candidates
                          if geometry in ('combinations', 'prior')],
             'compliance': None, 'compliance_kept': False}
     if compliance:
-        prior = {'prior_std': constant[1], 'flat_prior': flat,
+        prior = {'prior_std': constant[1], 'flat_prior': linear.flat,
                  'full': constant[0] == 'full'}
 
         def fit_stages(train_joints, train_measured):
@@ -186,6 +153,67 @@ def constant_stage_cv(arm, nominal, local, joints, measured, folds, estimate_bas
         gate.update(compliance=loaded_cv, compliance_without=without,
                     compliance_kept='constant_errors' in gate['kept'] and loaded_cv < without)
     return gate
+
+
+class LinearizedGate:
+    """
+    The constant errors' candidates linearized at their fits, and their held-out errors.
+
+    ``nominal`` and ``local`` are the rigid fit's (:func:`placed`). A candidate's problem is
+    linear at its fit, so its errors on the poses held out are exact from the fit on all of
+    them (:func:`held_out_errors`): leaving one pose out, and on the extrapolation folds (the
+    poses at the ends of each joint's trained range, and each session where ``sessions``
+    labels several).
+    """
+
+    def __init__(self, nominal, joints, local, estimate_base, estimate_tool, fixed=(),
+                 sessions=None):
+        self.joints, self.local = joints, local
+        self.estimate_base, self.estimate_tool = estimate_base, estimate_tool
+        names = error_names(nominal)
+        self.free = np.array([name not in fixed for name in names])
+        self.free_names = [name for name, is_free in zip(names, self.free) if is_free]
+        self.flat = placed_frames(estimate_base, estimate_tool)
+        self.beyond = orthogonal_projector(rigid_directions(nominal, self.flat))[
+            np.ix_(self.free, self.free)]
+        self.groups = group_poses(joints)
+        self.poses = [np.array([pose]) for pose in np.unique(self.groups)]
+        self.extrapolation = [np.unique(self.groups[test])
+                              for _, test in extrapolation_folds(joints, sessions)]
+        self.n_extrapolated = sum(int(np.isin(self.groups, fold).sum())
+                                  for fold in self.extrapolation)
+
+    def problem(self, fitted_arm, geometry, noise=None, prior_std=None, at=None) -> tuple:
+        """
+        Return (columns, penalty, residual) of a candidate linearized at its fit.
+
+        ``at`` (N, n): the joint angles the arm is evaluated at, if not the readings.
+        """
+        at = self.joints if at is None else at
+        residual = (self.local - fitted_arm.position(at)).reshape(-1)
+        rigid = _rigid_jacobian(fitted_arm, at, self.estimate_base, self.estimate_tool)
+        if geometry == 'rigid':
+            return rigid, np.zeros((rigid.shape[1],) * 2), residual
+        errors = fitted_arm.geometry_jacobian(at).reshape(residual.size, -1)[:, self.free]
+        if geometry == 'prior':
+            return errors, Prior.weight_of(noise, prior_std) ** 2 * self.beyond, residual
+        subspace = base_parameters(errors, self.free_names) if geometry == 'full' else \
+            identifiable_subspace(errors, self.free_names, noise)
+        columns = np.hstack([rigid, errors @ subspace.basis])
+        return columns, np.zeros((columns.shape[1],) * 2), residual
+
+    def held_out(self, problem) -> tuple:
+        """
+        Return ``(rms, per-pose squared errors)`` of ``problem`` on two kinds of folds.
+
+        Leaving one pose out, and on the extrapolation folds (None without them).
+        """
+        errors = held_out_errors(*problem, self.groups, self.poses)
+        pose = (float(np.sqrt(np.sum(errors) / len(self.joints))), errors)
+        if not self.extrapolation:
+            return pose, None
+        errors = held_out_errors(*problem, self.groups, self.extrapolation)
+        return pose, (float(np.sqrt(np.sum(errors) / self.n_extrapolated)), errors)
 
 
 def _rigid_jacobian(nominal, joints, estimate_base, estimate_tool) -> np.ndarray:
