@@ -47,11 +47,14 @@ def test_every_method_is_built_with_its_default_and_its_other_settings(method):
     robot = load_robot(ROBOTS[method])
     make_method(method, robot, **method_settings(method))
     chosen = {setting.name: other_value(setting) for setting in applicable(method)}
-    # The roof bolter's least squares has no compliance stage to leave out: refused clearly.
-    if ROBOTS[method] == 'roof_bolter' and 'lm_compliance' in chosen:
-        with pytest.raises(ConfigError, match='no joint compliance stage'):
-            make_method(method, robot, **method_settings(method, chosen))
-        del chosen['lm_compliance']
+    # The roof bolter's least squares has no compliance and no reading-error stage to leave
+    # out: each refused clearly.
+    for name, stage in (('lm_compliance', 'joint compliance'),
+                        ('lm_reading_errors', 'reading-error')):
+        if ROBOTS[method] == 'roof_bolter' and name in chosen:
+            with pytest.raises(ConfigError, match=f'no {stage} stage'):
+                make_method(method, robot, **method_settings(method, {name: chosen[name]}))
+            del chosen[name]
     make_method(method, robot, **method_settings(method, chosen))
 
 

@@ -26,7 +26,7 @@ def _save(tmp_path, document):
 
 
 def test_document_records_what_a_user_needs(document):
-    assert document['format'] == 'calib_ros-model' and document['version'] == 5
+    assert document['format'] == 'calib_ros-model' and document['version'] == 6
     assert document['method'] == 'elga-relm' and document['robot'] == 'roof_bolter'
     assert len(document['data']['sha256']) == 64 and document['data']['n'] == 300
     state = document['model']
@@ -43,7 +43,7 @@ def _mutated(document, change):
 
 
 @pytest.mark.parametrize('change, message', [
-    (lambda d: d.update(version=6), r'version 6 is not supported; this calib_ros reads'),
+    (lambda d: d.update(version=7), r'version 7 is not supported; this calib_ros reads'),
     (lambda d: d.update(format='other'), 'not a calib_ros model file'),
     (lambda d: d.pop('method'), 'missing "method"'),
     (lambda d: d.update(method='magic'), "unknown method 'magic'"),

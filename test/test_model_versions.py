@@ -10,8 +10,9 @@ same-fold compliance comparison; ``test/data/model_v2/`` files of version 2, bef
 judged beyond the trained ranges; ``test/data/model_v3/`` files of version 3, whose gates
 said true or false where ELGA's listed the stages kept; ``test/data/model_v4/`` files of
 version 4 of arms with a prismatic joint (the torso arm, and the roof bolter's POE arm),
-whose constant errors held its scale at nominal, one of them healed. Each with the points
-its commit's code predicted at 8 readings.
+whose constant errors held its scale at nominal, one of them healed; ``test/data/model_v5/``
+files of version 5 of the torso arm's least squares, before the once-per-turn reading
+errors. Each with the points its commit's code predicted at 8 readings.
 """
 
 import copy
@@ -26,7 +27,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FILES = [path for version in (1, 2, 3, 4)
+FILES = [path for version in (1, 2, 3, 4, 5)
          for path in sorted((ROOT / 'test' / 'data' / f'model_v{version}').glob('*.json'))]
 
 
@@ -59,7 +60,7 @@ def test_migrate_brings_an_older_file_to_the_current_layout_and_leaves_the_file_
     before = copy.deepcopy(document)
     migrated = migrate(document)
     assert document == before   # a copy: the caller's document is not changed
-    assert migrated['version'] == VERSION == 5
+    assert migrated['version'] == VERSION == 6
     state = migrated['model']
     while migrated['method'] == 'healed' and 'inner' in state:
         state = state['inner']   # a healed model's inner model is brought too

@@ -91,8 +91,10 @@ class AdjointCalibration(BaseEstimator):
 
     """
 
-    # Method B models no joint compliance (its regressions take what the geometry leaves).
+    # Method B models no joint compliance and no reading errors (its regressions take what
+    # the geometry leaves).
     compliance_ = None
+    readings_ = None
 
     def __init__(self, arm=None, regression='elasticnet', degree=2, inputs='position+joints',
                  features='powers', identify_constant=True, cv_folds=5, n_alphas=30,

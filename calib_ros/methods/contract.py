@@ -135,6 +135,7 @@ class IdentifiesSerialArm(Protocol):
     base_: object              # RigidTransform: the base in the measurements' frame
     joint_range_: object       # JointRange the constant errors fade beyond (None: never)
     compliance_: object        # JointCompliance, or None
+    readings_: object          # OncePerTurn reading errors, or None
 
 
 @runtime_checkable

@@ -84,15 +84,19 @@ def narrow_joint_range(arm, joints) -> JointRange:
     return JointRange(low, high, (high - low) < TRUSTED_COVERAGE * limits)
 
 
-def faded_position(nominal, identified, joints, joint_range, compliance=None) -> np.ndarray:
+def faded_position(nominal, identified, joints, joint_range, compliance=None,
+                   readings=None) -> np.ndarray:
     """
     Return ``identified``'s positions, faded to ``nominal``'s beyond a narrow range.
 
-    With a :class:`JointCompliance`, the identified arm's at the deflected joints.
+    With an :class:`~calib_ros.kinematics.joint_readings.OncePerTurn`, the identified arm's at
+    the angles it corrects the readings to; with a :class:`JointCompliance`, at those angles
+    deflected.
     """
     weight = joint_range.weight(joints)
-    position = identified.position(joints if compliance is None else
-                                   joints + compliance.delta(joints))
+    angles = joints if readings is None else readings.corrected(joints)
+    position = identified.position(angles if compliance is None else
+                                   angles + compliance.delta(angles))
     if np.all(weight == 1.0):
         return position
     start = nominal.position(joints)

@@ -27,21 +27,27 @@ LEAST_SQUARES_SETTINGS = (
 COMPLIANCE = Setting('lm_compliance', True, "identify a serial arm's joint compliance under "
                      'gravity too (false: leave it out).', '--no-compliance', 'compliance',
                      refused_elsewhere='has no joint compliance stage')
+READING_ERRORS = Setting('lm_reading_errors', True, "identify a serial arm's once-per-turn "
+                         "errors of its revolute joints' readings too (false: leave them "
+                         'out).', '--no-reading-errors', 'reading_errors',
+                         refused_elsewhere='has no reading-error stage')
 
 
 def _arguments(chosen, arguments) -> dict:
-    if arguments.get('compliance') is True:
-        # Only a choice to leave it out: the roof bolter's least squares has no such stage.
-        del arguments['compliance']
+    for stage in ('compliance', 'reading_errors'):
+        if arguments.get(stage) is True:
+            # Only a choice to leave it out: the roof bolter's least squares has no such stage.
+            del arguments[stage]
     return arguments
 
 
 def _roof_bolter_lm(robot=None, **arguments) -> LMCalibration:
     # The roof bolter's least-squares set always holds the target's offset (x6, y6, z6).
     arguments.pop('estimate_tool', None)
-    if 'compliance' in arguments:
-        raise ConfigError("the roof bolter's least squares has no joint compliance stage "
-                          '(its Appendix-A parameters are what it fits)')
+    for stage, name in (('compliance', 'joint compliance'), ('reading_errors', 'reading-error')):
+        if stage in arguments:
+            raise ConfigError(f"the roof bolter's least squares has no {name} stage "
+                              '(its Appendix-A parameters are what it fits)')
     return LMCalibration(roof_bolter_kinematics(robot), **arguments)
 
 
@@ -103,16 +109,26 @@ def _from_version_4(state) -> None:
                       correlation=correlation.tolist())
 
 
-_MIGRATIONS = {1: _from_version_1, 4: _from_version_4}
+def _from_version_5(state) -> None:
+    """Give a serial arm's least squares of version 5 its reading errors: none, no gate."""
+    if 'nominal_arm' not in state:
+        return
+    state.setdefault('readings', None)
+    if state['stage_cv'] is not None:
+        state['stage_cv'].setdefault('readings', None)
+
+
+_MIGRATIONS = {1: _from_version_1, 4: _from_version_4, 5: _from_version_5}
+_SERIAL_SETTINGS = (*LEAST_SQUARES_SETTINGS, COMPLIANCE, READING_ERRORS, *PLACING_SETTINGS)
 _SHARED = {'arguments': _arguments, 'family': 'lm*', 'places_frames': True,
            'tool_with_base': True, 'shares_stages': True}
 #: The least-squares methods; the inner CVs of auto's residual candidates use 3 folds.
 SPECS = (
     MethodSpec('lm', _maker(False), _read,
-               settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
+               settings=_SERIAL_SETTINGS,
                migrations=_MIGRATIONS, race=(RaceEntry(1),), geometric=True, **_SHARED),
     MethodSpec('lm-relm', _maker(True), _read,
-               settings=(*LEAST_SQUARES_SETTINGS, COMPLIANCE, *PLACING_SETTINGS),
+               settings=_SERIAL_SETTINGS,
                migrations=_MIGRATIONS, race=(RaceEntry(5, (('cv_folds', 3),)),),
                **_SHARED),
     MethodSpec('elga-lm-relm', _elga_lm_relm, LMCalibration.from_dict,

@@ -101,6 +101,26 @@ def compliance_lines(model) -> list:
             f'{len(model.compliance_.terms)} load terms']
 
 
+def reading_lines(model) -> list:
+    """Return whether the once-per-turn reading errors were kept, their candidates' figures."""
+    gate = model.stage_cv_.get('readings')
+    if gate is None:
+        return []   # no constant errors to sit on, or no joint that moved enough
+    rows = ', '.join(f'{row["candidate"]} {row["cv_rmse"] * MM:.3f}'
+                     + ('' if row['extrapolation_rmse'] is None
+                        else f' / {row["extrapolation_rmse"] * MM:.3f}')
+                     + (' (vetoed)' if row['vetoed'] else '')
+                     + (' <- chosen' if row['candidate'] == gate['chosen'] else '')
+                     for row in gate['candidates'])
+    terms = model.readings_
+    head = 'once-per-turn reading errors left out' if terms is None else \
+        'once-per-turn reading errors kept (a sin q + b cos q): ' + ', '.join(
+            f'{model.kinematics.joint_names[joint]} {amplitude * MM:.2f} mrad'
+            for joint, amplitude in zip(terms.joints, terms.amplitudes()))
+    return [f'{head}; candidates (leave-one-pose-out CV RMSE, mm; beyond the trained '
+            f'ranges): {rows}']
+
+
 def residual_line(model) -> str:
     """Return the residual stage's line: what was kept, and what beyond the ranges ruled out."""
     beyond = model.residual_beyond_

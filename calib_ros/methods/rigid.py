@@ -86,9 +86,11 @@ class RigidCalibration(BaseEstimator):
     """
 
     method = 'rigid'
-    # The rigid fit changes no joint: nothing of it fades beyond a range, no compliance.
+    # The rigid fit changes no joint: nothing of it fades beyond a range, no compliance, no
+    # reading errors.
     joint_range_ = None
     compliance_ = None
+    readings_ = None
 
     def __init__(self, arm, estimate_base=False, estimate_tool=False, seed=None):
         # As given (scikit-learn's convention): fit and from_dict check them.

@@ -13,6 +13,7 @@ and a RELM on what is left (:class:`~calib_ros.methods.residual.ResidualStage`).
 from calib_ros.errors import (
     CalibrationError, ConfigError, ModelFileError, ShapeError)
 from calib_ros.kinematics.compliance import JointCompliance
+from calib_ros.kinematics.joint_readings import OncePerTurn
 from calib_ros.kinematics.poe import SerialArm
 from calib_ros.kinematics.transforms import check_joints
 from calib_ros.methods.constant_errors import ConstantErrorFit, SOLVERS
@@ -23,11 +24,12 @@ from calib_ros.methods.lm import LOSSES
 from calib_ros.methods.model_state import (
     arm_state, base_state, check_nominal, constructor_settings, read_base_state, stored_arm,
     stored_array)
+from calib_ros.methods.reading_errors import fitted_readings
 from calib_ros.methods.report_lines import (
-    compliance_lines, identifiability_lines, narrow_lines, parameter_unit, residual_line,
-    scale_lines)
+    compliance_lines, identifiability_lines, narrow_lines, parameter_unit, reading_lines,
+    residual_line, scale_lines)
 from calib_ros.methods.residual import ResidualStage
-from calib_ros.methods.stage_cv import fitted_stages
+from calib_ros.methods.stage_cv import fitted_stages, StageMemory
 from calib_ros.metrics import flag_outliers, MM
 import numpy as np
 from sklearn.base import BaseEstimator
@@ -40,7 +42,9 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
     Stages, each kept only if its pose-disjoint CV beats the one below: the rigid fit (base
     and target, as set), the constant Adjoint errors in their identifiable combinations
     (:mod:`calib_ros.methods.constant_errors`), the joint compliance under gravity
-    (:mod:`calib_ros.kinematics.compliance`), and with ``residual`` a RELM on what is left.
+    (:mod:`calib_ros.kinematics.compliance`), the revolute joints' once-per-turn reading
+    errors (:mod:`calib_ros.methods.reading_errors`), and with ``residual`` a RELM on what
+    is left.
 
     Parameters
     ----------
@@ -53,6 +57,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         Errors (:func:`~calib_ros.methods.identifiability.error_names`) held at nominal, as a mask.
     compliance : bool
         Consider the joint compliance stage.
+    reading_errors : bool
+        Consider the once-per-turn reading errors' stage.
     noise_std : float or None
         The measurements' noise per coordinate (m); None estimates it.
     solver, loss
@@ -67,8 +73,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
     """
 
     def __init__(self, arm, residual=False, estimate_base=False, estimate_tool=False,
-                 fixed=(), compliance=True, noise_std=None, solver='trf', loss='linear',
-                 cv_folds=5, seed=None, memory=None):
+                 fixed=(), compliance=True, reading_errors=True, noise_std=None, solver='trf',
+                 loss='linear', cv_folds=5, seed=None, memory=None):
         # As given (scikit-learn's convention): fit and from_dict check them.
         self.arm = arm
         self.memory = memory
@@ -77,6 +83,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         self.estimate_tool = estimate_tool
         self.fixed = fixed
         self.compliance = compliance
+        self.reading_errors = reading_errors
         self.noise_std = noise_std
         self.solver = solver
         self.loss = loss
@@ -130,10 +137,10 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         # the fit used, drawn where none was given, is seed_ (and in the model file).
         self.seed_ = self.seed if self.seed is not None else \
             int(np.random.SeedSequence().generate_state(1)[0])
+        memory = StageMemory() if self.memory is None else self.memory
         stages = fitted_stages(self.arm, joints, measured, self.estimate_base,
                                self.estimate_tool, self.seed_, self.compliance,
-                               sessions=sessions, memory=self.memory,
-                               **self._fit_settings())
+                               sessions=sessions, memory=memory, **self._fit_settings())
         self.base_, self.tool_, self.base_tool_rms_ = stages.base, stages.tool, \
             stages.base_tool_rms
         self.nominal_arm_, self.identified_arm_ = stages.nominal, stages.identified
@@ -142,6 +149,15 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         if self.compliance and self.stage_cv_['compliance_kept']:
             self.constant_fit_ = stages.loaded
             self.identified_arm_, self.compliance_ = stages.loaded.arm, stages.loaded.compliance
+        self.readings_, refit, readings_gate = fitted_readings(
+            stages, self.arm, joints, measured, self.estimate_base, self.estimate_tool,
+            sessions, memory, **self._fit_settings()) if self.reading_errors else \
+            (None, None, None)
+        self.stage_cv_ = {**self.stage_cv_, 'readings': readings_gate}
+        if self.readings_ is not None:
+            self.constant_fit_, self.identified_arm_ = refit, refit.arm
+            if self.compliance_ is not None:
+                self.compliance_ = refit.compliance
         self.joint_range_ = narrow_joint_range(self.arm, joints)
         geometric = self.predict_geometric(joints)
         self.outliers_ = flag_outliers(measured - geometric)
@@ -159,11 +175,14 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         Return the RMS distance (m) its gates measured beyond the trained ranges, or None.
 
         The chosen constant errors' on the range folds (linearized, as the gate judged them),
-        times what the residual stage kept makes of it there.
+        with the reading errors where they were kept, times what the residual stage kept
+        makes of it there.
         """
         self._check_fitted()
-        rows = [row for row in self.stage_cv_['candidates']
-                if row['candidate'] == self.stage_cv_['chosen']]
+        gate = self.stage_cv_
+        if self.readings_ is not None:
+            gate = gate['readings']
+        rows = [row for row in gate['candidates'] if row['candidate'] == gate['chosen']]
         if not rows or rows[0]['extrapolation_rmse'] is None:
             return None
         return rows[0]['extrapolation_rmse'] * self._beyond_range_ratio()
@@ -182,7 +201,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         """
         Return the identified arm's points (N, 3) in the measurement frame.
 
-        They are deflected by the joint compliance where that stage was kept. Beyond the
+        At the readings corrected by the once-per-turn errors, and deflected by the joint
+        compliance, where those stages were kept. Beyond the
         trained range of a joint the training poses barely moved
         (:data:`~calib_ros.methods.extrapolation.TRUSTED_COVERAGE`),
         the correction fades to the rigid fit's: such a joint leaves combinations that no CV
@@ -191,7 +211,8 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         self._check_fitted()
         joints = check_joints(joints, self.arm.n_joints)
         return self.base_.apply(faded_position(self.nominal_arm_, self.identified_arm_, joints,
-                                               self.joint_range_, self.compliance_))
+                                               self.joint_range_, self.compliance_,
+                                               self.readings_))
 
     def predict(self, joints) -> np.ndarray:
         """Return the calibrated points (N, 3): identified arm plus faded residual."""
@@ -210,8 +231,9 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
         fit = self.constant_fit_
         if 'constant_errors' in self.stage_cv_['kept']:
             rotation = self.base_.rotation
+            angles = joints if self.readings_ is None else self.readings_.corrected(joints)
             return self._with_unexplained(
-                rotation @ fit.position_covariance(joints) @ rotation.T, joints, fit.rmse)
+                rotation @ fit.position_covariance(angles) @ rotation.T, joints, fit.rmse)
         return self._with_unexplained(np.zeros((len(joints), 3, 3)), joints,
                                       self.stage_cv_['rigid'])
 
@@ -231,6 +253,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
                                            warnings))
         lines.extend(scale_lines(self))
         lines.extend(compliance_lines(self))
+        lines.extend(reading_lines(self))
         lines.extend(narrow_lines(self))
         if self.residual:
             lines.append(residual_line(self))
@@ -256,6 +279,7 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
                    'nfev': fit.nfev, 'message': fit.message, 'method': self.solver},
             'stage_cv': self.stage_cv_,
             'compliance': None if self.compliance_ is None else self.compliance_.to_dict(),
+            'readings': None if self.readings_ is None else self.readings_.to_dict(),
             'joint_range': self.joint_range_.to_dict(),
             'outliers': {'rows': self.outliers_.tolist()},
             **self._residual_state(),
@@ -299,12 +323,16 @@ class SerialLMCalibration(ResidualStage, BaseEstimator):
                                'extrapolation_folds': int(gate['extrapolation_folds']),
                                'prior_cv': gate['prior_cv'],
                                'compliance': gate['compliance'],
-                               'compliance_kept': bool(gate['compliance_kept'])}
+                               'compliance_kept': bool(gate['compliance_kept']),
+                               'readings': gate['readings']}
             if gate['compliance'] is not None:
                 model.stage_cv_['compliance_without'] = float(gate['compliance_without'])
             compliance = state['compliance']
             model.compliance_ = None if compliance is None else \
                 JointCompliance.from_dict(model.nominal_arm_, compliance)
+            readings = state['readings']
+            model.readings_ = None if readings is None else \
+                OncePerTurn.from_dict(kinematics, readings)
             model.outliers_ = np.asarray(state['outliers']['rows'], dtype=int)
             model.joint_range_ = JointRange.from_dict(state['joint_range'], kinematics.n_joints)
             model._read_residual_state(state)

@@ -10,10 +10,11 @@ same seed gives the same file bit for bit), ``data`` (sample count and SHA-256 f
 the training samples), ``training`` (metrics on the training samples, mm) and ``model`` (the
 method's own state: settings, seed, identified parameters, ELGA summary, residual weights).
 
-Version 5 holds every key of a method's state, null where a stage did not run; a stage
+Version 6 holds every key of a method's state, null where a stage did not run; a stage
 gate's ``kept`` is the list of the stages it kept, whatever the method; a serial arm's
-constant errors hold each prismatic joint's scale. Older files, written before some stages
-existed, lack the keys of those stages; :func:`migrate` brings them to version 5 as they are
+constant errors hold each prismatic joint's scale, and its least squares the once-per-turn
+reading errors. Older files, written before some stages existed, lack the keys of those
+stages; :func:`migrate` brings them to version 6 as they are
 read, a version at a time, by the file's own steps and by its method's (the ``migrations``
 of its spec, for a healed model's inner models too), so the methods read one layout.
 """
@@ -33,8 +34,8 @@ from calib_ros.workflow.dataset import atomic_write_text
 from calib_ros.workflow.storage import storage_error
 
 FORMAT = 'calib_ros-model'
-VERSION = 5
-SUPPORTED_VERSIONS = (1, 2, 3, 4, 5)
+VERSION = 6
+SUPPORTED_VERSIONS = (1, 2, 3, 4, 5, 6)
 UNITS = {'length': 'm', 'angle': 'rad', 'metrics': 'mm'}
 
 

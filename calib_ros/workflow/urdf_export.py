@@ -128,6 +128,10 @@ def export_urdf(text, model, base_link=None, tip_link=None, source='URDF') -> tu
     if chosen.compliance_ is not None:
         notes.append(f"the {chosen.method} model's joint compliance under gravity cannot go "
                      'into a URDF: the URDF has the unloaded geometry')
+    if chosen.readings_ is not None:
+        notes.append(f"the {chosen.method} model's once-per-turn reading errors of "
+                     + ', '.join(robot.joint_names[joint] for joint in chosen.readings_.joints)
+                     + ' cannot go into a URDF: correct those joint states by them first')
     scaled = [f'{identified.joint_names[joint]} {scale:.6f}'
               for joint, scale in zip(identified.prismatic_joints, identified.reading_scales)
               if abs(scale - 1.0) > MATCH_TOLERANCE]
