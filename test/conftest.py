@@ -198,10 +198,10 @@ def graph():
     rclpy.shutdown()
     # A node's callbacks hold it in reference cycles, and it holds its context, whose DDS
     # participant ends only when the context is freed: by the cycle collector, whenever it
-    # runs. Uncollected, each test's participant lives on in the worker and takes a
-    # participant id of the domain; beyond 32 (the localhost profile's maxInitialPeersRange)
-    # a test's graph no longer discovers the processes it starts (test_ros2_launch after
-    # test_ros_calibrator on one worker).
+    # runs. A participant left alive goes on announcing its nodes and services to the next
+    # tests' processes (Graph.close says how the in-process calibrator's lived on, until
+    # test_ros2_launch's lifecycle bring-up after test_ros_calibrator on one worker was never
+    # answered).
     gc.collect()
 
 

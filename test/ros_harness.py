@@ -95,9 +95,14 @@ class Graph:
 
     def close(self):
         """Destroy every node and the executor."""
-        for node in self.nodes:
+        # Each node leaves the executor first: rclpy defers the destruction of a node that
+        # an executor still holds, and with it the end of the context's DDS participant.
+        # The in-process calibrator's participant lived on so, announcing its nodes and
+        # services (change_state among them) to the next test's launch on the worker.
+        for node in (*self.nodes, self.helper):
+            self.executor.remove_node(node)
             node.destroy_node()
-        self.helper.destroy_node()
+        self.nodes = []
         self.executor.shutdown()
 
 
