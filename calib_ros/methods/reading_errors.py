@@ -31,7 +31,7 @@ from calib_ros.methods.identifiability import STRUCTURAL_TOLERANCE
 from calib_ros.methods.joint_space import joint_jacobian
 from calib_ros.methods.rigid import placed_frames
 from calib_ros.methods.selection import choose
-from calib_ros.methods.stage_cv import constant_fit, LinearizedGate
+from calib_ros.methods.stage_cv import constant_fit, LinearizedGate, StageMemory
 import numpy as np
 from scipy.linalg import block_diag
 
@@ -57,8 +57,10 @@ def fitted_readings(stages, arm, joints, measured, estimate_base, estimate_tool,
     :class:`OncePerTurn`) and ``fit`` (the constant errors refitted at the corrected readings)
     are None where the gate kept no terms; ``gate`` holds every candidate's figures, ``chosen``
     and ``kept``, or is None where no joint can carry a term or the constant errors were not
-    kept. Remembered by ``memory``: ``lm`` and ``lm-relm`` in auto's race share it.
+    kept. Remembered by ``memory`` (a :class:`~calib_ros.methods.stage_cv.StageMemory`; None:
+    one of this call's own): ``lm`` and ``lm-relm`` in auto's race share it.
     """
+    memory = StageMemory() if memory is None else memory
     sessions = None if sessions is None else np.ascontiguousarray(sessions)
     return memory(
         lambda: _fit_readings(stages, arm, joints, measured, estimate_base, estimate_tool,
@@ -87,9 +89,9 @@ def _fit_readings(stages, arm, joints, measured, estimate_base, estimate_tool, s
                                                 gate['prior_std'], at=at)
     design = terms.design(joints, joint_jacobian(fit.arm.position, at))
     problems, steps = {NO_TERMS: (columns, penalty, residual)}, {}
+    extended = np.hstack([columns, design])
     for std in READING_STDS:
         label = reading_label(std)
-        extended = np.hstack([columns, design])
         weighted = block_diag(penalty, Prior.weight_of(fit.prior_noise, std) ** 2
                               * np.eye(design.shape[1]))
         # The held-out errors are the linear fit's: judged on what it leaves.
