@@ -8,7 +8,9 @@ A calibration is made from one campaign and used for months over the whole works
 case trains every method on a campaign that covers part of the arm's ranges and tests it on
 poses inside and outside them, against two baselines fitted in the same run by
 ``plain_fit.py`` (numpy and scipy alone, none of calib_ros's code): the rigid fit and a plain
-least-squares fit of the arm's identifiable geometry.
+least-squares fit of the arm's identifiable geometry; on the roof bolter also the plain fit
+of the ELGA-RELM paper's 8 geometric parameters alone, the floor of what Method A's
+geometric stage can carry beyond the campaign.
 
 * ``irb120``: the ABB IRB120 + FARO data (``../shared/data/abb-irb120-faro``, SMR 1, 982
   poses), range split: ``--sets`` training sets of 37 poses drawn inside the inner 70 % of
@@ -53,6 +55,8 @@ TORSO_ARM = ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf'
 SERIAL_METHODS = ('rigid', 'lm', 'lm-relm', 'adjoint-ridge', 'auto')
 ROOF_BOLTER_METHODS = ('elga', 'elga-relm', 'lm', 'lm-relm', 'elga-lm-relm', 'adjoint-ridge',
                        'auto')
+#: The parameters Method A's ELGA identifies (the paper's Appendix A), by plain_fit's names.
+PAPER_EIGHT = ('a', 'b', 'c', 'd', 'e', 'f', 'g', 'h')
 #: The share of each joint's range that a campaign leaves out, half at each end.
 LEFT_OUT = 0.30
 N_TRAIN = 37
@@ -100,7 +104,10 @@ def evaluate(case, methods, seed, ranking=False) -> dict:
     joints, measured = case.train
     models = {'plain rigid': PlainFit(case.plain_model, rigid=True).fit(joints, measured)
               if isinstance(case.plain_model, UrdfChain) else None,
-              'plain fit': PlainFit(case.plain_model).fit(joints, measured)}
+              'plain fit': PlainFit(case.plain_model).fit(joints, measured),
+              # Method A's floor: the least squares of the paper's 8 parameters alone.
+              'plain paper 8': PlainFit(case.plain_model, only=PAPER_EIGHT).fit(
+                  joints, measured) if isinstance(case.plain_model, AppendixA) else None}
     row = {'case': case.label, 'seed': seed, 'n_train': len(joints), 'seconds': {},
            'chose': {}, 'gate': {}}
     for method in methods:

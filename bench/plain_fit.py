@@ -218,11 +218,13 @@ class PlainFit:
     Fit ``model``'s identifiable parameters by plain least squares; predict with them.
 
     ``rigid`` fits the base and the target point alone (URDF arms); otherwise every
-    identifiable parameter. ``place_base``: the points are in a tracker's frame.
+    identifiable parameter, or of ``only`` (names of ``model.names()``) alone, the others at
+    their start. ``place_base``: the points are in a tracker's frame.
     """
 
-    def __init__(self, model, rigid=False, place_base=True):
+    def __init__(self, model, rigid=False, place_base=True, only=None):
         self.model, self.rigid, self.place_base = model, rigid, place_base
+        self.only = only
 
     def fit(self, joints, measured) -> 'PlainFit':
         """Fit on readings (N, n) and points (N, 3) m; return ``self``."""
@@ -240,6 +242,9 @@ class PlainFit:
             if not self.place_base:
                 theta[:6] = 0.0
                 candidates = candidates[candidates >= 6]
+        if self.only is not None:
+            names = model.names()
+            candidates = np.array([index for index in candidates if names[index] in self.only])
         self.free_ = identifiable(model, theta, joints, candidates)
 
         def residuals(x):

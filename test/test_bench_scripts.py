@@ -51,7 +51,8 @@ LIGHT_METHOD = ('--method', 'rigid')
       'lm / rigid: at most', '8-joint twin, 37 poses, mean held-out RMS / noise floor']),
     ('bench_extrapolation.py', ['--cases', 'torso,roof_bolter', '--sets', '1', '--methods',
                                 'lm,elga'],
-     ['**torso**', '**roof_bolter**', 'plain fit', 'out / plain fit', '`lm`', '`elga`']),
+     ['**torso**', '**roof_bolter**', 'plain fit', 'plain paper 8', 'out / plain fit', '`lm`',
+      '`elga`']),
     # lm's solve on 60 poses takes some 50 ms: targets at 100 Hz fall in it. The targets'
     # subscription is best effort (it takes any publisher, as the sensor inputs do), so on the
     # suite's busy machine a target may be lost: the bench counts them, the test does not (a
