@@ -13,6 +13,7 @@ from calib_ros.methods.joint_space import joint_jacobian
 from calib_ros.methods.registry import make_method
 from calib_ros.workflow.dataset import Dataset
 from calib_ros.workflow.model_io import model_document, model_from_document
+from calib_ros.workflow.urdf_export import export_urdf
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -139,3 +140,20 @@ def test_the_model_file_keeps_the_terms_and_refuses_bad_ones(eccentric):
     document['model']['readings']['coef'] = document['model']['readings']['coef'][:-1]
     with pytest.raises(ModelFileError, match='once-per-turn'):
         model_from_document(document, arm.arm)
+
+
+def test_export_urdf_says_the_terms_cannot_go_into_it():
+    urdf = ROOT / 'examples' / 'torso_arm' / 'torso_arm.urdf'
+    torso = load_robot(urdf)
+    rng = np.random.default_rng(2)
+    low, high = torso.joint_limits.T
+    readings = rng.uniform(low, high, (60, torso.n_joints))
+    angles = readings.copy()
+    angles[:, 2] += 2e-3 * np.sin(readings[:, 2])
+    angles[:, 4] -= 2e-3 * np.cos(readings[:, 4])
+    points = torso.position(angles) + rng.normal(0.0, 2e-5, (60, 3))
+    model = make_method('lm', torso, compliance=False, seed=0).fit(readings, points)
+    assert model.readings_ is not None
+    _, notes = export_urdf(urdf.read_text(encoding='utf-8'), model)
+    note = next(text for text in notes if 'once-per-turn reading errors' in text)
+    assert torso.joint_names[2] in note and torso.joint_names[4] in note
