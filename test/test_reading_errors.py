@@ -157,3 +157,59 @@ def test_export_urdf_says_the_terms_cannot_go_into_it():
     _, notes = export_urdf(urdf.read_text(encoding='utf-8'), model)
     note = next(text for text in notes if 'once-per-turn reading errors' in text)
     assert torso.joint_names[2] in note and torso.joint_names[4] in note
+
+
+@pytest.mark.parametrize('chunk', range(2))
+def test_the_terms_are_chosen_whenever_a_prior_clearly_beats_none(chunk, monkeypatch):
+    """
+    Check a property over the random arms of test_no_fit_dies, half of them eccentric.
+
+    The reading stage chooses 'none' only where no prior that is not vetoed beyond the
+    trained ranges beats it clearly in the stage's own leave-one-pose-out CV, and chooses a
+    candidate that none beats clearly; the report's figures are the CV's.
+    """
+    from calib_ros.methods import reading_errors, selection
+    from calib_ros.methods.selection import clearly_better
+    from test_no_fit_dies import random_arm, random_poses
+    calls = []
+
+    def recording(pose_cv, extrapolation_cv=None, geometric=None, order=None):
+        chosen, vetoed = selection.choose(pose_cv, extrapolation_cv, geometric, order)
+        calls.append((pose_cv, chosen, vetoed))
+        return chosen, vetoed
+
+    monkeypatch.setattr(reading_errors, 'choose', recording)
+    judged = 0
+    for case in range(chunk, 16, 2):
+        rng = np.random.default_rng(9000 + case)
+        arm = random_arm(rng)
+        joints = random_poses(rng, arm, int(rng.integers(20, 50)),
+                              str(rng.choice(['none', 'narrow', 'clustered'])))
+        twists, g_st0 = arm.with_errors(rng.normal(0.0, 1e-3, 6 * (arm.n_joints + 1)))
+        truth = replace(arm, twists=twists, g_st0=g_st0)
+        angles = joints.copy()
+        if case % 4 < 2:
+            revolute = [j for j, kind in enumerate(arm.joint_types) if kind == 'revolute']
+            for joint in rng.choice(revolute, min(2, len(revolute)), replace=False):
+                a, b = rng.normal(0.0, 2e-3, 2)
+                angles[:, joint] += a * np.sin(joints[:, joint]) + b * np.cos(joints[:, joint])
+        measured = truth.position(angles) + rng.normal(0.0, 5e-5, (len(joints), 3))
+        calls.clear()
+        model = make_method('lm', arm, seed=case, compliance=False).fit(joints, measured)
+        gate = model.stage_cv_['readings']
+        if gate is None:
+            assert not calls, case   # no constant errors, or no joint that moved enough
+            continue
+        judged += 1
+        pose_cv, chosen, vetoed = calls[-1]
+        assert gate['chosen'] == chosen, case
+        allowed = [label for label in pose_cv if label not in vetoed]
+        if any(label != 'none' and clearly_better(pose_cv[label][1], pose_cv['none'][1])
+               for label in allowed):
+            assert chosen != 'none', case
+        assert not any(clearly_better(pose_cv[other][1], pose_cv[chosen][1])
+                       for other in allowed), case
+        assert (model.readings_ is not None) == gate['kept'], case
+        assert {row['candidate']: row['cv_rmse'] for row in gate['candidates']} == \
+            {label: value[0] for label, value in pose_cv.items()}, case
+    assert judged >= 4
