@@ -29,7 +29,6 @@ from calib_ros.methods.constant_errors import Prior
 from calib_ros.methods.extrapolation import narrow_joint_range
 from calib_ros.methods.identifiability import STRUCTURAL_TOLERANCE
 from calib_ros.methods.joint_space import joint_jacobian
-from calib_ros.methods.rigid import placed_frames
 from calib_ros.methods.selection import choose
 from calib_ros.methods.stage_cv import constant_fit, LinearizedGate, StageMemory
 import numpy as np
@@ -117,7 +116,7 @@ def _fit_readings(stages, arm, joints, measured, estimate_base, estimate_tool, s
     terms.coef_ = steps[chosen][-design.shape[1]:].reshape(-1, 2)
     refit = constant_fit(stages.nominal, terms.corrected(joints), local, fit_settings, memory,
                          compliance=loaded, prior_std=gate['prior_std'],
-                         flat_prior=placed_frames(estimate_base, estimate_tool),
+                         flat_prior=linear.flat,
                          full=gate['geometry'] == 'full')
     if refit.rmse > fit.rmse:
         # The terms came from a linear problem; a refit that trains worse than none (the
