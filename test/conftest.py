@@ -163,6 +163,29 @@ def _started_processes_see_only_the_runtime_dependencies(tmp_path_factory):
         os.environ['PYTHONPATH'] = path
 
 
+@pytest.fixture
+def record_choices(monkeypatch):
+    """
+    Return ``record(module)``: ``module``'s ``choose`` then records what a gate chose from.
+
+    Each call appends ``(pose_cv, chosen, vetoed)`` to the list ``record`` returns, and
+    chooses as :func:`calib_ros.methods.selection.choose` does.
+    """
+    from calib_ros.methods import selection
+
+    def record(module) -> list:
+        calls = []
+
+        def recording(pose_cv, extrapolation_cv=None, geometric=None, order=None):
+            chosen, vetoed = selection.choose(pose_cv, extrapolation_cv, geometric, order)
+            calls.append((pose_cv, chosen, vetoed))
+            return chosen, vetoed
+
+        monkeypatch.setattr(module, 'choose', recording)
+        return calls
+    return record
+
+
 def _read_only(experiment):
     """Return ``experiment`` with every array read-only: a test that changes one fails."""
     for part in (experiment.train, experiment.test, experiment.all_samples):

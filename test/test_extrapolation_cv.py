@@ -10,7 +10,7 @@ from (recorded as they choose).
 """
 
 from calib_ros.kinematics.robot import load_robot
-from calib_ros.methods import selection, stage_cv
+from calib_ros.methods import stage_cv
 from calib_ros.methods.registry import make_method
 from calib_ros.methods.selection import (
     choose, clearly_better, extrapolation_folds, group_poses, held_out_by_pose,
@@ -143,17 +143,9 @@ def test_the_choice_is_never_a_candidate_that_another_beats_clearly(seed):
 
 
 @pytest.fixture
-def recorded_choices(monkeypatch):
+def recorded_choices(record_choices):
     """Record what the serial arms' stage gate chooses from and what it chose."""
-    calls = []
-
-    def recording(pose_cv, extrapolation_cv=None, geometric=None, order=None):
-        chosen, vetoed = selection.choose(pose_cv, extrapolation_cv, geometric, order)
-        calls.append((pose_cv, chosen, vetoed))
-        return chosen, vetoed
-
-    monkeypatch.setattr(stage_cv, 'choose', recording)
-    return calls
+    return record_choices(stage_cv)
 
 
 @pytest.mark.parametrize('chunk', range(4))

@@ -160,7 +160,7 @@ def test_export_urdf_says_the_terms_cannot_go_into_it():
 
 
 @pytest.mark.parametrize('chunk', range(2))
-def test_the_terms_are_chosen_whenever_a_prior_clearly_beats_none(chunk, monkeypatch):
+def test_the_terms_are_chosen_whenever_a_prior_clearly_beats_none(chunk, record_choices):
     """
     Check a property over the random arms of test_no_fit_dies, half of them eccentric.
 
@@ -168,17 +168,10 @@ def test_the_terms_are_chosen_whenever_a_prior_clearly_beats_none(chunk, monkeyp
     trained ranges beats it clearly in the stage's own leave-one-pose-out CV, and chooses a
     candidate that none beats clearly; the report's figures are the CV's.
     """
-    from calib_ros.methods import reading_errors, selection
+    from calib_ros.methods import reading_errors
     from calib_ros.methods.selection import clearly_better
     from test_no_fit_dies import random_arm, random_poses
-    calls = []
-
-    def recording(pose_cv, extrapolation_cv=None, geometric=None, order=None):
-        chosen, vetoed = selection.choose(pose_cv, extrapolation_cv, geometric, order)
-        calls.append((pose_cv, chosen, vetoed))
-        return chosen, vetoed
-
-    monkeypatch.setattr(reading_errors, 'choose', recording)
+    calls = record_choices(reading_errors)
     judged = 0
     for case in range(chunk, 16, 2):
         rng = np.random.default_rng(9000 + case)
